@@ -1,0 +1,146 @@
+//! The planning domain, with no I/O: request and result types, validation,
+//! degradation models, exact simulation, baseline and the MILP.
+//!
+//! [`solve`] is the one pure function the CLI, the worker and the tests call:
+//! a normalised request in, a result (or a reasoned failure) out.
+
+pub mod degradation;
+pub mod milp;
+pub mod simulate;
+pub mod types;
+pub mod validate;
+
+pub use milp::{MilpOptions, RectangleForm};
+pub use types::*;
+pub use validate::{parse_request, FieldError, ParseError};
+
+use degradation::Physics;
+use simulate::{estimate, exact_objective, simulate, GroupDecision};
+
+/// Solves a normalised request (see [`PlanRequest::normalized`]) with the default formulation.
+pub fn solve(req: &PlanRequest) -> Result<PlanResult, SolveError> {
+    solve_with(req, &MilpOptions::default())
+}
+
+/// Solves a normalised request with explicit formulation knobs (benchmarks and tests).
+pub fn solve_with(req: &PlanRequest, opts: &MilpOptions) -> Result<PlanResult, SolveError> {
+    let phys = Physics::new(req);
+    let out = milp::solve_milp(req, &phys, opts)?;
+
+    // MODEL.md §5: simulate exactly, recompute the objective, measure the approximations.
+    let sim = simulate(req, &phys, out.initial_soc, &out.decisions);
+    let objective = exact_objective(req, &phys, &sim);
+    let mut drive_err: f64 = 0.0;
+    let mut charge_err: f64 = 0.0;
+    for (i, e) in sim.schedule.iter().enumerate() {
+        let t = out.drive_s[i];
+        if t > 0.0 {
+            drive_err = drive_err.max((t - e.drive_s).abs() / t);
+        }
+        let tc = out.charge_s[i];
+        if tc > 0.0 && e.charge_s > 0.0 {
+            charge_err = charge_err.max((tc - e.charge_s).abs() / tc);
+        }
+    }
+    let approximation = Approximation {
+        drive_time_rel_error: drive_err,
+        charge_time_rel_error: charge_err,
+        product_rel_error: out.product_rel_error,
+        objective_rel_error: relative(out.stats.objective_ah, objective.total_ah),
+    };
+    let plan_estimate = estimate(&phys, &sim);
+    let baseline = baseline(req, &phys);
+    let savings = Savings {
+        objective_pct: percent_saved(baseline.objective.total_ah, objective.total_ah),
+        fade_pct: percent_saved(baseline.estimate.total_fade_ah, plan_estimate.total_fade_ah),
+        life_days: plan_estimate.projected_life_days - baseline.estimate.projected_life_days,
+    };
+    let decisions = match req.decisions {
+        DecisionMode::Paper => {
+            let d = out.decisions[0];
+            Decisions {
+                target_soc: Some(d.target_soc),
+                speed_mps: Some(d.speed_mps),
+                c_rate: Some(d.c_rate),
+            }
+        }
+        DecisionMode::PerGroup => Decisions {
+            target_soc: None,
+            speed_mps: None,
+            c_rate: None,
+        },
+    };
+    Ok(PlanResult {
+        solver: out.stats,
+        decisions,
+        schedule: sim.schedule,
+        objective,
+        approximation,
+        estimate: plan_estimate,
+        baseline,
+        savings,
+        coefficients: coefficients(req, &phys),
+    })
+}
+
+/// The linear coefficients of the MILP, in the units their names give.
+pub fn coefficients(req: &PlanRequest, phys: &Physics) -> Coefficients {
+    Coefficients {
+        calendar_ah_per_h: phys.a_s * 3600.0,
+        calendar_ah_per_soc_h: phys.b_s * 3600.0,
+        charge_ah_per_soc: phys
+            .delta_soc
+            .iter()
+            .map(|&d| phys.charge_coefficient(req.vehicle.reserve_soc, d))
+            .collect(),
+        c_rate_stress_per_c: phys.beta,
+        delay_ah_per_h: req.objective.delay_weight_ah_per_h,
+    }
+}
+
+/// The paper's rule-based benchmark (MODEL.md §6): S̄ = 0.8, v = v^U, c = c^U, S_0 = S̄.
+pub fn baseline(req: &PlanRequest, phys: &Physics) -> BaselineResult {
+    let v = &req.vehicle;
+    let max_ds = phys.delta_soc.iter().cloned().fold(0.0, f64::max);
+    let mut target = req.baseline.target_soc;
+    let mut adjusted = false;
+    if target - max_ds < v.reserve_soc {
+        target = v.reserve_soc + max_ds;
+        adjusted = true;
+    }
+    if target > v.max_soc {
+        target = v.max_soc;
+        adjusted = true;
+    }
+    let d = GroupDecision {
+        target_soc: target,
+        speed_mps: v.speed_mps.max,
+        c_rate: v.c_rate.max,
+    };
+    let sim = simulate(req, phys, target, &vec![d; req.task_groups.len()]);
+    BaselineResult {
+        target_soc: target,
+        speed_mps: d.speed_mps,
+        c_rate: d.c_rate,
+        adjusted,
+        objective: exact_objective(req, phys, &sim),
+        estimate: estimate(phys, &sim),
+        schedule: sim.schedule,
+    }
+}
+
+fn relative(approx: f64, exact: f64) -> f64 {
+    if exact != 0.0 {
+        (approx - exact).abs() / exact.abs()
+    } else {
+        approx.abs()
+    }
+}
+
+fn percent_saved(baseline: f64, plan: f64) -> f64 {
+    if baseline != 0.0 {
+        100.0 * (baseline - plan) / baseline
+    } else {
+        0.0
+    }
+}

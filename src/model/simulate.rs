@@ -1,0 +1,145 @@
+//! The exact simulation of MODEL.md §2, and the exact objective and the
+//! nonlinear estimate evaluated on a simulated schedule (MODEL.md §3, §5).
+
+use super::degradation::{soc_integral, Physics};
+use super::types::{CalendarForm, Estimate, ObjectiveBreakdown, PlanRequest, ScheduleEntry};
+
+/// Below this SOC a charge is treated as no charge at all (numerical noise of the MILP).
+pub const NO_CHARGE_SOC: f64 = 1e-9;
+
+/// The decisions for one group: where to charge to, how fast to drive and to charge.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GroupDecision {
+    /// S̄_i, SOC after charging.
+    pub target_soc: f64,
+    /// v_i in m/s.
+    pub speed_mps: f64,
+    /// c_i in 1/h.
+    pub c_rate: f64,
+}
+
+/// A simulated schedule and the quantities derived from it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Simulation {
+    /// One row per group.
+    pub schedule: Vec<ScheduleEntry>,
+    /// Δt_{N+1}: overrun past the horizon, in s.
+    pub overrun_s: f64,
+    /// H_tot = H + Δt_{N+1}: the simulated duration, in s.
+    pub duration_s: f64,
+}
+
+impl Simulation {
+    /// Σ Δt_i for i = 2..N+1, in s.
+    pub fn total_delay_s(&self) -> f64 {
+        self.schedule.iter().map(|e| e.delay_s).sum::<f64>() + self.overrun_s
+    }
+}
+
+/// Simulates MODEL.md §2 exactly from the decisions, with the true max{} recursions
+/// (paper eqs. 9–10). `initial_soc` is S̄_0.
+pub fn simulate(
+    req: &PlanRequest,
+    phys: &Physics,
+    initial_soc: f64,
+    decisions: &[GroupDecision],
+) -> Simulation {
+    let mut schedule = Vec::with_capacity(decisions.len());
+    let mut release = 0.0;
+    let mut delay = 0.0;
+    let mut soc = initial_soc;
+    for (i, (g, dec)) in req.task_groups.iter().zip(decisions).enumerate() {
+        let drive = g.distance_m / dec.speed_mps;
+        let low = soc - phys.delta_soc[i];
+        let high = dec.target_soc.max(low);
+        let q = high - low;
+        let (charge, c_rate) = if q > NO_CHARGE_SOC {
+            (3600.0 * q / dec.c_rate, Some(dec.c_rate))
+        } else {
+            (0.0, None)
+        };
+        let busy = delay + drive + charge;
+        let idle = (g.window_s - busy).max(0.0);
+        schedule.push(ScheduleEntry {
+            id: g.id.clone().unwrap_or_else(|| format!("g{}", i + 1)),
+            release_s: release,
+            start_s: release + delay,
+            delay_s: delay,
+            drive_s: drive,
+            charge_s: charge,
+            idle_s: idle,
+            speed_mps: dec.speed_mps,
+            c_rate,
+            soc_start: soc,
+            soc_after_tasks: low,
+            soc_after_charge: high,
+        });
+        delay = (busy - g.window_s).max(0.0);
+        release += g.window_s;
+        soc = high;
+    }
+    Simulation {
+        schedule,
+        overrun_s: delay,
+        duration_s: release + delay,
+    }
+}
+
+/// The objective of MODEL.md §4 evaluated exactly on a schedule (exact products,
+/// exact C-rate factor), in Ah.
+pub fn exact_objective(req: &PlanRequest, phys: &Physics, sim: &Simulation) -> ObjectiveBreakdown {
+    let reserve = req.vehicle.reserve_soc;
+    let charge_ah: f64 = sim
+        .schedule
+        .iter()
+        .enumerate()
+        .map(|(i, e)| match e.c_rate {
+            Some(c) => {
+                phys.charge_coefficient(reserve, phys.delta_soc[i])
+                    * (e.soc_after_charge - e.soc_after_tasks)
+                    * phys.c_rate_factor(c)
+            }
+            None => 0.0,
+        })
+        .sum();
+    let calendar_ah = match req.objective.calendar_aging {
+        CalendarForm::WholeHorizon => {
+            phys.a_s * sim.duration_s + phys.b_s * soc_integral(&sim.schedule)
+        }
+        CalendarForm::IdleOnly => sim
+            .schedule
+            .iter()
+            .map(|e| (phys.a_s + phys.b_s * e.soc_after_charge) * e.idle_s)
+            .sum(),
+    };
+    let delay_ah = phys.delay_ah_per_s * sim.total_delay_s();
+    ObjectiveBreakdown {
+        charge_ah,
+        calendar_ah,
+        delay_ah,
+        total_ah: charge_ah + calendar_ah + delay_ah,
+    }
+}
+
+/// The nonlinear degradation estimate of MODEL.md §3 on a schedule, with the projected life.
+pub fn estimate(phys: &Physics, sim: &Simulation) -> Estimate {
+    let cycle_fade_ah: f64 = sim
+        .schedule
+        .iter()
+        .filter_map(|e| {
+            e.c_rate
+                .map(|c| phys.charge_event_fade_ah(e.soc_after_tasks, e.soc_after_charge, c))
+        })
+        .sum();
+    let integral = soc_integral(&sim.schedule);
+    let calendar_fade_ah = phys.calendar_fade_ah(phys.u0, integral, sim.duration_s);
+    let total_fade_ah = cycle_fade_ah + calendar_fade_ah;
+    Estimate {
+        cycle_fade_ah,
+        calendar_fade_ah,
+        total_fade_ah,
+        total_fade_pct: 100.0 * total_fade_ah / phys.c_nom,
+        total_delay_s: sim.total_delay_s(),
+        projected_life_days: phys.projected_life_days(sim.duration_s, integral, cycle_fade_ah),
+    }
+}

@@ -1,0 +1,503 @@
+//! Request and result types of the planning API (`shared/API.md`), with every
+//! default of MODEL.md §1 next to the field that holds it.
+//!
+//! Every struct rejects unknown fields, so that a typo never falls back to a
+//! default silently. The normalised request (see [`PlanRequest::normalized`])
+//! has every default filled in and is what the service stores and echoes.
+
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+
+/// Which decisions the MILP may take (MODEL.md §2).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum DecisionMode {
+    /// One target SOC, one speed and one C-rate for the whole plan, as in the paper.
+    /// The robot starts the plan charged to the target SOC.
+    #[default]
+    Paper,
+    /// A target SOC, speed and C-rate per task group. The robot starts at
+    /// `vehicle.initial_soc` and must end at or above `vehicle.final_soc`.
+    PerGroup,
+}
+
+/// How calendar aging enters the MILP objective (MODEL.md §4).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum CalendarForm {
+    /// Calendar aging runs all the time at the SOC of the moment (the default).
+    #[default]
+    WholeHorizon,
+    /// Only idle time ages the battery (the paper's eqs. 4 and 14); kept to reproduce the paper.
+    IdleOnly,
+}
+
+/// A closed interval `[min, max]`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Range {
+    /// Lower end of the interval.
+    pub min: f64,
+    /// Upper end of the interval.
+    pub max: f64,
+}
+
+/// The robot and its battery (MODEL.md §1).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(default, deny_unknown_fields)]
+#[schema(default)]
+pub struct Vehicle {
+    /// Nominal capacity C_nom in Ah. Default 100 (paper, Table I).
+    pub capacity_ah: f64,
+    /// Nominal pack voltage V_nom in V, used to turn energy into SOC. Default 48 (assumed).
+    pub nominal_voltage_v: f64,
+    /// Energy use e in kWh per km driven, independent of speed. Default 0.1 (paper, Table I).
+    pub energy_kwh_per_km: f64,
+    /// Allowed driving speed [v^L, v^U] in m/s. Default [0.5, 2.0] (paper, Table I).
+    pub speed_mps: Range,
+    /// Allowed charging C-rate [c^L, c^U] in 1/h. Default [0.5, 2.0] (paper, Table I).
+    pub c_rate: Range,
+    /// Reserve S_min: the SOC (fraction) never goes below it. Default 0.2.
+    pub reserve_soc: f64,
+    /// S_max: the SOC (fraction) never goes above it. Default 1.0.
+    pub max_soc: f64,
+    /// S_0: SOC (fraction) at the start of the plan, per-group mode only. Default 0.8.
+    pub initial_soc: f64,
+    /// S_end: lowest SOC (fraction) at the end of the plan, per-group mode only.
+    /// Default: equal to `initial_soc`.
+    pub final_soc: Option<f64>,
+    /// Q_0: capacity already lost in Ah; state of health is 1 − Q_0/C_nom. Default 0.
+    pub capacity_fade_ah: f64,
+    /// Battery temperature in °C, held constant over the plan. Default 25.
+    pub temperature_c: f64,
+}
+
+impl Default for Vehicle {
+    fn default() -> Self {
+        Self {
+            capacity_ah: 100.0,
+            nominal_voltage_v: 48.0,
+            energy_kwh_per_km: 0.1,
+            speed_mps: Range { min: 0.5, max: 2.0 },
+            c_rate: Range { min: 0.5, max: 2.0 },
+            reserve_soc: 0.2,
+            max_soc: 1.0,
+            initial_soc: 0.8,
+            final_soc: None,
+            capacity_fade_ah: 0.0,
+            temperature_c: 25.0,
+        }
+    }
+}
+
+/// One group of tasks, released a fixed window after the previous one.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct TaskGroup {
+    /// Identifier of the group, unique in the request. Default `g1`, `g2`, … by position.
+    #[serde(default)]
+    pub id: Option<String>,
+    /// d_i: distance driven to do the group's tasks, in m. Required, > 0.
+    pub distance_m: f64,
+    /// ξ_i: seconds from this group's release to the next one's (for the last group,
+    /// to the end of the horizon). Required, > 0.
+    pub window_s: f64,
+}
+
+/// Objective settings (MODEL.md §4).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(default, deny_unknown_fields)]
+#[schema(default)]
+pub struct ObjectiveSettings {
+    /// Form of the calendar-aging term. Default `whole_horizon`.
+    pub calendar_aging: CalendarForm,
+    /// λ: Ah of capacity fade one hour of task delay is worth. Default 0.1.
+    pub delay_weight_ah_per_h: f64,
+}
+
+impl Default for ObjectiveSettings {
+    fn default() -> Self {
+        Self {
+            calendar_aging: CalendarForm::WholeHorizon,
+            delay_weight_ah_per_h: 0.1,
+        }
+    }
+}
+
+/// The rule-based baseline the plan is compared with (MODEL.md §6).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(default, deny_unknown_fields)]
+#[schema(default)]
+pub struct BaselineSettings {
+    /// SOC (fraction) the baseline charges to after every group. Default 0.8 (the paper's rule).
+    pub target_soc: f64,
+}
+
+impl Default for BaselineSettings {
+    fn default() -> Self {
+        Self { target_soc: 0.8 }
+    }
+}
+
+/// Grid of the rectangle method for the bilinear products (MODEL.md §4).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(default, deny_unknown_fields)]
+#[schema(default)]
+pub struct Linearization {
+    /// Ns: intervals of the SOC axis, 1..=16. Default 2 (the paper's).
+    pub soc_intervals: u32,
+    /// Nt: intervals of the time axis, 1..=16. Default 4 (the paper's).
+    pub time_intervals: u32,
+}
+
+impl Default for Linearization {
+    fn default() -> Self {
+        Self {
+            soc_intervals: 2,
+            time_intervals: 4,
+        }
+    }
+}
+
+/// MILP solver limits.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(default, deny_unknown_fields)]
+#[schema(default)]
+pub struct SolverSettings {
+    /// Wall-clock limit of the MILP solve in s, in (0, 600]. Default 10.
+    pub time_limit_s: f64,
+    /// Relative MIP gap at which the search stops, in [0, 1). Default 0.0001.
+    pub mip_rel_gap: f64,
+}
+
+impl Default for SolverSettings {
+    fn default() -> Self {
+        Self {
+            time_limit_s: 10.0,
+            mip_rel_gap: 1e-4,
+        }
+    }
+}
+
+/// Cycling-degradation parameters (Lam & Bauer 2013 with the C-rate term of Wang et al. 2011; MODEL.md §3.1).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(default, deny_unknown_fields)]
+#[schema(default)]
+pub struct CycleParams {
+    /// k1 (dimensionless). Default −4.092e−4.
+    pub k1: f64,
+    /// k2 (dimensionless). Default −2.167.
+    pub k2: f64,
+    /// k3 (dimensionless). Default 1.408e−5.
+    pub k3: f64,
+    /// k4 (dimensionless). Default 6.130.
+    pub k4: f64,
+    /// Ea: activation energy of cycling fade in J/mol. Default 78 060.
+    pub activation_j_per_mol: f64,
+    /// B_c: C-rate stress in J/mol per C; β = B_c/(R T). Default 370.3. Must be ≥ 0.
+    pub c_rate_j_per_mol: f64,
+}
+
+impl Default for CycleParams {
+    fn default() -> Self {
+        Self {
+            k1: -4.092e-4,
+            k2: -2.167,
+            k3: 1.408e-5,
+            k4: 6.130,
+            activation_j_per_mol: 78_060.0,
+            c_rate_j_per_mol: 370.3,
+        }
+    }
+}
+
+/// Calendar-aging parameters (Grolleau et al. 2014 form; MODEL.md §3.2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(default, deny_unknown_fields)]
+#[schema(default)]
+pub struct CalendarParams {
+    /// k_A: SOC-proportional rate at T_ref, in 1/s. Default 1.84e−9.
+    pub k_a_per_s: f64,
+    /// k_B: SOC-independent rate at T_ref, in 1/s. Default 6.13e−10.
+    pub k_b_per_s: f64,
+    /// E_A: activation energy of k_A in J/mol. Default 50 000.
+    pub activation_a_j_per_mol: f64,
+    /// E_B: activation energy of k_B in J/mol. Default 50 000.
+    pub activation_b_j_per_mol: f64,
+    /// α: self-limiting exponent of the fade (dimensionless). Default 30.
+    pub alpha: f64,
+}
+
+impl Default for CalendarParams {
+    fn default() -> Self {
+        Self {
+            k_a_per_s: 1.84e-9,
+            k_b_per_s: 6.13e-10,
+            activation_a_j_per_mol: 50_000.0,
+            activation_b_j_per_mol: 50_000.0,
+            alpha: 30.0,
+        }
+    }
+}
+
+/// Degradation-model parameters (MODEL.md §3); every one can be overridden.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(default, deny_unknown_fields)]
+#[schema(default)]
+pub struct DegradationParams {
+    /// Cycling model.
+    pub cycle: CycleParams,
+    /// Calendar model.
+    pub calendar: CalendarParams,
+    /// End of life as total capacity fade, a fraction of C_nom in (0, 1]. Default 0.2.
+    pub end_of_life_fade: f64,
+}
+
+impl Default for DegradationParams {
+    fn default() -> Self {
+        Self {
+            cycle: CycleParams::default(),
+            calendar: CalendarParams::default(),
+            end_of_life_fade: 0.2,
+        }
+    }
+}
+
+/// A batch of task groups and the robot's battery facts, to be planned.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PlanRequest {
+    /// Free text for people, stored with the plan. Default none.
+    #[serde(default)]
+    pub label: Option<String>,
+    /// Decision mode. Default `paper`.
+    #[serde(default)]
+    pub decisions: DecisionMode,
+    /// The robot and its battery.
+    #[serde(default)]
+    pub vehicle: Vehicle,
+    /// The task groups in release order, 1 to 10 000 of them. Required.
+    pub task_groups: Vec<TaskGroup>,
+    /// Objective settings.
+    #[serde(default)]
+    pub objective: ObjectiveSettings,
+    /// The rule-based baseline.
+    #[serde(default)]
+    pub baseline: BaselineSettings,
+    /// Rectangle-method grid.
+    #[serde(default)]
+    pub linearization: Linearization,
+    /// Solver limits.
+    #[serde(default)]
+    pub solver: SolverSettings,
+    /// Degradation-model parameters.
+    #[serde(default)]
+    pub degradation: DegradationParams,
+}
+
+/// Outcome of the MILP search, as HiGHS reports it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum SolverStatus {
+    /// Optimal within the requested relative gap.
+    Optimal,
+    /// The time limit stopped the search; the best plan found is reported with its gap.
+    TimeLimit,
+}
+
+/// Solver statistics of one solve.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct SolverStats {
+    /// Why the search stopped.
+    pub status: SolverStatus,
+    /// The MILP's own objective value in Ah (with the rectangle approximation).
+    pub objective_ah: f64,
+    /// Best lower bound on the MILP objective in Ah.
+    pub best_bound_ah: f64,
+    /// Relative gap (objective − bound)/|objective| at the end of the search.
+    pub mip_gap: f64,
+    /// Time to build the model, in ms.
+    pub build_ms: f64,
+    /// Time HiGHS spent solving, in ms.
+    pub solve_ms: f64,
+    /// Number of columns of the MILP.
+    pub variables: u64,
+    /// Number of binary columns.
+    pub binaries: u64,
+    /// Number of rows of the MILP.
+    pub constraints: u64,
+}
+
+/// The plan-wide decisions in paper mode; all null in per-group mode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct Decisions {
+    /// S̄: target SOC (fraction) charged to after every group.
+    pub target_soc: Option<f64>,
+    /// v: driving speed in m/s.
+    pub speed_mps: Option<f64>,
+    /// c: charging C-rate in 1/h.
+    pub c_rate: Option<f64>,
+}
+
+/// One row of a simulated schedule (MODEL.md §2), times in s from the plan start.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct ScheduleEntry {
+    /// The group's id.
+    pub id: String,
+    /// R_i: release time in s.
+    pub release_s: f64,
+    /// R_i + Δt_i: start time in s.
+    pub start_s: f64,
+    /// Δt_i: how late the group starts, in s.
+    pub delay_s: f64,
+    /// t_i: driving time in s.
+    pub drive_s: f64,
+    /// t_ci: charging time in s.
+    pub charge_s: f64,
+    /// t_wi: idle time until the next release, in s.
+    pub idle_s: f64,
+    /// v_i: driving speed in m/s.
+    pub speed_mps: f64,
+    /// c_i: charging C-rate in 1/h; null when the group charges nothing.
+    pub c_rate: Option<f64>,
+    /// SOC (fraction) when the group starts.
+    pub soc_start: f64,
+    /// L_i: SOC (fraction) after the group's tasks.
+    pub soc_after_tasks: f64,
+    /// S̄_i: SOC (fraction) after charging.
+    pub soc_after_charge: f64,
+}
+
+/// The MILP objective (MODEL.md §4) evaluated exactly on a simulated schedule, in Ah.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema, Default)]
+pub struct ObjectiveBreakdown {
+    /// Σ η_ci: charging term in Ah.
+    pub charge_ah: f64,
+    /// E_cal: calendar term in Ah, in the requested form.
+    pub calendar_ah: f64,
+    /// (λ/3600)·Σ Δt_i: delay term in Ah.
+    pub delay_ah: f64,
+    /// Sum of the three.
+    pub total_ah: f64,
+}
+
+/// How far the MILP's linear approximations are from the exact quantities.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct Approximation {
+    /// max_i |t_i − d_i/v_i| / t_i (the paper's 1.57 %); 0 up to rounding here.
+    pub drive_time_rel_error: f64,
+    /// max_i |t_ci − 3600 q_i/c_i| / t_ci (the paper's 1.18 %); 0 up to rounding here.
+    pub charge_time_rel_error: f64,
+    /// Σ|w_i − S̄_i·X_i| / max(Σ|S̄_i·X_i|, Σ|w_i|) at the MILP solution (the paper's 1.04 %).
+    pub product_rel_error: f64,
+    /// |MILP objective − exact objective| / |exact objective|.
+    pub objective_rel_error: f64,
+}
+
+/// Nonlinear degradation estimate of a schedule (MODEL.md §3).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema, Default)]
+pub struct Estimate {
+    /// Cycling fade over all charge events (Lam & Bauer with the C-rate term), in Ah.
+    pub cycle_fade_ah: f64,
+    /// Calendar fade over the whole horizon (closed form of eq. 2a), in Ah.
+    pub calendar_fade_ah: f64,
+    /// Sum of the two, in Ah.
+    pub total_fade_ah: f64,
+    /// total_fade_ah as a percentage of C_nom.
+    pub total_fade_pct: f64,
+    /// Σ Δt_i over i = 2..N+1, including the overrun past the horizon, in s.
+    pub total_delay_s: f64,
+    /// Days until the total fade reaches end of life when the horizon repeats back to back
+    /// (capped at 30 years).
+    pub projected_life_days: f64,
+}
+
+/// The rule-based baseline, evaluated like the plan (MODEL.md §6).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct BaselineResult {
+    /// Target SOC the baseline used.
+    pub target_soc: f64,
+    /// Speed the baseline used (v^U), m/s.
+    pub speed_mps: f64,
+    /// C-rate the baseline used (c^U), 1/h.
+    pub c_rate: f64,
+    /// True when the requested target was raised to S_min + max ΔS_i (or lowered to S_max) to be feasible.
+    pub adjusted: bool,
+    /// Simulated schedule.
+    pub schedule: Vec<ScheduleEntry>,
+    /// Exact objective on that schedule.
+    pub objective: ObjectiveBreakdown,
+    /// Nonlinear estimate on that schedule.
+    pub estimate: Estimate,
+}
+
+/// What the plan saves against the baseline.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct Savings {
+    /// (baseline − plan)/baseline of the exact objective, in %.
+    pub objective_pct: f64,
+    /// (baseline − plan)/baseline of the estimated total fade, in %.
+    pub fade_pct: f64,
+    /// Projected life of the plan minus that of the baseline, in days.
+    pub life_days: f64,
+}
+
+/// The linear coefficients the MILP used, so that a client can check the plan.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct Coefficients {
+    /// a_s: calendar rate at SOC 0 in Ah/h.
+    pub calendar_ah_per_h: f64,
+    /// b_s: calendar rate per unit SOC in Ah/h.
+    pub calendar_ah_per_soc_h: f64,
+    /// K_i: charge-term coefficient of each group in Ah per unit SOC charged at 1 C.
+    pub charge_ah_per_soc: Vec<f64>,
+    /// β: C-rate stress per C (η scales with e^{β(c−1)}).
+    pub c_rate_stress_per_c: f64,
+    /// λ: delay weight in Ah/h.
+    pub delay_ah_per_h: f64,
+}
+
+/// Result of a successful solve (API.md).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct PlanResult {
+    /// Solver statistics.
+    pub solver: SolverStats,
+    /// Plan-wide decisions (paper mode) or nulls (per-group mode).
+    pub decisions: Decisions,
+    /// The plan's simulated schedule.
+    pub schedule: Vec<ScheduleEntry>,
+    /// Exact objective on the schedule.
+    pub objective: ObjectiveBreakdown,
+    /// Approximation errors of the MILP.
+    pub approximation: Approximation,
+    /// Nonlinear degradation estimate and projected life.
+    pub estimate: Estimate,
+    /// The baseline evaluated the same way.
+    pub baseline: BaselineResult,
+    /// Savings of the plan against the baseline.
+    pub savings: Savings,
+    /// Coefficients the MILP used.
+    pub coefficients: Coefficients,
+}
+
+/// Why a solve produced no plan.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum SolveErrorCode {
+    /// No plan satisfies the constraints; the detail names the group or bound.
+    Infeasible,
+    /// The time limit passed before any feasible plan was found.
+    NoSolutionInTimeLimit,
+    /// HiGHS failed for another reason.
+    SolverError,
+}
+
+/// A solve that produced no plan: a result, not a crash.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, thiserror::Error)]
+#[error("{code:?}: {detail}")]
+pub struct SolveError {
+    /// Machine-readable reason.
+    pub code: SolveErrorCode,
+    /// Human-readable reason.
+    pub detail: String,
+}

@@ -1,0 +1,328 @@
+//! Parsing and validation of a plan request (MODEL.md §7).
+//!
+//! Validation returns *all* violations at once, each with the field path a
+//! client can point at (`task_groups[2].distance_m`).
+
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+
+use super::types::{DecisionMode, PlanRequest, Range};
+
+/// Most task groups one request may hold (MODEL.md §7).
+pub const MAX_TASK_GROUPS: usize = 10_000;
+/// Most intervals per axis of the rectangle grid (MODEL.md §7).
+pub const MAX_INTERVALS: u32 = 16;
+/// Longest solver time limit a request may ask for, in s (MODEL.md §7).
+pub const MAX_TIME_LIMIT_S: f64 = 600.0;
+/// Longest label, in characters.
+pub const MAX_LABEL_CHARS: usize = 200;
+
+/// One violated rule, with the path of the field that breaks it.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+pub struct FieldError {
+    /// Path of the offending field, e.g. `task_groups[2].distance_m`.
+    pub field: String,
+    /// What is wrong and what is allowed.
+    pub message: String,
+}
+
+impl FieldError {
+    fn new(field: impl Into<String>, message: impl Into<String>) -> Self {
+        Self {
+            field: field.into(),
+            message: message.into(),
+        }
+    }
+}
+
+/// Why a request body could not be turned into a [`PlanRequest`].
+#[derive(Debug, Clone, PartialEq)]
+pub enum ParseError {
+    /// The body is not JSON at all (HTTP 400).
+    Syntax(String),
+    /// The body is JSON but does not fit the schema: unknown field, wrong type,
+    /// missing field (HTTP 422).
+    Invalid(Vec<FieldError>),
+}
+
+/// Parses a JSON body into a request, with the field path of a schema error.
+pub fn parse_request(body: &[u8]) -> Result<PlanRequest, ParseError> {
+    let mut de = serde_json::Deserializer::from_slice(body);
+    let parsed: Result<PlanRequest, _> = serde_path_to_error::deserialize(&mut de);
+    let req = match parsed {
+        Ok(r) => r,
+        Err(err) => {
+            let path = err.path().to_string();
+            let inner = err.into_inner();
+            return match inner.classify() {
+                serde_json::error::Category::Data => {
+                    let field = if path == "." { String::new() } else { path };
+                    Err(ParseError::Invalid(vec![FieldError::new(
+                        field,
+                        strip_position(&inner.to_string()),
+                    )]))
+                }
+                _ => Err(ParseError::Syntax(inner.to_string())),
+            };
+        }
+    };
+    de.end().map_err(|e| ParseError::Syntax(e.to_string()))?;
+    Ok(req)
+}
+
+/// serde_json appends " at line L column C" to data errors; the field path says more.
+fn strip_position(msg: &str) -> String {
+    match msg.rfind(" at line ") {
+        Some(i) => msg[..i].to_string(),
+        None => msg.to_string(),
+    }
+}
+
+/// Energy per metre in SOC: k_v = e / (C_nom · V_nom), with e in kWh/km = Wh/m (MODEL.md §1).
+pub fn soc_per_metre(req: &PlanRequest) -> f64 {
+    req.vehicle.energy_kwh_per_km / (req.vehicle.capacity_ah * req.vehicle.nominal_voltage_v)
+}
+
+struct Checker {
+    errors: Vec<FieldError>,
+}
+
+impl Checker {
+    fn finite(&mut self, field: &str, v: f64) -> bool {
+        if v.is_finite() {
+            true
+        } else {
+            self.errors
+                .push(FieldError::new(field, "must be a finite number"));
+            false
+        }
+    }
+
+    fn positive(&mut self, field: &str, v: f64) {
+        if self.finite(field, v) && v <= 0.0 {
+            self.errors
+                .push(FieldError::new(field, format!("must be > 0, got {v}")));
+        }
+    }
+
+    fn non_negative(&mut self, field: &str, v: f64) {
+        if self.finite(field, v) && v < 0.0 {
+            self.errors
+                .push(FieldError::new(field, format!("must be ≥ 0, got {v}")));
+        }
+    }
+
+    fn within(&mut self, field: &str, v: f64, lo: f64, hi: f64) {
+        if self.finite(field, v) && !(lo..=hi).contains(&v) {
+            self.errors.push(FieldError::new(
+                field,
+                format!("must be in [{lo}, {hi}], got {v}"),
+            ));
+        }
+    }
+
+    fn any(&mut self, field: &str, v: f64) {
+        self.finite(field, v);
+    }
+
+    fn positive_range(&mut self, field: &str, r: Range) {
+        self.positive(&format!("{field}.min"), r.min);
+        self.positive(&format!("{field}.max"), r.max);
+        if r.min.is_finite() && r.max.is_finite() && r.min > r.max {
+            self.errors.push(FieldError::new(
+                field,
+                format!("min {} is greater than max {}", r.min, r.max),
+            ));
+        }
+    }
+}
+
+impl PlanRequest {
+    /// Validates the request (MODEL.md §7) and returns it with every default
+    /// filled in: group ids `g1`, `g2`, … and `final_soc` = `initial_soc`.
+    /// On failure, every violation is returned at once.
+    pub fn normalized(mut self) -> Result<PlanRequest, Vec<FieldError>> {
+        let mut c = Checker { errors: Vec::new() };
+        let v = &self.vehicle;
+        if let Some(label) = &self.label {
+            if label.chars().count() > MAX_LABEL_CHARS {
+                c.errors.push(FieldError::new(
+                    "label",
+                    format!("must be at most {MAX_LABEL_CHARS} characters"),
+                ));
+            }
+        }
+        c.positive("vehicle.capacity_ah", v.capacity_ah);
+        c.positive("vehicle.nominal_voltage_v", v.nominal_voltage_v);
+        c.positive("vehicle.energy_kwh_per_km", v.energy_kwh_per_km);
+        c.positive_range("vehicle.speed_mps", v.speed_mps);
+        c.positive_range("vehicle.c_rate", v.c_rate);
+        c.within("vehicle.reserve_soc", v.reserve_soc, 0.0, 1.0);
+        c.within("vehicle.max_soc", v.max_soc, 0.0, 1.0);
+        c.within("vehicle.initial_soc", v.initial_soc, 0.0, 1.0);
+        if let Some(f) = v.final_soc {
+            c.within("vehicle.final_soc", f, 0.0, 1.0);
+        }
+        if v.reserve_soc.is_finite() && v.max_soc.is_finite() && v.reserve_soc >= v.max_soc {
+            c.errors.push(FieldError::new(
+                "vehicle.reserve_soc",
+                format!(
+                    "reserve_soc {} must be below max_soc {}",
+                    v.reserve_soc, v.max_soc
+                ),
+            ));
+        }
+        c.non_negative("vehicle.capacity_fade_ah", v.capacity_fade_ah);
+        if v.capacity_fade_ah.is_finite()
+            && v.capacity_ah.is_finite()
+            && v.capacity_fade_ah >= v.capacity_ah
+        {
+            c.errors.push(FieldError::new(
+                "vehicle.capacity_fade_ah",
+                "must be below capacity_ah",
+            ));
+        }
+        c.within("vehicle.temperature_c", v.temperature_c, -40.0, 80.0);
+
+        c.non_negative(
+            "objective.delay_weight_ah_per_h",
+            self.objective.delay_weight_ah_per_h,
+        );
+        c.within("baseline.target_soc", self.baseline.target_soc, 0.0, 1.0);
+        for (name, n) in [
+            ("linearization.soc_intervals", self.linearization.soc_intervals),
+            ("linearization.time_intervals", self.linearization.time_intervals),
+        ] {
+            if !(1..=MAX_INTERVALS).contains(&n) {
+                c.errors.push(FieldError::new(
+                    name,
+                    format!("must be in [1, {MAX_INTERVALS}], got {n}"),
+                ));
+            }
+        }
+        let tl = self.solver.time_limit_s;
+        if c.finite("solver.time_limit_s", tl) && !(tl > 0.0 && tl <= MAX_TIME_LIMIT_S) {
+            c.errors.push(FieldError::new(
+                "solver.time_limit_s",
+                format!("must be in (0, {MAX_TIME_LIMIT_S}], got {tl}"),
+            ));
+        }
+        let gap = self.solver.mip_rel_gap;
+        if c.finite("solver.mip_rel_gap", gap) && !(0.0..1.0).contains(&gap) {
+            c.errors.push(FieldError::new(
+                "solver.mip_rel_gap",
+                format!("must be in [0, 1), got {gap}"),
+            ));
+        }
+
+        let d = &self.degradation;
+        for (name, x) in [
+            ("degradation.cycle.k1", d.cycle.k1),
+            ("degradation.cycle.k2", d.cycle.k2),
+            ("degradation.cycle.k3", d.cycle.k3),
+            ("degradation.cycle.k4", d.cycle.k4),
+        ] {
+            c.any(name, x);
+        }
+        c.non_negative(
+            "degradation.cycle.activation_j_per_mol",
+            d.cycle.activation_j_per_mol,
+        );
+        // A negative C-rate stress would make fast charging gentler, and the
+        // charge term non-convex (MODEL.md §4, perspective cuts).
+        c.non_negative("degradation.cycle.c_rate_j_per_mol", d.cycle.c_rate_j_per_mol);
+        c.non_negative("degradation.calendar.k_a_per_s", d.calendar.k_a_per_s);
+        c.non_negative("degradation.calendar.k_b_per_s", d.calendar.k_b_per_s);
+        c.non_negative(
+            "degradation.calendar.activation_a_j_per_mol",
+            d.calendar.activation_a_j_per_mol,
+        );
+        c.non_negative(
+            "degradation.calendar.activation_b_j_per_mol",
+            d.calendar.activation_b_j_per_mol,
+        );
+        c.within("degradation.calendar.alpha", d.calendar.alpha, 0.0, 1000.0);
+        let eol = d.end_of_life_fade;
+        if c.finite("degradation.end_of_life_fade", eol) && !(eol > 0.0 && eol <= 1.0) {
+            c.errors.push(FieldError::new(
+                "degradation.end_of_life_fade",
+                format!("must be in (0, 1], got {eol}"),
+            ));
+        }
+
+        let n = self.task_groups.len();
+        if n == 0 || n > MAX_TASK_GROUPS {
+            c.errors.push(FieldError::new(
+                "task_groups",
+                format!("must hold 1 to {MAX_TASK_GROUPS} task groups, got {n}"),
+            ));
+        }
+        let usable = v.max_soc - v.reserve_soc;
+        let k_v = soc_per_metre(&self);
+        let physics_ok = c.errors.is_empty();
+        let mut seen = std::collections::HashSet::new();
+        for (i, g) in self.task_groups.iter().enumerate() {
+            if let Some(id) = &g.id {
+                if id.is_empty() || id.chars().count() > 64 {
+                    c.errors.push(FieldError::new(
+                        format!("task_groups[{i}].id"),
+                        "must be 1 to 64 characters",
+                    ));
+                } else if !seen.insert(id.clone()) {
+                    c.errors.push(FieldError::new(
+                        format!("task_groups[{i}].id"),
+                        format!("id {id:?} is used by an earlier group; ids must be unique"),
+                    ));
+                }
+            }
+            c.positive(&format!("task_groups[{i}].distance_m"), g.distance_m);
+            c.positive(&format!("task_groups[{i}].window_s"), g.window_s);
+            let ds = k_v * g.distance_m;
+            if physics_ok && g.distance_m.is_finite() && g.distance_m > 0.0 && ds > usable {
+                let name = g.id.clone().unwrap_or_else(|| format!("g{}", i + 1));
+                c.errors.push(FieldError::new(
+                    format!("task_groups[{i}].distance_m"),
+                    format!(
+                        "group {name} needs ΔS = {ds:.4} of SOC, more than max_soc − reserve_soc = {usable:.4}: it cannot be done on one charge"
+                    ),
+                ));
+            }
+        }
+        if physics_ok && self.decisions == DecisionMode::PerGroup {
+            if let Some(g) = self.task_groups.first() {
+                let left = v.initial_soc - k_v * g.distance_m;
+                if g.distance_m.is_finite() && left < v.reserve_soc {
+                    c.errors.push(FieldError::new(
+                        "vehicle.initial_soc",
+                        format!(
+                            "initial_soc {} minus the first group's ΔS {:.4} leaves {left:.4}, below reserve_soc {}",
+                            v.initial_soc,
+                            k_v * g.distance_m,
+                            v.reserve_soc
+                        ),
+                    ));
+                }
+            }
+            let end = v.final_soc.unwrap_or(v.initial_soc);
+            if end.is_finite() && !(v.reserve_soc..=v.max_soc).contains(&end) {
+                c.errors.push(FieldError::new(
+                    "vehicle.final_soc",
+                    format!(
+                        "final_soc {end} must be in [reserve_soc, max_soc] = [{}, {}]",
+                        v.reserve_soc, v.max_soc
+                    ),
+                ));
+            }
+        }
+        if !c.errors.is_empty() {
+            return Err(c.errors);
+        }
+        self.vehicle.final_soc = Some(self.vehicle.final_soc.unwrap_or(self.vehicle.initial_soc));
+        for (i, g) in self.task_groups.iter_mut().enumerate() {
+            if g.id.is_none() {
+                g.id = Some(format!("g{}", i + 1));
+            }
+        }
+        Ok(self)
+    }
+}
