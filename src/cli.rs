@@ -71,6 +71,9 @@ pub fn solve_file(path: &str) -> i32 {
         Err(ParseError::Syntax(d)) => syntax_problem(&d),
         Err(ParseError::Invalid(errors)) => validation_problem(&errors),
     };
-    eprintln!("{}", serde_json::to_string_pretty(&problem).expect("problems serialise"));
+    eprintln!(
+        "{}",
+        serde_json::to_string_pretty(&problem).expect("problems serialise")
+    );
     EXIT_INVALID
 }

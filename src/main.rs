@@ -3,7 +3,11 @@
 use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
-#[command(name = "amr-planner", version, about = "Battery-aware drive and charge planning for AMRs")]
+#[command(
+    name = "amr-planner",
+    version,
+    about = "Battery-aware drive and charge planning for AMRs"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

@@ -130,7 +130,12 @@ impl Physics {
     /// Days until the total fade Q_0 + calendar + cycling reaches end of life when a
     /// horizon of `horizon_s` with the given per-repeat ∫SOC dt and cycling fade
     /// repeats back to back (MODEL.md §3.3). Capped at [`MAX_LIFE_DAYS`].
-    pub fn projected_life_days(&self, horizon_s: f64, soc_integral: f64, cycle_fade_ah: f64) -> f64 {
+    pub fn projected_life_days(
+        &self,
+        horizon_s: f64,
+        soc_integral: f64,
+        cycle_fade_ah: f64,
+    ) -> f64 {
         let p = self.alpha + 1.0;
         let inc = self.calendar_increment(soc_integral, horizon_s);
         let fade_after = |n: f64| {

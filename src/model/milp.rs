@@ -88,6 +88,8 @@ struct Product {
     w: Expression,
     s: Expression,
     x: Expression,
+    /// Largest |w − s·x| over the box: (ΔS/2)(Δτ/2) of a cell, 0 when exact.
+    max_error: f64,
 }
 
 /// Column values of a HiGHS solution, readable through good_lp expressions.
@@ -176,6 +178,7 @@ impl Builder {
         x: Expression,
         (x_lo, x_hi, x0): (f64, f64, f64),
     ) -> Expression {
+        let mut max_error = 0.0;
         let w = if degenerate(s_lo, s_hi) {
             // s is fixed: the product is linear and exact.
             x.clone() * s_hi
@@ -184,6 +187,7 @@ impl Builder {
         } else {
             let gs = grid(s_lo, s_hi, self.soc_intervals);
             let gx = grid(x_lo, x_hi, self.time_intervals);
+            max_error = 0.25 * (gs[1] - gs[0]) * (gx[1] - gx[0]);
             if gs.len() == 2 && gx.len() == 2 {
                 // One cell: no choice to make, the plane is the whole approximation.
                 let (a, b, c) = cell_plane(s_lo, s_hi, x_lo, x_hi);
@@ -201,6 +205,7 @@ impl Builder {
             w: w.clone(),
             s,
             x,
+            max_error,
         });
         w
     }
@@ -267,7 +272,12 @@ impl Builder {
         for j in 0..gs.len() - 1 {
             for k in 0..gx.len() - 1 {
                 let (a, b, c) = cell_plane(gs[j], gs[j + 1], gx[k], gx[k + 1]);
-                for (u, v) in [(gs[j], gx[k]), (gs[j], gx[k + 1]), (gs[j + 1], gx[k]), (gs[j + 1], gx[k + 1])] {
+                for (u, v) in [
+                    (gs[j], gx[k]),
+                    (gs[j], gx[k + 1]),
+                    (gs[j + 1], gx[k]),
+                    (gs[j + 1], gx[k + 1]),
+                ] {
                     w_lo = w_lo.min(a + b * u + c * v);
                     w_hi = w_hi.max(a + b * u + c * v);
                 }
@@ -360,8 +370,16 @@ fn bounds(req: &PlanRequest, phys: &Physics) -> Bounds {
             }
         })
         .collect();
-    let drive_lo: Vec<f64> = req.task_groups.iter().map(|g| g.distance_m / v.speed_mps.max).collect();
-    let drive_hi: Vec<f64> = req.task_groups.iter().map(|g| g.distance_m / v.speed_mps.min).collect();
+    let drive_lo: Vec<f64> = req
+        .task_groups
+        .iter()
+        .map(|g| g.distance_m / v.speed_mps.max)
+        .collect();
+    let drive_hi: Vec<f64> = req
+        .task_groups
+        .iter()
+        .map(|g| g.distance_m / v.speed_mps.min)
+        .collect();
     let (mut charge_lo, mut charge_hi) = (Vec::with_capacity(n), Vec::with_capacity(n));
     for i in 0..n {
         let (q_lo, q_hi) = if paper {
@@ -372,7 +390,10 @@ fn bounds(req: &PlanRequest, phys: &Physics) -> Bounds {
             } else {
                 (soc_lo[i - 1], s_max)
             };
-            ((soc_lo[i] - prev_hi + ds[i]).max(0.0), (s_max - prev_lo + ds[i]).max(0.0))
+            (
+                (soc_lo[i] - prev_hi + ds[i]).max(0.0),
+                (s_max - prev_lo + ds[i]).max(0.0),
+            )
         };
         charge_lo.push(3600.0 * q_lo / v.c_rate.max);
         charge_hi.push(3600.0 * q_hi / v.c_rate.min);
@@ -460,7 +481,10 @@ pub fn solve_milp(
     let (s_min, s_max) = (v.reserve_soc, v.max_soc);
     let paper = req.decisions == DecisionMode::Paper;
     let whole = req.objective.calendar_aging == CalendarForm::WholeHorizon;
-    let k_charge: Vec<f64> = ds.iter().map(|&d| phys.charge_coefficient(s_min, d)).collect();
+    let k_charge: Vec<f64> = ds
+        .iter()
+        .map(|&d| phys.charge_coefficient(s_min, d))
+        .collect();
     let cuts = tangent_points(c_lo, c_hi, opts.tangent_points);
 
     let mut m = Builder {
@@ -487,7 +511,11 @@ pub fn solve_milp(
     let mut hours_per_c = None;
     if paper {
         let sv = m.var(b.soc_lo[0], s_max, start_soc);
-        let p = m.var(1.0 / v.speed_mps.max, 1.0 / v.speed_mps.min, 1.0 / v.speed_mps.max);
+        let p = m.var(
+            1.0 / v.speed_mps.max,
+            1.0 / v.speed_mps.min,
+            1.0 / v.speed_mps.max,
+        );
         let r = m.var(1.0 / c_hi, 1.0 / c_lo, 1.0 / c_hi);
         for (i, g) in req.task_groups.iter().enumerate() {
             soc.push(sv.into());
@@ -525,12 +553,15 @@ pub fn solve_milp(
             m.row((3600.0 * q.clone()).leq(c_hi * tc));
             if k_charge[i] > 0.0 {
                 let q0 = e.soc_after_charge - e.soc_after_tasks;
-                let eta0 = e.c_rate.map_or(0.0, |c| k_charge[i] * q0 * phys.c_rate_factor(c));
+                let eta0 = e
+                    .c_rate
+                    .map_or(0.0, |c| k_charge[i] * q0 * phys.c_rate_factor(c));
                 let eta = m.var(0.0, f64::INFINITY, eta0);
                 // Perspective of ψ: η ≥ K·[ψ'(c_k)·q + (ψ(c_k) − c_k ψ'(c_k))·t_c/3600].
                 for &c in &cuts {
                     let (f, df) = psi(phys.beta, c);
-                    let cut = (k_charge[i] * df) * q.clone() + (k_charge[i] * (f - c * df) / 3600.0) * tc;
+                    let cut =
+                        (k_charge[i] * df) * q.clone() + (k_charge[i] * (f - c * df) / 3600.0) * tc;
                     m.row(cut.leq(eta));
                 }
                 charge_term += eta;
@@ -547,7 +578,11 @@ pub fn solve_milp(
     let need_binaries = phys.delay_ah_per_s <= phys.b_s * (s_max - s_min);
     for i in 0..n {
         let d_next = b.delay_hi[i + 1];
-        let late0 = if i + 1 < n { sched[i + 1].delay_s } else { st.overrun_s };
+        let late0 = if i + 1 < n {
+            sched[i + 1].delay_s
+        } else {
+            st.overrun_s
+        };
         let dt: Expression = if d_next > 0.0 {
             m.var(0.0, d_next, late0).into()
         } else {
@@ -558,7 +593,10 @@ pub fn solve_milp(
         } else {
             0.0.into()
         };
-        m.row((dt.clone() - tw.clone()).eq(delay[i].clone() + drive[i].clone() + charge[i].clone() - req.task_groups[i].window_s));
+        m.row(
+            (dt.clone() - tw.clone()).eq(delay[i].clone() + drive[i].clone() + charge[i].clone()
+                - req.task_groups[i].window_s),
+        );
         // Complementarity: only needed when delay is cheap against idling (MODEL.md §4).
         if need_binaries && d_next > 0.0 && b.idle_hi[i] > 0.0 {
             let y = m.binary(late0 > 0.0);
@@ -572,7 +610,13 @@ pub fn solve_milp(
 
     // Calendar term with its bilinear products (rectangle method).
     let mut calendar = Expression::from(0.0);
-    let soc_start = |i: usize| if paper { start_soc } else { sched[i].soc_after_charge };
+    let soc_start = |i: usize| {
+        if paper {
+            start_soc
+        } else {
+            sched[i].soc_after_charge
+        }
+    };
     if whole {
         // E_cal = a_s·H_tot + b_s·∫SOC dt
         constant += phys.a_s * horizon;
@@ -607,7 +651,12 @@ pub fn solve_milp(
                     z_hi += b.drive_hi[i + 1] + 0.5 * b.charge_hi[i + 1];
                     z0 += sched[i + 1].drive_s + 0.5 * sched[i + 1].charge_s;
                 }
-                let w = m.product(soc[i].clone(), (b.soc_lo[i], s_max, soc_start(i)), z, (z_lo, z_hi, z0));
+                let w = m.product(
+                    soc[i].clone(),
+                    (b.soc_lo[i], s_max, soc_start(i)),
+                    z,
+                    (z_lo, z_hi, z0),
+                );
                 linear_part += w;
             }
         }
@@ -647,13 +696,19 @@ pub fn solve_milp(
     for row in std::mem::take(&mut m.rows) {
         problem.add_constraint(row);
     }
-    let mut model = problem.try_into_inner().map_err(|e| solver_error(&e.to_string()))?;
+    let mut model = problem
+        .try_into_inner()
+        .map_err(|e| solver_error(&e.to_string()))?;
     // Silence HiGHS; one thread per solve, set the same way every time (the service
     // parallelises across solves, and HiGHS refuses a thread change once its scheduler runs).
     let option_error = |e: highs::TrySetOptionError| solver_error(&format!("{e:?}"));
-    model.try_set_option("output_flag", false).map_err(option_error)?;
+    model
+        .try_set_option("output_flag", false)
+        .map_err(option_error)?;
     model.try_set_option("threads", 1).map_err(option_error)?;
-    model.try_set_option("parallel", "off").map_err(option_error)?;
+    model
+        .try_set_option("parallel", "off")
+        .map_err(option_error)?;
     model
         .try_set_option("time_limit", req.solver.time_limit_s)
         .map_err(option_error)?;
@@ -667,7 +722,9 @@ pub fn solve_milp(
     }
     let build_ms = built.elapsed().as_secs_f64() * 1e3;
     let solving = Instant::now();
-    let solved = model.try_solve().map_err(|e| solver_error(&format!("{e:?}")))?;
+    let solved = model
+        .try_solve()
+        .map_err(|e| solver_error(&format!("{e:?}")))?;
     let solve_ms = solving.elapsed().as_secs_f64() * 1e3;
 
     let status = solved.status();
@@ -708,18 +765,31 @@ pub fn solve_milp(
         values: solution.columns(),
     };
     let objective_ah = cols.eval(&objective) / OBJECTIVE_SCALE;
-    let (best_bound_ah, mip_gap) = if binaries == 0 {
-        (objective_ah, 0.0)
+    // A bound that holds without HiGHS: every term is ≥ 0 but the calendar term, whose
+    // ∫SOC dt is ≥ S_min·H exactly and loses at most the rectangle error of each product.
+    let rectangle_slack: f64 = m.products.iter().map(|p| p.max_error).sum();
+    let analytic_bound = if whole {
+        phys.a_s * horizon + phys.b_s * (s_min * horizon - rectangle_slack)
     } else {
-        let bound = solved
+        -phys.b_s * rectangle_slack
+    };
+    let best_bound_ah = if binaries == 0 && status == SolverStatus::Optimal {
+        objective_ah
+    } else {
+        let highs_bound = solved
             .double_info_value(c"mip_dual_bound")
             .map_or(f64::NEG_INFINITY, |b| b / OBJECTIVE_SCALE);
-        let gap = if objective_ah.abs() > 0.0 {
-            ((objective_ah - bound) / objective_ah.abs()).max(0.0)
+        // HiGHS has no finite bound when the limit stops it before the root LP.
+        if highs_bound.is_finite() {
+            highs_bound.max(analytic_bound).min(objective_ah)
         } else {
-            0.0
-        };
-        (bound, gap)
+            analytic_bound.min(objective_ah)
+        }
+    };
+    let mip_gap = if objective_ah.abs() > 0.0 {
+        ((objective_ah - best_bound_ah) / objective_ah.abs()).max(0.0)
+    } else {
+        0.0
     };
 
     // Read the decisions (MODEL.md §5.1).

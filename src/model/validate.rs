@@ -190,8 +190,14 @@ impl PlanRequest {
         );
         c.within("baseline.target_soc", self.baseline.target_soc, 0.0, 1.0);
         for (name, n) in [
-            ("linearization.soc_intervals", self.linearization.soc_intervals),
-            ("linearization.time_intervals", self.linearization.time_intervals),
+            (
+                "linearization.soc_intervals",
+                self.linearization.soc_intervals,
+            ),
+            (
+                "linearization.time_intervals",
+                self.linearization.time_intervals,
+            ),
         ] {
             if !(1..=MAX_INTERVALS).contains(&n) {
                 c.errors.push(FieldError::new(
@@ -230,7 +236,10 @@ impl PlanRequest {
         );
         // A negative C-rate stress would make fast charging gentler, and the
         // charge term non-convex (MODEL.md §4, perspective cuts).
-        c.non_negative("degradation.cycle.c_rate_j_per_mol", d.cycle.c_rate_j_per_mol);
+        c.non_negative(
+            "degradation.cycle.c_rate_j_per_mol",
+            d.cycle.c_rate_j_per_mol,
+        );
         c.non_negative("degradation.calendar.k_a_per_s", d.calendar.k_a_per_s);
         c.non_negative("degradation.calendar.k_b_per_s", d.calendar.k_b_per_s);
         c.non_negative(
