@@ -266,20 +266,27 @@ impl Builder {
             let (x_lo, x_hi) = (gx[0], gx[gx.len() - 1]);
             [(s_lo, x_lo), (s_lo, x_hi), (s_hi, x_lo), (s_hi, x_hi)].map(|(u, v)| a + b * u + c * v)
         };
-        // Bounds of w: each plane evaluated on its own cell's corners.
+        // Bounds of w: with membership, each plane evaluated on its own cell's corners;
+        // without it (the paper's form), any plane anywhere in the box.
         let mut w_lo = f64::INFINITY;
         let mut w_hi = f64::NEG_INFINITY;
         for j in 0..gs.len() - 1 {
             for k in 0..gx.len() - 1 {
                 let (a, b, c) = cell_plane(gs[j], gs[j + 1], gx[k], gx[k + 1]);
-                for (u, v) in [
-                    (gs[j], gx[k]),
-                    (gs[j], gx[k + 1]),
-                    (gs[j + 1], gx[k]),
-                    (gs[j + 1], gx[k + 1]),
-                ] {
-                    w_lo = w_lo.min(a + b * u + c * v);
-                    w_hi = w_hi.max(a + b * u + c * v);
+                let values = if membership {
+                    [
+                        (gs[j], gx[k]),
+                        (gs[j], gx[k + 1]),
+                        (gs[j + 1], gx[k]),
+                        (gs[j + 1], gx[k + 1]),
+                    ]
+                    .map(|(u, v)| a + b * u + c * v)
+                } else {
+                    corners(a, b, c)
+                };
+                for value in values {
+                    w_lo = w_lo.min(value);
+                    w_hi = w_hi.max(value);
                 }
             }
         }

@@ -1,0 +1,139 @@
+//! The rectangle method of MODEL.md §4: the closed-form plane against the normal
+//! equations (paper eq. 19), its error bound, and why the cell-membership
+//! constraints are there.
+
+use amr_planner::model::milp::cell_plane;
+use amr_planner::model::{solve_with, MilpOptions, PlanRequest, RectangleForm};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde_json::json;
+
+/// Least squares over the four corners by the normal equations (XᵀX)β = Xᵀy, solved by
+/// Gaussian elimination with partial pivoting.
+fn normal_equations(s: [f64; 2], x: [f64; 2]) -> [f64; 3] {
+    let corners = [(s[0], x[0]), (s[1], x[0]), (s[0], x[1]), (s[1], x[1])];
+    let mut a = [[0.0f64; 4]; 3];
+    for &(u, v) in &corners {
+        let row = [1.0, u, v];
+        for i in 0..3 {
+            for j in 0..3 {
+                a[i][j] += row[i] * row[j];
+            }
+            a[i][3] += row[i] * u * v;
+        }
+    }
+    for col in 0..3 {
+        let p = (col..3)
+            .max_by(|&i, &j| a[i][col].abs().total_cmp(&a[j][col].abs()))
+            .unwrap();
+        a.swap(col, p);
+        for r in 0..3 {
+            if r != col {
+                let f = a[r][col] / a[col][col];
+                for c in col..4 {
+                    a[r][c] -= f * a[col][c];
+                }
+            }
+        }
+    }
+    [a[0][3] / a[0][0], a[1][3] / a[1][1], a[2][3] / a[2][2]]
+}
+
+#[test]
+fn closed_form_plane_equals_the_normal_equations() {
+    let mut rng = ChaCha8Rng::seed_from_u64(19);
+    for _ in 0..200 {
+        let s0 = rng.random_range(0.0..0.9);
+        let s1 = s0 + rng.random_range(0.01..0.5);
+        let x0 = rng.random_range(0.0..20_000.0);
+        let x1 = x0 + rng.random_range(10.0..20_000.0);
+        let (a, b, c) = cell_plane(s0, s1, x0, x1);
+        let [a2, b2, c2] = normal_equations([s0, s1], [x0, x1]);
+        let scale = s1 * x1;
+        assert!((a - a2).abs() <= 1e-9 * scale, "A {a} vs {a2}");
+        assert!((b - b2).abs() <= 1e-9 * x1, "B {b} vs {b2}");
+        assert!((c - c2).abs() <= 1e-9 * s1.max(1.0), "C {c} vs {c2}");
+    }
+}
+
+#[test]
+fn plane_error_in_a_cell_is_at_most_a_quarter_of_the_cell_area() {
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    for _ in 0..100 {
+        let s0 = rng.random_range(0.0..0.9);
+        let ds = rng.random_range(0.01..0.5);
+        let x0 = rng.random_range(0.0..20_000.0);
+        let dx = rng.random_range(10.0..20_000.0);
+        let (a, b, c) = cell_plane(s0, s0 + ds, x0, x0 + dx);
+        let bound = (ds / 2.0) * (dx / 2.0);
+        let mut worst: f64 = 0.0;
+        for i in 0..=20 {
+            for j in 0..=20 {
+                let s = s0 + ds * i as f64 / 20.0;
+                let x = x0 + dx * j as f64 / 20.0;
+                let err = (a + b * s + c * x - s * x).abs();
+                assert!(err <= bound * (1.0 + 1e-9), "error {err} > bound {bound}");
+                worst = worst.max(err);
+            }
+        }
+        // The bound is reached, at the corners.
+        assert!((worst - bound).abs() <= 1e-9 * bound);
+    }
+}
+
+fn paper5() -> PlanRequest {
+    serde_json::from_str::<PlanRequest>(include_str!("../examples/paper-5.json"))
+        .unwrap()
+        .normalized()
+        .unwrap()
+}
+
+fn with(form: RectangleForm) -> MilpOptions {
+    MilpOptions {
+        rectangles: form,
+        ..MilpOptions::default()
+    }
+}
+
+#[test]
+fn dropping_cell_membership_changes_the_optimum() {
+    let req = paper5();
+    let hull = solve_with(&req, &with(RectangleForm::ConvexHull)).unwrap();
+    let big_m = solve_with(&req, &with(RectangleForm::BigM { membership: true })).unwrap();
+    let loose = solve_with(&req, &with(RectangleForm::BigM { membership: false })).unwrap();
+    // With membership, both forms of the disjunction give the same optimum.
+    let (h, m) = (hull.solver.objective_ah, big_m.solver.objective_ah);
+    assert!((h - m).abs() <= 1e-6 * h, "hull {h} vs big-M {m}");
+    // Without it, the solver picks whichever plane is lowest, far from S̄·Δt: the MILP
+    // value drops below anything the true products allow and the plan's exact
+    // objective no longer matches the MILP's.
+    let l = loose.solver.objective_ah;
+    assert!(l < h - 0.05 * h, "without membership {l} vs {h}");
+    assert!(l < loose.objective.total_ah - 0.05 * loose.objective.total_ah);
+    let (le, he) = (
+        loose.approximation.objective_rel_error,
+        hull.approximation.objective_rel_error,
+    );
+    assert!(
+        le > 5.0 * he,
+        "objective error without membership {le} vs {he}"
+    );
+}
+
+#[test]
+fn per_group_forms_agree_with_membership() {
+    let mut v: serde_json::Value =
+        serde_json::from_str(include_str!("../examples/paper-5.json")).unwrap();
+    v["decisions"] = json!("per_group");
+    v["task_groups"] = json!(v["task_groups"].as_array().unwrap()[..3]);
+    let req = serde_json::from_value::<PlanRequest>(v)
+        .unwrap()
+        .normalized()
+        .unwrap();
+    let hull = solve_with(&req, &with(RectangleForm::ConvexHull)).unwrap();
+    let big_m = solve_with(&req, &with(RectangleForm::BigM { membership: true })).unwrap();
+    let loose = solve_with(&req, &with(RectangleForm::BigM { membership: false })).unwrap();
+    let (h, m) = (hull.solver.objective_ah, big_m.solver.objective_ah);
+    assert!((h - m).abs() <= 2e-4 * h, "hull {h} vs big-M {m}");
+    assert!(loose.solver.objective_ah < h - 0.05 * h);
+}
