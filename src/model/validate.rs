@@ -54,6 +54,11 @@ pub fn parse_request(body: &[u8]) -> Result<PlanRequest, ParseError> {
         Err(err) => {
             let path = err.path().to_string();
             let inner = err.into_inner();
+            // A schema error can surface before the parser reaches broken syntax
+            // further on; a body that is not JSON at all is a syntax error.
+            if let Err(syntax) = serde_json::from_slice::<serde::de::IgnoredAny>(body) {
+                return Err(ParseError::Syntax(syntax.to_string()));
+            }
             return match inner.classify() {
                 serde_json::error::Category::Data => {
                     let field = if path == "." { String::new() } else { path };

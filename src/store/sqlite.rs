@@ -1,0 +1,691 @@
+//! The SQLite backend: WAL, foreign keys, a busy timeout, and `BEGIN IMMEDIATE`
+//! for every transaction that reads before it writes (SQLite has one writer, so this
+//! serialises them and no check-then-insert can race).
+
+use std::str::FromStr;
+use std::time::Duration;
+
+use sqlx::sqlite::{
+    SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteRow, SqliteSynchronous,
+};
+use sqlx::{Row, SqlitePool, Transaction};
+
+use super::{
+    deadline_ms, now_text, parse_time, Cancel, ClaimedJob, Enqueued, JobOutcome, ListQuery,
+    NewPlan, Page, PlanRecord, PlanStatus, PlanSummary, Recovered, Result, StatusCounts,
+    StoreError,
+};
+use crate::model::{
+    Approximation, BaselineResult, Coefficients, Decisions, Estimate, ObjectiveBreakdown,
+    PlanRequest, PlanResult, Savings, ScheduleEntry, SolveError, SolveErrorCode, SolverStats,
+    SolverStatus,
+};
+
+/// How long a statement waits for the write lock before it gives up.
+const BUSY_TIMEOUT: Duration = Duration::from_secs(30);
+/// Connections in the pool: WAL lets readers run beside the one writer.
+const MAX_CONNECTIONS: u32 = 8;
+
+/// Columns of `plans` that [`plan_record`] and [`summary`] read.
+const PLAN_COLUMNS: &str = "p.id, p.status, p.label, p.created_at, p.started_at, p.finished_at, \
+     p.request_json, p.error_code, p.error_detail, j.attempts";
+
+/// A pool of connections to one SQLite file.
+#[derive(Debug, Clone)]
+pub(super) struct SqliteStore {
+    pool: SqlitePool,
+}
+
+impl SqliteStore {
+    pub(super) async fn connect(url: &str) -> Result<SqliteStore> {
+        let options = SqliteConnectOptions::from_str(url)?
+            .create_if_missing(true)
+            .journal_mode(SqliteJournalMode::Wal)
+            .synchronous(SqliteSynchronous::Normal)
+            .foreign_keys(true)
+            .busy_timeout(BUSY_TIMEOUT);
+        let pool = SqlitePoolOptions::new()
+            .max_connections(MAX_CONNECTIONS)
+            .connect_with(options)
+            .await?;
+        sqlx::migrate!("./migrations").run(&pool).await?;
+        Ok(SqliteStore { pool })
+    }
+
+    async fn begin_immediate(&self) -> Result<Transaction<'static, sqlx::Sqlite>> {
+        Ok(self.pool.begin_with("BEGIN IMMEDIATE").await?)
+    }
+
+    pub(super) async fn ping(&self) -> Result<()> {
+        sqlx::query("SELECT 1").execute(&self.pool).await?;
+        Ok(())
+    }
+
+    pub(super) async fn enqueue(&self, plan: NewPlan, capacity: u64) -> Result<Enqueued> {
+        let request_json = serde_json::to_string(&plan.request)
+            .map_err(|e| StoreError::Corrupt(format!("request does not serialise: {e}")))?;
+        let mut tx = self.begin_immediate().await?;
+        if let Some(key) = &plan.idempotency_key {
+            let seen = sqlx::query("SELECT id, body_sha256 FROM plans WHERE idempotency_key = ?")
+                .bind(key)
+                .fetch_optional(&mut *tx)
+                .await?;
+            if let Some(row) = seen {
+                let id: String = row.try_get("id")?;
+                let hash: String = row.try_get("body_sha256")?;
+                tx.rollback().await?;
+                if hash != plan.body_sha256 {
+                    return Ok(Enqueued::KeyReused);
+                }
+                let record = self.get(&id).await?;
+                return record
+                    .map(Enqueued::Replayed)
+                    .ok_or_else(|| StoreError::Corrupt(format!("plan {id} vanished")));
+            }
+        }
+        let queued: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM jobs WHERE state = 'queued'")
+            .fetch_one(&mut *tx)
+            .await?;
+        if u64::try_from(queued).unwrap_or(0) >= capacity {
+            tx.rollback().await?;
+            return Ok(Enqueued::QueueFull);
+        }
+        let id = uuid::Uuid::now_v7().to_string();
+        sqlx::query(
+            "INSERT INTO plans (id, status, label, request_json, idempotency_key, body_sha256, created_at) \
+             VALUES (?, 'queued', ?, ?, ?, ?, ?)",
+        )
+        .bind(&id)
+        .bind(&plan.request.label)
+        .bind(&request_json)
+        .bind(&plan.idempotency_key)
+        .bind(&plan.body_sha256)
+        .bind(now_text())
+        .execute(&mut *tx)
+        .await?;
+        sqlx::query("INSERT INTO jobs (plan_id, state) VALUES (?, 'queued')")
+            .bind(&id)
+            .execute(&mut *tx)
+            .await?;
+        tx.commit().await?;
+        let record = self.get(&id).await?;
+        record
+            .map(Enqueued::Created)
+            .ok_or_else(|| StoreError::Corrupt(format!("plan {id} vanished")))
+    }
+
+    pub(super) async fn get(&self, id: &str) -> Result<Option<PlanRecord>> {
+        let sql = format!(
+            "SELECT {PLAN_COLUMNS} FROM plans p JOIN jobs j ON j.plan_id = p.id WHERE p.id = ?"
+        );
+        let Some(row) = sqlx::query(&sql)
+            .bind(id)
+            .fetch_optional(&self.pool)
+            .await?
+        else {
+            return Ok(None);
+        };
+        let mut record = plan_record(&row)?;
+        if record.status == PlanStatus::Succeeded {
+            record.result = Some(self.result(id).await?);
+        }
+        Ok(Some(record))
+    }
+
+    pub(super) async fn list(&self, query: &ListQuery) -> Result<Page> {
+        let mut rows = sqlx::query(
+            "SELECT id, status, label, created_at, started_at, finished_at FROM plans \
+             WHERE (?1 IS NULL OR status = ?1) AND (?2 IS NULL OR id < ?2) \
+             ORDER BY id DESC LIMIT ?3",
+        )
+        .bind(query.status.map(PlanStatus::as_str))
+        .bind(&query.before_id)
+        .bind(i64::from(query.limit) + 1)
+        .fetch_all(&self.pool)
+        .await?;
+        let more = rows.len() > query.limit as usize;
+        rows.truncate(query.limit as usize);
+        let plans = rows.iter().map(summary).collect::<Result<Vec<_>>>()?;
+        let next_before_id = if more {
+            plans.last().map(|p| p.id.clone())
+        } else {
+            None
+        };
+        Ok(Page {
+            plans,
+            next_before_id,
+        })
+    }
+
+    pub(super) async fn cancel(&self, id: &str) -> Result<Cancel> {
+        let mut tx = self.begin_immediate().await?;
+        let status: Option<String> = sqlx::query_scalar("SELECT status FROM plans WHERE id = ?")
+            .bind(id)
+            .fetch_optional(&mut *tx)
+            .await?;
+        let Some(status) = status else {
+            tx.rollback().await?;
+            return Ok(Cancel::NotFound);
+        };
+        let finished = parse_status(&status)?.is_final();
+        if !finished {
+            sqlx::query("UPDATE plans SET status = 'cancelled', finished_at = ? WHERE id = ?")
+                .bind(now_text())
+                .bind(id)
+                .execute(&mut *tx)
+                .await?;
+            sqlx::query(
+                "UPDATE jobs SET state = 'done', lease_owner = NULL, lease_expires_ms = NULL \
+                 WHERE plan_id = ?",
+            )
+            .bind(id)
+            .execute(&mut *tx)
+            .await?;
+        }
+        tx.commit().await?;
+        let record = self
+            .get(id)
+            .await?
+            .ok_or_else(|| StoreError::Corrupt(format!("plan {id} vanished")))?;
+        Ok(if finished {
+            Cancel::AlreadyFinished(record)
+        } else {
+            Cancel::Cancelled(record)
+        })
+    }
+
+    pub(super) async fn claim(&self, owner: &str, lease: Duration) -> Result<Option<ClaimedJob>> {
+        let now = now_text();
+        let mut tx = self.begin_immediate().await?;
+        // SQLite has no SKIP LOCKED; one UPDATE … RETURNING is atomic under its single writer.
+        let claimed = sqlx::query(
+            "UPDATE jobs SET state = 'running', attempts = attempts + 1, lease_owner = ?, \
+                             heartbeat_at = ?, lease_expires_ms = ? \
+             WHERE plan_id = (SELECT plan_id FROM jobs WHERE state = 'queued' ORDER BY plan_id LIMIT 1) \
+             RETURNING plan_id, attempts",
+        )
+        .bind(owner)
+        .bind(&now)
+        .bind(deadline_ms(lease))
+        .fetch_optional(&mut *tx)
+        .await?;
+        let Some(row) = claimed else {
+            tx.rollback().await?;
+            return Ok(None);
+        };
+        let plan_id: String = row.try_get("plan_id")?;
+        let attempts: i64 = row.try_get("attempts")?;
+        let request_json: String = sqlx::query_scalar(
+            "UPDATE plans SET status = 'running', started_at = ? WHERE id = ? RETURNING request_json",
+        )
+        .bind(&now)
+        .bind(&plan_id)
+        .fetch_one(&mut *tx)
+        .await?;
+        tx.commit().await?;
+        Ok(Some(ClaimedJob {
+            request: parse_request(&request_json)?,
+            attempt: u32::try_from(attempts).unwrap_or(u32::MAX),
+            plan_id,
+        }))
+    }
+
+    pub(super) async fn heartbeat(
+        &self,
+        plan_id: &str,
+        owner: &str,
+        lease: Duration,
+    ) -> Result<bool> {
+        let done = sqlx::query(
+            "UPDATE jobs SET heartbeat_at = ?, lease_expires_ms = ? \
+             WHERE plan_id = ? AND lease_owner = ? AND state = 'running'",
+        )
+        .bind(now_text())
+        .bind(deadline_ms(lease))
+        .bind(plan_id)
+        .bind(owner)
+        .execute(&self.pool)
+        .await?;
+        Ok(done.rows_affected() == 1)
+    }
+
+    pub(super) async fn finish(
+        &self,
+        plan_id: &str,
+        owner: &str,
+        outcome: &JobOutcome,
+    ) -> Result<bool> {
+        let mut tx = self.begin_immediate().await?;
+        let (job_state, last_error) = match outcome {
+            JobOutcome::Retry(reason) => ("queued", Some(reason.as_str())),
+            JobOutcome::Failed(err) => ("done", Some(err.detail.as_str())),
+            JobOutcome::Succeeded(_) => ("done", None),
+        };
+        // The fence: only the worker that still holds the lease may write an outcome.
+        let held = sqlx::query(
+            "UPDATE jobs SET state = ?, lease_owner = NULL, lease_expires_ms = NULL, \
+                             last_error = COALESCE(?, last_error) \
+             WHERE plan_id = ? AND lease_owner = ? AND state = 'running'",
+        )
+        .bind(job_state)
+        .bind(last_error)
+        .bind(plan_id)
+        .bind(owner)
+        .execute(&mut *tx)
+        .await?;
+        if held.rows_affected() != 1 {
+            tx.rollback().await?;
+            return Ok(false);
+        }
+        let now = now_text();
+        match outcome {
+            JobOutcome::Retry(_) => {
+                sqlx::query("UPDATE plans SET status = 'queued' WHERE id = ? AND status = 'running'")
+                    .bind(plan_id)
+                    .execute(&mut *tx)
+                    .await?;
+            }
+            JobOutcome::Failed(err) => {
+                fail_plan(&mut tx, plan_id, err, &now).await?;
+            }
+            JobOutcome::Succeeded(result) => {
+                sqlx::query(
+                    "UPDATE plans SET status = 'succeeded', finished_at = ?, \
+                                      error_code = NULL, error_detail = NULL \
+                     WHERE id = ? AND status = 'running'",
+                )
+                .bind(&now)
+                .bind(plan_id)
+                .execute(&mut *tx)
+                .await?;
+                insert_result(&mut tx, plan_id, result).await?;
+            }
+        }
+        tx.commit().await?;
+        Ok(true)
+    }
+
+    pub(super) async fn requeue_expired(&self, max_attempts: u32) -> Result<Recovered> {
+        let now_ms = chrono::Utc::now().timestamp_millis();
+        let mut tx = self.begin_immediate().await?;
+        let expired = sqlx::query(
+            "UPDATE jobs SET state = CASE WHEN attempts >= ? THEN 'done' ELSE 'queued' END, \
+                             lease_owner = NULL, lease_expires_ms = NULL, \
+                             last_error = 'the worker stopped heartbeating' \
+             WHERE state = 'running' AND lease_expires_ms < ? \
+             RETURNING plan_id, state",
+        )
+        .bind(i64::from(max_attempts))
+        .bind(now_ms)
+        .fetch_all(&mut *tx)
+        .await?;
+        let mut recovered = Recovered::default();
+        let now = now_text();
+        for row in &expired {
+            let plan_id: String = row.try_get("plan_id")?;
+            let state: String = row.try_get("state")?;
+            if state == "queued" {
+                sqlx::query(
+                    "UPDATE plans SET status = 'queued' WHERE id = ? AND status = 'running'",
+                )
+                .bind(&plan_id)
+                .execute(&mut *tx)
+                .await?;
+                recovered.requeued += 1;
+            } else {
+                let err = SolveError {
+                    code: SolveErrorCode::SolverError,
+                    detail: format!(
+                        "the solve was interrupted {max_attempts} times (its worker stopped)"
+                    ),
+                };
+                fail_plan(&mut tx, &plan_id, &err, &now).await?;
+                recovered.failed += 1;
+            }
+        }
+        tx.commit().await?;
+        Ok(recovered)
+    }
+
+    pub(super) async fn status_counts(&self) -> Result<StatusCounts> {
+        let rows = sqlx::query("SELECT status, COUNT(*) AS n FROM plans GROUP BY status")
+            .fetch_all(&self.pool)
+            .await?;
+        let mut counts: Vec<(PlanStatus, u64)> = PlanStatus::ALL.map(|s| (s, 0)).to_vec();
+        for row in rows {
+            let status = parse_status(&row.try_get::<String, _>("status")?)?;
+            let n: i64 = row.try_get("n")?;
+            if let Some(slot) = counts.iter_mut().find(|(s, _)| *s == status) {
+                slot.1 = u64::try_from(n).unwrap_or(0);
+            }
+        }
+        Ok(StatusCounts { counts })
+    }
+
+    /// Reassembles a result from its rows.
+    async fn result(&self, plan_id: &str) -> Result<PlanResult> {
+        let r = sqlx::query("SELECT * FROM plan_results WHERE plan_id = ?")
+            .bind(plan_id)
+            .fetch_one(&self.pool)
+            .await?;
+        let entries = sqlx::query(
+            "SELECT * FROM schedule_entries WHERE plan_id = ? ORDER BY series, position",
+        )
+        .bind(plan_id)
+        .fetch_all(&self.pool)
+        .await?;
+        let mut schedule = Vec::new();
+        let mut baseline_schedule = Vec::new();
+        for e in &entries {
+            let series: String = e.try_get("series")?;
+            let entry = ScheduleEntry {
+                id: e.try_get("group_id")?,
+                release_s: e.try_get("release_s")?,
+                start_s: e.try_get("start_s")?,
+                delay_s: e.try_get("delay_s")?,
+                drive_s: e.try_get("drive_s")?,
+                charge_s: e.try_get("charge_s")?,
+                idle_s: e.try_get("idle_s")?,
+                speed_mps: e.try_get("speed_mps")?,
+                c_rate: e.try_get("c_rate")?,
+                soc_start: e.try_get("soc_start")?,
+                soc_after_tasks: e.try_get("soc_after_tasks")?,
+                soc_after_charge: e.try_get("soc_after_charge")?,
+            };
+            if series == "plan" {
+                schedule.push(entry);
+            } else {
+                baseline_schedule.push(entry);
+            }
+        }
+        let estimates = sqlx::query("SELECT * FROM estimates WHERE plan_id = ?")
+            .bind(plan_id)
+            .fetch_all(&self.pool)
+            .await?;
+        let mut plan_est = None;
+        let mut baseline_est = None;
+        for e in &estimates {
+            let pair = (
+                Estimate {
+                    cycle_fade_ah: e.try_get("cycle_fade_ah")?,
+                    calendar_fade_ah: e.try_get("calendar_fade_ah")?,
+                    total_fade_ah: e.try_get("total_fade_ah")?,
+                    total_fade_pct: e.try_get("total_fade_pct")?,
+                    total_delay_s: e.try_get("total_delay_s")?,
+                    projected_life_days: e.try_get("projected_life_days")?,
+                },
+                ObjectiveBreakdown {
+                    charge_ah: e.try_get("objective_charge_ah")?,
+                    calendar_ah: e.try_get("objective_calendar_ah")?,
+                    delay_ah: e.try_get("objective_delay_ah")?,
+                    total_ah: e.try_get("objective_total_ah")?,
+                },
+            );
+            if e.try_get::<String, _>("series")? == "plan" {
+                plan_est = Some(pair);
+            } else {
+                baseline_est = Some(pair);
+            }
+        }
+        let missing = || StoreError::Corrupt(format!("plan {plan_id} lacks an estimate row"));
+        let (estimate, objective) = plan_est.ok_or_else(missing)?;
+        let (baseline_estimate, baseline_objective) = baseline_est.ok_or_else(missing)?;
+        let solver_status: String = r.try_get("solver_status")?;
+        let charge_json: String = r.try_get("charge_ah_per_soc_json")?;
+        Ok(PlanResult {
+            solver: SolverStats {
+                status: match solver_status.as_str() {
+                    "optimal" => SolverStatus::Optimal,
+                    "time_limit" => SolverStatus::TimeLimit,
+                    other => return Err(StoreError::Corrupt(format!("solver status {other:?}"))),
+                },
+                objective_ah: r.try_get("objective_ah")?,
+                best_bound_ah: r.try_get("best_bound_ah")?,
+                mip_gap: r.try_get("mip_gap")?,
+                build_ms: r.try_get("build_ms")?,
+                solve_ms: r.try_get("solve_ms")?,
+                variables: count(&r, "variables")?,
+                binaries: count(&r, "binaries")?,
+                constraints: count(&r, "constraints")?,
+            },
+            decisions: Decisions {
+                target_soc: r.try_get("target_soc")?,
+                speed_mps: r.try_get("speed_mps")?,
+                c_rate: r.try_get("c_rate")?,
+            },
+            schedule,
+            objective,
+            approximation: Approximation {
+                drive_time_rel_error: r.try_get("drive_time_rel_error")?,
+                charge_time_rel_error: r.try_get("charge_time_rel_error")?,
+                product_rel_error: r.try_get("product_rel_error")?,
+                objective_rel_error: r.try_get("objective_rel_error")?,
+            },
+            estimate,
+            baseline: BaselineResult {
+                target_soc: r.try_get("baseline_target_soc")?,
+                speed_mps: r.try_get("baseline_speed_mps")?,
+                c_rate: r.try_get("baseline_c_rate")?,
+                adjusted: r.try_get("baseline_adjusted")?,
+                schedule: baseline_schedule,
+                objective: baseline_objective,
+                estimate: baseline_estimate,
+            },
+            savings: Savings {
+                objective_pct: r.try_get("savings_objective_pct")?,
+                fade_pct: r.try_get("savings_fade_pct")?,
+                life_days: r.try_get("savings_life_days")?,
+            },
+            coefficients: Coefficients {
+                calendar_ah_per_h: r.try_get("calendar_ah_per_h")?,
+                calendar_ah_per_soc_h: r.try_get("calendar_ah_per_soc_h")?,
+                charge_ah_per_soc: serde_json::from_str(&charge_json)
+                    .map_err(|e| StoreError::Corrupt(format!("charge coefficients: {e}")))?,
+                c_rate_stress_per_c: r.try_get("c_rate_stress_per_c")?,
+                delay_ah_per_h: r.try_get("delay_ah_per_h")?,
+            },
+        })
+    }
+}
+
+async fn fail_plan(
+    tx: &mut Transaction<'static, sqlx::Sqlite>,
+    plan_id: &str,
+    err: &SolveError,
+    now: &str,
+) -> Result<()> {
+    sqlx::query(
+        "UPDATE plans SET status = 'failed', finished_at = ?, error_code = ?, error_detail = ? \
+         WHERE id = ? AND status IN ('queued', 'running')",
+    )
+    .bind(now)
+    .bind(error_code_text(err.code))
+    .bind(&err.detail)
+    .bind(plan_id)
+    .execute(&mut **tx)
+    .await?;
+    Ok(())
+}
+
+async fn insert_result(
+    tx: &mut Transaction<'static, sqlx::Sqlite>,
+    plan_id: &str,
+    r: &PlanResult,
+) -> Result<()> {
+    let s = &r.solver;
+    let charge_json = serde_json::to_string(&r.coefficients.charge_ah_per_soc)
+        .map_err(|e| StoreError::Corrupt(format!("charge coefficients: {e}")))?;
+    sqlx::query(
+        "INSERT INTO plan_results (plan_id, solver_status, objective_ah, best_bound_ah, mip_gap, \
+             build_ms, solve_ms, variables, binaries, constraints, target_soc, speed_mps, c_rate, \
+             drive_time_rel_error, charge_time_rel_error, product_rel_error, objective_rel_error, \
+             baseline_target_soc, baseline_speed_mps, baseline_c_rate, baseline_adjusted, \
+             savings_objective_pct, savings_fade_pct, savings_life_days, calendar_ah_per_h, \
+             calendar_ah_per_soc_h, charge_ah_per_soc_json, c_rate_stress_per_c, delay_ah_per_h) \
+         VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+    )
+    .bind(plan_id)
+    .bind(match s.status {
+        SolverStatus::Optimal => "optimal",
+        SolverStatus::TimeLimit => "time_limit",
+    })
+    .bind(s.objective_ah)
+    .bind(s.best_bound_ah)
+    .bind(s.mip_gap)
+    .bind(s.build_ms)
+    .bind(s.solve_ms)
+    .bind(s.variables as i64)
+    .bind(s.binaries as i64)
+    .bind(s.constraints as i64)
+    .bind(r.decisions.target_soc)
+    .bind(r.decisions.speed_mps)
+    .bind(r.decisions.c_rate)
+    .bind(r.approximation.drive_time_rel_error)
+    .bind(r.approximation.charge_time_rel_error)
+    .bind(r.approximation.product_rel_error)
+    .bind(r.approximation.objective_rel_error)
+    .bind(r.baseline.target_soc)
+    .bind(r.baseline.speed_mps)
+    .bind(r.baseline.c_rate)
+    .bind(r.baseline.adjusted)
+    .bind(r.savings.objective_pct)
+    .bind(r.savings.fade_pct)
+    .bind(r.savings.life_days)
+    .bind(r.coefficients.calendar_ah_per_h)
+    .bind(r.coefficients.calendar_ah_per_soc_h)
+    .bind(charge_json)
+    .bind(r.coefficients.c_rate_stress_per_c)
+    .bind(r.coefficients.delay_ah_per_h)
+    .execute(&mut **tx)
+    .await?;
+    for (series, schedule, estimate, objective) in [
+        ("plan", &r.schedule, &r.estimate, &r.objective),
+        (
+            "baseline",
+            &r.baseline.schedule,
+            &r.baseline.estimate,
+            &r.baseline.objective,
+        ),
+    ] {
+        for (position, e) in schedule.iter().enumerate() {
+            sqlx::query(
+                "INSERT INTO schedule_entries (plan_id, series, position, group_id, release_s, \
+                     start_s, delay_s, drive_s, charge_s, idle_s, speed_mps, c_rate, soc_start, \
+                     soc_after_tasks, soc_after_charge) \
+                 VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            )
+            .bind(plan_id)
+            .bind(series)
+            .bind(position as i64)
+            .bind(&e.id)
+            .bind(e.release_s)
+            .bind(e.start_s)
+            .bind(e.delay_s)
+            .bind(e.drive_s)
+            .bind(e.charge_s)
+            .bind(e.idle_s)
+            .bind(e.speed_mps)
+            .bind(e.c_rate)
+            .bind(e.soc_start)
+            .bind(e.soc_after_tasks)
+            .bind(e.soc_after_charge)
+            .execute(&mut **tx)
+            .await?;
+        }
+        sqlx::query(
+            "INSERT INTO estimates (plan_id, series, cycle_fade_ah, calendar_fade_ah, total_fade_ah, \
+                 total_fade_pct, total_delay_s, projected_life_days, objective_charge_ah, \
+                 objective_calendar_ah, objective_delay_ah, objective_total_ah) \
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+        )
+        .bind(plan_id)
+        .bind(series)
+        .bind(estimate.cycle_fade_ah)
+        .bind(estimate.calendar_fade_ah)
+        .bind(estimate.total_fade_ah)
+        .bind(estimate.total_fade_pct)
+        .bind(estimate.total_delay_s)
+        .bind(estimate.projected_life_days)
+        .bind(objective.charge_ah)
+        .bind(objective.calendar_ah)
+        .bind(objective.delay_ah)
+        .bind(objective.total_ah)
+        .execute(&mut **tx)
+        .await?;
+    }
+    Ok(())
+}
+
+fn plan_record(row: &SqliteRow) -> Result<PlanRecord> {
+    let s = summary(row)?;
+    let error = match row.try_get::<Option<String>, _>("error_code")? {
+        Some(code) => Some(SolveError {
+            code: parse_error_code(&code)?,
+            detail: row
+                .try_get::<Option<String>, _>("error_detail")?
+                .unwrap_or_default(),
+        }),
+        None => None,
+    };
+    let attempts: i64 = row.try_get("attempts")?;
+    Ok(PlanRecord {
+        id: s.id,
+        status: s.status,
+        label: s.label,
+        created_at: s.created_at,
+        started_at: s.started_at,
+        finished_at: s.finished_at,
+        request: parse_request(&row.try_get::<String, _>("request_json")?)?,
+        result: None,
+        error,
+        attempts: u32::try_from(attempts).unwrap_or(u32::MAX),
+    })
+}
+
+fn summary(row: &SqliteRow) -> Result<PlanSummary> {
+    let optional_time = |col: &str| -> Result<_> {
+        row.try_get::<Option<String>, _>(col)?
+            .map(|t| parse_time(&t))
+            .transpose()
+    };
+    Ok(PlanSummary {
+        id: row.try_get("id")?,
+        status: parse_status(&row.try_get::<String, _>("status")?)?,
+        label: row.try_get("label")?,
+        created_at: parse_time(&row.try_get::<String, _>("created_at")?)?,
+        started_at: optional_time("started_at")?,
+        finished_at: optional_time("finished_at")?,
+    })
+}
+
+fn count(row: &SqliteRow, col: &str) -> Result<u64> {
+    let n: i64 = row.try_get(col)?;
+    u64::try_from(n).map_err(|_| StoreError::Corrupt(format!("{col} = {n}")))
+}
+
+fn parse_status(s: &str) -> Result<PlanStatus> {
+    PlanStatus::parse(s).ok_or_else(|| StoreError::Corrupt(format!("status {s:?}")))
+}
+
+fn parse_request(json: &str) -> Result<PlanRequest> {
+    serde_json::from_str(json).map_err(|e| StoreError::Corrupt(format!("stored request: {e}")))
+}
+
+fn error_code_text(code: SolveErrorCode) -> &'static str {
+    match code {
+        SolveErrorCode::Infeasible => "infeasible",
+        SolveErrorCode::NoSolutionInTimeLimit => "no_solution_in_time_limit",
+        SolveErrorCode::SolverError => "solver_error",
+    }
+}
+
+fn parse_error_code(s: &str) -> Result<SolveErrorCode> {
+    [
+        SolveErrorCode::Infeasible,
+        SolveErrorCode::NoSolutionInTimeLimit,
+        SolveErrorCode::SolverError,
+    ]
+    .into_iter()
+    .find(|c| error_code_text(*c) == s)
+    .ok_or_else(|| StoreError::Corrupt(format!("error code {s:?}")))
+}
