@@ -7,7 +7,26 @@
 //!   validation, degradation models, exact simulation, baseline, and the MILP
 //!   (good_lp + HiGHS). [`model::solve`] is the pure function everything calls.
 //! - [`cli`]: the command line (`amr-planner solve FILE.json`).
+//! - [`config`]: the service's flags, each with an env fallback.
+//! - [`http`]: axum routers (one per resource), extractors, the one error type
+//!   (problem+json) and the OpenAPI document.
+//! - [`store`]: every SQL statement (SQLite now), behind the [`store::Store`] boundary:
+//!   plans, their job queue with leases, and their results as rows.
+//! - [`worker`]: the pool — claim a job, solve it on a blocking thread while
+//!   heartbeating, write the result, requeue the jobs of dead workers.
+//! - [`svg`]: the SOC chart of a plan.
+//! - [`service`]: wires config, store, workers and HTTP together; graceful shutdown.
+//!
+//! A plan takes this path: request → validate ([`http::extract`]) → store (plan +
+//! queued job in one transaction) → a worker claims it → [`model::solve`] → store →
+//! `GET /plans/{id}`.
 #![warn(missing_docs)]
 
 pub mod cli;
+pub mod config;
+pub mod http;
 pub mod model;
+pub mod service;
+pub mod store;
+pub mod svg;
+pub mod worker;

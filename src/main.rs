@@ -2,30 +2,68 @@
 
 use clap::{Parser, Subcommand};
 
+use amr_planner::config::Config;
+
 #[derive(Parser)]
 #[command(
     name = "amr-planner",
     version,
-    about = "Battery-aware drive and charge planning for AMRs"
+    about = "Battery-aware drive and charge planning for AMRs",
+    args_conflicts_with_subcommands = true
 )]
 struct Cli {
     #[command(subcommand)]
-    command: Command,
+    command: Option<Command>,
+    /// With no subcommand, `amr-planner` serves with these flags.
+    #[command(flatten)]
+    serve: Config,
 }
 
 #[derive(Subcommand)]
 enum Command {
+    /// Run the HTTP service (the default when no subcommand is given).
+    Serve(Config),
     /// Solve one plan request (a JSON file, or - for stdin) and print the result as JSON.
     Solve {
         /// Path of the request, or - for stdin.
         file: String,
     },
+    /// Print the OpenAPI document of the service.
+    Openapi,
 }
 
 fn main() {
     let cli = Cli::parse();
     let code = match cli.command {
-        Command::Solve { file } => amr_planner::cli::solve_file(&file),
+        Some(Command::Solve { file }) => amr_planner::cli::solve_file(&file),
+        Some(Command::Openapi) => {
+            print!("{}", amr_planner::http::openapi_json());
+            0
+        }
+        Some(Command::Serve(config)) => serve(config),
+        None => serve(cli.serve),
     };
     std::process::exit(code);
+}
+
+fn serve(config: Config) -> i32 {
+    amr_planner::service::init_tracing(config.log_format);
+    let runtime = match tokio::runtime::Runtime::new() {
+        Ok(rt) => rt,
+        Err(e) => {
+            eprintln!("cannot start the async runtime: {e}");
+            return 1;
+        }
+    };
+    let outcome = runtime.block_on(amr_planner::service::serve(config));
+    // Solves past the grace period hold blocking threads; their jobs are requeued
+    // on the next start, so do not wait for them.
+    runtime.shutdown_timeout(std::time::Duration::from_secs(1));
+    match outcome {
+        Ok(()) => 0,
+        Err(e) => {
+            tracing::error!(error = format!("{e:#}"), "the service failed");
+            1
+        }
+    }
 }

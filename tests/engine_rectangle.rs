@@ -88,9 +88,12 @@ fn paper5() -> PlanRequest {
         .unwrap()
 }
 
+/// The full MILP with the rectangle method on S̄ (paper mode would otherwise fix S̄
+/// at its provably optimal lower bound, which leaves no product to approximate).
 fn with(form: RectangleForm) -> MilpOptions {
     MilpOptions {
         rectangles: form,
+        fix_paper_soc: false,
         ..MilpOptions::default()
     }
 }

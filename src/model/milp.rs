@@ -54,6 +54,10 @@ pub struct MilpOptions {
     pub tangent_points: usize,
     /// Whether HiGHS gets the warm start.
     pub warm_start: bool,
+    /// Paper mode: fix S̄ at its lower bound S_min + max ΔS_i, where it is provably
+    /// optimal (S̄ changes no time and no charge amount, and every calendar term grows
+    /// with it). The products with S̄ then become linear and exact, and the MILP an LP.
+    pub fix_paper_soc: bool,
 }
 
 impl Default for MilpOptions {
@@ -62,6 +66,7 @@ impl Default for MilpOptions {
             rectangles: RectangleForm::ConvexHull,
             tangent_points: DEFAULT_TANGENT_POINTS,
             warm_start: true,
+            fix_paper_soc: true,
         }
     }
 }
@@ -487,6 +492,11 @@ pub fn solve_milp(
     let (c_lo, c_hi) = (v.c_rate.min, v.c_rate.max);
     let (s_min, s_max) = (v.reserve_soc, v.max_soc);
     let paper = req.decisions == DecisionMode::Paper;
+    let paper_soc_hi = if opts.fix_paper_soc {
+        b.soc_lo[0]
+    } else {
+        s_max
+    };
     let whole = req.objective.calendar_aging == CalendarForm::WholeHorizon;
     let k_charge: Vec<f64> = ds
         .iter()
@@ -517,7 +527,7 @@ pub fn solve_milp(
     let mut pace = None;
     let mut hours_per_c = None;
     if paper {
-        let sv = m.var(b.soc_lo[0], s_max, start_soc);
+        let sv = m.var(b.soc_lo[0], paper_soc_hi, start_soc);
         let p = m.var(
             1.0 / v.speed_mps.max,
             1.0 / v.speed_mps.min,
@@ -637,7 +647,7 @@ pub fn solve_milp(
             linear_part += horizon * soc[0].clone();
             let w = m.product(
                 soc[0].clone(),
-                (b.soc_lo[0], s_max, start_soc),
+                (b.soc_lo[0], paper_soc_hi, start_soc),
                 overrun.clone(),
                 (0.0, b.delay_hi[n], st.overrun_s),
             );
@@ -670,11 +680,12 @@ pub fn solve_milp(
         calendar += phys.b_s * linear_part;
     } else {
         // E_cal = Σ (a_s + b_s S̄_i)·t_wi (paper eqs. 4, 14)
+        let soc_hi = if paper { paper_soc_hi } else { s_max };
         for i in 0..n {
             calendar += phys.a_s * idle[i].clone();
             let w = m.product(
                 soc[i].clone(),
-                (b.soc_lo[i], s_max, soc_start(i)),
+                (b.soc_lo[i], soc_hi, soc_start(i)),
                 idle[i].clone(),
                 (0.0, b.idle_hi[i], sched[i].idle_s),
             );

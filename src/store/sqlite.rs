@@ -280,10 +280,12 @@ impl SqliteStore {
         let now = now_text();
         match outcome {
             JobOutcome::Retry(_) => {
-                sqlx::query("UPDATE plans SET status = 'queued' WHERE id = ? AND status = 'running'")
-                    .bind(plan_id)
-                    .execute(&mut *tx)
-                    .await?;
+                sqlx::query(
+                    "UPDATE plans SET status = 'queued' WHERE id = ? AND status = 'running'",
+                )
+                .bind(plan_id)
+                .execute(&mut *tx)
+                .await?;
             }
             JobOutcome::Failed(err) => {
                 fail_plan(&mut tx, plan_id, err, &now).await?;

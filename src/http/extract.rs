@@ -1,0 +1,92 @@
+//! Extractors whose rejections come out as [`ApiError`] problems, not axum's plain text.
+
+use axum::body::Bytes;
+use axum::extract::rejection::QueryRejection;
+use axum::extract::{FromRequest, FromRequestParts, Query, Request};
+use axum::http::header;
+use axum::http::request::Parts;
+use serde::de::DeserializeOwned;
+use sha2::{Digest, Sha256};
+
+use super::error::ApiError;
+use crate::model::{self, ParseError, PlanRequest};
+
+/// A plan request body: checked to be JSON, parsed, validated and normalised
+/// (MODEL.md §7), with the hash of the bytes as received (for Idempotency-Key).
+#[derive(Debug, Clone)]
+pub struct PlanBody {
+    /// The normalised request, every default filled in.
+    pub request: PlanRequest,
+    /// Hex SHA-256 of the body bytes.
+    pub sha256: String,
+}
+
+impl<S: Send + Sync> FromRequest<S> for PlanBody {
+    type Rejection = ApiError;
+
+    async fn from_request(req: Request, state: &S) -> Result<Self, Self::Rejection> {
+        if !is_json(req.headers().get(header::CONTENT_TYPE)) {
+            return Err(ApiError::UnsupportedMediaType);
+        }
+        let bytes = Bytes::from_request(req, state).await.map_err(|rejection| {
+            match rejection.status().as_u16() {
+                413 => ApiError::PayloadTooLarge,
+                _ => ApiError::BadRequest(rejection.body_text()),
+            }
+        })?;
+        let request = model::parse_request(&bytes).map_err(|e| match e {
+            ParseError::Syntax(detail) => ApiError::MalformedJson(detail),
+            ParseError::Invalid(errors) => ApiError::Validation(errors),
+        })?;
+        let request = request.normalized().map_err(ApiError::Validation)?;
+        Ok(PlanBody {
+            request,
+            sha256: hex::encode(Sha256::digest(&bytes)),
+        })
+    }
+}
+
+/// `application/json`, or any `application/…+json`, with or without parameters.
+fn is_json(content_type: Option<&header::HeaderValue>) -> bool {
+    let Some(essence) = content_type
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.split(';').next())
+        .map(|v| v.trim().to_ascii_lowercase())
+    else {
+        return false;
+    };
+    essence == "application/json"
+        || (essence.starts_with("application/") && essence.ends_with("+json"))
+}
+
+/// [`Query`] with a 400 problem as its rejection.
+#[derive(Debug, Clone)]
+pub struct QueryParams<T>(pub T);
+
+impl<T: DeserializeOwned, S: Send + Sync> FromRequestParts<S> for QueryParams<T> {
+    type Rejection = ApiError;
+
+    async fn from_request_parts(parts: &mut Parts, state: &S) -> Result<Self, Self::Rejection> {
+        Query::<T>::from_request_parts(parts, state)
+            .await
+            .map(|Query(q)| QueryParams(q))
+            .map_err(|e: QueryRejection| ApiError::BadRequest(e.body_text()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::is_json;
+    use axum::http::HeaderValue;
+
+    #[test]
+    fn json_media_types() {
+        let ok = |s: &'static str| is_json(Some(&HeaderValue::from_static(s)));
+        assert!(ok("application/json"));
+        assert!(ok("Application/JSON; charset=utf-8"));
+        assert!(ok("application/merge-patch+json"));
+        assert!(!ok("text/plain"));
+        assert!(!ok("application/x-www-form-urlencoded"));
+        assert!(!is_json(None));
+    }
+}

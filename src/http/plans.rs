@@ -1,0 +1,330 @@
+//! The `/plans` resource: create (queue), read, list, cancel, and the SOC chart.
+
+use axum::extract::{Path, State};
+use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
+use axum::response::{IntoResponse, Response};
+use axum::Json;
+use base64::engine::general_purpose::URL_SAFE_NO_PAD;
+use base64::Engine;
+use chrono::{DateTime, Utc};
+use serde::{Deserialize, Serialize};
+use utoipa::{IntoParams, ToSchema};
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
+
+use super::error::{ApiError, Problem, Result};
+use super::extract::{PlanBody, QueryParams};
+use super::AppState;
+use crate::model::{FieldError, PlanRequest, PlanResult};
+use crate::store::{Cancel, Enqueued, ListQuery, NewPlan, PlanRecord, PlanStatus, PlanSummary};
+
+/// Seconds a client is told to wait when the queue is full.
+pub const QUEUE_FULL_RETRY_AFTER_S: u64 = 5;
+/// Plans per page when the client gives no `limit`.
+pub const DEFAULT_PAGE: u32 = 50;
+/// Most plans per page.
+pub const MAX_PAGE: u32 = 500;
+/// Longest Idempotency-Key accepted, in bytes.
+pub const MAX_IDEMPOTENCY_KEY_BYTES: usize = 255;
+
+/// The routes of this resource.
+pub fn router() -> OpenApiRouter<AppState> {
+    OpenApiRouter::new()
+        .routes(routes!(create_plan, list_plans))
+        .routes(routes!(get_plan, cancel_plan))
+        .routes(routes!(soc_chart))
+}
+
+/// A plan: its request, where it is, and its result or error.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct Plan {
+    /// Opaque id.
+    pub id: String,
+    /// Where the plan is in its life cycle.
+    pub status: PlanStatus,
+    /// The request's label.
+    pub label: Option<String>,
+    /// When the plan was accepted (RFC 3339 UTC).
+    pub created_at: DateTime<Utc>,
+    /// When its latest attempt started.
+    pub started_at: Option<DateTime<Utc>>,
+    /// When it succeeded, failed or was cancelled.
+    pub finished_at: Option<DateTime<Utc>>,
+    /// The request as normalised, with every default filled in.
+    pub request: PlanRequest,
+    /// The result, once `succeeded`.
+    pub result: Option<PlanResult>,
+    /// Why there is no plan, once `failed`: a problem whose `code` says why.
+    pub error: Option<Problem>,
+}
+
+impl From<PlanRecord> for Plan {
+    fn from(r: PlanRecord) -> Self {
+        Plan {
+            id: r.id,
+            status: r.status,
+            label: r.label,
+            created_at: r.created_at,
+            started_at: r.started_at,
+            finished_at: r.finished_at,
+            request: r.request,
+            result: r.result,
+            error: r.error.as_ref().map(Problem::from_solve_error),
+        }
+    }
+}
+
+/// One page of plans, newest first.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct PlanList {
+    /// The plans, as summaries without request or result.
+    pub plans: Vec<PlanSummary>,
+    /// Pass as `cursor` to get the next page; null on the last page.
+    pub next_cursor: Option<String>,
+}
+
+/// Query of `GET /plans`.
+#[derive(Debug, Clone, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct ListParams {
+    /// Only plans in this status.
+    pub status: Option<PlanStatus>,
+    /// Plans per page, 1 to 500. Default 50.
+    pub limit: Option<u32>,
+    /// `next_cursor` of the previous page.
+    pub cursor: Option<String>,
+}
+
+/// Queue a plan request.
+///
+/// Validates the request, stores it with its solve job and returns at once; poll
+/// `GET /plans/{id}` (the Location header) for the result.
+#[utoipa::path(
+    post,
+    path = "/plans",
+    tag = "plans",
+    request_body(content = PlanRequest, content_type = "application/json"),
+    params(
+        ("Idempotency-Key" = Option<String>, Header,
+         description = "The same key with the same body returns the same plan; with another body, 422."),
+    ),
+    responses(
+        (status = 202, description = "Queued (or the plan an earlier request with the same Idempotency-Key made)",
+         body = Plan, headers(("Location" = String, description = "/plans/{id}"))),
+        (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 413, description = "Body over 4 MiB", body = Problem, content_type = "application/problem+json"),
+        (status = 415, description = "Not application/json", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "Invalid request, or Idempotency-Key reused with another body",
+         body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "Queue full; nothing was stored",
+         body = Problem, content_type = "application/problem+json",
+         headers(("Retry-After" = u64, description = "Seconds to wait"))),
+    )
+)]
+async fn create_plan(
+    State(state): State<AppState>,
+    headers: HeaderMap,
+    body: PlanBody,
+) -> Result<Response> {
+    let idempotency_key = idempotency_key(&headers)?;
+    let new = NewPlan {
+        request: body.request,
+        idempotency_key,
+        body_sha256: body.sha256,
+    };
+    let record = match state.store.enqueue(new, state.queue_capacity).await? {
+        Enqueued::Created(record) => {
+            state.wake.notify_one();
+            metrics::counter!("amr_planner_plans_accepted_total").increment(1);
+            record
+        }
+        Enqueued::Replayed(record) => record,
+        Enqueued::KeyReused => return Err(ApiError::IdempotencyKeyReused),
+        Enqueued::QueueFull => {
+            return Err(ApiError::QueueFull {
+                retry_after_s: QUEUE_FULL_RETRY_AFTER_S,
+            })
+        }
+    };
+    tracing::Span::current().record("plan_id", record.id.as_str());
+    let location = HeaderValue::try_from(format!("/plans/{}", record.id))
+        .map_err(|e| ApiError::Internal(e.to_string()))?;
+    Ok((
+        StatusCode::ACCEPTED,
+        [(header::LOCATION, location)],
+        Json(Plan::from(record)),
+    )
+        .into_response())
+}
+
+fn idempotency_key(headers: &HeaderMap) -> Result<Option<String>> {
+    let Some(value) = headers.get("idempotency-key") else {
+        return Ok(None);
+    };
+    let key = value
+        .to_str()
+        .map_err(|_| ApiError::BadRequest("Idempotency-Key must be visible ASCII".into()))?
+        .trim();
+    // The draft makes the key an sf-string: a quoted string. Accept it bare as well.
+    let key = key
+        .strip_prefix('"')
+        .and_then(|k| k.strip_suffix('"'))
+        .unwrap_or(key);
+    if key.is_empty() || key.len() > MAX_IDEMPOTENCY_KEY_BYTES {
+        return Err(ApiError::BadRequest(format!(
+            "Idempotency-Key must be 1 to {MAX_IDEMPOTENCY_KEY_BYTES} characters"
+        )));
+    }
+    Ok(Some(key.to_string()))
+}
+
+/// List plans, newest first.
+///
+/// Cursor pagination: pass the body's `next_cursor` (also in the `Link: rel="next"`
+/// header) as `cursor`.
+#[utoipa::path(
+    get,
+    path = "/plans",
+    tag = "plans",
+    params(ListParams),
+    responses(
+        (status = 200, description = "A page of plans", body = PlanList,
+         headers(("Link" = String, description = "<…>; rel=\"next\" when there is a next page"))),
+        (status = 400, description = "Malformed query or cursor", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "limit out of range", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+async fn list_plans(
+    State(state): State<AppState>,
+    QueryParams(params): QueryParams<ListParams>,
+) -> Result<Response> {
+    let limit = params.limit.unwrap_or(DEFAULT_PAGE);
+    if !(1..=MAX_PAGE).contains(&limit) {
+        return Err(ApiError::Validation(vec![FieldError {
+            field: "limit".into(),
+            message: format!("must be in [1, {MAX_PAGE}], got {limit}"),
+        }]));
+    }
+    let before_id = params.cursor.as_deref().map(decode_cursor).transpose()?;
+    let page = state
+        .store
+        .list(&ListQuery {
+            status: params.status,
+            limit,
+            before_id,
+        })
+        .await?;
+    let next_cursor = page.next_before_id.as_deref().map(encode_cursor);
+    let mut headers = HeaderMap::new();
+    if let Some(cursor) = &next_cursor {
+        let mut link = format!("</plans?limit={limit}&cursor={cursor}");
+        if let Some(status) = params.status {
+            link.push_str("&status=");
+            link.push_str(status.as_str());
+        }
+        link.push_str(">; rel=\"next\"");
+        if let Ok(value) = HeaderValue::try_from(link) {
+            headers.insert(header::LINK, value);
+        }
+    }
+    Ok((
+        headers,
+        Json(PlanList {
+            plans: page.plans,
+            next_cursor,
+        }),
+    )
+        .into_response())
+}
+
+/// Cursors are opaque to clients: the last id of the page, base64url-encoded.
+fn encode_cursor(id: &str) -> String {
+    URL_SAFE_NO_PAD.encode(id)
+}
+
+fn decode_cursor(cursor: &str) -> Result<String> {
+    URL_SAFE_NO_PAD
+        .decode(cursor)
+        .ok()
+        .and_then(|b| String::from_utf8(b).ok())
+        .ok_or_else(|| ApiError::BadRequest("cursor is not one this service gave out".into()))
+}
+
+async fn find(state: &AppState, id: &str) -> Result<PlanRecord> {
+    tracing::Span::current().record("plan_id", id);
+    state
+        .store
+        .get(id)
+        .await?
+        .ok_or_else(|| ApiError::NotFound(format!("no plan has id {id}")))
+}
+
+/// Get a plan, with its result once it has succeeded.
+#[utoipa::path(
+    get,
+    path = "/plans/{id}",
+    tag = "plans",
+    params(("id" = String, Path, description = "Plan id")),
+    responses(
+        (status = 200, description = "The plan", body = Plan),
+        (status = 404, description = "No such plan", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+async fn get_plan(State(state): State<AppState>, Path(id): Path<String>) -> Result<Json<Plan>> {
+    Ok(Json(find(&state, &id).await?.into()))
+}
+
+/// Cancel a queued or running plan.
+///
+/// A queued plan is cancelled at once; a running one is cancelled and its result,
+/// when the solve ends, is discarded.
+#[utoipa::path(
+    delete,
+    path = "/plans/{id}",
+    tag = "plans",
+    params(("id" = String, Path, description = "Plan id")),
+    responses(
+        (status = 200, description = "Cancelled", body = Plan),
+        (status = 404, description = "No such plan", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "The plan has finished already", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+async fn cancel_plan(State(state): State<AppState>, Path(id): Path<String>) -> Result<Json<Plan>> {
+    tracing::Span::current().record("plan_id", id.as_str());
+    match state.store.cancel(&id).await? {
+        Cancel::Cancelled(record) => Ok(Json(record.into())),
+        Cancel::AlreadyFinished(record) => Err(ApiError::Conflict(format!(
+            "plan {id} is {} and cannot be cancelled",
+            record.status.as_str()
+        ))),
+        Cancel::NotFound => Err(ApiError::NotFound(format!("no plan has id {id}"))),
+    }
+}
+
+/// SOC over time of the plan and the baseline, as SVG.
+///
+/// The reserve SOC is a dashed line and each group's release a vertical mark.
+#[utoipa::path(
+    get,
+    path = "/plans/{id}/soc.svg",
+    tag = "plans",
+    params(("id" = String, Path, description = "Plan id")),
+    responses(
+        (status = 200, description = "The chart", body = String, content_type = "image/svg+xml"),
+        (status = 404, description = "No such plan", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "The plan has no result (yet)", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+async fn soc_chart(State(state): State<AppState>, Path(id): Path<String>) -> Result<Response> {
+    let record = find(&state, &id).await?;
+    let Some(result) = &record.result else {
+        return Err(ApiError::Conflict(format!(
+            "plan {id} is {}: only a succeeded plan has a chart",
+            record.status.as_str()
+        )));
+    };
+    let title = record.label.as_deref().unwrap_or(&record.id);
+    let svg = crate::svg::soc_chart(result, record.request.vehicle.reserve_soc, title)
+        .map_err(ApiError::Internal)?;
+    Ok(([(header::CONTENT_TYPE, "image/svg+xml")], svg).into_response())
+}

@@ -1,0 +1,143 @@
+//! Wires the configuration, the store, the worker pool and the HTTP server together,
+//! and shuts them down in order: stop accepting requests, let running solves finish
+//! within a bound, leave queued jobs in the database.
+
+use std::net::SocketAddr;
+use std::sync::atomic::AtomicUsize;
+use std::sync::Arc;
+
+use anyhow::Context;
+use tokio::sync::{watch, Notify};
+use tokio::task::JoinHandle;
+use tracing::{info, warn};
+
+use crate::config::{Config, LogFormat};
+use crate::http::{self, AppState};
+use crate::store::Store;
+use crate::worker::{self, SolveFn, WorkerContext};
+
+/// A running service: its address, and the handle that stops it.
+pub struct Service {
+    addr: SocketAddr,
+    shutdown: watch::Sender<bool>,
+    task: JoinHandle<anyhow::Result<()>>,
+}
+
+impl Service {
+    /// Opens the store, starts the workers and binds the listener; returns once the
+    /// service accepts connections. `solve` is what each job runs ([`worker::engine`]).
+    pub async fn start(config: &Config, solve: SolveFn) -> anyhow::Result<Service> {
+        let store = Store::connect(&config.database_url)
+            .await
+            .with_context(|| format!("opening {}", config.database_url))?;
+        let listener = tokio::net::TcpListener::bind(config.bind)
+            .await
+            .with_context(|| format!("binding {}", config.bind))?;
+        let addr = listener.local_addr()?;
+        let (shutdown, shutdown_rx) = watch::channel(false);
+        let wake = Arc::new(Notify::new());
+        let alive = Arc::new(AtomicUsize::new(0));
+        let ctx = WorkerContext {
+            store: store.clone(),
+            wake: wake.clone(),
+            solve,
+            lease: config.lease(),
+            instance: format!("{}-{}", std::process::id(), uuid::Uuid::new_v4().simple()),
+            alive: alive.clone(),
+        };
+        let mut workers = worker::spawn(ctx, config.worker_count(), shutdown_rx.clone());
+        let state = AppState {
+            store,
+            wake,
+            queue_capacity: config.queue_capacity,
+            workers_alive: alive,
+            shutting_down: shutdown_rx.clone(),
+            metrics: http::ops::metrics_handle(),
+        };
+        let app = http::app(state);
+        let grace = config.shutdown_grace();
+        let mut stop = shutdown_rx;
+        info!(%addr, workers = config.worker_count(), "listening");
+        let task = tokio::spawn(async move {
+            axum::serve(listener, app)
+                .with_graceful_shutdown(async move {
+                    let _ = stop.wait_for(|s| *s).await;
+                })
+                .await
+                .context("serving HTTP")?;
+            let drained = tokio::time::timeout(grace, async {
+                while workers.join_next().await.is_some() {}
+            })
+            .await;
+            if drained.is_err() {
+                warn!(
+                    grace_s = grace.as_secs(),
+                    "solves still running at the end of the grace period; their jobs will be requeued"
+                );
+                workers.abort_all();
+            }
+            info!("stopped");
+            Ok(())
+        });
+        Ok(Service {
+            addr,
+            shutdown,
+            task,
+        })
+    }
+
+    /// The address the service listens on (the real port when bound to port 0).
+    pub fn addr(&self) -> SocketAddr {
+        self.addr
+    }
+
+    /// Stops accepting requests, waits for running solves (within the grace period)
+    /// and returns when everything has stopped.
+    pub async fn shutdown(self) -> anyhow::Result<()> {
+        let _ = self.shutdown.send(true);
+        self.task.await.context("service task")?
+    }
+}
+
+/// Runs the service until SIGTERM or Ctrl-C, then shuts it down gracefully.
+pub async fn serve(config: Config) -> anyhow::Result<()> {
+    let service = Service::start(&config, worker::engine()).await?;
+    shutdown_signal().await;
+    info!("shutdown signal received");
+    service.shutdown().await
+}
+
+async fn shutdown_signal() {
+    let ctrl_c = async {
+        if tokio::signal::ctrl_c().await.is_err() {
+            std::future::pending::<()>().await;
+        }
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! {
+        _ = ctrl_c => {}
+        _ = term => {}
+    }
+}
+
+/// Installs the global tracing subscriber: `RUST_LOG` filters (default `info`), and
+/// `format` picks text or JSON lines.
+pub fn init_tracing(format: LogFormat) {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let builder = tracing_subscriber::fmt().with_env_filter(filter);
+    let _ = match format {
+        LogFormat::Text => builder.try_init(),
+        LogFormat::Json => builder.json().flatten_event(true).try_init(),
+    };
+}

@@ -1,0 +1,246 @@
+//! The worker pool: claim a job, solve it on a blocking thread while heartbeating,
+//! write the outcome, and put the jobs of dead workers back on the queue.
+//!
+//! Workers sleep on a [`Notify`] that `POST /plans` signals, so a new plan starts at
+//! once. A job is at-least-once: after a crash its lease expires and another worker
+//! solves it again; the store's fenced write keeps it to one result.
+
+use std::panic::AssertUnwindSafe;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use tokio::sync::{watch, Notify};
+use tokio::task::JoinSet;
+use tracing::{error, info, info_span, warn, Instrument};
+
+use crate::model::{self, PlanRequest, PlanResult, SolveError, SolveErrorCode};
+use crate::store::{ClaimedJob, JobOutcome, Store, StoreError};
+
+/// Attempts a job gets (claims, counting those whose worker died) before its plan fails.
+pub const MAX_ATTEMPTS: u32 = 3;
+
+/// The function a worker calls to solve a normalised request: [`model::solve`] in the
+/// service, something slower or failing in tests.
+pub type SolveFn = Arc<dyn Fn(&PlanRequest) -> Result<PlanResult, SolveError> + Send + Sync>;
+
+/// The engine's pure solve, as a [`SolveFn`].
+pub fn engine() -> SolveFn {
+    Arc::new(model::solve)
+}
+
+/// What the workers share.
+#[derive(Clone)]
+pub struct WorkerContext {
+    /// Where jobs come from and outcomes go.
+    pub store: Store,
+    /// Signalled when a job may be waiting; workers sleep on it.
+    pub wake: Arc<Notify>,
+    /// The solve each job runs.
+    pub solve: SolveFn,
+    /// How long a claim lasts without a heartbeat.
+    pub lease: Duration,
+    /// Prefix of the lease-owner names, unique to this process.
+    pub instance: String,
+    /// Workers currently running their loop (readiness).
+    pub alive: Arc<AtomicUsize>,
+}
+
+impl WorkerContext {
+    /// How often a solving worker renews its lease: three times per lease.
+    fn heartbeat_every(&self) -> Duration {
+        self.lease / 3
+    }
+}
+
+/// What one step of a worker did.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Step {
+    /// Nothing was queued.
+    EmptyQueue,
+    /// A job was solved and its outcome stored.
+    Completed {
+        /// The plan.
+        plan_id: String,
+    },
+    /// A job was solved but its lease was gone (cancelled or requeued): outcome dropped.
+    Discarded {
+        /// The plan.
+        plan_id: String,
+    },
+}
+
+/// Starts `count` workers and the lease-recovery loop; they stop when `shutdown`
+/// turns true, a worker after the job it holds.
+pub fn spawn(ctx: WorkerContext, count: usize, shutdown: watch::Receiver<bool>) -> JoinSet<()> {
+    let mut set = JoinSet::new();
+    for index in 0..count {
+        let owner = format!("{}-w{index}", ctx.instance);
+        set.spawn(worker_loop(ctx.clone(), owner, shutdown.clone()));
+    }
+    set.spawn(recovery_loop(ctx, shutdown));
+    set
+}
+
+/// Decrements the live-worker count however the loop ends.
+struct AliveGuard(Arc<AtomicUsize>);
+
+impl Drop for AliveGuard {
+    fn drop(&mut self) {
+        self.0.fetch_sub(1, Ordering::SeqCst);
+    }
+}
+
+async fn worker_loop(ctx: WorkerContext, owner: String, mut shutdown: watch::Receiver<bool>) {
+    ctx.alive.fetch_add(1, Ordering::SeqCst);
+    let _alive = AliveGuard(ctx.alive.clone());
+    while !*shutdown.borrow() {
+        match run_once(&ctx, &owner).await {
+            Ok(Step::EmptyQueue) => {
+                tokio::select! {
+                    _ = ctx.wake.notified() => {}
+                    _ = shutdown.changed() => {}
+                }
+            }
+            Ok(_) => {}
+            Err(e) => {
+                error!(worker = %owner, error = %e, "worker step failed; retrying in 1 s");
+                tokio::select! {
+                    _ = tokio::time::sleep(Duration::from_secs(1)) => {}
+                    _ = shutdown.changed() => {}
+                }
+            }
+        }
+    }
+}
+
+/// Requeues expired leases at start and then every half lease.
+async fn recovery_loop(ctx: WorkerContext, mut shutdown: watch::Receiver<bool>) {
+    let mut tick = tokio::time::interval(ctx.lease / 2);
+    loop {
+        tokio::select! {
+            _ = tick.tick() => {}
+            _ = shutdown.changed() => return,
+        }
+        match ctx.store.requeue_expired(MAX_ATTEMPTS).await {
+            Ok(r) if r.requeued > 0 || r.failed > 0 => {
+                info!(
+                    requeued = r.requeued,
+                    failed = r.failed,
+                    "recovered jobs with expired leases"
+                );
+                metrics::counter!("amr_planner_jobs_requeued_total").increment(r.requeued);
+                ctx.wake.notify_waiters();
+                ctx.wake.notify_one();
+            }
+            Ok(_) => {}
+            Err(e) => error!(error = %e, "lease recovery failed"),
+        }
+    }
+}
+
+/// Claims one job and runs it to a stored outcome. Tests call this to drain the
+/// queue step by step.
+pub async fn run_once(ctx: &WorkerContext, owner: &str) -> Result<Step, StoreError> {
+    let Some(job) = ctx.store.claim(owner, ctx.lease).await? else {
+        return Ok(Step::EmptyQueue);
+    };
+    // More jobs may be waiting: let another idle worker look.
+    ctx.wake.notify_one();
+    let span = info_span!("job", plan_id = %job.plan_id, attempt = job.attempt, worker = %owner);
+    run_job(ctx, owner, job).instrument(span).await
+}
+
+async fn run_job(ctx: &WorkerContext, owner: &str, job: ClaimedJob) -> Result<Step, StoreError> {
+    info!("solving");
+    let started = Instant::now();
+    let solve = ctx.solve.clone();
+    let request = job.request;
+    let span = tracing::Span::current();
+    let mut task = tokio::task::spawn_blocking(move || {
+        span.in_scope(|| std::panic::catch_unwind(AssertUnwindSafe(|| solve(&request))))
+    });
+    let mut heartbeat = tokio::time::interval(ctx.heartbeat_every());
+    heartbeat.tick().await;
+    let mut lease_held = true;
+    let joined = loop {
+        tokio::select! {
+            joined = &mut task => break joined,
+            _ = heartbeat.tick(), if lease_held => {
+                match ctx.store.heartbeat(&job.plan_id, owner, ctx.lease).await {
+                    Ok(true) => {}
+                    Ok(false) => {
+                        info!("lease lost (cancelled or requeued); the result will be discarded");
+                        lease_held = false;
+                    }
+                    Err(e) => warn!(error = %e, "heartbeat failed"),
+                }
+            }
+        }
+    };
+    let elapsed = started.elapsed();
+    let outcome = match joined {
+        Ok(Ok(Ok(result))) => JobOutcome::Succeeded(Box::new(result)),
+        Ok(Ok(Err(err))) => match err.code {
+            SolveErrorCode::SolverError if job.attempt < MAX_ATTEMPTS => {
+                warn!(detail = %err.detail, "solver error; the job will be retried");
+                JobOutcome::Retry(err.detail)
+            }
+            _ => JobOutcome::Failed(err),
+        },
+        Ok(Err(panic)) => {
+            error!(
+                panic = panic_text(&panic),
+                "the solve panicked; the plan fails"
+            );
+            JobOutcome::Failed(SolveError {
+                code: SolveErrorCode::SolverError,
+                detail: "the solver failed unexpectedly on this request".into(),
+            })
+        }
+        Err(join) => {
+            // catch_unwind leaves only cancellation (runtime shutdown): the lease will
+            // expire and the job will run again.
+            warn!(error = %join, "solve task did not finish");
+            return Ok(Step::Discarded {
+                plan_id: job.plan_id,
+            });
+        }
+    };
+    let label = match &outcome {
+        JobOutcome::Succeeded(_) => "succeeded",
+        JobOutcome::Failed(_) => "failed",
+        JobOutcome::Retry(_) => "retry",
+    };
+    metrics::histogram!("amr_planner_solve_seconds", "outcome" => label)
+        .record(elapsed.as_secs_f64());
+    let stored = ctx.store.finish(&job.plan_id, owner, &outcome).await?;
+    if stored {
+        info!(
+            outcome = label,
+            solve_ms = elapsed.as_millis() as u64,
+            "job done"
+        );
+        metrics::counter!("amr_planner_jobs_total", "outcome" => label).increment(1);
+        Ok(Step::Completed {
+            plan_id: job.plan_id,
+        })
+    } else {
+        info!(
+            outcome = label,
+            "lease no longer held (cancelled or requeued): outcome discarded"
+        );
+        metrics::counter!("amr_planner_jobs_total", "outcome" => "discarded").increment(1);
+        Ok(Step::Discarded {
+            plan_id: job.plan_id,
+        })
+    }
+}
+
+fn panic_text(panic: &(dyn std::any::Any + Send)) -> &str {
+    panic
+        .downcast_ref::<&str>()
+        .copied()
+        .or_else(|| panic.downcast_ref::<String>().map(String::as_str))
+        .unwrap_or("(no message)")
+}

@@ -1,0 +1,1173 @@
+//! Brute-force cross-check of the planning MILP (MODEL.md §8), independent of `model::milp`.
+//!
+//! On seeded random small instances shaped like `shared/scenarios/paper-5.json`:
+//!
+//! - **paper mode**: an exhaustive search over (v, c) on a fine grid, refined by a shrinking
+//!   local grid, at the lowest feasible S̄ = S_min + max ΔS_i, each point evaluated by this
+//!   file's own exact evaluator (MODEL.md §2 timeline, §4 objective);
+//! - **per-group mode** (N ≤ 3): for each target-SOC vector S̄ of a grid, refined by a pattern
+//!   search, an LP (good_lp + HiGHS, written here) over the drive, charge, delay and idle times.
+//!   With S̄ fixed every q_i is fixed, the products S̄_i·(time) are linear, and the charge term
+//!   is the perspective of ψ(c) = c·e^{β(c−1)}, represented by 200 tangent cuts. When delay is
+//!   cheaper than idling at a lower SOC (λ/3600 ≤ b_s·(S_max − S_min), MODEL.md §4), the
+//!   no-late-idling complementarity is not automatic; the fixed-S̄ problem is then the minimum
+//!   of one LP per complementarity pattern (each group either on time or without idle).
+//!
+//! The plan's exact objective must be ≥ the brute force (up to numerical tolerance) and within
+//! 1 % of it in paper mode and 2 % in per-group mode, for both calendar forms. The evaluator's
+//! physics is derived here from MODEL.md's formulas and defaults, and is checked against the
+//! engine's coefficients and against the engine's `simulate` + `exact_objective`.
+
+use std::time::Instant;
+
+use amr_planner::model::degradation::Physics;
+use amr_planner::model::simulate::{exact_objective, simulate, GroupDecision};
+use amr_planner::model::{solve, PlanRequest, PlanResult, SolverStatus};
+use good_lp::solvers::highs::highs;
+use good_lp::{variable, Expression, ProblemVariables, Solution, SolverModel, Variable};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde_json::json;
+
+// ---------------------------------------------------------------------------------------------
+// MODEL.md §1 and §3 defaults, restated here so that the brute force does not read them from
+// the engine.
+
+/// R in J/(mol K).
+const GAS_CONSTANT: f64 = 8.314;
+/// T_ref in K.
+const T_REF_K: f64 = 298.15;
+/// C_nom in Ah.
+const CAPACITY_AH: f64 = 100.0;
+/// V_nom in V.
+const VOLTAGE_V: f64 = 48.0;
+/// e in kWh/km (= Wh/m).
+const ENERGY_WH_PER_M: f64 = 0.1;
+/// [v^L, v^U] in m/s.
+const SPEED: (f64, f64) = (0.5, 2.0);
+/// [c^L, c^U] in 1/h.
+const C_RATE: (f64, f64) = (0.5, 2.0);
+/// S_min and S_max.
+const RESERVE_SOC: f64 = 0.2;
+const MAX_SOC: f64 = 1.0;
+/// Default S_0 (per-group mode).
+const INITIAL_SOC: f64 = 0.8;
+/// Lam & Bauer k1..k4, Ea (J/mol), and Wang's B_c (J/mol per C).
+const K_CYCLE: [f64; 4] = [-4.092e-4, -2.167, 1.408e-5, 6.130];
+const EA_CYCLE: f64 = 78_060.0;
+const B_C: f64 = 370.3;
+/// Calendar k_A, k_B (1/s), E_A, E_B (J/mol), α.
+const K_A: f64 = 1.84e-9;
+const K_B: f64 = 6.13e-10;
+const E_A: f64 = 50_000.0;
+const E_B: f64 = 50_000.0;
+const ALPHA: f64 = 30.0;
+
+/// Tangent cuts of the per-group LP's charge term.
+const LP_CUTS: usize = 200;
+/// The LP objective is handed to HiGHS in µAh, so that its tolerances are far below the
+/// objective's size (a few 10 mAh).
+const LP_SCALE: f64 = 1e6;
+
+/// Acceptance bars of the issue.
+const PAPER_BAR: f64 = 1.01;
+const PER_GROUP_BAR: f64 = 1.02;
+
+/// Float tolerances: the evaluator against the engine (same formulas, other arithmetic).
+const EVAL_REL: f64 = 1e-9;
+const EVAL_ABS: f64 = 1e-12;
+/// "Never below the brute force": paper mode refines (v, c) to ~1e-13 of their ranges.
+const PAPER_BELOW_REL: f64 = 1e-9;
+/// Per-group mode refines S̄ to steps of 1e-7 and solves LPs with HiGHS's tolerances.
+const PER_GROUP_BELOW_REL: f64 = 1e-6;
+/// LP value against the exact simulation of its decisions (beyond the cut gap bound).
+const LP_REL: f64 = 1e-8;
+
+// ---------------------------------------------------------------------------------------------
+// Instances.
+
+/// One instance: the request for the engine and everything the brute force needs.
+struct Instance {
+    /// Human-readable description.
+    name: String,
+    /// The normalised request handed to the engine.
+    req: PlanRequest,
+    per_group: bool,
+    whole_horizon: bool,
+    /// d_i in m and ξ_i in s.
+    distance_m: Vec<f64>,
+    window_s: Vec<f64>,
+    /// ΔS_i = k_v·d_i.
+    delta_soc: Vec<f64>,
+    /// K_i in Ah per unit SOC (MODEL.md §4).
+    k_charge: Vec<f64>,
+    /// S_0 and S_end (per-group mode).
+    s0: f64,
+    s_end: f64,
+    /// a_s, b_s in Ah/s; β per C; λ/3600 in Ah/s.
+    a_s: f64,
+    b_s: f64,
+    beta: f64,
+    delay_per_s: f64,
+}
+
+impl Instance {
+    fn n(&self) -> usize {
+        self.distance_m.len()
+    }
+
+    fn horizon_s(&self) -> f64 {
+        self.window_s.iter().sum()
+    }
+
+    /// Delay is cheaper than idling at a lower SOC: complementarity must be imposed (MODEL.md §4).
+    fn cheap_delay(&self) -> bool {
+        self.delay_per_s <= self.b_s * (MAX_SOC - RESERVE_SOC)
+    }
+
+    /// lo_i of S̄_i in per-group mode (MODEL.md §4).
+    fn soc_lo(&self, i: usize) -> f64 {
+        if i + 1 < self.n() {
+            RESERVE_SOC + self.delta_soc[i + 1]
+        } else {
+            RESERVE_SOC.max(self.s_end)
+        }
+    }
+
+    /// The lowest feasible S̄ of paper mode.
+    fn paper_soc(&self) -> f64 {
+        RESERVE_SOC + self.delta_soc.iter().cloned().fold(0.0, f64::max)
+    }
+}
+
+fn arrhenius(activation: f64, t_k: f64) -> f64 {
+    (-(activation / GAS_CONSTANT) * (1.0 / t_k - 1.0 / T_REF_K)).exp()
+}
+
+/// Lam & Bauer bracket (MODEL.md §3.1), clipped at 0.
+fn bracket(mean_soc: f64, half_swing: f64) -> f64 {
+    let [k1, k2, k3, k4] = K_CYCLE;
+    (k1 * half_swing * (k2 * mean_soc).exp() + k3 * (k4 * half_swing).exp()).max(0.0)
+}
+
+/// Everything random about an instance.
+struct Params {
+    name: String,
+    per_group: bool,
+    whole_horizon: bool,
+    distance_m: Vec<f64>,
+    window_s: Vec<f64>,
+    /// None: the default λ (not sent).
+    delay_weight_ah_per_h: Option<f64>,
+    temperature_c: f64,
+    capacity_fade_ah: f64,
+    initial_soc: Option<f64>,
+    final_soc: Option<f64>,
+}
+
+fn build(p: Params) -> Instance {
+    let groups: Vec<_> = p
+        .distance_m
+        .iter()
+        .zip(&p.window_s)
+        .map(|(d, w)| json!({"distance_m": d, "window_s": w}))
+        .collect();
+    let mut vehicle = json!({
+        "temperature_c": p.temperature_c,
+        "capacity_fade_ah": p.capacity_fade_ah,
+    });
+    if let Some(s0) = p.initial_soc {
+        vehicle["initial_soc"] = json!(s0);
+    }
+    if let Some(se) = p.final_soc {
+        vehicle["final_soc"] = json!(se);
+    }
+    let mut objective = json!({
+        "calendar_aging": if p.whole_horizon { "whole_horizon" } else { "idle_only" },
+    });
+    if let Some(l) = p.delay_weight_ah_per_h {
+        objective["delay_weight_ah_per_h"] = json!(l);
+    }
+    let body = json!({
+        "label": p.name,
+        "decisions": if p.per_group { "per_group" } else { "paper" },
+        "vehicle": vehicle,
+        "task_groups": groups,
+        "objective": objective,
+    });
+    let req: PlanRequest = serde_json::from_value(body).expect("request deserialises");
+    let req = req
+        .normalized()
+        .unwrap_or_else(|e| panic!("{}: request rejected: {e:?}", p.name));
+
+    // Physics from MODEL.md §1, §3.2, §4.
+    let t_k = p.temperature_c + 273.15;
+    let k_v = ENERGY_WH_PER_M / (CAPACITY_AH * VOLTAGE_V);
+    let delta_soc: Vec<f64> = p.distance_m.iter().map(|d| k_v * d).collect();
+    let cycle_arr = arrhenius(EA_CYCLE, t_k);
+    let k_charge = delta_soc
+        .iter()
+        .map(|&ds| bracket(RESERVE_SOC + ds / 2.0, ds / 2.0) * CAPACITY_AH * cycle_arr)
+        .collect();
+    let fade = (1.0 + p.capacity_fade_ah / CAPACITY_AH).powf(-ALPHA);
+    let s0 = p.initial_soc.unwrap_or(INITIAL_SOC);
+    Instance {
+        name: p.name,
+        req,
+        per_group: p.per_group,
+        whole_horizon: p.whole_horizon,
+        distance_m: p.distance_m,
+        window_s: p.window_s,
+        delta_soc,
+        k_charge,
+        s0,
+        s_end: p.final_soc.unwrap_or(s0),
+        a_s: CAPACITY_AH * K_B * arrhenius(E_B, t_k) * fade,
+        b_s: CAPACITY_AH * K_A * arrhenius(E_A, t_k) * fade,
+        beta: B_C / (GAS_CONSTANT * t_k),
+        delay_per_s: p.delay_weight_ah_per_h.unwrap_or(0.1) / 3600.0,
+    }
+}
+
+fn log_uniform(rng: &mut ChaCha8Rng, lo: f64, hi: f64) -> f64 {
+    (rng.random_range(lo.ln()..hi.ln())).exp()
+}
+
+/// b_s·(S_max − S_min) expressed as a delay weight in Ah/h, at (T, Q_0).
+fn complementarity_threshold_ah_per_h(temperature_c: f64, capacity_fade_ah: f64) -> f64 {
+    let t_k = temperature_c + 273.15;
+    let fade = (1.0 + capacity_fade_ah / CAPACITY_AH).powf(-ALPHA);
+    3600.0 * CAPACITY_AH * K_A * arrhenius(E_A, t_k) * fade * (MAX_SOC - RESERVE_SOC)
+}
+
+/// Instance number `idx` of a family. Four kinds, by idx % 4:
+/// 0 relaxed (d 3–19 km, ξ 2–4 h, default λ); 1 tight windows (d 12–19 km, ξ 2–3 h, so that
+/// long groups are late even at full speed); 2 tight windows with cheap delay; 3 relaxed
+/// windows, another temperature and fade so far, λ 0.01–1 Ah/h.
+/// Per-group kinds 1 and 3 also draw S_0 and S_end.
+fn random_instance(family: u64, idx: u64, per_group: bool, whole_horizon: bool) -> Instance {
+    let mut rng = ChaCha8Rng::seed_from_u64(family * 1000 + idx);
+    let kind = idx % 4;
+    let n = if per_group {
+        1 + (idx / 4) as usize % 3
+    } else {
+        1 + (idx % 5) as usize
+    };
+    let tight = kind == 1 || kind == 2;
+    let (d_lo, d_hi, w_lo, w_hi) = if tight {
+        (12_000.0, 19_000.0, 7_200.0, 10_800.0)
+    } else {
+        (3_000.0, 19_000.0, 7_200.0, 14_400.0)
+    };
+    let distance_m: Vec<f64> = (0..n)
+        .map(|_| (rng.random_range(d_lo..d_hi) / 10.0_f64).round() * 10.0)
+        .collect();
+    let window_s: Vec<f64> = (0..n)
+        .map(|_| (rng.random_range(w_lo..w_hi) / 60.0_f64).round() * 60.0)
+        .collect();
+    let (temperature_c, capacity_fade_ah) = if kind == 3 {
+        (rng.random_range(5.0..40.0), rng.random_range(0.0..5.0))
+    } else {
+        (25.0, 0.0)
+    };
+    let threshold = complementarity_threshold_ah_per_h(temperature_c, capacity_fade_ah);
+    let delay_weight_ah_per_h = match kind {
+        0 | 1 => None,
+        2 if per_group && n == 3 => Some(log_uniform(&mut rng, 1.5 * threshold, 1e-2)),
+        2 if per_group => Some(log_uniform(&mut rng, 1e-5, 0.9 * threshold)),
+        2 => Some(log_uniform(&mut rng, 1e-5, 1e-2)),
+        _ => Some(log_uniform(&mut rng, 1e-2, 1.0)),
+    };
+    let k_v = ENERGY_WH_PER_M / (CAPACITY_AH * VOLTAGE_V);
+    let (initial_soc, final_soc) = if per_group && (kind == 1 || kind == 3) {
+        let lo = RESERVE_SOC + k_v * distance_m[0];
+        (
+            Some(rng.random_range(lo..MAX_SOC)),
+            Some(rng.random_range(RESERVE_SOC..0.9)),
+        )
+    } else {
+        (None, None)
+    };
+    let name = format!(
+        "{}-{}-{idx:02} kind {kind} N={n} λ={} T={temperature_c:.1} Q0={capacity_fade_ah:.2}{}",
+        if per_group { "per_group" } else { "paper" },
+        if whole_horizon { "whole" } else { "idle" },
+        delay_weight_ah_per_h.map_or("0.1 (default)".to_string(), |l| format!("{l:.3e}")),
+        match (initial_soc, final_soc) {
+            (Some(a), Some(b)) => format!(" S0={a:.3} Send={b:.3}"),
+            _ => String::new(),
+        }
+    );
+    build(Params {
+        name,
+        per_group,
+        whole_horizon,
+        distance_m,
+        window_s,
+        delay_weight_ah_per_h,
+        temperature_c,
+        capacity_fade_ah,
+        initial_soc,
+        final_soc,
+    })
+}
+
+// ---------------------------------------------------------------------------------------------
+// The exact evaluator (MODEL.md §2 timeline, §4 objective with exact products).
+
+/// Decisions of one group.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Dec {
+    /// S̄_i.
+    soc: f64,
+    /// v_i in m/s.
+    speed: f64,
+    /// c_i in 1/h.
+    c_rate: f64,
+}
+
+/// The objective's parts, in Ah, and the feasibility of the decisions.
+#[derive(Debug, Clone, Copy)]
+struct Eval {
+    charge: f64,
+    calendar: f64,
+    delay: f64,
+    total: f64,
+    feasible: bool,
+}
+
+fn evaluate(inst: &Instance, s0: f64, decs: &[Dec]) -> Eval {
+    const FEAS: f64 = 1e-9;
+    let mut feasible = true;
+    let mut prev = s0;
+    let mut late = 0.0; // Δt_i
+    let mut charge = 0.0;
+    let mut soc_integral = 0.0;
+    let mut idle_calendar = 0.0;
+    let mut delay_sum = 0.0; // Σ_{i=2}^{N+1} Δt_i
+    for (i, d) in decs.iter().enumerate() {
+        let drive = inst.distance_m[i] / d.speed;
+        let low = prev - inst.delta_soc[i];
+        let q = d.soc - low;
+        feasible &= low >= RESERVE_SOC - FEAS && d.soc <= MAX_SOC + FEAS && q >= -FEAS;
+        feasible &= d.speed >= SPEED.0 * (1.0 - FEAS) && d.speed <= SPEED.1 * (1.0 + FEAS);
+        let charge_s = if q > 0.0 {
+            feasible &= d.c_rate >= C_RATE.0 * (1.0 - FEAS) && d.c_rate <= C_RATE.1 * (1.0 + FEAS);
+            charge += inst.k_charge[i] * q * (inst.beta * (d.c_rate - 1.0)).exp();
+            3600.0 * q / d.c_rate
+        } else {
+            0.0
+        };
+        let busy = late + drive + charge_s;
+        let idle = (inst.window_s[i] - busy).max(0.0);
+        late = (busy - inst.window_s[i]).max(0.0);
+        soc_integral += drive * (prev + low) / 2.0 + charge_s * (low + d.soc) / 2.0 + idle * d.soc;
+        idle_calendar += (inst.a_s + inst.b_s * d.soc) * idle;
+        delay_sum += late;
+        prev = d.soc;
+    }
+    if inst.per_group {
+        feasible &= prev >= inst.s_end - FEAS;
+    }
+    let calendar = if inst.whole_horizon {
+        inst.a_s * (inst.horizon_s() + late) + inst.b_s * soc_integral
+    } else {
+        idle_calendar
+    };
+    let delay = inst.delay_per_s * delay_sum;
+    Eval {
+        charge,
+        calendar,
+        delay,
+        total: charge + calendar + delay,
+        feasible,
+    }
+}
+
+/// The engine's simulation and exact objective of the same decisions (MODEL.md §5).
+fn engine_exact(inst: &Instance, s0: f64, decs: &[Dec]) -> f64 {
+    let phys = Physics::new(&inst.req);
+    let gd: Vec<GroupDecision> = decs
+        .iter()
+        .map(|d| GroupDecision {
+            target_soc: d.soc,
+            speed_mps: d.speed,
+            c_rate: d.c_rate,
+        })
+        .collect();
+    let sim = simulate(&inst.req, &phys, s0, &gd);
+    exact_objective(&inst.req, &phys, &sim).total_ah
+}
+
+fn close(a: f64, b: f64, rel: f64, abs: f64) -> bool {
+    (a - b).abs() <= rel * a.abs().max(b.abs()) + abs
+}
+
+/// The plan's decisions and S̄_0, read from its schedule.
+fn plan_decisions(inst: &Instance, plan: &PlanResult) -> (f64, Vec<Dec>) {
+    let decs = plan
+        .schedule
+        .iter()
+        .map(|e| Dec {
+            soc: e.soc_after_charge,
+            speed: e.speed_mps,
+            c_rate: e.c_rate.unwrap_or(C_RATE.0),
+        })
+        .collect();
+    let s0 = if inst.per_group {
+        inst.s0
+    } else {
+        plan.decisions.target_soc.expect("paper mode reports S̄")
+    };
+    (s0, decs)
+}
+
+/// Checks that don't depend on the brute force: the engine's coefficients are MODEL.md's, and
+/// this file's evaluator reproduces the plan's exact objective. Returns the plan's exact value.
+fn check_plan(inst: &Instance, plan: &PlanResult, failures: &mut Vec<String>) -> f64 {
+    let co = &plan.coefficients;
+    let coeff_ok = close(co.calendar_ah_per_h / 3600.0, inst.a_s, 1e-12, 0.0)
+        && close(co.calendar_ah_per_soc_h / 3600.0, inst.b_s, 1e-12, 0.0)
+        && close(co.c_rate_stress_per_c, inst.beta, 1e-12, 0.0)
+        && close(co.delay_ah_per_h / 3600.0, inst.delay_per_s, 1e-12, 0.0)
+        && co.charge_ah_per_soc.len() == inst.n()
+        && co
+            .charge_ah_per_soc
+            .iter()
+            .zip(&inst.k_charge)
+            .all(|(a, b)| close(*a, *b, 1e-12, 0.0));
+    if !coeff_ok {
+        failures.push(format!(
+            "{}: engine coefficients {co:?} differ from MODEL.md's: a_s={} b_s={} β={} K={:?}",
+            inst.name,
+            inst.a_s * 3600.0,
+            inst.b_s * 3600.0,
+            inst.beta,
+            inst.k_charge
+        ));
+    }
+    if plan.solver.status != SolverStatus::Optimal {
+        failures.push(format!(
+            "{}: solver status {:?}",
+            inst.name, plan.solver.status
+        ));
+    }
+    let (s0, decs) = plan_decisions(inst, plan);
+    let mine = evaluate(inst, s0, &decs);
+    if !mine.feasible {
+        failures.push(format!("{}: plan {decs:?} is infeasible", inst.name));
+    }
+    let total = plan.objective.total_ah;
+    if !close(mine.total, total, EVAL_REL, EVAL_ABS)
+        || !close(mine.charge, plan.objective.charge_ah, EVAL_REL, EVAL_ABS)
+        || !close(
+            mine.calendar,
+            plan.objective.calendar_ah,
+            EVAL_REL,
+            EVAL_ABS,
+        )
+        || !close(mine.delay, plan.objective.delay_ah, EVAL_REL, EVAL_ABS)
+    {
+        failures.push(format!(
+            "{}: engine's exact objective {:?} != this evaluator's {mine:?}",
+            inst.name, plan.objective
+        ));
+    }
+    total
+}
+
+// ---------------------------------------------------------------------------------------------
+// Paper mode: exhaustive search over (v, c) at a fixed S̄.
+
+/// Minimum of the exact objective over (v, c) at S̄ = `soc`, starting from S_0 = S̄:
+/// an 81 × 81 grid, then a 7 × 7 local grid that halves its step until it is ~1e-13 of the range.
+fn paper_search(inst: &Instance, soc: f64) -> (f64, Dec) {
+    let n = inst.n();
+    let value = |v: f64, c: f64| {
+        let d = Dec {
+            soc,
+            speed: v,
+            c_rate: c,
+        };
+        let e = evaluate(inst, soc, &vec![d; n]);
+        assert!(e.feasible, "{}: paper point {d:?} infeasible", inst.name);
+        e.total
+    };
+    const G: usize = 81;
+    let (hv0, hc0) = (
+        (SPEED.1 - SPEED.0) / (G - 1) as f64,
+        (C_RATE.1 - C_RATE.0) / (G - 1) as f64,
+    );
+    let mut best = (f64::INFINITY, SPEED.1, C_RATE.1);
+    for a in 0..G {
+        for b in 0..G {
+            let v = if a + 1 == G {
+                SPEED.1
+            } else {
+                SPEED.0 + hv0 * a as f64
+            };
+            let c = if b + 1 == G {
+                C_RATE.1
+            } else {
+                C_RATE.0 + hc0 * b as f64
+            };
+            let f = value(v, c);
+            if f < best.0 {
+                best = (f, v, c);
+            }
+        }
+    }
+    let (mut hv, mut hc) = (hv0, hc0);
+    for _ in 0..400 {
+        if hv < 1e-13 * (SPEED.1 - SPEED.0) {
+            break;
+        }
+        let (_, v0, c0) = best;
+        let mut moved_to_edge = false;
+        for a in -3i32..=3 {
+            for b in -3i32..=3 {
+                let v = (v0 + hv * a as f64).clamp(SPEED.0, SPEED.1);
+                let c = (c0 + hc * b as f64).clamp(C_RATE.0, C_RATE.1);
+                let f = value(v, c);
+                if f < best.0 {
+                    best = (f, v, c);
+                    moved_to_edge = a.abs() == 3 || b.abs() == 3;
+                }
+            }
+        }
+        if !moved_to_edge {
+            hv *= 0.5;
+            hc *= 0.5;
+        }
+    }
+    let (f, v, c) = best;
+    (
+        f,
+        Dec {
+            soc,
+            speed: v,
+            c_rate: c,
+        },
+    )
+}
+
+/// Worst plan/brute-force ratio of a family, for the summary.
+#[derive(Default)]
+struct Worst {
+    ratio: f64,
+    name: String,
+}
+
+impl Worst {
+    fn update(&mut self, ratio: f64, name: &str) {
+        if ratio > self.ratio {
+            self.ratio = ratio;
+            self.name = name.to_string();
+        }
+    }
+}
+
+fn run_paper(family: u64, whole_horizon: bool, count: u64) {
+    let started = Instant::now();
+    let mut failures = Vec::new();
+    let mut worst = Worst::default();
+    let mut min_ratio = f64::INFINITY;
+    for idx in 0..count {
+        let inst = random_instance(family, idx, false, whole_horizon);
+        let t = Instant::now();
+        let plan = match solve(&inst.req) {
+            Ok(p) => p,
+            Err(e) => {
+                failures.push(format!("{}: solve failed: {e}", inst.name));
+                continue;
+            }
+        };
+        let milp_ms = t.elapsed().as_secs_f64() * 1e3;
+        let plan_exact = check_plan(&inst, &plan, &mut failures);
+
+        let s_lo = inst.paper_soc();
+        let (bf, best) = paper_search(&inst, s_lo);
+        // The brute force's optimum, through the engine's simulation too.
+        let engine_bf = engine_exact(&inst, s_lo, &vec![best; inst.n()]);
+        if !close(engine_bf, bf, EVAL_REL, EVAL_ABS) {
+            failures.push(format!(
+                "{}: at the brute-force optimum {best:?} the engine's exact objective is {engine_bf}, this evaluator's {bf}",
+                inst.name
+            ));
+        }
+        // MODEL.md §8: S̄ only raises the cost, so the lowest S̄ is optimal.
+        for k in 1..=4 {
+            let s = s_lo + (MAX_SOC - s_lo) * k as f64 / 4.0;
+            let (f, _) = paper_search(&inst, s);
+            if f < bf * (1.0 - PAPER_BELOW_REL) {
+                failures.push(format!(
+                    "{}: S̄ = {s} gives {f} < {bf} at the lowest S̄ {s_lo}",
+                    inst.name
+                ));
+            }
+        }
+        let ratio = plan_exact / bf;
+        worst.update(ratio, &inst.name);
+        min_ratio = min_ratio.min(ratio);
+        let d = &plan.decisions;
+        println!(
+            "{}: plan S̄={:.6} v={:.6} c={:.6} exact={:.9e} (MILP {:.9e}, {:.0} ms) | BF S̄={s_lo:.6} v={:.6} c={:.6} {bf:.9e} | ratio {ratio:.6} delay {:.1} s",
+            inst.name,
+            d.target_soc.unwrap_or(f64::NAN),
+            d.speed_mps.unwrap_or(f64::NAN),
+            d.c_rate.unwrap_or(f64::NAN),
+            plan_exact,
+            plan.solver.objective_ah,
+            milp_ms,
+            best.speed,
+            best.c_rate,
+            plan.estimate.total_delay_s,
+        );
+        if plan_exact < bf * (1.0 - PAPER_BELOW_REL) - EVAL_ABS {
+            failures.push(format!(
+                "{}: plan exact {plan_exact} is below the brute force {bf} (ratio {ratio})",
+                inst.name
+            ));
+        }
+        if plan_exact > PAPER_BAR * bf {
+            failures.push(format!(
+                "{}: plan exact {plan_exact} > {PAPER_BAR}·BF {bf} (ratio {ratio})",
+                inst.name
+            ));
+        }
+    }
+    println!(
+        "paper mode, {}: {count} instances, plan/BF in [{min_ratio:.6}, {:.6}] (worst: {}), {:.1} s",
+        if whole_horizon { "whole_horizon" } else { "idle_only" },
+        worst.ratio,
+        worst.name,
+        started.elapsed().as_secs_f64()
+    );
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+#[test]
+fn paper_mode_matches_exhaustive_search_whole_horizon() {
+    run_paper(1, true, 12);
+}
+
+#[test]
+fn paper_mode_matches_exhaustive_search_idle_only() {
+    run_paper(2, false, 12);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Per-group mode: an LP for each fixed target-SOC vector.
+
+/// ψ(c) = c·e^{β(c−1)} and ψ'(c).
+fn psi(beta: f64, c: f64) -> (f64, f64) {
+    let e = (beta * (c - 1.0)).exp();
+    (c * e, e * (1.0 + beta * c))
+}
+
+fn cut_points() -> Vec<f64> {
+    (0..LP_CUTS)
+        .map(|k| C_RATE.0 + (C_RATE.1 - C_RATE.0) * k as f64 / (LP_CUTS - 1) as f64)
+        .collect()
+}
+
+/// Largest gap between ψ and its tangent envelope per unit of q: for a convex f between
+/// tangents at a < b, the gap is at most (b − a)(f'(b) − f'(a))/4.
+fn cut_gap(beta: f64) -> f64 {
+    let c = cut_points();
+    c.windows(2)
+        .map(|w| (w[1] - w[0]) * (psi(beta, w[1]).1 - psi(beta, w[0]).1) / 4.0)
+        .fold(0.0, f64::max)
+}
+
+/// An LP solution at a fixed S̄: its value, its decisions and their exact value.
+#[derive(Debug, Clone)]
+struct LpPoint {
+    soc: Vec<f64>,
+    lp_value: f64,
+    exact: f64,
+    decs: Vec<Dec>,
+}
+
+/// The charged amounts q_i at a fixed S̄, or None when some q_i < 0 (not reachable).
+fn charges(inst: &Instance, soc: &[f64]) -> Option<Vec<f64>> {
+    let mut prev = inst.s0;
+    let mut q = Vec::with_capacity(soc.len());
+    for (i, &s) in soc.iter().enumerate() {
+        let qi = s - (prev - inst.delta_soc[i]);
+        if qi < -1e-12 {
+            return None;
+        }
+        q.push(qi.max(0.0));
+        prev = s;
+    }
+    Some(q)
+}
+
+/// The LP at fixed S̄ (MODEL.md §2, §4 with S̄ fixed). `pattern`, when given, imposes
+/// complementarity: bit i set means group i+1 starts on time (Δt_{i+1} = 0), clear means no
+/// idle after group i (t_wi = 0). Returns the LP value and its decisions.
+fn solve_lp(inst: &Instance, soc: &[f64], q: &[f64], pattern: Option<u32>) -> (f64, Vec<Dec>) {
+    let n = inst.n();
+    let mut vars = ProblemVariables::new();
+    let drive: Vec<Variable> = (0..n)
+        .map(|i| {
+            vars.add(
+                variable()
+                    .min(inst.distance_m[i] / SPEED.1)
+                    .max(inst.distance_m[i] / SPEED.0),
+            )
+        })
+        .collect();
+    // c^L·t_c ≤ 3600 q ≤ c^U·t_c as bounds, since q is fixed.
+    let charge: Vec<Option<Variable>> = q
+        .iter()
+        .map(|&qi| {
+            (qi > 0.0).then(|| {
+                vars.add(
+                    variable()
+                        .min(3600.0 * qi / C_RATE.1)
+                        .max(3600.0 * qi / C_RATE.0),
+                )
+            })
+        })
+        .collect();
+    let on_time = |i: usize| pattern.map(|p| p & (1 << i) != 0);
+    // late[i] = Δt_{i+2}... i.e. the delay of the group after group i (index N−1: the overrun).
+    let late: Vec<Variable> = (0..n)
+        .map(|i| match on_time(i) {
+            Some(true) => vars.add(variable().min(0.0).max(0.0)),
+            _ => vars.add(variable().min(0.0)),
+        })
+        .collect();
+    let idle: Vec<Variable> = (0..n)
+        .map(|i| match on_time(i) {
+            Some(false) => vars.add(variable().min(0.0).max(0.0)),
+            _ => vars.add(variable().min(0.0)),
+        })
+        .collect();
+    let eta: Vec<Option<Variable>> = (0..n)
+        .map(|i| (q[i] > 0.0 && inst.k_charge[i] > 0.0).then(|| vars.add(variable().min(0.0))))
+        .collect();
+
+    let charge_expr =
+        |i: usize| -> Expression { charge[i].map_or(Expression::from(0.0), Expression::from) };
+    let mut objective = Expression::from(0.0);
+    let mut soc_integral = Expression::from(0.0);
+    let mut prev = inst.s0;
+    for i in 0..n {
+        if let Some(e) = eta[i] {
+            objective += e;
+        }
+        objective += inst.delay_per_s * late[i];
+        let low = prev - inst.delta_soc[i];
+        // ∫SOC dt of group i: linear drive and charge segments, flat idle.
+        soc_integral += ((prev + low) / 2.0) * drive[i]
+            + ((low + soc[i]) / 2.0) * charge_expr(i)
+            + soc[i] * idle[i];
+        if !inst.whole_horizon {
+            objective += (inst.a_s + inst.b_s * soc[i]) * idle[i];
+        }
+        prev = soc[i];
+    }
+    if inst.whole_horizon {
+        objective += inst.a_s * (inst.horizon_s() + late[n - 1]) + inst.b_s * soc_integral;
+    }
+    let mut problem = vars
+        .minimise(LP_SCALE * objective)
+        .using(highs)
+        .set_threads(1)
+        .set_parallel(good_lp::solvers::highs::HighsParallelType::Off);
+    problem.set_verbose(false);
+    // Balance Δt_{i+1} − t_wi = Δt_i + t_i + t_ci − ξ_i (paper eqs. 9–10 without the max).
+    for i in 0..n {
+        let before: Expression = if i == 0 {
+            Expression::from(0.0)
+        } else {
+            late[i - 1].into()
+        };
+        problem.add_constraint(
+            (late[i] - idle[i]).eq(before + drive[i] + charge_expr(i) - inst.window_s[i]),
+        );
+    }
+    // η_i ≥ K_i·[ψ'(c_k)·q_i + (ψ(c_k) − c_k ψ'(c_k))·t_ci/3600] (perspective of ψ).
+    for c in cut_points() {
+        let (f, df) = psi(inst.beta, c);
+        for i in 0..n {
+            if let (Some(e), Some(tc)) = (eta[i], charge[i]) {
+                let k = inst.k_charge[i];
+                problem.add_constraint(
+                    (Expression::from(e)).geq(k * df * q[i] + (k * (f - c * df) / 3600.0) * tc),
+                );
+            }
+        }
+    }
+    let sol = problem
+        .solve()
+        .unwrap_or_else(|e| panic!("{}: LP at S̄ = {soc:?} failed: {e}", inst.name));
+    let mut value = 0.0;
+    for i in 0..n {
+        if let Some(e) = eta[i] {
+            value += sol.value(e);
+        }
+        value += inst.delay_per_s * sol.value(late[i]);
+    }
+    let mut integral = 0.0;
+    let mut prev = inst.s0;
+    for i in 0..n {
+        let low = prev - inst.delta_soc[i];
+        let tc = charge[i].map_or(0.0, |v| sol.value(v));
+        integral += (prev + low) / 2.0 * sol.value(drive[i])
+            + (low + soc[i]) / 2.0 * tc
+            + soc[i] * sol.value(idle[i]);
+        if !inst.whole_horizon {
+            value += (inst.a_s + inst.b_s * soc[i]) * sol.value(idle[i]);
+        }
+        prev = soc[i];
+    }
+    if inst.whole_horizon {
+        value += inst.a_s * (inst.horizon_s() + sol.value(late[n - 1])) + inst.b_s * integral;
+    }
+    let decs = (0..n)
+        .map(|i| {
+            let t = sol.value(drive[i]);
+            let c_rate = match charge[i] {
+                Some(tc) => (3600.0 * q[i] / sol.value(tc)).clamp(C_RATE.0, C_RATE.1),
+                None => C_RATE.0,
+            };
+            Dec {
+                soc: soc[i],
+                speed: (inst.distance_m[i] / t).clamp(SPEED.0, SPEED.1),
+                c_rate,
+            }
+        })
+        .collect();
+    (value, decs)
+}
+
+/// Counts LPs and holds the cut-gap bound of an instance.
+struct LpOracle<'a> {
+    inst: &'a Instance,
+    gap_per_soc: f64,
+    lps: usize,
+}
+
+impl<'a> LpOracle<'a> {
+    fn new(inst: &'a Instance) -> Self {
+        Self {
+            inst,
+            gap_per_soc: cut_gap(inst.beta),
+            lps: 0,
+        }
+    }
+
+    /// The best LP solution at S̄ (the minimum over complementarity patterns when delay is
+    /// cheap), with the sanity check that the exact simulation of its decisions gives the LP
+    /// value. None when S̄ is not reachable (some q_i < 0).
+    fn at(&mut self, soc: &[f64]) -> Option<LpPoint> {
+        let inst = self.inst;
+        let q = charges(inst, soc)?;
+        let patterns: Vec<Option<u32>> = if inst.cheap_delay() {
+            (0..1u32 << inst.n()).map(Some).collect()
+        } else {
+            vec![None]
+        };
+        let gap: f64 = q
+            .iter()
+            .zip(&inst.k_charge)
+            .map(|(q, k)| q * k * self.gap_per_soc)
+            .sum();
+        let mut best: Option<LpPoint> = None;
+        for p in patterns {
+            self.lps += 1;
+            let (lp_value, decs) = solve_lp(inst, soc, &q, p);
+            let e = evaluate(inst, inst.s0, &decs);
+            assert!(
+                e.feasible,
+                "{}: LP decisions {decs:?} at S̄ = {soc:?} infeasible",
+                inst.name
+            );
+            // The exact value of the LP's decisions is the LP value, up to the cut gap (the
+            // cuts under-estimate) and the LP's tolerances.
+            let tol = gap + LP_REL * lp_value.abs() + EVAL_ABS;
+            assert!(
+                e.total >= lp_value - LP_REL * lp_value.abs() - EVAL_ABS
+                    && e.total <= lp_value + tol,
+                "{}: LP at S̄ = {soc:?} (pattern {p:?}) has value {lp_value:.12e} but its decisions {decs:?} simulate to {:.12e} (cut gap bound {gap:.3e})",
+                inst.name,
+                e.total
+            );
+            if best.as_ref().is_none_or(|b| e.total < b.exact) {
+                best = Some(LpPoint {
+                    soc: soc.to_vec(),
+                    lp_value,
+                    exact: e.total,
+                    decs,
+                });
+            }
+        }
+        best
+    }
+}
+
+/// Grid points per S̄_i axis, bounds included.
+fn grid_points(n: usize) -> usize {
+    match n {
+        1 => 41,
+        2 => 17,
+        _ => 9,
+    }
+}
+
+/// Pattern search over S̄ from `start`, polling all 3^N − 1 directions (diagonals too, since
+/// ridges of the value function, such as a window becoming tight, run along S̄_{i+1} − S̄_i),
+/// halving the steps until they are below 1e-7.
+fn pattern_search(oracle: &mut LpOracle, start: LpPoint, step0: &[f64]) -> LpPoint {
+    let inst = oracle.inst;
+    let n = inst.n();
+    let lo: Vec<f64> = (0..n).map(|i| inst.soc_lo(i)).collect();
+    let dirs: Vec<Vec<i32>> = (0..3usize.pow(n as u32))
+        .map(|mut k| {
+            (0..n)
+                .map(|_| {
+                    let d = (k % 3) as i32 - 1;
+                    k /= 3;
+                    d
+                })
+                .collect::<Vec<i32>>()
+        })
+        .filter(|d| d.iter().any(|&x| x != 0))
+        .collect();
+    let mut best = start;
+    let mut step: Vec<f64> = step0.to_vec();
+    while step.iter().cloned().fold(0.0, f64::max) > 1e-7 {
+        let mut improved: Option<LpPoint> = None;
+        for d in &dirs {
+            let y: Vec<f64> = (0..n)
+                .map(|i| (best.soc[i] + d[i] as f64 * step[i]).clamp(lo[i], MAX_SOC))
+                .collect();
+            if y == best.soc {
+                continue;
+            }
+            if let Some(p) = oracle.at(&y) {
+                let target = improved.as_ref().map_or(best.exact, |b| b.exact);
+                if p.exact < target - 1e-15 * target.abs() {
+                    improved = Some(p);
+                }
+            }
+        }
+        match improved {
+            Some(p) => best = p,
+            None => step.iter_mut().for_each(|s| *s *= 0.5),
+        }
+    }
+    best
+}
+
+/// The per-group brute force: grid over S̄, then a pattern search from the two best grid points.
+fn per_group_search(oracle: &mut LpOracle) -> LpPoint {
+    let inst = oracle.inst;
+    let n = inst.n();
+    assert!(n <= 3, "the per-group brute force is for N ≤ 3");
+    let g = grid_points(n);
+    let axes: Vec<Vec<f64>> = (0..n)
+        .map(|i| {
+            let lo = inst.soc_lo(i);
+            (0..g)
+                .map(|j| {
+                    if j + 1 == g {
+                        MAX_SOC
+                    } else {
+                        lo + (MAX_SOC - lo) * j as f64 / (g - 1) as f64
+                    }
+                })
+                .collect()
+        })
+        .collect();
+    let mut points: Vec<LpPoint> = Vec::new();
+    for k in 0..g.pow(n as u32) {
+        let mut r = k;
+        let soc: Vec<f64> = (0..n)
+            .map(|i| {
+                let j = r % g;
+                r /= g;
+                axes[i][j]
+            })
+            .collect();
+        if let Some(p) = oracle.at(&soc) {
+            points.push(p);
+        }
+    }
+    assert!(!points.is_empty(), "{}: no reachable grid point", inst.name);
+    points.sort_by(|a, b| a.exact.total_cmp(&b.exact));
+    let step0: Vec<f64> = (0..n)
+        .map(|i| (MAX_SOC - inst.soc_lo(i)) / (g - 1) as f64 / 2.0)
+        .collect();
+    let mut best: Option<LpPoint> = None;
+    for start in points.into_iter().take(2) {
+        let p = pattern_search(oracle, start, &step0);
+        if best.as_ref().is_none_or(|b| p.exact < b.exact) {
+            best = Some(p);
+        }
+    }
+    best.expect("at least one start")
+}
+
+fn run_per_group(family: u64, whole_horizon: bool, count: u64) {
+    let started = Instant::now();
+    let mut failures = Vec::new();
+    let mut worst = Worst::default();
+    let mut min_ratio = f64::INFINITY;
+    let mut total_lps = 0;
+    for idx in 0..count {
+        let inst = random_instance(family, idx, true, whole_horizon);
+        let t = Instant::now();
+        let plan = match solve(&inst.req) {
+            Ok(p) => p,
+            Err(e) => {
+                failures.push(format!("{}: solve failed: {e}", inst.name));
+                continue;
+            }
+        };
+        let milp_ms = t.elapsed().as_secs_f64() * 1e3;
+        let plan_exact = check_plan(&inst, &plan, &mut failures);
+
+        let t = Instant::now();
+        let mut oracle = LpOracle::new(&inst);
+        let bf = per_group_search(&mut oracle);
+        let engine_bf = engine_exact(&inst, inst.s0, &bf.decs);
+        if !close(engine_bf, bf.exact, EVAL_REL, EVAL_ABS) {
+            failures.push(format!(
+                "{}: at the brute-force optimum {:?} the engine's exact objective is {engine_bf}, this evaluator's {}",
+                inst.name, bf.decs, bf.exact
+            ));
+        }
+        // The LP at the plan's own S̄ bounds what its other decisions can reach.
+        let (_, plan_decs) = plan_decisions(&inst, &plan);
+        let plan_soc: Vec<f64> = plan_decs.iter().map(|d| d.soc).collect();
+        let at_plan = oracle.at(&plan_soc);
+        let bf_ms = t.elapsed().as_secs_f64() * 1e3;
+        total_lps += oracle.lps;
+
+        let ratio = plan_exact / bf.exact;
+        worst.update(ratio, &inst.name);
+        min_ratio = min_ratio.min(ratio);
+        println!(
+            "{}: plan S̄={:?} exact={plan_exact:.9e} (MILP {:.9e}, {milp_ms:.0} ms, {} binaries) | BF S̄={:?} {:.9e} (LP {:.9e}; {} LPs, {bf_ms:.0} ms) | LP at plan S̄ {:.9e} | ratio {ratio:.6} delay {:.1} s",
+            inst.name,
+            plan_soc.iter().map(|s| format!("{s:.5}")).collect::<Vec<_>>(),
+            plan.solver.objective_ah,
+            plan.solver.binaries,
+            bf.soc.iter().map(|s| format!("{s:.5}")).collect::<Vec<_>>(),
+            bf.exact,
+            bf.lp_value,
+            oracle.lps,
+            at_plan.as_ref().map_or(f64::NAN, |p| p.lp_value),
+            plan.estimate.total_delay_s,
+        );
+        let below_tol = PER_GROUP_BELOW_REL * bf.exact.abs() + EVAL_ABS;
+        if plan_exact < bf.exact - below_tol {
+            failures.push(format!(
+                "{}: plan exact {plan_exact} is below the brute force {} (ratio {ratio})",
+                inst.name, bf.exact
+            ));
+        }
+        if plan_exact > PER_GROUP_BAR * bf.exact {
+            failures.push(format!(
+                "{}: plan exact {plan_exact} > {PER_GROUP_BAR}·BF {} (ratio {ratio})",
+                inst.name, bf.exact
+            ));
+        }
+        match at_plan {
+            Some(p) => {
+                if plan_exact < p.lp_value - (LP_REL * p.lp_value.abs() + EVAL_ABS) {
+                    failures.push(format!(
+                        "{}: plan exact {plan_exact} is below the LP {} at its own S̄ {plan_soc:?}",
+                        inst.name, p.lp_value
+                    ));
+                }
+            }
+            None => failures.push(format!(
+                "{}: the plan's S̄ {plan_soc:?} is not reachable",
+                inst.name
+            )),
+        }
+    }
+    println!(
+        "per-group mode, {}: {count} instances, plan/BF in [{min_ratio:.6}, {:.6}] (worst: {}), {total_lps} LPs, {:.1} s",
+        if whole_horizon { "whole_horizon" } else { "idle_only" },
+        worst.ratio,
+        worst.name,
+        started.elapsed().as_secs_f64()
+    );
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+#[test]
+fn per_group_mode_matches_fixed_soc_lps_whole_horizon() {
+    run_per_group(3, true, 12);
+}
+
+#[test]
+fn per_group_mode_matches_fixed_soc_lps_idle_only() {
+    run_per_group(4, false, 12);
+}
+
+// ---------------------------------------------------------------------------------------------
+// The evaluator itself.
+
+/// This file's evaluator and the engine's simulation + exact objective agree on random
+/// decisions (both modes, both calendar forms, with delays and with idle).
+#[test]
+fn evaluator_matches_engine_on_random_decisions() {
+    let mut rng = ChaCha8Rng::seed_from_u64(99);
+    let mut checked = 0;
+    for (family, per_group, whole) in [
+        (1, false, true),
+        (2, false, false),
+        (3, true, true),
+        (4, true, false),
+    ] {
+        for idx in 0..12 {
+            let inst = random_instance(family, idx, per_group, whole);
+            let n = inst.n();
+            for _ in 0..50 {
+                let (s0, decs) = if per_group {
+                    let mut prev = inst.s0;
+                    let decs: Vec<Dec> = (0..n)
+                        .map(|i| {
+                            let lo = inst.soc_lo(i).max(prev - inst.delta_soc[i]);
+                            let soc = rng.random_range(lo..=MAX_SOC);
+                            prev = soc;
+                            Dec {
+                                soc,
+                                speed: rng.random_range(SPEED.0..=SPEED.1),
+                                c_rate: rng.random_range(C_RATE.0..=C_RATE.1),
+                            }
+                        })
+                        .collect();
+                    (inst.s0, decs)
+                } else {
+                    let soc = rng.random_range(inst.paper_soc()..=MAX_SOC);
+                    let d = Dec {
+                        soc,
+                        speed: rng.random_range(SPEED.0..=SPEED.1),
+                        c_rate: rng.random_range(C_RATE.0..=C_RATE.1),
+                    };
+                    (soc, vec![d; n])
+                };
+                let mine = evaluate(&inst, s0, &decs);
+                assert!(mine.feasible, "{}: {decs:?}", inst.name);
+                let engine = engine_exact(&inst, s0, &decs);
+                assert!(
+                    close(mine.total, engine, EVAL_REL, EVAL_ABS),
+                    "{}: {decs:?}: evaluator {} vs engine {engine}",
+                    inst.name,
+                    mine.total
+                );
+                checked += 1;
+            }
+        }
+    }
+    assert_eq!(checked, 4 * 12 * 50);
+}

@@ -1,0 +1,557 @@
+//! The HTTP contract against a real server on 127.0.0.1:0 with a real SQLite file
+//! (issue 3, "must show" 1, 2, 3, 5, 6).
+
+mod service_common;
+
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Arc;
+
+use amr_planner::model::{self, PlanRequest, PlanResult, SolveError, SolveErrorCode};
+use serde_json::{json, Value};
+use service_common::{assert_problem, Gate, Options, TestServer, PAPER_5};
+
+/// |a − b| within an absolute-plus-relative tolerance.
+fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-9 + 1e-9 * b.abs()
+}
+
+/// Every number of two JSON values agrees within [`close`]; other values are equal.
+fn assert_numbers_match(got: &Value, want: &Value, path: &str) {
+    match (got, want) {
+        (Value::Number(g), Value::Number(w)) => {
+            let (g, w) = (g.as_f64().unwrap(), w.as_f64().unwrap());
+            assert!(close(g, w), "{path}: {g} != {w}");
+        }
+        (Value::Object(g), Value::Object(w)) => {
+            assert_eq!(
+                g.keys().collect::<Vec<_>>(),
+                w.keys().collect::<Vec<_>>(),
+                "{path}"
+            );
+            for (k, wv) in w {
+                assert_numbers_match(&g[k], wv, &format!("{path}.{k}"));
+            }
+        }
+        (Value::Array(g), Value::Array(w)) => {
+            assert_eq!(g.len(), w.len(), "{path}");
+            for (i, (gv, wv)) in g.iter().zip(w).enumerate() {
+                assert_numbers_match(gv, wv, &format!("{path}[{i}]"));
+            }
+        }
+        _ => assert_eq!(got, want, "{path}"),
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn paper5_is_queued_solved_listed_and_charted() {
+    let server = TestServer::start(Options::default()).await;
+    let r = server.post_plan(PAPER_5).await;
+    assert_eq!(r.status(), 202);
+    let location = r.headers()["location"].to_str().unwrap().to_string();
+    let accepted: Value = r.json().await.unwrap();
+    let id = accepted["id"].as_str().unwrap();
+    assert_eq!(location, format!("/plans/{id}"));
+    assert_eq!(accepted["status"], "queued");
+    assert!(accepted["result"].is_null() && accepted["error"].is_null());
+
+    let plan = server.wait_final(id).await;
+    assert_eq!(plan["status"], "succeeded", "{plan}");
+    for field in ["created_at", "started_at", "finished_at"] {
+        let t = plan[field].as_str().unwrap();
+        assert!(
+            chrono::DateTime::parse_from_rfc3339(t).is_ok() && t.ends_with('Z'),
+            "{t}"
+        );
+    }
+
+    // The stored request is the normalised one, and the result is the engine's on it.
+    let expected_request = model::parse_request(PAPER_5.as_bytes())
+        .unwrap()
+        .normalized()
+        .unwrap();
+    let request: PlanRequest = serde_json::from_value(plan["request"].clone()).unwrap();
+    assert_eq!(request, expected_request);
+    let engine = serde_json::to_value(model::solve(&expected_request).unwrap()).unwrap();
+    let got = &plan["result"];
+    for part in [
+        "decisions",
+        "objective",
+        "schedule",
+        "estimate",
+        "baseline",
+        "savings",
+        "coefficients",
+        "approximation",
+    ] {
+        assert_numbers_match(&got[part], &engine[part], part);
+    }
+    for stat in [
+        "status",
+        "objective_ah",
+        "best_bound_ah",
+        "variables",
+        "binaries",
+        "constraints",
+    ] {
+        assert_numbers_match(&got["solver"][stat], &engine["solver"][stat], stat);
+    }
+    // The whole result parses as the engine's type (nothing missing, nothing extra).
+    let _: PlanResult = serde_json::from_value(got.clone()).unwrap();
+    assert!(close(
+        got["decisions"]["target_soc"].as_f64().unwrap(),
+        0.59
+    ));
+
+    // The list shows it.
+    let list: Value = server
+        .client
+        .get(server.url("/plans"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(list["plans"][0]["id"], id);
+    assert_eq!(list["plans"][0]["status"], "succeeded");
+    assert!(list["plans"][0].get("request").is_none());
+    assert!(list["next_cursor"].is_null());
+
+    // The chart is an SVG.
+    let r = server
+        .client
+        .get(server.url(&format!("/plans/{id}/soc.svg")))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 200);
+    assert_eq!(r.headers()["content-type"], "image/svg+xml");
+    let svg = r.text().await.unwrap();
+    assert!(svg.contains("<svg") && svg.trim_end().ends_with("</svg>"));
+    if let Some(path) = std::env::var_os("SOC_SVG_OUT") {
+        std::fs::write(path, &svg).unwrap();
+    }
+
+    // Results are rows a reporting tool can query, not only JSON.
+    let db = server.db().await;
+    let rows: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM schedule_entries WHERE plan_id = ?")
+        .bind(id)
+        .fetch_one(&db)
+        .await
+        .unwrap();
+    assert_eq!(rows, 10, "5 plan rows and 5 baseline rows");
+    let estimates: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM estimates WHERE plan_id = ?")
+        .bind(id)
+        .fetch_one(&db)
+        .await
+        .unwrap();
+    assert_eq!(estimates, 2);
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn every_error_is_a_problem() {
+    let server = TestServer::start(Options::default()).await;
+    let c = &server.client;
+
+    let body = assert_problem(server.post_plan("{\"task_groups\": [").await, 400).await;
+    assert_eq!(body["title"], "Malformed JSON");
+
+    let r = c
+        .post(server.url("/plans"))
+        .header("content-type", "text/plain")
+        .body(PAPER_5)
+        .send()
+        .await
+        .unwrap();
+    assert_problem(r, 415).await;
+    let r = c
+        .post(server.url("/plans"))
+        .body(PAPER_5)
+        .send()
+        .await
+        .unwrap();
+    assert_problem(r, 415).await;
+
+    let unknown =
+        r#"{"task_groups": [{"distance_m": 1000, "window_s": 3600}], "vehicle": {"capacity": 10}}"#;
+    let body = assert_problem(server.post_plan(unknown).await, 422).await;
+    assert!(body["errors"][0]["field"].as_str().unwrap().starts_with("vehicle"), "{body}");
+    assert!(body["errors"][0]["message"]
+        .as_str()
+        .unwrap()
+        .contains("capacity"));
+
+    let mut negative: Value = serde_json::from_str(PAPER_5).unwrap();
+    negative["task_groups"][2]["distance_m"] = json!(-5);
+    let body = assert_problem(server.post_plan(&negative.to_string()).await, 422).await;
+    let fields: Vec<&str> = body["errors"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e["field"].as_str().unwrap())
+        .collect();
+    assert_eq!(fields, ["task_groups[2].distance_m"], "{body}");
+
+    let r = c
+        .get(server.url("/plans/no-such-plan"))
+        .send()
+        .await
+        .unwrap();
+    assert_problem(r, 404).await;
+    let r = c
+        .get(server.url("/plans/no-such-plan/soc.svg"))
+        .send()
+        .await
+        .unwrap();
+    assert_problem(r, 404).await;
+    let r = c
+        .delete(server.url("/plans/no-such-plan"))
+        .send()
+        .await
+        .unwrap();
+    assert_problem(r, 404).await;
+    let r = c.get(server.url("/no/such/route")).send().await.unwrap();
+    assert_problem(r, 404).await;
+
+    let r = c.put(server.url("/plans")).send().await.unwrap();
+    let allow = r
+        .headers()
+        .get("allow")
+        .map(|v| v.to_str().unwrap().to_string());
+    assert_problem(r, 405).await;
+    assert!(allow.unwrap_or_default().contains("POST"));
+
+    let big = format!(
+        "{{\"label\": \"{}\", \"task_groups\": []}}",
+        "x".repeat(amr_planner::http::BODY_LIMIT_BYTES)
+    );
+    assert_problem(server.post_plan(&big).await, 413).await;
+
+    let r = c.get(server.url("/plans?limit=0")).send().await.unwrap();
+    assert_eq!(assert_problem(r, 422).await["errors"][0]["field"], "limit");
+    let r = c
+        .get(server.url("/plans?status=sleeping"))
+        .send()
+        .await
+        .unwrap();
+    assert_problem(r, 400).await;
+    let r = c.get(server.url("/plans?cursor=%%%")).send().await.unwrap();
+    assert_problem(r, 400).await;
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn idempotency_key_replays_and_rejects_another_body() {
+    let server = TestServer::start(Options::default()).await;
+    let post = |key: &'static str, body: String| {
+        let c = server.client.clone();
+        let url = server.url("/plans");
+        async move {
+            c.post(url)
+                .header("content-type", "application/json")
+                .header("idempotency-key", key)
+                .body(body)
+                .send()
+                .await
+                .unwrap()
+        }
+    };
+    let first = post("key-sequential", PAPER_5.to_string()).await;
+    assert_eq!(first.status(), 202);
+    let first: Value = first.json().await.unwrap();
+    let again = post("key-sequential", PAPER_5.to_string()).await;
+    assert_eq!(again.status(), 202);
+    let again: Value = again.json().await.unwrap();
+    assert_eq!(first["id"], again["id"]);
+
+    // Concurrent identical requests: one plan.
+    let racers: Vec<_> = (0..8)
+        .map(|_| tokio::spawn(post("key-concurrent", PAPER_5.to_string())))
+        .collect();
+    let mut ids = Vec::new();
+    for racer in racers {
+        let r = racer.await.unwrap();
+        assert_eq!(r.status(), 202);
+        let plan: Value = r.json().await.unwrap();
+        ids.push(plan["id"].as_str().unwrap().to_string());
+    }
+    ids.dedup();
+    assert_eq!(ids.len(), 1, "{ids:?}");
+    assert_ne!(ids[0], first["id"].as_str().unwrap());
+
+    // The same key with another body.
+    let other = PAPER_5.replace("five task groups", "another label");
+    let body = assert_problem(post("key-sequential", other).await, 422).await;
+    assert!(body["title"].as_str().unwrap().contains("Idempotency-Key"));
+
+    let db = server.db().await;
+    let plans: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM plans")
+        .fetch_one(&db)
+        .await
+        .unwrap();
+    let jobs: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM jobs")
+        .fetch_one(&db)
+        .await
+        .unwrap();
+    assert_eq!((plans, jobs), (2, 2));
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn full_queue_answers_503_and_stores_nothing() {
+    let gate = Gate::new();
+    let server = TestServer::start(Options {
+        workers: 1,
+        queue_capacity: 2,
+        solve: gate.solve(),
+    })
+    .await;
+    // One plan held running by the gate, then two queued fill the queue.
+    let running = server.accept(PAPER_5).await;
+    server.wait_for(&running, |s| s == "running").await;
+    server.accept(PAPER_5).await;
+    server.accept(PAPER_5).await;
+
+    let r = server.post_plan(PAPER_5).await;
+    let retry_after: u64 = r.headers()["retry-after"]
+        .to_str()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(retry_after > 0);
+    assert_problem(r, 503).await;
+
+    let db = server.db().await;
+    for table in ["plans", "jobs"] {
+        let n: i64 = sqlx::query_scalar(&format!("SELECT COUNT(*) FROM {table}"))
+            .fetch_one(&db)
+            .await
+            .unwrap();
+        assert_eq!(n, 3, "{table}");
+    }
+    gate.open();
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn cancel_a_queued_and_a_running_plan() {
+    let gate = Gate::new();
+    let server = TestServer::start(Options {
+        workers: 1,
+        solve: gate.solve(),
+        ..Options::default()
+    })
+    .await;
+    let running = server.accept(PAPER_5).await;
+    server.wait_for(&running, |s| s == "running").await;
+    let queued = server.accept(PAPER_5).await;
+    assert_eq!(server.get_plan(&queued).await["status"], "queued");
+
+    let cancel = |id: String| {
+        let c = server.client.clone();
+        let url = server.url(&format!("/plans/{id}"));
+        async move { c.delete(url).send().await.unwrap() }
+    };
+    for id in [&queued, &running] {
+        let r = cancel(id.clone()).await;
+        assert_eq!(r.status(), 200);
+        let plan: Value = r.json().await.unwrap();
+        assert_eq!(plan["status"], "cancelled");
+        assert!(plan["finished_at"].is_string());
+    }
+
+    // Let the running solve finish; its result is discarded. A later plan on the only
+    // worker succeeding shows that the worker has moved past it.
+    gate.open();
+    let later = server.accept(PAPER_5).await;
+    assert_eq!(server.wait_final(&later).await["status"], "succeeded");
+    for id in [&queued, &running] {
+        let plan = server.get_plan(id).await;
+        assert_eq!(plan["status"], "cancelled");
+        assert!(plan["result"].is_null());
+    }
+    assert!(server.get_plan(&queued).await["started_at"].is_null());
+    let db = server.db().await;
+    let results: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM plan_results")
+        .fetch_one(&db)
+        .await
+        .unwrap();
+    assert_eq!(results, 1, "only the later plan has a result");
+
+    // A finished plan cannot be cancelled; a cancelled one has no chart.
+    assert_problem(cancel(later.clone()).await, 409).await;
+    assert_problem(cancel(running.clone()).await, 409).await;
+    let r = server
+        .client
+        .get(server.url(&format!("/plans/{running}/soc.svg")))
+        .send()
+        .await
+        .unwrap();
+    assert_problem(r, 409).await;
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn solve_failures_fail_the_plan_and_the_worker_lives_on() {
+    let calls = Arc::new(AtomicUsize::new(0));
+    let counted = calls.clone();
+    let server = TestServer::start(Options {
+        workers: 1,
+        solve: Arc::new(move |req: &PlanRequest| -> Result<PlanResult, SolveError> {
+            match req.label.as_deref() {
+                Some("panic") => panic!("injected panic"),
+                Some("infeasible") => Err(SolveError {
+                    code: SolveErrorCode::Infeasible,
+                    detail: "group g3 cannot be done".into(),
+                }),
+                Some("flaky") => {
+                    counted.fetch_add(1, Ordering::SeqCst);
+                    Err(SolveError {
+                        code: SolveErrorCode::SolverError,
+                        detail: "HiGHS failed".into(),
+                    })
+                }
+                _ => model::solve(req),
+            }
+        }),
+        ..Options::default()
+    })
+    .await;
+    let labelled = |label: &str| {
+        let mut v: Value = serde_json::from_str(PAPER_5).unwrap();
+        v["label"] = json!(label);
+        v.to_string()
+    };
+    let panic = server.accept(&labelled("panic")).await;
+    let infeasible = server.accept(&labelled("infeasible")).await;
+    let flaky = server.accept(&labelled("flaky")).await;
+    let fine = server.accept(PAPER_5).await;
+
+    let plan = server.wait_final(&panic).await;
+    assert_eq!(plan["status"], "failed");
+    assert_eq!(plan["error"]["code"], "solver_error");
+    assert!(!plan["error"]["detail"]
+        .as_str()
+        .unwrap()
+        .contains("injected"));
+
+    let plan = server.wait_final(&infeasible).await;
+    assert_eq!(plan["status"], "failed");
+    assert_eq!(plan["error"]["code"], "infeasible");
+    assert_eq!(plan["error"]["detail"], "group g3 cannot be done");
+
+    let plan = server.wait_final(&flaky).await;
+    assert_eq!(plan["status"], "failed");
+    assert_eq!(plan["error"]["code"], "solver_error");
+    assert_eq!(
+        calls.load(Ordering::SeqCst),
+        3,
+        "solver_error is tried 3 times"
+    );
+
+    assert_eq!(server.wait_final(&fine).await["status"], "succeeded");
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn list_pages_with_a_cursor() {
+    let gate = Gate::new();
+    let server = TestServer::start(Options {
+        workers: 1,
+        solve: gate.solve(),
+        ..Options::default()
+    })
+    .await;
+    let mut ids = Vec::new();
+    for _ in 0..5 {
+        ids.push(server.accept(PAPER_5).await);
+    }
+    ids.reverse(); // newest first
+    let mut seen = Vec::new();
+    let mut url = server.url("/plans?limit=2");
+    loop {
+        let r = server.client.get(&url).send().await.unwrap();
+        assert_eq!(r.status(), 200);
+        let link = r
+            .headers()
+            .get("link")
+            .map(|v| v.to_str().unwrap().to_string());
+        let page: Value = r.json().await.unwrap();
+        for p in page["plans"].as_array().unwrap() {
+            seen.push(p["id"].as_str().unwrap().to_string());
+        }
+        match page["next_cursor"].as_str() {
+            Some(cursor) => {
+                let link = link.expect("a Link header with the next page");
+                assert!(
+                    link.contains(cursor) && link.ends_with("rel=\"next\""),
+                    "{link}"
+                );
+                url = server.url(&format!("/plans?limit=2&cursor={cursor}"));
+            }
+            None => break,
+        }
+    }
+    assert_eq!(seen, ids);
+    let queued: Value = server
+        .client
+        .get(server.url("/plans?status=running"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(queued["plans"].as_array().unwrap().len(), 1);
+    gate.open();
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn operations_routes() {
+    let server = TestServer::start(Options::default()).await;
+    let c = &server.client;
+    let id = server.accept(PAPER_5).await;
+    server.wait_final(&id).await;
+    assert_eq!(
+        c.get(server.url("/healthz")).send().await.unwrap().status(),
+        200
+    );
+    assert_eq!(
+        c.get(server.url("/readyz")).send().await.unwrap().status(),
+        200
+    );
+    let metrics = c
+        .get(server.url("/metrics"))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    for name in [
+        "amr_planner_queue_depth",
+        "amr_planner_plans{status=\"succeeded\"}",
+        "amr_planner_solve_seconds_bucket",
+        "amr_planner_http_request_duration_seconds_bucket",
+    ] {
+        assert!(metrics.contains(name), "{name} missing from\n{metrics}");
+    }
+    let served: Value = c
+        .get(server.url("/openapi.json"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(
+        served,
+        serde_json::to_value(amr_planner::http::openapi()).unwrap()
+    );
+    let docs = c.get(server.url("/docs/")).send().await.unwrap();
+    assert_eq!(docs.status(), 200);
+    assert!(docs.text().await.unwrap().contains("swagger"));
+    server.stop().await;
+}
