@@ -88,12 +88,14 @@ fn paper5() -> PlanRequest {
         .unwrap()
 }
 
-/// The full MILP with the rectangle method on S̄ (paper mode would otherwise fix S̄
-/// at its provably optimal lower bound, which leaves no product to approximate).
+/// The paper's full MILP with the rectangle method on S̄·Δt_{N+1}. By default paper
+/// mode fixes S̄ at its provably optimal lower bound, and the dominance bounds prove
+/// that no paper-5 group can end late, either of which leaves no product to approximate.
 fn with(form: RectangleForm) -> MilpOptions {
     MilpOptions {
         rectangles: form,
         fix_paper_soc: false,
+        dominance_bounds: false,
         ..MilpOptions::default()
     }
 }

@@ -58,6 +58,9 @@ pub struct MilpOptions {
     /// optimal (S̄ changes no time and no charge amount, and every calendar term grows
     /// with it). The products with S̄ then become linear and exact, and the MILP an LP.
     pub fix_paper_soc: bool,
+    /// Tighten the time bounds by dominance when lateness is costly enough (see
+    /// [`lateness_is_dominated`]): a group that ends late drives and charges at full speed.
+    pub dominance_bounds: bool,
 }
 
 impl Default for MilpOptions {
@@ -67,6 +70,7 @@ impl Default for MilpOptions {
             tangent_points: DEFAULT_TANGENT_POINTS,
             warm_start: true,
             fix_paper_soc: true,
+            dominance_bounds: true,
         }
     }
 }
@@ -364,7 +368,23 @@ struct Bounds {
     delay_hi: Vec<f64>,
 }
 
-fn bounds(req: &PlanRequest, phys: &Physics) -> Bounds {
+/// True when being late is so costly that a group that ends late always drives at v^U
+/// and charges at c^U: the delay weight beats the largest calendar gain of a slower
+/// second, b_s·(S_max − S_min), plus the largest charge-term gain of a slower second of
+/// charging, max_i K_i·β·(c^U)²·e^{β(c^U−1)}/3600 (the derivative of K·q·e^{β(c−1)} in t_c).
+pub fn lateness_is_dominated(req: &PlanRequest, phys: &Physics) -> bool {
+    let v = &req.vehicle;
+    let c_hi = v.c_rate.max;
+    let k_max = phys
+        .delta_soc
+        .iter()
+        .map(|&d| phys.charge_coefficient(v.reserve_soc, d))
+        .fold(0.0, f64::max);
+    let charge_gain = k_max * phys.beta * c_hi * c_hi * phys.c_rate_factor(c_hi) / 3600.0;
+    phys.delay_ah_per_s > phys.b_s * (v.max_soc - v.reserve_soc) + charge_gain
+}
+
+fn bounds(req: &PlanRequest, phys: &Physics, opts: &MilpOptions) -> Bounds {
     let v = &req.vehicle;
     let n = req.task_groups.len();
     let ds = &phys.delta_soc;
@@ -387,12 +407,14 @@ fn bounds(req: &PlanRequest, phys: &Physics) -> Bounds {
         .iter()
         .map(|g| g.distance_m / v.speed_mps.max)
         .collect();
-    let drive_hi: Vec<f64> = req
+    let mut drive_hi: Vec<f64> = req
         .task_groups
         .iter()
         .map(|g| g.distance_m / v.speed_mps.min)
         .collect();
-    let (mut charge_lo, mut charge_hi) = (Vec::with_capacity(n), Vec::with_capacity(n));
+    let mut charge_lo = Vec::with_capacity(n);
+    let mut charge_hi = Vec::with_capacity(n);
+    let mut charge_fast_hi = Vec::with_capacity(n);
     for i in 0..n {
         let (q_lo, q_hi) = if paper {
             (ds[i], ds[i])
@@ -409,14 +431,31 @@ fn bounds(req: &PlanRequest, phys: &Physics) -> Bounds {
         };
         charge_lo.push(3600.0 * q_lo / v.c_rate.max);
         charge_hi.push(3600.0 * q_hi / v.c_rate.min);
+        charge_fast_hi.push(3600.0 * q_hi / v.c_rate.max);
+    }
+    let dominated = opts.dominance_bounds && lateness_is_dominated(req, phys);
+    if dominated {
+        // A group that ends on time fits its drive and its charge in its window; one that
+        // ends late drives at v^U and charges at c^U. Either way these bounds hold for
+        // every schedule that can be optimal.
+        for i in 0..n {
+            let xi = req.task_groups[i].window_s;
+            drive_hi[i] = drive_hi[i].min((xi - charge_lo[i]).max(drive_lo[i]));
+            charge_hi[i] = charge_hi[i].min((xi - drive_lo[i]).max(charge_fast_hi[i]));
+        }
     }
     let idle_hi: Vec<f64> = (0..n)
         .map(|i| (req.task_groups[i].window_s - drive_lo[i] - charge_lo[i]).max(0.0))
         .collect();
+    // The max{} recursion at the slowest times a late group can have.
     let mut delay_hi = vec![0.0; n + 1];
     for i in 0..n {
-        delay_hi[i + 1] =
-            (delay_hi[i] + drive_hi[i] + charge_hi[i] - req.task_groups[i].window_s).max(0.0);
+        let busy = if dominated {
+            drive_lo[i] + charge_fast_hi[i]
+        } else {
+            drive_hi[i] + charge_hi[i]
+        };
+        delay_hi[i + 1] = (delay_hi[i] + busy - req.task_groups[i].window_s).max(0.0);
     }
     Bounds {
         soc_lo,
@@ -484,7 +523,7 @@ pub fn solve_milp(
     let v = &req.vehicle;
     let n = req.task_groups.len();
     let ds = &phys.delta_soc;
-    let b = bounds(req, phys);
+    let b = bounds(req, phys, opts);
     let (start_soc, start_decisions) = warm_start(req, phys, &b);
     let st: Simulation = simulate(req, phys, start_soc, &start_decisions);
     let sched = &st.schedule;
