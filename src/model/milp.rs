@@ -26,6 +26,15 @@ use super::types::{
 const OBJECTIVE_SCALE: f64 = 1000.0;
 /// Default number of tangent planes of the C-rate perspective cuts (MODEL.md §4).
 pub const DEFAULT_TANGENT_POINTS: usize = 16;
+/// HiGHS primal heuristics switched off on every solve (the warm start stands in for them).
+const PRIMAL_HEURISTICS: &[&str] = &[
+    "mip_heuristic_run_root_reduced_cost",
+    "mip_heuristic_run_zi_round",
+    "mip_heuristic_run_shifting",
+    "mip_heuristic_run_rins",
+    "mip_heuristic_run_rens",
+    "mip_heuristic_run_feasibility_jump",
+];
 /// A range narrower than this (relative) is treated as a single value: the product is then linear.
 const DEGENERATE: f64 = 1e-12;
 
@@ -771,6 +780,17 @@ pub fn solve_milp(
         .map_err(option_error)?;
     model
         .try_set_option("mip_rel_gap", req.solver.mip_rel_gap)
+        .map_err(option_error)?;
+    // HiGHS always holds the warm start as an incumbent, so its primal heuristics
+    // (RINS, RENS, feasibility jump, …) mostly spend time: without them the same
+    // optima come about 2× faster (docs/performance.md).
+    for heuristic in PRIMAL_HEURISTICS {
+        model
+            .try_set_option(*heuristic, false)
+            .map_err(option_error)?;
+    }
+    model
+        .try_set_option("mip_heuristic_effort", 0.0)
         .map_err(option_error)?;
     if opts.warm_start {
         model
