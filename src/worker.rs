@@ -190,7 +190,7 @@ async fn run_job(ctx: &WorkerContext, owner: &str, job: ClaimedJob) -> Result<St
         },
         Ok(Err(panic)) => {
             error!(
-                panic = panic_text(&panic),
+                panic = panic_text(&*panic),
                 "the solve panicked; the plan fails"
             );
             JobOutcome::Failed(SolveError {

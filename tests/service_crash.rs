@@ -48,7 +48,9 @@ impl Server {
                 }
             }
         });
-        let addr = rx.recv_timeout(DEADLINE).expect("the server logs its address");
+        let addr = rx
+            .recv_timeout(DEADLINE)
+            .expect("the server logs its address");
         Server {
             child,
             base: format!("http://{addr}"),
@@ -124,9 +126,20 @@ async fn sigkill_while_solving_loses_no_plan_and_solves_none_twice() {
         .unwrap();
     let at_kill = statuses(&pool).await;
     assert_eq!(at_kill.len(), PLANS, "every accepted plan was stored");
-    let done_at_kill: Vec<_> = at_kill.iter().filter(|p| p.1 == "succeeded").cloned().collect();
-    let running_at_kill: Vec<_> = at_kill.iter().filter(|p| p.1 == "running").map(|p| p.0.clone()).collect();
-    assert!(done_at_kill.len() < PLANS, "the kill came before the queue was drained");
+    let done_at_kill: Vec<_> = at_kill
+        .iter()
+        .filter(|p| p.1 == "succeeded")
+        .cloned()
+        .collect();
+    let running_at_kill: Vec<_> = at_kill
+        .iter()
+        .filter(|p| p.1 == "running")
+        .map(|p| p.0.clone())
+        .collect();
+    assert!(
+        done_at_kill.len() < PLANS,
+        "the kill came before the queue was drained"
+    );
     eprintln!(
         "at SIGKILL: {} succeeded, {} running, {} queued",
         done_at_kill.len(),
@@ -138,11 +151,18 @@ async fn sigkill_while_solving_loses_no_plan_and_solves_none_twice() {
     let second = Server::spawn(&db, 2);
     let start = Instant::now();
     loop {
-        let succeeded = count(&pool, "SELECT COUNT(*) FROM plans WHERE status = 'succeeded'").await;
+        let succeeded = count(
+            &pool,
+            "SELECT COUNT(*) FROM plans WHERE status = 'succeeded'",
+        )
+        .await;
         if succeeded == PLANS as i64 {
             break;
         }
-        assert!(start.elapsed() < DEADLINE, "only {succeeded} succeeded after the restart");
+        assert!(
+            start.elapsed() < DEADLINE,
+            "only {succeeded} succeeded after the restart"
+        );
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
     let recovered = Instant::now().duration_since(start);
@@ -154,15 +174,24 @@ async fn sigkill_while_solving_loses_no_plan_and_solves_none_twice() {
     sorted_ids.sort();
     assert_eq!(after_ids, sorted_ids, "no plan lost, none added");
     // One result per plan, and the plans done before the kill were not solved again.
-    assert_eq!(count(&pool, "SELECT COUNT(*) FROM plan_results").await, PLANS as i64);
-    assert_eq!(count(&pool, "SELECT COUNT(*) FROM estimates").await, 2 * PLANS as i64);
+    assert_eq!(
+        count(&pool, "SELECT COUNT(*) FROM plan_results").await,
+        PLANS as i64
+    );
+    assert_eq!(
+        count(&pool, "SELECT COUNT(*) FROM estimates").await,
+        2 * PLANS as i64
+    );
     assert_eq!(
         count(&pool, "SELECT COUNT(*) FROM schedule_entries").await,
         10 * PLANS as i64
     );
     for before in &done_at_kill {
         let now = after.iter().find(|p| p.0 == before.0).unwrap();
-        assert_eq!(now, before, "a plan finished before the kill was touched again");
+        assert_eq!(
+            now, before,
+            "a plan finished before the kill was touched again"
+        );
     }
     for p in &after {
         let expected = if running_at_kill.contains(&p.0) { 2 } else { 1 };
@@ -207,7 +236,10 @@ async fn sigterm_shuts_down_cleanly_and_keeps_queued_jobs() {
         if let Some(status) = server.child.try_wait().unwrap() {
             break status;
         }
-        assert!(start.elapsed() < DEADLINE, "the server did not stop after SIGTERM");
+        assert!(
+            start.elapsed() < DEADLINE,
+            "the server did not stop after SIGTERM"
+        );
         tokio::time::sleep(Duration::from_millis(20)).await;
     };
     assert!(status.success(), "exit status {status:?}");
@@ -217,9 +249,16 @@ async fn sigterm_shuts_down_cleanly_and_keeps_queued_jobs() {
         .unwrap();
     let running = count(&pool, "SELECT COUNT(*) FROM plans WHERE status = 'running'").await;
     let total = count(&pool, "SELECT COUNT(*) FROM plans").await;
-    let finished = count(&pool, "SELECT COUNT(*) FROM plans WHERE status = 'succeeded'").await;
+    let finished = count(
+        &pool,
+        "SELECT COUNT(*) FROM plans WHERE status = 'succeeded'",
+    )
+    .await;
     let queued = count(&pool, "SELECT COUNT(*) FROM plans WHERE status = 'queued'").await;
-    assert_eq!(running, 0, "the running solve finished within the grace period");
+    assert_eq!(
+        running, 0,
+        "the running solve finished within the grace period"
+    );
     assert_eq!(total, 60);
     assert_eq!(finished + queued, 60);
     eprintln!("after SIGTERM: {finished} succeeded, {queued} still queued");
