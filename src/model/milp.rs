@@ -70,6 +70,9 @@ pub struct MilpOptions {
     /// Tighten the time bounds by dominance when lateness is costly enough (see
     /// [`lateness_is_dominated`]): a group that ends late drives and charges at full speed.
     pub dominance_bounds: bool,
+    /// Per-group mode: improve the MILP's plan on the exact objective by alternating
+    /// the two exact LPs (target SOCs fixed, times fixed); see `polish.rs`.
+    pub polish: bool,
 }
 
 impl Default for MilpOptions {
@@ -80,6 +83,7 @@ impl Default for MilpOptions {
             warm_start: true,
             fix_paper_soc: true,
             dominance_bounds: true,
+            polish: true,
         }
     }
 }
@@ -111,9 +115,9 @@ struct Product {
 }
 
 /// Column values of a HiGHS solution, readable through good_lp expressions.
-struct Columns<'a> {
-    index: &'a HashMap<Variable, usize>,
-    values: &'a [f64],
+pub(crate) struct Columns<'a> {
+    pub(crate) index: &'a HashMap<Variable, usize>,
+    pub(crate) values: &'a [f64],
 }
 
 impl Solution for Columns<'_> {
@@ -346,13 +350,13 @@ impl Builder {
 }
 
 /// ψ(c) = c·e^{β(c−1)} and ψ'(c) = e^{β(c−1)}(1 + βc).
-fn psi(beta: f64, c: f64) -> (f64, f64) {
+pub(crate) fn psi(beta: f64, c: f64) -> (f64, f64) {
     let e = (beta * (c - 1.0)).exp();
     (c * e, e * (1.0 + beta * c))
 }
 
 /// Tangent points c_k evenly spaced over [c^L, c^U], both ends included.
-fn tangent_points(c_lo: f64, c_hi: f64, k: usize) -> Vec<f64> {
+pub(crate) fn tangent_points(c_lo: f64, c_hi: f64, k: usize) -> Vec<f64> {
     if degenerate(c_lo, c_hi) || k < 2 {
         return vec![c_lo];
     }
@@ -393,16 +397,17 @@ pub fn lateness_is_dominated(req: &PlanRequest, phys: &Physics) -> bool {
     phys.delay_ah_per_s > phys.b_s * (v.max_soc - v.reserve_soc) + charge_gain
 }
 
-fn bounds(req: &PlanRequest, phys: &Physics, opts: &MilpOptions) -> Bounds {
+/// lo_i of S̄_i (MODEL.md §4): S_min + ΔS_{i+1}, and max(S_min, S_end) for the last group;
+/// in paper mode S_min + max ΔS_i for all.
+pub fn soc_lower_bounds(req: &PlanRequest, phys: &Physics) -> Vec<f64> {
     let v = &req.vehicle;
     let n = req.task_groups.len();
     let ds = &phys.delta_soc;
-    let (s_min, s_max) = (v.reserve_soc, v.max_soc);
-    let paper = req.decisions == DecisionMode::Paper;
+    let s_min = v.reserve_soc;
     let paper_lo = s_min + ds.iter().cloned().fold(0.0, f64::max);
-    let soc_lo: Vec<f64> = (0..n)
+    (0..n)
         .map(|i| {
-            if paper {
+            if req.decisions == DecisionMode::Paper {
                 paper_lo
             } else if i + 1 < n {
                 s_min + ds[i + 1]
@@ -410,7 +415,16 @@ fn bounds(req: &PlanRequest, phys: &Physics, opts: &MilpOptions) -> Bounds {
                 s_min.max(v.final_soc.unwrap_or(v.initial_soc))
             }
         })
-        .collect();
+        .collect()
+}
+
+fn bounds(req: &PlanRequest, phys: &Physics, opts: &MilpOptions) -> Bounds {
+    let v = &req.vehicle;
+    let n = req.task_groups.len();
+    let ds = &phys.delta_soc;
+    let s_max = v.max_soc;
+    let paper = req.decisions == DecisionMode::Paper;
+    let soc_lo = soc_lower_bounds(req, phys);
     let drive_lo: Vec<f64> = req
         .task_groups
         .iter()
@@ -748,50 +762,19 @@ pub fn solve_milp(
         * (charge_term + calendar + phys.delay_ah_per_s * delay_sum + constant * one);
 
     // Hand the model to HiGHS.
-    let index: HashMap<Variable, usize> = m
-        .vars
-        .iter_variables_with_def()
-        .enumerate()
-        .map(|(i, (var, _))| (var, i))
-        .collect();
     let variables = m.start.len() as u64;
     let constraints = m.rows.len() as u64;
     let binaries = m.binaries;
     let start = std::mem::take(&mut m.start);
-    let mut problem = m.vars.minimise(objective.clone()).using(highs);
-    for row in std::mem::take(&mut m.rows) {
-        problem.add_constraint(row);
-    }
-    let mut model = problem
-        .try_into_inner()
-        .map_err(|e| solver_error(&e.to_string()))?;
-    // Silence HiGHS; one thread per solve, set the same way every time (the service
-    // parallelises across solves, and HiGHS refuses a thread change once its scheduler runs).
-    let option_error = |e: highs::TrySetOptionError| solver_error(&format!("{e:?}"));
-    model
-        .try_set_option("output_flag", false)
-        .map_err(option_error)?;
-    model.try_set_option("threads", 1).map_err(option_error)?;
-    model
-        .try_set_option("parallel", "off")
-        .map_err(option_error)?;
-    model
-        .try_set_option("time_limit", req.solver.time_limit_s)
-        .map_err(option_error)?;
-    model
-        .try_set_option("mip_rel_gap", req.solver.mip_rel_gap)
-        .map_err(option_error)?;
-    // HiGHS always holds the warm start as an incumbent, so its primal heuristics
-    // (RINS, RENS, feasibility jump, …) mostly spend time: without them the same
-    // optima come about 2× faster (docs/performance.md).
-    for heuristic in PRIMAL_HEURISTICS {
-        model
-            .try_set_option(*heuristic, false)
-            .map_err(option_error)?;
-    }
-    model
-        .try_set_option("mip_heuristic_effort", 0.0)
-        .map_err(option_error)?;
+    let rows = std::mem::take(&mut m.rows);
+    let vars = std::mem::replace(&mut m.vars, ProblemVariables::new());
+    let (mut model, index) = highs_model(
+        vars,
+        &objective,
+        rows,
+        req.solver.time_limit_s,
+        req.solver.mip_rel_gap,
+    )?;
     if opts.warm_start {
         model
             .try_set_solution(Some(&start), None, None, None)
@@ -937,7 +920,57 @@ pub fn solve_milp(
     })
 }
 
-fn solver_error(detail: &str) -> SolveError {
+/// Hands a model to HiGHS with the settings every solve uses: silent, one thread
+/// (set the same way every time: the service parallelises across solves, and HiGHS
+/// refuses a thread change once its scheduler runs), the time limit and gap, and the
+/// primal heuristics off (the warm start is the incumbent; without them the same optima
+/// come about 2× faster, docs/performance.md). Returns the model and the column of
+/// every variable.
+pub(crate) fn highs_model(
+    vars: ProblemVariables,
+    objective: &Expression,
+    rows: Vec<Constraint>,
+    time_limit_s: f64,
+    mip_rel_gap: f64,
+) -> Result<(highs::Model, HashMap<Variable, usize>), SolveError> {
+    let index: HashMap<Variable, usize> = vars
+        .iter_variables_with_def()
+        .enumerate()
+        .map(|(i, (var, _))| (var, i))
+        .collect();
+    let mut problem = vars.minimise(objective.clone()).using(highs);
+    for row in rows {
+        problem.add_constraint(row);
+    }
+    let mut model = problem
+        .try_into_inner()
+        .map_err(|e| solver_error(&e.to_string()))?;
+    let option_error = |e: highs::TrySetOptionError| solver_error(&format!("{e:?}"));
+    model
+        .try_set_option("output_flag", false)
+        .map_err(option_error)?;
+    model.try_set_option("threads", 1).map_err(option_error)?;
+    model
+        .try_set_option("parallel", "off")
+        .map_err(option_error)?;
+    model
+        .try_set_option("time_limit", time_limit_s)
+        .map_err(option_error)?;
+    model
+        .try_set_option("mip_rel_gap", mip_rel_gap)
+        .map_err(option_error)?;
+    for heuristic in PRIMAL_HEURISTICS {
+        model
+            .try_set_option(*heuristic, false)
+            .map_err(option_error)?;
+    }
+    model
+        .try_set_option("mip_heuristic_effort", 0.0)
+        .map_err(option_error)?;
+    Ok((model, index))
+}
+
+pub(crate) fn solver_error(detail: &str) -> SolveError {
     SolveError {
         code: SolveErrorCode::SolverError,
         detail: format!("the solver failed: {detail}"),

@@ -6,6 +6,7 @@
 
 pub mod degradation;
 pub mod milp;
+pub mod polish;
 pub mod simulate;
 pub mod types;
 pub mod validate;
@@ -25,7 +26,11 @@ pub fn solve(req: &PlanRequest) -> Result<PlanResult, SolveError> {
 /// Solves a normalised request with explicit formulation knobs (benchmarks and tests).
 pub fn solve_with(req: &PlanRequest, opts: &MilpOptions) -> Result<PlanResult, SolveError> {
     let phys = Physics::new(req);
-    let out = milp::solve_milp(req, &phys, opts)?;
+    let mut out = milp::solve_milp(req, &phys, opts)?;
+    if opts.polish && req.decisions == DecisionMode::PerGroup {
+        let soc_lo = milp::soc_lower_bounds(req, &phys);
+        out.decisions = polish::polish(req, &phys, &soc_lo, out.decisions).0;
+    }
 
     // MODEL.md §5: simulate exactly, recompute the objective, measure the approximations.
     let sim = simulate(req, &phys, out.initial_soc, &out.decisions);
