@@ -10,6 +10,7 @@ const HEIGHT: u32 = 480;
 const PLAN_COLOUR: RGBColor = RGBColor(31, 119, 180);
 const BASELINE_COLOUR: RGBColor = RGBColor(255, 127, 14);
 const RESERVE_COLOUR: RGBColor = RGBColor(214, 39, 40);
+const RELEASE_COLOUR: RGBColor = RGBColor(44, 160, 44);
 
 /// The corners of a schedule's SOC curve, as (hours since plan start, SOC).
 ///
@@ -75,13 +76,14 @@ fn draw(
         .x_desc("time since plan start (h)")
         .y_desc("SOC")
         .light_line_style(WHITE.mix(0.0))
+        .bold_line_style(BLACK.mix(0.08))
         .draw()?;
 
     for (i, e) in result.schedule.iter().enumerate() {
         let x = e.release_s / 3600.0;
         let series = chart.draw_series(std::iter::once(PathElement::new(
             vec![(x, 0.0), (x, 1.0)],
-            BLACK.mix(0.25).stroke_width(1),
+            RELEASE_COLOUR.stroke_width(1),
         )))?;
         if i == 0 {
             series
@@ -91,7 +93,7 @@ fn draw(
         chart.draw_series(std::iter::once(Text::new(
             e.id.clone(),
             (x, 0.98),
-            ("sans-serif", 12).into_font().color(&BLACK.mix(0.6)),
+            ("sans-serif", 12).into_font().color(&RELEASE_COLOUR),
         )))?;
     }
     chart
@@ -122,7 +124,7 @@ fn draw(
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], PLAN_COLOUR));
     chart
         .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
+        .position(SeriesLabelPosition::LowerLeft)
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK.mix(0.4))
         .draw()?;

@@ -11,6 +11,14 @@ use std::time::{Duration, Instant};
 use serde_json::Value;
 
 const PAPER_5: &str = include_str!("../examples/paper-5.json");
+
+/// The case study in per-group mode: a real MILP (tens of ms, against about 1 ms in
+/// paper mode, which is an LP), so that the queue is still busy when the server is killed.
+fn per_group_request() -> String {
+    let mut v: Value = serde_json::from_str(PAPER_5).unwrap();
+    v["decisions"] = Value::from("per_group");
+    v.to_string()
+}
 const DEADLINE: Duration = Duration::from_secs(120);
 const PLANS: usize = 100;
 
@@ -84,13 +92,14 @@ async fn sigkill_while_solving_loses_no_plan_and_solves_none_twice() {
     let db = dir.path().join("plans.db");
     let client = reqwest::Client::new();
 
+    let body = per_group_request();
     let mut first = Server::spawn(&db, 1);
     let mut ids = Vec::new();
     for _ in 0..PLANS {
         let r = client
             .post(format!("{}/plans", first.base))
             .header("content-type", "application/json")
-            .body(PAPER_5)
+            .body(body.clone())
             .send()
             .await
             .unwrap();
@@ -208,7 +217,7 @@ async fn sigkill_while_solving_loses_no_plan_and_solves_none_twice() {
             .await
             .unwrap();
         assert_eq!(plan["status"], "succeeded");
-        assert!(plan["result"]["decisions"]["target_soc"].is_number());
+        assert_eq!(plan["result"]["schedule"].as_array().unwrap().len(), 5);
     }
 }
 
@@ -217,12 +226,13 @@ async fn sigterm_shuts_down_cleanly_and_keeps_queued_jobs() {
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("plans.db");
     let client = reqwest::Client::new();
+    let body = per_group_request();
     let mut server = Server::spawn(&db, 1);
     for _ in 0..60 {
         let r = client
             .post(format!("{}/plans", server.base))
             .header("content-type", "application/json")
-            .body(PAPER_5)
+            .body(body.clone())
             .send()
             .await
             .unwrap();
