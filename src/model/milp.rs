@@ -73,6 +73,8 @@ pub struct MilpOptions {
     /// Per-group mode: improve the MILP's plan on the exact objective by alternating
     /// the two exact LPs (target SOCs fixed, times fixed); see `polish.rs`.
     pub polish: bool,
+    /// Let HiGHS print its log on stdout (diagnosis only).
+    pub highs_log: bool,
 }
 
 impl Default for MilpOptions {
@@ -84,6 +86,7 @@ impl Default for MilpOptions {
             fix_paper_soc: true,
             dominance_bounds: true,
             polish: true,
+            highs_log: false,
         }
     }
 }
@@ -547,7 +550,12 @@ pub fn solve_milp(
     let n = req.task_groups.len();
     let ds = &phys.delta_soc;
     let b = bounds(req, phys, opts);
-    let (start_soc, start_decisions) = warm_start(req, phys, &b);
+    let (start_soc, mut start_decisions) = warm_start(req, phys, &b);
+    if opts.polish && req.decisions == DecisionMode::PerGroup {
+        // A polished start is a far better incumbent: HiGHS then spends its time on the
+        // bound instead of on finding plans.
+        start_decisions = super::polish::polish(req, phys, &b.soc_lo, start_decisions).0;
+    }
     let st: Simulation = simulate(req, phys, start_soc, &start_decisions);
     let sched = &st.schedule;
     let horizon: f64 = req.task_groups.iter().map(|g| g.window_s).sum();
@@ -775,6 +783,13 @@ pub fn solve_milp(
         req.solver.time_limit_s,
         req.solver.mip_rel_gap,
     )?;
+    if opts.highs_log {
+        for flag in ["output_flag", "log_to_console"] {
+            model
+                .try_set_option(flag, true)
+                .map_err(|e| solver_error(&format!("{e:?}")))?;
+        }
+    }
     if opts.warm_start {
         model
             .try_set_solution(Some(&start), None, None, None)

@@ -20,6 +20,9 @@ use super::types::{CalendarForm, PlanRequest};
 const MAX_ROUNDS: usize = 6;
 /// Tangent planes of the C-rate perspective in the polishing LPs.
 const CUTS: usize = 2 * DEFAULT_TANGENT_POINTS;
+/// Time limit of one polishing LP, in s. The LPs take milliseconds (N = 10) to about a
+/// second (N = 1000); the request's limit is the MILP's and does not apply to them.
+const LP_TIME_LIMIT_S: f64 = 10.0;
 /// A round that gains less than this (relative) ends the polishing.
 const MIN_GAIN: f64 = 1e-9;
 
@@ -76,13 +79,12 @@ fn charge_cuts(
 
 /// Solves an LP; `None` when HiGHS does not end optimal.
 fn solve_lp(
-    req: &PlanRequest,
     vars: ProblemVariables,
     objective: &Expression,
     rows: Vec<good_lp::Constraint>,
     read: impl FnOnce(&Columns) -> Vec<GroupDecision>,
 ) -> Option<Vec<GroupDecision>> {
-    let (model, index) = highs_model(vars, objective, rows, req.solver.time_limit_s, 0.0).ok()?;
+    let (model, index) = highs_model(vars, objective, rows, LP_TIME_LIMIT_S, 0.0).ok()?;
     let solved = model.try_solve().ok()?;
     if solved.status() != HighsModelStatus::Optimal
         || solved.primal_solution_status() != HighsSolutionStatus::Feasible
@@ -157,7 +159,7 @@ fn times_lp(
         drive.push(t);
         prev = target;
     }
-    solve_lp(req, vars, &objective, rows, |cols| {
+    solve_lp(vars, &objective, rows, |cols| {
         (0..current.len())
             .map(|i| {
                 let t = cols.value(drive[i]);
@@ -228,7 +230,7 @@ fn socs_lp(
         socs.push((s, e.charge_s));
         prev = s.into();
     }
-    solve_lp(req, vars, &objective, rows, |cols| {
+    solve_lp(vars, &objective, rows, |cols| {
         let mut before = v.initial_soc;
         socs.iter()
             .enumerate()
