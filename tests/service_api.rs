@@ -309,24 +309,43 @@ async fn full_queue_answers_503_and_stores_nothing() {
     let gate = Gate::new();
     let server = TestServer::start(Options {
         workers: 1,
-        queue_capacity: 2,
+        queue_capacity: 5,
         solve: gate.solve(),
     })
     .await;
-    // One plan held running by the gate, then two queued fill the queue.
+    // One plan held running by the gate, then 20 concurrent POSTs race for 5 places.
     let running = server.accept(PAPER_5).await;
     server.wait_for(&running, |s| s == "running").await;
-    server.accept(PAPER_5).await;
-    server.accept(PAPER_5).await;
-
-    let r = server.post_plan(PAPER_5).await;
-    let retry_after: u64 = r.headers()["retry-after"]
-        .to_str()
-        .unwrap()
-        .parse()
-        .unwrap();
-    assert!(retry_after > 0);
-    assert_problem(r, 503).await;
+    let racers: Vec<_> = (0..20)
+        .map(|_| {
+            let c = server.client.clone();
+            let url = server.url("/plans");
+            tokio::spawn(async move {
+                c.post(url)
+                    .header("content-type", "application/json")
+                    .body(PAPER_5)
+                    .send()
+                    .await
+                    .unwrap()
+            })
+        })
+        .collect();
+    let mut accepted = 0;
+    for racer in racers {
+        let r = racer.await.unwrap();
+        if r.status() == 202 {
+            accepted += 1;
+            continue;
+        }
+        let retry_after: u64 = r.headers()["retry-after"]
+            .to_str()
+            .unwrap()
+            .parse()
+            .unwrap();
+        assert!(retry_after > 0);
+        assert_problem(r, 503).await;
+    }
+    assert_eq!(accepted, 5, "the queue holds exactly its capacity");
 
     let db = server.db().await;
     for table in ["plans", "jobs"] {
@@ -334,7 +353,10 @@ async fn full_queue_answers_503_and_stores_nothing() {
             .fetch_one(&db)
             .await
             .unwrap();
-        assert_eq!(n, 3, "{table}");
+        assert_eq!(
+            n, 6,
+            "{table}: the running plan and the 5 queued ones, no more"
+        );
     }
     gate.open();
     server.stop().await;
