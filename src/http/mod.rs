@@ -13,9 +13,11 @@ use std::time::Duration;
 
 use axum::extract::{DefaultBodyLimit, Request};
 use axum::http::StatusCode;
+use axum::response::IntoResponse;
 use axum::Router;
 use metrics_exporter_prometheus::PrometheusHandle;
 use tokio::sync::{watch, Notify};
+use tower_http::catch_panic::CatchPanicLayer;
 use tower_http::timeout::TimeoutLayer;
 use tower_http::trace::{DefaultOnResponse, TraceLayer};
 use utoipa::OpenApi;
@@ -86,7 +88,7 @@ pub fn openapi_json() -> String {
 
 /// The whole application: every route of API.md, Swagger UI at `/docs`, and the layers
 /// that give each request a span, metrics, a time limit, a body limit and
-/// problem+json errors.
+/// problem+json errors (a panicking handler answers a 500 problem).
 pub fn app(state: AppState) -> Router {
     let (router, openapi) = api_router().split_for_parts();
     router
@@ -94,6 +96,9 @@ pub fn app(state: AppState) -> Router {
         .fallback(not_found)
         .with_state(state)
         .layer(DefaultBodyLimit::max(BODY_LIMIT_BYTES))
+        .layer(CatchPanicLayer::custom(|_panic| {
+            ApiError::Internal("a handler panicked".into()).into_response()
+        }))
         .layer(TimeoutLayer::with_status_code(
             StatusCode::REQUEST_TIMEOUT,
             REQUEST_TIMEOUT,
