@@ -1,0 +1,155 @@
+//! The store's queue semantics, step by step without a server: claims, the lease
+//! fence that keeps a requeued job to one result, and the attempt limit.
+
+use std::sync::atomic::AtomicUsize;
+use std::sync::Arc;
+use std::time::Duration;
+
+use amr_planner::model::{self, PlanRequest};
+use amr_planner::store::{Enqueued, JobOutcome, NewPlan, PlanStatus, Store};
+use amr_planner::worker::{self, Step, WorkerContext, MAX_ATTEMPTS};
+use tokio::sync::Notify;
+
+const PAPER_5: &str = include_str!("../examples/paper-5.json");
+/// Long enough for any claim in these tests.
+const LONG: Duration = Duration::from_secs(600);
+/// Expires before the next statement.
+const EXPIRED: Duration = Duration::ZERO;
+
+fn request() -> PlanRequest {
+    model::parse_request(PAPER_5.as_bytes())
+        .unwrap()
+        .normalized()
+        .unwrap()
+}
+
+async fn store() -> (Store, tempfile::TempDir) {
+    let dir = tempfile::tempdir().unwrap();
+    let url = format!("sqlite://{}", dir.path().join("plans.db").display());
+    (Store::connect(&url).await.unwrap(), dir)
+}
+
+async fn enqueue(store: &Store) -> String {
+    let plan = NewPlan {
+        request: request(),
+        idempotency_key: None,
+        body_sha256: "0".repeat(64),
+    };
+    match store.enqueue(plan, 100).await.unwrap() {
+        Enqueued::Created(record) => record.id,
+        other => panic!("expected a new plan, got {other:?}"),
+    }
+}
+
+/// Waits until a lease given with [`EXPIRED`] is in the past on the millisecond clock.
+async fn let_leases_expire() {
+    tokio::time::sleep(Duration::from_millis(5)).await;
+}
+
+#[tokio::test]
+async fn a_requeued_job_keeps_one_result() {
+    let (store, _dir) = store().await;
+    let id = enqueue(&store).await;
+
+    let first = store.claim("worker-a", EXPIRED).await.unwrap().unwrap();
+    assert_eq!((first.plan_id.as_str(), first.attempt), (id.as_str(), 1));
+    assert!(
+        store.claim("worker-b", LONG).await.unwrap().is_none(),
+        "one claim per job"
+    );
+
+    // worker-a goes silent; its lease expires and the job is queued again.
+    let_leases_expire().await;
+    let recovered = store.requeue_expired(MAX_ATTEMPTS).await.unwrap();
+    assert_eq!((recovered.requeued, recovered.failed), (1, 0));
+    assert_eq!(
+        store.get(&id).await.unwrap().unwrap().status,
+        PlanStatus::Queued
+    );
+    let second = store.claim("worker-b", LONG).await.unwrap().unwrap();
+    assert_eq!(second.attempt, 2);
+
+    // Both solve; only the lease holder's result is written.
+    let result = Box::new(model::solve(&first.request).unwrap());
+    assert!(!store.heartbeat(&id, "worker-a", LONG).await.unwrap());
+    let late = JobOutcome::Succeeded(result.clone());
+    assert!(!store.finish(&id, "worker-a", &late).await.unwrap());
+    assert!(store
+        .finish(&id, "worker-b", &JobOutcome::Succeeded(result.clone()))
+        .await
+        .unwrap());
+    assert!(!store
+        .finish(&id, "worker-b", &JobOutcome::Succeeded(result.clone()))
+        .await
+        .unwrap());
+
+    let plan = store.get(&id).await.unwrap().unwrap();
+    assert_eq!(plan.status, PlanStatus::Succeeded);
+    assert_eq!(plan.attempts, 2);
+    assert_eq!(
+        plan.result.as_ref(),
+        Some(&*result),
+        "rows read back to the same result"
+    );
+}
+
+#[tokio::test]
+async fn a_job_whose_worker_dies_three_times_fails() {
+    let (store, _dir) = store().await;
+    let id = enqueue(&store).await;
+    for attempt in 1..=MAX_ATTEMPTS {
+        let job = store.claim("dying", EXPIRED).await.unwrap().unwrap();
+        assert_eq!(job.attempt, attempt);
+        let_leases_expire().await;
+        let recovered = store.requeue_expired(MAX_ATTEMPTS).await.unwrap();
+        let expected = if attempt < MAX_ATTEMPTS {
+            (1, 0)
+        } else {
+            (0, 1)
+        };
+        assert_eq!((recovered.requeued, recovered.failed), expected);
+    }
+    let plan = store.get(&id).await.unwrap().unwrap();
+    assert_eq!(plan.status, PlanStatus::Failed);
+    let error = plan.error.unwrap();
+    assert_eq!(error.code, model::SolveErrorCode::SolverError);
+    assert!(error.detail.contains("interrupted"), "{}", error.detail);
+    assert!(store.claim("late", LONG).await.unwrap().is_none());
+}
+
+#[tokio::test]
+async fn run_once_drains_the_queue_in_order() {
+    let (store, _dir) = store().await;
+    let ids = [enqueue(&store).await, enqueue(&store).await];
+    let ctx = WorkerContext {
+        store: store.clone(),
+        wake: Arc::new(Notify::new()),
+        solve: worker::engine(),
+        lease: LONG,
+        instance: "test".into(),
+        alive: Arc::new(AtomicUsize::new(0)),
+    };
+    for id in &ids {
+        let step = worker::run_once(&ctx, "test-w0").await.unwrap();
+        assert_eq!(
+            step,
+            Step::Completed {
+                plan_id: id.clone()
+            }
+        );
+    }
+    assert_eq!(
+        worker::run_once(&ctx, "test-w0").await.unwrap(),
+        Step::EmptyQueue
+    );
+    for id in &ids {
+        let plan = store.get(id).await.unwrap().unwrap();
+        assert_eq!(plan.status, PlanStatus::Succeeded);
+        assert_eq!(plan.attempts, 1);
+        assert_eq!(
+            plan.request,
+            request(),
+            "the stored request reads back bit for bit"
+        );
+    }
+}
