@@ -15,6 +15,9 @@ use utoipa::ToSchema;
 use crate::model::{FieldError, SolveError, SolveErrorCode};
 use crate::store::StoreError;
 
+/// Detail of a 404 for a path no route matches.
+pub const NO_SUCH_ROUTE: &str = "no such route";
+
 /// Media type of every error body.
 pub const PROBLEM_JSON: &str = "application/problem+json";
 
@@ -222,18 +225,22 @@ pub async fn problem_for_bare_errors(request: Request, next: Next) -> Response {
     if !(status.is_client_error() || status.is_server_error()) || is_problem {
         return response;
     }
-    let detail = match status {
-        StatusCode::METHOD_NOT_ALLOWED => "this route does not take that method".to_string(),
-        StatusCode::NOT_FOUND => "no such route".to_string(),
-        StatusCode::REQUEST_TIMEOUT => "the request took too long".to_string(),
-        StatusCode::PAYLOAD_TOO_LARGE => {
-            format!("the body is over {} bytes", super::BODY_LIMIT_BYTES)
-        }
-        s if s.is_server_error() => "the server failed to handle the request".to_string(),
-        s => s.canonical_reason().unwrap_or("error").to_string(),
+    let error = match status {
+        StatusCode::NOT_FOUND => ApiError::NotFound(NO_SUCH_ROUTE.into()),
+        StatusCode::PAYLOAD_TOO_LARGE => ApiError::PayloadTooLarge,
+        _ => ApiError::Http {
+            status,
+            detail: match status {
+                StatusCode::METHOD_NOT_ALLOWED => "this route does not take that method",
+                StatusCode::REQUEST_TIMEOUT => "the request took too long",
+                s if s.is_server_error() => "the server failed to handle the request",
+                s => s.canonical_reason().unwrap_or("error"),
+            }
+            .into(),
+        },
     };
     let (mut parts, _) = response.into_parts();
-    let problem = ApiError::Http { status, detail }.problem();
+    let problem = error.problem();
     parts
         .headers
         .insert(header::CONTENT_TYPE, HeaderValue::from_static(PROBLEM_JSON));

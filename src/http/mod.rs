@@ -120,5 +120,5 @@ pub fn app(state: AppState) -> Router {
 }
 
 async fn not_found() -> ApiError {
-    ApiError::NotFound("no such route".into())
+    ApiError::NotFound(error::NO_SUCH_ROUTE.into())
 }
