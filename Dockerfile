@@ -13,12 +13,14 @@ COPY Cargo.toml Cargo.lock ./
 COPY src src
 COPY migrations migrations
 COPY benches benches
+COPY examples examples
 RUN cargo build --release --locked --bin amr-planner
 
-# Runtime: a slim Debian of the same release, a non-root user, the database on a volume.
+# Runtime: a slim Debian of the same release (the binary links libstdc++ for HiGHS),
+# a non-root user, the database on a volume.
 FROM debian:bookworm-slim
 RUN apt-get update \
- && apt-get install -y --no-install-recommends ca-certificates curl \
+ && apt-get install -y --no-install-recommends ca-certificates curl libstdc++6 \
  && rm -rf /var/lib/apt/lists/* \
  && useradd --system --uid 10001 --user-group --create-home --home-dir /var/lib/amr-planner amr
 COPY --from=builder /src/target/release/amr-planner /usr/local/bin/amr-planner
