@@ -176,13 +176,7 @@ async fn every_error_is_a_problem() {
     let unknown =
         r#"{"task_groups": [{"distance_m": 1000, "window_s": 3600}], "vehicle": {"capacity": 10}}"#;
     let body = assert_problem(server.post_plan(unknown).await, 422).await;
-    assert!(
-        body["errors"][0]["field"]
-            .as_str()
-            .unwrap()
-            .starts_with("vehicle"),
-        "{body}"
-    );
+    assert_eq!(body["errors"][0]["field"], "vehicle.capacity", "{body}");
     assert!(body["errors"][0]["message"]
         .as_str()
         .unwrap()
