@@ -2,21 +2,31 @@
 //!
 //! On seeded random small instances shaped like `shared/scenarios/paper-5.json`:
 //!
-//! - **paper mode**: an exhaustive search over (v, c) on a fine grid, refined by a shrinking
-//!   local grid, at the lowest feasible S̄ = S_min + max ΔS_i, each point evaluated by this
-//!   file's own exact evaluator (MODEL.md §2 timeline, §4 objective);
-//! - **per-group mode** (N ≤ 3): for each target-SOC vector S̄ of a grid, refined by a pattern
-//!   search, an LP (good_lp + HiGHS, written here) over the drive, charge, delay and idle times.
+//! - **paper mode** (N = 1–5, plus the paper-5 scenario): an exhaustive search over (v, c) on
+//!   an 81 × 81 grid, refined by nested golden-section searches (the objective is convex in
+//!   1/v, 1/c), at the lowest feasible S̄ = S_min + max ΔS_i, each point evaluated by this
+//!   file's own exact evaluator (MODEL.md §2 timeline, §4 objective); higher S̄ are checked
+//!   to be no better;
+//! - **per-group mode** (N ≤ 3): for each target-SOC vector S̄ of a grid, refined by pattern
+//!   searches from every discrete local minimum of the grid, an LP (good_lp + HiGHS, written
+//!   here) over the drive, charge, delay and idle times.
 //!   With S̄ fixed every q_i is fixed, the products S̄_i·(time) are linear, and the charge term
 //!   is the perspective of ψ(c) = c·e^{β(c−1)}, represented by 200 tangent cuts. When delay is
 //!   cheaper than idling at a lower SOC (λ/3600 ≤ b_s·(S_max − S_min), MODEL.md §4), the
 //!   no-late-idling complementarity is not automatic; the fixed-S̄ problem is then the minimum
 //!   of one LP per complementarity pattern (each group either on time or without idle).
+//!   Every LP's decisions are simulated exactly and must reproduce its value; the plan must
+//!   also be no better than the LP at its own S̄ (a lower bound for any plan with that S̄).
 //!
 //! The plan's exact objective must be ≥ the brute force (up to numerical tolerance) and within
 //! 1 % of it in paper mode and 2 % in per-group mode, for both calendar forms. The evaluator's
 //! physics is derived here from MODEL.md's formulas and defaults, and is checked against the
 //! engine's coefficients and against the engine's `simulate` + `exact_objective`.
+//!
+//! 2 × 13 paper-mode and 2 × 12 per-group instances run by default (about 15 s in release on
+//! 2 busy cores, ~18 000 LPs); `AMR_BF_INSTANCES=100` runs 100 per family. One known engine
+//! issue (per-group idle_only, default grid) is kept as an ignored test: see
+//! `per_group_idle_only_zero_idle_rectangle_bias`.
 
 use std::time::Instant;
 
@@ -78,8 +88,11 @@ const EVAL_REL: f64 = 1e-9;
 const EVAL_ABS: f64 = 1e-12;
 /// "Never below the brute force": paper mode refines (v, c) to ~1e-13 of their ranges.
 const PAPER_BELOW_REL: f64 = 1e-9;
-/// Per-group mode refines S̄ to steps of 1e-7 and solves LPs with HiGHS's tolerances.
+/// Per-group mode refines S̄ to steps of 1e-8 and solves LPs with HiGHS's tolerances (the
+/// cut gap bound is added to it). The absolute part covers instances whose optimum costs
+/// nothing, where the last 1e-8 step leaves a few seconds' worth of idle (~1e-11 Ah).
 const PER_GROUP_BELOW_REL: f64 = 1e-6;
+const PER_GROUP_BELOW_ABS: f64 = 1e-10;
 /// LP value against the exact simulation of its decisions (beyond the cut gap bound).
 const LP_REL: f64 = 1e-8;
 
@@ -336,6 +349,11 @@ struct Eval {
     feasible: bool,
 }
 
+/// A charge below this SOC is numerical noise and takes no time: the engine's convention
+/// (`simulate::NO_CHARGE_SOC`), which MODEL.md leaves open. The brute force's pattern search
+/// lands on such charges (q_i = 0 is a kink of the objective).
+const NO_CHARGE_SOC: f64 = 1e-9;
+
 fn evaluate(inst: &Instance, s0: f64, decs: &[Dec]) -> Eval {
     const FEAS: f64 = 1e-9;
     let mut feasible = true;
@@ -351,7 +369,7 @@ fn evaluate(inst: &Instance, s0: f64, decs: &[Dec]) -> Eval {
         let q = d.soc - low;
         feasible &= low >= RESERVE_SOC - FEAS && d.soc <= MAX_SOC + FEAS && q >= -FEAS;
         feasible &= d.speed >= SPEED.0 * (1.0 - FEAS) && d.speed <= SPEED.1 * (1.0 + FEAS);
-        let charge_s = if q > 0.0 {
+        let charge_s = if q > NO_CHARGE_SOC {
             feasible &= d.c_rate >= C_RATE.0 * (1.0 - FEAS) && d.c_rate <= C_RATE.1 * (1.0 + FEAS);
             charge += inst.k_charge[i] * q * (inst.beta * (d.c_rate - 1.0)).exp();
             3600.0 * q / d.c_rate
@@ -479,9 +497,42 @@ fn check_plan(inst: &Instance, plan: &PlanResult, failures: &mut Vec<String>) ->
 // ---------------------------------------------------------------------------------------------
 // Paper mode: exhaustive search over (v, c) at a fixed S̄.
 
-/// Minimum of the exact objective over (v, c) at S̄ = `soc`, starting from S_0 = S̄:
-/// an 81 × 81 grid, then a 7 × 7 local grid that halves its step until it is ~1e-13 of the range.
-fn paper_search(inst: &Instance, soc: f64) -> (f64, Dec) {
+/// Golden-section search for the minimum of `f` over [a, b], to a bracket of `tol`; the ends
+/// are evaluated too, since optima often sit on a bound. Exact for convex (and unimodal) `f`.
+fn golden(a0: f64, b0: f64, tol: f64, f: impl Fn(f64) -> f64) -> (f64, f64) {
+    let g = (5f64.sqrt() - 1.0) / 2.0;
+    let (mut a, mut b) = (a0, b0);
+    let (mut x1, mut x2) = (b - g * (b - a), a + g * (b - a));
+    let (mut f1, mut f2) = (f(x1), f(x2));
+    while b - a > tol {
+        if f1 <= f2 {
+            b = x2;
+            (x2, f2) = (x1, f1);
+            x1 = b - g * (b - a);
+            f1 = f(x1);
+        } else {
+            a = x1;
+            (x1, f1) = (x2, f2);
+            x2 = a + g * (b - a);
+            f2 = f(x2);
+        }
+    }
+    [(f1, x1), (f2, x2), (f(a0), a0), (f(b0), b0)]
+        .into_iter()
+        .min_by(|p, q| p.0.total_cmp(&q.0))
+        .expect("four candidates")
+}
+
+/// Minimum of the exact objective over (v, c) at S̄ = `soc`, starting from S_0 = S̄.
+///
+/// First an exhaustive 81 × 81 grid over (v, c), bounds included. Then the refinement: with
+/// S̄ fixed, q_i = ΔS_i, and in the paces p = 1/v, r = 1/c the drive and charge times are
+/// linear, every Δt_i (the max{} recursion of affine maps) is convex, Σ t_wi = H + Δt_{N+1} −
+/// Σ (t_i + t_ci), ∫SOC dt = S̄·H_tot − Σ ΔS_i (t_i + t_ci)/2 and the charge term is A·e^{β(1/r − 1)}:
+/// the objective is convex in (p, r) in both calendar forms, and so is its minimum over p as a
+/// function of r. Nested golden-section searches (r outside, p inside) therefore find the
+/// minimum; the test asserts that they do not do worse than the grid.
+fn paper_search(inst: &Instance, soc: f64) -> (f64, Dec, f64) {
     let n = inst.n();
     let value = |v: f64, c: f64| {
         let d = Dec {
@@ -494,61 +545,54 @@ fn paper_search(inst: &Instance, soc: f64) -> (f64, Dec) {
         e.total
     };
     const G: usize = 81;
-    let (hv0, hc0) = (
-        (SPEED.1 - SPEED.0) / (G - 1) as f64,
-        (C_RATE.1 - C_RATE.0) / (G - 1) as f64,
-    );
-    let mut best = (f64::INFINITY, SPEED.1, C_RATE.1);
+    let mut grid_best = (f64::INFINITY, SPEED.1, C_RATE.1);
     for a in 0..G {
         for b in 0..G {
             let v = if a + 1 == G {
                 SPEED.1
             } else {
-                SPEED.0 + hv0 * a as f64
+                SPEED.0 + (SPEED.1 - SPEED.0) * a as f64 / (G - 1) as f64
             };
             let c = if b + 1 == G {
                 C_RATE.1
             } else {
-                C_RATE.0 + hc0 * b as f64
+                C_RATE.0 + (C_RATE.1 - C_RATE.0) * b as f64 / (G - 1) as f64
             };
             let f = value(v, c);
-            if f < best.0 {
-                best = (f, v, c);
+            if f < grid_best.0 {
+                grid_best = (f, v, c);
             }
         }
     }
-    let (mut hv, mut hc) = (hv0, hc0);
-    for _ in 0..400 {
-        if hv < 1e-13 * (SPEED.1 - SPEED.0) {
-            break;
-        }
-        let (_, v0, c0) = best;
-        let mut moved_to_edge = false;
-        for a in -3i32..=3 {
-            for b in -3i32..=3 {
-                let v = (v0 + hv * a as f64).clamp(SPEED.0, SPEED.1);
-                let c = (c0 + hc * b as f64).clamp(C_RATE.0, C_RATE.1);
-                let f = value(v, c);
-                if f < best.0 {
-                    best = (f, v, c);
-                    moved_to_edge = a.abs() == 3 || b.abs() == 3;
-                }
-            }
-        }
-        if !moved_to_edge {
-            hv *= 0.5;
-            hc *= 0.5;
-        }
-    }
-    let (f, v, c) = best;
-    (
-        f,
-        Dec {
-            soc,
-            speed: v,
-            c_rate: c,
-        },
-    )
+    let (p_lo, p_hi) = (1.0 / SPEED.1, 1.0 / SPEED.0);
+    let (r_lo, r_hi) = (1.0 / C_RATE.1, 1.0 / C_RATE.0);
+    let best_pace = |r: f64| {
+        golden(p_lo, p_hi, 1e-13 * (p_hi - p_lo), |p| {
+            value(1.0 / p, 1.0 / r)
+        })
+    };
+    let (f, r) = golden(r_lo, r_hi, 1e-13 * (r_hi - r_lo), |r| best_pace(r).0);
+    let (_, p) = best_pace(r);
+    let refined = Dec {
+        soc,
+        speed: 1.0 / p,
+        c_rate: 1.0 / r,
+    };
+    (f, refined, grid_best.0)
+}
+
+/// plan/BF, with objectives below 1e-10 Ah counted as 1e-10 Ah (an instance can cost nothing:
+/// no charge needed, no idle, no delay).
+fn ratio(plan: f64, bf: f64) -> f64 {
+    plan.max(PER_GROUP_BELOW_ABS) / bf.max(PER_GROUP_BELOW_ABS)
+}
+
+/// Number of instances per family: 12, or `AMR_BF_INSTANCES` for a longer exploration.
+fn instances() -> u64 {
+    std::env::var("AMR_BF_INSTANCES")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(12)
 }
 
 /// Worst plan/brute-force ratio of a family, for the summary.
@@ -567,13 +611,34 @@ impl Worst {
     }
 }
 
+/// The case study `shared/scenarios/paper-5.json` (MODEL.md §8: S̄ = 0.59).
+fn paper_five(whole_horizon: bool) -> Instance {
+    build(Params {
+        name: format!(
+            "paper-5 scenario, {}",
+            if whole_horizon { "whole" } else { "idle" }
+        ),
+        per_group: false,
+        whole_horizon,
+        distance_m: vec![9000.0, 14000.0, 18720.0, 11000.0, 7000.0],
+        window_s: vec![10800.0, 14400.0, 14400.0, 10800.0, 7200.0],
+        delay_weight_ah_per_h: None,
+        temperature_c: 25.0,
+        capacity_fade_ah: 0.0,
+        initial_soc: None,
+        final_soc: None,
+    })
+}
+
 fn run_paper(family: u64, whole_horizon: bool, count: u64) {
     let started = Instant::now();
     let mut failures = Vec::new();
     let mut worst = Worst::default();
     let mut min_ratio = f64::INFINITY;
-    for idx in 0..count {
-        let inst = random_instance(family, idx, false, whole_horizon);
+    let cases = std::iter::once(paper_five(whole_horizon))
+        .chain((0..count).map(|idx| random_instance(family, idx, false, whole_horizon)));
+    let count = count + 1;
+    for inst in cases {
         let t = Instant::now();
         let plan = match solve(&inst.req) {
             Ok(p) => p,
@@ -586,7 +651,13 @@ fn run_paper(family: u64, whole_horizon: bool, count: u64) {
         let plan_exact = check_plan(&inst, &plan, &mut failures);
 
         let s_lo = inst.paper_soc();
-        let (bf, best) = paper_search(&inst, s_lo);
+        let (bf, best, grid_bf) = paper_search(&inst, s_lo);
+        if bf > grid_bf * (1.0 + 1e-12) {
+            failures.push(format!(
+                "{}: the golden-section refinement {bf} is worse than the grid {grid_bf}: the objective is not convex in (1/v, 1/c)?",
+                inst.name
+            ));
+        }
         // The brute force's optimum, through the engine's simulation too.
         let engine_bf = engine_exact(&inst, s_lo, &vec![best; inst.n()]);
         if !close(engine_bf, bf, EVAL_REL, EVAL_ABS) {
@@ -598,7 +669,7 @@ fn run_paper(family: u64, whole_horizon: bool, count: u64) {
         // MODEL.md §8: S̄ only raises the cost, so the lowest S̄ is optimal.
         for k in 1..=4 {
             let s = s_lo + (MAX_SOC - s_lo) * k as f64 / 4.0;
-            let (f, _) = paper_search(&inst, s);
+            let (f, _, _) = paper_search(&inst, s);
             if f < bf * (1.0 - PAPER_BELOW_REL) {
                 failures.push(format!(
                     "{}: S̄ = {s} gives {f} < {bf} at the lowest S̄ {s_lo}",
@@ -606,7 +677,7 @@ fn run_paper(family: u64, whole_horizon: bool, count: u64) {
                 ));
             }
         }
-        let ratio = plan_exact / bf;
+        let ratio = ratio(plan_exact, bf);
         worst.update(ratio, &inst.name);
         min_ratio = min_ratio.min(ratio);
         let d = &plan.decisions;
@@ -648,12 +719,12 @@ fn run_paper(family: u64, whole_horizon: bool, count: u64) {
 
 #[test]
 fn paper_mode_matches_exhaustive_search_whole_horizon() {
-    run_paper(1, true, 12);
+    run_paper(1, true, instances());
 }
 
 #[test]
 fn paper_mode_matches_exhaustive_search_idle_only() {
-    run_paper(2, false, 12);
+    run_paper(2, false, instances());
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -671,13 +742,15 @@ fn cut_points() -> Vec<f64> {
         .collect()
 }
 
-/// Largest gap between ψ and its tangent envelope per unit of q: for a convex f between
-/// tangents at a < b, the gap is at most (b − a)(f'(b) − f'(a))/4.
+/// Largest under-estimate of the charge term by the cuts, per unit of K_i·q_i. The cut at c_k
+/// is K·(q/c)·[ψ(c_k) + ψ'(c_k)(c − c_k)] and η = K·(q/c)·ψ(c); for a convex f between tangents
+/// at a < b the gap is at most (b − a)(f'(b) − f'(a))/4, and q/c ≤ q/c^L.
 fn cut_gap(beta: f64) -> f64 {
     let c = cut_points();
     c.windows(2)
         .map(|w| (w[1] - w[0]) * (psi(beta, w[1]).1 - psi(beta, w[0]).1) / 4.0)
         .fold(0.0, f64::max)
+        / C_RATE.0
 }
 
 /// An LP solution at a fixed S̄: its value, its decisions and their exact value.
@@ -686,6 +759,12 @@ struct LpPoint {
     soc: Vec<f64>,
     lp_value: f64,
     exact: f64,
+    /// Bound on the cuts' under-estimate at this S̄: the exact fixed-S̄ optimum is at least
+    /// `exact − cut_gap`.
+    cut_gap: f64,
+    /// The smallest LP value over the complementarity patterns: a lower bound on every plan
+    /// with this S̄ (the cuts under-estimate the charge term).
+    lower_bound: f64,
     decs: Vec<Dec>,
 }
 
@@ -706,8 +785,14 @@ fn charges(inst: &Instance, soc: &[f64]) -> Option<Vec<f64>> {
 
 /// The LP at fixed S̄ (MODEL.md §2, §4 with S̄ fixed). `pattern`, when given, imposes
 /// complementarity: bit i set means group i+1 starts on time (Δt_{i+1} = 0), clear means no
-/// idle after group i (t_wi = 0). Returns the LP value and its decisions.
-fn solve_lp(inst: &Instance, soc: &[f64], q: &[f64], pattern: Option<u32>) -> (f64, Vec<Dec>) {
+/// idle after group i (t_wi = 0). Returns the LP value and its decisions; None when a pattern
+/// is infeasible (a group cannot be on time).
+fn solve_lp(
+    inst: &Instance,
+    soc: &[f64],
+    q: &[f64],
+    pattern: Option<u32>,
+) -> Option<(f64, Vec<Dec>)> {
     let n = inst.n();
     let mut vars = ProblemVariables::new();
     let drive: Vec<Variable> = (0..n)
@@ -733,7 +818,8 @@ fn solve_lp(inst: &Instance, soc: &[f64], q: &[f64], pattern: Option<u32>) -> (f
         })
         .collect();
     let on_time = |i: usize| pattern.map(|p| p & (1 << i) != 0);
-    // late[i] = Δt_{i+2}... i.e. the delay of the group after group i (index N−1: the overrun).
+    // late[i] is Δt_{i+1} of MODEL.md (1-based): the delay group i causes to the next group,
+    // and late[N−1] is the overrun past the horizon.
     let late: Vec<Variable> = (0..n)
         .map(|i| match on_time(i) {
             Some(true) => vars.add(variable().min(0.0).max(0.0)),
@@ -757,7 +843,8 @@ fn solve_lp(inst: &Instance, soc: &[f64], q: &[f64], pattern: Option<u32>) -> (f
     let mut prev = inst.s0;
     for i in 0..n {
         if let Some(e) = eta[i] {
-            objective += e;
+            // η_i is in µAh (see the cuts).
+            objective += e / LP_SCALE;
         }
         objective += inst.delay_per_s * late[i];
         let low = prev - inst.delta_soc[i];
@@ -773,11 +860,14 @@ fn solve_lp(inst: &Instance, soc: &[f64], q: &[f64], pattern: Option<u32>) -> (f
     if inst.whole_horizon {
         objective += inst.a_s * (inst.horizon_s() + late[n - 1]) + inst.b_s * soc_integral;
     }
+    // One thread, as the engine sets it (HiGHS refuses a change once its scheduler runs);
+    // presolve off, which makes these small LPs about 6× faster.
     let mut problem = vars
         .minimise(LP_SCALE * objective)
         .using(highs)
         .set_threads(1)
-        .set_parallel(good_lp::solvers::highs::HighsParallelType::Off);
+        .set_parallel(good_lp::solvers::highs::HighsParallelType::Off)
+        .set_presolve(good_lp::solvers::highs::HighsPresolveType::Off);
     problem.set_verbose(false);
     // Balance Δt_{i+1} − t_wi = Δt_i + t_i + t_ci − ξ_i (paper eqs. 9–10 without the max).
     for i in 0..n {
@@ -790,25 +880,28 @@ fn solve_lp(inst: &Instance, soc: &[f64], q: &[f64], pattern: Option<u32>) -> (f
             (late[i] - idle[i]).eq(before + drive[i] + charge_expr(i) - inst.window_s[i]),
         );
     }
-    // η_i ≥ K_i·[ψ'(c_k)·q_i + (ψ(c_k) − c_k ψ'(c_k))·t_ci/3600] (perspective of ψ).
+    // η_i ≥ K_i·[ψ'(c_k)·q_i + (ψ(c_k) − c_k ψ'(c_k))·t_ci/3600] (perspective of ψ), in µAh:
+    // in Ah these rows would be of the size of HiGHS's primal feasibility tolerance.
     for c in cut_points() {
         let (f, df) = psi(inst.beta, c);
         for i in 0..n {
             if let (Some(e), Some(tc)) = (eta[i], charge[i]) {
-                let k = inst.k_charge[i];
+                let k = LP_SCALE * inst.k_charge[i];
                 problem.add_constraint(
                     (Expression::from(e)).geq(k * df * q[i] + (k * (f - c * df) / 3600.0) * tc),
                 );
             }
         }
     }
-    let sol = problem
-        .solve()
-        .unwrap_or_else(|e| panic!("{}: LP at S̄ = {soc:?} failed: {e}", inst.name));
+    let sol = match problem.solve() {
+        Ok(sol) => sol,
+        Err(good_lp::ResolutionError::Infeasible) if pattern.is_some() => return None,
+        Err(e) => panic!("{}: LP at S̄ = {soc:?} failed: {e}", inst.name),
+    };
     let mut value = 0.0;
     for i in 0..n {
         if let Some(e) = eta[i] {
-            value += sol.value(e);
+            value += sol.value(e) / LP_SCALE;
         }
         value += inst.delay_per_s * sol.value(late[i]);
     }
@@ -842,7 +935,7 @@ fn solve_lp(inst: &Instance, soc: &[f64], q: &[f64], pattern: Option<u32>) -> (f
             }
         })
         .collect();
-    (value, decs)
+    Some((value, decs))
 }
 
 /// Counts LPs and holds the cut-gap bound of an instance.
@@ -878,9 +971,13 @@ impl<'a> LpOracle<'a> {
             .map(|(q, k)| q * k * self.gap_per_soc)
             .sum();
         let mut best: Option<LpPoint> = None;
+        let mut lower_bound = f64::INFINITY;
         for p in patterns {
             self.lps += 1;
-            let (lp_value, decs) = solve_lp(inst, soc, &q, p);
+            let Some((lp_value, decs)) = solve_lp(inst, soc, &q, p) else {
+                continue;
+            };
+            lower_bound = lower_bound.min(lp_value);
             let e = evaluate(inst, inst.s0, &decs);
             assert!(
                 e.feasible,
@@ -902,11 +999,13 @@ impl<'a> LpOracle<'a> {
                     soc: soc.to_vec(),
                     lp_value,
                     exact: e.total,
+                    cut_gap: gap,
+                    lower_bound: f64::NAN,
                     decs,
                 });
             }
         }
-        best
+        best.map(|b| LpPoint { lower_bound, ..b })
     }
 }
 
@@ -914,37 +1013,26 @@ impl<'a> LpOracle<'a> {
 fn grid_points(n: usize) -> usize {
     match n {
         1 => 41,
-        2 => 17,
+        2 => 21,
         _ => 9,
     }
 }
 
-/// Pattern search over S̄ from `start`, polling all 3^N − 1 directions (diagonals too, since
-/// ridges of the value function, such as a window becoming tight, run along S̄_{i+1} − S̄_i),
-/// halving the steps until they are below 1e-7.
-fn pattern_search(oracle: &mut LpOracle, start: LpPoint, step0: &[f64]) -> LpPoint {
+/// Pattern search over S̄ from `start`, polling all 3^N − 1 directions with one step for all
+/// axes, so that the diagonals keep the charges q_{i+1} = S̄_{i+1} − S̄_i + ΔS_{i+1} fixed
+/// (ridges of the value function, such as q_i = 0 or a window becoming tight, run along them),
+/// halving the step until it is below `min_step`.
+fn pattern_search(oracle: &mut LpOracle, start: LpPoint, step0: f64, min_step: f64) -> LpPoint {
     let inst = oracle.inst;
     let n = inst.n();
     let lo: Vec<f64> = (0..n).map(|i| inst.soc_lo(i)).collect();
-    let dirs: Vec<Vec<i32>> = (0..3usize.pow(n as u32))
-        .map(|mut k| {
-            (0..n)
-                .map(|_| {
-                    let d = (k % 3) as i32 - 1;
-                    k /= 3;
-                    d
-                })
-                .collect::<Vec<i32>>()
-        })
-        .filter(|d| d.iter().any(|&x| x != 0))
-        .collect();
     let mut best = start;
-    let mut step: Vec<f64> = step0.to_vec();
-    while step.iter().cloned().fold(0.0, f64::max) > 1e-7 {
+    let mut step = step0;
+    while step > min_step {
         let mut improved: Option<LpPoint> = None;
-        for d in &dirs {
+        for d in directions(n) {
             let y: Vec<f64> = (0..n)
-                .map(|i| (best.soc[i] + d[i] as f64 * step[i]).clamp(lo[i], MAX_SOC))
+                .map(|i| (best.soc[i] + d[i] as f64 * step).clamp(lo[i], MAX_SOC))
                 .collect();
             if y == best.soc {
                 continue;
@@ -958,13 +1046,33 @@ fn pattern_search(oracle: &mut LpOracle, start: LpPoint, step0: &[f64]) -> LpPoi
         }
         match improved {
             Some(p) => best = p,
-            None => step.iter_mut().for_each(|s| *s *= 0.5),
+            None => step *= 0.5,
         }
     }
     best
 }
 
-/// The per-group brute force: grid over S̄, then a pattern search from the two best grid points.
+/// {−1, 0, 1}^N without 0.
+fn directions(n: usize) -> Vec<Vec<i32>> {
+    (0..3usize.pow(n as u32))
+        .map(|mut k| {
+            (0..n)
+                .map(|_| {
+                    let d = (k % 3) as i32 - 1;
+                    k /= 3;
+                    d
+                })
+                .collect::<Vec<i32>>()
+        })
+        .filter(|d| d.iter().any(|&x| x != 0))
+        .collect()
+}
+
+/// The per-group brute force. A grid over S̄ (bounds included); every discrete local minimum
+/// of the grid (no better grid neighbour, diagonals included; the best 8) is refined by a
+/// pattern search to a step of 1e-4, and the best 3 of those further to 1e-8. The value
+/// function is not convex in S̄ (idle_only rewards filling idle time with charge), hence the
+/// many starts.
 fn per_group_search(oracle: &mut LpOracle) -> LpPoint {
     let inst = oracle.inst;
     let n = inst.n();
@@ -984,42 +1092,75 @@ fn per_group_search(oracle: &mut LpOracle) -> LpPoint {
                 .collect()
         })
         .collect();
-    let mut points: Vec<LpPoint> = Vec::new();
-    for k in 0..g.pow(n as u32) {
+    let index = |k: usize| -> Vec<usize> {
         let mut r = k;
-        let soc: Vec<f64> = (0..n)
-            .map(|i| {
+        (0..n)
+            .map(|_| {
                 let j = r % g;
                 r /= g;
-                axes[i][j]
+                j
             })
-            .collect();
-        if let Some(p) = oracle.at(&soc) {
-            points.push(p);
-        }
-    }
-    assert!(!points.is_empty(), "{}: no reachable grid point", inst.name);
-    points.sort_by(|a, b| a.exact.total_cmp(&b.exact));
-    let step0: Vec<f64> = (0..n)
-        .map(|i| (MAX_SOC - inst.soc_lo(i)) / (g - 1) as f64 / 2.0)
+            .collect()
+    };
+    let points: Vec<Option<LpPoint>> = (0..g.pow(n as u32))
+        .map(|k| {
+            let soc: Vec<f64> = index(k)
+                .iter()
+                .enumerate()
+                .map(|(i, &j)| axes[i][j])
+                .collect();
+            oracle.at(&soc)
+        })
         .collect();
-    let mut best: Option<LpPoint> = None;
-    for start in points.into_iter().take(2) {
-        let p = pattern_search(oracle, start, &step0);
-        if best.as_ref().is_none_or(|b| p.exact < b.exact) {
-            best = Some(p);
+    let mut minima: Vec<LpPoint> = Vec::new();
+    for (k, p) in points.iter().enumerate() {
+        let Some(p) = p else { continue };
+        let ix = index(k);
+        let is_min = directions(n).iter().all(|d| {
+            let mut kk = 0;
+            let mut mul = 1;
+            for i in 0..n {
+                let j = ix[i] as i64 + d[i] as i64;
+                if j < 0 || j >= g as i64 {
+                    return true;
+                }
+                kk += j as usize * mul;
+                mul *= g;
+            }
+            points[kk].as_ref().is_none_or(|q| q.exact >= p.exact)
+        });
+        if is_min {
+            minima.push(p.clone());
         }
     }
-    best.expect("at least one start")
+    assert!(!minima.is_empty(), "{}: no reachable grid point", inst.name);
+    minima.sort_by(|a, b| a.exact.total_cmp(&b.exact));
+    let step0 = (0..n)
+        .map(|i| (MAX_SOC - inst.soc_lo(i)) / (g - 1) as f64 / 2.0)
+        .fold(0.0, f64::max);
+    let mut coarse: Vec<LpPoint> = minima
+        .into_iter()
+        .take(8)
+        .map(|p| pattern_search(oracle, p, step0, 1e-4))
+        .collect();
+    coarse.sort_by(|a, b| a.exact.total_cmp(&b.exact));
+    coarse
+        .into_iter()
+        .take(3)
+        .map(|p| pattern_search(oracle, p, 1e-4, 1e-8))
+        .min_by(|a, b| a.exact.total_cmp(&b.exact))
+        .expect("at least one start")
 }
 
-fn run_per_group(family: u64, whole_horizon: bool, count: u64) {
+fn run_per_group(family: u64, whole_horizon: bool, cases: impl IntoIterator<Item = u64>) {
     let started = Instant::now();
     let mut failures = Vec::new();
     let mut worst = Worst::default();
     let mut min_ratio = f64::INFINITY;
     let mut total_lps = 0;
-    for idx in 0..count {
+    let mut count = 0;
+    for idx in cases {
+        count += 1;
         let inst = random_instance(family, idx, true, whole_horizon);
         let t = Instant::now();
         let plan = match solve(&inst.req) {
@@ -1049,7 +1190,7 @@ fn run_per_group(family: u64, whole_horizon: bool, count: u64) {
         let bf_ms = t.elapsed().as_secs_f64() * 1e3;
         total_lps += oracle.lps;
 
-        let ratio = plan_exact / bf.exact;
+        let ratio = ratio(plan_exact, bf.exact);
         worst.update(ratio, &inst.name);
         min_ratio = min_ratio.min(ratio);
         println!(
@@ -1062,10 +1203,10 @@ fn run_per_group(family: u64, whole_horizon: bool, count: u64) {
             bf.exact,
             bf.lp_value,
             oracle.lps,
-            at_plan.as_ref().map_or(f64::NAN, |p| p.lp_value),
+            at_plan.as_ref().map_or(f64::NAN, |p| p.lower_bound),
             plan.estimate.total_delay_s,
         );
-        let below_tol = PER_GROUP_BELOW_REL * bf.exact.abs() + EVAL_ABS;
+        let below_tol = PER_GROUP_BELOW_REL * bf.exact.abs() + bf.cut_gap + PER_GROUP_BELOW_ABS;
         if plan_exact < bf.exact - below_tol {
             failures.push(format!(
                 "{}: plan exact {plan_exact} is below the brute force {} (ratio {ratio})",
@@ -1080,10 +1221,10 @@ fn run_per_group(family: u64, whole_horizon: bool, count: u64) {
         }
         match at_plan {
             Some(p) => {
-                if plan_exact < p.lp_value - (LP_REL * p.lp_value.abs() + EVAL_ABS) {
+                if plan_exact < p.lower_bound - (LP_REL * p.lower_bound.abs() + EVAL_ABS) {
                     failures.push(format!(
                         "{}: plan exact {plan_exact} is below the LP {} at its own S̄ {plan_soc:?}",
-                        inst.name, p.lp_value
+                        inst.name, p.lower_bound
                     ));
                 }
             }
@@ -1105,12 +1246,37 @@ fn run_per_group(family: u64, whole_horizon: bool, count: u64) {
 
 #[test]
 fn per_group_mode_matches_fixed_soc_lps_whole_horizon() {
-    run_per_group(3, true, 12);
+    run_per_group(3, true, 0..instances());
 }
 
 #[test]
 fn per_group_mode_matches_fixed_soc_lps_idle_only() {
-    run_per_group(4, false, 12);
+    run_per_group(4, false, 0..instances());
+}
+
+/// Known engine issue, found by this brute force with `AMR_BF_INSTANCES=100`: in per-group
+/// idle_only mode with the default grid (Ns = 2, Nt = 4), 3 of the 100 instances of the
+/// idle_only family exceed the 2 % bar. All defaults except as listed; no idle and no delay in
+/// either plan or optimum:
+///
+/// | idx | N | d (m) | ξ (s) | plan S̄ | plan exact (MILP) | optimum S̄ | optimum | ratio |
+/// |---|---|---|---|---|---|---|---|---|
+/// | 28 | 2 | 6190, 9630 | 7680, 12120 | 0.70031, 0.8 | 1.45385e-4 (1.21183e-4) | 0.67104, 0.8 | 1.41576e-4 | 1.0269 |
+/// | 55 | 2 | 7600, 12880 | 8640, 9420 | 0.73417, 0.69600 | 1.01951e-4 (9.35013e-5) | 0.96433, 0.69600 | 9.82909e-5 | 1.0372 |
+/// | 92 | 3 | 10580, 11630, 5150 | 12540, 12060, 11340 | 0.72115, 0.76285, 0.8 | 2.81774e-4 (2.39255e-4) | 1.0, 0.76285, 0.8 | 2.75913e-4 | 1.0212 |
+///
+/// (55 also has T = 21.5 °C, Q_0 = 2.09 Ah, λ = 0.01234, S_0 = 0.825, S_end = 0.696.)
+/// In each, the plan's S̄_1 is exactly the lower edge of the upper SOC cell, (lo_1 + S_max)/2.
+/// Cause: with t_w1 = 0 the exact product S̄_1·t_w1 is 0, but the cell-centre plane of MODEL.md
+/// §4 gives w = X_c·(S̄_1 − S_c), most negative at a cell's lower SOC edge: the MILP sees a
+/// saving that does not exist (its objective is 8–15 % below the exact one). Finer grids move
+/// the plan to the next cell edge: Ns = 4, Nt = 8 give ratios 1.0269 (same plan), 1.0157,
+/// 1.0106; Ns = 8, Nt = 16 give 1.0000, 1.0000, 1.0053. Whole-horizon mode has no such case
+/// (there X_i = t_ci/2 + t_wi + t_{i+1} + t_c(i+1)/2 is never near its lower bound).
+#[test]
+#[ignore = "engine issue: per-group idle_only plans up to 3.7 % above the brute force with the default grid (see the doc comment)"]
+fn per_group_idle_only_zero_idle_rectangle_bias() {
+    run_per_group(4, false, [28, 55, 92]);
 }
 
 // ---------------------------------------------------------------------------------------------
