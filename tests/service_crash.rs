@@ -28,13 +28,39 @@ struct Server {
     base: String,
 }
 
+/// How the server is configured: `serve` with flags, or a bare `amr-planner` with
+/// the env fallbacks.
+#[derive(Clone, Copy)]
+enum Invocation {
+    Flags,
+    BareWithEnv,
+}
+
 impl Server {
-    fn spawn(db: &Path, workers: usize) -> Server {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_amr-planner"))
-            .args(["serve", "--bind", "127.0.0.1:0", "--log-format", "json"])
-            .args(["--workers", &workers.to_string(), "--lease-s", "2"])
-            .arg("--database-url")
-            .arg(format!("sqlite://{}", db.display()))
+    fn spawn(db: &Path, workers: usize, how: Invocation) -> Server {
+        let mut command = Command::new(env!("CARGO_BIN_EXE_amr-planner"));
+        let settings = [
+            ("bind", "127.0.0.1:0".to_string()),
+            ("log-format", "json".to_string()),
+            ("workers", workers.to_string()),
+            ("lease-s", "2".to_string()),
+            ("database-url", format!("sqlite://{}", db.display())),
+        ];
+        match how {
+            Invocation::Flags => {
+                command.arg("serve");
+                for (flag, value) in &settings {
+                    command.arg(format!("--{flag}")).arg(value);
+                }
+            }
+            Invocation::BareWithEnv => {
+                for (flag, value) in &settings {
+                    let var = format!("AMR_PLANNER_{}", flag.replace('-', "_").to_uppercase());
+                    command.env(var, value);
+                }
+            }
+        }
+        let mut child = command
             .env("RUST_LOG", "info")
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit())
@@ -93,7 +119,7 @@ async fn sigkill_while_solving_loses_no_plan_and_solves_none_twice() {
     let client = reqwest::Client::new();
 
     let body = per_group_request();
-    let mut first = Server::spawn(&db, 1);
+    let mut first = Server::spawn(&db, 1, Invocation::Flags);
     let mut ids = Vec::new();
     for _ in 0..PLANS {
         let r = client
@@ -157,7 +183,7 @@ async fn sigkill_while_solving_loses_no_plan_and_solves_none_twice() {
     );
 
     // Restart on the same file: the expired lease goes back to the queue and all finish.
-    let second = Server::spawn(&db, 2);
+    let second = Server::spawn(&db, 2, Invocation::Flags);
     let start = Instant::now();
     loop {
         let succeeded = count(
@@ -222,12 +248,12 @@ async fn sigkill_while_solving_loses_no_plan_and_solves_none_twice() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn sigterm_shuts_down_cleanly_and_keeps_queued_jobs() {
+async fn bare_binary_with_env_config_shuts_down_on_sigterm_and_keeps_queued_jobs() {
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("plans.db");
     let client = reqwest::Client::new();
     let body = per_group_request();
-    let mut server = Server::spawn(&db, 1);
+    let mut server = Server::spawn(&db, 1, Invocation::BareWithEnv);
     for _ in 0..60 {
         let r = client
             .post(format!("{}/plans", server.base))
