@@ -26,6 +26,10 @@ const BUSY_TIMEOUT: Duration = Duration::from_secs(30);
 /// Connections in the pool: WAL lets readers run beside the one writer.
 const MAX_CONNECTIONS: u32 = 8;
 
+/// Schedule rows per INSERT statement: 15 parameters each stays well under SQLite's
+/// limit of 32 766 bound parameters.
+const SCHEDULE_ROWS_PER_INSERT: usize = 1_000;
+
 /// Columns of `plans` that [`plan_record`] and [`summary`] read.
 const PLAN_COLUMNS: &str = "p.id, p.status, p.label, p.created_at, p.started_at, p.finished_at, \
      p.request_json, p.error_code, p.error_detail, j.attempts";
@@ -569,30 +573,33 @@ async fn insert_result(
             &r.baseline.objective,
         ),
     ] {
-        for (position, e) in schedule.iter().enumerate() {
-            sqlx::query(
+        // Multi-row INSERTs: a 10 000-group plan writes 20 000 rows while holding the
+        // write lock, and one statement per row made that the slowest part of a job.
+        let rows: Vec<_> = schedule.iter().enumerate().collect();
+        for chunk in rows.chunks(SCHEDULE_ROWS_PER_INSERT) {
+            let mut insert = sqlx::QueryBuilder::new(
                 "INSERT INTO schedule_entries (plan_id, series, position, group_id, release_s, \
                      start_s, delay_s, drive_s, charge_s, idle_s, speed_mps, c_rate, soc_start, \
-                     soc_after_tasks, soc_after_charge) \
-                 VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-            )
-            .bind(plan_id)
-            .bind(series)
-            .bind(position as i64)
-            .bind(&e.id)
-            .bind(e.release_s)
-            .bind(e.start_s)
-            .bind(e.delay_s)
-            .bind(e.drive_s)
-            .bind(e.charge_s)
-            .bind(e.idle_s)
-            .bind(e.speed_mps)
-            .bind(e.c_rate)
-            .bind(e.soc_start)
-            .bind(e.soc_after_tasks)
-            .bind(e.soc_after_charge)
-            .execute(&mut **tx)
-            .await?;
+                     soc_after_tasks, soc_after_charge) ",
+            );
+            insert.push_values(chunk, |mut row, (position, e)| {
+                row.push_bind(plan_id)
+                    .push_bind(series)
+                    .push_bind(*position as i64)
+                    .push_bind(&e.id)
+                    .push_bind(e.release_s)
+                    .push_bind(e.start_s)
+                    .push_bind(e.delay_s)
+                    .push_bind(e.drive_s)
+                    .push_bind(e.charge_s)
+                    .push_bind(e.idle_s)
+                    .push_bind(e.speed_mps)
+                    .push_bind(e.c_rate)
+                    .push_bind(e.soc_start)
+                    .push_bind(e.soc_after_tasks)
+                    .push_bind(e.soc_after_charge);
+            });
+            insert.build().execute(&mut **tx).await?;
         }
         sqlx::query(
             "INSERT INTO estimates (plan_id, series, cycle_fade_ah, calendar_fade_ah, total_fade_ah, \
