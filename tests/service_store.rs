@@ -153,3 +153,32 @@ async fn run_once_drains_the_queue_in_order() {
         );
     }
 }
+
+#[tokio::test]
+async fn a_plan_of_2500_groups_reads_back_whole() {
+    let (store, _dir) = store().await;
+    let groups: Vec<_> = (0..2500)
+        .map(|i| serde_json::json!({"distance_m": 4000 + 10 * (i % 7), "window_s": 7200}))
+        .collect();
+    let body = serde_json::json!({ "task_groups": groups }).to_string();
+    let request = model::parse_request(body.as_bytes())
+        .unwrap()
+        .normalized()
+        .unwrap();
+    let plan = NewPlan {
+        request: request.clone(),
+        idempotency_key: None,
+        body_sha256: "1".repeat(64),
+    };
+    let Enqueued::Created(record) = store.enqueue(plan, 100).await.unwrap() else {
+        panic!("expected a new plan");
+    };
+    let job = store.claim("w", LONG).await.unwrap().unwrap();
+    let result = model::solve(&job.request).unwrap();
+    let outcome = JobOutcome::Succeeded(Box::new(result.clone()));
+    assert!(store.finish(&record.id, "w", &outcome).await.unwrap());
+    let stored = store.get(&record.id).await.unwrap().unwrap();
+    assert_eq!(stored.request, request);
+    assert_eq!(stored.result.as_ref(), Some(&result));
+    assert_eq!(result.schedule.len(), 2500);
+}
