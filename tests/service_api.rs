@@ -8,7 +8,7 @@ use std::sync::Arc;
 
 use amr_planner::model::{self, PlanRequest, PlanResult, SolveError, SolveErrorCode};
 use serde_json::{json, Value};
-use service_common::{assert_problem, Gate, Options, TestServer, PAPER_5};
+use service_common::{assert_problem, count, Gate, Options, TestServer, PAPER_5};
 
 /// |a − b| within an absolute-plus-relative tolerance.
 fn close(a: f64, b: f64) -> bool {
@@ -103,27 +103,14 @@ async fn paper5_is_queued_solved_listed_and_charted() {
     ));
 
     // The list shows it.
-    let list: Value = server
-        .client
-        .get(server.url("/plans"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let list: Value = server.get("/plans").await.json().await.unwrap();
     assert_eq!(list["plans"][0]["id"], id);
     assert_eq!(list["plans"][0]["status"], "succeeded");
     assert!(list["plans"][0].get("request").is_none());
     assert!(list["next_cursor"].is_null());
 
     // The chart is an SVG.
-    let r = server
-        .client
-        .get(server.url(&format!("/plans/{id}/soc.svg")))
-        .send()
-        .await
-        .unwrap();
+    let r = server.get(&format!("/plans/{id}/soc.svg")).await;
     assert_eq!(r.status(), 200);
     assert_eq!(r.headers()["content-type"], "image/svg+xml");
     let svg = r.text().await.unwrap();
@@ -134,17 +121,17 @@ async fn paper5_is_queued_solved_listed_and_charted() {
 
     // Results are rows a reporting tool can query, not only JSON.
     let db = server.db().await;
-    let rows: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM schedule_entries WHERE plan_id = ?")
-        .bind(id)
-        .fetch_one(&db)
-        .await
-        .unwrap();
+    let rows = count(
+        &db,
+        &format!("SELECT COUNT(*) FROM schedule_entries WHERE plan_id = '{id}'"),
+    )
+    .await;
     assert_eq!(rows, 10, "5 plan rows and 5 baseline rows");
-    let estimates: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM estimates WHERE plan_id = ?")
-        .bind(id)
-        .fetch_one(&db)
-        .await
-        .unwrap();
+    let estimates = count(
+        &db,
+        &format!("SELECT COUNT(*) FROM estimates WHERE plan_id = '{id}'"),
+    )
+    .await;
     assert_eq!(estimates, 2);
     server.stop().await;
 }
@@ -193,25 +180,13 @@ async fn every_error_is_a_problem() {
         .collect();
     assert_eq!(fields, ["task_groups[2].distance_m"], "{body}");
 
-    let r = c
-        .get(server.url("/plans/no-such-plan"))
-        .send()
-        .await
-        .unwrap();
+    let r = server.get("/plans/no-such-plan").await;
     assert_problem(r, 404).await;
-    let r = c
-        .get(server.url("/plans/no-such-plan/soc.svg"))
-        .send()
-        .await
-        .unwrap();
+    let r = server.get("/plans/no-such-plan/soc.svg").await;
     assert_problem(r, 404).await;
-    let r = c
-        .delete(server.url("/plans/no-such-plan"))
-        .send()
-        .await
-        .unwrap();
+    let r = server.delete("/plans/no-such-plan").await;
     assert_problem(r, 404).await;
-    let r = c.get(server.url("/no/such/route")).send().await.unwrap();
+    let r = server.get("/no/such/route").await;
     assert_problem(r, 404).await;
 
     let r = c.put(server.url("/plans")).send().await.unwrap();
@@ -228,15 +203,11 @@ async fn every_error_is_a_problem() {
     );
     assert_problem(server.post_plan(&big).await, 413).await;
 
-    let r = c.get(server.url("/plans?limit=0")).send().await.unwrap();
+    let r = server.get("/plans?limit=0").await;
     assert_eq!(assert_problem(r, 422).await["errors"][0]["field"], "limit");
-    let r = c
-        .get(server.url("/plans?status=sleeping"))
-        .send()
-        .await
-        .unwrap();
+    let r = server.get("/plans?status=sleeping").await;
     assert_problem(r, 400).await;
-    let r = c.get(server.url("/plans?cursor=%%%")).send().await.unwrap();
+    let r = server.get("/plans?cursor=%%%").await;
     assert_problem(r, 400).await;
     server.stop().await;
 }
@@ -286,14 +257,8 @@ async fn idempotency_key_replays_and_rejects_another_body() {
     assert!(body["title"].as_str().unwrap().contains("Idempotency-Key"));
 
     let db = server.db().await;
-    let plans: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM plans")
-        .fetch_one(&db)
-        .await
-        .unwrap();
-    let jobs: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM jobs")
-        .fetch_one(&db)
-        .await
-        .unwrap();
+    let plans = count(&db, "SELECT COUNT(*) FROM plans").await;
+    let jobs = count(&db, "SELECT COUNT(*) FROM jobs").await;
     assert_eq!((plans, jobs), (2, 2));
     server.stop().await;
 }
@@ -343,10 +308,7 @@ async fn full_queue_answers_503_and_stores_nothing() {
 
     let db = server.db().await;
     for table in ["plans", "jobs"] {
-        let n: i64 = sqlx::query_scalar(&format!("SELECT COUNT(*) FROM {table}"))
-            .fetch_one(&db)
-            .await
-            .unwrap();
+        let n = count(&db, &format!("SELECT COUNT(*) FROM {table}")).await;
         assert_eq!(
             n, 6,
             "{table}: the running plan and the 5 queued ones, no more"
@@ -370,13 +332,13 @@ async fn cancel_a_queued_and_a_running_plan() {
     let queued = server.accept(PAPER_5).await;
     assert_eq!(server.get_plan(&queued).await["status"], "queued");
 
-    let cancel = |id: String| {
-        let c = server.client.clone();
-        let url = server.url(&format!("/plans/{id}"));
-        async move { c.delete(url).send().await.unwrap() }
+    let cancel = |id: &str| {
+        let path = format!("/plans/{id}");
+        let server = &server;
+        async move { server.delete(&path).await }
     };
     for id in [&queued, &running] {
-        let r = cancel(id.clone()).await;
+        let r = cancel(id).await;
         assert_eq!(r.status(), 200);
         let plan: Value = r.json().await.unwrap();
         assert_eq!(plan["status"], "cancelled");
@@ -395,21 +357,13 @@ async fn cancel_a_queued_and_a_running_plan() {
     }
     assert!(server.get_plan(&queued).await["started_at"].is_null());
     let db = server.db().await;
-    let results: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM plan_results")
-        .fetch_one(&db)
-        .await
-        .unwrap();
+    let results = count(&db, "SELECT COUNT(*) FROM plan_results").await;
     assert_eq!(results, 1, "only the later plan has a result");
 
     // A finished plan cannot be cancelled; a cancelled one has no chart.
-    assert_problem(cancel(later.clone()).await, 409).await;
-    assert_problem(cancel(running.clone()).await, 409).await;
-    let r = server
-        .client
-        .get(server.url(&format!("/plans/{running}/soc.svg")))
-        .send()
-        .await
-        .unwrap();
+    assert_problem(cancel(&later).await, 409).await;
+    assert_problem(cancel(&running).await, 409).await;
+    let r = server.get(&format!("/plans/{running}/soc.svg")).await;
     assert_problem(r, 409).await;
     server.stop().await;
 }
@@ -516,16 +470,13 @@ async fn list_pages_with_a_cursor() {
         }
     }
     assert_eq!(seen, ids);
-    let queued: Value = server
-        .client
-        .get(server.url("/plans?status=running"))
-        .send()
+    let running: Value = server
+        .get("/plans?status=running")
         .await
-        .unwrap()
         .json()
         .await
         .unwrap();
-    assert_eq!(queued["plans"].as_array().unwrap().len(), 1);
+    assert_eq!(running["plans"].as_array().unwrap().len(), 1);
     gate.open();
     server.stop().await;
 }
@@ -533,25 +484,11 @@ async fn list_pages_with_a_cursor() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn operations_routes() {
     let server = TestServer::start(Options::default()).await;
-    let c = &server.client;
     let id = server.accept(PAPER_5).await;
     server.wait_final(&id).await;
-    assert_eq!(
-        c.get(server.url("/healthz")).send().await.unwrap().status(),
-        200
-    );
-    assert_eq!(
-        c.get(server.url("/readyz")).send().await.unwrap().status(),
-        200
-    );
-    let metrics = c
-        .get(server.url("/metrics"))
-        .send()
-        .await
-        .unwrap()
-        .text()
-        .await
-        .unwrap();
+    assert_eq!(server.get("/healthz").await.status(), 200);
+    assert_eq!(server.get("/readyz").await.status(), 200);
+    let metrics = server.get("/metrics").await.text().await.unwrap();
     for name in [
         "amr_planner_queue_depth",
         "amr_planner_plans{status=\"succeeded\"}",
@@ -560,19 +497,12 @@ async fn operations_routes() {
     ] {
         assert!(metrics.contains(name), "{name} missing from\n{metrics}");
     }
-    let served: Value = c
-        .get(server.url("/openapi.json"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let served: Value = server.get("/openapi.json").await.json().await.unwrap();
     assert_eq!(
         served,
         serde_json::to_value(amr_planner::http::openapi()).unwrap()
     );
-    let docs = c.get(server.url("/docs/")).send().await.unwrap();
+    let docs = server.get("/docs/").await;
     assert_eq!(docs.status(), 200);
     assert!(docs.text().await.unwrap().contains("swagger"));
     server.stop().await;

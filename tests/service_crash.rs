@@ -9,8 +9,9 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
+use service_common::{count, DEADLINE, PAPER_5};
 
-const PAPER_5: &str = include_str!("../examples/paper-5.json");
+mod service_common;
 
 /// The case study in per-group mode: a real MILP (tens of ms, against about 1 ms in
 /// paper mode, which is an LP), so that the queue is still busy when the server is killed.
@@ -19,7 +20,6 @@ fn per_group_request() -> String {
     v["decisions"] = Value::from("per_group");
     v.to_string()
 }
-const DEADLINE: Duration = Duration::from_secs(120);
 const PLANS: usize = 100;
 
 /// The real binary, serving on 127.0.0.1:0 over `db`.
@@ -106,10 +106,6 @@ async fn statuses(pool: &sqlx::SqlitePool) -> Vec<(String, String, Option<String
     .fetch_all(pool)
     .await
     .unwrap()
-}
-
-async fn count(pool: &sqlx::SqlitePool, sql: &str) -> i64 {
-    sqlx::query_scalar(sql).fetch_one(pool).await.unwrap()
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -76,6 +76,20 @@ impl TestServer {
         format!("{}{}", self.base, path)
     }
 
+    /// GET of a path of this server.
+    pub async fn get(&self, path: &str) -> reqwest::Response {
+        self.client.get(self.url(path)).send().await.expect("GET")
+    }
+
+    /// DELETE of a path of this server.
+    pub async fn delete(&self, path: &str) -> reqwest::Response {
+        self.client
+            .delete(self.url(path))
+            .send()
+            .await
+            .expect("DELETE")
+    }
+
     /// POSTs a JSON body to /plans.
     pub async fn post_plan(&self, body: &str) -> reqwest::Response {
         self.client
@@ -138,6 +152,11 @@ impl TestServer {
             s.shutdown().await.expect("clean shutdown");
         }
     }
+}
+
+/// `SELECT COUNT(*) …` on the server's database.
+pub async fn count(pool: &sqlx::SqlitePool, sql: &str) -> i64 {
+    sqlx::query_scalar(sql).fetch_one(pool).await.unwrap()
 }
 
 /// A gate that solves wait behind until the test opens it, to hold a plan in `running`.
