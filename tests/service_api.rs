@@ -443,6 +443,8 @@ async fn list_pages_with_a_cursor() {
     for _ in 0..5 {
         ids.push(server.accept(PAPER_5).await);
     }
+    // The oldest is held running by the gate; the other four stay queued.
+    server.wait_for(&ids[0], |s| s == "running").await;
     ids.reverse(); // newest first
     let mut seen = Vec::new();
     let mut url = server.url("/plans?limit=2");

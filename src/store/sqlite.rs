@@ -95,6 +95,7 @@ impl SqliteStore {
             return Ok(Enqueued::QueueFull);
         }
         let id = uuid::Uuid::now_v7().to_string();
+        let created_at = now_text();
         sqlx::query(
             "INSERT INTO plans (id, status, label, request_json, idempotency_key, body_sha256, created_at) \
              VALUES (?, 'queued', ?, ?, ?, ?, ?)",
@@ -104,7 +105,7 @@ impl SqliteStore {
         .bind(&request_json)
         .bind(&plan.idempotency_key)
         .bind(&plan.body_sha256)
-        .bind(now_text())
+        .bind(&created_at)
         .execute(&mut *tx)
         .await?;
         sqlx::query("INSERT INTO jobs (plan_id, state) VALUES (?, 'queued')")
@@ -112,10 +113,20 @@ impl SqliteStore {
             .execute(&mut *tx)
             .await?;
         tx.commit().await?;
-        let record = self.get(&id).await?;
-        record
-            .map(Enqueued::Created)
-            .ok_or_else(|| StoreError::Corrupt(format!("plan {id} vanished")))
+        // The plan as stored, not re-read: a worker may claim it the moment it commits,
+        // and the client is told what it queued.
+        Ok(Enqueued::Created(PlanRecord {
+            id,
+            status: PlanStatus::Queued,
+            label: plan.request.label.clone(),
+            created_at: parse_time(&created_at)?,
+            started_at: None,
+            finished_at: None,
+            request: plan.request,
+            result: None,
+            error: None,
+            attempts: 0,
+        }))
     }
 
     pub(super) async fn get(&self, id: &str) -> Result<Option<PlanRecord>> {
