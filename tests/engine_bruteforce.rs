@@ -24,8 +24,8 @@
 //! engine's coefficients and against the engine's `simulate` + `exact_objective`.
 //!
 //! 2 × 13 paper-mode and 2 × 12 per-group instances run by default (about 15 s in release on
-//! 2 busy cores, ~18 000 LPs); `AMR_BF_INSTANCES=100` runs 100 per family. One known engine
-//! issue (per-group idle_only, default grid) is kept as an ignored test: see
+//! 2 busy cores, ~18 000 LPs); `AMR_BF_INSTANCES=100` runs 100 per family. Three idle_only
+//! instances that once broke the 2 % bar are kept as a regression test:
 //! `per_group_idle_only_zero_idle_rectangle_bias`.
 
 use std::time::Instant;
@@ -1254,27 +1254,23 @@ fn per_group_mode_matches_fixed_soc_lps_idle_only() {
     run_per_group(4, false, 0..instances());
 }
 
-/// Known engine issue, found by this brute force with `AMR_BF_INSTANCES=100`: in per-group
-/// idle_only mode with the default grid (Ns = 2, Nt = 4), 3 of the 100 instances of the
-/// idle_only family exceed the 2 % bar. All defaults except as listed; no idle and no delay in
-/// either plan or optimum:
+/// Regression: three idle_only instances found by this brute force with
+/// `AMR_BF_INSTANCES=100`, 2.1–3.7 % above it before the zero-edge planes. All defaults
+/// except as listed; no idle and no delay in either plan or optimum:
 ///
-/// | idx | N | d (m) | ξ (s) | plan S̄ | plan exact (MILP) | optimum S̄ | optimum | ratio |
+/// | idx | N | d (m) | ξ (s) | old plan S̄ | old plan exact (MILP) | optimum S̄ | optimum | old ratio |
 /// |---|---|---|---|---|---|---|---|---|
 /// | 28 | 2 | 6190, 9630 | 7680, 12120 | 0.70031, 0.8 | 1.45385e-4 (1.21183e-4) | 0.67104, 0.8 | 1.41576e-4 | 1.0269 |
 /// | 55 | 2 | 7600, 12880 | 8640, 9420 | 0.73417, 0.69600 | 1.01951e-4 (9.35013e-5) | 0.96433, 0.69600 | 9.82909e-5 | 1.0372 |
 /// | 92 | 3 | 10580, 11630, 5150 | 12540, 12060, 11340 | 0.72115, 0.76285, 0.8 | 2.81774e-4 (2.39255e-4) | 1.0, 0.76285, 0.8 | 2.75913e-4 | 1.0212 |
 ///
 /// (55 also has T = 21.5 °C, Q_0 = 2.09 Ah, λ = 0.01234, S_0 = 0.825, S_end = 0.696.)
-/// In each, the plan's S̄_1 is exactly the lower edge of the upper SOC cell, (lo_1 + S_max)/2.
-/// Cause: with t_w1 = 0 the exact product S̄_1·t_w1 is 0, but the cell-centre plane of MODEL.md
-/// §4 gives w = X_c·(S̄_1 − S_c), most negative at a cell's lower SOC edge: the MILP sees a
-/// saving that does not exist (its objective is 8–15 % below the exact one). Finer grids move
-/// the plan to the next cell edge: Ns = 4, Nt = 8 give ratios 1.0269 (same plan), 1.0157,
-/// 1.0106; Ns = 8, Nt = 16 give 1.0000, 1.0000, 1.0053. Whole-horizon mode has no such case
-/// (there X_i = t_ci/2 + t_wi + t_{i+1} + t_c(i+1)/2 is never near its lower bound).
+/// The old plan's S̄_1 was exactly the lower edge of the upper SOC cell, (lo_1 + S_max)/2:
+/// with t_w1 = 0 the exact product S̄_1·t_w1 is 0, but the cell-centre plane gives
+/// w = X_c·(S̄_1 − S_c), most negative at a cell's lower SOC edge, so the MILP saw a saving
+/// that does not exist. The engine now uses planes exact on the X = 0 edge for the first
+/// time interval (`MilpOptions::zero_edge`), and all three meet the 2 % bar (ratio 1.0000).
 #[test]
-#[ignore = "engine issue: per-group idle_only plans up to 3.7 % above the brute force with the default grid (see the doc comment)"]
 fn per_group_idle_only_zero_idle_rectangle_bias() {
     run_per_group(4, false, [28, 55, 92]);
 }

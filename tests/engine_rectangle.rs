@@ -92,11 +92,13 @@ fn paper5() -> PlanRequest {
 /// The paper's full MILP with the rectangle method on S̄·Δt_{N+1}. By default paper
 /// mode fixes S̄ at its provably optimal lower bound, and the dominance bounds prove
 /// that no paper-5 group can end late, either of which leaves no product to approximate.
+/// The centre planes everywhere (no zero-edge planes), so that both forms use the same planes.
 fn with(form: RectangleForm) -> MilpOptions {
     MilpOptions {
         rectangles: form,
         fix_paper_soc: false,
         dominance_bounds: false,
+        zero_edge: false,
         ..MilpOptions::default()
     }
 }
@@ -142,4 +144,26 @@ fn per_group_forms_agree_with_membership() {
     let (h, m) = (hull.solver.objective_ah, big_m.solver.objective_ah);
     assert!((h - m).abs() <= 2e-4 * h, "hull {h} vs big-M {m}");
     assert!(loose.solver.objective_ah < h - 0.05 * h);
+}
+
+#[test]
+fn zero_edge_plane_is_exact_at_zero_time_and_within_half_a_cell_elsewhere() {
+    use amr_planner::model::milp::zero_edge_plane;
+    let mut rng = ChaCha8Rng::seed_from_u64(23);
+    for _ in 0..100 {
+        let s0 = rng.random_range(0.0..0.9);
+        let ds = rng.random_range(0.01..0.5);
+        let tau = rng.random_range(10.0..20_000.0);
+        let (a, b, c) = zero_edge_plane(s0, s0 + ds);
+        let bound = (ds / 2.0) * tau;
+        for i in 0..=20 {
+            let s = s0 + ds * i as f64 / 20.0;
+            assert_eq!(a + b * s, 0.0, "not exact at X = 0");
+            for j in 0..=20 {
+                let x = tau * j as f64 / 20.0;
+                let err = (a + b * s + c * x - s * x).abs();
+                assert!(err <= bound * (1.0 + 1e-9), "error {err} > bound {bound}");
+            }
+        }
+    }
 }

@@ -75,6 +75,12 @@ pub struct MilpOptions {
     pub polish: bool,
     /// Let HiGHS print its log on stdout (diagnosis only).
     pub highs_log: bool,
+    /// Convex-hull form: on a time axis that starts at 0 (idle, overrun), the cells of the
+    /// first time interval use the plane w = S_c·X, exact on the X = 0 edge, instead of
+    /// the centre plane, which is (ΔS/2)(Δτ/2) below the product there. Idle and overrun
+    /// are 0 in most groups of most plans, and the MILP would otherwise "save" on a
+    /// product that is really 0 by moving S̄ to a cell's lower edge.
+    pub zero_edge: bool,
 }
 
 impl Default for MilpOptions {
@@ -87,6 +93,7 @@ impl Default for MilpOptions {
             dominance_bounds: true,
             polish: true,
             highs_log: false,
+            zero_edge: true,
         }
     }
 }
@@ -140,6 +147,7 @@ struct Builder {
     rows: Vec<Constraint>,
     products: Vec<Product>,
     form: RectangleForm,
+    zero_edge: bool,
     soc_intervals: usize,
     time_intervals: usize,
 }
@@ -159,6 +167,13 @@ fn grid(lo: f64, hi: f64, n: usize) -> Vec<f64> {
             }
         })
         .collect()
+}
+
+/// The plane w = S_c·X of a cell [s_lo, s_hi] × [0, τ]: exact on the X = 0 edge, the
+/// least-squares plane over the four corners among those exact there. Its error,
+/// (S_c − S)·X, is at most (ΔS/2)·τ, at X = τ. Returns (A, B, C) of w = A + B·S + C·X.
+pub fn zero_edge_plane(s_lo: f64, s_hi: f64) -> (f64, f64, f64) {
+    (0.0, 0.0, 0.5 * (s_lo + s_hi))
 }
 
 /// Index of the interval of `g` that holds `v` (clamped to the grid).
@@ -212,14 +227,24 @@ impl Builder {
         } else {
             let gs = grid(s_lo, s_hi, self.soc_intervals);
             let gx = grid(x_lo, x_hi, self.time_intervals);
-            max_error = 0.25 * (gs[1] - gs[0]) * (gx[1] - gx[0]);
+            let hull = self.form == RectangleForm::ConvexHull;
+            let zero_edge = hull && self.zero_edge && x_lo == 0.0;
+            // Centre planes are off by (ΔS/2)(Δτ/2) at the corners; edge planes by (ΔS/2)Δτ.
+            let edge_factor = if zero_edge { 0.5 } else { 0.25 };
+            max_error = edge_factor * (gs[1] - gs[0]) * (gx[1] - gx[0]);
             if gs.len() == 2 && gx.len() == 2 {
                 // One cell: no choice to make, the plane is the whole approximation.
-                let (a, b, c) = cell_plane(s_lo, s_hi, x_lo, x_hi);
+                let (a, b, c) = if zero_edge {
+                    zero_edge_plane(s_lo, s_hi)
+                } else {
+                    cell_plane(s_lo, s_hi, x_lo, x_hi)
+                };
                 s.clone() * b + x.clone() * c + a
             } else {
                 match self.form {
-                    RectangleForm::ConvexHull => self.hull_product(&s, &gs, s0, &x, &gx, x0),
+                    RectangleForm::ConvexHull => {
+                        self.hull_product(&s, &gs, s0, &x, &gx, x0, zero_edge)
+                    }
                     RectangleForm::BigM { membership } => {
                         self.big_m_product(&s, &gs, s0, &x, &gx, x0, membership)
                     }
@@ -236,6 +261,7 @@ impl Builder {
     }
 
     /// Convex-hull (disaggregated) form of the cell disjunction.
+    #[allow(clippy::too_many_arguments)]
     fn hull_product(
         &mut self,
         s: &Expression,
@@ -244,6 +270,7 @@ impl Builder {
         x: &Expression,
         gx: &[f64],
         x0: f64,
+        zero_edge: bool,
     ) -> Expression {
         let (j0, k0) = (cell_of(gs, s0), cell_of(gx, x0));
         let mut pick = Expression::from(0.0);
@@ -260,7 +287,11 @@ impl Builder {
                 self.row((gs[j + 1] * z).geq(sj));
                 self.row((gx[k] * z).leq(xk));
                 self.row((gx[k + 1] * z).geq(xk));
-                let (a, b, c) = cell_plane(gs[j], gs[j + 1], gx[k], gx[k + 1]);
+                let (a, b, c) = if zero_edge && k == 0 {
+                    zero_edge_plane(gs[j], gs[j + 1])
+                } else {
+                    cell_plane(gs[j], gs[j + 1], gx[k], gx[k + 1])
+                };
                 w += a * z + b * sj + c * xk;
                 pick += z;
                 s_sum += sj;
@@ -581,6 +612,7 @@ pub fn solve_milp(
         rows: Vec::new(),
         products: Vec::new(),
         form: opts.rectangles,
+        zero_edge: opts.zero_edge,
         soc_intervals: req.linearization.soc_intervals as usize,
         time_intervals: req.linearization.time_intervals as usize,
     };
