@@ -11,13 +11,13 @@
 //!
 //! Every loop is bounded in count and time, and only loopback is used.
 
+mod common;
+
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 use serde_json::{json, Value};
 use tokio::sync::Semaphore;
 
@@ -83,14 +83,8 @@ async fn start(db: &Path) -> Server {
 }
 
 fn plan(seed: u64) -> Value {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let groups: Vec<Value> = (0..10)
-        .map(|_| {
-            json!({"distance_m": rng.random_range(3000.0..19000.0),
-                   "window_s": rng.random_range(7200.0..14400.0)})
-        })
-        .collect();
-    json!({"label": format!("load {seed}"), "decisions": "paper", "task_groups": groups})
+    json!({"label": format!("load {seed}"), "decisions": "paper",
+           "task_groups": common::task_groups(10, seed)})
 }
 
 async fn post(client: &reqwest::Client, base: &str, body: &Value) -> f64 {

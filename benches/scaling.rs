@@ -5,30 +5,23 @@
 //! paper-5). Accuracy is the exact objective of the plan relative to the best exact
 //! objective any grid found for the same instance.
 
+mod common;
+
 use amr_planner::model::{solve, PlanRequest};
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 use serde_json::json;
 use std::time::Instant;
 
 fn instance(n: usize, mode: &str, calendar: &str, ns: u32, nt: u32, seed: u64) -> PlanRequest {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let groups: Vec<_> = (0..n)
-        .map(|_| {
-            json!({"distance_m": rng.random_range(3000.0..19000.0),
-                   "window_s": rng.random_range(7200.0..14400.0)})
-        })
-        .collect();
-    serde_json::from_value::<PlanRequest>(json!({
-        "decisions": mode,
-        "task_groups": groups,
-        "objective": {"calendar_aging": calendar},
-        "linearization": {"soc_intervals": ns, "time_intervals": nt},
-        "solver": {"time_limit_s": 10.0}
-    }))
-    .expect("instance parses")
-    .normalized()
-    .expect("instance is valid")
+    common::request(
+        n,
+        seed,
+        json!({
+            "decisions": mode,
+            "objective": {"calendar_aging": calendar},
+            "linearization": {"soc_intervals": ns, "time_intervals": nt},
+            "solver": {"time_limit_s": 10.0}
+        }),
+    )
 }
 
 fn main() {

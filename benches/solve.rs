@@ -4,30 +4,20 @@
 //!
 //! `cargo bench --bench solve`; the medians go into docs/performance.md.
 
+mod common;
+
 use amr_planner::model::{solve, PlanRequest};
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 use serde_json::json;
 use std::time::Duration;
 
 /// A seeded instance of `n` groups; `time_limit_s` caps the solve.
 fn instance(n: usize, mode: &str, time_limit_s: f64, seed: u64) -> PlanRequest {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let groups: Vec<_> = (0..n)
-        .map(|_| {
-            json!({"distance_m": rng.random_range(3000.0..19000.0),
-                   "window_s": rng.random_range(7200.0..14400.0)})
-        })
-        .collect();
-    serde_json::from_value::<PlanRequest>(json!({
-        "decisions": mode,
-        "task_groups": groups,
-        "solver": {"time_limit_s": time_limit_s}
-    }))
-    .expect("bench instance parses")
-    .normalized()
-    .expect("bench instance is valid")
+    common::request(
+        n,
+        seed,
+        json!({"decisions": mode, "solver": {"time_limit_s": time_limit_s}}),
+    )
 }
 
 fn bench_solve(c: &mut Criterion) {
