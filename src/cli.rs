@@ -2,35 +2,13 @@
 
 use std::io::Read;
 
-use serde_json::json;
-
-use crate::model::{self, FieldError, ParseError};
+use crate::http::error::{ApiError, Problem};
+use crate::model::{self, ParseError};
 
 /// Exit code for input the planner rejects.
 pub const EXIT_INVALID: i32 = 2;
 /// Exit code for a request that was valid but produced no plan (infeasible, no solution in time).
 pub const EXIT_NO_PLAN: i32 = 3;
-
-/// RFC 9457 problem for a body that is not JSON.
-pub fn syntax_problem(detail: &str) -> serde_json::Value {
-    json!({
-        "type": "about:blank",
-        "title": "Malformed JSON",
-        "status": 400,
-        "detail": detail,
-    })
-}
-
-/// RFC 9457 problem for a request that breaks the schema or MODEL.md §7.
-pub fn validation_problem(errors: &[FieldError]) -> serde_json::Value {
-    json!({
-        "type": "about:blank",
-        "title": "Invalid plan request",
-        "status": 422,
-        "detail": format!("{} field(s) are invalid", errors.len()),
-        "errors": errors,
-    })
-}
 
 /// Reads a request from `path` (`-` is stdin), solves it and prints the result on
 /// stdout. Returns the process exit code.
@@ -57,23 +35,24 @@ pub fn solve_file(path: &str) -> i32 {
                         0
                     }
                     Err(err) => {
-                        eprintln!(
-                            "{}",
-                            json!({"type": "about:blank", "title": "No plan", "status": 422,
-                                   "detail": err.detail, "code": err.code})
-                        );
+                        print_problem(&Problem::from_solve_error(&err));
                         EXIT_NO_PLAN
                     }
                 };
             }
-            Err(errors) => validation_problem(&errors),
+            Err(errors) => ApiError::Validation(errors),
         },
-        Err(ParseError::Syntax(d)) => syntax_problem(&d),
-        Err(ParseError::Invalid(errors)) => validation_problem(&errors),
+        Err(ParseError::Syntax(d)) => ApiError::MalformedJson(d),
+        Err(ParseError::Invalid(errors)) => ApiError::Validation(errors),
     };
+    print_problem(&problem.problem());
+    EXIT_INVALID
+}
+
+/// The same RFC 9457 problem the service answers with, on stderr.
+fn print_problem(problem: &Problem) {
     eprintln!(
         "{}",
-        serde_json::to_string_pretty(&problem).expect("problems serialise")
+        serde_json::to_string_pretty(problem).expect("problems serialise")
     );
-    EXIT_INVALID
 }
