@@ -4,7 +4,9 @@ use axum::extract::{Path, State};
 use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
-use base64::engine::general_purpose::URL_SAFE_NO_PAD;
+use base64::alphabet;
+use base64::engine::general_purpose::{GeneralPurpose, GeneralPurposeConfig, URL_SAFE_NO_PAD};
+use base64::engine::DecodePaddingMode;
 use base64::Engine;
 use chrono::{DateTime, Utc};
 use serde::{Deserialize, Serialize};
@@ -90,8 +92,10 @@ pub struct ListParams {
     /// Only plans in this status.
     pub status: Option<PlanStatus>,
     /// Plans per page, 1 to 500. Default 50.
+    #[param(minimum = 1, maximum = 500)]
     pub limit: Option<u32>,
-    /// `next_cursor` of the previous page.
+    /// `next_cursor` of the previous page (base64url, no padding).
+    #[param(pattern = "^[A-Za-z0-9_-]+$")]
     pub cursor: Option<String>,
 }
 
@@ -106,7 +110,9 @@ pub struct ListParams {
     request_body(content = PlanRequest, content_type = "application/json"),
     params(
         ("Idempotency-Key" = Option<String>, Header,
-         description = "The same key with the same body returns the same plan; with another body, 422."),
+         description = "The same key with the same body returns the same plan; with another body, 422. \
+                        1 to 255 visible ASCII characters (inner spaces allowed), bare or as a quoted sf-string.",
+         min_length = 1, max_length = 255, pattern = "^[!-~]([ -~]*[!-~])?$"),
     ),
     responses(
         (status = 202, description = "Queued (or the plan an earlier request with the same Idempotency-Key made)",
@@ -166,10 +172,10 @@ fn idempotency_key(headers: &HeaderMap) -> Result<Option<String>> {
         .map_err(|_| ApiError::BadRequest("Idempotency-Key must be visible ASCII".into()))?
         .trim();
     // The draft makes the key an sf-string: a quoted string. Accept it bare as well.
-    let key = key
-        .strip_prefix('"')
-        .and_then(|k| k.strip_suffix('"'))
-        .unwrap_or(key);
+    let key = match key.strip_prefix('"').and_then(|k| k.strip_suffix('"')) {
+        Some(inner) if !inner.is_empty() => inner,
+        _ => key,
+    };
     if key.is_empty() || key.len() > MAX_IDEMPOTENCY_KEY_BYTES {
         return Err(ApiError::BadRequest(format!(
             "Idempotency-Key must be 1 to {MAX_IDEMPOTENCY_KEY_BYTES} characters"
@@ -242,12 +248,30 @@ fn encode_cursor(id: &str) -> String {
     URL_SAFE_NO_PAD.encode(id)
 }
 
+/// Any base64url text is a cursor: it decodes (trailing bits ignored, bytes that
+/// are not UTF-8 replaced) to the id the page starts below, so a cursor this
+/// service did not give out yields a page too, never an error. Other text is 400.
 fn decode_cursor(cursor: &str) -> Result<String> {
-    URL_SAFE_NO_PAD
-        .decode(cursor)
-        .ok()
-        .and_then(|b| String::from_utf8(b).ok())
-        .ok_or_else(|| ApiError::BadRequest("cursor is not one this service gave out".into()))
+    const LENIENT: GeneralPurpose = GeneralPurpose::new(
+        &alphabet::URL_SAFE,
+        GeneralPurposeConfig::new()
+            .with_encode_padding(false)
+            .with_decode_allow_trailing_bits(true)
+            .with_decode_padding_mode(DecodePaddingMode::RequireNone),
+    );
+    if cursor.is_empty() {
+        return Err(ApiError::BadRequest("cursor must not be empty".into()));
+    }
+    // A lone final character carries no whole byte; drop it.
+    let usable = if cursor.len() % 4 == 1 {
+        &cursor[..cursor.len() - 1]
+    } else {
+        cursor
+    };
+    LENIENT
+        .decode(usable)
+        .map(|b| String::from_utf8_lossy(&b).into_owned())
+        .map_err(|_| ApiError::BadRequest("cursor is not base64url text".into()))
 }
 
 async fn find(state: &AppState, id: &str) -> Result<PlanRecord> {

@@ -37,38 +37,62 @@ pub enum CalendarForm {
 #[serde(deny_unknown_fields)]
 pub struct Range {
     /// Lower end of the interval.
+    #[schema(exclusive_minimum = 0.0)]
     pub min: f64,
     /// Upper end of the interval.
+    #[schema(exclusive_minimum = 0.0)]
     pub max: f64,
 }
 
 /// The robot and its battery (MODEL.md §1).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-#[serde(default, deny_unknown_fields)]
-#[schema(default)]
+// Defaults are given field by field (the same values as `Vehicle::default()`): a
+// container `#[serde(default)]` would make utoipa give the ranges an object-valued
+// `default`, and openapi-python-client cannot make a model of such a property.
+#[serde(deny_unknown_fields)]
 pub struct Vehicle {
     /// Nominal capacity C_nom in Ah. Default 100 (paper, Table I).
+    #[schema(exclusive_minimum = 0.0, default = 100.0)]
+    #[serde(default = "vehicle_default::capacity_ah")]
     pub capacity_ah: f64,
     /// Nominal pack voltage V_nom in V, used to turn energy into SOC. Default 48 (assumed).
+    #[schema(exclusive_minimum = 0.0, default = 48.0)]
+    #[serde(default = "vehicle_default::nominal_voltage_v")]
     pub nominal_voltage_v: f64,
     /// Energy use e in kWh per km driven, independent of speed. Default 0.1 (paper, Table I).
+    #[schema(exclusive_minimum = 0.0, default = 0.1)]
+    #[serde(default = "vehicle_default::energy_kwh_per_km")]
     pub energy_kwh_per_km: f64,
     /// Allowed driving speed [v^L, v^U] in m/s. Default [0.5, 2.0] (paper, Table I).
+    #[serde(default = "vehicle_default::speed_mps")]
     pub speed_mps: Range,
     /// Allowed charging C-rate [c^L, c^U] in 1/h. Default [0.5, 2.0] (paper, Table I).
+    #[serde(default = "vehicle_default::c_rate")]
     pub c_rate: Range,
     /// Reserve S_min: the SOC (fraction) never goes below it. Default 0.2.
+    #[schema(minimum = 0.0, maximum = 1.0, default = 0.2)]
+    #[serde(default = "vehicle_default::reserve_soc")]
     pub reserve_soc: f64,
     /// S_max: the SOC (fraction) never goes above it. Default 1.0.
+    #[schema(minimum = 0.0, maximum = 1.0, default = 1.0)]
+    #[serde(default = "vehicle_default::max_soc")]
     pub max_soc: f64,
     /// S_0: SOC (fraction) at the start of the plan, per-group mode only. Default 0.8.
+    #[schema(minimum = 0.0, maximum = 1.0, default = 0.8)]
+    #[serde(default = "vehicle_default::initial_soc")]
     pub initial_soc: f64,
     /// S_end: lowest SOC (fraction) at the end of the plan, per-group mode only.
     /// Default: equal to `initial_soc`.
+    #[schema(minimum = 0.0, maximum = 1.0)]
+    #[serde(default = "vehicle_default::final_soc")]
     pub final_soc: Option<f64>,
     /// Q_0: capacity already lost in Ah; state of health is 1 − Q_0/C_nom. Default 0.
+    #[schema(minimum = 0.0, default = 0.0)]
+    #[serde(default = "vehicle_default::capacity_fade_ah")]
     pub capacity_fade_ah: f64,
     /// Battery temperature in °C, held constant over the plan. Default 25.
+    #[schema(minimum = -40.0, maximum = 80.0, default = 25.0)]
+    #[serde(default = "vehicle_default::temperature_c")]
     pub temperature_c: f64,
 }
 
@@ -90,17 +114,59 @@ impl Default for Vehicle {
     }
 }
 
+/// Field defaults of [`Vehicle`], each taken from `Vehicle::default()`.
+mod vehicle_default {
+    use super::{Range, Vehicle};
+
+    pub fn capacity_ah() -> f64 {
+        Vehicle::default().capacity_ah
+    }
+    pub fn nominal_voltage_v() -> f64 {
+        Vehicle::default().nominal_voltage_v
+    }
+    pub fn energy_kwh_per_km() -> f64 {
+        Vehicle::default().energy_kwh_per_km
+    }
+    pub fn speed_mps() -> Range {
+        Vehicle::default().speed_mps
+    }
+    pub fn c_rate() -> Range {
+        Vehicle::default().c_rate
+    }
+    pub fn reserve_soc() -> f64 {
+        Vehicle::default().reserve_soc
+    }
+    pub fn max_soc() -> f64 {
+        Vehicle::default().max_soc
+    }
+    pub fn initial_soc() -> f64 {
+        Vehicle::default().initial_soc
+    }
+    pub fn final_soc() -> Option<f64> {
+        Vehicle::default().final_soc
+    }
+    pub fn capacity_fade_ah() -> f64 {
+        Vehicle::default().capacity_fade_ah
+    }
+    pub fn temperature_c() -> f64 {
+        Vehicle::default().temperature_c
+    }
+}
+
 /// One group of tasks, released a fixed window after the previous one.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct TaskGroup {
     /// Identifier of the group, unique in the request. Default `g1`, `g2`, … by position.
     #[serde(default)]
+    #[schema(min_length = 1, max_length = 64)]
     pub id: Option<String>,
     /// d_i: distance driven to do the group's tasks, in m. Required, > 0.
+    #[schema(exclusive_minimum = 0.0)]
     pub distance_m: f64,
     /// ξ_i: seconds from this group's release to the next one's (for the last group,
     /// to the end of the horizon). Required, > 0.
+    #[schema(exclusive_minimum = 0.0)]
     pub window_s: f64,
 }
 
@@ -112,6 +178,7 @@ pub struct ObjectiveSettings {
     /// Form of the calendar-aging term. Default `whole_horizon`.
     pub calendar_aging: CalendarForm,
     /// λ: Ah of capacity fade one hour of task delay is worth. Default 0.1.
+    #[schema(minimum = 0.0)]
     pub delay_weight_ah_per_h: f64,
 }
 
@@ -130,6 +197,7 @@ impl Default for ObjectiveSettings {
 #[schema(default)]
 pub struct BaselineSettings {
     /// SOC (fraction) the baseline charges to after every group. Default 0.8 (the paper's rule).
+    #[schema(minimum = 0.0, maximum = 1.0)]
     pub target_soc: f64,
 }
 
@@ -145,9 +213,27 @@ impl Default for BaselineSettings {
 #[schema(default)]
 pub struct Linearization {
     /// Ns: intervals of the SOC axis, 1..=16. Default 2 (the paper's).
+    #[schema(minimum = 1, maximum = 16)]
+    #[serde(deserialize_with = "integral_u32")]
     pub soc_intervals: u32,
     /// Nt: intervals of the time axis, 1..=16. Default 4 (the paper's).
+    #[schema(minimum = 1, maximum = 16)]
+    #[serde(deserialize_with = "integral_u32")]
     pub time_intervals: u32,
+}
+
+/// Reads a count the way JSON Schema's `integer` reads it: `10` and `10.0` are both
+/// the integer 10; `10.5`, a negative number or one past `u32::MAX` is an error.
+fn integral_u32<'de, D: serde::Deserializer<'de>>(d: D) -> Result<u32, D::Error> {
+    let v = f64::deserialize(d)?;
+    if v.fract() == 0.0 && (0.0..=f64::from(u32::MAX)).contains(&v) {
+        Ok(v as u32)
+    } else {
+        Err(serde::de::Error::custom(format!(
+            "invalid value: {v}, expected an integer in [0, {}]",
+            u32::MAX
+        )))
+    }
 }
 
 impl Default for Linearization {
@@ -165,8 +251,10 @@ impl Default for Linearization {
 #[schema(default)]
 pub struct SolverSettings {
     /// Wall-clock limit of the MILP solve in s, in (0, 600]. Default 10.
+    #[schema(exclusive_minimum = 0.0, maximum = 600.0)]
     pub time_limit_s: f64,
     /// Relative MIP gap at which the search stops, in [0, 1). Default 0.0001.
+    #[schema(minimum = 0.0, exclusive_maximum = 1.0)]
     pub mip_rel_gap: f64,
 }
 
@@ -193,8 +281,10 @@ pub struct CycleParams {
     /// k4 (dimensionless). Default 6.130.
     pub k4: f64,
     /// Ea: activation energy of cycling fade in J/mol. Default 78 060.
+    #[schema(minimum = 0.0)]
     pub activation_j_per_mol: f64,
     /// B_c: C-rate stress in J/mol per C; β = B_c/(R T). Default 370.3. Must be ≥ 0.
+    #[schema(minimum = 0.0)]
     pub c_rate_j_per_mol: f64,
 }
 
@@ -217,14 +307,19 @@ impl Default for CycleParams {
 #[schema(default)]
 pub struct CalendarParams {
     /// k_A: SOC-proportional rate at T_ref, in 1/s. Default 1.84e−9.
+    #[schema(minimum = 0.0)]
     pub k_a_per_s: f64,
     /// k_B: SOC-independent rate at T_ref, in 1/s. Default 6.13e−10.
+    #[schema(minimum = 0.0)]
     pub k_b_per_s: f64,
     /// E_A: activation energy of k_A in J/mol. Default 50 000.
+    #[schema(minimum = 0.0)]
     pub activation_a_j_per_mol: f64,
     /// E_B: activation energy of k_B in J/mol. Default 50 000.
+    #[schema(minimum = 0.0)]
     pub activation_b_j_per_mol: f64,
     /// α: self-limiting exponent of the fade (dimensionless). Default 30.
+    #[schema(minimum = 0.0, maximum = 1000.0)]
     pub alpha: f64,
 }
 
@@ -242,15 +337,24 @@ impl Default for CalendarParams {
 
 /// Degradation-model parameters (MODEL.md §3); every one can be overridden.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-#[serde(default, deny_unknown_fields)]
-#[schema(default)]
+// Field-level defaults, for the reason given at `Vehicle`: `cycle` and `calendar`
+// carry their defaults in their own fields.
+#[serde(deny_unknown_fields)]
 pub struct DegradationParams {
     /// Cycling model.
+    #[serde(default)]
     pub cycle: CycleParams,
     /// Calendar model.
+    #[serde(default)]
     pub calendar: CalendarParams,
     /// End of life as total capacity fade, a fraction of C_nom in (0, 1]. Default 0.2.
+    #[schema(exclusive_minimum = 0.0, maximum = 1.0, default = 0.2)]
+    #[serde(default = "end_of_life_fade_default")]
     pub end_of_life_fade: f64,
+}
+
+fn end_of_life_fade_default() -> f64 {
+    DegradationParams::default().end_of_life_fade
 }
 
 impl Default for DegradationParams {
@@ -269,6 +373,7 @@ impl Default for DegradationParams {
 pub struct PlanRequest {
     /// Free text for people, stored with the plan. Default none.
     #[serde(default)]
+    #[schema(max_length = 200)]
     pub label: Option<String>,
     /// Decision mode. Default `paper`.
     #[serde(default)]
@@ -277,6 +382,7 @@ pub struct PlanRequest {
     #[serde(default)]
     pub vehicle: Vehicle,
     /// The task groups in release order, 1 to 10 000 of them. Required.
+    #[schema(min_items = 1, max_items = 10000)]
     pub task_groups: Vec<TaskGroup>,
     /// Objective settings.
     #[serde(default)]

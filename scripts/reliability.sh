@@ -1,0 +1,119 @@
+#!/usr/bin/env bash
+# Issue 5, items 1 and 2, against the real release binary on loopback:
+#   1. schemathesis (PyPI) fuzzes the served /openapi.json with every check;
+#   2. a client that openapi-python-client (PyPI) generates from the committed
+#      openapi/openapi.json POSTs examples/paper-5.json, polls it to succeeded and
+#      checks decisions.target_soc = 0.59 ± 0.001.
+# The Python tools live in a venv under target/; the generated client, the SQLite
+# file and the reports go to a temporary directory that is removed at exit.
+# Exits non-zero when either part fails. Env: RELIABILITY_MAX_EXAMPLES (default
+# 30), RELIABILITY_SEED (default fixed, so that CI runs are repeatable).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+ROOT=$PWD
+
+SCHEMATHESIS_VERSION=4.32.5
+OPENAPI_PYTHON_CLIENT_VERSION=0.29.1
+MAX_EXAMPLES=${RELIABILITY_MAX_EXAMPLES:-30}
+SEED=${RELIABILITY_SEED:-20261214}
+VENV=$ROOT/target/reliability-venv
+BIN=$ROOT/target/release/amr-planner
+start=$(date +%s)
+
+log() { printf '== reliability: %s\n' "$*"; }
+
+# Python tools, pinned; pip only talks to PyPI.
+if ! "$VENV/bin/python" -c "import sys" 2>/dev/null; then
+    python3 -m venv "$VENV"
+fi
+installed=$("$VENV/bin/pip" freeze 2>/dev/null || true)
+if ! grep -qx "schemathesis==$SCHEMATHESIS_VERSION" <<<"$installed" ||
+    ! grep -qx "openapi-python-client==$OPENAPI_PYTHON_CLIENT_VERSION" <<<"$installed"; then
+    log "installing schemathesis $SCHEMATHESIS_VERSION, openapi-python-client $OPENAPI_PYTHON_CLIENT_VERSION"
+    "$VENV/bin/pip" install -q "schemathesis==$SCHEMATHESIS_VERSION" \
+        "openapi-python-client==$OPENAPI_PYTHON_CLIENT_VERSION"
+fi
+
+# The release binary that `make test` built (build it if it is missing).
+if [[ ! -x $BIN ]]; then
+    log "building the release binary"
+    cargo build --release --locked
+fi
+
+TMP=$(mktemp -d)
+SERVER_PID=
+cleanup() {
+    if [[ -n $SERVER_PID ]] && kill -0 "$SERVER_PID" 2>/dev/null; then
+        kill -TERM "$SERVER_PID" 2>/dev/null || true
+        for _ in $(seq 50); do kill -0 "$SERVER_PID" 2>/dev/null || break; sleep 0.1; done
+        kill -KILL "$SERVER_PID" 2>/dev/null || true
+        wait "$SERVER_PID" 2>/dev/null || true
+    fi
+    rm -rf "$TMP"
+}
+trap cleanup EXIT
+
+# Loopback only, a free port (port 0), a fresh SQLite file, two workers.
+"$BIN" serve --bind 127.0.0.1:0 --database-url "sqlite://$TMP/plans.db" --workers 2 \
+    --log-format text >"$TMP/server.log" 2>&1 &
+SERVER_PID=$!
+PORT=
+for _ in $(seq 100); do
+    PORT=$(grep -ao 'listening addr=127\.0\.0\.1:[0-9]*' "$TMP/server.log" | head -1 | cut -d: -f2 || true)
+    [[ -n $PORT ]] && break
+    kill -0 "$SERVER_PID" 2>/dev/null || break
+    sleep 0.1
+done
+if [[ -z $PORT ]]; then
+    log "the server did not start"; cat "$TMP/server.log"; exit 1
+fi
+BASE=http://127.0.0.1:$PORT
+for _ in $(seq 100); do
+    curl -sf "$BASE/readyz" >/dev/null && break
+    sleep 0.1
+done
+curl -sf "$BASE/readyz" >/dev/null || { log "$BASE/readyz never answered 200"; exit 1; }
+log "server pid $SERVER_PID on $BASE"
+
+status=0
+
+# 1. Schema fuzzing: every check, no exclusions. The hooks only make *positive*
+#    cases satisfy what JSON Schema cannot say (scripts/reliability/st_hooks.py).
+log "schemathesis: --checks all, --max-examples $MAX_EXAMPLES, seed $SEED"
+st_start=$(date +%s)
+if (cd "$TMP" && PYTHONPATH="$ROOT/scripts/reliability" SCHEMATHESIS_HOOKS=st_hooks \
+    timeout 300 "$VENV/bin/st" run "$BASE/openapi.json" \
+    --checks all --workers 2 --max-examples "$MAX_EXAMPLES" --seed "$SEED" \
+    --request-timeout 30 --generation-database none \
+    --report junit --report-dir "$TMP/st-report" --output-truncate true); then
+    log "schemathesis passed in $(($(date +%s) - st_start)) s"
+else
+    log "schemathesis FAILED (after $(($(date +%s) - st_start)) s)"
+    status=1
+fi
+
+# 2. Generated client, from the committed document (not the served one).
+log "openapi-python-client: generating from openapi/openapi.json"
+(cd "$TMP" && "$VENV/bin/openapi-python-client" generate --path "$ROOT/openapi/openapi.json" \
+    --output-path "$TMP/client" >"$TMP/generate.log" 2>&1) || {
+    cat "$TMP/generate.log"; log "client generation FAILED"; exit 1
+}
+# Only the SVG chart (not JSON) may be left out of the generated client.
+if grep -E '^WARNING' "$TMP/generate.log" | grep -v 'GET /plans/{id}/soc.svg' | grep -q .; then
+    cat "$TMP/generate.log"; log "client generation left operations out"; status=1
+fi
+if PYTHONPATH="$TMP/client" "$VENV/bin/python" "$ROOT/scripts/reliability/client_paper5.py" \
+    "$BASE" "$ROOT/examples/paper-5.json"; then
+    log "generated client passed"
+else
+    log "generated client FAILED"
+    status=1
+fi
+
+if ! kill -0 "$SERVER_PID" 2>/dev/null; then
+    log "the server died during the run"; cat "$TMP/server.log"; status=1
+elif grep -aq 'panicked' "$TMP/server.log"; then
+    log "the server log has a panic:"; grep -a -A3 'panicked' "$TMP/server.log" | head -20; status=1
+fi
+log "done in $(($(date +%s) - start)) s, status $status"
+exit $status

@@ -1,0 +1,110 @@
+"""Schemathesis hooks for scripts/reliability.sh: what no JSON Schema can say.
+
+Every check runs on every case; these hooks only shape *positive* cases (the ones
+Schemathesis promises are valid) so that they are valid for rules a schema cannot
+express. Negative cases go out exactly as generated. The rules are those of
+`src/model/validate.rs` (MODEL.md §7) and shared/API.md:
+
+- Idempotency-Key is state, not shape: the same key with another body is 422 by
+  contract (draft-ietf-httpapi-idempotency-key-header), and Hypothesis draws short
+  keys ("0", "a") again and again. Each positive case is a new client request and
+  gets a key of its own: the drawn key plus a unique suffix, within the spec's
+  pattern and length.
+- Cross-field rules of a plan request: `min <= max` of each range,
+  `reserve_soc < max_soc`, `capacity_fade_ah < capacity_ah`, unique group ids,
+  each group's ΔS = k_v·distance_m within `max_soc − reserve_soc`, and in
+  per-group mode `initial_soc − ΔS_1 >= reserve_soc` and `final_soc` in
+  `[reserve_soc, max_soc]`. A positive body that breaks one is repaired the
+  least way that satisfies it.
+"""
+
+import itertools
+import uuid
+
+import schemathesis
+from schemathesis import GenerationMode
+
+_RUN = uuid.uuid4().hex[:12]
+_COUNTER = itertools.count()
+_VEHICLE = {
+    "capacity_ah": 100.0,
+    "nominal_voltage_v": 48.0,
+    "energy_kwh_per_km": 0.1,
+    "reserve_soc": 0.2,
+    "max_soc": 1.0,
+    "initial_soc": 0.8,
+    "capacity_fade_ah": 0.0,
+}
+
+
+def _fresh_key(headers):
+    for name in list(headers or {}):
+        if name.lower() == "idempotency-key" and isinstance(headers[name], str):
+            suffix = f"-{_RUN}-{next(_COUNTER)}"
+            headers[name] = headers[name][: 255 - len(suffix)].rstrip() + suffix
+
+
+def _get(v, name):
+    return v.get(name, _VEHICLE[name])
+
+
+def _k_v(v):
+    denom = _get(v, "capacity_ah") * _get(v, "nominal_voltage_v")
+    return float("inf") if denom == 0 else _get(v, "energy_kwh_per_km") / denom
+
+
+def _repair_plan(body):
+    if not isinstance(body, dict) or not isinstance(body.get("task_groups"), list):
+        return
+    v = body.setdefault("vehicle", {})
+    for name in ("speed_mps", "c_rate"):
+        r = v.get(name)
+        if isinstance(r, dict) and r["min"] > r["max"]:
+            r["min"], r["max"] = r["max"], r["min"]
+    if _get(v, "reserve_soc") >= _get(v, "max_soc"):
+        v["reserve_soc"], v["max_soc"] = 0.2, 1.0
+    if _get(v, "capacity_fade_ah") >= _get(v, "capacity_ah"):
+        v["capacity_fade_ah"] = 0.0
+    groups = body["task_groups"]
+    seen = set()
+    for i, g in enumerate(groups):
+        gid = g.get("id")
+        if gid is None:
+            continue
+        n = 0
+        while gid in seen:
+            suffix = f"~{i}.{n}"
+            gid, n = g["id"][: 64 - len(suffix)] + suffix, n + 1
+        g["id"] = gid
+        seen.add(gid)
+    usable = _get(v, "max_soc") - _get(v, "reserve_soc")
+    k_v = _k_v(v)
+    if not (0.0 <= k_v < float("inf")) or k_v * 1.0 > usable:
+        # Even one metre does not fit: the battery facts themselves are the problem.
+        for name in ("capacity_ah", "nominal_voltage_v", "energy_kwh_per_km", "capacity_fade_ah"):
+            v[name] = _VEHICLE[name]
+        k_v = _k_v(v)
+    for g in groups:
+        if k_v * g["distance_m"] > usable:
+            g["distance_m"] = 0.5 * usable / k_v
+    if body.get("decisions") == "per_group" and groups:
+        reserve, max_soc = _get(v, "reserve_soc"), _get(v, "max_soc")
+        if _get(v, "initial_soc") - k_v * groups[0]["distance_m"] < reserve:
+            v["initial_soc"] = max_soc
+            if max_soc - k_v * groups[0]["distance_m"] < reserve:
+                groups[0]["distance_m"] = 0.5 * usable / k_v
+        end = v.get("final_soc")
+        if end is None:
+            end = _get(v, "initial_soc")
+        if not (reserve <= end <= max_soc):
+            v["final_soc"] = max_soc
+
+
+@schemathesis.hook
+def map_case(context, case):
+    if case.meta is None or case.meta.generation.mode != GenerationMode.POSITIVE:
+        return case
+    _fresh_key(case.headers)
+    if case.operation.method.upper() == "POST" and case.operation.path == "/plans":
+        _repair_plan(case.body)
+    return case
