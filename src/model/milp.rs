@@ -411,7 +411,8 @@ struct Bounds {
     drive_hi: Vec<f64>,
     /// TW_i, the largest idle after group i.
     idle_hi: Vec<f64>,
-    /// D_i, the largest delay of group i (index N: the overrun), from the max{} recursion at the slowest times.
+    /// D_i, the largest delay of group i (index N: the overrun), from the max{} recursion
+    /// at the slowest times a late group can have (v^U and c^U under the dominance bounds).
     delay_hi: Vec<f64>,
 }
 
