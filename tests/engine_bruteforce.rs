@@ -1333,3 +1333,108 @@ fn evaluator_matches_engine_on_random_decisions() {
     }
     assert_eq!(checked, 4 * 12 * 50);
 }
+
+// ---------------------------------------------------------------------------------------------
+// The accuracy–speed trade-off of the rectangle grid (docs/performance.md).
+
+/// Per-grid figures over a family.
+#[derive(Default)]
+struct GridRow {
+    product_err: Vec<f64>,
+    objective_err: Vec<f64>,
+    ratio: Vec<f64>,
+    ms: Vec<f64>,
+    binaries: Vec<f64>,
+    not_optimal: usize,
+}
+
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len() as f64
+}
+
+fn max(v: &[f64]) -> f64 {
+    v.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+}
+
+/// The `q`-quantile (nearest rank) of `v`.
+fn quantile(v: &[f64], q: f64) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    s[((q * s.len() as f64).ceil() as usize).clamp(1, s.len()) - 1]
+}
+
+/// For every Ns × Nt in {1..4} × {1, 2, 4, 8}: the MILP's bilinear-product error, the
+/// plan's exact objective against the brute-force optimum, and the solve time, on the
+/// per-group families of this file (`AMR_BF_INSTANCES` each). Prints a Markdown table.
+/// Every grid's plan must be feasible and no better than the brute force.
+///
+/// `AMR_BF_INSTANCES=100 cargo test --release --test engine_bruteforce -- --ignored
+/// grid_accuracy_table --nocapture`
+#[test]
+#[ignore = "a measurement of 16 grids (minutes); run it by name"]
+fn grid_accuracy_table() {
+    let grids: Vec<(u32, u32)> = (1..=4).flat_map(|s| [1, 2, 4, 8].map(|t| (s, t))).collect();
+    let mut failures = Vec::new();
+    println!("| calendar | Ns×Nt | binaries (mean) | product error mean / max | MILP objective error mean / max | exact/BF − 1 mean / max | ms median / p90 / max | not optimal |");
+    println!("|---|---|---|---|---|---|---|---|");
+    for (family, whole_horizon) in [(3, true), (4, false)] {
+        let mut rows: Vec<GridRow> = grids.iter().map(|_| GridRow::default()).collect();
+        for idx in 0..instances() {
+            let inst = random_instance(family, idx, true, whole_horizon);
+            let mut oracle = LpOracle::new(&inst);
+            let bf = per_group_search(&mut oracle);
+            for (&(ns, nt), row) in grids.iter().zip(rows.iter_mut()) {
+                let mut req = inst.req.clone();
+                req.linearization.soc_intervals = Some(ns);
+                req.linearization.time_intervals = Some(nt);
+                let t = Instant::now();
+                let plan = match solve(&req) {
+                    Ok(p) => p,
+                    Err(e) => {
+                        failures.push(format!("{} {ns}×{nt}: solve failed: {e}", inst.name));
+                        continue;
+                    }
+                };
+                row.ms.push(t.elapsed().as_secs_f64() * 1e3);
+                let plan_exact = check_plan(&inst, &plan, &mut failures);
+                let below_tol =
+                    PER_GROUP_BELOW_REL * bf.exact.abs() + bf.cut_gap + PER_GROUP_BELOW_ABS;
+                if plan_exact < bf.exact - below_tol {
+                    failures.push(format!(
+                        "{} {ns}×{nt}: plan exact {plan_exact} is below the brute force {}",
+                        inst.name, bf.exact
+                    ));
+                }
+                row.ratio.push(ratio(plan_exact, bf.exact) - 1.0);
+                row.product_err.push(plan.approximation.product_rel_error);
+                row.objective_err
+                    .push(plan.approximation.objective_rel_error.abs());
+                row.binaries.push(plan.solver.binaries as f64);
+                row.not_optimal += usize::from(plan.solver.status != SolverStatus::Optimal);
+            }
+        }
+        let calendar = if whole_horizon {
+            "whole_horizon"
+        } else {
+            "idle_only"
+        };
+        for (&(ns, nt), r) in grids.iter().zip(&rows) {
+            println!(
+                "| {calendar} | {ns}×{nt} | {:.1} | {:.2} % / {:.2} % | {:.2} % / {:.2} % | {:.4} % / {:.4} % | {:.0} / {:.0} / {:.0} | {} of {} |",
+                mean(&r.binaries),
+                100.0 * mean(&r.product_err),
+                100.0 * max(&r.product_err),
+                100.0 * mean(&r.objective_err),
+                100.0 * max(&r.objective_err),
+                100.0 * mean(&r.ratio),
+                100.0 * max(&r.ratio),
+                quantile(&r.ms, 0.5),
+                quantile(&r.ms, 0.9),
+                max(&r.ms),
+                r.not_optimal,
+                r.ms.len()
+            );
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}

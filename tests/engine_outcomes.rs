@@ -31,6 +31,9 @@ fn an_unreachable_soc_bound_is_infeasible_with_the_reason() {
     assert!(err.detail.contains("max_soc"), "{}", err.detail);
 }
 
+/// With the default grid (no binaries under `whole_horizon`: HiGHS is stopped inside an
+/// LP and has no solution, so the plan is the polished warm start) and with the paper's
+/// 2 × 4 grid (a MILP stopped during its search).
 #[test]
 fn a_tiny_time_limit_on_a_large_instance_returns_the_best_plan_and_its_gap() {
     let mut rng = ChaCha8Rng::seed_from_u64(1000);
@@ -40,28 +43,31 @@ fn a_tiny_time_limit_on_a_large_instance_returns_the_best_plan_and_its_gap() {
                    "window_s": rng.random_range(7200.0..14400.0)})
         })
         .collect();
-    let req = normalized(json!({
-        "decisions": "per_group",
-        "task_groups": groups,
-        "solver": {"time_limit_s": 0.01}
-    }));
-    let r = solve(&req).unwrap();
-    assert_eq!(r.solver.status, SolverStatus::TimeLimit);
-    assert_eq!(r.schedule.len(), 1000);
-    assert!(
-        r.solver.mip_gap.is_finite() && r.solver.mip_gap > 0.0,
-        "{:?}",
-        r.solver
-    );
-    assert!(r.solver.best_bound_ah <= r.solver.objective_ah);
-    let gap = (r.solver.objective_ah - r.solver.best_bound_ah) / r.solver.objective_ah;
-    assert!((gap - r.solver.mip_gap).abs() < 1e-12);
-    // The plan found is a real plan: it keeps the reserve and ends at the final SOC.
-    for e in &r.schedule {
-        assert!(e.soc_after_tasks >= req.vehicle.reserve_soc - 1e-9);
-        assert!(e.soc_after_charge <= req.vehicle.max_soc + 1e-9);
+    for linearization in [json!({}), json!({"soc_intervals": 2, "time_intervals": 4})] {
+        let req = normalized(json!({
+            "decisions": "per_group",
+            "task_groups": groups,
+            "linearization": linearization,
+            "solver": {"time_limit_s": 0.01}
+        }));
+        let r = solve(&req).unwrap();
+        assert_eq!(r.solver.status, SolverStatus::TimeLimit, "{linearization}");
+        assert_eq!(r.schedule.len(), 1000);
+        assert!(
+            r.solver.mip_gap.is_finite() && r.solver.mip_gap > 0.0,
+            "{:?}",
+            r.solver
+        );
+        assert!(r.solver.best_bound_ah <= r.solver.objective_ah);
+        let gap = (r.solver.objective_ah - r.solver.best_bound_ah) / r.solver.objective_ah;
+        assert!((gap - r.solver.mip_gap).abs() < 1e-12);
+        // The plan found is a real plan: it keeps the reserve and ends at the final SOC.
+        for e in &r.schedule {
+            assert!(e.soc_after_tasks >= req.vehicle.reserve_soc - 1e-9);
+            assert!(e.soc_after_charge <= req.vehicle.max_soc + 1e-9);
+        }
+        assert!(r.schedule[999].soc_after_charge >= req.vehicle.final_soc.unwrap() - 1e-9);
     }
-    assert!(r.schedule[999].soc_after_charge >= req.vehicle.final_soc.unwrap() - 1e-9);
 }
 
 fn cli(args: &[&str], stdin: &[u8]) -> (i32, String, String) {

@@ -82,11 +82,14 @@ fn plane_error_in_a_cell_is_at_most_a_quarter_of_the_cell_area() {
     }
 }
 
+/// paper-5 with the paper's 2 × 4 grid: the forms differ only where there are cells
+/// to choose from.
 fn paper5() -> PlanRequest {
-    serde_json::from_str::<PlanRequest>(include_str!("../examples/paper-5.json"))
-        .unwrap()
-        .normalized()
-        .unwrap()
+    let mut req =
+        serde_json::from_str::<PlanRequest>(include_str!("../examples/paper-5.json")).unwrap();
+    req.linearization.soc_intervals = Some(2);
+    req.linearization.time_intervals = Some(4);
+    req.normalized().unwrap()
 }
 
 /// The paper's full MILP with the rectangle method on S̄·Δt_{N+1}. By default paper
@@ -134,6 +137,8 @@ fn per_group_forms_agree_with_membership() {
         serde_json::from_str(include_str!("../examples/paper-5.json")).unwrap();
     v["decisions"] = json!("per_group");
     v["task_groups"] = json!(v["task_groups"].as_array().unwrap()[..3]);
+    // The paper's grid: the forms differ only where there are cells to choose from.
+    v["linearization"] = json!({"soc_intervals": 2, "time_intervals": 4});
     let req = serde_json::from_value::<PlanRequest>(v)
         .unwrap()
         .normalized()

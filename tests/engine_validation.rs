@@ -320,7 +320,42 @@ fn defaults_are_filled_in_the_normalised_request() {
     assert_eq!(out["task_groups"][0]["id"], json!("g1"));
     assert_eq!(out["task_groups"][1]["id"], json!("x"));
     assert_eq!(out["vehicle"]["capacity_ah"], json!(100.0));
-    assert_eq!(out["linearization"]["time_intervals"], json!(4));
+    assert_eq!(
+        out["linearization"],
+        json!({"soc_intervals": 1, "time_intervals": 1})
+    );
     assert_eq!(out["degradation"]["calendar"]["alpha"], json!(30.0));
     assert_eq!(out["objective"]["calendar_aging"], json!("whole_horizon"));
+}
+
+#[test]
+fn the_default_grid_depends_on_the_calendar_form_and_a_given_count_is_kept() {
+    let grid = |fields: serde_json::Value| {
+        let mut v = json!({"task_groups": [{"distance_m": 1000, "window_s": 600}]});
+        for (k, x) in fields.as_object().unwrap() {
+            v[k] = x.clone();
+        }
+        let req = serde_json::from_value::<PlanRequest>(v)
+            .unwrap()
+            .normalized()
+            .unwrap();
+        (
+            req.linearization.soc_intervals.unwrap(),
+            req.linearization.time_intervals.unwrap(),
+        )
+    };
+    assert_eq!(grid(json!({})), (1, 1));
+    assert_eq!(
+        grid(json!({"objective": {"calendar_aging": "idle_only"}})),
+        (2, 4)
+    );
+    assert_eq!(
+        grid(json!({"objective": {"calendar_aging": "idle_only"},
+                    "linearization": {"time_intervals": 8}})),
+        (2, 8)
+    );
+    assert_eq!(
+        grid(json!({"linearization": {"soc_intervals": 3, "time_intervals": null}})),
+        (3, 1)
+    );
 }

@@ -606,6 +606,7 @@ pub fn solve_milp(
         .collect();
     let cuts = tangent_points(c_lo, c_hi, opts.tangent_points);
 
+    let grid = req.linearization.grid(req.objective.calendar_aging);
     let mut m = Builder {
         vars: ProblemVariables::new(),
         start: Vec::new(),
@@ -614,8 +615,8 @@ pub fn solve_milp(
         products: Vec::new(),
         form: opts.rectangles,
         zero_edge: opts.zero_edge,
-        soc_intervals: req.linearization.soc_intervals as usize,
-        time_intervals: req.linearization.time_intervals as usize,
+        soc_intervals: grid.0 as usize,
+        time_intervals: grid.1 as usize,
     };
     // The objective's constant part rides on a column fixed at 1, so that HiGHS's
     // objective, bound and gap are those of the whole objective.
@@ -844,7 +845,9 @@ pub fn solve_milp(
         | HighsModelStatus::ReachedSolutionLimit
         | HighsModelStatus::ReachedInterrupt
         | HighsModelStatus::ReachedMemoryLimit => {
-            if has_solution {
+            if has_solution || opts.warm_start {
+                // Without a HiGHS solution (a limit before its first one, or an LP stopped
+                // mid-simplex) the warm start is the best plan known: a feasible point.
                 SolverStatus::TimeLimit
             } else {
                 return Err(SolveError {
@@ -864,13 +867,16 @@ pub fn solve_milp(
         }
         other => return Err(solver_error(&format!("HiGHS ended with status {other:?}"))),
     };
-    if !has_solution {
+    let values = if has_solution {
+        solved.get_solution().columns().to_vec()
+    } else if status == SolverStatus::TimeLimit {
+        start
+    } else {
         return Err(solver_error("HiGHS reported no primal solution"));
-    }
-    let solution = solved.get_solution();
+    };
     let cols = Columns {
         index: &index,
-        values: solution.columns(),
+        values: &values,
     };
     let objective_ah = cols.eval(&objective) / OBJECTIVE_SCALE;
     // A bound that holds without HiGHS: every term is ≥ 0 but the calendar term, whose

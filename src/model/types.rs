@@ -207,41 +207,59 @@ impl Default for BaselineSettings {
     }
 }
 
-/// Grid of the rectangle method for the bilinear products (MODEL.md §4).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-#[serde(default, deny_unknown_fields)]
-#[schema(default)]
+/// Grid of the rectangle method for the bilinear products (MODEL.md §4). A count left
+/// out (or null) takes the default of the request's calendar form, and the normalised
+/// request carries the count used.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
 pub struct Linearization {
-    /// Ns: intervals of the SOC axis, 1..=16. Default 2 (the paper's).
+    /// Ns: intervals of the SOC axis, 1..=16. Default 1 with `whole_horizon` calendar
+    /// aging and 2 with `idle_only` (the paper used 2; docs/performance.md says why).
     #[schema(minimum = 1, maximum = 16)]
-    #[serde(deserialize_with = "integral_u32")]
-    pub soc_intervals: u32,
-    /// Nt: intervals of the time axis, 1..=16. Default 4 (the paper's).
+    #[serde(default, deserialize_with = "integral_u32")]
+    pub soc_intervals: Option<u32>,
+    /// Nt: intervals of the time axis, 1..=16. Default 1 with `whole_horizon` calendar
+    /// aging and 4 with `idle_only` (the paper used 4; docs/performance.md says why).
     #[schema(minimum = 1, maximum = 16)]
-    #[serde(deserialize_with = "integral_u32")]
-    pub time_intervals: u32,
+    #[serde(default, deserialize_with = "integral_u32")]
+    pub time_intervals: Option<u32>,
 }
 
-/// Reads a count the way JSON Schema's `integer` reads it: `10` and `10.0` are both
-/// the integer 10; `10.5`, a negative number or one past `u32::MAX` is an error.
-fn integral_u32<'de, D: serde::Deserializer<'de>>(d: D) -> Result<u32, D::Error> {
-    let v = f64::deserialize(d)?;
-    if v.fract() == 0.0 && (0.0..=f64::from(u32::MAX)).contains(&v) {
-        Ok(v as u32)
-    } else {
-        Err(serde::de::Error::custom(format!(
-            "invalid value: {v}, expected an integer in [0, {}]",
-            u32::MAX
-        )))
+impl Linearization {
+    /// The default (Ns, Nt) for a calendar form. With polishing (docs/model.md), the
+    /// grid only picks the basin the exact LPs improve: under `whole_horizon` the 1 × 1
+    /// grid (no binaries) reaches the same plans as the paper's 2 × 4, an order of
+    /// magnitude faster; `idle_only` needs the SOC × idle-time grid to find them.
+    pub fn default_grid(calendar: CalendarForm) -> (u32, u32) {
+        match calendar {
+            CalendarForm::WholeHorizon => (1, 1),
+            CalendarForm::IdleOnly => (2, 4),
+        }
+    }
+
+    /// The (Ns, Nt) the MILP uses: the request's counts, else the calendar form's defaults.
+    pub fn grid(&self, calendar: CalendarForm) -> (u32, u32) {
+        let (ns, nt) = Self::default_grid(calendar);
+        (
+            self.soc_intervals.unwrap_or(ns),
+            self.time_intervals.unwrap_or(nt),
+        )
     }
 }
 
-impl Default for Linearization {
-    fn default() -> Self {
-        Self {
-            soc_intervals: 2,
-            time_intervals: 4,
+/// Reads a count the way JSON Schema's `integer` reads it: `10` and `10.0` are both
+/// the integer 10; `10.5`, a negative number or one past `u32::MAX` is an error; null
+/// is no count.
+fn integral_u32<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<u32>, D::Error> {
+    match Option::<f64>::deserialize(d)? {
+        None => Ok(None),
+        Some(v) if v.fract() == 0.0 && (0.0..=f64::from(u32::MAX)).contains(&v) => {
+            Ok(Some(v as u32))
         }
+        Some(v) => Err(serde::de::Error::custom(format!(
+            "invalid value: {v}, expected an integer in [0, {}]",
+            u32::MAX
+        ))),
     }
 }
 

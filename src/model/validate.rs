@@ -144,7 +144,8 @@ impl Checker {
 
 impl PlanRequest {
     /// Validates the request (MODEL.md §7) and returns it with every default
-    /// filled in: group ids `g1`, `g2`, … and `final_soc` = `initial_soc`.
+    /// filled in: group ids `g1`, `g2`, …, `final_soc` = `initial_soc` and the
+    /// rectangle grid of the calendar form (`Linearization::grid`).
     /// On failure, every violation is returned at once.
     pub fn normalized(mut self) -> Result<PlanRequest, Vec<FieldError>> {
         let mut c = Checker { errors: Vec::new() };
@@ -194,7 +195,7 @@ impl PlanRequest {
             self.objective.delay_weight_ah_per_h,
         );
         c.within("baseline.target_soc", self.baseline.target_soc, 0.0, 1.0);
-        for (name, n) in [
+        for (name, count) in [
             (
                 "linearization.soc_intervals",
                 self.linearization.soc_intervals,
@@ -204,6 +205,7 @@ impl PlanRequest {
                 self.linearization.time_intervals,
             ),
         ] {
+            let Some(n) = count else { continue };
             if !(1..=MAX_INTERVALS).contains(&n) {
                 c.errors.push(FieldError::new(
                     name,
@@ -332,6 +334,9 @@ impl PlanRequest {
             return Err(c.errors);
         }
         self.vehicle.final_soc = Some(self.vehicle.final_soc.unwrap_or(self.vehicle.initial_soc));
+        let (ns, nt) = self.linearization.grid(self.objective.calendar_aging);
+        self.linearization.soc_intervals = Some(ns);
+        self.linearization.time_intervals = Some(nt);
         for (i, g) in self.task_groups.iter_mut().enumerate() {
             if g.id.is_none() {
                 g.id = Some(format!("g{}", i + 1));
