@@ -2,7 +2,10 @@
 //! SQLite file in a temporary folder, and polling with generous deadlines.
 #![allow(dead_code)]
 
-use std::sync::{Arc, Condvar, Mutex};
+use std::io::{BufRead, BufReader};
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::sync::{mpsc, Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
 
 use amr_planner::config::Config;
@@ -206,4 +209,160 @@ pub async fn assert_problem(r: reqwest::Response, status: u16) -> Value {
     assert_eq!(body["status"], status);
     assert!(body["type"].is_string() && body["title"].is_string());
     body
+}
+
+/// The case study in per-group mode: a real MILP (tens of ms, against about 1 ms in
+/// paper mode, which is an LP), so that the queue is still busy when the server is killed.
+pub fn per_group_request() -> String {
+    let mut v: Value = serde_json::from_str(PAPER_5).unwrap();
+    v["decisions"] = Value::from("per_group");
+    v.to_string()
+}
+
+/// The real binary, serving on 127.0.0.1:0 over a SQLite file; killed when dropped.
+pub struct Server {
+    pub child: Child,
+    pub base: String,
+    pub client: reqwest::Client,
+}
+
+/// How the server is configured: `serve` with flags, or a bare `amr-planner` with
+/// the env fallbacks.
+#[derive(Clone, Copy)]
+pub enum Invocation {
+    Flags,
+    BareWithEnv,
+}
+
+impl Server {
+    /// `amr-planner serve` with `workers` workers and a 2 s lease over `db`.
+    pub fn spawn(db: &Path, workers: usize, how: Invocation) -> Server {
+        Server::spawn_with(
+            db,
+            how,
+            &[("workers", &workers.to_string()), ("lease-s", "2")],
+        )
+    }
+
+    /// The binary over `db` with these settings (flag names without `--`), given as
+    /// flags or as `AMR_PLANNER_*` variables.
+    pub fn spawn_with(db: &Path, how: Invocation, settings: &[(&str, &str)]) -> Server {
+        let mut command = Command::new(env!("CARGO_BIN_EXE_amr-planner"));
+        let database_url = format!("sqlite://{}", db.display());
+        let common = [
+            ("bind", "127.0.0.1:0"),
+            ("log-format", "json"),
+            ("database-url", database_url.as_str()),
+        ];
+        let all = common.iter().chain(settings);
+        match how {
+            Invocation::Flags => {
+                command.arg("serve");
+                for (flag, value) in all {
+                    command.arg(format!("--{flag}")).arg(value);
+                }
+            }
+            Invocation::BareWithEnv => {
+                for (flag, value) in all {
+                    let var = format!("AMR_PLANNER_{}", flag.replace('-', "_").to_uppercase());
+                    command.env(var, value);
+                }
+            }
+        }
+        let mut child = command
+            .env("RUST_LOG", "info")
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .expect("the binary starts");
+        // Read the bound address from the "listening" log line, then keep draining
+        // stdout so that the server never blocks on a full pipe.
+        let stdout = child.stdout.take().unwrap();
+        let (tx, rx) = mpsc::channel();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+                if let Ok(v) = serde_json::from_str::<Value>(&line) {
+                    if v["message"] == "listening" {
+                        let _ = tx.send(v["addr"].as_str().unwrap_or_default().to_string());
+                    }
+                }
+                if std::env::var_os("TEST_LOG").is_some() {
+                    eprintln!("{line}");
+                }
+            }
+        });
+        let addr = rx
+            .recv_timeout(DEADLINE)
+            .expect("the server logs its address");
+        Server {
+            child,
+            base: format!("http://{addr}"),
+            client: reqwest::Client::new(),
+        }
+    }
+
+    pub fn url(&self, path: &str) -> String {
+        format!("{}{}", self.base, path)
+    }
+
+    /// POSTs a JSON body to /plans.
+    pub async fn post_plan(&self, body: &str) -> reqwest::Response {
+        self.client
+            .post(self.url("/plans"))
+            .header("content-type", "application/json")
+            .body(body.to_string())
+            .send()
+            .await
+            .expect("POST /plans")
+    }
+
+    /// POSTs and expects 202; returns the plan id.
+    pub async fn accept(&self, body: &str) -> String {
+        let r = self.post_plan(body).await;
+        assert_eq!(r.status(), 202, "{}", r.text().await.unwrap_or_default());
+        let plan: Value = r.json().await.unwrap();
+        plan["id"].as_str().unwrap().to_string()
+    }
+
+    /// GET of a path of this server.
+    pub async fn get(&self, path: &str) -> reqwest::Response {
+        self.client.get(self.url(path)).send().await.expect("GET")
+    }
+
+    /// SIGKILLs the server and reaps it.
+    pub fn kill(&mut self) {
+        self.child.kill().unwrap();
+        self.child.wait().unwrap();
+    }
+
+    /// Panics if the server has exited.
+    pub fn assert_alive(&mut self) {
+        assert!(
+            self.child.try_wait().unwrap().is_none(),
+            "the server exited"
+        );
+    }
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// Waits, polling the database, until `sql` (a `COUNT(*)`) reaches `n`.
+pub async fn wait_count(pool: &sqlx::SqlitePool, sql: &str, n: i64) -> Duration {
+    let start = Instant::now();
+    loop {
+        let now = count(pool, sql).await;
+        if now == n {
+            return start.elapsed();
+        }
+        assert!(
+            start.elapsed() < DEADLINE,
+            "{sql}: {now}, not {n}, after {DEADLINE:?}"
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
 }
