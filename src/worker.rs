@@ -3,7 +3,9 @@
 //!
 //! Workers sleep on a [`Notify`] that `POST /plans` signals, so a new plan starts at
 //! once. A job is at-least-once: after a crash its lease expires and another worker
-//! solves it again; the store's fenced write keeps it to one result.
+//! solves it again; the store's fenced write keeps it to one result. A solved job
+//! whose outcome cannot be written (the database is locked, read-only or full) is
+//! kept and written when the database is back.
 
 use std::panic::AssertUnwindSafe;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -214,7 +216,7 @@ async fn run_job(ctx: &WorkerContext, owner: &str, job: ClaimedJob) -> Result<St
     };
     metrics::histogram!("amr_planner_solve_seconds", "outcome" => label)
         .record(elapsed.as_secs_f64());
-    let stored = ctx.store.finish(&job.plan_id, owner, &outcome).await?;
+    let stored = store_outcome(ctx, owner, &job.plan_id, &outcome).await?;
     if stored {
         info!(
             outcome = label,
@@ -234,6 +236,30 @@ async fn run_job(ctx: &WorkerContext, owner: &str, job: ClaimedJob) -> Result<St
         Ok(Step::Discarded {
             plan_id: job.plan_id,
         })
+    }
+}
+
+/// Writes a job's outcome. While the database is unavailable (locked, read-only, full)
+/// the worker keeps the outcome and tries again, backing off to a third of the lease,
+/// so that an outage costs no solve. If the outage outlasts the lease, the recovery
+/// loop may requeue the job first; the write is then refused and the job solved again.
+async fn store_outcome(
+    ctx: &WorkerContext,
+    owner: &str,
+    plan_id: &str,
+    outcome: &JobOutcome,
+) -> Result<bool, StoreError> {
+    let mut wait = Duration::from_millis(100);
+    loop {
+        match ctx.store.finish(plan_id, owner, outcome).await {
+            Err(StoreError::Unavailable { outage, source }) => {
+                warn!(%outage, error = %source, retry_in_ms = wait.as_millis() as u64,
+                      "cannot store the outcome yet; keeping it");
+                tokio::time::sleep(wait).await;
+                wait = (wait * 2).min(ctx.heartbeat_every());
+            }
+            stored => return stored,
+        }
     }
 }
 

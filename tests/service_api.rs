@@ -427,6 +427,17 @@ async fn solve_failures_fail_the_plan_and_the_worker_lives_on() {
     );
 
     assert_eq!(server.wait_final(&fine).await["status"], "succeeded");
+    // Only that plan: the panic was not retried, and the one worker still serves.
+    let db = server.db().await;
+    let attempts: i64 = sqlx::query_scalar("SELECT attempts FROM jobs WHERE plan_id = ?")
+        .bind(&panic)
+        .fetch_one(&db)
+        .await
+        .unwrap();
+    assert_eq!(attempts, 1, "a panicking solve is not retried");
+    assert_eq!(server.get("/readyz").await.status(), 200);
+    let after = server.accept(PAPER_5).await;
+    assert_eq!(server.wait_final(&after).await["status"], "succeeded");
     server.stop().await;
 }
 

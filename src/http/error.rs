@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
 use crate::model::{FieldError, SolveError, SolveErrorCode};
-use crate::store::StoreError;
+use crate::store::{Outage, StoreError};
 
 /// Detail of a 404 for a path no route matches.
 pub const NO_SUCH_ROUTE: &str = "no such route";
@@ -101,6 +101,10 @@ pub enum ApiError {
         /// Seconds for the Retry-After header.
         retry_after_s: u64,
     },
+    /// The database cannot store or read plans for now (503 with Retry-After);
+    /// nothing was written.
+    #[error("database unavailable: {0}")]
+    DatabaseUnavailable(Outage),
     /// Any other status axum or tower produced (a 405, a timeout…), with its detail.
     #[error("{status}: {detail}")]
     Http {
@@ -119,7 +123,22 @@ pub type Result<T, E = ApiError> = std::result::Result<T, E>;
 
 impl From<StoreError> for ApiError {
     fn from(e: StoreError) -> Self {
-        ApiError::Internal(e.to_string())
+        match e {
+            StoreError::Unavailable { outage, source } => {
+                tracing::warn!(%outage, error = %source, "database unavailable");
+                ApiError::DatabaseUnavailable(outage)
+            }
+            e => ApiError::Internal(e.to_string()),
+        }
+    }
+}
+
+/// Seconds a client is told to wait after a database outage: a lock clears in
+/// seconds; a read-only or full disk needs an operator.
+fn outage_retry_after_s(outage: Outage) -> u64 {
+    match outage {
+        Outage::Locked => 5,
+        Outage::ReadOnly | Outage::DiskFull | Outage::Io => 30,
     }
 }
 
@@ -135,7 +154,9 @@ impl ApiError {
             }
             ApiError::NotFound(_) => StatusCode::NOT_FOUND,
             ApiError::Conflict(_) => StatusCode::CONFLICT,
-            ApiError::QueueFull { .. } => StatusCode::SERVICE_UNAVAILABLE,
+            ApiError::QueueFull { .. } | ApiError::DatabaseUnavailable(_) => {
+                StatusCode::SERVICE_UNAVAILABLE
+            }
             ApiError::Http { status, .. } => *status,
             ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
@@ -177,6 +198,20 @@ impl ApiError {
                 "Queue full",
                 format!("the plan queue is full; retry in {retry_after_s} s"),
             ),
+            ApiError::DatabaseUnavailable(outage) => Problem::new(
+                status,
+                "Database unavailable",
+                format!(
+                    "{}; retry in {} s",
+                    match outage {
+                        Outage::Locked => "the database is locked by another process",
+                        Outage::ReadOnly => "the database is read-only",
+                        Outage::DiskFull => "the disk that holds the database is full",
+                        Outage::Io => "the database file cannot be opened, read or written",
+                    },
+                    outage_retry_after_s(*outage)
+                ),
+            ),
             ApiError::Http { detail, .. } => Problem::new(
                 status,
                 status.canonical_reason().unwrap_or("Error"),
@@ -197,10 +232,15 @@ impl IntoResponse for ApiError {
             tracing::error!(error = %text, "internal error");
         }
         let mut response = problem_response(&self.problem());
-        if let ApiError::QueueFull { retry_after_s } = self {
+        let retry_after_s = match self {
+            ApiError::QueueFull { retry_after_s } => Some(retry_after_s),
+            ApiError::DatabaseUnavailable(outage) => Some(outage_retry_after_s(outage)),
+            _ => None,
+        };
+        if let Some(s) = retry_after_s {
             response
                 .headers_mut()
-                .insert(header::RETRY_AFTER, HeaderValue::from(retry_after_s));
+                .insert(header::RETRY_AFTER, HeaderValue::from(s));
         }
         response
     }

@@ -97,8 +97,13 @@ async fn readyz(State(state): State<AppState>) -> Result<&'static str> {
 
 /// Prometheus metrics: queue depth, plans by status, solve-time and request-latency histograms.
 #[utoipa::path(get, path = "/metrics", tag = "operations",
-    responses((status = 200, description = "Prometheus text exposition", body = String,
-               content_type = "text/plain; version=0.0.4")))]
+    responses(
+        (status = 200, description = "Prometheus text exposition", body = String,
+         content_type = "text/plain; version=0.0.4"),
+        (status = 503, description = "The database is unavailable (locked, read-only, disk full)",
+         body = Problem, content_type = "application/problem+json",
+         headers(("Retry-After" = u64, description = "Seconds to wait"))),
+    ))]
 async fn metrics(State(state): State<AppState>) -> Result<Response> {
     let counts = state.store.status_counts().await?;
     for (status, n) in &counts.counts {

@@ -122,7 +122,7 @@ pub struct ListParams {
         (status = 415, description = "Not application/json", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid request, or Idempotency-Key reused with another body",
          body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "Queue full; nothing was stored",
+        (status = 503, description = "Queue full, or the database is unavailable (locked, read-only, disk full); nothing was stored",
          body = Problem, content_type = "application/problem+json",
          headers(("Retry-After" = u64, description = "Seconds to wait"))),
     )
@@ -198,6 +198,9 @@ fn idempotency_key(headers: &HeaderMap) -> Result<Option<String>> {
          headers(("Link" = String, description = "<…>; rel=\"next\" when there is a next page"))),
         (status = 400, description = "Malformed query or cursor", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "limit out of range", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "The database is unavailable (locked, read-only, disk full)",
+         body = Problem, content_type = "application/problem+json",
+         headers(("Retry-After" = u64, description = "Seconds to wait"))),
     )
 )]
 async fn list_plans(
@@ -292,6 +295,9 @@ async fn find(state: &AppState, id: &str) -> Result<PlanRecord> {
     responses(
         (status = 200, description = "The plan", body = Plan),
         (status = 404, description = "No such plan", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "The database is unavailable (locked, read-only, disk full)",
+         body = Problem, content_type = "application/problem+json",
+         headers(("Retry-After" = u64, description = "Seconds to wait"))),
     )
 )]
 async fn get_plan(State(state): State<AppState>, Path(id): Path<String>) -> Result<Json<Plan>> {
@@ -311,6 +317,9 @@ async fn get_plan(State(state): State<AppState>, Path(id): Path<String>) -> Resu
         (status = 200, description = "Cancelled", body = Plan),
         (status = 404, description = "No such plan", body = Problem, content_type = "application/problem+json"),
         (status = 409, description = "The plan has finished already", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "The database is unavailable (locked, read-only, disk full)",
+         body = Problem, content_type = "application/problem+json",
+         headers(("Retry-After" = u64, description = "Seconds to wait"))),
     )
 )]
 async fn cancel_plan(State(state): State<AppState>, Path(id): Path<String>) -> Result<Json<Plan>> {
@@ -337,6 +346,9 @@ async fn cancel_plan(State(state): State<AppState>, Path(id): Path<String>) -> R
         (status = 200, description = "The chart", body = String, content_type = "image/svg+xml"),
         (status = 404, description = "No such plan", body = Problem, content_type = "application/problem+json"),
         (status = 409, description = "The plan has no result (yet)", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "The database is unavailable (locked, read-only, disk full)",
+         body = Problem, content_type = "application/problem+json",
+         headers(("Retry-After" = u64, description = "Seconds to wait"))),
     )
 )]
 async fn soc_chart(State(state): State<AppState>, Path(id): Path<String>) -> Result<Response> {

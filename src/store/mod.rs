@@ -20,12 +20,22 @@ use utoipa::ToSchema;
 
 use crate::model::{PlanRequest, PlanResult, SolveError};
 
-/// What can go wrong in the store. Callers log it and answer 500 without its text.
+/// What can go wrong in the store. Callers log it; the HTTP layer answers 503 for an
+/// [`StoreError::Unavailable`] and 500 for the rest, never with its text.
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
+    /// The database cannot serve now, for a reason that can clear without a restart
+    /// (a lock held elsewhere, a read-only or full disk): nothing was written.
+    #[error("database unavailable ({outage}): {source}")]
+    Unavailable {
+        /// What is wrong.
+        outage: Outage,
+        /// The driver's error, for the log.
+        source: sqlx::Error,
+    },
     /// The database refused or failed a statement.
     #[error("database error: {0}")]
-    Database(#[from] sqlx::Error),
+    Database(sqlx::Error),
     /// The schema migrations could not be applied at start.
     #[error("migration error: {0}")]
     Migrate(#[from] sqlx::migrate::MigrateError),
@@ -35,6 +45,32 @@ pub enum StoreError {
     /// The database URL names a backend this build does not have.
     #[error("unsupported database URL (expected sqlite://…): {0}")]
     UnsupportedUrl(String),
+}
+
+impl From<sqlx::Error> for StoreError {
+    fn from(e: sqlx::Error) -> Self {
+        match sqlite::outage(&e) {
+            Some(outage) => StoreError::Unavailable { outage, source: e },
+            None => StoreError::Database(e),
+        }
+    }
+}
+
+/// Why the database cannot serve for now (a [`StoreError::Unavailable`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum Outage {
+    /// Another connection held the write lock for longer than the busy timeout.
+    #[error("locked")]
+    Locked,
+    /// The database file, its folder or its file system is read-only.
+    #[error("read-only")]
+    ReadOnly,
+    /// The disk (or the quota) that holds the database is full.
+    #[error("disk full")]
+    DiskFull,
+    /// The file could not be opened, read or written.
+    #[error("I/O error")]
+    Io,
 }
 
 /// `Result` with [`StoreError`] as the default error.

@@ -12,7 +12,7 @@ use sqlx::{Row, SqlitePool, Transaction};
 
 use super::{
     deadline_ms, now_text, parse_time, Cancel, ClaimedJob, Enqueued, JobOutcome, ListQuery,
-    NewPlan, Page, PlanRecord, PlanStatus, PlanSummary, Recovered, Result, StatusCounts,
+    NewPlan, Outage, Page, PlanRecord, PlanStatus, PlanSummary, Recovered, Result, StatusCounts,
     StoreError,
 };
 use crate::model::{
@@ -21,8 +21,10 @@ use crate::model::{
     SolverStatus,
 };
 
-/// How long a statement waits for the write lock before it gives up.
-const BUSY_TIMEOUT: Duration = Duration::from_secs(30);
+/// How long a statement waits for the write lock, and a caller for a free connection,
+/// before it gives up with [`Outage::Locked`]. Well under the HTTP request timeout, so
+/// that a client held up by a lock gets a 503 that says so, not a 408.
+const BUSY_TIMEOUT: Duration = Duration::from_secs(5);
 /// Connections in the pool: WAL lets readers run beside the one writer.
 const MAX_CONNECTIONS: u32 = 8;
 
@@ -50,6 +52,8 @@ impl SqliteStore {
             .busy_timeout(BUSY_TIMEOUT);
         let pool = SqlitePoolOptions::new()
             .max_connections(MAX_CONNECTIONS)
+            .acquire_timeout(BUSY_TIMEOUT)
+            .after_release(|conn, _| Box::pin(still_usable(conn)))
             .connect_with(options)
             .await?;
         sqlx::migrate!("./migrations").run(&pool).await?;
@@ -502,6 +506,41 @@ impl SqliteStore {
                 delay_ah_per_h: r.try_get("delay_ah_per_h")?,
             },
         })
+    }
+}
+
+/// Whether a connection going back to the pool can serve the next caller. After
+/// SQLITE_FULL or SQLITE_IOERR, SQLite rolls the transaction back itself; the ROLLBACK
+/// sqlx then sends fails, and sqlx would count the connection as inside a transaction
+/// for good, so that every later `BEGIN` on it fails. Such a connection is closed.
+async fn still_usable(conn: &mut sqlx::SqliteConnection) -> std::result::Result<bool, sqlx::Error> {
+    use sqlx::Connection;
+    // The ping queues behind the ROLLBACK a dropped transaction sent, so the depth
+    // read after it is the one that ROLLBACK left.
+    conn.ping().await?;
+    Ok(!conn.is_in_transaction())
+}
+
+/// The outage a SQLite error reports, if it is one: SQLITE_BUSY and SQLITE_LOCKED
+/// (past the busy timeout), SQLITE_READONLY, SQLITE_FULL, SQLITE_IOERR and
+/// SQLITE_CANTOPEN, by their primary result code; and no free connection in time.
+pub(super) fn outage(e: &sqlx::Error) -> Option<Outage> {
+    match e {
+        sqlx::Error::PoolTimedOut => Some(Outage::Locked),
+        sqlx::Error::Io(_) => Some(Outage::Io),
+        sqlx::Error::Database(db) => {
+            let code: i32 = db.code()?.parse().ok()?;
+            // Extended result codes keep the primary code in the low byte.
+            // Primary result codes (https://sqlite.org/rescode.html).
+            match code & 0xff {
+                5 | 6 => Some(Outage::Locked), // SQLITE_BUSY, SQLITE_LOCKED
+                8 => Some(Outage::ReadOnly),   // SQLITE_READONLY
+                13 => Some(Outage::DiskFull),  // SQLITE_FULL
+                10 | 14 => Some(Outage::Io),   // SQLITE_IOERR, SQLITE_CANTOPEN
+                _ => None,
+            }
+        }
+        _ => None,
     }
 }
 
