@@ -1,56 +1,185 @@
-//! Build + solve time of the MILP for N task groups in both decision modes, on
-//! seeded random instances shaped like `examples/paper-5.json` (distances 3–19 km,
-//! windows 2–4 h, the defaults of MODEL.md §1).
+//! Build + solve time of one request (MILP, polishing, simulation, estimate) for N task
+//! groups, in both decision modes and both calendar forms, on seeded random instances
+//! shaped like `examples/paper-5.json` (distances 3–19 km, windows 2–4 h, the defaults
+//! of MODEL.md §1, the default grid of each calendar form).
 //!
-//! `cargo bench --bench solve`; the medians go into docs/performance.md.
+//! `cargo bench --bench solve` runs criterion (10 samples each), then prints a Markdown
+//! table for docs/performance.md: the median and p90 over criterion's samples, the
+//! model's size and the status and gap of one solve, and per series the exponent b of a
+//! least-squares fit time ≈ a·N^b. `cargo bench --bench solve -- per_group` runs one
+//! mode (criterion's filter, a substring of `solve-MODE-CALENDAR/N`); the table lists
+//! what ran.
 
 mod common;
 
-use amr_planner::model::{solve, PlanRequest};
-use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use amr_planner::model::{solve, PlanRequest, PlanResult};
+use criterion::{BenchmarkId, Criterion};
 use serde_json::json;
-use std::time::Duration;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
 
-/// A seeded instance of `n` groups; `time_limit_s` caps the solve.
-fn instance(n: usize, mode: &str, time_limit_s: f64, seed: u64) -> PlanRequest {
-    common::request(
-        n,
-        seed,
-        json!({"decisions": mode, "solver": {"time_limit_s": time_limit_s}}),
-    )
-}
+const SIZES: [usize; 5] = [5, 10, 50, 200, 1000];
 
-fn bench_solve(c: &mut Criterion) {
-    for mode in ["paper", "per_group"] {
-        let mut group = c.benchmark_group(format!("solve/{mode}"));
-        group.sample_size(10);
-        group.warm_up_time(Duration::from_millis(500));
-        for n in [5usize, 10, 50, 200] {
-            // Per-group solves past N = 10 run into the time limit (docs/performance.md).
-            let limit = if mode == "per_group" && n > 10 {
-                2.0
-            } else {
-                10.0
-            };
-            let req = instance(n, mode, limit, 42 + n as u64);
-            let r = solve(&req).expect("bench instance solves");
-            eprintln!(
-                "{mode} N={n}: status {:?}, gap {:.2e}, {} columns, {} binaries, {} rows, exact {:.6} Ah",
-                r.solver.status,
-                r.solver.mip_gap,
-                r.solver.variables,
-                r.solver.binaries,
-                r.solver.constraints,
-                r.objective.total_ah
-            );
-            group.measurement_time(Duration::from_secs(if limit < 10.0 { 20 } else { 5 }));
-            group.bench_with_input(BenchmarkId::from_parameter(n), &req, |b, req| {
-                b.iter(|| solve(req).expect("bench instance solves"))
-            });
-        }
-        group.finish();
+/// The request time limit: the default 10 s, and the target's 60 s at N = 1000.
+fn time_limit_s(n: usize) -> f64 {
+    if n >= 1000 {
+        60.0
+    } else {
+        10.0
     }
 }
 
-criterion_group!(benches, bench_solve);
-criterion_main!(benches);
+fn instance(n: usize, mode: &str, calendar: &str) -> PlanRequest {
+    common::request(
+        n,
+        42 + n as u64,
+        json!({
+            "decisions": mode,
+            "objective": {"calendar_aging": calendar},
+            "solver": {"time_limit_s": time_limit_s(n)}
+        }),
+    )
+}
+
+/// Per-iteration times in ms of criterion's samples of one benchmark, from its
+/// `new/sample.json` (each sample's total time over its iteration count).
+fn sample_ms(dir: &Path) -> Option<Vec<f64>> {
+    let text = std::fs::read_to_string(dir.join("new").join("sample.json")).ok()?;
+    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
+    let iters = v["iters"].as_array()?;
+    let times = v["times"].as_array()?;
+    let mut ms: Vec<f64> = iters
+        .iter()
+        .zip(times)
+        .map(|(i, t)| t.as_f64().unwrap_or(f64::NAN) / i.as_f64().unwrap_or(f64::NAN) / 1e6)
+        .collect();
+    ms.sort_by(f64::total_cmp);
+    Some(ms)
+}
+
+/// The `q`-quantile (nearest rank) of sorted values.
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    sorted[((q * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len()) - 1]
+}
+
+/// Exponent b of the least-squares line log t = log a + b·log N.
+fn growth_exponent(points: &[(usize, f64)]) -> f64 {
+    let xy: Vec<(f64, f64)> = points
+        .iter()
+        .map(|&(n, t)| ((n as f64).ln(), t.ln()))
+        .collect();
+    let k = xy.len() as f64;
+    let (mx, my) = (
+        xy.iter().map(|p| p.0).sum::<f64>() / k,
+        xy.iter().map(|p| p.1).sum::<f64>() / k,
+    );
+    let sxy: f64 = xy.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+    let sxx: f64 = xy.iter().map(|p| (p.0 - mx).powi(2)).sum();
+    sxy / sxx
+}
+
+/// One benchmark: its key and the result of one solve.
+struct Row {
+    mode: &'static str,
+    calendar: &'static str,
+    n: usize,
+    result: PlanResult,
+}
+
+fn main() {
+    let out = std::env::var_os("CARGO_TARGET_DIR")
+        .map_or_else(|| PathBuf::from("target"), PathBuf::from)
+        .join("criterion");
+    let mut c = Criterion::default()
+        .sample_size(10)
+        .warm_up_time(Duration::from_millis(200))
+        .output_directory(&out)
+        .configure_from_args();
+    // Criterion's positional filter, applied here too so that skipped benchmarks are
+    // neither solved once nor reported from an older run's samples.
+    let filter = std::env::args().skip(1).find(|a| !a.starts_with('-'));
+    let mut rows = Vec::new();
+    for mode in ["paper", "per_group"] {
+        for calendar in ["whole_horizon", "idle_only"] {
+            let name = format!("solve-{mode}-{calendar}");
+            let mut group = c.benchmark_group(&name);
+            for n in SIZES {
+                if filter
+                    .as_ref()
+                    .is_some_and(|f| !format!("{name}/{n}").contains(f.as_str()))
+                {
+                    continue;
+                }
+                let req = instance(n, mode, calendar);
+                let t = Instant::now();
+                let result = solve(&req).expect("bench instance solves");
+                let once_ms = t.elapsed().as_secs_f64() * 1e3;
+                // Ten samples of at least one solve each, whatever a solve takes.
+                group.measurement_time(Duration::from_secs_f64((12.0 * once_ms / 1e3).max(2.0)));
+                group.bench_with_input(BenchmarkId::from_parameter(n), &req, |b, req| {
+                    b.iter(|| solve(req).expect("bench instance solves"))
+                });
+                rows.push(Row {
+                    mode,
+                    calendar,
+                    n,
+                    result,
+                });
+            }
+            group.finish();
+        }
+    }
+    c.final_summary();
+
+    println!("\n| mode | calendar | N | median | p90 | columns | binaries | rows | status | MIP gap | exact objective (Ah) |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    let mut fits: Vec<(String, Vec<(usize, f64)>)> = Vec::new();
+    for r in &rows {
+        let dir = out
+            .join(format!("solve-{}-{}", r.mode, r.calendar))
+            .join(r.n.to_string());
+        let ms = sample_ms(&dir).expect("criterion wrote the samples");
+        let (median, p90) = (quantile(&ms, 0.5), quantile(&ms, 0.9));
+        let s = &r.result.solver;
+        println!(
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {:?} | {:.1e} | {:.6} |",
+            r.mode,
+            r.calendar,
+            r.n,
+            human(median),
+            human(p90),
+            s.variables,
+            s.binaries,
+            s.constraints,
+            s.status,
+            s.mip_gap,
+            r.result.objective.total_ah
+        );
+        let key = format!("{} / {}", r.mode, r.calendar);
+        match fits.iter_mut().find(|f| f.0 == key) {
+            Some(f) => f.1.push((r.n, median)),
+            None => fits.push((key, vec![(r.n, median)])),
+        }
+    }
+    println!("\n| series | fit of the median, time ≈ a·N^b: b over N = 50…1000 | b over all N |");
+    println!("|---|---|---|");
+    for (key, points) in fits {
+        let large: Vec<(usize, f64)> = points.iter().copied().filter(|p| p.0 >= 50).collect();
+        println!(
+            "| {key} | {:.2} | {:.2} |",
+            growth_exponent(&large),
+            growth_exponent(&points)
+        );
+    }
+}
+
+/// A duration in ms, in the unit that reads best.
+fn human(ms: f64) -> String {
+    if ms >= 1000.0 {
+        format!("{:.2} s", ms / 1e3)
+    } else if ms >= 10.0 {
+        format!("{ms:.0} ms")
+    } else {
+        format!("{ms:.2} ms")
+    }
+}
