@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Installs what a fresh machine lacks to build highs-sys: cmake and libclang (bindgen),
-# and ccache to make HiGHS rebuilds cheap. Does nothing when they are present.
+# and ccache to make HiGHS rebuilds cheap; and for scripts/reliability.sh, curl and
+# Python's venv (its tools come from PyPI). Does nothing when they are present.
 set -euo pipefail
 need=()
 command -v cmake >/dev/null 2>&1 || need+=(cmake)
@@ -8,6 +9,8 @@ if ! ls /usr/lib/x86_64-linux-gnu/libclang-[0-9]*.so* /usr/lib/llvm-*/lib/libcla
   need+=(libclang1-14)
 fi
 command -v ccache >/dev/null 2>&1 || need+=(ccache)
+command -v curl >/dev/null 2>&1 || need+=(curl)
+python3 -c 'import ensurepip, venv' >/dev/null 2>&1 || need+=(python3-venv)
 if [ ${#need[@]} -gt 0 ]; then
   echo "installing: ${need[*]}"
   SUDO=""

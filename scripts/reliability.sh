@@ -6,8 +6,11 @@
 #      checks decisions.target_soc = 0.59 ± 0.001.
 # The Python tools live in a venv under target/; the generated client, the SQLite
 # file and the reports go to a temporary directory that is removed at exit.
-# Exits non-zero when either part fails. Env: RELIABILITY_MAX_EXAMPLES (default
-# 30), RELIABILITY_SEED (default fixed, so that CI runs are repeatable).
+# Exits non-zero when either part fails. Schemathesis's JUnit and NDJSON reports
+# are judged by scripts/reliability/st_report.py: every finding fails the run except
+# the documented ST301 deviation (docs/reliability.md), which is printed and counted.
+# Env: RELIABILITY_MAX_EXAMPLES (default 30), RELIABILITY_SEED (default fixed, so
+# that CI runs are repeatable), CARGO_TARGET_DIR (where the binary is built).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$PWD
@@ -17,7 +20,7 @@ OPENAPI_PYTHON_CLIENT_VERSION=0.29.1
 MAX_EXAMPLES=${RELIABILITY_MAX_EXAMPLES:-30}
 SEED=${RELIABILITY_SEED:-20261214}
 VENV=$ROOT/target/reliability-venv
-BIN=$ROOT/target/release/amr-planner
+BIN=${CARGO_TARGET_DIR:-$ROOT/target}/release/amr-planner
 start=$(date +%s)
 
 log() { printf '== reliability: %s\n' "$*"; }
@@ -34,11 +37,8 @@ if ! grep -qx "schemathesis==$SCHEMATHESIS_VERSION" <<<"$installed" ||
         "openapi-python-client==$OPENAPI_PYTHON_CLIENT_VERSION"
 fi
 
-# The release binary that `make test` built (build it if it is missing).
-if [[ ! -x $BIN ]]; then
-    log "building the release binary"
-    cargo build --release --locked
-fi
+# The release binary of this tree (a no-op after `make test` has built it).
+cargo build --release --locked --bin amr-planner
 
 TMP=$(mktemp -d)
 SERVER_PID=
@@ -79,16 +79,22 @@ status=0
 
 # 1. Schema fuzzing: every check, no exclusions. The hooks only make *positive*
 #    cases satisfy what JSON Schema cannot say (scripts/reliability/st_hooks.py).
+#    Its exit code alone is not the verdict: st_report.py reads the reports.
 log "schemathesis: --checks all, --max-examples $MAX_EXAMPLES, seed $SEED"
 st_start=$(date +%s)
-if (cd "$TMP" && PYTHONPATH="$ROOT/scripts/reliability" SCHEMATHESIS_HOOKS=st_hooks \
+st_rc=0
+(cd "$TMP" && PYTHONPATH="$ROOT/scripts/reliability" SCHEMATHESIS_HOOKS=st_hooks \
     timeout 300 "$VENV/bin/st" run "$BASE/openapi.json" \
     --checks all --workers 2 --max-examples "$MAX_EXAMPLES" --seed "$SEED" \
-    --request-timeout 30 --generation-database none \
-    --report junit --report-dir "$TMP/st-report" --output-truncate true); then
-    log "schemathesis passed in $(($(date +%s) - st_start)) s"
+    --request-timeout 30 --generation-database none --report junit,ndjson \
+    --report-junit-path "$TMP/st-report/junit.xml" \
+    --report-ndjson-path "$TMP/st-report/events.ndjson" --output-truncate true) || st_rc=$?
+log "schemathesis exited $st_rc after $(($(date +%s) - st_start)) s"
+if "$VENV/bin/python" "$ROOT/scripts/reliability/st_report.py" "$st_rc" \
+    "$TMP/st-report/junit.xml" "$TMP/st-report/events.ndjson"; then
+    log "schemathesis passed"
 else
-    log "schemathesis FAILED (after $(($(date +%s) - st_start)) s)"
+    log "schemathesis FAILED"
     status=1
 fi
 
