@@ -211,11 +211,13 @@ pub async fn assert_problem(r: reqwest::Response, status: u16) -> Value {
     body
 }
 
-/// The case study in per-group mode: a real MILP (tens of ms, against about 1 ms in
-/// paper mode, which is an LP), so that the queue is still busy when the server is killed.
+/// The case study in per-group mode with the paper's 2 × 4 grid: a real MILP with
+/// binaries (tens of ms, against about 1 ms in paper mode and a few ms with the default
+/// 1 × 1 grid, both LPs), so that the queue is still busy when the server is killed.
 pub fn per_group_request() -> String {
     let mut v: Value = serde_json::from_str(PAPER_5).unwrap();
     v["decisions"] = Value::from("per_group");
+    v["linearization"] = serde_json::json!({"soc_intervals": 2, "time_intervals": 4});
     v.to_string()
 }
 
