@@ -583,16 +583,21 @@ pub fn solve_milp(
     let ds = &phys.delta_soc;
     let b = bounds(req, phys, opts);
     let (start_soc, mut start_decisions) = warm_start(req, phys, &b);
-    if opts.polish && req.decisions == DecisionMode::PerGroup {
+    let (s_min, s_max) = (v.reserve_soc, v.max_soc);
+    let cells = req.linearization.grid(req.objective.calendar_aging);
+    // Complementarity of delay and idle is automatic unless delay is cheap (MODEL.md §4).
+    let need_binaries = phys.delay_ah_per_s <= phys.b_s * (s_max - s_min);
+    let has_binaries = cells != (1, 1) || need_binaries;
+    if opts.polish && req.decisions == DecisionMode::PerGroup && has_binaries {
         // A polished start is a far better incumbent: HiGHS then spends its time on the
-        // bound instead of on finding plans.
+        // bound instead of on finding plans. An LP has no use for an incumbent, and its
+        // solution is polished after the solve anyway.
         start_decisions = super::polish::polish(req, phys, &b.soc_lo, start_decisions).0;
     }
     let st: Simulation = simulate(req, phys, start_soc, &start_decisions);
     let sched = &st.schedule;
     let horizon: f64 = req.task_groups.iter().map(|g| g.window_s).sum();
     let (c_lo, c_hi) = (v.c_rate.min, v.c_rate.max);
-    let (s_min, s_max) = (v.reserve_soc, v.max_soc);
     let paper = req.decisions == DecisionMode::Paper;
     let paper_soc_hi = if opts.fix_paper_soc {
         b.soc_lo[0]
@@ -606,7 +611,6 @@ pub fn solve_milp(
         .collect();
     let cuts = tangent_points(c_lo, c_hi, opts.tangent_points);
 
-    let grid = req.linearization.grid(req.objective.calendar_aging);
     let mut m = Builder {
         vars: ProblemVariables::new(),
         start: Vec::new(),
@@ -615,8 +619,8 @@ pub fn solve_milp(
         products: Vec::new(),
         form: opts.rectangles,
         zero_edge: opts.zero_edge,
-        soc_intervals: grid.0 as usize,
-        time_intervals: grid.1 as usize,
+        soc_intervals: cells.0 as usize,
+        time_intervals: cells.1 as usize,
     };
     // The objective's constant part rides on a column fixed at 1, so that HiGHS's
     // objective, bound and gap are those of the whole objective.
@@ -696,7 +700,6 @@ pub fn solve_milp(
     // Delay and idle with the exact balance Δt_{i+1} − t_wi = Δt_i + t_i + t_ci − ξ_i.
     let mut delay: Vec<Expression> = vec![Expression::from(0.0)];
     let mut idle: Vec<Expression> = Vec::with_capacity(n);
-    let need_binaries = phys.delay_ah_per_s <= phys.b_s * (s_max - s_min);
     for i in 0..n {
         let d_next = b.delay_hi[i + 1];
         let late0 = if i + 1 < n {
