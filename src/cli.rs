@@ -1,4 +1,5 @@
-//! The command line: `amr-planner solve FILE.json` (or `-` for stdin).
+//! The command line: `amr-planner solve FILE.json` (or `-` for stdin) and
+//! `amr-planner hash-key`.
 
 use std::io::Read;
 
@@ -47,6 +48,28 @@ pub fn solve_file(path: &str) -> i32 {
     };
     print_problem(&problem.problem());
     EXIT_INVALID
+}
+
+/// Reads one API key from stdin (a trailing newline is dropped) and prints the line
+/// that admits it in an `--api-keys-file`: its SHA-256 in hex. Returns the exit code.
+pub fn hash_key_from_stdin() -> i32 {
+    let mut input = String::new();
+    if let Err(e) = std::io::stdin().read_to_string(&mut input) {
+        eprintln!("cannot read the key from stdin: {e}");
+        return 1;
+    }
+    let key = input.strip_suffix('\n').unwrap_or(&input);
+    let key = key.strip_suffix('\r').unwrap_or(key);
+    match crate::http::auth::hash_key(key) {
+        Ok(line) => {
+            println!("{line}");
+            0
+        }
+        Err(reason) => {
+            eprintln!("{reason}");
+            EXIT_INVALID
+        }
+    }
 }
 
 /// The same RFC 9457 problem the service answers with, on stderr.

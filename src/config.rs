@@ -2,7 +2,12 @@
 
 use std::net::SocketAddr;
 use std::num::NonZeroUsize;
+use std::path::PathBuf;
 use std::time::Duration;
+
+/// Default of `--max-body-bytes`: 4 MiB, about 40 000 task groups of JSON, four times
+/// what validation allows.
+pub const DEFAULT_MAX_BODY_BYTES: usize = 4 * 1024 * 1024;
 
 /// How log lines are written.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -54,6 +59,44 @@ pub struct Config {
     /// still running then are requeued by the next start.
     #[arg(long, env = "AMR_PLANNER_SHUTDOWN_GRACE_S", default_value_t = 30)]
     pub shutdown_grace_s: u64,
+
+    /// Largest request body accepted, in bytes; a larger one is answered 413.
+    #[arg(long, env = "AMR_PLANNER_MAX_BODY_BYTES", default_value_t = DEFAULT_MAX_BODY_BYTES, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
+    pub max_body_bytes: usize,
+
+    /// Seconds a request may take, from its headers to its response (a slow body
+    /// included); past it, the server answers 408.
+    #[arg(long, env = "AMR_PLANNER_REQUEST_TIMEOUT_S", default_value_t = 30, value_parser = clap::value_parser!(u64).range(1..))]
+    pub request_timeout_s: u64,
+
+    /// Seconds a client has to send a request's line and headers (on a new or a
+    /// kept-alive connection); past it, the connection is closed (slow-loris protection).
+    #[arg(long, env = "AMR_PLANNER_HEADER_READ_TIMEOUT_S", default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..))]
+    pub header_read_timeout_s: u64,
+
+    /// Longest solver time limit the server grants, in s (1 to 600); a plan asking
+    /// for more is solved with this, and its `request.solver.time_limit_s` says so.
+    #[arg(long, env = "AMR_PLANNER_MAX_SOLVE_TIME_S", default_value_t = 60, value_parser = clap::value_parser!(u64).range(1..=600))]
+    pub max_solve_time_s: u64,
+
+    /// File of API keys, one SHA-256 hex digest a line (`amr-planner hash-key` makes
+    /// one); `#` comments and blank lines are allowed. When set, every `/plans` route
+    /// needs `Authorization: Bearer KEY`. Unset (the default): no authentication.
+    #[arg(long, env = "AMR_PLANNER_API_KEYS_FILE")]
+    pub api_keys_file: Option<PathBuf>,
+}
+
+/// The limits the HTTP layer enforces, from a [`Config`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Limits {
+    /// Largest request body, in bytes (413).
+    pub max_body_bytes: usize,
+    /// Longest a request may take (408).
+    pub request_timeout: Duration,
+    /// Longest a client may take to send a request's line and headers.
+    pub header_read_timeout: Duration,
+    /// Longest solver time limit granted, in s.
+    pub max_solve_time_s: f64,
 }
 
 impl Config {
@@ -83,5 +126,15 @@ impl Config {
     /// The shutdown bound as a duration.
     pub fn shutdown_grace(&self) -> Duration {
         Duration::from_secs(self.shutdown_grace_s)
+    }
+
+    /// The request limits.
+    pub fn limits(&self) -> Limits {
+        Limits {
+            max_body_bytes: self.max_body_bytes,
+            request_timeout: Duration::from_secs(self.request_timeout_s),
+            header_read_timeout: Duration::from_secs(self.header_read_timeout_s),
+            max_solve_time_s: self.max_solve_time_s as f64,
+        }
     }
 }

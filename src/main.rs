@@ -30,6 +30,8 @@ enum Command {
     },
     /// Print the OpenAPI document of the service.
     Openapi,
+    /// Read an API key from stdin and print its line for `--api-keys-file` (its SHA-256).
+    HashKey,
 }
 
 fn main() {
@@ -40,6 +42,7 @@ fn main() {
             print!("{}", amr_planner::http::openapi_json());
             0
         }
+        Some(Command::HashKey) => amr_planner::cli::hash_key_from_stdin(),
         Some(Command::Serve(config)) => serve(config),
         None => serve(cli.serve),
     };

@@ -5,13 +5,20 @@
 use std::net::SocketAddr;
 use std::sync::atomic::AtomicUsize;
 use std::sync::Arc;
+use std::time::Duration;
 
 use anyhow::Context;
+use axum::Router;
+use hyper_util::rt::{TokioIo, TokioTimer};
+use hyper_util::server::graceful::GracefulShutdown;
+use hyper_util::service::TowerToHyperService;
+use tokio::net::TcpListener;
 use tokio::sync::{watch, Notify};
 use tokio::task::JoinHandle;
-use tracing::{info, warn};
+use tracing::{debug, info, warn};
 
 use crate::config::{Config, LogFormat};
+use crate::http::auth::ApiKeys;
 use crate::http::{self, AppState};
 use crate::store::Store;
 use crate::worker::{self, SolveFn, WorkerContext};
@@ -27,6 +34,12 @@ impl Service {
     /// Opens the store, starts the workers and binds the listener; returns once the
     /// service accepts connections. `solve` is what each job runs ([`worker::engine`]).
     pub async fn start(config: &Config, solve: SolveFn) -> anyhow::Result<Service> {
+        let api_keys = config
+            .api_keys_file
+            .as_deref()
+            .map(ApiKeys::load)
+            .transpose()?
+            .map(Arc::new);
         let store = Store::connect(&config.database_url)
             .await
             .with_context(|| format!("opening {}", config.database_url))?;
@@ -53,18 +66,24 @@ impl Service {
             workers_alive: alive,
             shutting_down: shutdown_rx.clone(),
             metrics: http::ops::metrics_handle(),
+            limits: config.limits(),
+            api_keys: api_keys.clone(),
         };
         let app = http::app(state);
         let grace = config.shutdown_grace();
+        let header_read_timeout = config.limits().header_read_timeout;
         let mut stop = shutdown_rx;
-        info!(%addr, workers = config.worker_count(), "listening");
+        info!(
+            %addr,
+            workers = config.worker_count(),
+            api_keys = api_keys.as_ref().map_or(0, |k| k.len()),
+            "listening"
+        );
         let task = tokio::spawn(async move {
-            axum::serve(listener, app)
-                .with_graceful_shutdown(async move {
-                    let _ = stop.wait_for(|s| *s).await;
-                })
-                .await
-                .context("serving HTTP")?;
+            let stopping = async move {
+                let _ = stop.wait_for(|s| *s).await;
+            };
+            serve_http(listener, app, header_read_timeout, stopping).await;
             let drained = tokio::time::timeout(grace, async {
                 while workers.join_next().await.is_some() {}
             })
@@ -97,6 +116,48 @@ impl Service {
         let _ = self.shutdown.send(true);
         self.task.await.context("service task")?
     }
+}
+
+/// Serves `app` on `listener` until `stop` completes, then lets every open
+/// connection finish its request in flight. `axum::serve` does the same but sets no
+/// timer, which leaves hyper's HTTP/1 header read timeout off; here a client must
+/// send a request's line and headers within `header_read_timeout` (on a new or a
+/// kept-alive connection), or its connection is closed.
+async fn serve_http(
+    listener: TcpListener,
+    app: Router,
+    header_read_timeout: Duration,
+    stop: impl std::future::Future<Output = ()>,
+) {
+    let mut builder = hyper::server::conn::http1::Builder::new();
+    builder
+        .timer(TokioTimer::new())
+        .header_read_timeout(header_read_timeout);
+    let graceful = GracefulShutdown::new();
+    tokio::pin!(stop);
+    loop {
+        let stream = tokio::select! {
+            accepted = listener.accept() => match accepted {
+                Ok((stream, _peer)) => stream,
+                Err(e) => {
+                    // Out of file descriptors and the like: wait instead of spinning.
+                    warn!(error = %e, "accepting a connection failed; retrying in 1 s");
+                    tokio::time::sleep(Duration::from_secs(1)).await;
+                    continue;
+                }
+            },
+            () = &mut stop => break,
+        };
+        let service = TowerToHyperService::new(app.clone());
+        let connection = graceful.watch(builder.serve_connection(TokioIo::new(stream), service));
+        tokio::spawn(async move {
+            if let Err(e) = connection.await {
+                debug!(error = %e, "connection ended with an error");
+            }
+        });
+    }
+    drop(listener);
+    graceful.shutdown().await;
 }
 
 /// Runs the service until SIGTERM or Ctrl-C, then shuts it down gracefully.

@@ -270,6 +270,7 @@ async fn full_queue_answers_503_and_stores_nothing() {
         workers: 1,
         queue_capacity: 5,
         solve: gate.solve(),
+        ..Options::default()
     })
     .await;
     // One plan held running by the gate, then 20 concurrent POSTs race for 5 places.

@@ -1,17 +1,18 @@
 //! The one error type of the HTTP layer, rendered as RFC 9457 `application/problem+json`.
 //!
 //! Handlers and extractors return [`ApiError`]; [`problem_for_bare_errors`] turns the
-//! few error responses axum and tower make themselves (405, a timeout, …) into the
+//! few error responses axum and tower make themselves (a 405, a 404 under /docs…) into the
 //! same shape, so that no error leaves the service as plain text.
 
 use axum::body::Body;
-use axum::extract::Request;
+use axum::extract::{Request, State};
 use axum::http::{header, HeaderValue, StatusCode};
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
+use crate::config::Limits;
 use crate::model::{FieldError, SolveError, SolveErrorCode};
 use crate::store::{Outage, StoreError};
 
@@ -82,7 +83,22 @@ pub enum ApiError {
     UnsupportedMediaType,
     /// The body is over the limit (413).
     #[error("payload too large")]
-    PayloadTooLarge,
+    PayloadTooLarge {
+        /// The limit, in bytes (`--max-body-bytes`).
+        limit_bytes: usize,
+    },
+    /// The request was not answered within the limit (408).
+    #[error("request timeout")]
+    RequestTimeout {
+        /// The limit, in s (`--request-timeout-s`).
+        limit_s: u64,
+    },
+    /// A `/plans` route without a valid API key, when keys are configured (401).
+    #[error("unauthorized")]
+    Unauthorized {
+        /// True when a bearer key was sent but is not one of the configured keys.
+        invalid_key: bool,
+    },
     /// The request breaks the schema or MODEL.md §7 (422).
     #[error("invalid request")]
     Validation(Vec<FieldError>),
@@ -105,7 +121,7 @@ pub enum ApiError {
     /// nothing was written.
     #[error("database unavailable: {0}")]
     DatabaseUnavailable(Outage),
-    /// Any other status axum or tower produced (a 405, a timeout…), with its detail.
+    /// Any other status axum or tower produced (a 405…), with its detail.
     #[error("{status}: {detail}")]
     Http {
         /// The status to answer with.
@@ -148,7 +164,9 @@ impl ApiError {
         match self {
             ApiError::MalformedJson(_) | ApiError::BadRequest(_) => StatusCode::BAD_REQUEST,
             ApiError::UnsupportedMediaType => StatusCode::UNSUPPORTED_MEDIA_TYPE,
-            ApiError::PayloadTooLarge => StatusCode::PAYLOAD_TOO_LARGE,
+            ApiError::PayloadTooLarge { .. } => StatusCode::PAYLOAD_TOO_LARGE,
+            ApiError::RequestTimeout { .. } => StatusCode::REQUEST_TIMEOUT,
+            ApiError::Unauthorized { .. } => StatusCode::UNAUTHORIZED,
             ApiError::Validation(_) | ApiError::IdempotencyKeyReused => {
                 StatusCode::UNPROCESSABLE_ENTITY
             }
@@ -173,10 +191,26 @@ impl ApiError {
                 "Unsupported media type",
                 "send the body as application/json",
             ),
-            ApiError::PayloadTooLarge => Problem::new(
+            ApiError::PayloadTooLarge { limit_bytes } => Problem::new(
                 status,
                 "Payload too large",
-                format!("the body is over {} bytes", super::BODY_LIMIT_BYTES),
+                format!("the body is over the limit of {limit_bytes} bytes"),
+            ),
+            ApiError::RequestTimeout { limit_s } => Problem::new(
+                status,
+                "Request timeout",
+                format!(
+                    "the request took longer than the limit of {limit_s} s (body upload included)"
+                ),
+            ),
+            ApiError::Unauthorized { invalid_key } => Problem::new(
+                status,
+                "Unauthorized",
+                if *invalid_key {
+                    "the API key is not valid"
+                } else {
+                    "this route needs an API key: send Authorization: Bearer KEY"
+                },
             ),
             ApiError::Validation(errors) => Problem {
                 errors: Some(errors.clone()),
@@ -242,6 +276,18 @@ impl IntoResponse for ApiError {
                 .headers_mut()
                 .insert(header::RETRY_AFTER, HeaderValue::from(s));
         }
+        // RFC 6750 §3: the challenge, with an error code when a key was sent.
+        if let ApiError::Unauthorized { invalid_key } = self {
+            let challenge = if invalid_key {
+                "Bearer error=\"invalid_token\""
+            } else {
+                "Bearer"
+            };
+            response.headers_mut().insert(
+                header::WWW_AUTHENTICATE,
+                HeaderValue::from_static(challenge),
+            );
+        }
         response
     }
 }
@@ -253,9 +299,13 @@ pub fn problem_response(problem: &Problem) -> Response {
     (status, [(header::CONTENT_TYPE, PROBLEM_JSON)], body).into_response()
 }
 
-/// Middleware: an error response that is not a problem yet (axum's 405, tower's
-/// timeout, a 404 under /docs) becomes one, keeping its status and headers such as `Allow`.
-pub async fn problem_for_bare_errors(request: Request, next: Next) -> Response {
+/// Middleware: an error response that is not a problem yet (axum's 405, a 404 under
+/// /docs) becomes one, keeping its status and headers such as `Allow`.
+pub async fn problem_for_bare_errors(
+    State(limits): State<Limits>,
+    request: Request,
+    next: Next,
+) -> Response {
     let response = next.run(request).await;
     let status = response.status();
     let is_problem = response
@@ -267,12 +317,13 @@ pub async fn problem_for_bare_errors(request: Request, next: Next) -> Response {
     }
     let error = match status {
         StatusCode::NOT_FOUND => ApiError::NotFound(NO_SUCH_ROUTE.into()),
-        StatusCode::PAYLOAD_TOO_LARGE => ApiError::PayloadTooLarge,
+        StatusCode::PAYLOAD_TOO_LARGE => ApiError::PayloadTooLarge {
+            limit_bytes: limits.max_body_bytes,
+        },
         _ => ApiError::Http {
             status,
             detail: match status {
                 StatusCode::METHOD_NOT_ALLOWED => "this route does not take that method",
-                StatusCode::REQUEST_TIMEOUT => "the request took too long",
                 s if s.is_server_error() => "the server failed to handle the request",
                 s => s.canonical_reason().unwrap_or("error"),
             }

@@ -9,6 +9,7 @@ use serde::de::DeserializeOwned;
 use sha2::{Digest, Sha256};
 
 use super::error::ApiError;
+use super::AppState;
 use crate::model::{self, ParseError, PlanRequest};
 
 /// A plan request body: checked to be JSON, parsed, validated and normalised
@@ -21,16 +22,18 @@ pub struct PlanBody {
     pub sha256: String,
 }
 
-impl<S: Send + Sync> FromRequest<S> for PlanBody {
+impl FromRequest<AppState> for PlanBody {
     type Rejection = ApiError;
 
-    async fn from_request(req: Request, state: &S) -> Result<Self, Self::Rejection> {
+    async fn from_request(req: Request, state: &AppState) -> Result<Self, Self::Rejection> {
         if !is_json(req.headers().get(header::CONTENT_TYPE)) {
             return Err(ApiError::UnsupportedMediaType);
         }
         let bytes = Bytes::from_request(req, state).await.map_err(|rejection| {
             match rejection.status().as_u16() {
-                413 => ApiError::PayloadTooLarge,
+                413 => ApiError::PayloadTooLarge {
+                    limit_bytes: state.limits.max_body_bytes,
+                },
                 _ => ApiError::BadRequest(rejection.body_text()),
             }
         })?;

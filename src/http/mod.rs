@@ -2,6 +2,7 @@
 //! the one error type (problem+json) and the OpenAPI document generated from the
 //! same types with utoipa.
 
+pub mod auth;
 pub mod error;
 pub mod extract;
 pub mod ops;
@@ -9,29 +10,26 @@ pub mod plans;
 
 use std::sync::atomic::AtomicUsize;
 use std::sync::Arc;
-use std::time::Duration;
 
-use axum::extract::{DefaultBodyLimit, Request};
-use axum::http::StatusCode;
-use axum::response::IntoResponse;
+use axum::extract::{DefaultBodyLimit, Request, State};
+use axum::middleware::Next;
+use axum::response::{IntoResponse, Response};
 use axum::Router;
 use metrics_exporter_prometheus::PrometheusHandle;
 use tokio::sync::{watch, Notify};
 use tower_http::catch_panic::CatchPanicLayer;
-use tower_http::timeout::TimeoutLayer;
 use tower_http::trace::{DefaultOnResponse, TraceLayer};
 use utoipa::OpenApi;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_swagger_ui::SwaggerUi;
 
+use crate::config::Limits;
 use crate::store::Store;
+use auth::ApiKeys;
 use error::ApiError;
 
-/// Largest request body accepted, in bytes (4 MiB: about 40 000 task groups of JSON,
-/// four times what validation allows).
-pub const BODY_LIMIT_BYTES: usize = 4 * 1024 * 1024;
-/// Longest a request may take before it is answered 408.
-pub const REQUEST_TIMEOUT: Duration = Duration::from_secs(30);
+/// Default largest request body, in bytes (`--max-body-bytes`).
+pub const BODY_LIMIT_BYTES: usize = crate::config::DEFAULT_MAX_BODY_BYTES;
 
 /// What every handler can reach.
 #[derive(Clone)]
@@ -48,6 +46,10 @@ pub struct AppState {
     pub shutting_down: watch::Receiver<bool>,
     /// Renders `/metrics`.
     pub metrics: PrometheusHandle,
+    /// Body size, request time and solve time limits.
+    pub limits: Limits,
+    /// The accepted API keys; `None` when authentication is off.
+    pub api_keys: Option<Arc<ApiKeys>>,
 }
 
 #[derive(OpenApi)]
@@ -66,15 +68,20 @@ pub struct AppState {
 )]
 struct ApiDoc;
 
-fn api_router() -> OpenApiRouter<AppState> {
-    OpenApiRouter::with_openapi(ApiDoc::openapi())
-        .merge(plans::router())
+/// The API routes (the `/plans` ones behind the key check when `api_keys` is set) and
+/// their OpenAPI document, which is the same with keys and without.
+fn api_parts(api_keys: Option<Arc<ApiKeys>>) -> (Router<AppState>, utoipa::openapi::OpenApi) {
+    let (router, mut openapi) = OpenApiRouter::with_openapi(ApiDoc::openapi())
+        .merge(plans::router(api_keys))
         .merge(ops::router())
+        .split_for_parts();
+    auth::document(&mut openapi);
+    (router, openapi)
 }
 
 /// The OpenAPI 3.1 document of the service, as served at `/openapi.json`.
 pub fn openapi() -> utoipa::openapi::OpenApi {
-    api_router().into_openapi()
+    api_parts(None).1
 }
 
 /// The OpenAPI document as the pretty JSON committed at `openapi/openapi.json`.
@@ -87,23 +94,25 @@ pub fn openapi_json() -> String {
 }
 
 /// The whole application: every route of API.md, Swagger UI at `/docs`, and the layers
-/// that give each request a span, metrics, a time limit, a body limit and
-/// problem+json errors (a panicking handler answers a 500 problem).
+/// that give each request a span, metrics, a time limit, a body limit, the API-key
+/// check of `/plans` (when keys are configured) and problem+json errors (a panicking
+/// handler answers a 500 problem).
 pub fn app(state: AppState) -> Router {
-    let (router, openapi) = api_router().split_for_parts();
+    let limits = state.limits;
+    let (router, openapi) = api_parts(state.api_keys.clone());
     router
         .merge(SwaggerUi::new("/docs").url("/openapi.json", openapi))
         .fallback(not_found)
         .with_state(state)
-        .layer(DefaultBodyLimit::max(BODY_LIMIT_BYTES))
+        .layer(DefaultBodyLimit::max(limits.max_body_bytes))
         .layer(CatchPanicLayer::custom(|_panic| {
             ApiError::Internal("a handler panicked".into()).into_response()
         }))
-        .layer(TimeoutLayer::with_status_code(
-            StatusCode::REQUEST_TIMEOUT,
-            REQUEST_TIMEOUT,
+        .layer(axum::middleware::from_fn_with_state(limits, time_limit))
+        .layer(axum::middleware::from_fn_with_state(
+            limits,
+            error::problem_for_bare_errors,
         ))
-        .layer(axum::middleware::from_fn(error::problem_for_bare_errors))
         .layer(axum::middleware::from_fn(ops::track_requests))
         .layer(
             TraceLayer::new_for_http()
@@ -117,6 +126,18 @@ pub fn app(state: AppState) -> Router {
                 })
                 .on_response(DefaultOnResponse::new().level(tracing::Level::INFO)),
         )
+}
+
+/// Middleware: a request still unanswered after `--request-timeout-s` (a slow body
+/// upload included) is dropped and answered 408.
+async fn time_limit(State(limits): State<Limits>, request: Request, next: Next) -> Response {
+    match tokio::time::timeout(limits.request_timeout, next.run(request)).await {
+        Ok(response) => response,
+        Err(_) => ApiError::RequestTimeout {
+            limit_s: limits.request_timeout.as_secs(),
+        }
+        .into_response(),
+    }
 }
 
 async fn not_found() -> ApiError {

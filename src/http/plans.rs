@@ -1,5 +1,7 @@
 //! The `/plans` resource: create (queue), read, list, cancel, and the SOC chart.
 
+use std::sync::Arc;
+
 use axum::extract::{Path, State};
 use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
@@ -14,6 +16,7 @@ use utoipa::{IntoParams, ToSchema};
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
+use super::auth::{self, ApiKeys};
 use super::error::{ApiError, Problem, Result};
 use super::extract::{PlanBody, QueryParams};
 use super::AppState;
@@ -29,12 +32,19 @@ pub const MAX_PAGE: u32 = 500;
 /// Longest Idempotency-Key accepted, in bytes.
 pub const MAX_IDEMPOTENCY_KEY_BYTES: usize = 255;
 
-/// The routes of this resource.
-pub fn router() -> OpenApiRouter<AppState> {
-    OpenApiRouter::new()
+/// The routes of this resource, behind the API-key check when `api_keys` is set.
+pub fn router(api_keys: Option<Arc<ApiKeys>>) -> OpenApiRouter<AppState> {
+    let router = OpenApiRouter::new()
         .routes(routes!(create_plan, list_plans))
         .routes(routes!(get_plan, cancel_plan))
-        .routes(routes!(soc_chart))
+        .routes(routes!(soc_chart));
+    match api_keys {
+        Some(keys) => router.route_layer(axum::middleware::from_fn_with_state(
+            keys,
+            auth::require_api_key,
+        )),
+        None => router,
+    }
 }
 
 /// A plan: its request, where it is, and its result or error.
@@ -102,7 +112,9 @@ pub struct ListParams {
 /// Queue a plan request.
 ///
 /// Validates the request, stores it with its solve job and returns at once; poll
-/// `GET /plans/{id}` (the Location header) for the result.
+/// `GET /plans/{id}` (the Location header) for the result. A `solver.time_limit_s`
+/// over the server's maximum (`--max-solve-time-s`, default 60 s) is lowered to it:
+/// the plan's `request` shows the limit the solve runs with.
 #[utoipa::path(
     post,
     path = "/plans",
@@ -118,7 +130,8 @@ pub struct ListParams {
         (status = 202, description = "Queued (or the plan an earlier request with the same Idempotency-Key made)",
          body = Plan, headers(("Location" = String, description = "/plans/{id}"))),
         (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
-        (status = 413, description = "Body over 4 MiB", body = Problem, content_type = "application/problem+json"),
+        (status = 413, description = "Body over the server's limit (`--max-body-bytes`, default 4 MiB); `detail` names it",
+         body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Not application/json", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid request, or Idempotency-Key reused with another body",
          body = Problem, content_type = "application/problem+json"),
@@ -133,8 +146,11 @@ async fn create_plan(
     body: PlanBody,
 ) -> Result<Response> {
     let idempotency_key = idempotency_key(&headers)?;
+    let mut request = body.request;
+    let solver = &mut request.solver;
+    solver.time_limit_s = solver.time_limit_s.min(state.limits.max_solve_time_s);
     let new = NewPlan {
-        request: body.request,
+        request,
         idempotency_key,
         body_sha256: body.sha256,
     };

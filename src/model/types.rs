@@ -268,7 +268,9 @@ fn integral_u32<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<u32>, D
 #[serde(default, deny_unknown_fields)]
 #[schema(default)]
 pub struct SolverSettings {
-    /// Wall-clock limit of the MILP solve in s, in (0, 600]. Default 10.
+    /// Wall-clock limit of the MILP solve in s, in (0, 600]. Default 10. The service
+    /// lowers a larger one to its maximum (`--max-solve-time-s`, default 60 s); the
+    /// plan's `request` shows the limit the solve ran with.
     #[schema(exclusive_minimum = 0.0, maximum = 600.0)]
     pub time_limit_s: f64,
     /// Relative MIP gap at which the search stops, in [0, 1). Default 0.0001.

@@ -41,6 +41,8 @@ pub struct Options {
     pub workers: usize,
     pub queue_capacity: u64,
     pub solve: SolveFn,
+    /// Sets any other field of the configuration (limits, API keys, …).
+    pub configure: Box<dyn FnOnce(&mut Config)>,
 }
 
 impl Default for Options {
@@ -49,6 +51,7 @@ impl Default for Options {
             workers: 2,
             queue_capacity: 10_000,
             solve: worker::engine(),
+            configure: Box::new(|_| {}),
         }
     }
 }
@@ -63,6 +66,7 @@ impl TestServer {
         config.database_url = database_url.clone();
         config.workers = std::num::NonZeroUsize::new(options.workers);
         config.queue_capacity = options.queue_capacity;
+        (options.configure)(&mut config);
         let service = Service::start(&config, options.solve)
             .await
             .expect("service starts");
