@@ -11,7 +11,11 @@ use std::sync::mpsc;
 
 use serde_json::{json, Value};
 
-use service_common::{assert_problem, Options, TestServer, DEADLINE, PAPER_5};
+use tokio::io::AsyncWriteExt;
+
+use service_common::{
+    assert_problem, raw_problem, read_response, Options, TestServer, DEADLINE, PAPER_5,
+};
 
 mod service_common;
 
@@ -112,11 +116,24 @@ async fn plans_routes_need_a_valid_key_and_operations_routes_do_not() {
             .unwrap();
         assert_eq!(r.status(), 200, "{path}");
     }
-    // The key is checked before the body is read: no 413 or 422 for strangers.
+    // The key is checked before the body is read: a stranger announcing a body over
+    // the limit gets 401 at once (not 413, nor the 408 of waiting for the body), and
+    // an invalid one gets 401, not 422.
+    let mut stream = server.connect().await;
+    let head = format!(
+        "POST /plans HTTP/1.1\r\nHost: test\r\nContent-Type: application/json\r\n\
+         Content-Length: {}\r\n\r\n",
+        amr_planner::http::BODY_LIMIT_BYTES + 1
+    );
+    stream.write_all(head.as_bytes()).await.unwrap();
+    let response = read_response(&mut stream).await;
+    let challenge = response.1.iter().find(|(k, _)| k == "www-authenticate");
+    assert_eq!(challenge.map(|(_, v)| v.as_str()), Some("Bearer"));
+    raw_problem(response, 401);
     let r = c
         .post(server.url("/plans"))
         .header("content-type", "application/json")
-        .body("x".repeat(amr_planner::http::BODY_LIMIT_BYTES + 1))
+        .body(r#"{"task_groups": []}"#)
         .send()
         .await
         .unwrap();

@@ -11,7 +11,9 @@ use serde_json::{json, Value};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
 
-use service_common::{assert_problem, count, Options, TestServer, DEADLINE, PAPER_5};
+use service_common::{
+    assert_problem, count, raw_problem, read_response, Options, TestServer, DEADLINE, PAPER_5,
+};
 
 mod service_common;
 
@@ -24,72 +26,6 @@ async fn server_with(
         ..Options::default()
     })
     .await
-}
-
-/// A raw connection to the server, for what reqwest cannot send: chunked or
-/// trickled bodies and half-sent headers.
-async fn connect(server: &TestServer) -> TcpStream {
-    TcpStream::connect(server.base.trim_start_matches("http://"))
-        .await
-        .expect("connect")
-}
-
-/// Reads one HTTP/1.1 response (headers, then a Content-Length body) off `stream`;
-/// returns the status and the body as JSON.
-async fn read_response(stream: &mut TcpStream) -> (u16, Vec<(String, String)>, Value) {
-    let read = async {
-        let mut buf = Vec::new();
-        let mut chunk = [0u8; 4096];
-        let head_end = loop {
-            if let Some(i) = buf.windows(4).position(|w| w == b"\r\n\r\n") {
-                break i + 4;
-            }
-            let n = stream.read(&mut chunk).await.expect("read");
-            assert!(n > 0, "the connection closed before a response");
-            buf.extend_from_slice(&chunk[..n]);
-        };
-        let head = String::from_utf8(buf[..head_end].to_vec()).unwrap();
-        let mut lines = head.split("\r\n");
-        let status: u16 = lines
-            .next()
-            .unwrap()
-            .split(' ')
-            .nth(1)
-            .unwrap()
-            .parse()
-            .unwrap();
-        let headers: Vec<(String, String)> = lines
-            .filter_map(|l| l.split_once(':'))
-            .map(|(k, v)| (k.trim().to_ascii_lowercase(), v.trim().to_string()))
-            .collect();
-        let length: usize = headers
-            .iter()
-            .find(|(k, _)| k == "content-length")
-            .map(|(_, v)| v.parse().unwrap())
-            .expect("a Content-Length");
-        while buf.len() < head_end + length {
-            let n = stream.read(&mut chunk).await.expect("read");
-            assert!(n > 0, "the connection closed inside the body");
-            buf.extend_from_slice(&chunk[..n]);
-        }
-        let body = serde_json::from_slice(&buf[head_end..head_end + length]).expect("a JSON body");
-        (status, headers, body)
-    };
-    tokio::time::timeout(DEADLINE, read)
-        .await
-        .expect("a response within the deadline")
-}
-
-/// Checks a raw response is a problem with `status`; returns the problem.
-fn raw_problem(response: (u16, Vec<(String, String)>, Value), status: u16) -> Value {
-    let (got, headers, body) = response;
-    assert_eq!(got, status, "{body}");
-    assert!(
-        headers.contains(&("content-type".into(), "application/problem+json".into())),
-        "{headers:?}"
-    );
-    assert_eq!(body["status"], status);
-    body
 }
 
 /// Waits until the server closes `stream`: a read returns 0 bytes, or the
@@ -133,7 +69,7 @@ async fn body_over_the_configured_limit_is_413_naming_it() {
     );
 
     // Without a Content-Length (chunked), the limit holds while the body streams in.
-    let mut stream = connect(&server).await;
+    let mut stream = server.connect().await;
     let chunk = "x".repeat(1000);
     let mut request = String::from(
         "POST /plans HTTP/1.1\r\nHost: test\r\nContent-Type: application/json\r\n\
@@ -176,7 +112,7 @@ async fn more_than_10000_task_groups_is_422_on_task_groups() {
 async fn a_request_slower_than_the_timeout_is_408_naming_it() {
     let server = server_with(|c| c.request_timeout_s = 1).await;
     let body = PAPER_5.as_bytes();
-    let mut stream = connect(&server).await;
+    let mut stream = server.connect().await;
     let head = format!(
         "POST /plans HTTP/1.1\r\nHost: test\r\nContent-Type: application/json\r\n\
          Content-Length: {}\r\n\r\n",
@@ -208,12 +144,12 @@ async fn a_request_slower_than_the_timeout_is_408_naming_it() {
 async fn slow_loris_connections_are_closed_after_the_header_read_timeout() {
     let server = server_with(|c| c.header_read_timeout_s = 1).await;
     // One connection stops halfway through its headers, one never sends a byte.
-    let mut partial = connect(&server).await;
+    let mut partial = server.connect().await;
     partial
         .write_all(b"GET /healthz HTTP/1.1\r\nHost: test\r\nX-Slow: ")
         .await
         .unwrap();
-    let mut silent = connect(&server).await;
+    let mut silent = server.connect().await;
     // Meanwhile, a normal request on another connection is answered.
     assert_eq!(server.get("/healthz").await.status(), 200);
     assert_closed_by_server(&mut partial).await;
@@ -221,7 +157,7 @@ async fn slow_loris_connections_are_closed_after_the_header_read_timeout() {
     assert_eq!(server.get("/healthz").await.status(), 200);
 
     // A half-sent request does not hold up a graceful shutdown past the timeout.
-    let mut stalled = connect(&server).await;
+    let mut stalled = server.connect().await;
     stalled
         .write_all(b"GET /healthz HTTP/1.1\r\n")
         .await

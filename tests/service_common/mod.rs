@@ -13,6 +13,8 @@ use amr_planner::model::{PlanRequest, PlanResult, SolveError};
 use amr_planner::service::Service;
 use amr_planner::worker::{self, SolveFn};
 use serde_json::Value;
+use tokio::io::AsyncReadExt;
+use tokio::net::TcpStream;
 
 /// The paper's case study, as a client would send it.
 pub const PAPER_5: &str = include_str!("../../examples/paper-5.json");
@@ -147,6 +149,14 @@ impl TestServer {
     pub async fn wait_final(&self, id: &str) -> Value {
         self.wait_for(id, |s| matches!(s, "succeeded" | "failed" | "cancelled"))
             .await
+    }
+
+    /// A raw connection to the server, for what reqwest cannot send: chunked or
+    /// trickled bodies, half-sent headers, a body that never comes.
+    pub async fn connect(&self) -> TcpStream {
+        TcpStream::connect(self.base.trim_start_matches("http://"))
+            .await
+            .expect("connect")
     }
 
     /// A direct connection to the server's SQLite file, to check what is stored.
@@ -371,4 +381,62 @@ pub async fn wait_count(pool: &sqlx::SqlitePool, sql: &str, n: i64) -> Duration 
         );
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
+}
+
+/// Reads one HTTP/1.1 response (headers, then a Content-Length body) off `stream`;
+/// returns the status and the body as JSON.
+pub async fn read_response(stream: &mut TcpStream) -> (u16, Vec<(String, String)>, Value) {
+    let read = async {
+        let mut buf = Vec::new();
+        let mut chunk = [0u8; 4096];
+        let head_end = loop {
+            if let Some(i) = buf.windows(4).position(|w| w == b"\r\n\r\n") {
+                break i + 4;
+            }
+            let n = stream.read(&mut chunk).await.expect("read");
+            assert!(n > 0, "the connection closed before a response");
+            buf.extend_from_slice(&chunk[..n]);
+        };
+        let head = String::from_utf8(buf[..head_end].to_vec()).unwrap();
+        let mut lines = head.split("\r\n");
+        let status: u16 = lines
+            .next()
+            .unwrap()
+            .split(' ')
+            .nth(1)
+            .unwrap()
+            .parse()
+            .unwrap();
+        let headers: Vec<(String, String)> = lines
+            .filter_map(|l| l.split_once(':'))
+            .map(|(k, v)| (k.trim().to_ascii_lowercase(), v.trim().to_string()))
+            .collect();
+        let length: usize = headers
+            .iter()
+            .find(|(k, _)| k == "content-length")
+            .map(|(_, v)| v.parse().unwrap())
+            .expect("a Content-Length");
+        while buf.len() < head_end + length {
+            let n = stream.read(&mut chunk).await.expect("read");
+            assert!(n > 0, "the connection closed inside the body");
+            buf.extend_from_slice(&chunk[..n]);
+        }
+        let body = serde_json::from_slice(&buf[head_end..head_end + length]).expect("a JSON body");
+        (status, headers, body)
+    };
+    tokio::time::timeout(DEADLINE, read)
+        .await
+        .expect("a response within the deadline")
+}
+
+/// Checks a raw response is a problem with `status`; returns the problem.
+pub fn raw_problem(response: (u16, Vec<(String, String)>, Value), status: u16) -> Value {
+    let (got, headers, body) = response;
+    assert_eq!(got, status, "{body}");
+    assert!(
+        headers.contains(&("content-type".into(), "application/problem+json".into())),
+        "{headers:?}"
+    );
+    assert_eq!(body["status"], status);
+    body
 }
