@@ -359,3 +359,39 @@ fn the_default_grid_depends_on_the_calendar_form_and_a_given_count_is_kept() {
         (3, 1)
     );
 }
+
+/// serde's derived `Deserialize` would also read a struct from an array of its fields
+/// in order; the schema says objects, so arrays are rejected at their path.
+#[test]
+fn a_struct_given_as_an_array_of_its_fields_is_rejected_at_its_path() {
+    for (path, value) in [
+        ("solver", json!([10, 0.0001])),
+        ("linearization", json!([null, null])),
+        ("linearization", json!([2, 4])),
+        ("vehicle", json!([100])),
+        ("vehicle.speed_mps", json!([0.5, 2.0])),
+        ("vehicle.c_rate", json!([0.5, 2.0])),
+        ("objective", json!(["whole_horizon", 0.01])),
+        ("baseline", json!([0.8])),
+        ("degradation", json!([])),
+        ("degradation.cycle", json!([-4.092e-4, -2.167, 1.408e-5, 6.130])),
+        ("degradation.calendar", json!([])),
+        ("task_groups[1]", json!([1000, 600])),
+    ] {
+        let body = serde_json::to_vec(&set(base(), path, value.clone())).unwrap();
+        match parse_request(&body) {
+            Err(ParseError::Invalid(errors)) => {
+                assert_eq!(errors.len(), 1, "{path} = {value}: {errors:?}");
+                assert_eq!(errors[0].field, path, "{value}");
+                assert!(
+                    errors[0].message.contains("expected an object"),
+                    "{path}: {}",
+                    errors[0].message
+                );
+            }
+            other => panic!("{path} = {value} was not rejected: {other:?}"),
+        }
+    }
+    let whole = serde_json::to_vec(&json!([[{"distance_m": 1000, "window_s": 600}]])).unwrap();
+    assert!(matches!(parse_request(&whole), Err(ParseError::Invalid(e)) if e[0].field.is_empty()));
+}

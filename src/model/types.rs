@@ -65,9 +65,11 @@ pub struct Vehicle {
     pub energy_kwh_per_km: f64,
     /// Allowed driving speed [v^L, v^U] in m/s. Default [0.5, 2.0] (paper, Table I).
     #[serde(default = "vehicle_default::speed_mps")]
+    #[serde(deserialize_with = "map_only::object")]
     pub speed_mps: Range,
     /// Allowed charging C-rate [c^L, c^U] in 1/h. Default [0.5, 2.0] (paper, Table I).
     #[serde(default = "vehicle_default::c_rate")]
+    #[serde(deserialize_with = "map_only::object")]
     pub c_rate: Range,
     /// Reserve S_min: the SOC (fraction) never goes below it. Default 0.2.
     #[schema(minimum = 0.0, maximum = 1.0, default = 0.2)]
@@ -363,9 +365,11 @@ impl Default for CalendarParams {
 pub struct DegradationParams {
     /// Cycling model.
     #[serde(default)]
+    #[serde(deserialize_with = "map_only::object")]
     pub cycle: CycleParams,
     /// Calendar model.
     #[serde(default)]
+    #[serde(deserialize_with = "map_only::object")]
     pub calendar: CalendarParams,
     /// End of life as total capacity fade, a fraction of C_nom in (0, 1]. Default 0.2.
     #[schema(exclusive_minimum = 0.0, maximum = 1.0, default = 0.2)]
@@ -400,24 +404,31 @@ pub struct PlanRequest {
     pub decisions: DecisionMode,
     /// The robot and its battery.
     #[serde(default)]
+    #[serde(deserialize_with = "map_only::object")]
     pub vehicle: Vehicle,
     /// The task groups in release order, 1 to 10 000 of them. Required.
     #[schema(min_items = 1, max_items = 10000)]
+    #[serde(deserialize_with = "map_only::objects")]
     pub task_groups: Vec<TaskGroup>,
     /// Objective settings.
     #[serde(default)]
+    #[serde(deserialize_with = "map_only::object")]
     pub objective: ObjectiveSettings,
     /// The rule-based baseline.
     #[serde(default)]
+    #[serde(deserialize_with = "map_only::object")]
     pub baseline: BaselineSettings,
     /// Rectangle-method grid.
     #[serde(default)]
+    #[serde(deserialize_with = "map_only::object")]
     pub linearization: Linearization,
     /// Solver limits.
     #[serde(default)]
+    #[serde(deserialize_with = "map_only::object")]
     pub solver: SolverSettings,
     /// Degradation-model parameters.
     #[serde(default)]
+    #[serde(deserialize_with = "map_only::object")]
     pub degradation: DegradationParams,
 }
 
@@ -626,4 +637,47 @@ pub struct SolveError {
     pub code: SolveErrorCode,
     /// Human-readable reason.
     pub detail: String,
+}
+
+/// Struct-valued fields read from JSON objects only. serde's derived `Deserialize` also
+/// reads a struct from an array of its fields in order (`"solver": [10, 0.0001]`), which
+/// the schema, and so every client, says is not a request.
+pub(crate) mod map_only {
+    use serde::de::{value::MapAccessDeserializer, MapAccess, Visitor};
+    use serde::{Deserialize, Deserializer};
+    use std::fmt;
+    use std::marker::PhantomData;
+
+    /// A `T` that only a JSON object deserializes into.
+    pub(crate) struct Object<T>(pub(crate) T);
+
+    impl<'de, T: Deserialize<'de>> Deserialize<'de> for Object<T> {
+        fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+            struct ObjectVisitor<T>(PhantomData<T>);
+            impl<'de, T: Deserialize<'de>> Visitor<'de> for ObjectVisitor<T> {
+                type Value = T;
+                fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                    f.write_str("an object")
+                }
+                fn visit_map<A: MapAccess<'de>>(self, map: A) -> Result<T, A::Error> {
+                    T::deserialize(MapAccessDeserializer::new(map))
+                }
+            }
+            d.deserialize_map(ObjectVisitor(PhantomData)).map(Object)
+        }
+    }
+
+    /// A field that must be a JSON object.
+    pub(crate) fn object<'de, D: Deserializer<'de>, T: Deserialize<'de>>(
+        d: D,
+    ) -> Result<T, D::Error> {
+        Object::deserialize(d).map(|o| o.0)
+    }
+
+    /// A field that must be an array of JSON objects.
+    pub(crate) fn objects<'de, D: Deserializer<'de>, T: Deserialize<'de>>(
+        d: D,
+    ) -> Result<Vec<T>, D::Error> {
+        Vec::<Object<T>>::deserialize(d).map(|v| v.into_iter().map(|o| o.0).collect())
+    }
 }

@@ -6,7 +6,7 @@
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
-use super::types::{DecisionMode, PlanRequest, Range};
+use super::types::{map_only, DecisionMode, PlanRequest, Range};
 
 /// Most task groups one request may hold (MODEL.md §7).
 pub const MAX_TASK_GROUPS: usize = 10_000;
@@ -48,7 +48,8 @@ pub enum ParseError {
 /// Parses a JSON body into a request, with the field path of a schema error.
 pub fn parse_request(body: &[u8]) -> Result<PlanRequest, ParseError> {
     let mut de = serde_json::Deserializer::from_slice(body);
-    let parsed: Result<PlanRequest, _> = serde_path_to_error::deserialize(&mut de);
+    let parsed: Result<PlanRequest, _> =
+        serde_path_to_error::deserialize(&mut de).map(|o: map_only::Object<PlanRequest>| o.0);
     let req = match parsed {
         Ok(r) => r,
         Err(err) => {
