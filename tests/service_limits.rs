@@ -28,13 +28,19 @@ async fn server_with(
     .await
 }
 
+/// How long a test with a 1 s header read timeout waits for the server to close a
+/// connection: generous for a slow machine, and half of hyper's own 30 s default, so
+/// that a close within it shows the configured limit is the one in force.
+const CLOSE_WITHIN: Duration = Duration::from_secs(15);
+
 /// Waits until the server closes `stream`: a read returns 0 bytes, or the
-/// connection is reset. Fails if the server sends anything instead.
+/// connection is reset. Fails if the server sends anything instead, or keeps the
+/// connection open past [`CLOSE_WITHIN`].
 async fn assert_closed_by_server(stream: &mut TcpStream) {
     let start = std::time::Instant::now();
     let mut buf = [0u8; 1024];
-    match tokio::time::timeout(DEADLINE, stream.read(&mut buf)).await {
-        Err(_) => panic!("the server kept the connection open for {DEADLINE:?}"),
+    match tokio::time::timeout(CLOSE_WITHIN, stream.read(&mut buf)).await {
+        Err(_) => panic!("the server kept the connection open for {CLOSE_WITHIN:?}"),
         Ok(Ok(n)) => assert_eq!(
             n,
             0,
