@@ -8,7 +8,10 @@ use std::sync::Arc;
 
 use amr_planner::model::{self, PlanRequest, PlanResult, SolveError, SolveErrorCode};
 use serde_json::{json, Value};
-use service_common::{assert_problem, count, Gate, Options, TestServer, PAPER_5};
+use service_common::{
+    assert_problem, count, raw_problem, read_response, Gate, Options, TestServer, PAPER_5,
+};
+use tokio::io::AsyncWriteExt;
 
 /// |a − b| within an absolute-plus-relative tolerance.
 fn close(a: f64, b: f64) -> bool {
@@ -197,11 +200,16 @@ async fn every_error_is_a_problem() {
     assert_problem(r, 405).await;
     assert!(allow.unwrap_or_default().contains("POST"));
 
-    let big = format!(
-        "{{\"label\": \"{}\", \"task_groups\": []}}",
-        "x".repeat(amr_planner::http::BODY_LIMIT_BYTES)
+    // A body announced over the limit is refused from its headers. Sending the 4 MiB
+    // would race the early answer: the server may close while the client still writes.
+    let mut stream = server.connect().await;
+    let head = format!(
+        "POST /plans HTTP/1.1\r\nHost: test\r\nContent-Type: application/json\r\n\
+         Content-Length: {}\r\n\r\n",
+        amr_planner::http::BODY_LIMIT_BYTES + 1
     );
-    assert_problem(server.post_plan(&big).await, 413).await;
+    stream.write_all(head.as_bytes()).await.unwrap();
+    raw_problem(read_response(&mut stream).await, 413);
 
     let r = server.get("/plans?limit=0").await;
     assert_eq!(assert_problem(r, 422).await["errors"][0]["field"], "limit");

@@ -116,15 +116,14 @@ async fn plans_routes_need_a_valid_key_and_operations_routes_do_not() {
             .unwrap();
         assert_eq!(r.status(), 200, "{path}");
     }
-    // The key is checked before the body is read: a stranger announcing a body over
-    // the limit gets 401 at once (not 413, nor the 408 of waiting for the body), and
-    // an invalid one gets 401, not 422.
+    // The key is checked before the body is read: a stranger announcing a body that
+    // never comes gets 401 at once (not the 408 of waiting for the body), and an
+    // invalid one gets 401, not 422. (A Content-Length over the limit is a 413 from the
+    // headers alone, before the key check: `every_error_is_a_problem`.)
     let mut stream = server.connect().await;
-    let head = format!(
-        "POST /plans HTTP/1.1\r\nHost: test\r\nContent-Type: application/json\r\n\
-         Content-Length: {}\r\n\r\n",
-        amr_planner::http::BODY_LIMIT_BYTES + 1
-    );
+    let head = "POST /plans HTTP/1.1\r\nHost: test\r\nContent-Type: application/json\r\n\
+         Content-Length: 1000\r\n\r\n"
+        .to_string();
     stream.write_all(head.as_bytes()).await.unwrap();
     let response = read_response(&mut stream).await;
     let challenge = response.1.iter().find(|(k, _)| k == "www-authenticate");
