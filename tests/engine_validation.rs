@@ -374,7 +374,10 @@ fn a_struct_given_as_an_array_of_its_fields_is_rejected_at_its_path() {
         ("objective", json!(["whole_horizon", 0.01])),
         ("baseline", json!([0.8])),
         ("degradation", json!([])),
-        ("degradation.cycle", json!([-4.092e-4, -2.167, 1.408e-5, 6.130])),
+        (
+            "degradation.cycle",
+            json!([-4.092e-4, -2.167, 1.408e-5, 6.130]),
+        ),
         ("degradation.calendar", json!([])),
         ("task_groups[1]", json!([1000, 600])),
     ] {
