@@ -7,8 +7,8 @@
 //! table for docs/performance.md: the median and p90 over criterion's samples, the
 //! model's size and the status and gap of one solve, and per series the exponent b of a
 //! least-squares fit time ≈ a·N^b. `cargo bench --bench solve -- per_group` runs one
-//! mode (criterion's filter, a substring of `solve-MODE-CALENDAR/N`); the table lists
-//! what ran.
+//! mode (criterion's filter: a substring of `solve-MODE-CALENDAR/N`, or its end
+//! with a trailing `$`, e.g. `idle_only/10$`); the table lists what ran.
 
 mod common;
 
@@ -104,10 +104,16 @@ fn main() {
             let name = format!("solve-{mode}-{calendar}");
             let mut group = c.benchmark_group(&name);
             for n in SIZES {
-                if filter
-                    .as_ref()
-                    .is_some_and(|f| !format!("{name}/{n}").contains(f.as_str()))
-                {
+                let id = format!("{name}/{n}");
+                let selected = match filter.as_deref() {
+                    None => true,
+                    // The one regex form criterion's filter is used with here: an exact end.
+                    Some(f) => match f.strip_suffix('$') {
+                        Some(end) => id.ends_with(end),
+                        None => id.contains(f),
+                    },
+                };
+                if !selected {
                     continue;
                 }
                 let req = instance(n, mode, calendar);
