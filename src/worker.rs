@@ -93,11 +93,24 @@ impl Drop for AliveGuard {
     }
 }
 
+/// A worker whose step failed waits this long before the next, doubling while the
+/// failures go on, up to [`RETRY_CAP`].
+const FIRST_RETRY: Duration = Duration::from_secs(1);
+/// The longest wait between failed steps: queued plans start at most this long after
+/// an outage clears (at once when a plan is accepted).
+const RETRY_CAP: Duration = Duration::from_secs(10);
+
 async fn worker_loop(ctx: WorkerContext, owner: String, mut shutdown: watch::Receiver<bool>) {
     ctx.alive.fetch_add(1, Ordering::SeqCst);
     let _alive = AliveGuard(ctx.alive.clone());
+    // The wait after the last failed step, while steps keep failing.
+    let mut retry: Option<Duration> = None;
     while !*shutdown.borrow() {
-        match run_once(&ctx, &owner).await {
+        let step = run_once(&ctx, &owner).await;
+        if step.is_ok() && retry.take().is_some() {
+            info!(worker = %owner, "worker steps succeed again");
+        }
+        match step {
             Ok(Step::EmptyQueue) => {
                 tokio::select! {
                     _ = ctx.wake.notified() => {}
@@ -106,9 +119,20 @@ async fn worker_loop(ctx: WorkerContext, owner: String, mut shutdown: watch::Rec
             }
             Ok(_) => {}
             Err(e) => {
-                error!(worker = %owner, error = %e, "worker step failed; retrying in 1 s");
+                let wait = retry.map_or(FIRST_RETRY, |w| (w * 2).min(RETRY_CAP));
+                retry = Some(wait);
+                let retry_in_ms = wait.as_millis() as u64;
+                // An outage (a locked, read-only or full database) is the operator's
+                // to clear, and is logged as a warning, less often the longer it lasts.
+                if matches!(e, StoreError::Unavailable { .. }) {
+                    warn!(worker = %owner, error = %e, retry_in_ms, "worker step failed");
+                } else {
+                    error!(worker = %owner, error = %e, retry_in_ms, "worker step failed");
+                }
+                // A plan accepted meanwhile means that the database takes writes again.
                 tokio::select! {
-                    _ = tokio::time::sleep(Duration::from_secs(1)) => {}
+                    _ = tokio::time::sleep(wait) => {}
+                    _ = ctx.wake.notified() => {}
                     _ = shutdown.changed() => {}
                 }
             }

@@ -182,21 +182,7 @@ async fn bare_binary_with_env_config_shuts_down_on_sigterm_and_keeps_queued_jobs
     for _ in 0..60 {
         server.accept(&body).await;
     }
-    let pid = i32::try_from(server.child.id()).unwrap();
-    // SAFETY: kill(2) with a child's pid and a valid signal number has no memory effects.
-    assert_eq!(unsafe { libc::kill(pid, libc::SIGTERM) }, 0);
-    let start = Instant::now();
-    let status = loop {
-        if let Some(status) = server.child.try_wait().unwrap() {
-            break status;
-        }
-        assert!(
-            start.elapsed() < DEADLINE,
-            "the server did not stop after SIGTERM"
-        );
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    };
-    assert!(status.success(), "exit status {status:?}");
+    server.terminate().await;
 
     let pool = sqlx::SqlitePool::connect(&format!("sqlite://{}", db.display()))
         .await

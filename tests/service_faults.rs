@@ -1,6 +1,7 @@
 //! Faults (issue 5, item 3) against the real binary and a real SQLite file: a solve
-//! past its time limit, a database locked by another process, a full disk. Each ends
-//! in an answer (a plan, or a 503 problem), never a hang, a crash or a lost plan.
+//! past its time limit, a database locked by another process, a full disk, a read-only
+//! file system. Each ends in an answer (a plan, or a 503 problem), never a hang, a crash
+//! or a lost plan.
 //!
 //! The disk tests mount a tmpfs, so they need root (CI runs as root); without it they
 //! fail with a message saying so rather than pass without testing anything.
@@ -15,7 +16,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde_json::{json, Value};
 use service_common::{
-    assert_problem, count, per_group_request, wait_count, Invocation, Server, DEADLINE,
+    assert_problem, count, per_group_request, wait_count, wait_count_at_least, Invocation, Server,
+    DEADLINE,
 };
 use sqlx::sqlite::SqliteConnectOptions;
 use sqlx::{ConnectOptions, Connection};
@@ -48,6 +50,21 @@ impl Tmpfs {
 
     fn path(&self) -> &Path {
         self.dir.path()
+    }
+
+    /// `mount -o remount,MODE`: `ro` or `rw`.
+    fn remount(&self, mode: &str) {
+        let out = Command::new("mount")
+            .args(["-o", &format!("remount,{mode}")])
+            .arg(self.dir.path())
+            .output()
+            .expect("mount(8) runs");
+        assert!(
+            out.status.success(),
+            "mount -o remount,{mode} {}: {}",
+            self.dir.path().display(),
+            String::from_utf8_lossy(&out.stderr)
+        );
     }
 }
 
@@ -348,6 +365,111 @@ async fn a_full_disk_refuses_new_plans_with_503_and_loses_none() {
         accepted.len()
     );
     server.assert_alive();
+    pool.close().await;
+    drop(server);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_read_only_database_answers_503_and_recovers_without_a_restart() {
+    let disk = Tmpfs::mount("16m");
+    let db = disk.path().join("plans.db");
+    let settings = [("workers", "1")];
+    let mut server = Server::spawn_with(&db, Invocation::Flags, &settings);
+    let body = per_group_request();
+    let mut accepted = Vec::new();
+    for _ in 0..30 {
+        accepted.push(server.accept(&body).await);
+    }
+    let before = pool(&db).await;
+    wait_count_at_least(
+        &before,
+        "SELECT COUNT(*) FROM plans WHERE status = 'succeeded'",
+        2,
+    )
+    .await;
+    before.close().await;
+    // The kernel refuses `remount,ro` while a file on the file system is open for
+    // writing, so the server stops first (as an operator would); SIGTERM lets the
+    // running solve finish and leaves the queued plans in the file.
+    server.terminate().await;
+    for suffix in ["-wal", "-shm"] {
+        let file = disk.path().join(format!("plans.db{suffix}"));
+        assert!(
+            file.exists(),
+            "{} is gone: SQLite cannot open a WAL database on a read-only file system \
+             without it",
+            file.display()
+        );
+    }
+    disk.remount("ro");
+
+    let mut server = Server::spawn_with(&db, Invocation::Flags, &settings);
+    let refused = assert_unavailable(server.post_plan(&body).await, "read-only", "30").await;
+    let pending = &accepted[accepted.len() - 1];
+    let cancel = server
+        .client
+        .delete(server.url(&format!("/plans/{pending}")))
+        .send()
+        .await
+        .unwrap();
+    assert_unavailable(cancel, "read-only", "30").await;
+    // Everything accepted is there to read, with the results of the plans solved.
+    let mut solved = 0;
+    for id in &accepted {
+        let r = server.get(&format!("/plans/{id}")).await;
+        assert_eq!(r.status(), 200, "GET /plans/{id}");
+        let plan: Value = r.json().await.unwrap();
+        match plan["status"].as_str().unwrap() {
+            "succeeded" => {
+                assert_eq!(plan["result"]["schedule"].as_array().unwrap().len(), 5);
+                solved += 1;
+            }
+            "queued" => {}
+            other => panic!("plan {id} is {other}"),
+        }
+    }
+    assert!(solved >= 2, "{solved} plans solved before the stop");
+    assert!(
+        solved < accepted.len(),
+        "no plan was left queued at the stop"
+    );
+    let listed: Value = server.get("/plans?limit=500").await.json().await.unwrap();
+    assert_eq!(listed["plans"].as_array().unwrap().len(), accepted.len());
+    assert_eq!(server.get("/healthz").await.status(), 200);
+    assert_eq!(server.get("/readyz").await.status(), 200);
+    server.assert_alive();
+
+    // Writable again, the same server takes new plans and solves the old ones.
+    disk.remount("rw");
+    let remounted = Instant::now();
+    let mut refusals = 0;
+    let id = loop {
+        let r = server.post_plan(&body).await;
+        if r.status() == 202 {
+            let plan: Value = r.json().await.unwrap();
+            break plan["id"].as_str().unwrap().to_string();
+        }
+        assert_unavailable(r, "read-only", "30").await;
+        refusals += 1;
+        assert!(
+            refusals < 3,
+            "still read-only after the remount: {refusals} POSTs refused"
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    };
+    let first_accepted = remounted.elapsed();
+    accepted.push(id);
+    let pool = pool(&db).await;
+    let recovered = assert_all_succeeded_once(&pool, &accepted).await;
+    server.assert_alive();
+    eprintln!(
+        "read-only: {solved} of {} plans solved before the stop; POST and DELETE 503 \
+         ({}), reads 200; after remount,rw: {refusals} POSTs refused, first 202 after \
+         {first_accepted:?}, all {} succeeded once {recovered:?} later",
+        accepted.len() - 1,
+        refused["detail"],
+        accepted.len(),
+    );
     pool.close().await;
     drop(server);
 }

@@ -1,12 +1,21 @@
 //! The SQLite backend: WAL, foreign keys, a busy timeout, and `BEGIN IMMEDIATE`
 //! for every transaction that reads before it writes (SQLite has one writer, so this
 //! serialises them and no check-then-insert can race).
+//!
+//! A database that turns read-only (its file system remounted, its file's mode changed)
+//! and writable again needs no restart: connections SQLite opened read-only are closed
+//! instead of pooled, and so are those opened before the last write it refused
+//! ([`ReadOnlyRefusals`]).
 
+use std::ffi::c_int;
 use std::str::FromStr;
-use std::time::Duration;
+use std::sync::{Arc, Mutex, PoisonError};
+use std::time::{Duration, Instant};
 
+use sqlx::pool::PoolConnectionMetadata;
 use sqlx::sqlite::{
-    SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteRow, SqliteSynchronous,
+    SqliteConnectOptions, SqliteConnection, SqliteJournalMode, SqlitePoolOptions, SqliteRow,
+    SqliteSynchronous,
 };
 use sqlx::{Row, SqlitePool, Transaction};
 
@@ -40,6 +49,7 @@ const PLAN_COLUMNS: &str = "p.id, p.status, p.label, p.created_at, p.started_at,
 #[derive(Debug, Clone)]
 pub(super) struct SqliteStore {
     pool: SqlitePool,
+    refusals: Arc<ReadOnlyRefusals>,
 }
 
 impl SqliteStore {
@@ -50,18 +60,37 @@ impl SqliteStore {
             .synchronous(SqliteSynchronous::Normal)
             .foreign_keys(true)
             .busy_timeout(BUSY_TIMEOUT);
+        let refusals = Arc::new(ReadOnlyRefusals::default());
+        let before_acquire = refusals.clone();
         let pool = SqlitePoolOptions::new()
             .max_connections(MAX_CONNECTIONS)
             .acquire_timeout(BUSY_TIMEOUT)
+            .after_connect(|conn, _| Box::pin(keep_wal_files(conn)))
+            .before_acquire(move |_, meta| {
+                let fresh = before_acquire.opened_since_last(meta);
+                Box::pin(async move { Ok(fresh) })
+            })
             .after_release(|conn, _| Box::pin(still_usable(conn)))
             .connect_with(options)
             .await?;
         sqlx::migrate!("./migrations").run(&pool).await?;
-        Ok(SqliteStore { pool })
+        Ok(SqliteStore { pool, refusals })
     }
 
     async fn begin_immediate(&self) -> Result<Transaction<'static, sqlx::Sqlite>> {
-        Ok(self.pool.begin_with("BEGIN IMMEDIATE").await?)
+        self.pool
+            .begin_with("BEGIN IMMEDIATE")
+            .await
+            .map_err(|e| self.write_failed(e))
+    }
+
+    /// The error of a statement that starts a write, noted if SQLite refused it as
+    /// read-only.
+    fn write_failed(&self, e: sqlx::Error) -> StoreError {
+        if outage(&e) == Some(Outage::ReadOnly) {
+            self.refusals.note();
+        }
+        e.into()
     }
 
     pub(super) async fn ping(&self) -> Result<()> {
@@ -264,7 +293,8 @@ impl SqliteStore {
         .bind(plan_id)
         .bind(owner)
         .execute(&self.pool)
-        .await?;
+        .await
+        .map_err(|e| self.write_failed(e))?;
         Ok(done.rows_affected() == 1)
     }
 
@@ -509,16 +539,88 @@ impl SqliteStore {
     }
 }
 
-/// Whether a connection going back to the pool can serve the next caller. After
-/// SQLITE_FULL or SQLITE_IOERR, SQLite rolls the transaction back itself; the ROLLBACK
-/// sqlx then sends fails, and sqlx would count the connection as inside a transaction
-/// for good, so that every later `BEGIN` on it fails. Such a connection is closed.
-async fn still_usable(conn: &mut sqlx::SqliteConnection) -> std::result::Result<bool, sqlx::Error> {
+/// When SQLite last refused a write as read-only.
+///
+/// A connection SQLite opened while the database could not be written keeps that state
+/// for its life, even once the file is writable again. [`still_usable`] catches the
+/// connections whose database file was opened read-only, but not all of them: SQLite
+/// shares one mapping of the `-shm` file among all the connections of a process to the
+/// same file, so a connection opened after the file system turned writable again, while
+/// an older read-only one was still open, can get a writable database file and a
+/// read-only `-shm`, and have every write refused although `sqlite3_db_readonly` says 0.
+/// So any connection opened before the last refusal is closed before it is handed out.
+#[derive(Debug, Default)]
+struct ReadOnlyRefusals {
+    last: Mutex<Option<Instant>>,
+}
+
+impl ReadOnlyRefusals {
+    fn note(&self) {
+        *self.last.lock().unwrap_or_else(PoisonError::into_inner) = Some(Instant::now());
+    }
+
+    /// Whether the connection was opened after the last refusal (or there was none).
+    fn opened_since_last(&self, meta: PoolConnectionMetadata) -> bool {
+        let last = *self.last.lock().unwrap_or_else(PoisonError::into_inner);
+        last.is_none_or(|refused| meta.age < refused.elapsed())
+    }
+}
+
+/// Keeps the `-wal` and `-shm` files when the last connection closes (SQLite deletes
+/// them by default), so that the database can still be opened, and read, on a file
+/// system that has turned read-only: SQLite cannot open a WAL database there without
+/// them. sqlx closes idle connections after 10 minutes, so without this an idle service
+/// would lose them too.
+async fn keep_wal_files(conn: &mut SqliteConnection) -> std::result::Result<(), sqlx::Error> {
+    let mut handle = conn.lock_handle().await?;
+    let mut on: c_int = 1;
+    // SAFETY: `lock_handle` keeps sqlx's worker thread off the connection while
+    // `handle` lives, so the pointer is valid and used by this thread alone; the name
+    // is NUL-terminated, and SQLITE_FCNTL_PERSIST_WAL reads and writes the one `c_int`
+    // it is given, which outlives the call.
+    let rc = unsafe {
+        libsqlite3_sys::sqlite3_file_control(
+            handle.as_raw_handle().as_ptr(),
+            c"main".as_ptr(),
+            libsqlite3_sys::SQLITE_FCNTL_PERSIST_WAL,
+            (&raw mut on).cast(),
+        )
+    };
+    // SQLITE_NOTFOUND for an in-memory database, which has no files to keep.
+    if !matches!(
+        rc,
+        libsqlite3_sys::SQLITE_OK | libsqlite3_sys::SQLITE_NOTFOUND
+    ) {
+        tracing::warn!(rc, "SQLite would not keep the -wal and -shm files");
+    }
+    Ok(())
+}
+
+/// Whether a connection going back to the pool can serve the next caller.
+///
+/// - After SQLITE_FULL or SQLITE_IOERR, SQLite rolls the transaction back itself; the
+///   ROLLBACK sqlx then sends fails, and sqlx would count the connection as inside a
+///   transaction for good, so that every later `BEGIN` on it fails.
+/// - SQLite opens the database file read-only, silently, when it cannot be opened for
+///   writing (a read-only file system or file), and keeps it so after that clears.
+///
+/// Such a connection is closed, and the pool opens a new one when it needs one; while
+/// the database stays read-only, each request opens its own.
+async fn still_usable(conn: &mut SqliteConnection) -> std::result::Result<bool, sqlx::Error> {
     use sqlx::Connection;
     // The ping queues behind the ROLLBACK a dropped transaction sent, so the depth
     // read after it is the one that ROLLBACK left.
     conn.ping().await?;
-    Ok(!conn.is_in_transaction())
+    if conn.is_in_transaction() {
+        return Ok(false);
+    }
+    let mut handle = conn.lock_handle().await?;
+    // SAFETY: as in `keep_wal_files`; `sqlite3_db_readonly` only reads the connection's
+    // state (1 read-only, 0 writable, -1 no database of that name).
+    let read_only = unsafe {
+        libsqlite3_sys::sqlite3_db_readonly(handle.as_raw_handle().as_ptr(), c"main".as_ptr())
+    };
+    Ok(read_only != 1)
 }
 
 /// The outage a SQLite error reports, if it is one: SQLITE_BUSY and SQLITE_LOCKED

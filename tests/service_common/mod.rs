@@ -351,6 +351,25 @@ impl Server {
         self.child.wait().unwrap();
     }
 
+    /// SIGTERMs the server and waits, within [`DEADLINE`], for it to exit cleanly.
+    pub async fn terminate(&mut self) {
+        let pid = i32::try_from(self.child.id()).unwrap();
+        // SAFETY: kill(2) with a child's pid and a valid signal number has no memory effects.
+        assert_eq!(unsafe { libc::kill(pid, libc::SIGTERM) }, 0);
+        let start = Instant::now();
+        let status = loop {
+            if let Some(status) = self.child.try_wait().unwrap() {
+                break status;
+            }
+            assert!(
+                start.elapsed() < DEADLINE,
+                "the server did not stop after SIGTERM"
+            );
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        };
+        assert!(status.success(), "exit status {status:?}");
+    }
+
     /// Panics if the server has exited.
     pub fn assert_alive(&mut self) {
         assert!(
@@ -369,15 +388,29 @@ impl Drop for Server {
 
 /// Waits, polling the database, until `sql` (a `COUNT(*)`) reaches `n`.
 pub async fn wait_count(pool: &sqlx::SqlitePool, sql: &str, n: i64) -> Duration {
+    wait_count_for(pool, sql, &format!("= {n}"), |now| now == n).await
+}
+
+/// Waits, polling the database, until `sql` (a `COUNT(*)`) is at least `n`.
+pub async fn wait_count_at_least(pool: &sqlx::SqlitePool, sql: &str, n: i64) -> Duration {
+    wait_count_for(pool, sql, &format!(">= {n}"), |now| now >= n).await
+}
+
+async fn wait_count_for(
+    pool: &sqlx::SqlitePool,
+    sql: &str,
+    wanted: &str,
+    done: impl Fn(i64) -> bool,
+) -> Duration {
     let start = Instant::now();
     loop {
         let now = count(pool, sql).await;
-        if now == n {
+        if done(now) {
             return start.elapsed();
         }
         assert!(
             start.elapsed() < DEADLINE,
-            "{sql}: {now}, not {n}, after {DEADLINE:?}"
+            "{sql}: {now}, not {wanted}, after {DEADLINE:?}"
         );
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
