@@ -46,7 +46,16 @@ async fn sigkill_five_times_in_a_row_loses_no_plan_and_solves_none_twice() {
     // Plans seen succeeded at a kill, as they were then; and kills that hit each plan mid-solve.
     let mut done: BTreeMap<String, Row> = BTreeMap::new();
     let mut interrupted: BTreeMap<String, i64> = BTreeMap::new();
-    for round in 1..=ROUNDS {
+    // A solve can end between the look at the table and the kill; such a round still
+    // kills, but hits no solve, so rounds go on until ROUNDS kills have hit one.
+    let mut round = 0;
+    while interrupted.len() < ROUNDS {
+        round += 1;
+        assert!(
+            round <= 3 * ROUNDS,
+            "{round} kills, only {} hit a solve",
+            interrupted.len()
+        );
         let mut server = Server::spawn(&db, 1, Invocation::Flags);
         let pid = server.child.id();
         let pool = match &pool {
@@ -159,7 +168,6 @@ async fn sigkill_five_times_in_a_row_loses_no_plan_and_solves_none_twice() {
         let expected = 1 + interrupted.get(&row.0).copied().unwrap_or(0);
         assert_eq!(row.3, expected, "attempts of {}", row.0);
     }
-    assert_eq!(interrupted.len(), ROUNDS, "each kill hit a solve");
     // Through the API too.
     for id in ids.iter().step_by(17) {
         let plan: Value = server
