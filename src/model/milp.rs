@@ -588,10 +588,13 @@ pub fn solve_milp(
     // Complementarity of delay and idle is automatic unless delay is cheap (MODEL.md §4).
     let need_binaries = phys.delay_ah_per_s <= phys.b_s * (s_max - s_min);
     let has_binaries = cells != (1, 1) || need_binaries;
-    if opts.polish && req.decisions == DecisionMode::PerGroup && has_binaries {
-        // A polished start is a far better incumbent: HiGHS then spends its time on the
-        // bound instead of on finding plans. An LP has no use for an incumbent, and its
-        // solution is polished after the solve anyway.
+    let whole = req.objective.calendar_aging == CalendarForm::WholeHorizon;
+    if opts.polish && req.decisions == DecisionMode::PerGroup && has_binaries && whole {
+        // A polished start is a far better incumbent for the whole-horizon MILP: HiGHS
+        // then spends its time on the bound instead of on finding plans (2 × 4, N = 10:
+        // 1.2 s → 0.2 s). An LP has no use for an incumbent, and under idle_only HiGHS
+        // is as fast without it (docs/performance.md); either way the solution is
+        // polished after the solve.
         start_decisions = super::polish::polish(req, phys, &b.soc_lo, start_decisions).0;
     }
     let st: Simulation = simulate(req, phys, start_soc, &start_decisions);
@@ -604,7 +607,6 @@ pub fn solve_milp(
     } else {
         s_max
     };
-    let whole = req.objective.calendar_aging == CalendarForm::WholeHorizon;
     let k_charge: Vec<f64> = ds
         .iter()
         .map(|&d| phys.charge_coefficient(s_min, d))
