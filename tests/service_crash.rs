@@ -6,7 +6,6 @@
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
-use serde_json::Value;
 use service_common::{count, per_group_request, wait_count, Invocation, Server, DEADLINE};
 
 mod service_common;
@@ -170,12 +169,7 @@ async fn sigkill_five_times_in_a_row_loses_no_plan_and_solves_none_twice() {
     }
     // Through the API too.
     for id in ids.iter().step_by(17) {
-        let plan: Value = server
-            .get(&format!("/plans/{id}"))
-            .await
-            .json()
-            .await
-            .unwrap();
+        let plan = server.get_plan(id).await;
         assert_eq!(plan["status"], "succeeded");
         assert_eq!(plan["result"]["schedule"].as_array().unwrap().len(), 5);
     }

@@ -162,23 +162,9 @@ async fn a_solve_past_its_time_limit_ends_with_its_best_plan_or_a_reason() {
     .to_string();
     let id = server.accept(&body).await;
     let start = Instant::now();
-    let plan = loop {
-        let plan: Value = server
-            .get(&format!("/plans/{id}"))
-            .await
-            .json()
-            .await
-            .unwrap();
-        if plan["status"] != "queued" && plan["status"] != "running" {
-            break plan;
-        }
-        assert!(
-            start.elapsed() < DEADLINE,
-            "the plan is still {}",
-            plan["status"]
-        );
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    };
+    let plan = server
+        .wait_for(&id, |s| s != "queued" && s != "running")
+        .await;
     eprintln!(
         "1000 groups, time limit 0.01 s: {} after {:?}",
         plan["status"],
@@ -199,18 +185,7 @@ async fn a_solve_past_its_time_limit_ends_with_its_best_plan_or_a_reason() {
     }
     // The worker is free again.
     let next = server.accept(&per_group_request()).await;
-    let start = Instant::now();
-    while server
-        .get(&format!("/plans/{next}"))
-        .await
-        .json::<Value>()
-        .await
-        .unwrap()["status"]
-        != "succeeded"
-    {
-        assert!(start.elapsed() < DEADLINE, "the next plan did not succeed");
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
+    assert_eq!(server.wait_final(&next).await["status"], "succeeded");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -269,12 +244,7 @@ async fn a_locked_database_answers_503_and_loses_no_plan() {
     assert_unavailable(post, "locked", "5").await;
     assert_unavailable(cancel.unwrap(), "locked", "5").await;
     // WAL readers do not wait for the writer: reads and readiness still answer.
-    let plan: Value = server
-        .get(&format!("/plans/{solving}"))
-        .await
-        .json()
-        .await
-        .unwrap();
+    let plan = server.get_plan(&solving).await;
     assert_eq!(plan["id"], solving.as_str());
     assert_eq!(server.get("/readyz").await.status(), 200);
     server.assert_alive();
@@ -416,9 +386,7 @@ async fn a_read_only_database_answers_503_and_recovers_without_a_restart() {
     // Everything accepted is there to read, with the results of the plans solved.
     let mut solved = 0;
     for id in &accepted {
-        let r = server.get(&format!("/plans/{id}")).await;
-        assert_eq!(r.status(), 200, "GET /plans/{id}");
-        let plan: Value = r.json().await.unwrap();
+        let plan = server.get_plan(id).await;
         match plan["status"].as_str().unwrap() {
             "succeeded" => {
                 assert_eq!(plan["result"]["schedule"].as_array().unwrap().len(), 5);

@@ -29,55 +29,18 @@ pub fn init_log() {
     }
 }
 
-/// A server with its database folder; dropped, the folder goes away.
-pub struct TestServer {
+/// An HTTP client of one server (the in-process [`TestServer`] or the binary's
+/// [`Server`], which both deref to it).
+pub struct Client {
     pub base: String,
     pub client: reqwest::Client,
-    pub service: Option<Service>,
-    pub dir: tempfile::TempDir,
-    pub database_url: String,
 }
 
-/// Knobs of a test server.
-pub struct Options {
-    pub workers: usize,
-    pub queue_capacity: u64,
-    pub solve: SolveFn,
-    /// Sets any other field of the configuration (limits, API keys, …).
-    pub configure: Box<dyn FnOnce(&mut Config)>,
-}
-
-impl Default for Options {
-    fn default() -> Self {
-        Options {
-            workers: 2,
-            queue_capacity: 10_000,
-            solve: worker::engine(),
-            configure: Box::new(|_| {}),
-        }
-    }
-}
-
-impl TestServer {
-    pub async fn start(options: Options) -> TestServer {
-        init_log();
-        let dir = tempfile::tempdir().expect("temp dir");
-        let database_url = format!("sqlite://{}", dir.path().join("plans.db").display());
-        let mut config = Config::from_env();
-        config.bind = "127.0.0.1:0".parse().unwrap();
-        config.database_url = database_url.clone();
-        config.workers = std::num::NonZeroUsize::new(options.workers);
-        config.queue_capacity = options.queue_capacity;
-        (options.configure)(&mut config);
-        let service = Service::start(&config, options.solve)
-            .await
-            .expect("service starts");
-        TestServer {
-            base: format!("http://{}", service.addr()),
+impl Client {
+    pub fn new(base: String) -> Client {
+        Client {
+            base,
             client: reqwest::Client::new(),
-            service: Some(service),
-            dir,
-            database_url,
         }
     }
 
@@ -157,6 +120,71 @@ impl TestServer {
         TcpStream::connect(self.base.trim_start_matches("http://"))
             .await
             .expect("connect")
+    }
+}
+
+impl std::ops::Deref for TestServer {
+    type Target = Client;
+    fn deref(&self) -> &Client {
+        &self.http
+    }
+}
+
+impl std::ops::Deref for Server {
+    type Target = Client;
+    fn deref(&self) -> &Client {
+        &self.http
+    }
+}
+
+/// A server with its database folder; dropped, the folder goes away.
+pub struct TestServer {
+    pub http: Client,
+    pub service: Option<Service>,
+    pub dir: tempfile::TempDir,
+    pub database_url: String,
+}
+
+/// Knobs of a test server.
+pub struct Options {
+    pub workers: usize,
+    pub queue_capacity: u64,
+    pub solve: SolveFn,
+    /// Sets any other field of the configuration (limits, API keys, …).
+    pub configure: Box<dyn FnOnce(&mut Config)>,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options {
+            workers: 2,
+            queue_capacity: 10_000,
+            solve: worker::engine(),
+            configure: Box::new(|_| {}),
+        }
+    }
+}
+
+impl TestServer {
+    pub async fn start(options: Options) -> TestServer {
+        init_log();
+        let dir = tempfile::tempdir().expect("temp dir");
+        let database_url = format!("sqlite://{}", dir.path().join("plans.db").display());
+        let mut config = Config::from_env();
+        config.bind = "127.0.0.1:0".parse().unwrap();
+        config.database_url = database_url.clone();
+        config.workers = std::num::NonZeroUsize::new(options.workers);
+        config.queue_capacity = options.queue_capacity;
+        (options.configure)(&mut config);
+        let service = Service::start(&config, options.solve)
+            .await
+            .expect("service starts");
+        TestServer {
+            http: Client::new(format!("http://{}", service.addr())),
+            service: Some(service),
+            dir,
+            database_url,
+        }
     }
 
     /// A direct connection to the server's SQLite file, to check what is stored.
@@ -238,8 +266,7 @@ pub fn per_group_request() -> String {
 /// The real binary, serving on 127.0.0.1:0 over a SQLite file; killed when dropped.
 pub struct Server {
     pub child: Child,
-    pub base: String,
-    pub client: reqwest::Client,
+    pub http: Client,
 }
 
 /// How the server is configured: `serve` with flags, or a bare `amr-planner` with
@@ -312,37 +339,8 @@ impl Server {
             .expect("the server logs its address");
         Server {
             child,
-            base: format!("http://{addr}"),
-            client: reqwest::Client::new(),
+            http: Client::new(format!("http://{addr}")),
         }
-    }
-
-    pub fn url(&self, path: &str) -> String {
-        format!("{}{}", self.base, path)
-    }
-
-    /// POSTs a JSON body to /plans.
-    pub async fn post_plan(&self, body: &str) -> reqwest::Response {
-        self.client
-            .post(self.url("/plans"))
-            .header("content-type", "application/json")
-            .body(body.to_string())
-            .send()
-            .await
-            .expect("POST /plans")
-    }
-
-    /// POSTs and expects 202; returns the plan id.
-    pub async fn accept(&self, body: &str) -> String {
-        let r = self.post_plan(body).await;
-        assert_eq!(r.status(), 202, "{}", r.text().await.unwrap_or_default());
-        let plan: Value = r.json().await.unwrap();
-        plan["id"].as_str().unwrap().to_string()
-    }
-
-    /// GET of a path of this server.
-    pub async fn get(&self, path: &str) -> reqwest::Response {
-        self.client.get(self.url(path)).send().await.expect("GET")
     }
 
     /// SIGKILLs the server and reaps it.
