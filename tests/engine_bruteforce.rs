@@ -32,7 +32,7 @@ use std::time::Instant;
 
 use amr_planner::model::degradation::Physics;
 use amr_planner::model::simulate::{exact_objective, simulate, GroupDecision};
-use amr_planner::model::{solve, PlanRequest, PlanResult, SolverStatus};
+use amr_planner::model::{solve, solve_with, ChargeForm, MilpOptions, PlanRequest, PlanResult, SolverStatus};
 use good_lp::solvers::highs::highs;
 use good_lp::{variable, Expression, ProblemVariables, Solution, SolverModel, Variable};
 use rand::{Rng, SeedableRng};
@@ -112,8 +112,8 @@ struct Instance {
     window_s: Vec<f64>,
     /// ΔS_i = k_v·d_i.
     delta_soc: Vec<f64>,
-    /// K_i in Ah per unit SOC (MODEL.md §4).
-    k_charge: Vec<f64>,
+    /// C_nom times the Arrhenius factor of cycling: K = this · bracket(μ, σ) (MODEL.md §3.1).
+    cycle_scale: f64,
     /// S_0 and S_end (per-group mode).
     s0: f64,
     s_end: f64,
@@ -145,6 +145,25 @@ impl Instance {
         } else {
             RESERVE_SOC.max(self.s_end)
         }
+    }
+
+    /// The charge coefficient of a charge from `low` up to `high` at its own swing and level
+    /// (MODEL.md §4, the revised charge term), in Ah per unit SOC at 1 C.
+    fn k(&self, low: f64, high: f64) -> f64 {
+        self.cycle_scale * bracket((low + high) / 2.0, (high - low).max(0.0) / 2.0)
+    }
+
+    /// K_i of every group at a fixed target-SOC vector (per-group mode, from S_0).
+    fn k_at(&self, soc: &[f64]) -> Vec<f64> {
+        let mut prev = self.s0;
+        soc.iter()
+            .enumerate()
+            .map(|(i, &s)| {
+                let low = prev - self.delta_soc[i];
+                prev = s;
+                self.k(low, s)
+            })
+            .collect()
     }
 
     /// The lowest feasible S̄ of paper mode.
@@ -217,11 +236,7 @@ fn build(p: Params) -> Instance {
     let t_k = p.temperature_c + 273.15;
     let k_v = ENERGY_WH_PER_M / (CAPACITY_AH * VOLTAGE_V);
     let delta_soc: Vec<f64> = p.distance_m.iter().map(|d| k_v * d).collect();
-    let cycle_arr = arrhenius(EA_CYCLE, t_k);
-    let k_charge = delta_soc
-        .iter()
-        .map(|&ds| bracket(RESERVE_SOC + ds / 2.0, ds / 2.0) * CAPACITY_AH * cycle_arr)
-        .collect();
+    let cycle_scale = CAPACITY_AH * arrhenius(EA_CYCLE, t_k);
     let fade = (1.0 + p.capacity_fade_ah / CAPACITY_AH).powf(-ALPHA);
     let s0 = p.initial_soc.unwrap_or(INITIAL_SOC);
     Instance {
@@ -232,7 +247,7 @@ fn build(p: Params) -> Instance {
         distance_m: p.distance_m,
         window_s: p.window_s,
         delta_soc,
-        k_charge,
+        cycle_scale,
         s0,
         s_end: p.final_soc.unwrap_or(s0),
         a_s: CAPACITY_AH * K_B * arrhenius(E_B, t_k) * fade,
@@ -371,7 +386,7 @@ fn evaluate(inst: &Instance, s0: f64, decs: &[Dec]) -> Eval {
         feasible &= d.speed >= SPEED.0 * (1.0 - FEAS) && d.speed <= SPEED.1 * (1.0 + FEAS);
         let charge_s = if q > NO_CHARGE_SOC {
             feasible &= d.c_rate >= C_RATE.0 * (1.0 - FEAS) && d.c_rate <= C_RATE.1 * (1.0 + FEAS);
-            charge += inst.k_charge[i] * q * (inst.beta * (d.c_rate - 1.0)).exp();
+            charge += inst.k(low, d.soc) * q * (inst.beta * (d.c_rate - 1.0)).exp();
             3600.0 * q / d.c_rate
         } else {
             0.0
@@ -444,6 +459,12 @@ fn plan_decisions(inst: &Instance, plan: &PlanResult) -> (f64, Vec<Dec>) {
 /// this file's evaluator reproduces the plan's exact objective. Returns the plan's exact value.
 fn check_plan(inst: &Instance, plan: &PlanResult, failures: &mut Vec<String>) -> f64 {
     let co = &plan.coefficients;
+    // K_i at the swing and level of each of the plan's charge events.
+    let k_plan: Vec<f64> = plan
+        .schedule
+        .iter()
+        .map(|e| inst.k(e.soc_after_tasks, e.soc_after_charge))
+        .collect();
     let coeff_ok = close(co.calendar_ah_per_h / 3600.0, inst.a_s, 1e-12, 0.0)
         && close(co.calendar_ah_per_soc_h / 3600.0, inst.b_s, 1e-12, 0.0)
         && close(co.c_rate_stress_per_c, inst.beta, 1e-12, 0.0)
@@ -452,7 +473,7 @@ fn check_plan(inst: &Instance, plan: &PlanResult, failures: &mut Vec<String>) ->
         && co
             .charge_ah_per_soc
             .iter()
-            .zip(&inst.k_charge)
+            .zip(&k_plan)
             .all(|(a, b)| close(*a, *b, 1e-12, 0.0));
     if !coeff_ok {
         failures.push(format!(
@@ -461,7 +482,7 @@ fn check_plan(inst: &Instance, plan: &PlanResult, failures: &mut Vec<String>) ->
             inst.a_s * 3600.0,
             inst.b_s * 3600.0,
             inst.beta,
-            inst.k_charge
+            k_plan
         ));
     }
     if plan.solver.status != SolverStatus::Optimal {
@@ -587,12 +608,27 @@ fn ratio(plan: f64, bf: f64) -> f64 {
     plan.max(PER_GROUP_BELOW_ABS) / bf.max(PER_GROUP_BELOW_ABS)
 }
 
-/// Number of instances per family: 12, or `AMR_BF_INSTANCES` for a longer exploration.
+/// Number of instances per family: 50, or `AMR_BF_INSTANCES` for a longer or shorter run.
 fn instances() -> u64 {
     std::env::var("AMR_BF_INSTANCES")
         .ok()
         .and_then(|s| s.parse().ok())
-        .unwrap_or(12)
+        .unwrap_or(50)
+}
+
+/// The engine's options for the per-group runs: the defaults, or the charge-term form named
+/// by `AMR_BF_CHARGE_FORM` (`reserve`, `reference`, `swing`) to compare formulations.
+fn charge_options() -> MilpOptions {
+    let charge = match std::env::var("AMR_BF_CHARGE_FORM").as_deref() {
+        Ok("reserve") => ChargeForm::Reserve,
+        Ok("reference") => ChargeForm::Reference,
+        Ok("swing") | Err(_) => ChargeForm::Swing,
+        Ok(other) => panic!("AMR_BF_CHARGE_FORM={other}: use reserve, reference or swing"),
+    };
+    MilpOptions {
+        charge,
+        ..MilpOptions::default()
+    }
 }
 
 /// Worst plan/brute-force ratio of a family, for the summary.
@@ -817,6 +853,8 @@ fn solve_lp(
             })
         })
         .collect();
+    // With S̄ fixed every charge's swing and level is fixed: K_i is a constant.
+    let k_charge = inst.k_at(soc);
     let on_time = |i: usize| pattern.map(|p| p & (1 << i) != 0);
     // late[i] is Δt_{i+1} of MODEL.md (1-based): the delay group i causes to the next group,
     // and late[N−1] is the overrun past the horizon.
@@ -833,7 +871,7 @@ fn solve_lp(
         })
         .collect();
     let eta: Vec<Option<Variable>> = (0..n)
-        .map(|i| (q[i] > 0.0 && inst.k_charge[i] > 0.0).then(|| vars.add(variable().min(0.0))))
+        .map(|i| (q[i] > 0.0 && k_charge[i] > 0.0).then(|| vars.add(variable().min(0.0))))
         .collect();
 
     let charge_expr =
@@ -886,7 +924,7 @@ fn solve_lp(
         let (f, df) = psi(inst.beta, c);
         for i in 0..n {
             if let (Some(e), Some(tc)) = (eta[i], charge[i]) {
-                let k = LP_SCALE * inst.k_charge[i];
+                let k = LP_SCALE * k_charge[i];
                 problem.add_constraint(
                     (Expression::from(e)).geq(k * df * q[i] + (k * (f - c * df) / 3600.0) * tc),
                 );
@@ -967,7 +1005,7 @@ impl<'a> LpOracle<'a> {
         };
         let gap: f64 = q
             .iter()
-            .zip(&inst.k_charge)
+            .zip(&inst.k_at(soc))
             .map(|(q, k)| q * k * self.gap_per_soc)
             .sum();
         let mut best: Option<LpPoint> = None;
@@ -1163,7 +1201,7 @@ fn run_per_group(family: u64, whole_horizon: bool, cases: impl IntoIterator<Item
         count += 1;
         let inst = random_instance(family, idx, true, whole_horizon);
         let t = Instant::now();
-        let plan = match solve(&inst.req) {
+        let plan = match solve_with(&inst.req, &charge_options()) {
             Ok(p) => p,
             Err(e) => {
                 failures.push(format!("{}: solve failed: {e}", inst.name));

@@ -60,11 +60,37 @@ fn paper5_idle_only_charges_to_059_at_the_slowest_fitting_speed() {
     check_paper5(&req, &r);
 }
 
+/// MODEL.md §8 with the revised charge term: the exact objective of the plan and of the
+/// baseline, and their estimated fade, to the six decimals given there.
+#[test]
+fn paper5_exact_objectives_and_fade_match_the_reference_values() {
+    for (calendar, plan, base) in [
+        ("whole_horizon", 0.010002, 0.014103),
+        ("idle_only", 0.003375, 0.008232),
+    ] {
+        let r = solve(&paper5(calendar)).unwrap();
+        let near = |x: f64, y: f64| (x - y).abs() <= 5e-7;
+        assert!(near(r.objective.total_ah, plan), "{calendar}: {}", r.objective.total_ah);
+        assert!(
+            near(r.baseline.objective.total_ah, base),
+            "{calendar}: baseline {}",
+            r.baseline.objective.total_ah
+        );
+        assert!(near(r.estimate.total_fade_ah, 0.009991), "{calendar}: fade {}", r.estimate.total_fade_ah);
+        assert!(
+            near(r.baseline.estimate.total_fade_ah, 0.014084),
+            "{calendar}: baseline fade {}",
+            r.baseline.estimate.total_fade_ah
+        );
+    }
+}
+
 #[test]
 fn paper5_exact_objective_is_recomputed_from_the_schedule() {
     let req = paper5("whole_horizon");
     let r = solve(&req).unwrap();
-    // Recompute by hand: a_s·H + b_s·∫SOC + Σ K_i·ΔS_i·e^{β(c−1)}, no delay.
+    // Recompute by hand: a_s·H + b_s·∫SOC + Σ K_i·ΔS_i·e^{β(c−1)}, no delay, with K_i the
+    // bracket at each charge's own swing and level (checked against the hand formula).
     let a_s = r.coefficients.calendar_ah_per_h / 3600.0;
     let b_s = r.coefficients.calendar_ah_per_soc_h / 3600.0;
     let beta = r.coefficients.c_rate_stress_per_c;
@@ -75,6 +101,9 @@ fn paper5_exact_objective_is_recomputed_from_the_schedule() {
             + e.charge_s * (e.soc_after_tasks + e.soc_after_charge) / 2.0
             + e.idle_s * e.soc_after_charge;
         let q = e.soc_after_charge - e.soc_after_tasks;
+        let (mu, sigma) = ((e.soc_after_charge + e.soc_after_tasks) / 2.0, q / 2.0);
+        let bracket = -4.092e-4 * sigma * (-2.167 * mu).exp() + 1.408e-5 * (6.130 * sigma).exp();
+        assert!((r.coefficients.charge_ah_per_soc[i] - 100.0 * bracket).abs() <= 1e-15);
         charge +=
             r.coefficients.charge_ah_per_soc[i] * q * (beta * (e.c_rate.unwrap() - 1.0)).exp();
     }

@@ -1,5 +1,5 @@
-//! Degradation models (MODEL.md §3) and the linear coefficients the MILP
-//! takes from them (MODEL.md §4).
+//! Degradation models (MODEL.md §3) and the coefficients the MILP takes from them
+//! (MODEL.md §4).
 
 use super::types::{PlanRequest, ScheduleEntry};
 
@@ -93,25 +93,42 @@ impl Physics {
         (self.beta * (c_rate - 1.0)).exp()
     }
 
-    /// Cycling fade in Ah of one charge event from `low` up to `high` at `c_rate` (MODEL.md §3.1).
+    /// The charge coefficient of one charge event from `low` up to `high`: the bracket at
+    /// the event's own level and swing, μ = (low + high)/2 and σ = (high − low)/2, times
+    /// C_nom and the Arrhenius factor, in Ah of fade per unit SOC charged at 1 C
+    /// (MODEL.md §3.1 and §4, the revised charge term). The one place the bracket meets
+    /// a charge event: the estimate, the exact objective and the MILP all go through it.
+    pub fn swing_coefficient(&self, low: f64, high: f64) -> f64 {
+        self.cycle_bracket(0.5 * (low + high), 0.5 * (high - low).max(0.0))
+            * self.c_nom
+            * self.cycle_arrhenius
+    }
+
+    /// Cycling fade in Ah of one charge event from `low` up to `high` at `c_rate`
+    /// (MODEL.md §3.1): C_nom·A_cyc·B(μ, σ)·q·e^{β(c−1)}.
     pub fn charge_event_fade_ah(&self, low: f64, high: f64, c_rate: f64) -> f64 {
         let q = high - low;
         if q <= 0.0 {
             return 0.0;
         }
-        self.cycle_bracket((low + high) / 2.0, q / 2.0)
-            * q
-            * self.c_nom
-            * self.cycle_arrhenius
-            * self.c_rate_factor(c_rate)
+        self.swing_coefficient(low, high) * q * self.c_rate_factor(c_rate)
     }
 
-    /// K_i of MODEL.md §4: the bracket per unit SOC at the group's own swing
-    /// (μ = S_min + ΔS_i/2, σ = ΔS_i/2), times C_nom and the Arrhenius factor, in Ah.
-    pub fn charge_coefficient(&self, reserve_soc: f64, delta_soc: f64) -> f64 {
-        self.cycle_bracket(reserve_soc + delta_soc / 2.0, delta_soc / 2.0)
-            * self.c_nom
-            * self.cycle_arrhenius
+    /// An upper bound of [`Self::swing_coefficient`] over every charge event between
+    /// `reserve_soc` and `max_soc`. The bracket grows with μ wherever it is not clipped
+    /// (∂B/∂μ = k1·k2·σ·e^{k2 μ} > 0), so for a half swing σ it is largest at
+    /// μ = max_soc − σ; the largest of that over σ is found on a fine grid and
+    /// given 1 % headroom (the function is smooth and the grid step is 1/4000 of the range).
+    pub fn max_swing_coefficient(&self, reserve_soc: f64, max_soc: f64) -> f64 {
+        const STEPS: usize = 4000;
+        let half = 0.5 * (max_soc - reserve_soc).max(0.0);
+        let b = (0..=STEPS)
+            .map(|j| {
+                let sigma = half * j as f64 / STEPS as f64;
+                self.cycle_bracket(max_soc - sigma, sigma)
+            })
+            .fold(0.0, f64::max);
+        1.01 * b * self.c_nom * self.cycle_arrhenius
     }
 
     /// (α+1)·∫κ dt for a period with the given ∫SOC dt and duration (MODEL.md §3.2).

@@ -5,13 +5,14 @@
 //! a normalised request in, a result (or a reasoned failure) out.
 
 pub mod degradation;
+pub(crate) mod lp;
 pub mod milp;
 pub mod polish;
 pub mod simulate;
 pub mod types;
 pub mod validate;
 
-pub use milp::{MilpOptions, RectangleForm};
+pub use milp::{ChargeForm, MilpOptions, RectangleForm};
 pub use types::*;
 pub use validate::{parse_request, FieldError, ParseError};
 
@@ -30,6 +31,15 @@ pub fn solve_with(req: &PlanRequest, opts: &MilpOptions) -> Result<PlanResult, S
     if opts.polish && req.decisions == DecisionMode::PerGroup {
         let soc_lo = milp::soc_lower_bounds(req, &phys);
         out.decisions = polish::polish(req, &phys, &soc_lo, out.decisions).0;
+        // Never worse than the polished warm start, the MILP's reference plan.
+        if let Some(reference) = out.reference.take() {
+            let true_cost = |d: &[GroupDecision]| {
+                exact_objective(req, &phys, &simulate(req, &phys, out.initial_soc, d)).total_ah
+            };
+            if true_cost(&reference) < true_cost(&out.decisions) {
+                out.decisions = reference;
+            }
+        }
     }
 
     // MODEL.md §5: simulate exactly, recompute the objective, measure the approximations.
@@ -52,6 +62,7 @@ pub fn solve_with(req: &PlanRequest, opts: &MilpOptions) -> Result<PlanResult, S
         charge_time_rel_error: charge_err,
         product_rel_error: out.product_rel_error,
         objective_rel_error: relative(out.stats.objective_ah, objective.total_ah),
+        charge_rel_error: out.charge_rel_error,
     };
     let plan_estimate = estimate(&phys, &sim);
     let baseline = baseline(req, &phys);
@@ -75,6 +86,7 @@ pub fn solve_with(req: &PlanRequest, opts: &MilpOptions) -> Result<PlanResult, S
             c_rate: None,
         },
     };
+    let coefficients = coefficients(req, &phys, &sim.schedule);
     Ok(PlanResult {
         solver: out.stats,
         decisions,
@@ -84,19 +96,24 @@ pub fn solve_with(req: &PlanRequest, opts: &MilpOptions) -> Result<PlanResult, S
         estimate: plan_estimate,
         baseline,
         savings,
-        coefficients: coefficients(req, &phys),
+        coefficients,
     })
 }
 
-/// The linear coefficients of the MILP, in the units their names give.
-pub fn coefficients(req: &PlanRequest, phys: &Physics) -> Coefficients {
+/// The coefficients of the objective, in the units their names give; the charge
+/// coefficient of each group is the one of its charge event in `schedule` (its actual
+/// swing and level), so that Σ_i K_i·q_i·e^{β(c_i−1)} is the plan's charge term.
+pub fn coefficients(
+    req: &PlanRequest,
+    phys: &Physics,
+    schedule: &[ScheduleEntry],
+) -> Coefficients {
     Coefficients {
         calendar_ah_per_h: phys.a_s * 3600.0,
         calendar_ah_per_soc_h: phys.b_s * 3600.0,
-        charge_ah_per_soc: phys
-            .delta_soc
+        charge_ah_per_soc: schedule
             .iter()
-            .map(|&d| phys.charge_coefficient(req.vehicle.reserve_soc, d))
+            .map(|e| phys.swing_coefficient(e.soc_after_tasks, e.soc_after_charge))
             .collect(),
         c_rate_stress_per_c: phys.beta,
         delay_ah_per_h: req.objective.delay_weight_ah_per_h,

@@ -85,23 +85,23 @@ pub fn simulate(
     }
 }
 
-/// The objective of MODEL.md §4 evaluated exactly on a schedule (exact products,
-/// exact C-rate factor), in Ah.
-pub fn exact_objective(req: &PlanRequest, phys: &Physics, sim: &Simulation) -> ObjectiveBreakdown {
-    let reserve = req.vehicle.reserve_soc;
-    let charge_ah: f64 = sim
-        .schedule
+/// Cycling fade in Ah of every charge event of a schedule, each at its own swing, level
+/// and C-rate (MODEL.md §3.1). It is both the exact objective's charge term and the
+/// estimate's cycling fade: one function, so the two are equal by construction.
+pub fn cycle_fade_ah(phys: &Physics, schedule: &[ScheduleEntry]) -> f64 {
+    schedule
         .iter()
-        .enumerate()
-        .map(|(i, e)| match e.c_rate {
-            Some(c) => {
-                phys.charge_coefficient(reserve, phys.delta_soc[i])
-                    * (e.soc_after_charge - e.soc_after_tasks)
-                    * phys.c_rate_factor(c)
-            }
-            None => 0.0,
+        .filter_map(|e| {
+            e.c_rate
+                .map(|c| phys.charge_event_fade_ah(e.soc_after_tasks, e.soc_after_charge, c))
         })
-        .sum();
+        .sum()
+}
+
+/// The objective of MODEL.md §4 evaluated exactly on a schedule (exact products, the
+/// charge term at each event's actual swing and level, exact C-rate factor), in Ah.
+pub fn exact_objective(req: &PlanRequest, phys: &Physics, sim: &Simulation) -> ObjectiveBreakdown {
+    let charge_ah = cycle_fade_ah(phys, &sim.schedule);
     let calendar_ah = match req.objective.calendar_aging {
         CalendarForm::WholeHorizon => {
             phys.a_s * sim.duration_s + phys.b_s * soc_integral(&sim.schedule)
@@ -123,14 +123,7 @@ pub fn exact_objective(req: &PlanRequest, phys: &Physics, sim: &Simulation) -> O
 
 /// The nonlinear degradation estimate of MODEL.md §3 on a schedule, with the projected life.
 pub fn estimate(phys: &Physics, sim: &Simulation) -> Estimate {
-    let cycle_fade_ah: f64 = sim
-        .schedule
-        .iter()
-        .filter_map(|e| {
-            e.c_rate
-                .map(|c| phys.charge_event_fade_ah(e.soc_after_tasks, e.soc_after_charge, c))
-        })
-        .sum();
+    let cycle_fade_ah = cycle_fade_ah(phys, &sim.schedule);
     let integral = soc_integral(&sim.schedule);
     let calendar_fade_ah = phys.calendar_fade_ah(phys.u0, integral, sim.duration_s);
     let total_fade_ah = cycle_fade_ah + calendar_fade_ah;

@@ -529,6 +529,12 @@ pub struct Approximation {
     pub product_rel_error: f64,
     /// |MILP objective − exact objective| / |exact objective|.
     pub objective_rel_error: f64,
+    /// |MILP charge term − true cycling fade| / true cycling fade, both at the MILP's own
+    /// decisions: how far the MILP's linear charge term (coefficients at a reference
+    /// plan's swings, docs/model.md) is from the cycling fade at each charge's actual
+    /// swing and level. 0 in paper mode, where the charge term is exact.
+    #[serde(default)]
+    pub charge_rel_error: f64,
 }
 
 /// Nonlinear degradation estimate of a schedule (MODEL.md §3).
@@ -586,7 +592,9 @@ pub struct Coefficients {
     pub calendar_ah_per_h: f64,
     /// b_s: calendar rate per unit SOC in Ah/h.
     pub calendar_ah_per_soc_h: f64,
-    /// K_i: charge-term coefficient of each group in Ah per unit SOC charged at 1 C.
+    /// K_i: charge coefficient of each group's charge event in Ah per unit SOC charged at
+    /// 1 C, C_nom·A_cyc·B(μ_i, σ_i) at the event's actual swing and level (the limit q → 0
+    /// when the group charges nothing), so that the charge term is Σ K_i·q_i·e^{β(c_i−1)}.
     pub charge_ah_per_soc: Vec<f64>,
     /// β: C-rate stress per C (η scales with e^{β(c−1)}).
     pub c_rate_stress_per_c: f64,

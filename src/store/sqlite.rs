@@ -511,6 +511,7 @@ impl SqliteStore {
                 charge_time_rel_error: r.try_get("charge_time_rel_error")?,
                 product_rel_error: r.try_get("product_rel_error")?,
                 objective_rel_error: r.try_get("objective_rel_error")?,
+                charge_rel_error: r.try_get("charge_rel_error")?,
             },
             estimate,
             baseline: BaselineResult {
@@ -677,10 +678,10 @@ async fn insert_result(
         "INSERT INTO plan_results (plan_id, solver_status, objective_ah, best_bound_ah, mip_gap, \
              build_ms, solve_ms, variables, binaries, constraints, target_soc, speed_mps, c_rate, \
              drive_time_rel_error, charge_time_rel_error, product_rel_error, objective_rel_error, \
-             baseline_target_soc, baseline_speed_mps, baseline_c_rate, baseline_adjusted, \
+             charge_rel_error, baseline_target_soc, baseline_speed_mps, baseline_c_rate, baseline_adjusted, \
              savings_objective_pct, savings_fade_pct, savings_life_days, calendar_ah_per_h, \
              calendar_ah_per_soc_h, charge_ah_per_soc_json, c_rate_stress_per_c, delay_ah_per_h) \
-         VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+         VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
     )
     .bind(plan_id)
     .bind(match s.status {
@@ -702,6 +703,7 @@ async fn insert_result(
     .bind(r.approximation.charge_time_rel_error)
     .bind(r.approximation.product_rel_error)
     .bind(r.approximation.objective_rel_error)
+    .bind(r.approximation.charge_rel_error)
     .bind(r.baseline.target_soc)
     .bind(r.baseline.speed_mps)
     .bind(r.baseline.c_rate)

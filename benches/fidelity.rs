@@ -1,0 +1,113 @@
+//! Fidelity of per-group plans to the battery (issue "Plans that really spare the
+//! battery"): on seeded per-group requests, how often a plan projects more fade or a
+//! shorter life than the rule-based baseline, the MILP's charge-term error, and the
+//! wall time of a whole solve, for each charge-term formulation (`ChargeForm`).
+//!
+//! `cargo bench --bench fidelity` (add `-- --instances 100` for more). Two families:
+//! - **random**: N = 3–10 groups shaped like paper-5 (3–19 km, 2–4 h), every other
+//!   field at its default (S_0 = 0.8, the baseline's 0.8 too);
+//! - **baseline-feasible**: N = 4–20, `initial_soc` = `final_soc` = 0.8, so the
+//!   baseline is itself a feasible per-group plan and no plan should cost more.
+
+mod common;
+
+use std::time::Instant;
+
+use amr_planner::model::{solve_with, ChargeForm, MilpOptions, PlanRequest};
+use serde_json::json;
+
+fn requests(family: &str, count: u64, calendar: &str) -> Vec<PlanRequest> {
+    (0..count)
+        .map(|i| {
+            let (n, seed) = match family {
+                "random" => (3 + (i % 8) as usize, 9_000 + i),
+                _ => (4 + (i % 17) as usize, 19_000 + i),
+            };
+            let vehicle = if family == "random" {
+                json!({})
+            } else {
+                json!({"initial_soc": 0.8, "final_soc": 0.8})
+            };
+            common::request(
+                n,
+                seed,
+                json!({"decisions": "per_group", "vehicle": vehicle,
+                       "objective": {"calendar_aging": calendar}}),
+            )
+        })
+        .collect()
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let count: u64 = args
+        .iter()
+        .position(|a| a == "--instances")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(30);
+    println!("| family | calendar | form | plans | more fade | shorter life | objective above baseline | mean fade saved | objective above the best form: mean / max | mean charge_rel_error | max charge_rel_error | mean ms | max ms |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for family in ["random", "baseline-feasible"] {
+        for calendar in ["whole_horizon", "idle_only"] {
+            let reqs = requests(family, count, calendar);
+            let mut rows = Vec::new();
+            let mut best = vec![f64::INFINITY; reqs.len()];
+            for (name, form) in [
+                ("reserve", ChargeForm::Reserve),
+                ("reference", ChargeForm::Reference),
+                ("swing", ChargeForm::Swing),
+            ] {
+                let opts = MilpOptions {
+                    charge: form,
+                    ..MilpOptions::default()
+                };
+                let (mut more_fade, mut shorter, mut above) = (0, 0, 0);
+                let (mut fade_saved, mut err_sum, mut err_max) = (0.0, 0.0, 0.0f64);
+                let (mut ms_sum, mut ms_max) = (0.0, 0.0f64);
+                let mut objectives = Vec::new();
+                for req in &reqs {
+                    let t = Instant::now();
+                    let r = solve_with(req, &opts).expect("bench instance solves");
+                    let ms = t.elapsed().as_secs_f64() * 1e3;
+                    ms_sum += ms;
+                    objectives.push(r.objective.total_ah);
+                    ms_max = ms_max.max(ms);
+                    more_fade += usize::from(r.savings.fade_pct < 0.0);
+                    shorter += usize::from(r.savings.life_days < 0.0);
+                    above += usize::from(r.objective.total_ah > r.baseline.objective.total_ah);
+                    fade_saved += r.savings.fade_pct;
+                    err_sum += r.approximation.charge_rel_error;
+                    err_max = err_max.max(r.approximation.charge_rel_error);
+                }
+                for (b, o) in best.iter_mut().zip(&objectives) {
+                    *b = b.min(*o);
+                }
+                let k = reqs.len() as f64;
+                let head = format!(
+                    "| {family} | {calendar} | {name} | {} | {more_fade} | {shorter} | {above} | {:.1} % |",
+                    reqs.len(),
+                    fade_saved / k
+                );
+                let tail = format!(
+                    " {:.3} | {:.3} | {:.1} | {:.1} |",
+                    err_sum / k,
+                    err_max,
+                    ms_sum / k,
+                    ms_max
+                );
+                rows.push((head, objectives, tail));
+            }
+            for (head, objectives, tail) in rows {
+                let above: Vec<f64> = objectives
+                    .iter()
+                    .zip(&best)
+                    .map(|(o, b)| 100.0 * (o / b - 1.0))
+                    .collect();
+                let mean = above.iter().sum::<f64>() / above.len() as f64;
+                let max = above.iter().cloned().fold(0.0, f64::max);
+                println!("{head} {mean:.3} % / {max:.3} % |{tail}");
+            }
+        }
+    }
+}

@@ -1,0 +1,135 @@
+//! What the MILP and the polishing LPs share: the HiGHS settings of every solve, the
+//! column values of a solution, and the tangent planes of the C-rate perspective.
+
+use std::collections::HashMap;
+
+use good_lp::solvers::highs::highs;
+use good_lp::{Constraint, Expression, ProblemVariables, Solution, SolutionStatus};
+use good_lp::{SolverModel, Variable};
+
+use super::types::{SolveError, SolveErrorCode};
+
+/// HiGHS primal heuristics switched off on every solve (the warm start stands in for them).
+const PRIMAL_HEURISTICS: &[&str] = &[
+    "mip_heuristic_run_root_reduced_cost",
+    "mip_heuristic_run_zi_round",
+    "mip_heuristic_run_shifting",
+    "mip_heuristic_run_rins",
+    "mip_heuristic_run_rens",
+    "mip_heuristic_run_feasibility_jump",
+];
+/// A range narrower than this (relative) is treated as a single value.
+pub(crate) const DEGENERATE: f64 = 1e-12;
+
+/// True when [lo, hi] is a single value up to [`DEGENERATE`].
+pub(crate) fn degenerate(lo: f64, hi: f64) -> bool {
+    hi - lo <= DEGENERATE * hi.abs().max(lo.abs()).max(1.0)
+}
+
+/// Column values of a HiGHS solution, readable through good_lp expressions.
+pub(crate) struct Columns<'a> {
+    pub(crate) index: &'a HashMap<Variable, usize>,
+    pub(crate) values: &'a [f64],
+}
+
+impl Solution for Columns<'_> {
+    fn status(&self) -> SolutionStatus {
+        SolutionStatus::Optimal
+    }
+    fn value(&self, variable: Variable) -> f64 {
+        self.index.get(&variable).map_or(0.0, |&i| self.values[i])
+    }
+}
+
+/// ψ(c) = c·e^{β(c−1)} and ψ'(c) = e^{β(c−1)}(1 + βc).
+pub(crate) fn psi(beta: f64, c: f64) -> (f64, f64) {
+    let e = (beta * (c - 1.0)).exp();
+    (c * e, e * (1.0 + beta * c))
+}
+
+/// Tangent points c_k evenly spaced over [c^L, c^U], both ends included.
+pub(crate) fn tangent_points(c_lo: f64, c_hi: f64, k: usize) -> Vec<f64> {
+    if degenerate(c_lo, c_hi) || k < 2 {
+        return vec![c_lo];
+    }
+    (0..k)
+        .map(|i| c_lo + (c_hi - c_lo) * i as f64 / (k - 1) as f64)
+        .collect()
+}
+
+/// The perspective cuts of the C-rate factor at a constant charge coefficient `k` (Ah per
+/// unit SOC): η ≥ k·[ψ'(c_k)·q + (ψ(c_k) − c_k ψ'(c_k))·t_c/3600] for every c_k, so that
+/// η ≥ k·q·e^{β(c−1)} with c = 3600·q/t_c (MODEL.md §4), from below.
+pub(crate) fn perspective_cuts(
+    beta: f64,
+    k: f64,
+    cuts: &[f64],
+    q: &Expression,
+    tc: &Expression,
+    eta: &Expression,
+) -> Vec<Constraint> {
+    cuts.iter()
+        .map(|&c| {
+            let (f, df) = psi(beta, c);
+            ((k * df) * q.clone() + (k * (f - c * df) / 3600.0) * tc.clone()).leq(eta.clone())
+        })
+        .collect()
+}
+
+/// Hands a model to HiGHS with the settings every solve uses: silent, one thread
+/// (set the same way every time: the service parallelises across solves, and HiGHS
+/// refuses a thread change once its scheduler runs), the time limit and gap, and the
+/// primal heuristics off (the warm start is the incumbent; without them the same optima
+/// come about 2× faster, docs/performance.md). Returns the model and the column of
+/// every variable.
+pub(crate) fn highs_model(
+    vars: ProblemVariables,
+    objective: &Expression,
+    rows: Vec<Constraint>,
+    time_limit_s: f64,
+    mip_rel_gap: f64,
+) -> Result<(highs::Model, HashMap<Variable, usize>), SolveError> {
+    let index: HashMap<Variable, usize> = vars
+        .iter_variables_with_def()
+        .enumerate()
+        .map(|(i, (var, _))| (var, i))
+        .collect();
+    let mut problem = vars.minimise(objective.clone()).using(highs);
+    for row in rows {
+        problem.add_constraint(row);
+    }
+    let mut model = problem
+        .try_into_inner()
+        .map_err(|e| solver_error(&e.to_string()))?;
+    let option_error = |e: highs::TrySetOptionError| solver_error(&format!("{e:?}"));
+    model
+        .try_set_option("output_flag", false)
+        .map_err(option_error)?;
+    model.try_set_option("threads", 1).map_err(option_error)?;
+    model
+        .try_set_option("parallel", "off")
+        .map_err(option_error)?;
+    model
+        .try_set_option("time_limit", time_limit_s)
+        .map_err(option_error)?;
+    model
+        .try_set_option("mip_rel_gap", mip_rel_gap)
+        .map_err(option_error)?;
+    for heuristic in PRIMAL_HEURISTICS {
+        model
+            .try_set_option(*heuristic, false)
+            .map_err(option_error)?;
+    }
+    model
+        .try_set_option("mip_heuristic_effort", 0.0)
+        .map_err(option_error)?;
+    Ok((model, index))
+}
+
+/// A `solver_error` problem with the solver's own words.
+pub(crate) fn solver_error(detail: &str) -> SolveError {
+    SolveError {
+        code: SolveErrorCode::SolverError,
+        detail: format!("the solver failed: {detail}"),
+    }
+}

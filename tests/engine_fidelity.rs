@@ -1,0 +1,180 @@
+//! The revised charge term (docs/model.md, "The charge term"): one physics for the
+//! optimiser and the estimate, and per-group plans that really spare the battery.
+
+use amr_planner::model::degradation::Physics;
+use amr_planner::model::simulate::{exact_objective, simulate, GroupDecision};
+use amr_planner::model::{solve, solve_with, MilpOptions, PlanRequest};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde_json::{json, Value};
+
+fn request(body: Value) -> PlanRequest {
+    serde_json::from_value::<PlanRequest>(body)
+        .expect("request parses")
+        .normalized()
+        .expect("request is valid")
+}
+
+/// `n` seeded groups shaped like paper-5: 3–19 km, 2–4 h windows.
+fn groups(n: usize, seed: u64) -> Vec<Value> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    (0..n)
+        .map(|_| {
+            json!({"distance_m": rng.random_range(3000.0..19000.0),
+                   "window_s": rng.random_range(7200.0..14400.0)})
+        })
+        .collect()
+}
+
+fn close(a: f64, b: f64, rel: f64) -> bool {
+    (a - b).abs() <= rel * a.abs().max(b.abs()) + 1e-15
+}
+
+/// The Lam & Bauer bracket k1·σ·e^{k2 μ} + k3·e^{k4 σ} at 25 °C against values worked
+/// out by hand from the published k1 = −4.092e−4, k2 = −2.167, k3 = 1.408e−5, k4 = 6.130:
+///
+/// - σ = 0.05, μ = 0.7: k1·0.05·e^{−1.5169} = −2.046e−5 · 0.219388 = −4.48874e−6 and
+///   k3·e^{0.3065} = 1.408e−5 · 1.358662 = 1.912995e−5, so B = 1.464121e−5;
+/// - σ = 0.4, μ = 0.6: k1·0.4·e^{−1.3002} = −1.6368e−4 · 0.272477 = −4.45991e−5 and
+///   k3·e^{2.452} = 1.408e−5 · 11.61155 = 1.634906e−4, so B = 1.188915e−4,
+///
+/// 8.12 times the first ("about 8×").
+#[test]
+fn the_bracket_matches_hand_values() {
+    let req = request(json!({"task_groups": groups(1, 1)}));
+    let phys = Physics::new(&req);
+    let shallow = phys.cycle_bracket(0.7, 0.05);
+    let deep = phys.cycle_bracket(0.6, 0.4);
+    assert!(close(shallow, 1.464121e-5, 1e-6), "B(0.7, 0.05) = {shallow:e}");
+    assert!(close(deep, 1.188915e-4, 1e-6), "B(0.6, 0.4) = {deep:e}");
+    assert!((deep / shallow - 8.12).abs() < 0.005, "ratio {}", deep / shallow);
+    // At 25 °C the Arrhenius factor is 1: the coefficient of a 0.65 → 0.75 charge is
+    // C_nom·B = 100 Ah · B(0.7, 0.05), and its fade at 1 C is that times q = 0.1.
+    assert!(close(phys.swing_coefficient(0.65, 0.75), 100.0 * 1.464121e-5, 1e-6));
+    assert!(close(
+        phys.charge_event_fade_ah(0.65, 0.75, 1.0),
+        0.1 * 100.0 * 1.464121e-5,
+        1e-6
+    ));
+    // The clip: B < 0 near SOC 0 at a moderate swing (k3·e^{0.613} = 2.60e−5 against
+    // k1·0.1·e^{0} = −4.09e−5), so no charge there has negative fade.
+    assert_eq!(phys.cycle_bracket(0.0, 0.1), 0.0);
+    assert_eq!(phys.charge_event_fade_ah(-0.1, 0.1, 1.0), 0.0);
+}
+
+/// For the plan and for the baseline, in both modes and both calendar forms, the exact
+/// objective's charge term is the estimate's cycling fade (relative 1e-9).
+#[test]
+fn the_charge_term_is_the_estimated_cycling_fade() {
+    let mut checked = 0;
+    for decisions in ["paper", "per_group"] {
+        for calendar in ["whole_horizon", "idle_only"] {
+            for seed in 0..8 {
+                let n = 2 + seed as usize % 7;
+                let req = request(json!({
+                    "decisions": decisions,
+                    "objective": {"calendar_aging": calendar},
+                    "task_groups": groups(n, 500 + seed),
+                }));
+                let r = solve(&req).expect("solves");
+                for (what, charge, cycle) in [
+                    ("plan", r.objective.charge_ah, r.estimate.cycle_fade_ah),
+                    (
+                        "baseline",
+                        r.baseline.objective.charge_ah,
+                        r.baseline.estimate.cycle_fade_ah,
+                    ),
+                ] {
+                    assert!(cycle > 0.0, "{decisions} {calendar} {seed} {what}: no cycling");
+                    assert!(
+                        close(charge, cycle, 1e-9),
+                        "{decisions} {calendar} seed {seed} {what}: charge_ah {charge:e} vs cycle_fade_ah {cycle:e}"
+                    );
+                }
+                // Paper mode's charge term is exact: the MILP prices every charge right.
+                if decisions == "paper" {
+                    assert!(r.approximation.charge_rel_error < 1e-6, "{:?}", r.approximation);
+                }
+                checked += 1;
+            }
+        }
+    }
+    assert_eq!(checked, 32);
+}
+
+/// The warm start of MODEL.md §6 rules, written here: v^U, c^U, and each target the least
+/// that keeps q_i ≥ 0 and the next group's reserve.
+fn rule_plan(req: &PlanRequest, phys: &Physics) -> Vec<GroupDecision> {
+    let v = &req.vehicle;
+    let n = req.task_groups.len();
+    let mut soc = v.initial_soc;
+    (0..n)
+        .map(|i| {
+            let lo = if i + 1 < n {
+                v.reserve_soc + phys.delta_soc[i + 1]
+            } else {
+                v.reserve_soc.max(v.final_soc.unwrap_or(v.initial_soc))
+            };
+            soc = lo.max(soc - phys.delta_soc[i]).min(v.max_soc);
+            GroupDecision {
+                target_soc: soc,
+                speed_mps: v.speed_mps.max,
+                c_rate: v.c_rate.max,
+            }
+        })
+        .collect()
+}
+
+/// On 50 seeded per-group instances per calendar form (N = 4–20) that start and must end
+/// at the baseline's 0.8, the baseline is itself a feasible per-group plan, so no plan may
+/// cost more on the true objective. Nor may a plan cost more than the MILP's own plan
+/// before polishing, or than the rule-based warm start.
+#[test]
+fn per_group_plans_never_cost_more_than_the_baseline() {
+    let mut failures = Vec::new();
+    let mut worst_saving = f64::INFINITY;
+    for calendar in ["whole_horizon", "idle_only"] {
+        for seed in 0..50u64 {
+            let n = 4 + (seed % 17) as usize;
+            let req = request(json!({
+                "decisions": "per_group",
+                "vehicle": {"initial_soc": 0.8, "final_soc": 0.8},
+                "baseline": {"target_soc": 0.8},
+                "objective": {"calendar_aging": calendar},
+                "task_groups": groups(n, 7_000 + seed),
+            }));
+            let r = solve(&req).expect("solves");
+            assert!(!r.baseline.adjusted, "{calendar} {seed}: baseline adjusted");
+            let (plan, base) = (r.objective.total_ah, r.baseline.objective.total_ah);
+            worst_saving = worst_saving.min(r.savings.objective_pct);
+            if plan > base {
+                failures.push(format!("{calendar} seed {seed} N={n}: plan {plan:e} > baseline {base:e}"));
+            }
+            let phys = Physics::new(&req);
+            let rule = rule_plan(&req, &phys);
+            let rule_obj =
+                exact_objective(&req, &phys, &simulate(&req, &phys, 0.8, &rule)).total_ah;
+            if plan > rule_obj * (1.0 + 1e-12) {
+                failures.push(format!("{calendar} seed {seed}: plan {plan:e} > warm start {rule_obj:e}"));
+            }
+            if seed % 5 == 0 {
+                let unpolished = solve_with(
+                    &req,
+                    &MilpOptions {
+                        polish: false,
+                        ..MilpOptions::default()
+                    },
+                )
+                .expect("solves");
+                if plan > unpolished.objective.total_ah * (1.0 + 1e-12) {
+                    failures.push(format!(
+                        "{calendar} seed {seed}: polished {plan:e} > MILP plan {:e}",
+                        unpolished.objective.total_ah
+                    ));
+                }
+            }
+        }
+    }
+    println!("least objective saving against the baseline: {worst_saving:.2} %");
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
