@@ -3,7 +3,7 @@
 
 use amr_planner::model::degradation::Physics;
 use amr_planner::model::simulate::{exact_objective, simulate, GroupDecision};
-use amr_planner::model::{solve, solve_with, MilpOptions, PlanRequest};
+use amr_planner::model::{milp, solve, MilpOptions, PlanRequest};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde_json::{json, Value};
@@ -157,21 +157,19 @@ fn per_group_plans_never_cost_more_than_the_baseline() {
             if plan > rule_obj * (1.0 + 1e-12) {
                 failures.push(format!("{calendar} seed {seed}: plan {plan:e} > warm start {rule_obj:e}"));
             }
-            if seed % 5 == 0 {
-                let unpolished = solve_with(
-                    &req,
-                    &MilpOptions {
-                        polish: false,
-                        ..MilpOptions::default()
-                    },
-                )
-                .expect("solves");
-                if plan > unpolished.objective.total_ah * (1.0 + 1e-12) {
-                    failures.push(format!(
-                        "{calendar} seed {seed}: polished {plan:e} > MILP plan {:e}",
-                        unpolished.objective.total_ah
-                    ));
-                }
+            // The MILP's own plan in the same solve (solve_milp is deterministic), before
+            // polishing.
+            let milp = milp::solve_milp(&req, &phys, &MilpOptions::default()).expect("solves");
+            let milp_obj = exact_objective(
+                &req,
+                &phys,
+                &simulate(&req, &phys, 0.8, &milp.decisions),
+            )
+            .total_ah;
+            if plan > milp_obj * (1.0 + 1e-12) {
+                failures.push(format!(
+                    "{calendar} seed {seed}: polished {plan:e} > MILP plan {milp_obj:e}"
+                ));
             }
         }
     }
