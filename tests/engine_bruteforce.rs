@@ -32,7 +32,9 @@ use std::time::Instant;
 
 use amr_planner::model::degradation::Physics;
 use amr_planner::model::simulate::{exact_objective, simulate, GroupDecision};
-use amr_planner::model::{solve, solve_with, ChargeForm, MilpOptions, PlanRequest, PlanResult, SolverStatus};
+use amr_planner::model::{
+    solve, solve_with, ChargeForm, MilpOptions, PlanRequest, PlanResult, SolverStatus,
+};
 use good_lp::solvers::highs::highs;
 use good_lp::{variable, Expression, ProblemVariables, Solution, SolverModel, Variable};
 use rand::{Rng, SeedableRng};

@@ -45,12 +45,23 @@ fn the_bracket_matches_hand_values() {
     let phys = Physics::new(&req);
     let shallow = phys.cycle_bracket(0.7, 0.05);
     let deep = phys.cycle_bracket(0.6, 0.4);
-    assert!(close(shallow, 1.464121e-5, 1e-6), "B(0.7, 0.05) = {shallow:e}");
+    assert!(
+        close(shallow, 1.464121e-5, 1e-6),
+        "B(0.7, 0.05) = {shallow:e}"
+    );
     assert!(close(deep, 1.188915e-4, 1e-6), "B(0.6, 0.4) = {deep:e}");
-    assert!((deep / shallow - 8.12).abs() < 0.005, "ratio {}", deep / shallow);
+    assert!(
+        (deep / shallow - 8.12).abs() < 0.005,
+        "ratio {}",
+        deep / shallow
+    );
     // At 25 °C the Arrhenius factor is 1: the coefficient of a 0.65 → 0.75 charge is
     // C_nom·B = 100 Ah · B(0.7, 0.05), and its fade at 1 C is that times q = 0.1.
-    assert!(close(phys.swing_coefficient(0.65, 0.75), 100.0 * 1.464121e-5, 1e-6));
+    assert!(close(
+        phys.swing_coefficient(0.65, 0.75),
+        100.0 * 1.464121e-5,
+        1e-6
+    ));
     assert!(close(
         phys.charge_event_fade_ah(0.65, 0.75, 1.0),
         0.1 * 100.0 * 1.464121e-5,
@@ -85,7 +96,10 @@ fn the_charge_term_is_the_estimated_cycling_fade() {
                         r.baseline.estimate.cycle_fade_ah,
                     ),
                 ] {
-                    assert!(cycle > 0.0, "{decisions} {calendar} {seed} {what}: no cycling");
+                    assert!(
+                        cycle > 0.0,
+                        "{decisions} {calendar} {seed} {what}: no cycling"
+                    );
                     assert!(
                         close(charge, cycle, 1e-9),
                         "{decisions} {calendar} seed {seed} {what}: charge_ah {charge:e} vs cycle_fade_ah {cycle:e}"
@@ -93,7 +107,11 @@ fn the_charge_term_is_the_estimated_cycling_fade() {
                 }
                 // Paper mode's charge term is exact: the MILP prices every charge right.
                 if decisions == "paper" {
-                    assert!(r.approximation.charge_rel_error < 1e-6, "{:?}", r.approximation);
+                    assert!(
+                        r.approximation.charge_rel_error < 1e-6,
+                        "{:?}",
+                        r.approximation
+                    );
                 }
                 checked += 1;
             }
@@ -148,24 +166,24 @@ fn per_group_plans_never_cost_more_than_the_baseline() {
             let (plan, base) = (r.objective.total_ah, r.baseline.objective.total_ah);
             worst_saving = worst_saving.min(r.savings.objective_pct);
             if plan > base {
-                failures.push(format!("{calendar} seed {seed} N={n}: plan {plan:e} > baseline {base:e}"));
+                failures.push(format!(
+                    "{calendar} seed {seed} N={n}: plan {plan:e} > baseline {base:e}"
+                ));
             }
             let phys = Physics::new(&req);
             let rule = rule_plan(&req, &phys);
             let rule_obj =
                 exact_objective(&req, &phys, &simulate(&req, &phys, 0.8, &rule)).total_ah;
             if plan > rule_obj * (1.0 + 1e-12) {
-                failures.push(format!("{calendar} seed {seed}: plan {plan:e} > warm start {rule_obj:e}"));
+                failures.push(format!(
+                    "{calendar} seed {seed}: plan {plan:e} > warm start {rule_obj:e}"
+                ));
             }
             // The MILP's own plan in the same solve (solve_milp is deterministic), before
             // polishing.
             let milp = milp::solve_milp(&req, &phys, &MilpOptions::default()).expect("solves");
-            let milp_obj = exact_objective(
-                &req,
-                &phys,
-                &simulate(&req, &phys, 0.8, &milp.decisions),
-            )
-            .total_ah;
+            let milp_obj =
+                exact_objective(&req, &phys, &simulate(&req, &phys, 0.8, &milp.decisions)).total_ah;
             if plan > milp_obj * (1.0 + 1e-12) {
                 failures.push(format!(
                     "{calendar} seed {seed}: polished {plan:e} > MILP plan {milp_obj:e}"

@@ -70,13 +70,21 @@ fn paper5_exact_objectives_and_fade_match_the_reference_values() {
     ] {
         let r = solve(&paper5(calendar)).unwrap();
         let near = |x: f64, y: f64| (x - y).abs() <= 5e-7;
-        assert!(near(r.objective.total_ah, plan), "{calendar}: {}", r.objective.total_ah);
+        assert!(
+            near(r.objective.total_ah, plan),
+            "{calendar}: {}",
+            r.objective.total_ah
+        );
         assert!(
             near(r.baseline.objective.total_ah, base),
             "{calendar}: baseline {}",
             r.baseline.objective.total_ah
         );
-        assert!(near(r.estimate.total_fade_ah, 0.009991), "{calendar}: fade {}", r.estimate.total_fade_ah);
+        assert!(
+            near(r.estimate.total_fade_ah, 0.009991),
+            "{calendar}: fade {}",
+            r.estimate.total_fade_ah
+        );
         assert!(
             near(r.baseline.estimate.total_fade_ah, 0.014084),
             "{calendar}: baseline fade {}",

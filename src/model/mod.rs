@@ -103,11 +103,7 @@ pub fn solve_with(req: &PlanRequest, opts: &MilpOptions) -> Result<PlanResult, S
 /// The coefficients of the objective, in the units their names give; the charge
 /// coefficient of each group is the one of its charge event in `schedule` (its actual
 /// swing and level), so that Σ_i K_i·q_i·e^{β(c_i−1)} is the plan's charge term.
-pub fn coefficients(
-    req: &PlanRequest,
-    phys: &Physics,
-    schedule: &[ScheduleEntry],
-) -> Coefficients {
+pub fn coefficients(req: &PlanRequest, phys: &Physics, schedule: &[ScheduleEntry]) -> Coefficients {
     Coefficients {
         calendar_ah_per_h: phys.a_s * 3600.0,
         calendar_ah_per_soc_h: phys.b_s * 3600.0,

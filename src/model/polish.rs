@@ -265,7 +265,11 @@ fn chain_dp(
         let (drive_lo, drive_hi) = (distance / v.speed_mps.max, distance / v.speed_mps.min);
         // The time the group has before the next release, given the delay reaching it.
         let window = req.task_groups[i].window_s - e.delay_s;
-        let mut states: Vec<f64> = levels[i].iter().copied().filter(|&s| feasible(i, s)).collect();
+        let mut states: Vec<f64> = levels[i]
+            .iter()
+            .copied()
+            .filter(|&s| feasible(i, s))
+            .collect();
         // No charge after a grid level of the previous group (successors of successors
         // are left out, so that a layer stays the size of two grids).
         let skip_from: Vec<f64> = if i == 0 {
@@ -322,8 +326,7 @@ fn chain_dp(
                     let late = (drive + charge_s - window).max(0.0);
                     let idle = (window - drive - charge_s).max(0.0);
                     let calendar = if whole {
-                        phys.b_s
-                            * (drive * (p + low) / 2.0 + charge_s * (low + s) / 2.0 + idle * s)
+                        phys.b_s * (drive * (p + low) / 2.0 + charge_s * (low + s) / 2.0 + idle * s)
                             + if i + 1 == n { phys.a_s * late } else { 0.0 }
                     } else {
                         (phys.a_s + phys.b_s * s) * idle

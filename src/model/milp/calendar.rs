@@ -10,6 +10,8 @@ use crate::model::types::{CalendarForm, DecisionMode, PlanRequest};
 
 /// The calendar term in Ah, and its constant part a_s·H (whole_horizon; 0 otherwise).
 /// `start_soc` and `st` are the warm start; `paper_soc_hi` bounds the paper-mode S̄.
+// The loops walk several per-group arrays in step: an index reads clearer than zips.
+#[allow(clippy::needless_range_loop)]
 pub(super) fn calendar_term(
     m: &mut Builder,
     req: &PlanRequest,

@@ -108,7 +108,10 @@ pub(super) fn charge_coefficients(
         // q_i = ΔS_i from L_i = S̄ − ΔS_i. With S̄ free (`fix_paper_soc` off, tests only)
         // this is the bracket's lowest value over S̄'s range (∂B/∂μ > 0).
         let s = b.soc_lo[0];
-        return ds.iter().map(|&d| phys.swing_coefficient(s - d, s)).collect();
+        return ds
+            .iter()
+            .map(|&d| phys.swing_coefficient(s - d, s))
+            .collect();
     }
     match form {
         ChargeForm::Reserve => ds
@@ -157,11 +160,10 @@ pub(super) fn charge_term(
             continue;
         }
         let q0 = e.soc_after_charge - e.soc_after_tasks;
-        let priced = e.c_rate.map_or(0.0, |cr| k[i] * q0 * phys.c_rate_factor(cr));
-        let floor = swing
-            .iter()
-            .map(|(a, s)| a + s * q0)
-            .fold(0.0, f64::max);
+        let priced = e
+            .c_rate
+            .map_or(0.0, |cr| k[i] * q0 * phys.c_rate_factor(cr));
+        let floor = swing.iter().map(|(a, s)| a + s * q0).fold(0.0, f64::max);
         let eta: Expression = m.var(0.0, f64::INFINITY, priced.max(floor)).into();
         if k[i] > 0.0 {
             for row in perspective_cuts(phys.beta, k[i], cuts, &c.q[i], &c.charge[i], &eta) {

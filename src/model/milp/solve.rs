@@ -132,10 +132,7 @@ pub(super) fn solve(
     let product_rel_error = if scale > 0.0 { err_sum / scale } else { 0.0 };
     // The MILP's charge term against the true cycling fade of its own decisions.
     let milp_charge = cols.eval(&a.charge_term);
-    let true_charge = cycle_fade_ah(
-        phys,
-        &simulate(req, phys, initial_soc, &decisions).schedule,
-    );
+    let true_charge = cycle_fade_ah(phys, &simulate(req, phys, initial_soc, &decisions).schedule);
     let charge_rel_error = if true_charge > 0.0 {
         (milp_charge - true_charge).abs() / true_charge
     } else {
