@@ -619,12 +619,14 @@ fn instances() -> u64 {
 }
 
 /// The engine's options for the per-group runs: the defaults, or the charge-term form named
-/// by `AMR_BF_CHARGE_FORM` (`reserve`, `reference`, `swing`) to compare formulations.
+/// by `AMR_BF_CHARGE_FORM` (`reserve`, `reference`, `swing`; unset: the default, `Auto`) to
+/// compare formulations.
 fn charge_options() -> MilpOptions {
     let charge = match std::env::var("AMR_BF_CHARGE_FORM").as_deref() {
         Ok("reserve") => ChargeForm::Reserve,
         Ok("reference") => ChargeForm::Reference,
-        Ok("swing") | Err(_) => ChargeForm::Swing,
+        Ok("swing") => ChargeForm::Swing,
+        Err(_) => ChargeForm::Auto,
         Ok(other) => panic!("AMR_BF_CHARGE_FORM={other}: use reserve, reference or swing"),
     };
     MilpOptions {

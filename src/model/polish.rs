@@ -35,11 +35,11 @@ const LP_TIME_LIMIT_S: f64 = 10.0;
 /// A round that gains less than this (relative) ends the polishing.
 const MIN_GAIN: f64 = 1e-9;
 /// Points of the coarse SOC grid of each group, [lo_i, S_max] both included.
-const COARSE_POINTS: usize = 41;
+const COARSE_POINTS: usize = 25;
 /// The fine grid spans ± this many coarse steps around the coarse answer …
-const FINE_SPAN: f64 = 2.0;
+const FINE_SPAN: f64 = 1.5;
 /// … in steps of a coarse step divided by this.
-const FINE_DIVISIONS: f64 = 10.0;
+const FINE_DIVISIONS: f64 = 8.0;
 
 fn exact(req: &PlanRequest, phys: &Physics, decisions: &[GroupDecision]) -> f64 {
     let sim = simulate(req, phys, req.vehicle.initial_soc, decisions);

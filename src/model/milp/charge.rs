@@ -18,11 +18,17 @@ use super::variables::{Bounds, Builder, Core};
 use crate::model::degradation::Physics;
 use crate::model::lp::perspective_cuts;
 use crate::model::simulate::Simulation;
-use crate::model::types::{DecisionMode, PlanRequest};
+use crate::model::types::{CalendarForm, DecisionMode, PlanRequest};
 
 /// How the per-group MILP represents the swing and level of each charge event.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum ChargeForm {
+    /// [`ChargeForm::Swing`] under `whole_horizon`, where the model is an LP and the swing
+    /// cuts cost nothing; [`ChargeForm::Reference`] under `idle_only`, where they slow
+    /// HiGHS's branch and bound 3–6× for a plan that polishing brings to the same place
+    /// (docs/model.md, "The charge term").
+    #[default]
+    Auto,
     /// The constant K_i of the earlier specification: the bracket at group i's own swing
     /// from the reserve (μ = S_min + ΔS_i/2, σ = ΔS_i/2). Kept to measure what the
     /// revised term changed; it under-prices a charge that fills up for later groups.
@@ -35,8 +41,18 @@ pub enum ChargeForm {
     /// same charge from the reserve at the slowest C-rate, which no charge of q undercuts
     /// (the bracket grows with the level, the C-rate factor with c). Its k3·e^{k4 σ} growth
     /// makes deep swings expensive in the MILP even where the reference charged little.
-    #[default]
     Swing,
+}
+
+impl ChargeForm {
+    /// The form used for a calendar form ([`ChargeForm::Auto`] resolved).
+    pub fn resolve(self, calendar: CalendarForm) -> ChargeForm {
+        match (self, calendar) {
+            (ChargeForm::Auto, CalendarForm::WholeHorizon) => ChargeForm::Swing,
+            (ChargeForm::Auto, CalendarForm::IdleOnly) => ChargeForm::Reference,
+            (form, _) => form,
+        }
+    }
 }
 
 /// Tangent lines (intercept, slope), in Ah, of the lower convex hull of the least charge
@@ -118,7 +134,7 @@ pub(super) fn charge_coefficients(
             .iter()
             .map(|&d| phys.swing_coefficient(s_min, s_min + d))
             .collect(),
-        ChargeForm::Reference | ChargeForm::Swing => reference
+        ChargeForm::Auto | ChargeForm::Reference | ChargeForm::Swing => reference
             .schedule
             .iter()
             .map(|e| phys.swing_coefficient(e.soc_after_tasks, e.soc_after_charge))

@@ -169,8 +169,9 @@ pub fn solve_milp(
         paper_soc_hi,
         need_binaries,
     );
-    let k = charge::charge_coefficients(req, phys, &b, opts.charge, &st);
-    let swing = if per_group && opts.charge == ChargeForm::Swing {
+    let form = opts.charge.resolve(req.objective.calendar_aging);
+    let k = charge::charge_coefficients(req, phys, &b, form, &st);
+    let swing = if per_group && form == ChargeForm::Swing {
         charge::swing_cuts(req, phys)
     } else {
         Vec::new()
