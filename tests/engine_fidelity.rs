@@ -4,26 +4,18 @@
 use amr_planner::model::degradation::Physics;
 use amr_planner::model::simulate::{exact_objective, simulate, GroupDecision};
 use amr_planner::model::{milp, solve, MilpOptions, PlanRequest};
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 use serde_json::{json, Value};
+
+/// The benchmarks' seeded groups shaped like paper-5 (3–19 km, 2–4 h windows).
+#[path = "../benches/common/mod.rs"]
+mod common;
+use common::task_groups as groups;
 
 fn request(body: Value) -> PlanRequest {
     serde_json::from_value::<PlanRequest>(body)
         .expect("request parses")
         .normalized()
         .expect("request is valid")
-}
-
-/// `n` seeded groups shaped like paper-5: 3–19 km, 2–4 h windows.
-fn groups(n: usize, seed: u64) -> Vec<Value> {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    (0..n)
-        .map(|_| {
-            json!({"distance_m": rng.random_range(3000.0..19000.0),
-                   "window_s": rng.random_range(7200.0..14400.0)})
-        })
-        .collect()
 }
 
 fn close(a: f64, b: f64, rel: f64) -> bool {
