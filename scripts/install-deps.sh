@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Installs what a fresh machine lacks to build highs-sys: cmake and libclang (bindgen),
-# and ccache to make HiGHS rebuilds cheap; and for scripts/reliability.sh, curl and
-# Python's venv (its tools come from PyPI). Does nothing when they are present.
+# and ccache to make HiGHS rebuilds cheap; for scripts/reliability.sh, curl and
+# Python's venv (its tools come from PyPI); and Debian's PostgreSQL server, which the
+# tests start throwaway instances of (scripts/pg-throwaway.sh; no system cluster is
+# created or started). Does nothing when they are present.
 set -euo pipefail
 need=()
 command -v cmake >/dev/null 2>&1 || need+=(cmake)
@@ -11,10 +13,18 @@ fi
 command -v ccache >/dev/null 2>&1 || need+=(ccache)
 command -v curl >/dev/null 2>&1 || need+=(curl)
 python3 -c 'import ensurepip, venv' >/dev/null 2>&1 || need+=(python3-venv)
+pg_missing=0
+ls /usr/lib/postgresql/*/bin/initdb >/dev/null 2>&1 || { need+=(postgresql); pg_missing=1; }
 if [ ${#need[@]} -gt 0 ]; then
   echo "installing: ${need[*]}"
   SUDO=""
   [ "$(id -u)" -eq 0 ] || SUDO="sudo"
+  if [ "$pg_missing" -eq 1 ] && [ ! -e /etc/postgresql-common/createcluster.conf ]; then
+    # The tests run their own servers: no "main" cluster listening on 5432.
+    $SUDO mkdir -p /etc/postgresql-common
+    echo "create_main_cluster = false" | $SUDO tee /etc/postgresql-common/createcluster.conf >/dev/null
+  fi
   $SUDO apt-get update -qq
-  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${need[@]}" >/dev/null
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq \
+    -o Dpkg::Options::=--force-confdef -o Dpkg::Options::=--force-confold "${need[@]}" >/dev/null
 fi

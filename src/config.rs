@@ -25,13 +25,20 @@ pub struct Config {
     #[arg(long, env = "AMR_PLANNER_BIND", default_value = "127.0.0.1:8080")]
     pub bind: SocketAddr,
 
-    /// Database URL; a SQLite file is created if missing.
+    /// Database URL: `sqlite://FILE` (the embedded default; the file is created if
+    /// missing; one process only) or `postgres://USER:PASSWORD@HOST:PORT/DB` (any number
+    /// of replicas on one database; docs/deploy.md).
     #[arg(
         long,
         env = "AMR_PLANNER_DATABASE_URL",
         default_value = "sqlite://amr-planner.db"
     )]
     pub database_url: String,
+
+    /// Most connections this process opens to the database (its pool); PostgreSQL's
+    /// `max_connections` must cover every replica's, plus one each for notifications.
+    #[arg(long, env = "AMR_PLANNER_MAX_CONNECTIONS", default_value_t = crate::store::DEFAULT_MAX_CONNECTIONS, value_parser = clap::value_parser!(u32).range(1..=1000))]
+    pub max_connections: u32,
 
     /// Solver workers, each solving one plan at a time. Default: the number of cores.
     #[arg(long, env = "AMR_PLANNER_WORKERS")]

@@ -48,7 +48,7 @@ impl Service {
             &config.webhook_allow_hosts,
             config.webhook_secret_file.as_deref(),
         )?);
-        let store = Store::connect(&config.database_url)
+        let store = Store::connect_with(&config.database_url, config.max_connections)
             .await
             .with_context(|| format!("opening {}", config.database_url))?;
         let listener = tokio::net::TcpListener::bind(config.bind)
@@ -71,6 +71,16 @@ impl Service {
             finished: finished.clone(),
         };
         let mut workers = worker::spawn(ctx, config.worker_count(), shutdown_rx.clone());
+        // Other replicas' enqueues and finishes wake this one's workers and waiters.
+        workers.spawn({
+            let (store, wake, finished, stop) = (
+                store.clone(),
+                wake.clone(),
+                finished.clone(),
+                shutdown_rx.clone(),
+            );
+            async move { store.relay(wake, finished, stop).await }
+        });
         workers.spawn(crate::webhooks::delivery_loop(
             store.clone(),
             webhooks.clone(),
@@ -85,6 +95,7 @@ impl Service {
                 shutdown_rx.clone(),
             ));
         }
+        let store_backend = store.backend_name();
         let state = AppState {
             store,
             wake,
@@ -105,6 +116,7 @@ impl Service {
         info!(
             %addr,
             workers = config.worker_count(),
+            database = store_backend,
             api_keys = api_keys.as_ref().map_or(0, |k| k.len()),
             "listening"
         );

@@ -196,8 +196,17 @@ async fn worker_loop(ctx: WorkerContext, owner: String, mut shutdown: watch::Rec
         }
         match step {
             Ok(Step::EmptyQueue) => {
+                // A shared queue is also looked at now and then, in case a wake-up
+                // from another replica was lost.
+                let poll = async {
+                    match ctx.store.poll_interval() {
+                        Some(every) => tokio::time::sleep(every).await,
+                        None => std::future::pending().await,
+                    }
+                };
                 tokio::select! {
                     _ = ctx.wake.notified() => {}
+                    _ = poll => {}
                     _ = shutdown.changed() => {}
                 }
             }

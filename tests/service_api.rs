@@ -10,7 +10,7 @@ use amr_planner::model::budget::Observer;
 use amr_planner::model::{self, PlanRequest, PlanResult, SolveError, SolveErrorCode};
 use serde_json::{json, Value};
 use service_common::{
-    assert_problem, count, raw_problem, read_response, Gate, Options, TestServer, PAPER_5,
+    assert_problem, count, raw_problem, read_response, Backend, Gate, Options, TestServer, PAPER_5,
 };
 use tokio::io::AsyncWriteExt;
 
@@ -46,9 +46,8 @@ fn assert_numbers_match(got: &Value, want: &Value, path: &str) {
     }
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn paper5_is_queued_solved_listed_and_charted() {
-    let server = TestServer::start(Options::default()).await;
+async fn paper5_is_queued_solved_listed_and_charted(backend: Backend) {
+    let server = TestServer::start(Options::on(backend)).await;
     let r = server.post_plan(PAPER_5).await;
     assert_eq!(r.status(), 202);
     let location = r.headers()["location"].to_str().unwrap().to_string();
@@ -140,9 +139,8 @@ async fn paper5_is_queued_solved_listed_and_charted() {
     server.stop().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn every_error_is_a_problem() {
-    let server = TestServer::start(Options::default()).await;
+async fn every_error_is_a_problem(backend: Backend) {
+    let server = TestServer::start(Options::on(backend)).await;
     let c = &server.client;
 
     let body = assert_problem(server.post_plan("{\"task_groups\": [").await, 400).await;
@@ -223,9 +221,8 @@ async fn every_error_is_a_problem() {
     server.stop().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn idempotency_key_replays_and_rejects_another_body() {
-    let server = TestServer::start(Options::default()).await;
+async fn idempotency_key_replays_and_rejects_another_body(backend: Backend) {
+    let server = TestServer::start(Options::on(backend)).await;
     let post = |key: &'static str, body: String| {
         let c = server.client.clone();
         let url = server.url("/plans");
@@ -274,10 +271,10 @@ async fn idempotency_key_replays_and_rejects_another_body() {
     server.stop().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn full_queue_answers_503_and_stores_nothing() {
+async fn full_queue_answers_503_and_stores_nothing(backend: Backend) {
     let gate = Gate::new();
     let server = TestServer::start(Options {
+        backend,
         workers: 1,
         queue_capacity: 5,
         solve: gate.solve(),
@@ -330,9 +327,8 @@ async fn full_queue_answers_503_and_stores_nothing() {
     server.stop().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn cancel_a_queued_and_a_running_plan() {
-    let (gate, server, running) = one_plan_held_running().await;
+async fn cancel_a_queued_and_a_running_plan(backend: Backend) {
+    let (gate, server, running) = one_plan_held_running(backend).await;
     let queued = server.accept(PAPER_5).await;
     assert_eq!(server.get_plan(&queued).await["status"], "queued");
 
@@ -372,11 +368,11 @@ async fn cancel_a_queued_and_a_running_plan() {
     server.stop().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn solve_failures_fail_the_plan_and_the_worker_lives_on() {
+async fn solve_failures_fail_the_plan_and_the_worker_lives_on(backend: Backend) {
     let calls = Arc::new(AtomicUsize::new(0));
     let counted = calls.clone();
     let server = TestServer::start(Options {
+        backend,
         workers: 1,
         solve: Arc::new(
             move |req: &PlanRequest, observer: Observer| -> Result<PlanResult, SolveError> {
@@ -435,11 +431,11 @@ async fn solve_failures_fail_the_plan_and_the_worker_lives_on() {
     assert_eq!(server.wait_final(&fine).await["status"], "succeeded");
     // Only that plan: the panic was not retried, and the one worker still serves.
     let db = server.db().await;
-    let attempts: i64 = sqlx::query_scalar("SELECT attempts FROM jobs WHERE plan_id = ?")
-        .bind(&panic)
-        .fetch_one(&db)
-        .await
-        .unwrap();
+    let attempts = count(
+        &db,
+        &format!("SELECT attempts FROM jobs WHERE plan_id = '{panic}'"),
+    )
+    .await;
     assert_eq!(attempts, 1, "a panicking solve is not retried");
     assert_eq!(server.get("/readyz").await.status(), 200);
     let after = server.accept(PAPER_5).await;
@@ -447,10 +443,10 @@ async fn solve_failures_fail_the_plan_and_the_worker_lives_on() {
     server.stop().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn list_pages_with_a_cursor() {
+async fn list_pages_with_a_cursor(backend: Backend) {
     let gate = Gate::new();
     let server = TestServer::start(Options {
+        backend,
         workers: 1,
         solve: gate.solve(),
         ..Options::default()
@@ -500,9 +496,8 @@ async fn list_pages_with_a_cursor() {
     server.stop().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn operations_routes() {
-    let server = TestServer::start(Options::default()).await;
+async fn operations_routes(backend: Backend) {
+    let server = TestServer::start(Options::on(backend)).await;
     let id = server.accept(PAPER_5).await;
     server.wait_final(&id).await;
     assert_eq!(server.get("/healthz").await.status(), 200);
@@ -529,9 +524,9 @@ async fn operations_routes() {
 
 /// A long solve shows its progress on `GET /plans/{id}` while it runs, and none once
 /// it has ended.
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_running_plan_shows_its_progress() {
+async fn a_running_plan_shows_its_progress(backend: Backend) {
     let server = TestServer::start(Options {
+        backend,
         workers: 1,
         ..Options::default()
     })
@@ -586,9 +581,9 @@ async fn a_running_plan_shows_its_progress() {
 /// DELETE removes the plan with everything stored with it: every route on its id is
 /// then a 404, its Idempotency-Key makes a new plan, and a running plan's solve is
 /// abandoned. Cancel keeps the record.
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn delete_removes_a_plan_and_everything_with_it() {
+async fn delete_removes_a_plan_and_everything_with_it(backend: Backend) {
     let server = TestServer::start(Options {
+        backend,
         workers: 1,
         configure: Box::new(|c| c.max_solve_time_s = 600),
         ..Options::default()
@@ -671,9 +666,8 @@ async fn delete_removes_a_plan_and_everything_with_it() {
 /// `Prefer: wait=N` holds a GET until the plan is final: the answer is the final plan,
 /// with `Preference-Applied` and `Vary: Prefer`; an unknown id is a 404 at once, and a
 /// malformed preference is ignored.
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn prefer_wait_returns_the_plan_once_it_is_final() {
-    let (gate, server, id) = one_plan_held_running().await;
+async fn prefer_wait_returns_the_plan_once_it_is_final(backend: Backend) {
+    let (gate, server, id) = one_plan_held_running(backend).await;
     let waiting = {
         let request = server
             .http
@@ -740,12 +734,12 @@ async fn prefer_wait_returns_the_plan_once_it_is_final() {
 
 /// A 2 s retention sweeps a finished plan (it becomes a 404, and `/metrics` counts it)
 /// and leaves the queued and the running ones alone.
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn retention_sweeps_finished_plans_and_leaves_the_others() {
+async fn retention_sweeps_finished_plans_and_leaves_the_others(backend: Backend) {
     // Plans labelled "held" wait behind the gate; the others are solved at once.
     let gate = Gate::new();
     let held = gate.solve();
     let server = TestServer::start(Options {
+        backend,
         workers: 1,
         solve: Arc::new(move |req: &PlanRequest, observer: Observer| {
             if req.label.as_deref() == Some("held") {
@@ -799,8 +793,7 @@ async fn retention_sweeps_finished_plans_and_leaves_the_others() {
 /// A thousand clients waiting on one running plan do not hold the database pool: while
 /// they wait, a new plan is accepted and read; when the plan ends, every one of them
 /// gets it final.
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_thousand_waiters_leave_the_database_pool_free() {
+async fn a_thousand_waiters_leave_the_database_pool_free(backend: Backend) {
     // Two sockets per waiter in this process (client and server side).
     let want: libc::rlim_t = 8192;
     unsafe {
@@ -812,7 +805,7 @@ async fn a_thousand_waiters_leave_the_database_pool_free() {
         limit.rlim_cur = want.min(limit.rlim_max);
         libc::setrlimit(libc::RLIMIT_NOFILE, &limit);
     }
-    let (gate, server, id) = one_plan_held_running().await;
+    let (gate, server, id) = one_plan_held_running(backend).await;
     let client = reqwest::Client::builder()
         .pool_max_idle_per_host(0)
         .build()
@@ -844,9 +837,10 @@ async fn a_thousand_waiters_leave_the_database_pool_free() {
 
 /// A one-worker server whose solves wait behind a gate, with one paper-5 plan held
 /// `running`; returns the gate, the server and the plan's id.
-async fn one_plan_held_running() -> (Arc<Gate>, TestServer, String) {
+async fn one_plan_held_running(backend: Backend) -> (Arc<Gate>, TestServer, String) {
     let gate = Gate::new();
     let server = TestServer::start(Options {
+        backend,
         workers: 1,
         solve: gate.solve(),
         ..Options::default()
@@ -855,4 +849,33 @@ async fn one_plan_held_running() -> (Arc<Gate>, TestServer, String) {
     let id = server.accept(PAPER_5).await;
     server.wait_for(&id, |s| s == "running").await;
     (gate, server, id)
+}
+
+on_both_backends! {
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    paper5_is_queued_solved_listed_and_charted,
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    every_error_is_a_problem,
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    idempotency_key_replays_and_rejects_another_body,
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    full_queue_answers_503_and_stores_nothing,
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    cancel_a_queued_and_a_running_plan,
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    solve_failures_fail_the_plan_and_the_worker_lives_on,
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    list_pages_with_a_cursor,
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    operations_routes,
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    a_running_plan_shows_its_progress,
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    delete_removes_a_plan_and_everything_with_it,
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    prefer_wait_returns_the_plan_once_it_is_final,
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    retention_sweeps_finished_plans_and_leaves_the_others,
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    a_thousand_waiters_leave_the_database_pool_free,
 }

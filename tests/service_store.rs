@@ -8,7 +8,10 @@ use std::time::Duration;
 use amr_planner::model::{self, PlanRequest};
 use amr_planner::store::{Enqueued, JobOutcome, NewPlan, PlanStatus, Store};
 use amr_planner::worker::{self, Step, WorkerContext, MAX_ATTEMPTS};
+use service_common::{count, Backend, Db, TestDb};
 use tokio::sync::Notify;
+
+mod service_common;
 
 const PAPER_5: &str = include_str!("../examples/paper-5.json");
 /// Long enough for any claim in these tests.
@@ -23,10 +26,9 @@ fn request() -> PlanRequest {
         .unwrap()
 }
 
-async fn store() -> (Store, tempfile::TempDir) {
-    let dir = tempfile::tempdir().unwrap();
-    let url = format!("sqlite://{}", dir.path().join("plans.db").display());
-    (Store::connect(&url).await.unwrap(), dir)
+async fn store(backend: Backend) -> (Store, TestDb) {
+    let db = TestDb::new(backend).await;
+    (Store::connect(&db.url).await.unwrap(), db)
 }
 
 async fn enqueue(store: &Store) -> String {
@@ -46,9 +48,8 @@ async fn let_leases_expire() {
     tokio::time::sleep(Duration::from_millis(5)).await;
 }
 
-#[tokio::test]
-async fn a_requeued_job_keeps_one_result() {
-    let (store, _dir) = store().await;
+async fn a_requeued_job_keeps_one_result(backend: Backend) {
+    let (store, _dir) = store(backend).await;
     let id = enqueue(&store).await;
 
     let first = store.claim("worker-a", EXPIRED).await.unwrap().unwrap();
@@ -93,9 +94,8 @@ async fn a_requeued_job_keeps_one_result() {
     );
 }
 
-#[tokio::test]
-async fn a_job_whose_worker_dies_three_times_fails() {
-    let (store, _dir) = store().await;
+async fn a_job_whose_worker_dies_three_times_fails(backend: Backend) {
+    let (store, _dir) = store(backend).await;
     let id = enqueue(&store).await;
     for attempt in 1..=MAX_ATTEMPTS {
         let job = store.claim("dying", EXPIRED).await.unwrap().unwrap();
@@ -117,9 +117,8 @@ async fn a_job_whose_worker_dies_three_times_fails() {
     assert!(store.claim("late", LONG).await.unwrap().is_none());
 }
 
-#[tokio::test]
-async fn run_once_drains_the_queue_in_order() {
-    let (store, _dir) = store().await;
+async fn run_once_drains_the_queue_in_order(backend: Backend) {
+    let (store, _dir) = store(backend).await;
     let ids = [enqueue(&store).await, enqueue(&store).await];
     let ctx = WorkerContext {
         store: store.clone(),
@@ -156,9 +155,8 @@ async fn run_once_drains_the_queue_in_order() {
     }
 }
 
-#[tokio::test]
-async fn a_plan_of_2500_groups_reads_back_whole() {
-    let (store, _dir) = store().await;
+async fn a_plan_of_2500_groups_reads_back_whole(backend: Backend) {
+    let (store, _dir) = store(backend).await;
     let groups: Vec<_> = (0..2500)
         .map(|i| serde_json::json!({"distance_m": 4000 + 10 * (i % 7), "window_s": 7200}))
         .collect();
@@ -197,9 +195,8 @@ fn db_bytes(dir: &std::path::Path) -> u64 {
 /// The retention sweep deletes finished plans past the retention in batches, leaves
 /// the others alone, and the file gives the space back (incremental vacuum). Prints
 /// the sizes for docs/service.md ("Retention").
-#[tokio::test]
-async fn a_sweep_of_10000_plans_gives_the_space_back() {
-    let (store, dir) = store().await;
+async fn a_sweep_of_10000_plans_gives_the_space_back(backend: Backend) {
+    let (store, dir) = store(backend).await;
     let result = model::solve(&request()).unwrap();
     let n = 10_000;
     for _ in 0..n {
@@ -210,16 +207,17 @@ async fn a_sweep_of_10000_plans_gives_the_space_back() {
         assert!(store.finish(&id, "w", &outcome).await.unwrap());
     }
     let kept = enqueue(&store).await;
+    let db = Db::connect(&dir.url).await;
     // Checkpoint the WAL so that the file holds the data before it is measured.
-    let pool = sqlx::SqlitePool::connect(&format!(
-        "sqlite://{}",
-        dir.path().join("plans.db").display()
-    ))
-    .await
-    .unwrap();
     let checkpoint = "PRAGMA wal_checkpoint(TRUNCATE)";
-    sqlx::query(checkpoint).execute(&pool).await.unwrap();
-    let before = db_bytes(dir.path());
+    let sqlite_bytes = async || match &db {
+        Db::Sqlite(pool) => {
+            sqlx::query(checkpoint).execute(pool).await.unwrap();
+            Some(db_bytes(dir.dir.path()))
+        }
+        Db::Postgres(_) => None,
+    };
+    let before = sqlite_bytes().await;
 
     let (finished, _) = tokio::sync::broadcast::channel(16);
     let retain = Duration::from_millis(1);
@@ -228,20 +226,33 @@ async fn a_sweep_of_10000_plans_gives_the_space_back() {
         .await
         .unwrap();
     assert_eq!(swept, n);
-    sqlx::query(checkpoint).execute(&pool).await.unwrap();
-    let after = db_bytes(dir.path());
-    println!("sweep of {n} plans: {before} bytes before, {after} after");
+    let after = sqlite_bytes().await;
     assert_eq!(
         store.get(&kept).await.unwrap().unwrap().status,
         PlanStatus::Queued
     );
     for table in ["plan_results", "schedule_entries", "estimates"] {
-        let rows: i64 = sqlx::query_scalar(&format!("SELECT COUNT(*) FROM {table}"))
-            .fetch_one(&pool)
-            .await
-            .unwrap();
+        let rows = count(&db, &format!("SELECT COUNT(*) FROM {table}")).await;
         assert_eq!(rows, 0, "{table}");
     }
-    // What is left is one queued plan: the file shrinks to a small part of its size.
-    assert!(after * 10 < before, "{before} bytes before, {after} after");
+    assert_eq!(count(&db, "SELECT COUNT(*) FROM plans").await, 1);
+    // What is left is one queued plan: a SQLite file shrinks to a small part of its
+    // size (PostgreSQL's autovacuum keeps the space for reuse: docs/deploy.md).
+    if let (Some(before), Some(after)) = (before, after) {
+        println!("sweep of {n} plans: {before} bytes before, {after} after");
+        assert!(after * 10 < before, "{before} bytes before, {after} after");
+    }
+}
+
+on_both_backends! {
+    #[tokio::test]
+    a_requeued_job_keeps_one_result,
+    #[tokio::test]
+    a_job_whose_worker_dies_three_times_fails,
+    #[tokio::test]
+    run_once_drains_the_queue_in_order,
+    #[tokio::test]
+    a_plan_of_2500_groups_reads_back_whole,
+    #[tokio::test]
+    a_sweep_of_10000_plans_gives_the_space_back,
 }

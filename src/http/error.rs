@@ -150,10 +150,11 @@ impl From<StoreError> for ApiError {
 }
 
 /// Seconds a client is told to wait after a database outage: a lock clears in
-/// seconds; a read-only or full disk needs an operator.
+/// seconds, and so does a server restart or failover; a read-only or full disk needs
+/// an operator.
 fn outage_retry_after_s(outage: Outage) -> u64 {
     match outage {
-        Outage::Locked => 5,
+        Outage::Locked | Outage::Unreachable => 5,
         Outage::ReadOnly | Outage::DiskFull | Outage::Io => 30,
     }
 }
@@ -241,7 +242,8 @@ impl ApiError {
                         Outage::Locked => "the database is locked by another process",
                         Outage::ReadOnly => "the database is read-only",
                         Outage::DiskFull => "the disk that holds the database is full",
-                        Outage::Io => "the database file cannot be opened, read or written",
+                        Outage::Io => "the database cannot be opened, read or written",
+                        Outage::Unreachable => "the database server cannot be reached",
                     },
                     outage_retry_after_s(*outage)
                 ),

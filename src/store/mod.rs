@@ -1,15 +1,18 @@
 //! Durable storage of plans, their job queue and their results.
 //!
 //! Every SQL statement of the crate lives under this folder. The HTTP layer and the
-//! worker pool see only [`Store`] and the plain data types below, so that another
-//! backend (PostgreSQL, which claims with `FOR UPDATE SKIP LOCKED`) is one more
-//! variant of the private `Backend` enum and one more file here, with no change
-//! outside `store/`.
+//! worker pool see only [`Store`] and the plain data types below. Two backends:
+//! SQLite (`sqlite.rs`, the embedded default, one process) and PostgreSQL
+//! (`postgres.rs`, any number of replicas on one queue: claims with
+//! `FOR UPDATE SKIP LOCKED`, wake-ups with `LISTEN/NOTIFY`). What they share, the
+//! reading and writing of rows, is in `rows.rs`.
 //!
 //! The queue is at-least-once with a lease: a worker claims a job, heartbeats while
 //! it solves, and writes the result only while it still holds the lease, so a job
 //! that was requeued after a crash never ends with two results.
 
+mod postgres;
+mod rows;
 mod sqlite;
 
 use std::time::Duration;
@@ -43,16 +46,37 @@ pub enum StoreError {
     #[error("corrupt row: {0}")]
     Corrupt(String),
     /// The database URL names a backend this build does not have.
-    #[error("unsupported database URL (expected sqlite://…): {0}")]
+    #[error("unsupported database URL (expected sqlite://… or postgres://…): {0}")]
     UnsupportedUrl(String),
 }
 
 impl From<sqlx::Error> for StoreError {
     fn from(e: sqlx::Error) -> Self {
-        match sqlite::outage(&e) {
+        match outage(&e) {
             Some(outage) => StoreError::Unavailable { outage, source: e },
             None => StoreError::Database(e),
         }
+    }
+}
+
+/// The outage an error reports, if it is one: no connection in time, a connection
+/// lost or refused, or the backend's own codes for the same.
+fn outage(e: &sqlx::Error) -> Option<Outage> {
+    match e {
+        sqlx::Error::PoolTimedOut => Some(Outage::Locked),
+        sqlx::Error::Io(_) | sqlx::Error::Tls(_) => Some(Outage::Io),
+        // A server that went away mid-message, or a pool being closed under a caller.
+        sqlx::Error::Protocol(_) | sqlx::Error::PoolClosed | sqlx::Error::WorkerCrashed => {
+            Some(Outage::Unreachable)
+        }
+        sqlx::Error::Database(db) => {
+            if let Some(pg) = db.try_downcast_ref::<sqlx::postgres::PgDatabaseError>() {
+                postgres::outage(pg.code())
+            } else {
+                sqlite::outage(db.code()?.parse().ok()?)
+            }
+        }
+        _ => None,
     }
 }
 
@@ -68,9 +92,13 @@ pub enum Outage {
     /// The disk (or the quota) that holds the database is full.
     #[error("disk full")]
     DiskFull,
-    /// The file could not be opened, read or written.
+    /// The file could not be opened, read or written; or the connection to the
+    /// database server failed.
     #[error("I/O error")]
     Io,
+    /// The database server is down, restarting, refusing connections or has too many.
+    #[error("server unreachable")]
+    Unreachable,
 }
 
 /// `Result` with [`StoreError`] as the default error.
@@ -341,138 +369,166 @@ pub struct Store {
 #[derive(Debug, Clone)]
 enum Backend {
     Sqlite(sqlite::SqliteStore),
+    Postgres(postgres::PgStore),
+}
+
+/// Connections each backend's pool opens at most, unless told otherwise
+/// (`--max-connections`; docs/deploy.md says how to size it).
+pub const DEFAULT_MAX_CONNECTIONS: u32 = 8;
+
+/// How often idle workers look at a shared queue by themselves, in case a
+/// notification was lost (PostgreSQL; a SQLite file has one process, which wakes its
+/// own workers).
+const SHARED_QUEUE_POLL: Duration = Duration::from_secs(2);
+
+/// Runs `$call` on whichever backend `$store` has.
+macro_rules! on_backend {
+    ($store:expr, $s:ident => $call:expr) => {
+        match &$store.backend {
+            Backend::Sqlite($s) => $call,
+            Backend::Postgres($s) => $call,
+        }
+    };
 }
 
 impl Store {
-    /// Opens the database at `url` (created if missing), and applies the migrations.
+    /// Opens the database at `url` (a SQLite file is created if missing) with the
+    /// default pool size, and applies the migrations.
     pub async fn connect(url: &str) -> Result<Store> {
-        if url.starts_with("sqlite:") {
-            Ok(Store {
-                backend: Backend::Sqlite(sqlite::SqliteStore::connect(url).await?),
-            })
+        Store::connect_with(url, DEFAULT_MAX_CONNECTIONS).await
+    }
+
+    /// Opens the database at `url` with at most `max_connections` pooled connections,
+    /// and applies the migrations: `sqlite://FILE` or `postgres://…` (also
+    /// `postgresql://…`).
+    pub async fn connect_with(url: &str, max_connections: u32) -> Result<Store> {
+        let backend = if url.starts_with("sqlite:") {
+            Backend::Sqlite(sqlite::SqliteStore::connect(url, max_connections).await?)
+        } else if url.starts_with("postgres://") || url.starts_with("postgresql://") {
+            Backend::Postgres(postgres::PgStore::connect(url, max_connections).await?)
         } else {
-            Err(StoreError::UnsupportedUrl(url.to_string()))
+            return Err(StoreError::UnsupportedUrl(url.to_string()));
+        };
+        Ok(Store { backend })
+    }
+
+    /// The backend's name, for logs: `sqlite` or `postgres`.
+    pub fn backend_name(&self) -> &'static str {
+        match &self.backend {
+            Backend::Sqlite(_) => "sqlite",
+            Backend::Postgres(_) => "postgres",
+        }
+    }
+
+    /// How long an idle worker sleeps before it looks at the queue without being woken:
+    /// `None` when every enqueue wakes it (one process owns the database).
+    pub fn poll_interval(&self) -> Option<Duration> {
+        match &self.backend {
+            Backend::Sqlite(_) => None,
+            Backend::Postgres(_) => Some(SHARED_QUEUE_POLL),
+        }
+    }
+
+    /// Relays what other processes on the same database do to this one's wake-ups
+    /// until `shutdown`: a queued job signals `wake`, a plan that ended or was deleted
+    /// is sent on `finished`. Returns at once on SQLite, which has no other process.
+    pub async fn relay(
+        &self,
+        wake: std::sync::Arc<tokio::sync::Notify>,
+        finished: tokio::sync::broadcast::Sender<String>,
+        shutdown: tokio::sync::watch::Receiver<bool>,
+    ) {
+        if let Backend::Postgres(s) = &self.backend {
+            s.relay(wake, finished, shutdown).await;
         }
     }
 
     /// Checks that the database answers.
     pub async fn ping(&self) -> Result<()> {
-        match &self.backend {
-            Backend::Sqlite(s) => s.ping().await,
-        }
+        on_backend!(self, s => s.ping().await)
     }
 
     /// Stores a plan and its queued job in one transaction, unless the queue already
     /// holds `capacity` plans or the idempotency key says otherwise.
     pub async fn enqueue(&self, plan: NewPlan, capacity: u64) -> Result<Enqueued> {
-        match &self.backend {
-            Backend::Sqlite(s) => s.enqueue(plan, capacity).await,
-        }
+        on_backend!(self, s => s.enqueue(plan, capacity).await)
     }
 
     /// The plan with this id, with its result or error.
     pub async fn get(&self, id: &str) -> Result<Option<PlanRecord>> {
-        match &self.backend {
-            Backend::Sqlite(s) => s.get(id).await,
-        }
+        on_backend!(self, s => s.get(id).await)
     }
 
     /// A page of plans, newest first.
     pub async fn list(&self, query: &ListQuery) -> Result<Page> {
-        match &self.backend {
-            Backend::Sqlite(s) => s.list(query).await,
-        }
+        on_backend!(self, s => s.list(query).await)
     }
 
     /// Cancels a queued or running plan. A running plan's worker loses its lease, so
     /// its result is discarded when it arrives.
     pub async fn cancel(&self, id: &str) -> Result<Cancel> {
-        match &self.backend {
-            Backend::Sqlite(s) => s.cancel(id).await,
-        }
+        on_backend!(self, s => s.cancel(id).await)
     }
 
     /// Deletes a plan with its job, result and everything stored with it; false when
     /// there was no such plan. Its Idempotency-Key goes with it.
     pub async fn delete(&self, id: &str) -> Result<bool> {
-        match &self.backend {
-            Backend::Sqlite(s) => s.delete(id).await,
-        }
+        on_backend!(self, s => s.delete(id).await)
     }
 
     /// Leases the oldest queued job to `owner` for `lease`, atomically.
     pub async fn claim(&self, owner: &str, lease: Duration) -> Result<Option<ClaimedJob>> {
-        match &self.backend {
-            Backend::Sqlite(s) => s.claim(owner, lease).await,
-        }
+        on_backend!(self, s => s.claim(owner, lease).await)
     }
 
     /// Extends `owner`'s lease on the job of `plan_id`. False when the lease is lost
     /// (the plan was cancelled, or the job was requeued).
     pub async fn heartbeat(&self, plan_id: &str, owner: &str, lease: Duration) -> Result<bool> {
-        match &self.backend {
-            Backend::Sqlite(s) => s.heartbeat(plan_id, owner, lease).await,
-        }
+        on_backend!(self, s => s.heartbeat(plan_id, owner, lease).await)
     }
 
     /// Records how `owner`'s attempt at `plan_id` ended, in one transaction, only if
     /// `owner` still holds the lease. False when the outcome was discarded.
     pub async fn finish(&self, plan_id: &str, owner: &str, outcome: &JobOutcome) -> Result<bool> {
-        match &self.backend {
-            Backend::Sqlite(s) => s.finish(plan_id, owner, outcome).await,
-        }
+        on_backend!(self, s => s.finish(plan_id, owner, outcome).await)
     }
 
     /// Puts jobs whose lease has expired back on the queue; a job that had its
     /// `max_attempts`-th attempt fails its plan instead.
     pub async fn requeue_expired(&self, max_attempts: u32) -> Result<Recovered> {
-        match &self.backend {
-            Backend::Sqlite(s) => s.requeue_expired(max_attempts).await,
-        }
+        on_backend!(self, s => s.requeue_expired(max_attempts).await)
     }
 
     /// Deletes up to `batch` finished plans (succeeded, failed, cancelled) that finished
     /// before `before`, as DELETE does; returns their ids.
     pub async fn sweep(&self, before: DateTime<Utc>, batch: u32) -> Result<Vec<String>> {
-        match &self.backend {
-            Backend::Sqlite(s) => s.sweep(before, batch).await,
-        }
+        on_backend!(self, s => s.sweep(before, batch).await)
     }
 
     /// Forgets the Idempotency-Keys of plans created before `before`; returns how many.
     pub async fn forget_keys(&self, before: DateTime<Utc>) -> Result<u64> {
-        match &self.backend {
-            Backend::Sqlite(s) => s.forget_keys(before).await,
-        }
+        on_backend!(self, s => s.forget_keys(before).await)
     }
 
     /// Returns the space deleted rows took to the file system, where the backend can.
     pub async fn reclaim_space(&self) -> Result<()> {
-        match &self.backend {
-            Backend::Sqlite(s) => s.reclaim_space().await,
-        }
+        on_backend!(self, s => s.reclaim_space().await)
     }
 
     /// Claims up to `limit` pending deliveries that are due, for `lease` (a crash
     /// mid-attempt leaves them due again after it).
     pub async fn due_deliveries(&self, limit: u32, lease: Duration) -> Result<Vec<Delivery>> {
-        match &self.backend {
-            Backend::Sqlite(s) => s.due_deliveries(limit, lease).await,
-        }
+        on_backend!(self, s => s.due_deliveries(limit, lease).await)
     }
 
     /// Records the outcome of an attempt of `plan_id`'s delivery.
     pub async fn delivery_attempted(&self, plan_id: &str, outcome: &DeliveryOutcome) -> Result<()> {
-        match &self.backend {
-            Backend::Sqlite(s) => s.delivery_attempted(plan_id, outcome).await,
-        }
+        on_backend!(self, s => s.delivery_attempted(plan_id, outcome).await)
     }
 
     /// How many plans are in each status.
     pub async fn status_counts(&self) -> Result<StatusCounts> {
-        match &self.backend {
-            Backend::Sqlite(s) => s.status_counts().await,
-        }
+        on_backend!(self, s => s.status_counts().await)
     }
 }
 

@@ -20,31 +20,18 @@ use sqlx::sqlite::{
 };
 use sqlx::{Row, SqlitePool, Transaction};
 
+use super::rows::{self, StoredRow, PLAN_COLUMNS, SUMMARY_COLUMNS};
 use super::{
     deadline_ms, now_text, parse_time, time_text, Cancel, ClaimedJob, Delivery, DeliveryOutcome,
-    DeliveryStatus, Enqueued, JobOutcome, ListQuery, NewPlan, NotifyState, Outage, Page,
-    PlanRecord, PlanStatus, PlanSummary, Recovered, Result, StatusCounts, StoreError,
+    Enqueued, JobOutcome, ListQuery, NewPlan, NotifyState, Outage, Page, PlanRecord, PlanStatus,
+    Recovered, Result, StatusCounts, StoreError,
 };
-use crate::model::{
-    Approximation, BaselineResult, Coefficients, Decisions, Estimate, ObjectiveBreakdown,
-    PlanRequest, PlanResult, Savings, ScheduleEntry, SolveError, SolveErrorCode, SolverStats,
-    SolverStatus, StoppedBy,
-};
+use crate::model::{PlanResult, SolveError};
 
 /// How long a statement waits for the write lock, and a caller for a free connection,
 /// before it gives up with [`Outage::Locked`]. Well under the HTTP request timeout, so
 /// that a client held up by a lock gets a 503 that says so, not a 408.
 const BUSY_TIMEOUT: Duration = Duration::from_secs(5);
-/// Connections in the pool: WAL lets readers run beside the one writer.
-const MAX_CONNECTIONS: u32 = 8;
-
-/// Schedule rows per INSERT statement: 15 parameters each stays well under SQLite's
-/// limit of 32 766 bound parameters.
-const SCHEDULE_ROWS_PER_INSERT: usize = 1_000;
-
-/// Columns of `plans` that [`plan_record`] and [`summary`] read.
-const PLAN_COLUMNS: &str = "p.id, p.status, p.label, p.created_at, p.started_at, p.finished_at, \
-     p.request_json, p.error_code, p.error_detail, j.attempts";
 
 /// Makes the database file shrink when plans are deleted: `auto_vacuum = INCREMENTAL`,
 /// so that `PRAGMA incremental_vacuum` after a sweep returns freed pages. The mode is
@@ -73,7 +60,9 @@ pub(super) struct SqliteStore {
 }
 
 impl SqliteStore {
-    pub(super) async fn connect(url: &str) -> Result<SqliteStore> {
+    /// Opens the file with a pool of `max_connections`: WAL lets readers run beside
+    /// the one writer.
+    pub(super) async fn connect(url: &str, max_connections: u32) -> Result<SqliteStore> {
         let options = SqliteConnectOptions::from_str(url)?
             .create_if_missing(true)
             .journal_mode(SqliteJournalMode::Wal)
@@ -83,7 +72,7 @@ impl SqliteStore {
         let refusals = Arc::new(ReadOnlyRefusals::default());
         let before_acquire = refusals.clone();
         let pool = SqlitePoolOptions::new()
-            .max_connections(MAX_CONNECTIONS)
+            .max_connections(max_connections)
             .acquire_timeout(BUSY_TIMEOUT)
             .after_connect(|conn, _| Box::pin(keep_wal_files(conn)))
             .before_acquire(move |_, meta| {
@@ -93,7 +82,7 @@ impl SqliteStore {
             .after_release(|conn, _| Box::pin(still_usable(conn)))
             .connect_with(options)
             .await?;
-        sqlx::migrate!("./migrations").run(&pool).await?;
+        sqlx::migrate!("./migrations/sqlite").run(&pool).await?;
         reclaimable(&pool).await?;
         Ok(SqliteStore { pool, refusals })
     }
@@ -123,32 +112,7 @@ impl SqliteStore {
         .bind(plan_id)
         .fetch_optional(&self.pool)
         .await?;
-        let Some(row) = row else {
-            // Not final yet: the event is still to come.
-            return Ok(NotifyState {
-                url,
-                status: DeliveryStatus::Pending,
-                attempts: 0,
-                last_error: None,
-                delivered_at: None,
-            });
-        };
-        let status = match row.try_get::<String, _>("status")?.as_str() {
-            "pending" => DeliveryStatus::Pending,
-            "delivered" => DeliveryStatus::Delivered,
-            "failed" => DeliveryStatus::Failed,
-            other => return Err(StoreError::Corrupt(format!("delivery status {other:?}"))),
-        };
-        Ok(NotifyState {
-            url,
-            status,
-            attempts: u32::try_from(row.try_get::<i64, _>("attempts")?).unwrap_or(0),
-            last_error: row.try_get("last_error")?,
-            delivered_at: row
-                .try_get::<Option<String>, _>("delivered_at")?
-                .map(|t| parse_time(&t))
-                .transpose()?,
-        })
+        rows::notify_state(url, row.as_ref())
     }
 
     pub(super) async fn due_deliveries(
@@ -168,30 +132,20 @@ impl SqliteStore {
         if any.is_none() {
             return Ok(Vec::new());
         }
-        let rows = sqlx::query(
+        let claimed = sqlx::query(&format!(
             "UPDATE deliveries SET next_attempt_ms = ? WHERE plan_id IN \
              (SELECT plan_id FROM deliveries WHERE status = 'pending' AND next_attempt_ms <= ? \
               ORDER BY next_attempt_ms LIMIT ?) \
-             RETURNING plan_id, event_id, url, body, attempts, created_ms",
-        )
+             RETURNING {}",
+            rows::DELIVERY_COLUMNS
+        ))
         .bind(now_ms + i64::try_from(lease.as_millis()).unwrap_or(i64::MAX / 4))
         .bind(now_ms)
         .bind(i64::from(limit))
         .fetch_all(&self.pool)
         .await
         .map_err(|e| self.write_failed(e))?;
-        rows.iter()
-            .map(|r| {
-                Ok(Delivery {
-                    plan_id: r.try_get("plan_id")?,
-                    event_id: r.try_get("event_id")?,
-                    url: r.try_get("url")?,
-                    body: r.try_get("body")?,
-                    attempts: u32::try_from(r.try_get::<i64, _>("attempts")?).unwrap_or(0),
-                    created_ms: r.try_get("created_ms")?,
-                })
-            })
-            .collect()
+        claimed.iter().map(rows::delivery).collect()
     }
 
     pub(super) async fn delivery_attempted(
@@ -253,10 +207,15 @@ impl SqliteStore {
     /// The error of a statement that starts a write, noted if SQLite refused it as
     /// read-only.
     fn write_failed(&self, e: sqlx::Error) -> StoreError {
-        if outage(&e) == Some(Outage::ReadOnly) {
+        let e = StoreError::from(e);
+        if let StoreError::Unavailable {
+            outage: Outage::ReadOnly,
+            ..
+        } = e
+        {
             self.refusals.note();
         }
-        e.into()
+        e
     }
 
     pub(super) async fn ping(&self) -> Result<()> {
@@ -265,8 +224,7 @@ impl SqliteStore {
     }
 
     pub(super) async fn enqueue(&self, plan: NewPlan, capacity: u64) -> Result<Enqueued> {
-        let request_json = serde_json::to_string(&plan.request)
-            .map_err(|e| StoreError::Corrupt(format!("request does not serialise: {e}")))?;
+        let request_json = rows::request_json(&plan.request)?;
         let mut tx = self.begin_immediate().await?;
         if let Some(key) = &plan.idempotency_key {
             let seen = sqlx::query("SELECT id, body_sha256 FROM plans WHERE idempotency_key = ?")
@@ -316,13 +274,7 @@ impl SqliteStore {
         tx.commit().await?;
         // The plan as stored, not re-read: a worker may claim it the moment it commits,
         // and the client is told what it queued.
-        let notify = plan.request.notify.as_ref().map(|n| NotifyState {
-            url: n.url.clone(),
-            status: DeliveryStatus::Pending,
-            attempts: 0,
-            last_error: None,
-            delivered_at: None,
-        });
+        let notify = rows::fresh_notify(&plan.request);
         Ok(Enqueued::Created(PlanRecord {
             id,
             status: PlanStatus::Queued,
@@ -349,7 +301,7 @@ impl SqliteStore {
         else {
             return Ok(None);
         };
-        let mut record = plan_record(&row)?;
+        let mut record = rows::plan_record(&row)?;
         if record.status == PlanStatus::Succeeded {
             record.result = Some(self.result(id).await?);
         }
@@ -360,28 +312,17 @@ impl SqliteStore {
     }
 
     pub(super) async fn list(&self, query: &ListQuery) -> Result<Page> {
-        let mut rows = sqlx::query(
-            "SELECT id, status, label, created_at, started_at, finished_at FROM plans \
+        let found = sqlx::query(&format!(
+            "SELECT {SUMMARY_COLUMNS} FROM plans \
              WHERE (?1 IS NULL OR status = ?1) AND (?2 IS NULL OR id < ?2) \
-             ORDER BY id DESC LIMIT ?3",
-        )
+             ORDER BY id DESC LIMIT ?3"
+        ))
         .bind(query.status.map(PlanStatus::as_str))
         .bind(&query.before_id)
         .bind(i64::from(query.limit) + 1)
         .fetch_all(&self.pool)
         .await?;
-        let more = rows.len() > query.limit as usize;
-        rows.truncate(query.limit as usize);
-        let plans = rows.iter().map(summary).collect::<Result<Vec<_>>>()?;
-        let next_before_id = if more {
-            plans.last().map(|p| p.id.clone())
-        } else {
-            None
-        };
-        Ok(Page {
-            plans,
-            next_before_id,
-        })
+        rows::page(found, query.limit)
     }
 
     pub(super) async fn cancel(&self, id: &str) -> Result<Cancel> {
@@ -394,7 +335,7 @@ impl SqliteStore {
             tx.rollback().await?;
             return Ok(Cancel::NotFound);
         };
-        let finished = parse_status(&status)?.is_final();
+        let finished = rows::parse_status(&status)?.is_final();
         if !finished {
             let now = now_text();
             sqlx::query("UPDATE plans SET status = 'cancelled', finished_at = ? WHERE id = ?")
@@ -472,7 +413,7 @@ impl SqliteStore {
         .await?;
         tx.commit().await?;
         Ok(Some(ClaimedJob {
-            request: parse_request(&request_json)?,
+            request: rows::parse_request(&request_json)?,
             attempt: u32::try_from(attempts).unwrap_or(u32::MAX),
             plan_id,
         }))
@@ -549,11 +490,8 @@ impl SqliteStore {
                 .bind(plan_id)
                 .execute(&mut *tx)
                 .await?;
-                insert_result(&mut tx, plan_id, result).await?;
-                let summary = serde_json::json!({
-                    "target_soc": result.decisions.target_soc,
-                    "savings": result.savings,
-                });
+                rows::insert_result!(sqlx::Sqlite, &mut tx, plan_id, result);
+                let summary = rows::success_summary(result);
                 outbox(&mut tx, plan_id, PlanStatus::Succeeded, &now, summary).await?;
             }
         }
@@ -589,12 +527,7 @@ impl SqliteStore {
                 .await?;
                 recovered.requeued += 1;
             } else {
-                let err = SolveError {
-                    code: SolveErrorCode::SolverError,
-                    detail: format!(
-                        "the solve was interrupted {max_attempts} times (its worker stopped)"
-                    ),
-                };
+                let err = rows::interrupted_too_often(max_attempts);
                 fail_plan(&mut tx, &plan_id, &err, &now).await?;
                 recovered.failed += 1;
             }
@@ -604,18 +537,10 @@ impl SqliteStore {
     }
 
     pub(super) async fn status_counts(&self) -> Result<StatusCounts> {
-        let rows = sqlx::query("SELECT status, COUNT(*) AS n FROM plans GROUP BY status")
+        let found = sqlx::query("SELECT status, COUNT(*) AS n FROM plans GROUP BY status")
             .fetch_all(&self.pool)
             .await?;
-        let mut counts: Vec<(PlanStatus, u64)> = PlanStatus::ALL.map(|s| (s, 0)).to_vec();
-        for row in rows {
-            let status = parse_status(&row.try_get::<String, _>("status")?)?;
-            let n: i64 = row.try_get("n")?;
-            if let Some(slot) = counts.iter_mut().find(|(s, _)| *s == status) {
-                slot.1 = u64::try_from(n).unwrap_or(0);
-            }
-        }
-        Ok(StatusCounts { counts })
+        rows::status_counts(&found)
     }
 
     /// Reassembles a result from its rows.
@@ -630,126 +555,11 @@ impl SqliteStore {
         .bind(plan_id)
         .fetch_all(&self.pool)
         .await?;
-        let mut schedule = Vec::new();
-        let mut baseline_schedule = Vec::new();
-        for e in &entries {
-            let series: String = e.try_get("series")?;
-            let entry = ScheduleEntry {
-                id: e.try_get("group_id")?,
-                release_s: e.try_get("release_s")?,
-                start_s: e.try_get("start_s")?,
-                delay_s: e.try_get("delay_s")?,
-                drive_s: e.try_get("drive_s")?,
-                charge_s: e.try_get("charge_s")?,
-                idle_s: e.try_get("idle_s")?,
-                speed_mps: e.try_get("speed_mps")?,
-                c_rate: e.try_get("c_rate")?,
-                soc_start: e.try_get("soc_start")?,
-                soc_after_tasks: e.try_get("soc_after_tasks")?,
-                soc_after_charge: e.try_get("soc_after_charge")?,
-            };
-            if series == "plan" {
-                schedule.push(entry);
-            } else {
-                baseline_schedule.push(entry);
-            }
-        }
         let estimates = sqlx::query("SELECT * FROM estimates WHERE plan_id = ?")
             .bind(plan_id)
             .fetch_all(&self.pool)
             .await?;
-        let mut plan_est = None;
-        let mut baseline_est = None;
-        for e in &estimates {
-            let pair = (
-                Estimate {
-                    cycle_fade_ah: e.try_get("cycle_fade_ah")?,
-                    calendar_fade_ah: e.try_get("calendar_fade_ah")?,
-                    total_fade_ah: e.try_get("total_fade_ah")?,
-                    total_fade_pct: e.try_get("total_fade_pct")?,
-                    total_delay_s: e.try_get("total_delay_s")?,
-                    projected_life_days: e.try_get("projected_life_days")?,
-                },
-                ObjectiveBreakdown {
-                    charge_ah: e.try_get("objective_charge_ah")?,
-                    calendar_ah: e.try_get("objective_calendar_ah")?,
-                    delay_ah: e.try_get("objective_delay_ah")?,
-                    total_ah: e.try_get("objective_total_ah")?,
-                },
-            );
-            if e.try_get::<String, _>("series")? == "plan" {
-                plan_est = Some(pair);
-            } else {
-                baseline_est = Some(pair);
-            }
-        }
-        let missing = || StoreError::Corrupt(format!("plan {plan_id} lacks an estimate row"));
-        let (estimate, objective) = plan_est.ok_or_else(missing)?;
-        let (baseline_estimate, baseline_objective) = baseline_est.ok_or_else(missing)?;
-        let solver_status: String = r.try_get("solver_status")?;
-        let charge_json: String = r.try_get("charge_ah_per_soc_json")?;
-        Ok(PlanResult {
-            solver: SolverStats {
-                status: match solver_status.as_str() {
-                    "optimal" => SolverStatus::Optimal,
-                    "time_limit" => SolverStatus::TimeLimit,
-                    other => return Err(StoreError::Corrupt(format!("solver status {other:?}"))),
-                },
-                objective_ah: r.try_get("objective_ah")?,
-                best_bound_ah: r.try_get("best_bound_ah")?,
-                mip_gap: r.try_get("mip_gap")?,
-                build_ms: r.try_get("build_ms")?,
-                solve_ms: r.try_get("solve_ms")?,
-                total_ms: r.try_get("total_ms")?,
-                polish_ms: r.try_get("polish_ms")?,
-                polish_rounds: count(&r, "polish_rounds")?,
-                stopped_by: {
-                    let name: String = r.try_get("stopped_by")?;
-                    StoppedBy::parse(&name)
-                        .ok_or_else(|| StoreError::Corrupt(format!("stopped_by {name:?}")))?
-                },
-                variables: count(&r, "variables")?,
-                binaries: count(&r, "binaries")?,
-                constraints: count(&r, "constraints")?,
-            },
-            decisions: Decisions {
-                target_soc: r.try_get("target_soc")?,
-                speed_mps: r.try_get("speed_mps")?,
-                c_rate: r.try_get("c_rate")?,
-            },
-            schedule,
-            objective,
-            approximation: Approximation {
-                drive_time_rel_error: r.try_get("drive_time_rel_error")?,
-                charge_time_rel_error: r.try_get("charge_time_rel_error")?,
-                product_rel_error: r.try_get("product_rel_error")?,
-                objective_rel_error: r.try_get("objective_rel_error")?,
-                charge_rel_error: r.try_get("charge_rel_error")?,
-            },
-            estimate,
-            baseline: BaselineResult {
-                target_soc: r.try_get("baseline_target_soc")?,
-                speed_mps: r.try_get("baseline_speed_mps")?,
-                c_rate: r.try_get("baseline_c_rate")?,
-                adjusted: r.try_get("baseline_adjusted")?,
-                schedule: baseline_schedule,
-                objective: baseline_objective,
-                estimate: baseline_estimate,
-            },
-            savings: Savings {
-                objective_pct: r.try_get("savings_objective_pct")?,
-                fade_pct: r.try_get("savings_fade_pct")?,
-                life_days: r.try_get("savings_life_days")?,
-            },
-            coefficients: Coefficients {
-                calendar_ah_per_h: r.try_get("calendar_ah_per_h")?,
-                calendar_ah_per_soc_h: r.try_get("calendar_ah_per_soc_h")?,
-                charge_ah_per_soc: serde_json::from_str(&charge_json)
-                    .map_err(|e| StoreError::Corrupt(format!("charge coefficients: {e}")))?,
-                c_rate_stress_per_c: r.try_get("c_rate_stress_per_c")?,
-                delay_ah_per_h: r.try_get("delay_ah_per_h")?,
-            },
-        })
+        rows::assemble_result(plan_id, &r, &entries, &estimates)
     }
 }
 
@@ -837,25 +647,17 @@ async fn still_usable(conn: &mut SqliteConnection) -> std::result::Result<bool, 
     Ok(read_only != 1)
 }
 
-/// The outage a SQLite error reports, if it is one: SQLITE_BUSY and SQLITE_LOCKED
-/// (past the busy timeout), SQLITE_READONLY, SQLITE_FULL, SQLITE_IOERR and
-/// SQLITE_CANTOPEN, by their primary result code; and no free connection in time.
-pub(super) fn outage(e: &sqlx::Error) -> Option<Outage> {
-    match e {
-        sqlx::Error::PoolTimedOut => Some(Outage::Locked),
-        sqlx::Error::Io(_) => Some(Outage::Io),
-        sqlx::Error::Database(db) => {
-            let code: i32 = db.code()?.parse().ok()?;
-            // Extended result codes keep the primary code in the low byte.
-            // Primary result codes (https://sqlite.org/rescode.html).
-            match code & 0xff {
-                5 | 6 => Some(Outage::Locked), // SQLITE_BUSY, SQLITE_LOCKED
-                8 => Some(Outage::ReadOnly),   // SQLITE_READONLY
-                13 => Some(Outage::DiskFull),  // SQLITE_FULL
-                10 | 14 => Some(Outage::Io),   // SQLITE_IOERR, SQLITE_CANTOPEN
-                _ => None,
-            }
-        }
+/// The outage a SQLite result code reports, if it is one: SQLITE_BUSY and
+/// SQLITE_LOCKED (past the busy timeout), SQLITE_READONLY, SQLITE_FULL, SQLITE_IOERR
+/// and SQLITE_CANTOPEN, by their primary result code
+/// (<https://sqlite.org/rescode.html>).
+pub(super) fn outage(code: i32) -> Option<Outage> {
+    // Extended result codes keep the primary code in the low byte.
+    match code & 0xff {
+        5 | 6 => Some(Outage::Locked), // SQLITE_BUSY, SQLITE_LOCKED
+        8 => Some(Outage::ReadOnly),   // SQLITE_READONLY
+        13 => Some(Outage::DiskFull),  // SQLITE_FULL
+        10 | 14 => Some(Outage::Io),   // SQLITE_IOERR, SQLITE_CANTOPEN
         _ => None,
     }
 }
@@ -877,14 +679,7 @@ async fn outbox(
     let Some(url) = url.flatten() else {
         return Ok(());
     };
-    let body = serde_json::json!({
-        "type": format!("plan.{}", status.as_str()),
-        "plan_id": plan_id,
-        "status": status.as_str(),
-        "finished_at": finished_at,
-        "summary": summary,
-        "links": {"plan": format!("/plans/{plan_id}")},
-    });
+    let body = rows::event_body(plan_id, status, finished_at, summary);
     let now_ms = Utc::now().timestamp_millis();
     sqlx::query(
         "INSERT INTO deliveries (plan_id, event_id, url, body, status, attempts, created_ms, \
@@ -892,9 +687,9 @@ async fn outbox(
          VALUES (?, ?, ?, ?, 'pending', 0, ?, ?) ON CONFLICT (plan_id) DO NOTHING",
     )
     .bind(plan_id)
-    .bind(format!("evt_{}", uuid::Uuid::now_v7().simple()))
+    .bind(rows::event_id())
     .bind(url)
-    .bind(body.to_string())
+    .bind(body)
     .bind(now_ms)
     .bind(now_ms)
     .execute(&mut **tx)
@@ -913,7 +708,7 @@ async fn fail_plan(
          WHERE id = ? AND status IN ('queued', 'running')",
     )
     .bind(now)
-    .bind(error_code_text(err.code))
+    .bind(rows::error_code_text(err.code))
     .bind(&err.detail)
     .bind(plan_id)
     .execute(&mut **tx)
@@ -928,196 +723,12 @@ async fn fail_plan(
     .await
 }
 
-async fn insert_result(
-    tx: &mut Transaction<'static, sqlx::Sqlite>,
-    plan_id: &str,
-    r: &PlanResult,
-) -> Result<()> {
-    let s = &r.solver;
-    let charge_json = serde_json::to_string(&r.coefficients.charge_ah_per_soc)
-        .map_err(|e| StoreError::Corrupt(format!("charge coefficients: {e}")))?;
-    sqlx::query(
-        "INSERT INTO plan_results (plan_id, solver_status, objective_ah, best_bound_ah, mip_gap, \
-             build_ms, solve_ms, variables, binaries, constraints, target_soc, speed_mps, c_rate, \
-             drive_time_rel_error, charge_time_rel_error, product_rel_error, objective_rel_error, \
-             charge_rel_error, baseline_target_soc, baseline_speed_mps, baseline_c_rate, baseline_adjusted, \
-             savings_objective_pct, savings_fade_pct, savings_life_days, calendar_ah_per_h, \
-             calendar_ah_per_soc_h, charge_ah_per_soc_json, c_rate_stress_per_c, delay_ah_per_h, \
-             total_ms, polish_ms, polish_rounds, stopped_by) \
-         VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, \
-                 ?, ?, ?, ?)",
-    )
-    .bind(plan_id)
-    .bind(match s.status {
-        SolverStatus::Optimal => "optimal",
-        SolverStatus::TimeLimit => "time_limit",
-    })
-    .bind(s.objective_ah)
-    .bind(s.best_bound_ah)
-    .bind(s.mip_gap)
-    .bind(s.build_ms)
-    .bind(s.solve_ms)
-    .bind(s.variables as i64)
-    .bind(s.binaries as i64)
-    .bind(s.constraints as i64)
-    .bind(r.decisions.target_soc)
-    .bind(r.decisions.speed_mps)
-    .bind(r.decisions.c_rate)
-    .bind(r.approximation.drive_time_rel_error)
-    .bind(r.approximation.charge_time_rel_error)
-    .bind(r.approximation.product_rel_error)
-    .bind(r.approximation.objective_rel_error)
-    .bind(r.approximation.charge_rel_error)
-    .bind(r.baseline.target_soc)
-    .bind(r.baseline.speed_mps)
-    .bind(r.baseline.c_rate)
-    .bind(r.baseline.adjusted)
-    .bind(r.savings.objective_pct)
-    .bind(r.savings.fade_pct)
-    .bind(r.savings.life_days)
-    .bind(r.coefficients.calendar_ah_per_h)
-    .bind(r.coefficients.calendar_ah_per_soc_h)
-    .bind(charge_json)
-    .bind(r.coefficients.c_rate_stress_per_c)
-    .bind(r.coefficients.delay_ah_per_h)
-    .bind(s.total_ms)
-    .bind(s.polish_ms)
-    .bind(s.polish_rounds as i64)
-    .bind(s.stopped_by.as_str())
-    .execute(&mut **tx)
-    .await?;
-    for (series, schedule, estimate, objective) in [
-        ("plan", &r.schedule, &r.estimate, &r.objective),
-        (
-            "baseline",
-            &r.baseline.schedule,
-            &r.baseline.estimate,
-            &r.baseline.objective,
-        ),
-    ] {
-        // Multi-row INSERTs: a 10 000-group plan writes 20 000 rows while holding the
-        // write lock, and one statement per row made that the slowest part of a job.
-        let rows: Vec<_> = schedule.iter().enumerate().collect();
-        for chunk in rows.chunks(SCHEDULE_ROWS_PER_INSERT) {
-            let mut insert = sqlx::QueryBuilder::new(
-                "INSERT INTO schedule_entries (plan_id, series, position, group_id, release_s, \
-                     start_s, delay_s, drive_s, charge_s, idle_s, speed_mps, c_rate, soc_start, \
-                     soc_after_tasks, soc_after_charge) ",
-            );
-            insert.push_values(chunk, |mut row, (position, e)| {
-                row.push_bind(plan_id)
-                    .push_bind(series)
-                    .push_bind(*position as i64)
-                    .push_bind(&e.id)
-                    .push_bind(e.release_s)
-                    .push_bind(e.start_s)
-                    .push_bind(e.delay_s)
-                    .push_bind(e.drive_s)
-                    .push_bind(e.charge_s)
-                    .push_bind(e.idle_s)
-                    .push_bind(e.speed_mps)
-                    .push_bind(e.c_rate)
-                    .push_bind(e.soc_start)
-                    .push_bind(e.soc_after_tasks)
-                    .push_bind(e.soc_after_charge);
-            });
-            insert.build().execute(&mut **tx).await?;
-        }
-        sqlx::query(
-            "INSERT INTO estimates (plan_id, series, cycle_fade_ah, calendar_fade_ah, total_fade_ah, \
-                 total_fade_pct, total_delay_s, projected_life_days, objective_charge_ah, \
-                 objective_calendar_ah, objective_delay_ah, objective_total_ah) \
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-        )
-        .bind(plan_id)
-        .bind(series)
-        .bind(estimate.cycle_fade_ah)
-        .bind(estimate.calendar_fade_ah)
-        .bind(estimate.total_fade_ah)
-        .bind(estimate.total_fade_pct)
-        .bind(estimate.total_delay_s)
-        .bind(estimate.projected_life_days)
-        .bind(objective.charge_ah)
-        .bind(objective.calendar_ah)
-        .bind(objective.delay_ah)
-        .bind(objective.total_ah)
-        .execute(&mut **tx)
-        .await?;
-    }
-    Ok(())
-}
+impl StoredRow for SqliteRow {
+    rows::stored_row_accessors!();
 
-fn plan_record(row: &SqliteRow) -> Result<PlanRecord> {
-    let s = summary(row)?;
-    let error = match row.try_get::<Option<String>, _>("error_code")? {
-        Some(code) => Some(SolveError {
-            code: parse_error_code(&code)?,
-            detail: row
-                .try_get::<Option<String>, _>("error_detail")?
-                .unwrap_or_default(),
-        }),
-        None => None,
-    };
-    let attempts: i64 = row.try_get("attempts")?;
-    Ok(PlanRecord {
-        id: s.id,
-        status: s.status,
-        label: s.label,
-        created_at: s.created_at,
-        started_at: s.started_at,
-        finished_at: s.finished_at,
-        request: parse_request(&row.try_get::<String, _>("request_json")?)?,
-        result: None,
-        error,
-        attempts: u32::try_from(attempts).unwrap_or(u32::MAX),
-        notify: None,
-    })
-}
-
-fn summary(row: &SqliteRow) -> Result<PlanSummary> {
-    let optional_time = |col: &str| -> Result<_> {
-        row.try_get::<Option<String>, _>(col)?
+    fn opt_time(&self, col: &str) -> Result<Option<DateTime<Utc>>> {
+        self.try_get::<Option<String>, _>(col)?
             .map(|t| parse_time(&t))
             .transpose()
-    };
-    Ok(PlanSummary {
-        id: row.try_get("id")?,
-        status: parse_status(&row.try_get::<String, _>("status")?)?,
-        label: row.try_get("label")?,
-        created_at: parse_time(&row.try_get::<String, _>("created_at")?)?,
-        started_at: optional_time("started_at")?,
-        finished_at: optional_time("finished_at")?,
-    })
-}
-
-fn count(row: &SqliteRow, col: &str) -> Result<u64> {
-    let n: i64 = row.try_get(col)?;
-    u64::try_from(n).map_err(|_| StoreError::Corrupt(format!("{col} = {n}")))
-}
-
-fn parse_status(s: &str) -> Result<PlanStatus> {
-    PlanStatus::parse(s).ok_or_else(|| StoreError::Corrupt(format!("status {s:?}")))
-}
-
-fn parse_request(json: &str) -> Result<PlanRequest> {
-    serde_json::from_str(json).map_err(|e| StoreError::Corrupt(format!("stored request: {e}")))
-}
-
-fn error_code_text(code: SolveErrorCode) -> &'static str {
-    match code {
-        SolveErrorCode::Infeasible => "infeasible",
-        SolveErrorCode::NoSolutionInTimeLimit => "no_solution_in_time_limit",
-        SolveErrorCode::SolverError => "solver_error",
     }
-}
-
-fn parse_error_code(s: &str) -> Result<SolveErrorCode> {
-    [
-        SolveErrorCode::Infeasible,
-        SolveErrorCode::NoSolutionInTimeLimit,
-        SolveErrorCode::SolverError,
-    ]
-    .into_iter()
-    .find(|c| error_code_text(*c) == s)
-    .ok_or_else(|| StoreError::Corrupt(format!("error code {s:?}")))
 }

@@ -1,6 +1,9 @@
 //! Helpers of the service tests: a real server on 127.0.0.1 port 0 with a real
-//! SQLite file in a temporary folder, and polling with generous deadlines.
+//! SQLite file in a temporary folder, or a fresh database on a real PostgreSQL server
+//! the tests start themselves ([`postgres`]), and polling with generous deadlines.
 #![allow(dead_code)]
+
+pub mod postgres;
 
 use std::io::{BufRead, BufReader};
 use std::path::Path;
@@ -143,6 +146,68 @@ impl std::ops::Deref for Server {
     }
 }
 
+/// Which database a test runs on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Backend {
+    /// A SQLite file in a temporary folder.
+    Sqlite,
+    /// A fresh database on the test binary's PostgreSQL server.
+    Postgres,
+}
+
+/// A fresh, empty database of `backend`, and a temporary folder (which holds the
+/// SQLite file); dropped, the folder goes away.
+pub struct TestDb {
+    pub url: String,
+    pub dir: tempfile::TempDir,
+}
+
+impl TestDb {
+    pub async fn new(backend: Backend) -> TestDb {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let url = match backend {
+            Backend::Sqlite => format!("sqlite://{}", dir.path().join("plans.db").display()),
+            Backend::Postgres => postgres::fresh_database().await,
+        };
+        TestDb { url, dir }
+    }
+}
+
+/// A direct connection to a test's database, to check what is stored.
+pub enum Db {
+    Sqlite(sqlx::SqlitePool),
+    Postgres(sqlx::PgPool),
+}
+
+impl Db {
+    pub async fn connect(url: &str) -> Db {
+        if url.starts_with("sqlite:") {
+            Db::Sqlite(sqlx::SqlitePool::connect(url).await.unwrap())
+        } else {
+            Db::Postgres(sqlx::PgPool::connect(url).await.unwrap())
+        }
+    }
+}
+
+/// Runs each named test function (an `async fn(Backend)`) once on SQLite and once
+/// on PostgreSQL, as `sqlite::NAME` and `postgres::NAME`, each with the attributes
+/// written before its name (`#[tokio::test]` and its flavour).
+#[macro_export]
+macro_rules! on_both_backends {
+    ($($(#[$attr:meta])* $name:ident),+ $(,)?) => {
+        mod sqlite {
+            $( $(#[$attr])* async fn $name() {
+                super::$name($crate::service_common::Backend::Sqlite).await
+            } )+
+        }
+        mod postgres {
+            $( $(#[$attr])* async fn $name() {
+                super::$name($crate::service_common::Backend::Postgres).await
+            } )+
+        }
+    };
+}
+
 /// A server with its database folder; dropped, the folder goes away.
 pub struct TestServer {
     pub http: Client,
@@ -153,6 +218,7 @@ pub struct TestServer {
 
 /// Knobs of a test server.
 pub struct Options {
+    pub backend: Backend,
     pub workers: usize,
     pub queue_capacity: u64,
     pub solve: SolveFn,
@@ -163,6 +229,7 @@ pub struct Options {
 impl Default for Options {
     fn default() -> Self {
         Options {
+            backend: Backend::Sqlite,
             workers: 2,
             queue_capacity: 10_000,
             solve: worker::engine(),
@@ -171,11 +238,23 @@ impl Default for Options {
     }
 }
 
+impl Options {
+    /// The defaults, on `backend`.
+    pub fn on(backend: Backend) -> Options {
+        Options {
+            backend,
+            ..Options::default()
+        }
+    }
+}
+
 impl TestServer {
     pub async fn start(options: Options) -> TestServer {
         init_log();
-        let dir = tempfile::tempdir().expect("temp dir");
-        let database_url = format!("sqlite://{}", dir.path().join("plans.db").display());
+        let TestDb {
+            url: database_url,
+            dir,
+        } = TestDb::new(options.backend).await;
         let mut config = Config::from_env();
         config.bind = "127.0.0.1:0".parse().unwrap();
         config.database_url = database_url.clone();
@@ -193,9 +272,9 @@ impl TestServer {
         }
     }
 
-    /// A direct connection to the server's SQLite file, to check what is stored.
-    pub async fn db(&self) -> sqlx::SqlitePool {
-        sqlx::SqlitePool::connect(&self.database_url).await.unwrap()
+    /// A direct connection to the server's database, to check what is stored.
+    pub async fn db(&self) -> Db {
+        Db::connect(&self.database_url).await
     }
 
     pub async fn stop(mut self) {
@@ -205,9 +284,35 @@ impl TestServer {
     }
 }
 
-/// `SELECT COUNT(*) …` on the server's database.
-pub async fn count(pool: &sqlx::SqlitePool, sql: &str) -> i64 {
-    sqlx::query_scalar(sql).fetch_one(pool).await.unwrap()
+/// A connection that answers queries of one integer.
+pub trait Scalar {
+    async fn scalar(&self, sql: &str) -> i64;
+}
+
+impl Scalar for sqlx::SqlitePool {
+    async fn scalar(&self, sql: &str) -> i64 {
+        sqlx::query_scalar(sql).fetch_one(self).await.unwrap()
+    }
+}
+
+impl Scalar for sqlx::PgPool {
+    async fn scalar(&self, sql: &str) -> i64 {
+        sqlx::query_scalar(sql).fetch_one(self).await.unwrap()
+    }
+}
+
+impl Scalar for Db {
+    async fn scalar(&self, sql: &str) -> i64 {
+        match self {
+            Db::Sqlite(pool) => pool.scalar(sql).await,
+            Db::Postgres(pool) => pool.scalar(sql).await,
+        }
+    }
+}
+
+/// `SELECT COUNT(*) …`, or any query of one integer, on a test's database.
+pub async fn count(db: &impl Scalar, sql: &str) -> i64 {
+    db.scalar(sql).await
 }
 
 /// A gate that solves wait behind until the test opens it, to hold a plan in `running`.
@@ -409,17 +514,17 @@ impl Drop for Server {
 }
 
 /// Waits, polling the database, until `sql` (a `COUNT(*)`) reaches `n`.
-pub async fn wait_count(pool: &sqlx::SqlitePool, sql: &str, n: i64) -> Duration {
+pub async fn wait_count(pool: &impl Scalar, sql: &str, n: i64) -> Duration {
     wait_count_for(pool, sql, &format!("= {n}"), |now| now == n).await
 }
 
 /// Waits, polling the database, until `sql` (a `COUNT(*)`) is at least `n`.
-pub async fn wait_count_at_least(pool: &sqlx::SqlitePool, sql: &str, n: i64) -> Duration {
+pub async fn wait_count_at_least(pool: &impl Scalar, sql: &str, n: i64) -> Duration {
     wait_count_for(pool, sql, &format!(">= {n}"), |now| now >= n).await
 }
 
 async fn wait_count_for(
-    pool: &sqlx::SqlitePool,
+    pool: &impl Scalar,
     sql: &str,
     wanted: &str,
     done: impl Fn(i64) -> bool,

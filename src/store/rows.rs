@@ -1,0 +1,536 @@
+//! What both backends share: reading plans, results and deliveries back from their
+//! rows, and writing a result's rows. The SQL of each backend stays in its own file;
+//! the columns, and what they mean, are the same on both (`migrations/*`).
+
+use chrono::{DateTime, Utc};
+use sqlx::Row;
+
+use super::{
+    Delivery, DeliveryStatus, NotifyState, Page, PlanRecord, PlanStatus, PlanSummary, Result,
+    StatusCounts, StoreError,
+};
+use crate::model::{
+    Approximation, BaselineResult, Coefficients, Decisions, Estimate, ObjectiveBreakdown,
+    PlanRequest, PlanResult, Savings, ScheduleEntry, SolveError, SolveErrorCode, SolverStats,
+    SolverStatus, StoppedBy,
+};
+
+/// Columns of `plans` (as `p`) and `jobs` (as `j`) that [`plan_record`] reads.
+pub(super) const PLAN_COLUMNS: &str = "p.id, p.status, p.label, p.created_at, p.started_at, \
+     p.finished_at, p.request_json, p.error_code, p.error_detail, j.attempts";
+
+/// Columns of `plans` that [`summary`] reads.
+pub(super) const SUMMARY_COLUMNS: &str = "id, status, label, created_at, started_at, finished_at";
+
+/// Columns of `deliveries` that [`delivery`] reads.
+pub(super) const DELIVERY_COLUMNS: &str = "plan_id, event_id, url, body, attempts, created_ms";
+
+/// Schedule rows per INSERT statement: 15 parameters each stays well under both
+/// SQLite's limit of 32 766 bound parameters and PostgreSQL's of 65 535.
+pub(super) const SCHEDULE_ROWS_PER_INSERT: usize = 1_000;
+
+/// A row of either backend, read by column name. Times are the one column type the
+/// backends keep differently: RFC 3339 text on SQLite, `TIMESTAMPTZ` on PostgreSQL.
+pub(super) trait StoredRow: Row {
+    /// A non-null text column.
+    fn text(&self, col: &str) -> Result<String>;
+    /// A nullable text column.
+    fn opt_text(&self, col: &str) -> Result<Option<String>>;
+    /// A non-null integer column.
+    fn int(&self, col: &str) -> Result<i64>;
+    /// A non-null floating-point column.
+    fn real(&self, col: &str) -> Result<f64>;
+    /// A nullable floating-point column.
+    fn opt_real(&self, col: &str) -> Result<Option<f64>>;
+    /// A boolean column (an integer 0/1 on SQLite).
+    fn flag(&self, col: &str) -> Result<bool>;
+    /// A nullable time column.
+    fn opt_time(&self, col: &str) -> Result<Option<DateTime<Utc>>>;
+
+    /// A non-null time column.
+    fn time(&self, col: &str) -> Result<DateTime<Utc>> {
+        self.opt_time(col)?
+            .ok_or_else(|| StoreError::Corrupt(format!("{col} is null")))
+    }
+
+    /// A non-negative integer column.
+    fn count(&self, col: &str) -> Result<u64> {
+        let n = self.int(col)?;
+        u64::try_from(n).map_err(|_| StoreError::Corrupt(format!("{col} = {n}")))
+    }
+}
+
+/// Implements the accessors of [`StoredRow`] that decode the same way on a backend's
+/// row type; its `opt_time` is the backend's own.
+macro_rules! stored_row_accessors {
+    () => {
+        fn text(&self, col: &str) -> $crate::store::Result<String> {
+            Ok(::sqlx::Row::try_get(self, col)?)
+        }
+        fn opt_text(&self, col: &str) -> $crate::store::Result<Option<String>> {
+            Ok(::sqlx::Row::try_get(self, col)?)
+        }
+        fn int(&self, col: &str) -> $crate::store::Result<i64> {
+            Ok(::sqlx::Row::try_get(self, col)?)
+        }
+        fn real(&self, col: &str) -> $crate::store::Result<f64> {
+            Ok(::sqlx::Row::try_get(self, col)?)
+        }
+        fn opt_real(&self, col: &str) -> $crate::store::Result<Option<f64>> {
+            Ok(::sqlx::Row::try_get(self, col)?)
+        }
+        fn flag(&self, col: &str) -> $crate::store::Result<bool> {
+            Ok(::sqlx::Row::try_get(self, col)?)
+        }
+    };
+}
+pub(super) use stored_row_accessors;
+
+/// Writes the rows of a succeeded plan's result (`plan_results`, `schedule_entries`,
+/// `estimates`) inside the transaction `$tx` of backend `$db`: one function body for
+/// both, with `QueryBuilder` writing each backend's placeholders.
+macro_rules! insert_result {
+    ($db:ty, $tx:expr, $plan_id:expr, $result:expr) => {{
+        let tx: &mut ::sqlx::Transaction<'static, $db> = $tx;
+        let plan_id: &str = $plan_id;
+        let r: &$crate::model::PlanResult = $result;
+        let s = &r.solver;
+        let charge_json = ::serde_json::to_string(&r.coefficients.charge_ah_per_soc)
+            .map_err(|e| $crate::store::StoreError::Corrupt(format!("charge coefficients: {e}")))?;
+        let mut insert = ::sqlx::QueryBuilder::<$db>::new(
+            "INSERT INTO plan_results (plan_id, solver_status, objective_ah, best_bound_ah, \
+                 mip_gap, build_ms, solve_ms, variables, binaries, constraints, target_soc, \
+                 speed_mps, c_rate, drive_time_rel_error, charge_time_rel_error, \
+                 product_rel_error, objective_rel_error, charge_rel_error, baseline_target_soc, \
+                 baseline_speed_mps, baseline_c_rate, baseline_adjusted, savings_objective_pct, \
+                 savings_fade_pct, savings_life_days, calendar_ah_per_h, calendar_ah_per_soc_h, \
+                 charge_ah_per_soc_json, c_rate_stress_per_c, delay_ah_per_h, total_ms, \
+                 polish_ms, polish_rounds, stopped_by) ",
+        );
+        insert.push_values([()], |mut row, ()| {
+            row.push_bind(plan_id)
+                .push_bind($crate::store::rows::solver_status_text(s.status))
+                .push_bind(s.objective_ah)
+                .push_bind(s.best_bound_ah)
+                .push_bind(s.mip_gap)
+                .push_bind(s.build_ms)
+                .push_bind(s.solve_ms)
+                .push_bind(s.variables as i64)
+                .push_bind(s.binaries as i64)
+                .push_bind(s.constraints as i64)
+                .push_bind(r.decisions.target_soc)
+                .push_bind(r.decisions.speed_mps)
+                .push_bind(r.decisions.c_rate)
+                .push_bind(r.approximation.drive_time_rel_error)
+                .push_bind(r.approximation.charge_time_rel_error)
+                .push_bind(r.approximation.product_rel_error)
+                .push_bind(r.approximation.objective_rel_error)
+                .push_bind(r.approximation.charge_rel_error)
+                .push_bind(r.baseline.target_soc)
+                .push_bind(r.baseline.speed_mps)
+                .push_bind(r.baseline.c_rate)
+                .push_bind(r.baseline.adjusted)
+                .push_bind(r.savings.objective_pct)
+                .push_bind(r.savings.fade_pct)
+                .push_bind(r.savings.life_days)
+                .push_bind(r.coefficients.calendar_ah_per_h)
+                .push_bind(r.coefficients.calendar_ah_per_soc_h)
+                .push_bind(charge_json.as_str())
+                .push_bind(r.coefficients.c_rate_stress_per_c)
+                .push_bind(r.coefficients.delay_ah_per_h)
+                .push_bind(s.total_ms)
+                .push_bind(s.polish_ms)
+                .push_bind(s.polish_rounds as i64)
+                .push_bind(s.stopped_by.as_str());
+        });
+        insert.build().execute(&mut **tx).await?;
+        for (series, schedule, estimate, objective) in [
+            ("plan", &r.schedule, &r.estimate, &r.objective),
+            (
+                "baseline",
+                &r.baseline.schedule,
+                &r.baseline.estimate,
+                &r.baseline.objective,
+            ),
+        ] {
+            // Multi-row INSERTs: a 10 000-group plan writes 20 000 rows inside the
+            // transaction, and one statement per row made that the slowest part of a job.
+            let rows: Vec<_> = schedule.iter().enumerate().collect();
+            for chunk in rows.chunks($crate::store::rows::SCHEDULE_ROWS_PER_INSERT) {
+                let mut insert = ::sqlx::QueryBuilder::<$db>::new(
+                    "INSERT INTO schedule_entries (plan_id, series, position, group_id, \
+                         release_s, start_s, delay_s, drive_s, charge_s, idle_s, speed_mps, \
+                         c_rate, soc_start, soc_after_tasks, soc_after_charge) ",
+                );
+                insert.push_values(chunk, |mut row, (position, e)| {
+                    row.push_bind(plan_id)
+                        .push_bind(series)
+                        .push_bind(*position as i64)
+                        .push_bind(e.id.as_str())
+                        .push_bind(e.release_s)
+                        .push_bind(e.start_s)
+                        .push_bind(e.delay_s)
+                        .push_bind(e.drive_s)
+                        .push_bind(e.charge_s)
+                        .push_bind(e.idle_s)
+                        .push_bind(e.speed_mps)
+                        .push_bind(e.c_rate)
+                        .push_bind(e.soc_start)
+                        .push_bind(e.soc_after_tasks)
+                        .push_bind(e.soc_after_charge);
+                });
+                insert.build().execute(&mut **tx).await?;
+            }
+            let mut insert = ::sqlx::QueryBuilder::<$db>::new(
+                "INSERT INTO estimates (plan_id, series, cycle_fade_ah, calendar_fade_ah, \
+                     total_fade_ah, total_fade_pct, total_delay_s, projected_life_days, \
+                     objective_charge_ah, objective_calendar_ah, objective_delay_ah, \
+                     objective_total_ah) ",
+            );
+            insert.push_values([()], |mut row, ()| {
+                row.push_bind(plan_id)
+                    .push_bind(series)
+                    .push_bind(estimate.cycle_fade_ah)
+                    .push_bind(estimate.calendar_fade_ah)
+                    .push_bind(estimate.total_fade_ah)
+                    .push_bind(estimate.total_fade_pct)
+                    .push_bind(estimate.total_delay_s)
+                    .push_bind(estimate.projected_life_days)
+                    .push_bind(objective.charge_ah)
+                    .push_bind(objective.calendar_ah)
+                    .push_bind(objective.delay_ah)
+                    .push_bind(objective.total_ah);
+            });
+            insert.build().execute(&mut **tx).await?;
+        }
+    }};
+}
+pub(super) use insert_result;
+
+/// A plan from [`PLAN_COLUMNS`], without its result and notify state.
+pub(super) fn plan_record(row: &impl StoredRow) -> Result<PlanRecord> {
+    let s = summary(row)?;
+    let error = match row.opt_text("error_code")? {
+        Some(code) => Some(SolveError {
+            code: parse_error_code(&code)?,
+            detail: row.opt_text("error_detail")?.unwrap_or_default(),
+        }),
+        None => None,
+    };
+    Ok(PlanRecord {
+        id: s.id,
+        status: s.status,
+        label: s.label,
+        created_at: s.created_at,
+        started_at: s.started_at,
+        finished_at: s.finished_at,
+        request: parse_request(&row.text("request_json")?)?,
+        result: None,
+        error,
+        attempts: u32::try_from(row.int("attempts")?).unwrap_or(u32::MAX),
+        notify: None,
+    })
+}
+
+/// A plan as the list shows it, from [`SUMMARY_COLUMNS`].
+pub(super) fn summary(row: &impl StoredRow) -> Result<PlanSummary> {
+    Ok(PlanSummary {
+        id: row.text("id")?,
+        status: parse_status(&row.text("status")?)?,
+        label: row.opt_text("label")?,
+        created_at: row.time("created_at")?,
+        started_at: row.opt_time("started_at")?,
+        finished_at: row.opt_time("finished_at")?,
+    })
+}
+
+/// A page of the newest-first list from up to `limit + 1` rows of [`SUMMARY_COLUMNS`]:
+/// the extra row only tells that there are more.
+pub(super) fn page(mut found: Vec<impl StoredRow>, limit: u32) -> Result<Page> {
+    let more = found.len() > limit as usize;
+    found.truncate(limit as usize);
+    let plans = found.iter().map(summary).collect::<Result<Vec<_>>>()?;
+    let next_before_id = if more {
+        plans.last().map(|p| p.id.clone())
+    } else {
+        None
+    };
+    Ok(Page {
+        plans,
+        next_before_id,
+    })
+}
+
+/// Plans per status from `status, n` rows, every status counted (0 when absent).
+pub(super) fn status_counts(found: &[impl StoredRow]) -> Result<StatusCounts> {
+    let mut counts: Vec<(PlanStatus, u64)> = PlanStatus::ALL.map(|s| (s, 0)).to_vec();
+    for row in found {
+        let status = parse_status(&row.text("status")?)?;
+        let n = row.count("n")?;
+        if let Some(slot) = counts.iter_mut().find(|(s, _)| *s == status) {
+            slot.1 = n;
+        }
+    }
+    Ok(StatusCounts { counts })
+}
+
+/// A claimed delivery, from [`DELIVERY_COLUMNS`].
+pub(super) fn delivery(row: &impl StoredRow) -> Result<Delivery> {
+    Ok(Delivery {
+        plan_id: row.text("plan_id")?,
+        event_id: row.text("event_id")?,
+        url: row.text("url")?,
+        body: row.text("body")?,
+        attempts: u32::try_from(row.int("attempts")?).unwrap_or(0),
+        created_ms: row.int("created_ms")?,
+    })
+}
+
+/// The notify state of a plan from its `deliveries` row (`status, attempts,
+/// last_error, delivered_at`), or pending when the plan is not final yet.
+pub(super) fn notify_state(url: String, row: Option<&impl StoredRow>) -> Result<NotifyState> {
+    let Some(row) = row else {
+        // Not final yet: the event is still to come.
+        return Ok(NotifyState {
+            url,
+            status: DeliveryStatus::Pending,
+            attempts: 0,
+            last_error: None,
+            delivered_at: None,
+        });
+    };
+    let status = match row.text("status")?.as_str() {
+        "pending" => DeliveryStatus::Pending,
+        "delivered" => DeliveryStatus::Delivered,
+        "failed" => DeliveryStatus::Failed,
+        other => return Err(StoreError::Corrupt(format!("delivery status {other:?}"))),
+    };
+    Ok(NotifyState {
+        url,
+        status,
+        attempts: u32::try_from(row.int("attempts")?).unwrap_or(0),
+        last_error: row.opt_text("last_error")?,
+        delivered_at: row.opt_time("delivered_at")?,
+    })
+}
+
+/// The notify state of a plan just accepted: its event is still to come.
+pub(super) fn fresh_notify(request: &PlanRequest) -> Option<NotifyState> {
+    request.notify.as_ref().map(|n| NotifyState {
+        url: n.url.clone(),
+        status: DeliveryStatus::Pending,
+        attempts: 0,
+        last_error: None,
+        delivered_at: None,
+    })
+}
+
+/// The webhook event of a plan that just became final, as the outbox stores it.
+pub(super) fn event_body(
+    plan_id: &str,
+    status: PlanStatus,
+    finished_at: &str,
+    summary: serde_json::Value,
+) -> String {
+    serde_json::json!({
+        "type": format!("plan.{}", status.as_str()),
+        "plan_id": plan_id,
+        "status": status.as_str(),
+        "finished_at": finished_at,
+        "summary": summary,
+        "links": {"plan": format!("/plans/{plan_id}")},
+    })
+    .to_string()
+}
+
+/// The event summary of a succeeded plan.
+pub(super) fn success_summary(result: &PlanResult) -> serde_json::Value {
+    serde_json::json!({
+        "target_soc": result.decisions.target_soc,
+        "savings": result.savings,
+    })
+}
+
+/// A new webhook event id (`webhook-id`).
+pub(super) fn event_id() -> String {
+    format!("evt_{}", uuid::Uuid::now_v7().simple())
+}
+
+/// Reassembles a result from its `plan_results` row, its `schedule_entries` rows
+/// (ordered by series, position) and its two `estimates` rows.
+pub(super) fn assemble_result<R: StoredRow>(
+    plan_id: &str,
+    r: &R,
+    entries: &[R],
+    estimates: &[R],
+) -> Result<PlanResult> {
+    let mut schedule = Vec::new();
+    let mut baseline_schedule = Vec::new();
+    for e in entries {
+        let entry = ScheduleEntry {
+            id: e.text("group_id")?,
+            release_s: e.real("release_s")?,
+            start_s: e.real("start_s")?,
+            delay_s: e.real("delay_s")?,
+            drive_s: e.real("drive_s")?,
+            charge_s: e.real("charge_s")?,
+            idle_s: e.real("idle_s")?,
+            speed_mps: e.real("speed_mps")?,
+            c_rate: e.opt_real("c_rate")?,
+            soc_start: e.real("soc_start")?,
+            soc_after_tasks: e.real("soc_after_tasks")?,
+            soc_after_charge: e.real("soc_after_charge")?,
+        };
+        if e.text("series")? == "plan" {
+            schedule.push(entry);
+        } else {
+            baseline_schedule.push(entry);
+        }
+    }
+    let mut plan_est = None;
+    let mut baseline_est = None;
+    for e in estimates {
+        let pair = (
+            Estimate {
+                cycle_fade_ah: e.real("cycle_fade_ah")?,
+                calendar_fade_ah: e.real("calendar_fade_ah")?,
+                total_fade_ah: e.real("total_fade_ah")?,
+                total_fade_pct: e.real("total_fade_pct")?,
+                total_delay_s: e.real("total_delay_s")?,
+                projected_life_days: e.real("projected_life_days")?,
+            },
+            ObjectiveBreakdown {
+                charge_ah: e.real("objective_charge_ah")?,
+                calendar_ah: e.real("objective_calendar_ah")?,
+                delay_ah: e.real("objective_delay_ah")?,
+                total_ah: e.real("objective_total_ah")?,
+            },
+        );
+        if e.text("series")? == "plan" {
+            plan_est = Some(pair);
+        } else {
+            baseline_est = Some(pair);
+        }
+    }
+    let missing = || StoreError::Corrupt(format!("plan {plan_id} lacks an estimate row"));
+    let (estimate, objective) = plan_est.ok_or_else(missing)?;
+    let (baseline_estimate, baseline_objective) = baseline_est.ok_or_else(missing)?;
+    let charge_json = r.text("charge_ah_per_soc_json")?;
+    Ok(PlanResult {
+        solver: SolverStats {
+            status: parse_solver_status(&r.text("solver_status")?)?,
+            objective_ah: r.real("objective_ah")?,
+            best_bound_ah: r.real("best_bound_ah")?,
+            mip_gap: r.real("mip_gap")?,
+            build_ms: r.real("build_ms")?,
+            solve_ms: r.real("solve_ms")?,
+            total_ms: r.real("total_ms")?,
+            polish_ms: r.real("polish_ms")?,
+            polish_rounds: r.count("polish_rounds")?,
+            stopped_by: {
+                let name = r.text("stopped_by")?;
+                StoppedBy::parse(&name)
+                    .ok_or_else(|| StoreError::Corrupt(format!("stopped_by {name:?}")))?
+            },
+            variables: r.count("variables")?,
+            binaries: r.count("binaries")?,
+            constraints: r.count("constraints")?,
+        },
+        decisions: Decisions {
+            target_soc: r.opt_real("target_soc")?,
+            speed_mps: r.opt_real("speed_mps")?,
+            c_rate: r.opt_real("c_rate")?,
+        },
+        schedule,
+        objective,
+        approximation: Approximation {
+            drive_time_rel_error: r.real("drive_time_rel_error")?,
+            charge_time_rel_error: r.real("charge_time_rel_error")?,
+            product_rel_error: r.real("product_rel_error")?,
+            objective_rel_error: r.real("objective_rel_error")?,
+            charge_rel_error: r.real("charge_rel_error")?,
+        },
+        estimate,
+        baseline: BaselineResult {
+            target_soc: r.real("baseline_target_soc")?,
+            speed_mps: r.real("baseline_speed_mps")?,
+            c_rate: r.real("baseline_c_rate")?,
+            adjusted: r.flag("baseline_adjusted")?,
+            schedule: baseline_schedule,
+            objective: baseline_objective,
+            estimate: baseline_estimate,
+        },
+        savings: Savings {
+            objective_pct: r.real("savings_objective_pct")?,
+            fade_pct: r.real("savings_fade_pct")?,
+            life_days: r.real("savings_life_days")?,
+        },
+        coefficients: Coefficients {
+            calendar_ah_per_h: r.real("calendar_ah_per_h")?,
+            calendar_ah_per_soc_h: r.real("calendar_ah_per_soc_h")?,
+            charge_ah_per_soc: serde_json::from_str(&charge_json)
+                .map_err(|e| StoreError::Corrupt(format!("charge coefficients: {e}")))?,
+            c_rate_stress_per_c: r.real("c_rate_stress_per_c")?,
+            delay_ah_per_h: r.real("delay_ah_per_h")?,
+        },
+    })
+}
+
+/// The request the worker solves, as stored.
+pub(super) fn request_json(request: &PlanRequest) -> Result<String> {
+    serde_json::to_string(request)
+        .map_err(|e| StoreError::Corrupt(format!("request does not serialise: {e}")))
+}
+
+/// Parses a stored status.
+pub(super) fn parse_status(s: &str) -> Result<PlanStatus> {
+    PlanStatus::parse(s).ok_or_else(|| StoreError::Corrupt(format!("status {s:?}")))
+}
+
+/// Parses a stored request.
+pub(super) fn parse_request(json: &str) -> Result<PlanRequest> {
+    serde_json::from_str(json).map_err(|e| StoreError::Corrupt(format!("stored request: {e}")))
+}
+
+/// The stored name of a solver status.
+pub(super) fn solver_status_text(status: SolverStatus) -> &'static str {
+    match status {
+        SolverStatus::Optimal => "optimal",
+        SolverStatus::TimeLimit => "time_limit",
+    }
+}
+
+fn parse_solver_status(s: &str) -> Result<SolverStatus> {
+    [SolverStatus::Optimal, SolverStatus::TimeLimit]
+        .into_iter()
+        .find(|st| solver_status_text(*st) == s)
+        .ok_or_else(|| StoreError::Corrupt(format!("solver status {s:?}")))
+}
+
+/// The stored name of an error code.
+pub(super) fn error_code_text(code: SolveErrorCode) -> &'static str {
+    match code {
+        SolveErrorCode::Infeasible => "infeasible",
+        SolveErrorCode::NoSolutionInTimeLimit => "no_solution_in_time_limit",
+        SolveErrorCode::SolverError => "solver_error",
+    }
+}
+
+fn parse_error_code(s: &str) -> Result<SolveErrorCode> {
+    [
+        SolveErrorCode::Infeasible,
+        SolveErrorCode::NoSolutionInTimeLimit,
+        SolveErrorCode::SolverError,
+    ]
+    .into_iter()
+    .find(|c| error_code_text(*c) == s)
+    .ok_or_else(|| StoreError::Corrupt(format!("error code {s:?}")))
+}
+
+/// Why the plan of a job whose worker died `max_attempts` times fails.
+pub(super) fn interrupted_too_often(max_attempts: u32) -> SolveError {
+    SolveError {
+        code: SolveErrorCode::SolverError,
+        detail: format!("the solve was interrupted {max_attempts} times (its worker stopped)"),
+    }
+}
