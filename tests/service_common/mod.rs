@@ -396,6 +396,8 @@ pub fn long_per_group_request(time_limit_s: f64) -> String {
 pub struct Server {
     pub child: Child,
     pub http: Client,
+    /// How many log lines of each message the server has written so far.
+    pub messages: Arc<Mutex<std::collections::HashMap<String, usize>>>,
 }
 
 /// How the server is configured: `serve` with flags, or a bare `amr-planner` with
@@ -419,12 +421,16 @@ impl Server {
     /// The binary over `db` with these settings (flag names without `--`), given as
     /// flags or as `AMR_PLANNER_*` variables.
     pub fn spawn_with(db: &Path, how: Invocation, settings: &[(&str, &str)]) -> Server {
+        Server::spawn_on(&format!("sqlite://{}", db.display()), how, settings)
+    }
+
+    /// The binary over the database at `database_url` with these settings.
+    pub fn spawn_on(database_url: &str, how: Invocation, settings: &[(&str, &str)]) -> Server {
         let mut command = Command::new(env!("CARGO_BIN_EXE_amr-planner"));
-        let database_url = format!("sqlite://{}", db.display());
         let common = [
             ("bind", "127.0.0.1:0"),
             ("log-format", "json"),
-            ("database-url", database_url.as_str()),
+            ("database-url", database_url),
         ];
         let all = common.iter().chain(settings);
         match how {
@@ -451,9 +457,15 @@ impl Server {
         // stdout so that the server never blocks on a full pipe.
         let stdout = child.stdout.take().unwrap();
         let (tx, rx) = mpsc::channel();
+        let messages = Arc::new(Mutex::new(std::collections::HashMap::new()));
+        let counts = messages.clone();
         std::thread::spawn(move || {
             for line in BufReader::new(stdout).lines().map_while(Result::ok) {
                 if let Ok(v) = serde_json::from_str::<Value>(&line) {
+                    if let Some(message) = v["message"].as_str() {
+                        let mut counts = counts.lock().unwrap();
+                        *counts.entry(message.to_string()).or_insert(0) += 1;
+                    }
                     if v["message"] == "listening" {
                         let _ = tx.send(v["addr"].as_str().unwrap_or_default().to_string());
                     }
@@ -469,7 +481,18 @@ impl Server {
         Server {
             child,
             http: Client::new(format!("http://{addr}")),
+            messages,
         }
+    }
+
+    /// How many log lines with this message the server has written.
+    pub fn logged(&self, message: &str) -> usize {
+        self.messages
+            .lock()
+            .unwrap()
+            .get(message)
+            .copied()
+            .unwrap_or(0)
     }
 
     /// SIGKILLs the server and reaps it.

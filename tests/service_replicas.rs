@@ -1,0 +1,259 @@
+//! Several replicas of the real binary on one PostgreSQL database (docs/deploy.md):
+//! a replica killed mid-solve, an Idempotency-Key raced across replicas, the queue
+//! capacity raced across replicas, and the database server restarted mid-run. Every
+//! server, PostgreSQL included, runs on 127.0.0.1 and is started by the test.
+
+mod service_common;
+
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+use service_common::postgres::{self, PgServer};
+use service_common::{
+    count, long_per_group_request, per_group_request, wait_count, wait_count_at_least, Client, Db,
+    Invocation, Server, DEADLINE, PAPER_5,
+};
+
+/// One worker per replica, and a lease short enough for a quick recovery but long
+/// enough that a live replica under load keeps its leases.
+const SETTINGS: [(&str, &str); 2] = [("workers", "1"), ("lease-s", "5")];
+
+fn replica(url: &str) -> Server {
+    Server::spawn_on(url, Invocation::Flags, &SETTINGS)
+}
+
+/// Sum of the "solving" lines the replicas logged: one per solve that started.
+fn solves(replicas: &[&Server]) -> usize {
+    replicas.iter().map(|r| r.logged("solving")).sum()
+}
+
+async fn post_keyed(client: &Client, body: &str, key: &str) -> reqwest::Response {
+    client
+        .client
+        .post(client.url("/plans"))
+        .header("content-type", "application/json")
+        .header("idempotency-key", key)
+        .body(body.to_string())
+        .send()
+        .await
+        .expect("POST /plans")
+}
+
+/// 3 replicas take 300 plans round-robin; the one solving a long plan is SIGKILLed
+/// and started again. Every plan ends succeeded with one result, and the solves the
+/// replicas logged are the attempts the store counted: the 300 plans once each, and
+/// the long plan twice (the killed attempt and the one after its lease expired).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_replica_killed_mid_solve_loses_nothing_and_solves_nothing_twice() {
+    let url = postgres::fresh_database().await;
+    let db = Db::connect(&url).await;
+    // The long plan is claimed by replica 0 alone: the others do not run yet.
+    let mut first = replica(&url);
+    let long = first.accept(&long_per_group_request(6.0)).await;
+    first.wait_for(&long, |s| s == "running").await;
+    let others = [replica(&url), replica(&url)];
+
+    let body = per_group_request();
+    let mut accepted = vec![long.clone()];
+    for i in 0..300 {
+        let target = match i % 3 {
+            0 => &first.http,
+            k => &others[k - 1].http,
+        };
+        accepted.push(target.accept(&body).await);
+    }
+    wait_count_at_least(
+        &db,
+        "SELECT COUNT(*) FROM plans WHERE status = 'succeeded'",
+        30,
+    )
+    .await;
+    let pid = first.child.id();
+    let held = count(
+        &db,
+        &format!(
+            "SELECT COUNT(*) FROM jobs WHERE state = 'running' AND plan_id = '{long}' \
+             AND lease_owner LIKE '{pid}-%'"
+        ),
+    )
+    .await;
+    assert_eq!(held, 1, "replica 0 is still solving the long plan");
+    first.kill();
+    let killed_solves = first.logged("solving");
+    let restarted = replica(&url);
+
+    wait_count(
+        &db,
+        "SELECT COUNT(*) FROM plans WHERE status = 'succeeded'",
+        301,
+    )
+    .await;
+    for id in &accepted {
+        assert_eq!(restarted.get_plan(id).await["status"], "succeeded", "{id}");
+    }
+    assert_eq!(count(&db, "SELECT COUNT(*) FROM plans").await, 301);
+    assert_eq!(count(&db, "SELECT COUNT(*) FROM plan_results").await, 301);
+    assert_eq!(count(&db, "SELECT COUNT(*) FROM estimates").await, 602);
+    let long_attempts = count(
+        &db,
+        &format!("SELECT attempts FROM jobs WHERE plan_id = '{long}'"),
+    )
+    .await;
+    assert_eq!(long_attempts, 2, "the killed attempt and the one after it");
+    let attempts = count(&db, "SELECT SUM(attempts)::BIGINT FROM jobs").await;
+    assert_eq!(attempts, 302, "every other plan was solved once");
+    let logged = killed_solves + solves(&[&others[0], &others[1], &restarted]);
+    assert_eq!(
+        logged as i64, attempts,
+        "each solve is an attempt the store counted"
+    );
+}
+
+/// The same Idempotency-Key sent to two replicas at the same moment, 20 times with
+/// 20 keys: each pair gets one plan, the same one from both.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn one_key_sent_to_two_replicas_at_once_makes_one_plan() {
+    let url = postgres::fresh_database().await;
+    let db = Db::connect(&url).await;
+    let (a, b) = (replica(&url), replica(&url));
+    for i in 0..20 {
+        let key = format!("race-{i}");
+        let (ra, rb) = tokio::join!(
+            post_keyed(&a.http, PAPER_5, &key),
+            post_keyed(&b.http, PAPER_5, &key)
+        );
+        assert_eq!(
+            (ra.status().as_u16(), rb.status().as_u16()),
+            (202, 202),
+            "key {key}"
+        );
+        let (pa, pb): (Value, Value) = (ra.json().await.unwrap(), rb.json().await.unwrap());
+        assert_eq!(pa["id"], pb["id"], "key {key}: one plan");
+    }
+    assert_eq!(count(&db, "SELECT COUNT(*) FROM plans").await, 20);
+}
+
+/// Two replicas, each with its one worker held by a long solve and a queue capacity
+/// of 5: 20 concurrent POSTs, 10 to each, accept exactly 5 and answer the other 15
+/// with 503 and Retry-After.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn queue_capacity_holds_across_replicas() {
+    let url = postgres::fresh_database().await;
+    let db = Db::connect(&url).await;
+    let settings = [("workers", "1"), ("lease-s", "5"), ("queue-capacity", "5")];
+    let replicas = [
+        Server::spawn_on(&url, Invocation::Flags, &settings),
+        Server::spawn_on(&url, Invocation::Flags, &settings),
+    ];
+    let long = long_per_group_request(60.0);
+    for r in &replicas {
+        r.accept(&long).await;
+    }
+    wait_count(
+        &db,
+        "SELECT COUNT(*) FROM plans WHERE status = 'running'",
+        2,
+    )
+    .await;
+
+    let racers: Vec<_> = (0..20)
+        .map(|i| {
+            let client = Client::new(replicas[i % 2].http.base.clone());
+            tokio::spawn(async move { client.post_plan(PAPER_5).await })
+        })
+        .collect();
+    let mut statuses = Vec::new();
+    for racer in racers {
+        let r = racer.await.unwrap();
+        if r.status() == 503 {
+            assert!(r.headers().contains_key("retry-after"));
+        }
+        statuses.push(r.status().as_u16());
+    }
+    let accepted = statuses.iter().filter(|s| **s == 202).count();
+    let refused = statuses.iter().filter(|s| **s == 503).count();
+    assert_eq!((accepted, refused), (5, 15), "{statuses:?}");
+    assert_eq!(
+        count(&db, "SELECT COUNT(*) FROM jobs WHERE state = 'queued'").await,
+        5
+    );
+}
+
+/// The PostgreSQL server stops (a clean, fast shutdown, as a restart or failover does)
+/// while two replicas work through 60 plans. Meanwhile requests answer 503 with
+/// Retry-After and `/readyz` says so; once the server is back, the same replica
+/// processes serve again without a restart, and every accepted plan ends succeeded
+/// with one result.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_database_restart_mid_run_loses_nothing() {
+    let server = PgServer::start(&[]);
+    let url = server.fresh_database().await;
+    let db = Db::connect(&url).await;
+    let mut replicas = [replica(&url), replica(&url)];
+    let body = per_group_request();
+    let mut accepted = Vec::new();
+    for i in 0..60 {
+        accepted.push(replicas[i % 2].accept(&body).await);
+    }
+    wait_count_at_least(
+        &db,
+        "SELECT COUNT(*) FROM plans WHERE status = 'succeeded'",
+        10,
+    )
+    .await;
+    drop(db);
+
+    server.stop("fast");
+    let down = Instant::now();
+    for r in &replicas {
+        let post = r.post_plan(&body).await;
+        assert_eq!(post.status(), 503);
+        let retry: u64 = post.headers()["retry-after"]
+            .to_str()
+            .unwrap()
+            .parse()
+            .unwrap();
+        assert!(retry >= 1, "Retry-After {retry}");
+        let problem: Value = post.json().await.unwrap();
+        assert_eq!(problem["title"], "Database unavailable");
+        assert_eq!(r.get("/readyz").await.status(), 503);
+    }
+    tokio::time::sleep(Duration::from_secs(2)).await;
+    server.restart();
+    let outage = down.elapsed();
+
+    let back = Instant::now();
+    for r in &mut replicas {
+        loop {
+            if r.get("/readyz").await.status() == 200 {
+                break;
+            }
+            assert!(back.elapsed() < DEADLINE, "/readyz stays 503");
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+        r.assert_alive();
+    }
+    let ready_after = back.elapsed();
+    accepted.push(replicas[0].accept(&body).await);
+    let db = Db::connect(&url).await;
+    wait_count(
+        &db,
+        "SELECT COUNT(*) FROM plans WHERE status = 'succeeded'",
+        61,
+    )
+    .await;
+    let all_done = back.elapsed();
+    for id in &accepted {
+        assert_eq!(
+            replicas[1].get_plan(id).await["status"],
+            "succeeded",
+            "{id}"
+        );
+    }
+    assert_eq!(count(&db, "SELECT COUNT(*) FROM plans").await, 61);
+    assert_eq!(count(&db, "SELECT COUNT(*) FROM plan_results").await, 61);
+    println!(
+        "database down {outage:.1?}; both replicas ready {ready_after:.1?} after the \
+         restart; all 61 plans succeeded {all_done:.1?} after it"
+    );
+}
