@@ -257,3 +257,55 @@ async fn a_database_restart_mid_run_loses_nothing() {
          restart; all 61 plans succeeded {all_done:.1?} after it"
     );
 }
+
+/// The `amr_planner_notifications_total` count of a replica for `channel`.
+async fn notifications(replica: &Server, channel: &str) -> u64 {
+    let text = replica.get("/metrics").await.text().await.unwrap();
+    let prefix = format!("amr_planner_notifications_total{{channel=\"{channel}\"}} ");
+    text.lines()
+        .find_map(|l| l.strip_prefix(&prefix))
+        .map_or(0, |n| n.trim().parse().unwrap())
+}
+
+/// A `Prefer: wait` on one replica ends when another replica cancels the plan: the
+/// cancel's notification reaches the waiting replica, which counts it.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_waiter_on_one_replica_hears_of_a_cancel_on_another() {
+    let url = postgres::fresh_database().await;
+    let db = Db::connect(&url).await;
+    let (a, b) = (replica(&url), replica(&url));
+    let id = a.accept(&long_per_group_request(60.0)).await;
+    a.wait_for(&id, |s| s == "running").await;
+    let before = notifications(&b, "finished").await;
+
+    let waiter = {
+        let client = Client::new(b.http.base.clone());
+        let id = id.clone();
+        tokio::spawn(async move {
+            client
+                .client
+                .get(client.url(&format!("/plans/{id}")))
+                .header("prefer", "wait=25")
+                .send()
+                .await
+                .unwrap()
+        })
+    };
+    // The waiter is waiting once the plan is still running and B has it open; the
+    // cancel goes to A.
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    assert_eq!(
+        a.post_empty(&format!("/plans/{id}/cancel")).await.status(),
+        200
+    );
+    let answer: Value = waiter.await.unwrap().json().await.unwrap();
+    assert_eq!(answer["status"], "cancelled");
+    assert!(
+        notifications(&b, "finished").await > before,
+        "replica B was notified of the cancel"
+    );
+    assert_eq!(
+        count(&db, "SELECT COUNT(*) FROM plans WHERE status = 'cancelled'").await,
+        1
+    );
+}

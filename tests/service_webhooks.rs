@@ -12,7 +12,9 @@ use axum::http::{HeaderMap, StatusCode};
 use base64::engine::general_purpose::STANDARD;
 use base64::Engine;
 use serde_json::{json, Value};
-use service_common::{assert_problem, Invocation, Options, Server, TestServer, DEADLINE, PAPER_5};
+use service_common::{
+    assert_problem, Backend, Invocation, Options, Server, TestDb, TestServer, DEADLINE, PAPER_5,
+};
 use sha2::{Digest, Sha256};
 
 /// 32 bytes of key, as a Standard Webhooks secret.
@@ -132,8 +134,7 @@ fn with_notify(body: &str, url: &str) -> String {
     v.to_string()
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn events_are_signed_and_a_failed_attempt_is_retried_with_the_same_id() {
+async fn events_are_signed_and_a_failed_attempt_is_retried_with_the_same_id(backend: Backend) {
     let key = STANDARD.decode(KEY_B64).unwrap();
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let port = listener.local_addr().unwrap().port();
@@ -141,6 +142,7 @@ async fn events_are_signed_and_a_failed_attempt_is_retried_with_the_same_id() {
     let secrets = tempfile::tempdir().unwrap();
     let secret_path = secret_file(secrets.path());
     let server = TestServer::start(Options {
+        backend,
         workers: 1,
         configure: Box::new(move |c| {
             c.webhook_allow_hosts = vec![format!("http://127.0.0.1:{port}")];
@@ -218,11 +220,11 @@ async fn events_are_signed_and_a_failed_attempt_is_retried_with_the_same_id() {
     receiver.task.abort();
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_notify_url_that_is_not_allowed_is_a_422_and_stores_nothing() {
+async fn a_notify_url_that_is_not_allowed_is_a_422_and_stores_nothing(backend: Backend) {
     let secrets = tempfile::tempdir().unwrap();
     let secret_path = secret_file(secrets.path());
     let server = TestServer::start(Options {
+        backend,
         configure: Box::new(move |c| {
             c.webhook_allow_hosts = vec!["wms.example".into(), "http://127.0.0.1:9".into()];
             c.webhook_secret_file = Some(secret_path);
@@ -257,7 +259,7 @@ async fn a_notify_url_that_is_not_allowed_is_a_422_and_stores_nothing() {
     server.stop().await;
 
     // With the default empty allow list, every notify is refused.
-    let server = TestServer::start(Options::default()).await;
+    let server = TestServer::start(Options::on(backend)).await;
     let r = server
         .post_plan(&with_notify(PAPER_5, "https://wms.example/hooks"))
         .await;
@@ -266,11 +268,9 @@ async fn a_notify_url_that_is_not_allowed_is_a_422_and_stores_nothing() {
     server.stop().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_receiver_down_across_a_kill_and_a_restart_still_gets_every_event() {
-    let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("plans.db");
-    let secret_path = secret_file(dir.path());
+async fn a_receiver_down_across_a_kill_and_a_restart_still_gets_every_event(backend: Backend) {
+    let db = TestDb::new(backend).await;
+    let secret_path = secret_file(db.dir.path());
     // A port for the receiver, free now; nothing listens on it until after the kill.
     let port = {
         let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
@@ -285,7 +285,7 @@ async fn a_receiver_down_across_a_kill_and_a_restart_still_gets_every_event() {
         ("webhook-secret-file", secret.as_str()),
     ];
     let url = format!("http://127.0.0.1:{port}/hooks");
-    let mut server = Server::spawn_with(&db, Invocation::Flags, &settings);
+    let mut server = Server::spawn_on(&db.url, Invocation::Flags, &settings);
     let mut ids = Vec::new();
     for _ in 0..3 {
         ids.push(server.accept(&with_notify(PAPER_5, &url)).await);
@@ -311,7 +311,7 @@ async fn a_receiver_down_across_a_kill_and_a_restart_still_gets_every_event() {
         .await
         .unwrap();
     let receiver = Receiver::start(listener, 0).await;
-    let server = Server::spawn_with(&db, Invocation::Flags, &settings);
+    let server = Server::spawn_on(&db.url, Invocation::Flags, &settings);
     let got = receiver.wait_for(3).await;
     let key = STANDARD.decode(KEY_B64).unwrap();
     let mut delivered: Vec<String> = got
@@ -336,4 +336,13 @@ async fn a_receiver_down_across_a_kill_and_a_restart_still_gets_every_event() {
         }
     }
     receiver.task.abort();
+}
+
+on_both_backends! {
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    events_are_signed_and_a_failed_attempt_is_retried_with_the_same_id,
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    a_notify_url_that_is_not_allowed_is_a_422_and_stores_nothing,
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    a_receiver_down_across_a_kill_and_a_restart_still_gets_every_event,
 }

@@ -568,8 +568,16 @@ impl PgStore {
                         _ = shutdown.changed() => return,
                     };
                     match next {
-                        Ok(Some(n)) if n.channel() == QUEUED => wake.notify_one(),
+                        Ok(Some(n)) if n.channel() == QUEUED => {
+                            metrics::counter!("amr_planner_notifications_total",
+                                              "channel" => "queued")
+                            .increment(1);
+                            wake.notify_one();
+                        }
                         Ok(Some(n)) => {
+                            metrics::counter!("amr_planner_notifications_total",
+                                              "channel" => "finished")
+                            .increment(1);
                             let _ = finished.send(n.payload().to_string());
                         }
                         // The connection was lost: notifications may have been missed.
