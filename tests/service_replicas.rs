@@ -110,12 +110,17 @@ async fn a_replica_killed_mid_solve_loses_nothing_and_solves_nothing_twice() {
 }
 
 /// The same Idempotency-Key sent to two replicas at the same moment, 20 times with
-/// 20 keys: each pair gets one plan, the same one from both.
+/// 20 keys: each pair gets one plan, the same one from both. The replicas have a pool
+/// of one connection each, which the notification listener does not take.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn one_key_sent_to_two_replicas_at_once_makes_one_plan() {
     let url = postgres::fresh_database().await;
     let db = Db::connect(&url).await;
-    let (a, b) = (replica(&url), replica(&url));
+    let settings = [("workers", "1"), ("lease-s", "5"), ("max-connections", "1")];
+    let (a, b) = (
+        Server::spawn_on(&url, Invocation::Flags, &settings),
+        Server::spawn_on(&url, Invocation::Flags, &settings),
+    );
     for i in 0..20 {
         let key = format!("race-{i}");
         let (ra, rb) = tokio::join!(
@@ -131,6 +136,18 @@ async fn one_key_sent_to_two_replicas_at_once_makes_one_plan() {
         assert_eq!(pa["id"], pb["id"], "key {key}: one plan");
     }
     assert_eq!(count(&db, "SELECT COUNT(*) FROM plans").await, 20);
+    for i in 0..20 {
+        let key = format!("race-{i}");
+        let id = post_keyed(&a.http, PAPER_5, &key)
+            .await
+            .json::<Value>()
+            .await
+            .unwrap()["id"]
+            .as_str()
+            .unwrap()
+            .to_string();
+        assert_eq!(b.wait_final(&id).await["status"], "succeeded");
+    }
 }
 
 /// Two replicas, each with its one worker held by a long solve and a queue capacity

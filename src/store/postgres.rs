@@ -53,11 +53,18 @@ const RELISTEN_AFTER: Duration = Duration::from_secs(1);
 #[derive(Debug, Clone)]
 pub(super) struct PgStore {
     pool: PgPool,
+    /// The one connection `LISTEN` holds, apart from `pool`, so that notifications
+    /// never take a connection from the requests and workers.
+    listen_pool: PgPool,
 }
 
 impl PgStore {
     pub(super) async fn connect(url: &str, max_connections: u32) -> Result<PgStore> {
         let options = PgConnectOptions::from_str(url)?.application_name("amr-planner");
+        let listen_pool = PgPoolOptions::new()
+            .max_connections(1)
+            .acquire_timeout(ACQUIRE_TIMEOUT)
+            .connect_lazy_with(options.clone());
         let pool = PgPoolOptions::new()
             .max_connections(max_connections)
             .acquire_timeout(ACQUIRE_TIMEOUT)
@@ -69,7 +76,7 @@ impl PgStore {
         // sqlx holds an advisory lock while it migrates, so replicas that start
         // together apply each migration once.
         sqlx::migrate!("./migrations/postgres").run(&pool).await?;
-        Ok(PgStore { pool })
+        Ok(PgStore { pool, listen_pool })
     }
 
     pub(super) async fn ping(&self) -> Result<()> {
@@ -538,7 +545,7 @@ impl PgStore {
         let mut lost = false;
         while !*shutdown.borrow() {
             let listening = async {
-                let mut listener = PgListener::connect_with(&self.pool).await?;
+                let mut listener = PgListener::connect_with(&self.listen_pool).await?;
                 listener.listen_all([QUEUED, FINISHED]).await?;
                 Ok::<_, sqlx::Error>(listener)
             };
