@@ -10,7 +10,7 @@
 //! - [`config`]: the service's flags, each with an env fallback.
 //! - [`http`]: axum routers (one per resource), extractors, the one error type
 //!   (problem+json) and the OpenAPI document.
-//! - [`store`]: every SQL statement (SQLite now), behind the [`store::Store`] boundary:
+//! - [`store`]: every SQL statement (SQLite and PostgreSQL), behind the [`store::Store`] boundary:
 //!   plans, their job queue with leases, and their results as rows.
 //! - [`worker`]: the pool — claim a job, solve it on a blocking thread while
 //!   heartbeating, write the result, requeue the jobs of dead workers.

@@ -128,7 +128,7 @@ async fn readyz(State(state): State<AppState>) -> Result<&'static str> {
         (status = 200, description = "Prometheus text exposition", body = String,
          content_type = "text/plain; version=0.0.4"),
         (status = 413, description = BODY_TOO_LARGE, body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "The database is unavailable (locked, read-only, disk full)",
+        (status = 503, description = "The database is unavailable (locked, read-only, disk full, server unreachable)",
          body = Problem, content_type = "application/problem+json",
          headers(("Retry-After" = u64, description = "Seconds to wait"))),
     ))]

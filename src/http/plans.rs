@@ -147,7 +147,7 @@ pub struct ListParams {
         (status = 415, description = "Not application/json", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid request, or Idempotency-Key reused with another body",
          body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "Queue full, or the database is unavailable (locked, read-only, disk full); nothing was stored",
+        (status = 503, description = "Queue full, or the database is unavailable (locked, read-only, disk full, server unreachable); nothing was stored",
          body = Problem, content_type = "application/problem+json",
          headers(("Retry-After" = u64, description = "Seconds to wait"))),
     )
@@ -234,7 +234,7 @@ fn idempotency_key(headers: &HeaderMap) -> Result<Option<String>> {
          headers(("Link" = String, description = "<…>; rel=\"next\" when there is a next page"))),
         (status = 400, description = "Malformed query or cursor", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "limit out of range", body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "The database is unavailable (locked, read-only, disk full)",
+        (status = 503, description = "The database is unavailable (locked, read-only, disk full, server unreachable)",
          body = Problem, content_type = "application/problem+json",
          headers(("Retry-After" = u64, description = "Seconds to wait"))),
     )
@@ -345,7 +345,7 @@ async fn find(state: &AppState, id: &str) -> Result<PlanRecord> {
              ("Vary" = String, description = "`Prefer`, on answers to requests that sent it"),
          )),
         (status = 404, description = "No such plan", body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "The database is unavailable (locked, read-only, disk full)",
+        (status = 503, description = "The database is unavailable (locked, read-only, disk full, server unreachable)",
          body = Problem, content_type = "application/problem+json",
          headers(("Retry-After" = u64, description = "Seconds to wait"))),
     )
@@ -439,7 +439,7 @@ fn wait_preference(headers: &HeaderMap) -> Option<u64> {
         (status = 404, description = "No such plan", body = Problem, content_type = "application/problem+json"),
         (status = 409, description = "The plan has finished already (succeeded, failed or cancelled)",
          body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "The database is unavailable (locked, read-only, disk full)",
+        (status = 503, description = "The database is unavailable (locked, read-only, disk full, server unreachable)",
          body = Problem, content_type = "application/problem+json",
          headers(("Retry-After" = u64, description = "Seconds to wait"))),
     )
@@ -478,7 +478,7 @@ fn ended(state: &AppState, id: String) {
     responses(
         (status = 204, description = "Deleted"),
         (status = 404, description = "No such plan", body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "The database is unavailable (locked, read-only, disk full)",
+        (status = 503, description = "The database is unavailable (locked, read-only, disk full, server unreachable)",
          body = Problem, content_type = "application/problem+json",
          headers(("Retry-After" = u64, description = "Seconds to wait"))),
     )
@@ -505,7 +505,7 @@ async fn delete_plan(State(state): State<AppState>, Path(id): Path<String>) -> R
         (status = 200, description = "The chart", body = String, content_type = "image/svg+xml"),
         (status = 404, description = "No such plan", body = Problem, content_type = "application/problem+json"),
         (status = 409, description = "The plan has no result (yet)", body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "The database is unavailable (locked, read-only, disk full)",
+        (status = 503, description = "The database is unavailable (locked, read-only, disk full, server unreachable)",
          body = Problem, content_type = "application/problem+json",
          headers(("Retry-After" = u64, description = "Seconds to wait"))),
     )
