@@ -79,6 +79,7 @@ async fn a_replica_killed_mid_solve_loses_nothing_and_solves_nothing_twice() {
     .await;
     assert_eq!(held, 1, "replica 0 is still solving the long plan");
     first.kill();
+    let killed_at = Instant::now();
     let killed_solves = first.logged("solving");
     let restarted = replica(&url);
 
@@ -106,6 +107,12 @@ async fn a_replica_killed_mid_solve_loses_nothing_and_solves_nothing_twice() {
     assert_eq!(
         logged as i64, attempts,
         "each solve is an attempt the store counted"
+    );
+    println!(
+        "replica 0 killed holding the long plan; all 301 plans succeeded {:.1?} after the \
+         kill; {attempts} attempts, {logged} solves logged ({killed_solves} by the killed \
+         replica)",
+        killed_at.elapsed()
     );
 }
 
