@@ -6,8 +6,8 @@ use chrono::{DateTime, Utc};
 use sqlx::Row;
 
 use super::{
-    Delivery, DeliveryStatus, NotifyState, Page, PlanRecord, PlanStatus, PlanSummary, Result,
-    StatusCounts, StoreError,
+    Delivery, DeliveryStatus, JobOutcome, NotifyState, Page, PlanRecord, PlanStatus, PlanSummary,
+    Result, StatusCounts, StoreError,
 };
 use crate::model::{
     Approximation, BaselineResult, Coefficients, Decisions, Estimate, ObjectiveBreakdown,
@@ -474,6 +474,16 @@ pub(super) fn assemble_result<R: StoredRow>(
             delay_ah_per_h: r.real("delay_ah_per_h")?,
         },
     })
+}
+
+/// The job's next state and its `last_error` once an attempt ended with `outcome`:
+/// queued again for a retry, done otherwise.
+pub(super) fn job_after(outcome: &JobOutcome) -> (&'static str, Option<&str>) {
+    match outcome {
+        JobOutcome::Retry(reason) => ("queued", Some(reason.as_str())),
+        JobOutcome::Failed(err) => ("done", Some(err.detail.as_str())),
+        JobOutcome::Succeeded(_) => ("done", None),
+    }
 }
 
 /// The request the worker solves, as stored.

@@ -446,11 +446,7 @@ impl SqliteStore {
         outcome: &JobOutcome,
     ) -> Result<bool> {
         let mut tx = self.begin_immediate().await?;
-        let (job_state, last_error) = match outcome {
-            JobOutcome::Retry(reason) => ("queued", Some(reason.as_str())),
-            JobOutcome::Failed(err) => ("done", Some(err.detail.as_str())),
-            JobOutcome::Succeeded(_) => ("done", None),
-        };
+        let (job_state, last_error) = rows::job_after(outcome);
         // The fence: only the worker that still holds the lease may write an outcome.
         let held = sqlx::query(
             "UPDATE jobs SET state = ?, lease_owner = NULL, lease_expires_ms = NULL, \
