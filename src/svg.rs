@@ -1,16 +1,49 @@
 //! The SOC chart of a plan: state of charge over time for the plan and the baseline,
-//! with the reserve line and the group releases, drawn with plotters' SVG backend.
+//! with the reserve line, the group releases and the plan's charges (with their
+//! C-rates), drawn with plotters' SVG backend. `GET /plans/{id}/soc.svg` serves it and
+//! the plan page (`/ui/plans/{id}`) embeds the same drawing.
+//!
+//! Layout, top to bottom: the title (the plan's label, or its id), the legend in a row
+//! of its own above the plot (so that it covers no line), the group labels in up to
+//! [`LABEL_ROWS`] staggered rows above the plot (a label that fits in no row is left
+//! out, its release mark stays), then the plot, with the C-rate of each charge in a
+//! strip at the bottom of the plot, below the reserve line.
 
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use crate::model::{PlanResult, ScheduleEntry};
 
 const WIDTH: u32 = 960;
-const HEIGHT: u32 = 480;
+const HEIGHT: u32 = 540;
 const PLAN_COLOUR: RGBColor = RGBColor(31, 119, 180);
-const BASELINE_COLOUR: RGBColor = RGBColor(255, 127, 14);
-const RESERVE_COLOUR: RGBColor = RGBColor(214, 39, 40);
-const RELEASE_COLOUR: RGBColor = RGBColor(44, 160, 44);
+const BASELINE_COLOUR: RGBColor = RGBColor(230, 110, 0);
+const RESERVE_COLOUR: RGBColor = RGBColor(200, 30, 40);
+const RELEASE_COLOUR: RGBColor = RGBColor(90, 90, 90);
+const CHARGE_COLOUR: RGBColor = RGBColor(44, 160, 44);
+const TEXT_COLOUR: RGBColor = RGBColor(30, 30, 30);
+const FONT: &str = "sans-serif";
+
+/// Outer margin, px.
+const MARGIN: i32 = 16;
+/// Height of the title line, px.
+const TITLE_PX: i32 = 30;
+/// Height of the legend row, px.
+const LEGEND_PX: i32 = 24;
+/// Most rows of group labels above the plot; a label that fits in none is left out.
+pub const LABEL_ROWS: usize = 3;
+/// Height of one row of group labels, px.
+const LABEL_ROW_PX: i32 = 15;
+/// Width of the y-axis label area, px.
+const Y_AXIS_PX: i32 = 60;
+/// Height of the x-axis label area, px.
+const X_AXIS_PX: i32 = 44;
+/// Most rows of C-rate labels at the bottom of the plot.
+const RATE_ROWS: usize = 2;
+/// Space kept between two labels on one row, px.
+const LABEL_GAP_PX: f64 = 6.0;
+/// Longest title, in characters, before it is cut with an ellipsis.
+const TITLE_CHARS: usize = 90;
 
 /// The corners of a schedule's SOC curve, as (hours since plan start, SOC).
 ///
@@ -30,7 +63,67 @@ pub fn soc_points(schedule: &[ScheduleEntry]) -> Vec<(f64, f64)> {
     points.into_iter().map(|(t, s)| (t / 3600.0, s)).collect()
 }
 
-/// Draws the chart as an SVG document. `title` names the plan.
+/// Estimated width in px of `text` at `size_px`: sans-serif glyphs average a little
+/// over half the font size. Used only to keep labels apart, with [`LABEL_GAP_PX`]
+/// to spare.
+fn text_width_px(text: &str, size_px: f64) -> f64 {
+    text.chars().count() as f64 * size_px * 0.6
+}
+
+/// Assigns each label, given as (centre x, width) in px and sorted by centre, to the
+/// first of `rows` rows where it does not overlap the label before it on that row;
+/// `None` when it fits in none (it is left out). Labels are kept inside
+/// `[left, right]`: the returned centre is shifted in from an edge when needed.
+pub fn stagger(labels: &[(f64, f64)], rows: usize, left: f64, right: f64) -> Vec<Option<(usize, f64)>> {
+    let mut row_end = vec![f64::NEG_INFINITY; rows];
+    labels
+        .iter()
+        .map(|&(centre, width)| {
+            let half = width / 2.0;
+            let centre = centre.max(left + half).min(right - half);
+            let start = centre - half;
+            let row = row_end.iter().position(|&end| end + LABEL_GAP_PX <= start)?;
+            row_end[row] = centre + half;
+            Some((row, centre))
+        })
+        .collect()
+}
+
+/// A C-rate as a label: `0.5 C`, `1.25 C`.
+fn c_rate_label(c: f64) -> String {
+    let text = format!("{c:.2}");
+    let text = text.trim_end_matches('0').trim_end_matches('.');
+    format!("{text} C")
+}
+
+/// `text` cut to `max` characters with an ellipsis.
+fn truncate(text: &str, max: usize) -> String {
+    if text.chars().count() <= max {
+        return text.to_string();
+    }
+    let mut cut: String = text.chars().take(max - 1).collect();
+    cut.push('…');
+    cut
+}
+
+/// Escapes text for SVG/XML content and attribute values.
+fn xml_escape(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    for c in text.chars() {
+        match c {
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '&' => out.push_str("&amp;"),
+            '"' => out.push_str("&quot;"),
+            '\'' => out.push_str("&apos;"),
+            c => out.push(c),
+        }
+    }
+    out
+}
+
+/// Draws the chart as an SVG document. `title` names the plan (its label, or its id
+/// when it has none); it is escaped, like every text in the drawing.
 pub fn soc_chart(result: &PlanResult, reserve_soc: f64, title: &str) -> Result<String, String> {
     let plan = soc_points(&result.schedule);
     let baseline = soc_points(&result.baseline.schedule);
@@ -41,100 +134,255 @@ pub fn soc_chart(result: &PlanResult, reserve_soc: f64, title: &str) -> Result<S
         .fold(0.0_f64, f64::max)
         .max(1e-3);
     let mut svg = String::new();
-    draw(
-        &mut svg,
+    let chart = Chart {
         result,
-        &plan,
-        &baseline,
+        plan: &plan,
+        baseline: &baseline,
         end_h,
         reserve_soc,
         title,
-    )
-    .map_err(|e| e.to_string())?;
-    Ok(svg)
+    };
+    chart.draw(&mut svg).map_err(|e| e.to_string())?;
+    Ok(accessible(svg, title))
 }
 
-fn draw(
-    svg: &mut String,
-    result: &PlanResult,
-    plan: &[(f64, f64)],
-    baseline: &[(f64, f64)],
+/// Gives the drawing a `<title>` (what a screen reader says, and the tooltip) and the
+/// `img` role.
+fn accessible(svg: String, title: &str) -> String {
+    let Some(open_end) = svg.find('>') else {
+        return svg;
+    };
+    let (head, rest) = svg.split_at(open_end);
+    format!(
+        "{head} role=\"img\" aria-label=\"{label}\"><title>{label}</title>{}",
+        &rest[1..],
+        label = xml_escape(&format!(
+            "State of charge over time, plan against baseline: {title}"
+        ))
+    )
+}
+
+struct Chart<'a> {
+    result: &'a PlanResult,
+    plan: &'a [(f64, f64)],
+    baseline: &'a [(f64, f64)],
     end_h: f64,
     reserve_soc: f64,
-    title: &str,
-) -> Result<(), Box<dyn std::error::Error>> {
-    let root = SVGBackend::with_string(svg, (WIDTH, HEIGHT)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(format!("State of charge: {title}"), ("sans-serif", 20))
-        .margin(16)
-        .x_label_area_size(40)
-        .y_label_area_size(50)
-        .build_cartesian_2d(0.0..end_h, 0.0..1.0)?;
-    chart
-        .configure_mesh()
-        .x_desc("time since plan start (h)")
-        .y_desc("SOC")
-        .light_line_style(WHITE.mix(0.0))
-        .bold_line_style(BLACK.mix(0.08))
-        .draw()?;
+    title: &'a str,
+}
 
-    for (i, e) in result.schedule.iter().enumerate() {
-        let x = e.release_s / 3600.0;
-        let series = chart.draw_series(std::iter::once(PathElement::new(
-            vec![(x, 0.0), (x, 1.0)],
-            RELEASE_COLOUR.stroke_width(1),
-        )))?;
-        if i == 0 {
-            series
-                .label("group release")
-                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.mix(0.25)));
+impl Chart<'_> {
+    fn draw(&self, svg: &mut String) -> Result<(), Box<dyn std::error::Error>> {
+        let root = SVGBackend::with_string(svg, (WIDTH, HEIGHT)).into_drawing_area();
+        root.fill(&WHITE)?;
+        let text = |size: f64| (FONT, size).into_font().color(&TEXT_COLOUR);
+
+        root.draw(&Text::new(
+            format!("State of charge: {}", truncate(self.title, TITLE_CHARS)),
+            (MARGIN, MARGIN),
+            (FONT, 20.0)
+                .into_font()
+                .style(FontStyle::Bold)
+                .color(&TEXT_COLOUR),
+        ))?;
+        self.legend(&root, MARGIN + TITLE_PX)?;
+
+        // Group labels: placed in px before the plot is built, so that the plot starts
+        // below the rows they need.
+        let plot_left = f64::from(MARGIN + Y_AXIS_PX);
+        let plot_right = f64::from(WIDTH as i32 - MARGIN);
+        let to_px = |t_h: f64| plot_left + t_h / self.end_h * (plot_right - plot_left);
+        let label_size = 12.0;
+        let labels: Vec<(f64, f64)> = self
+            .result
+            .schedule
+            .iter()
+            .map(|e| {
+                (
+                    to_px(e.release_s / 3600.0),
+                    text_width_px(&e.id, label_size),
+                )
+            })
+            .collect();
+        let placed = stagger(&labels, LABEL_ROWS, plot_left, plot_right);
+        let rows_used = placed.iter().flatten().map(|(r, _)| r + 1).max().unwrap_or(0);
+        let labels_top = MARGIN + TITLE_PX + LEGEND_PX + 4;
+        let plot_top = labels_top + rows_used as i32 * LABEL_ROW_PX + 6;
+
+        let area = root.margin(plot_top as u32, MARGIN as u32, MARGIN as u32, MARGIN as u32);
+        let mut chart = ChartBuilder::on(&area)
+            .x_label_area_size(X_AXIS_PX as u32)
+            .y_label_area_size(Y_AXIS_PX as u32)
+            .build_cartesian_2d(0.0..self.end_h, 0.0..1.0)?;
+        chart
+            .configure_mesh()
+            .x_desc("time since plan start (h)")
+            .y_desc("SOC (fraction of capacity)")
+            .label_style(text(13.0))
+            .axis_desc_style(text(14.0))
+            .y_label_formatter(&|y| format!("{y:.1}"))
+            .light_line_style(WHITE.mix(0.0))
+            .bold_line_style(BLACK.mix(0.08))
+            .draw()?;
+
+        // Charges of the plan: a band over the plot, and the C-rate at its foot.
+        let charges: Vec<(f64, f64, f64)> = self
+            .result
+            .schedule
+            .iter()
+            .filter(|e| e.charge_s > 0.0)
+            .map(|e| {
+                let from = (e.start_s + e.drive_s) / 3600.0;
+                (from, from + e.charge_s / 3600.0, e.c_rate.unwrap_or(0.0))
+            })
+            .collect();
+        chart.draw_series(charges.iter().map(|&(from, to, _)| {
+            Rectangle::new([(from, 0.0), (to, 1.0)], CHARGE_COLOUR.mix(0.13).filled())
+        }))?;
+
+        for (i, e) in self.result.schedule.iter().enumerate() {
+            let x = e.release_s / 3600.0;
+            chart.draw_series(std::iter::once(PathElement::new(
+                vec![(x, 0.0), (x, 1.0)],
+                RELEASE_COLOUR.mix(0.55).stroke_width(1),
+            )))?;
+            if let Some((row, centre)) = placed[i] {
+                let y = labels_top + row as i32 * LABEL_ROW_PX;
+                root.draw(&Text::new(
+                    e.id.clone(),
+                    (centre.round() as i32, y),
+                    (FONT, label_size)
+                        .into_font()
+                        .color(&RELEASE_COLOUR)
+                        .pos(Pos::new(HPos::Center, VPos::Top)),
+                ))?;
+                // A tick joins a label on a higher row to its release mark.
+                let (mark_x, top_y) = chart.backend_coord(&(x, 1.0));
+                root.draw(&PathElement::new(
+                    vec![(mark_x, y + LABEL_ROW_PX - 2), (mark_x, top_y)],
+                    RELEASE_COLOUR.mix(0.55).stroke_width(1),
+                ))?;
+            }
         }
-        chart.draw_series(std::iter::once(Text::new(
-            e.id.clone(),
-            (x, 0.98),
-            ("sans-serif", 12).into_font().color(&RELEASE_COLOUR),
-        )))?;
-    }
-    chart
-        .draw_series(DashedLineSeries::new(
-            vec![(0.0, reserve_soc), (end_h, reserve_soc)],
+
+        chart.draw_series(DashedLineSeries::new(
+            vec![(0.0, self.reserve_soc), (self.end_h, self.reserve_soc)],
             8,
             4,
             RESERVE_COLOUR.stroke_width(2),
-        ))?
-        .label(format!("reserve ({reserve_soc})"))
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RESERVE_COLOUR));
-    chart
-        .draw_series(LineSeries::new(
-            baseline.iter().copied(),
+        ))?;
+        chart.draw_series(LineSeries::new(
+            self.baseline.iter().copied(),
             BASELINE_COLOUR.stroke_width(2),
-        ))?
-        .label(format!(
-            "baseline (target {:.2})",
-            result.baseline.target_soc
-        ))
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BASELINE_COLOUR));
-    chart
-        .draw_series(LineSeries::new(
-            plan.iter().copied(),
-            PLAN_COLOUR.stroke_width(2),
-        ))?
-        .label("plan")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], PLAN_COLOUR));
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::LowerLeft)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK.mix(0.4))
-        .draw()?;
-    root.present()?;
-    Ok(())
+        ))?;
+        chart.draw_series(LineSeries::new(
+            self.plan.iter().copied(),
+            PLAN_COLOUR.stroke_width(3),
+        ))?;
+
+        // C-rate labels, in the strip between the axis and the reserve line.
+        let rate_size = 11.0;
+        let rates: Vec<(f64, f64, String)> = charges
+            .iter()
+            .map(|&(from, to, c)| {
+                let label = c_rate_label(c);
+                let (a, _) = chart.backend_coord(&(from, 0.0));
+                let (b, _) = chart.backend_coord(&(to, 0.0));
+                let width = text_width_px(&label, rate_size);
+                (f64::from(a + b) / 2.0, width, label)
+            })
+            .collect();
+        let spans: Vec<(f64, f64)> = rates.iter().map(|r| (r.0, r.1)).collect();
+        let (_, axis_y) = chart.backend_coord(&(0.0, 0.0));
+        for (placement, (_, _, label)) in stagger(&spans, RATE_ROWS, plot_left, plot_right)
+            .into_iter()
+            .zip(&rates)
+        {
+            if let Some((row, centre)) = placement {
+                root.draw(&Text::new(
+                    label.clone(),
+                    (centre.round() as i32, axis_y - 4 - row as i32 * 14),
+                    (FONT, rate_size)
+                        .into_font()
+                        .color(&RGBColor(20, 110, 20))
+                        .pos(Pos::new(HPos::Center, VPos::Bottom)),
+                ))?;
+            }
+        }
+        root.present()?;
+        Ok(())
+    }
+
+    /// The legend, in a row of its own at `top`, outside the plot.
+    fn legend(
+        &self,
+        root: &DrawingArea<SVGBackend<'_>, plotters::coord::Shift>,
+        top: i32,
+    ) -> Result<(), Box<dyn std::error::Error>> {
+        let size = 13.0;
+        let mid = top + LEGEND_PX / 2 - 2;
+        let baseline = &self.result.baseline;
+        let plan_label = match self.result.decisions.target_soc {
+            Some(target) => format!("plan (target {target:.2})"),
+            None => "plan (per group)".to_string(),
+        };
+        let items: [(&str, String); 5] = [
+            ("plan", plan_label),
+            (
+                "baseline",
+                format!(
+                    "baseline (target {:.2}, {})",
+                    baseline.target_soc,
+                    c_rate_label(baseline.c_rate)
+                ),
+            ),
+            ("reserve", format!("reserve ({:.2})", self.reserve_soc)),
+            ("charge", "plan charging, at its C-rate".to_string()),
+            ("release", "group release".to_string()),
+        ];
+        let mut x = MARGIN;
+        for (kind, label) in items {
+            let swatch = [(x, mid), (x + 22, mid)];
+            match kind {
+                "plan" => root.draw(&PathElement::new(swatch, PLAN_COLOUR.stroke_width(3)))?,
+                "baseline" => {
+                    root.draw(&PathElement::new(swatch, BASELINE_COLOUR.stroke_width(2)))?
+                }
+                "reserve" => {
+                    for dash in 0..3 {
+                        let from = x + dash * 8;
+                        root.draw(&PathElement::new(
+                            [(from, mid), (from + 5, mid)],
+                            RESERVE_COLOUR.stroke_width(2),
+                        ))?;
+                    }
+                }
+                "charge" => root.draw(&Rectangle::new(
+                    [(x, mid - 7), (x + 22, mid + 7)],
+                    CHARGE_COLOUR.mix(0.25).filled(),
+                ))?,
+                _ => root.draw(&PathElement::new(
+                    [(x + 11, mid - 8), (x + 11, mid + 8)],
+                    RELEASE_COLOUR.mix(0.7).stroke_width(1),
+                ))?,
+            }
+            root.draw(&Text::new(
+                label.clone(),
+                (x + 28, mid),
+                (FONT, size)
+                    .into_font()
+                    .color(&TEXT_COLOUR)
+                    .pos(Pos::new(HPos::Left, VPos::Center)),
+            ))?;
+            x += 28 + text_width_px(&label, size) as i32 + 18;
+        }
+        Ok(())
+    }
 }
 
 #[cfg(test)]
 mod tests {
-    use super::soc_points;
+    use super::*;
     use crate::model::ScheduleEntry;
 
     #[test]
@@ -157,5 +405,49 @@ mod tests {
             soc_points(&[e]),
             vec![(0.0, 0.8), (1.0, 0.6), (1.5, 0.8), (2.0, 0.8)]
         );
+    }
+
+    /// Labels placed on one row never overlap, none leaves the plot, and a label is
+    /// left out only when every row is taken at its place.
+    #[test]
+    fn staggered_labels_do_not_collide() {
+        // Ten labels 20 px wide, centres 8 px apart: at most one in three fits a row.
+        let labels: Vec<(f64, f64)> = (0..10).map(|i| (100.0 + 8.0 * f64::from(i), 20.0)).collect();
+        let placed = stagger(&labels, 3, 0.0, 1000.0);
+        for row in 0..3 {
+            let spans: Vec<(f64, f64)> = placed
+                .iter()
+                .zip(&labels)
+                .filter_map(|(p, l)| p.filter(|(r, _)| *r == row).map(|(_, c)| (c - l.1 / 2.0, c + l.1 / 2.0)))
+                .collect();
+            for pair in spans.windows(2) {
+                assert!(pair[0].1 + LABEL_GAP_PX <= pair[1].0, "row {row}: {pair:?}");
+            }
+        }
+        assert!(placed.iter().filter(|p| p.is_some()).count() >= 3);
+        assert!(placed.iter().any(|p| p.is_none()), "some are thinned out");
+        // Far apart, all fit on the first row, and edges are respected.
+        let placed = stagger(&[(2.0, 20.0), (500.0, 20.0), (999.0, 20.0)], 3, 0.0, 1000.0);
+        assert_eq!(
+            placed,
+            vec![Some((0, 10.0)), Some((0, 500.0)), Some((0, 990.0))]
+        );
+    }
+
+    #[test]
+    fn c_rates_read_as_c() {
+        assert_eq!(c_rate_label(0.5), "0.5 C");
+        assert_eq!(c_rate_label(2.0), "2 C");
+        assert_eq!(c_rate_label(1.254), "1.25 C");
+    }
+
+    #[test]
+    fn title_is_escaped_and_cut() {
+        let svg = accessible("<svg a=\"1\"><g/></svg>".into(), "<script>x</script>");
+        assert!(svg.starts_with("<svg a=\"1\" role=\"img\""), "{svg}");
+        assert!(svg.contains("&lt;script&gt;x&lt;/script&gt;</title><g/>"), "{svg}");
+        assert!(!svg.contains("<script>"));
+        assert_eq!(truncate("abcdef", 4), "abc…");
+        assert_eq!(truncate("abc", 4), "abc");
     }
 }

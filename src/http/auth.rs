@@ -10,6 +10,7 @@ use std::path::Path;
 use std::sync::Arc;
 
 use anyhow::Context;
+use base64::Engine;
 use axum::extract::{Request, State};
 use axum::http::{header, HeaderMap};
 use axum::middleware::Next;
@@ -138,6 +139,26 @@ fn bearer_key(headers: &HeaderMap) -> Option<&str> {
     let (scheme, key) = value.trim().split_once(' ')?;
     let key = key.trim();
     (scheme.eq_ignore_ascii_case("bearer") && !key.is_empty()).then_some(key)
+}
+
+/// The key a page request (`/ui`) presents: the password of an `Authorization: Basic`
+/// header (the user name is ignored), which is how a browser asks a person for it, or a
+/// bearer key as on the API.
+pub fn page_key(headers: &HeaderMap) -> Option<String> {
+    if let Some(key) = bearer_key(headers) {
+        return Some(key.to_string());
+    }
+    let value = headers.get(header::AUTHORIZATION)?.to_str().ok()?;
+    let (scheme, credentials) = value.trim().split_once(' ')?;
+    if !scheme.eq_ignore_ascii_case("basic") {
+        return None;
+    }
+    let decoded = base64::engine::general_purpose::STANDARD
+        .decode(credentials.trim())
+        .ok()?;
+    let decoded = String::from_utf8(decoded).ok()?;
+    let (_user, password) = decoded.split_once(':')?;
+    (!password.is_empty()).then(|| password.to_string())
 }
 
 /// Middleware of the `/plans` routes when keys are configured: 401 with a
@@ -285,5 +306,24 @@ mod tests {
         assert_eq!(key("Basic abc"), None);
         assert_eq!(key("Bearer "), None);
         assert_eq!(bearer_key(&HeaderMap::new()), None);
+    }
+
+    #[test]
+    fn page_key_is_the_basic_password_or_a_bearer_key() {
+        let key = |v: &str| {
+            let mut h = HeaderMap::new();
+            h.insert(header::AUTHORIZATION, HeaderValue::from_str(v).unwrap());
+            page_key(&h)
+        };
+        // base64("planner:s3cret:with:colons") and base64(":k") and base64("user:")
+        assert_eq!(
+            key("Basic cGxhbm5lcjpzM2NyZXQ6d2l0aDpjb2xvbnM=").as_deref(),
+            Some("s3cret:with:colons")
+        );
+        assert_eq!(key("basic Oms=").as_deref(), Some("k"));
+        assert_eq!(key("Basic dXNlcjo="), None);
+        assert_eq!(key("Basic not base64!"), None);
+        assert_eq!(key("Bearer abc").as_deref(), Some("abc"));
+        assert_eq!(page_key(&HeaderMap::new()), None);
     }
 }

@@ -2,7 +2,8 @@
 //!
 //! Handlers and extractors return [`ApiError`]; [`problem_for_bare_errors`] turns the
 //! few error responses axum and tower make themselves (a 405, a 404 under /docs…) into the
-//! same shape, so that no error leaves the service as plain text.
+//! same shape, so that no error leaves the service as plain text. The pages of `/ui`
+//! answer their own errors as HTML pages (`http::ui`).
 
 use axum::body::Body;
 use axum::extract::{Request, State};
@@ -312,7 +313,12 @@ pub async fn problem_for_bare_errors(
         .headers()
         .get(header::CONTENT_TYPE)
         .is_some_and(|v| v.as_bytes().starts_with(PROBLEM_JSON.as_bytes()));
-    if !(status.is_client_error() || status.is_server_error()) || is_problem {
+    // The pages of /ui answer their errors as pages.
+    let is_page = response
+        .headers()
+        .get(header::CONTENT_TYPE)
+        .is_some_and(|v| v.as_bytes().starts_with(b"text/html"));
+    if !(status.is_client_error() || status.is_server_error()) || is_problem || is_page {
         return response;
     }
     let error = match status {

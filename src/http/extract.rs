@@ -37,16 +37,21 @@ impl FromRequest<AppState> for PlanBody {
                 _ => ApiError::BadRequest(rejection.body_text()),
             }
         })?;
-        let request = model::parse_request(&bytes).map_err(|e| match e {
-            ParseError::Syntax(detail) => ApiError::MalformedJson(detail),
-            ParseError::Invalid(errors) => ApiError::Validation(errors),
-        })?;
-        let request = request.normalized().map_err(ApiError::Validation)?;
         Ok(PlanBody {
-            request,
+            request: parse_plan_request(&bytes)?,
             sha256: hex::encode(Sha256::digest(&bytes)),
         })
     }
+}
+
+/// Parses, validates and normalises a plan request's JSON text (docs/model.md §7):
+/// a 400 when it is not JSON, a 422 that lists every violated field otherwise.
+pub fn parse_plan_request(bytes: &[u8]) -> Result<PlanRequest, ApiError> {
+    let request = model::parse_request(bytes).map_err(|e| match e {
+        ParseError::Syntax(detail) => ApiError::MalformedJson(detail),
+        ParseError::Invalid(errors) => ApiError::Validation(errors),
+    })?;
+    request.normalized().map_err(ApiError::Validation)
 }
 
 /// `application/json`, or any `application/…+json`, with or without parameters.

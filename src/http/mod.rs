@@ -1,6 +1,7 @@
 //! The HTTP layer (docs/api.md): axum routers, one per resource, the extractors,
 //! the one error type (problem+json) and the OpenAPI document generated from the
-//! same types with utoipa.
+//! same types with utoipa; and the pages for people under `/ui` ([`ui`]), which are
+//! not part of the OpenAPI document.
 
 pub mod auth;
 pub mod error;
@@ -8,6 +9,7 @@ pub mod examples;
 pub mod extract;
 pub mod ops;
 pub mod plans;
+pub mod ui;
 
 use std::sync::atomic::AtomicUsize;
 use std::sync::Arc;
@@ -116,7 +118,8 @@ pub fn openapi_json() -> String {
     json
 }
 
-/// The whole application: every route of docs/api.md, Swagger UI at `/docs`, and the layers
+/// The whole application: every route of docs/api.md, the pages of `/ui`, Swagger UI at
+/// `/docs`, and the layers
 /// that give each request a span, metrics, a time limit, a body limit, the API-key
 /// check of `/plans` (when keys are configured) and problem+json errors (a panicking
 /// handler answers a 500 problem).
@@ -124,6 +127,7 @@ pub fn app(state: AppState) -> Router {
     let limits = state.limits;
     let (router, openapi) = api_parts(state.api_keys.clone());
     router
+        .merge(ui::router(state.api_keys.clone()))
         .merge(SwaggerUi::new("/docs").url("/openapi.json", openapi))
         .fallback(not_found)
         .with_state(state)

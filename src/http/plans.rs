@@ -33,6 +33,8 @@ pub const QUEUE_FULL_RETRY_AFTER_S: u64 = 5;
 pub const DEFAULT_PAGE: u32 = 50;
 /// Most plans per page.
 pub const MAX_PAGE: u32 = 500;
+/// `Content-Security-Policy` of `soc.svg`: no scripts, no loads, inline styles only.
+pub const SVG_CSP: &str = "default-src 'none'; style-src 'unsafe-inline'";
 /// Longest Idempotency-Key accepted, in bytes.
 pub const MAX_IDEMPOTENCY_KEY_BYTES: usize = 255;
 
@@ -158,7 +160,27 @@ async fn create_plan(
     body: PlanBody,
 ) -> Result<Response> {
     let idempotency_key = idempotency_key(&headers)?;
-    let mut request = body.request;
+    let record = submit(&state, body.request, idempotency_key, body.sha256).await?;
+    let location = HeaderValue::try_from(format!("/plans/{}", record.id))
+        .map_err(|e| ApiError::Internal(e.to_string()))?;
+    Ok((
+        StatusCode::ACCEPTED,
+        [(header::LOCATION, location)],
+        Json(Plan::from(record)),
+    )
+        .into_response())
+}
+
+/// What `POST /plans` and the request form (`POST /ui/plans`) do with a valid request:
+/// check its webhook target, lower its solver time limit to the server's, and store it
+/// with its job. Returns the plan stored (or the one an earlier request with the same
+/// Idempotency-Key made).
+pub(super) async fn submit(
+    state: &AppState,
+    mut request: PlanRequest,
+    idempotency_key: Option<String>,
+    body_sha256: String,
+) -> Result<PlanRecord> {
     if let Some(notify) = &request.notify {
         state.webhooks.check(&notify.url).map_err(|message| {
             ApiError::Validation(vec![FieldError {
@@ -172,7 +194,7 @@ async fn create_plan(
     let new = NewPlan {
         request,
         idempotency_key,
-        body_sha256: body.sha256,
+        body_sha256,
     };
     let record = match state.store.enqueue(new, state.queue_capacity).await? {
         Enqueued::Created(record) => {
@@ -189,14 +211,7 @@ async fn create_plan(
         }
     };
     tracing::Span::current().record("plan_id", record.id.as_str());
-    let location = HeaderValue::try_from(format!("/plans/{}", record.id))
-        .map_err(|e| ApiError::Internal(e.to_string()))?;
-    Ok((
-        StatusCode::ACCEPTED,
-        [(header::LOCATION, location)],
-        Json(Plan::from(record)),
-    )
-        .into_response())
+    Ok(record)
 }
 
 fn idempotency_key(headers: &HeaderMap) -> Result<Option<String>> {
@@ -283,14 +298,14 @@ async fn list_plans(
 }
 
 /// Cursors are opaque to clients: the last id of the page, base64url-encoded.
-fn encode_cursor(id: &str) -> String {
+pub(super) fn encode_cursor(id: &str) -> String {
     URL_SAFE_NO_PAD.encode(id)
 }
 
 /// Any base64url text is a cursor: it decodes (trailing bits ignored, bytes that
 /// are not UTF-8 replaced) to the id the page starts below, so a cursor this
 /// service did not give out yields a page too, never an error. Other text is 400.
-fn decode_cursor(cursor: &str) -> Result<String> {
+pub(super) fn decode_cursor(cursor: &str) -> Result<String> {
     const LENIENT: GeneralPurpose = GeneralPurpose::new(
         &alphabet::URL_SAFE,
         GeneralPurposeConfig::new()
@@ -313,7 +328,7 @@ fn decode_cursor(cursor: &str) -> Result<String> {
         .map_err(|_| ApiError::BadRequest("cursor is not base64url text".into()))
 }
 
-async fn find(state: &AppState, id: &str) -> Result<PlanRecord> {
+pub(super) async fn find(state: &AppState, id: &str) -> Result<PlanRecord> {
     tracing::Span::current().record("plan_id", id);
     state
         .store
@@ -521,5 +536,15 @@ async fn soc_chart(State(state): State<AppState>, Path(id): Path<String>) -> Res
     let title = record.label.as_deref().unwrap_or(&record.id);
     let svg = crate::svg::soc_chart(result, record.request.vehicle.reserve_soc, title)
         .map_err(ApiError::Internal)?;
-    Ok(([(header::CONTENT_TYPE, "image/svg+xml")], svg).into_response())
+    // The drawing embeds the plan's label (escaped); the policy makes sure that nothing
+    // in it could run or load anything even if it were not.
+    Ok((
+        [
+            (header::CONTENT_TYPE, "image/svg+xml"),
+            (header::CONTENT_SECURITY_POLICY, SVG_CSP),
+            (header::X_CONTENT_TYPE_OPTIONS, "nosniff"),
+        ],
+        svg,
+    )
+        .into_response())
 }

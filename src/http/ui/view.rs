@@ -1,0 +1,768 @@
+//! The pages' templates and what they show, formatted from a [`Plan`]: numbers with
+//! their units, times, statuses. Nothing here decides anything about a plan; it only
+//! says it for a person.
+
+use askama::Template;
+
+use super::REFRESH_S;
+use crate::http::plans::Plan;
+use crate::model::{DecisionMode, FieldError, PlanResult, ScheduleEntry};
+use crate::store::PlanStatus;
+
+/// A number with `digits` significant digits, without an exponent for the sizes a
+/// plan has (fades of a few mAh to lives of thousands of days).
+pub fn sig(x: f64, digits: i32) -> String {
+    if x == 0.0 || !x.is_finite() {
+        return format!("{x}");
+    }
+    let magnitude = x.abs().log10().floor() as i32;
+    let decimals = (digits - 1 - magnitude).clamp(0, 12) as usize;
+    format!("{x:.decimals$}")
+}
+
+/// A whole number with thin spaces between thousands: `4 721`.
+pub fn grouped(x: f64) -> String {
+    let rounded = x.round();
+    let digits = format!("{}", rounded.abs() as u64);
+    let mut out = String::new();
+    for (i, c) in digits.chars().enumerate() {
+        if i > 0 && (digits.len() - i) % 3 == 0 {
+            out.push('\u{2009}');
+        }
+        out.push(c);
+    }
+    if rounded < 0.0 {
+        format!("−{out}")
+    } else {
+        out
+    }
+}
+
+/// A signed figure: `+2 189`, `−12`, `0`.
+fn signed(x: f64, text: String) -> String {
+    if x > 0.0 && text != "0" {
+        format!("+{text}")
+    } else {
+        text
+    }
+}
+
+/// A relative error as a percentage; tiny ones (rounding) in scientific notation.
+pub fn rel_error(x: f64) -> String {
+    let pct = x * 100.0;
+    if pct == 0.0 {
+        "0 %".into()
+    } else if pct.abs() < 1e-3 {
+        format!("{pct:.1e} %")
+    } else {
+        format!("{} %", sig(pct, 3))
+    }
+}
+
+/// An RFC 3339 time as a person reads it, in UTC.
+fn time(t: Option<chrono::DateTime<chrono::Utc>>) -> String {
+    t.map_or_else(
+        || "—".into(),
+        |t| t.format("%Y-%m-%d %H:%M:%S UTC").to_string(),
+    )
+}
+
+/// A duration in s: `0.75 ms`, `3.2 s`, `4 min 10 s`.
+fn duration_s(s: f64) -> String {
+    if s < 1.0 {
+        format!("{} ms", sig(s * 1e3, 3))
+    } else if s < 120.0 {
+        format!("{} s", sig(s, 3))
+    } else {
+        format!("{} min {} s", (s / 60.0).floor(), (s % 60.0).round())
+    }
+}
+
+/// The plan's name for people: its label, or its id.
+fn title(plan: &Plan) -> String {
+    plan.label.clone().unwrap_or_else(|| format!("Plan {}", plan.id))
+}
+
+/// How a status reads and which badge colour it takes.
+#[derive(Debug, Clone)]
+pub struct Status {
+    /// `queued`, `running`, …
+    pub name: &'static str,
+    /// The CSS class of its badge.
+    pub class: &'static str,
+}
+
+impl Status {
+    fn of(status: PlanStatus) -> Status {
+        let class = match status {
+            PlanStatus::Queued => "badge queued",
+            PlanStatus::Running => "badge running",
+            PlanStatus::Succeeded => "badge succeeded",
+            PlanStatus::Failed => "badge failed",
+            PlanStatus::Cancelled => "badge cancelled",
+        };
+        Status {
+            name: status.as_str(),
+            class,
+        }
+    }
+}
+
+/// An option of the list's status filter.
+#[derive(Debug, Clone)]
+pub struct FilterOption {
+    /// The query value; empty for every status.
+    pub value: &'static str,
+    /// What the option says.
+    pub text: &'static str,
+    /// True for the filter in force.
+    pub selected: bool,
+}
+
+/// One row of the plan list.
+#[derive(Debug, Clone)]
+pub struct ListRow {
+    /// The plan page.
+    pub href: String,
+    /// The plan's status.
+    pub status: Status,
+    /// The label, or the id when there is none.
+    pub title: String,
+    /// True when `title` is the id.
+    pub untitled: bool,
+    /// When it was accepted.
+    pub created: String,
+    /// Number of task groups.
+    pub groups: usize,
+    /// Target SOC, `per group`, or `—` before a result.
+    pub target_soc: String,
+    /// Fade saving against the baseline, %.
+    pub fade_saving: String,
+    /// Projected life gained against the baseline, days.
+    pub life_gain: String,
+}
+
+impl ListRow {
+    /// The row of `plan`.
+    pub fn new(plan: &Plan) -> ListRow {
+        let result = plan.result.as_ref();
+        ListRow {
+            href: format!("/ui/plans/{}", plan.id),
+            status: Status::of(plan.status),
+            title: plan.label.clone().unwrap_or_else(|| plan.id.clone()),
+            untitled: plan.label.is_none(),
+            created: time(Some(plan.created_at)),
+            groups: plan.request.task_groups.len(),
+            target_soc: match (result, plan.request.decisions) {
+                (Some(r), _) => r
+                    .decisions
+                    .target_soc
+                    .map_or_else(|| "per group".into(), |s| format!("{s:.2}")),
+                (None, DecisionMode::PerGroup) => "per group".into(),
+                (None, _) => "—".into(),
+            },
+            fade_saving: result.map_or_else(
+                || "—".into(),
+                |r| format!("{} %", sig(r.savings.fade_pct, 3)),
+            ),
+            life_gain: result.map_or_else(
+                || "—".into(),
+                |r| format!("{} d", signed(r.savings.life_days, grouped(r.savings.life_days))),
+            ),
+        }
+    }
+}
+
+/// `GET /ui/plans`.
+#[derive(Template)]
+#[template(path = "ui/list.html")]
+pub struct ListPage {
+    /// The rows of this page.
+    pub rows: Vec<ListRow>,
+    /// The status filter's options.
+    pub filter: Vec<FilterOption>,
+    /// The status filtered on, for the caption.
+    pub filtered: Option<&'static str>,
+    /// The next page, when there is one.
+    pub next: Option<String>,
+    /// True past the first page (a link back to it is shown).
+    pub paged: bool,
+}
+
+impl ListPage {
+    /// The list page of `rows`, filtered by `status`.
+    pub fn new(
+        rows: Vec<ListRow>,
+        status: Option<PlanStatus>,
+        next: Option<String>,
+        paged: bool,
+    ) -> ListPage {
+        let mut filter = vec![FilterOption {
+            value: "",
+            text: "all statuses",
+            selected: status.is_none(),
+        }];
+        filter.extend(PlanStatus::ALL.into_iter().map(|s| FilterOption {
+            value: s.as_str(),
+            text: s.as_str(),
+            selected: status == Some(s),
+        }));
+        ListPage {
+            rows,
+            filter,
+            filtered: status.map(PlanStatus::as_str),
+            next,
+            paged,
+        }
+    }
+}
+
+/// A figure of the summary: a name, a value, and a line under it.
+#[derive(Debug, Clone)]
+pub struct Stat {
+    /// The element id, for tests and for links.
+    pub id: &'static str,
+    /// What it is.
+    pub name: &'static str,
+    /// The value with its unit.
+    pub value: String,
+    /// A short comparison or explanation.
+    pub note: String,
+    /// CSS class: `good` for a saving, empty otherwise.
+    pub tone: &'static str,
+}
+
+/// A row of the plan-against-baseline table.
+#[derive(Debug, Clone)]
+pub struct CompareRow {
+    /// What the row measures, with its unit.
+    pub name: String,
+    /// True for a sub-row (a term of the row above).
+    pub part: bool,
+    /// The plan's figure.
+    pub plan: String,
+    /// The baseline's figure.
+    pub baseline: String,
+    /// The saving, when the row has one.
+    pub saving: String,
+}
+
+/// A name and a value of the solver statistics, the approximation errors or the
+/// delivery.
+#[derive(Debug, Clone)]
+pub struct Fact {
+    /// What it is, with its unit.
+    pub name: &'static str,
+    /// Its value.
+    pub value: String,
+}
+
+fn fact(name: &'static str, value: String) -> Fact {
+    Fact { name, value }
+}
+
+/// The headers of the schedule table: every column of `schedule`, with its unit.
+pub const SCHEDULE_HEADERS: [&str; 12] = [
+    "group",
+    "release (s)",
+    "start (s)",
+    "delay (s)",
+    "drive (s)",
+    "charge (s)",
+    "idle (s)",
+    "speed (m/s)",
+    "C-rate (1/h)",
+    "SOC at start",
+    "SOC after tasks",
+    "SOC after charge",
+];
+
+/// The cells of one schedule row, in the order of [`SCHEDULE_HEADERS`].
+fn schedule_row(e: &ScheduleEntry) -> Vec<String> {
+    vec![
+        e.id.clone(),
+        grouped(e.release_s),
+        grouped(e.start_s),
+        grouped(e.delay_s),
+        grouped(e.drive_s),
+        grouped(e.charge_s),
+        grouped(e.idle_s),
+        format!("{:.3}", e.speed_mps),
+        e.c_rate.map_or_else(|| "—".into(), |c| format!("{c:.2}")),
+        format!("{:.3}", e.soc_start),
+        format!("{:.3}", e.soc_after_tasks),
+        format!("{:.3}", e.soc_after_charge),
+    ]
+}
+
+/// What a succeeded plan shows.
+#[derive(Debug, Clone)]
+pub struct ResultView {
+    /// The verdict in one sentence.
+    pub verdict: String,
+    /// The headline figures.
+    pub stats: Vec<Stat>,
+    /// Plan against baseline.
+    pub compare: Vec<CompareRow>,
+    /// The SOC chart (SVG markup drawn by `crate::svg`, every text in it escaped).
+    pub chart: String,
+    /// The plan's schedule.
+    pub schedule: Vec<Vec<String>>,
+    /// The baseline's schedule.
+    pub baseline_schedule: Vec<Vec<String>>,
+    /// True when the baseline's target was raised or lowered to be feasible.
+    pub baseline_adjusted: bool,
+    /// Solver statistics.
+    pub solver: Vec<Fact>,
+    /// Approximation errors.
+    pub approximation: Vec<Fact>,
+}
+
+/// The range of a per-group figure, `0.45–0.62`, or its single value.
+fn range(values: impl Iterator<Item = f64>, digits: usize) -> String {
+    let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+        (lo.min(v), hi.max(v))
+    });
+    if !lo.is_finite() {
+        return "—".into();
+    }
+    let (lo, hi) = (format!("{lo:.digits$}"), format!("{hi:.digits$}"));
+    if lo == hi {
+        lo
+    } else {
+        format!("{lo}–{hi}")
+    }
+}
+
+impl ResultView {
+    fn new(plan: &Plan, result: &PlanResult) -> Result<ResultView, String> {
+        let base = &result.baseline;
+        let est = &result.estimate;
+        let saving = &result.savings;
+        let charging = || result.schedule.iter().filter(|e| e.charge_s > 0.0);
+        let (target, speed, c_rate) = match (
+            result.decisions.target_soc,
+            result.decisions.speed_mps,
+            result.decisions.c_rate,
+        ) {
+            (Some(s), Some(v), Some(c)) => (
+                format!("{s:.2}"),
+                format!("{v:.2} m/s"),
+                format!("{c:.2} C"),
+            ),
+            _ => (
+                format!(
+                    "{} (per group)",
+                    range(charging().map(|e| e.soc_after_charge), 2)
+                ),
+                format!(
+                    "{} m/s (per group)",
+                    range(result.schedule.iter().map(|e| e.speed_mps), 2)
+                ),
+                format!(
+                    "{} C (per group)",
+                    range(charging().filter_map(|e| e.c_rate), 2)
+                ),
+            ),
+        };
+        let per_group = result.decisions.target_soc.is_none();
+        let verdict = format!(
+            "This plan {} {} % of the battery fade of the baseline, and the battery is projected to last {} days {} ({} against {} days).",
+            if saving.fade_pct >= 0.0 { "saves" } else { "costs" },
+            sig(saving.fade_pct.abs(), 3),
+            grouped(saving.life_days.abs()),
+            if saving.life_days >= 0.0 { "longer" } else { "shorter" },
+            grouped(est.projected_life_days),
+            grouped(base.estimate.projected_life_days),
+        );
+        let tone = |x: f64| if x > 0.0 { "good" } else { "" };
+        let stats = vec![
+            Stat {
+                id: "target-soc",
+                name: "Target SOC",
+                value: if per_group { "per group".into() } else { target.clone() },
+                note: if per_group {
+                    format!("{target}; baseline {:.2}", base.target_soc)
+                } else {
+                    format!("baseline {:.2}", base.target_soc)
+                },
+                tone: "",
+            },
+            Stat {
+                id: "speed",
+                name: "Speed",
+                value: if per_group { "per group".into() } else { speed.clone() },
+                note: if per_group {
+                    speed.clone()
+                } else {
+                    format!("baseline {:.2} m/s", base.speed_mps)
+                },
+                tone: "",
+            },
+            Stat {
+                id: "c-rate",
+                name: "Charge C-rate",
+                value: if per_group { "per group".into() } else { c_rate.clone() },
+                note: if per_group {
+                    c_rate.clone()
+                } else {
+                    format!("baseline {:.2} C", base.c_rate)
+                },
+                tone: "",
+            },
+            Stat {
+                id: "fade-saving",
+                name: "Fade saving",
+                value: format!("{} %", sig(saving.fade_pct, 3)),
+                note: format!("objective {} %", sig(saving.objective_pct, 3)),
+                tone: tone(saving.fade_pct),
+            },
+            Stat {
+                id: "life",
+                name: "Projected life",
+                value: format!("{} days", grouped(est.projected_life_days)),
+                note: format!(
+                    "{} days against the baseline",
+                    signed(saving.life_days, grouped(saving.life_days))
+                ),
+                tone: tone(saving.life_days),
+            },
+        ];
+        let ah = |x: f64| sig(x, 4);
+        let row = |name: &str, part: bool, plan: String, baseline: String, saving: String| {
+            CompareRow {
+                name: name.to_string(),
+                part,
+                plan,
+                baseline,
+                saving,
+            }
+        };
+        let compare = vec![
+            row(
+                "Target SOC (fraction)",
+                false,
+                target,
+                format!(
+                    "{:.2}{}",
+                    base.target_soc,
+                    if base.adjusted { " (adjusted)" } else { "" }
+                ),
+                String::new(),
+            ),
+            row(
+                "Speed (m/s)",
+                false,
+                speed.replace(" m/s", ""),
+                format!("{:.2}", base.speed_mps),
+                String::new(),
+            ),
+            row(
+                "C-rate (1/h)",
+                false,
+                c_rate.replace(" C", ""),
+                format!("{:.2}", base.c_rate),
+                String::new(),
+            ),
+            row(
+                "Exact objective (Ah)",
+                false,
+                ah(result.objective.total_ah),
+                ah(base.objective.total_ah),
+                format!("{} %", sig(saving.objective_pct, 3)),
+            ),
+            row(
+                "charge term (Ah)",
+                true,
+                ah(result.objective.charge_ah),
+                ah(base.objective.charge_ah),
+                String::new(),
+            ),
+            row(
+                "calendar term (Ah)",
+                true,
+                ah(result.objective.calendar_ah),
+                ah(base.objective.calendar_ah),
+                String::new(),
+            ),
+            row(
+                "delay term (Ah)",
+                true,
+                ah(result.objective.delay_ah),
+                ah(base.objective.delay_ah),
+                String::new(),
+            ),
+            row(
+                "Estimated fade (Ah)",
+                false,
+                ah(est.total_fade_ah),
+                ah(base.estimate.total_fade_ah),
+                format!("{} %", sig(saving.fade_pct, 3)),
+            ),
+            row(
+                "cycling (Ah)",
+                true,
+                ah(est.cycle_fade_ah),
+                ah(base.estimate.cycle_fade_ah),
+                String::new(),
+            ),
+            row(
+                "calendar (Ah)",
+                true,
+                ah(est.calendar_fade_ah),
+                ah(base.estimate.calendar_fade_ah),
+                String::new(),
+            ),
+            row(
+                "of capacity (%)",
+                true,
+                sig(est.total_fade_pct, 4),
+                sig(base.estimate.total_fade_pct, 4),
+                String::new(),
+            ),
+            row(
+                "Projected life (days)",
+                false,
+                grouped(est.projected_life_days),
+                grouped(base.estimate.projected_life_days),
+                format!("{} d", signed(saving.life_days, grouped(saving.life_days))),
+            ),
+            row(
+                "Total delay (s)",
+                false,
+                grouped(est.total_delay_s),
+                grouped(base.estimate.total_delay_s),
+                String::new(),
+            ),
+        ];
+        let s = &result.solver;
+        let solver = vec![
+            fact("status", format!("{:?}", s.status).to_lowercase().replace("timelimit", "time limit")),
+            fact("stopped by", s.stopped_by.as_str().replace('_', " ")),
+            fact("MILP objective (Ah)", sig(s.objective_ah, 6)),
+            fact("best bound (Ah)", sig(s.best_bound_ah, 6)),
+            fact("MIP gap", rel_error(s.mip_gap)),
+            fact("build (ms)", sig(s.build_ms, 3)),
+            fact("HiGHS solve (ms)", sig(s.solve_ms, 3)),
+            fact("polish (ms)", sig(s.polish_ms, 3)),
+            fact("total (ms)", sig(s.total_ms, 3)),
+            fact("polish rounds", s.polish_rounds.to_string()),
+            fact("variables", s.variables.to_string()),
+            fact("binaries", s.binaries.to_string()),
+            fact("constraints", s.constraints.to_string()),
+        ];
+        let a = &result.approximation;
+        let approximation = vec![
+            fact("drive time", rel_error(a.drive_time_rel_error)),
+            fact("charge time", rel_error(a.charge_time_rel_error)),
+            fact("charge term", rel_error(a.charge_rel_error)),
+            fact("SOC × time products", rel_error(a.product_rel_error)),
+            fact("objective", rel_error(a.objective_rel_error)),
+        ];
+        let chart = crate::svg::soc_chart(
+            result,
+            plan.request.vehicle.reserve_soc,
+            plan.label.as_deref().unwrap_or(&plan.id),
+        )?;
+        Ok(ResultView {
+            verdict,
+            stats,
+            compare,
+            chart,
+            schedule: result.schedule.iter().map(schedule_row).collect(),
+            baseline_schedule: base.schedule.iter().map(schedule_row).collect(),
+            baseline_adjusted: base.adjusted,
+            solver,
+            approximation,
+        })
+    }
+}
+
+/// `GET /ui/plans/{id}`.
+#[derive(Template)]
+#[template(path = "ui/plan.html")]
+pub struct PlanPage {
+    /// The plan's id.
+    pub id: String,
+    /// Its label, or `Plan {id}`.
+    pub title: String,
+    /// Its status.
+    pub status: Status,
+    /// `paper` or `per group`.
+    pub mode: &'static str,
+    /// Number of task groups.
+    pub groups: usize,
+    /// Accepted, started, finished.
+    pub created: String,
+    /// When the latest attempt started.
+    pub started: String,
+    /// When it ended.
+    pub finished: String,
+    /// How long the solve took, once finished.
+    pub took: Option<String>,
+    /// Seconds between refreshes while the plan is not final.
+    pub refresh_s: Option<u32>,
+    /// Where a running solve is.
+    pub progress: Option<String>,
+    /// Why there is no plan: (code, detail).
+    pub error: Option<(String, String)>,
+    /// The result, once succeeded.
+    pub result: Option<ResultView>,
+    /// Why the result could not be drawn, if it could not.
+    pub result_error: Option<String>,
+    /// The request as normalised, pretty JSON.
+    pub request_json: String,
+    /// The webhook delivery, when the request has `notify`.
+    pub notify: Vec<Fact>,
+    /// The columns of the schedule tables.
+    pub headers: [&'static str; 12],
+}
+
+impl PlanPage {
+    /// The page of `plan`.
+    pub fn new(plan: &Plan) -> PlanPage {
+        let (result, result_error) = match plan.result.as_ref().map(|r| ResultView::new(plan, r)) {
+            Some(Ok(view)) => (Some(view), None),
+            Some(Err(e)) => {
+                tracing::error!(error = %e, "drawing a plan's chart failed");
+                (None, Some("The chart could not be drawn; the error was logged.".into()))
+            }
+            None => (None, None),
+        };
+        let took = match (plan.started_at, plan.finished_at) {
+            (Some(a), Some(b)) if b >= a => {
+                Some(duration_s((b - a).num_microseconds().unwrap_or(0) as f64 / 1e6))
+            }
+            _ => None,
+        };
+        let progress = plan.progress.as_ref().map(|p| {
+            let mut text = format!(
+                "{:?}, {} elapsed, {} left of the time limit",
+                p.phase,
+                duration_s(p.elapsed_ms / 1e3),
+                duration_s(p.remaining_ms / 1e3)
+            )
+            .to_lowercase();
+            if let Some(gap) = p.gap {
+                text.push_str(&format!("; gap {}", rel_error(gap)));
+            }
+            text
+        });
+        let notify = plan.notify.as_ref().map_or_else(Vec::new, |n| {
+            vec![
+                fact("URL", n.url.clone()),
+                fact("status", n.status.as_str().to_string()),
+                fact("attempts", n.attempts.to_string()),
+                fact("last error", n.last_error.clone().unwrap_or_else(|| "—".into())),
+                fact("delivered", time(n.delivered_at)),
+            ]
+        });
+        PlanPage {
+            id: plan.id.clone(),
+            title: title(plan),
+            status: Status::of(plan.status),
+            mode: match plan.request.decisions {
+                DecisionMode::Paper => "paper (one target SOC, speed and C-rate)",
+                DecisionMode::PerGroup => "per group (a target SOC, speed and C-rate for each group)",
+            },
+            groups: plan.request.task_groups.len(),
+            created: time(Some(plan.created_at)),
+            started: time(plan.started_at),
+            finished: time(plan.finished_at),
+            took,
+            refresh_s: (!plan.status.is_final()).then_some(REFRESH_S),
+            progress,
+            error: plan.error.as_ref().map(|p| {
+                (
+                    p.code
+                        .map(|c| format!("{c:?}"))
+                        .unwrap_or_default(),
+                    p.detail.clone().unwrap_or_default(),
+                )
+            }),
+            result,
+            result_error,
+            request_json: serde_json::to_string_pretty(&plan.request).unwrap_or_default(),
+            notify,
+            headers: SCHEDULE_HEADERS,
+        }
+    }
+}
+
+/// `GET /ui/plans/new`, and the form again after an invalid request.
+#[derive(Template)]
+#[template(path = "ui/new.html")]
+pub struct FormPage {
+    /// The request text, as sent (or the example).
+    pub text: String,
+    /// A message about the whole request (not JSON, queue full, …).
+    pub message: Option<String>,
+    /// Every violated field, by its path.
+    pub errors: Vec<FieldError>,
+    /// The name of the textarea.
+    pub field: &'static str,
+}
+
+impl FormPage {
+    /// The form holding `text`.
+    pub fn new(text: String, message: Option<String>, errors: Vec<FieldError>) -> FormPage {
+        FormPage {
+            text,
+            message,
+            errors,
+            field: super::REQUEST_FIELD,
+        }
+    }
+}
+
+/// An error, as a page.
+#[derive(Template)]
+#[template(path = "ui/error.html")]
+pub struct ErrorPage {
+    /// The status's reason phrase.
+    pub title: String,
+    /// The status code.
+    pub status: u16,
+    /// What happened and what to do.
+    pub detail: String,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn numbers_read_well() {
+        assert_eq!(sig(0.010002406, 4), "0.01000");
+        assert_eq!(sig(0.0013941805, 4), "0.001394");
+        assert_eq!(sig(29.0610296, 3), "29.1");
+        assert_eq!(sig(4720.78, 3), "4721");
+        assert_eq!(grouped(4720.786), "4\u{2009}721");
+        assert_eq!(grouped(2188.84), "2\u{2009}189");
+        assert_eq!(grouped(-1234567.0), "−1\u{2009}234\u{2009}567");
+        assert_eq!(grouped(12.0), "12");
+        assert_eq!(signed(2188.84, grouped(2188.84)), "+2\u{2009}189");
+        assert_eq!(signed(0.0, grouped(0.0)), "0");
+        assert_eq!(rel_error(0.0), "0 %");
+        assert_eq!(rel_error(0.0104), "1.04 %");
+        assert_eq!(rel_error(1.63e-16), "1.6e-14 %");
+        assert_eq!(range([0.5, 0.62, 0.45].into_iter(), 2), "0.45–0.62");
+        assert_eq!(range([0.5, 0.5].into_iter(), 2), "0.50");
+    }
+
+    #[test]
+    fn the_example_plan_reads_as_the_paper_says() {
+        let plan = crate::http::examples::plan();
+        let page = PlanPage::new(&plan);
+        let result = page.result.as_ref().unwrap();
+        let stat = |id: &str| result.stats.iter().find(|s| s.id == id).unwrap().value.clone();
+        assert_eq!(stat("target-soc"), "0.59");
+        assert_eq!(stat("c-rate"), "0.50 C");
+        assert_eq!(stat("speed"), "1.61 m/s");
+        assert_eq!(result.schedule.len(), 5);
+        assert_eq!(result.schedule[0].len(), SCHEDULE_HEADERS.len());
+        let html = page.render().unwrap();
+        assert!(html.contains("<svg"), "the chart is inline");
+        assert!(!html.contains("http-equiv=\"refresh\""), "a final plan does not refresh");
+    }
+}
