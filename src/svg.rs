@@ -33,7 +33,7 @@ const LEGEND_PX: i32 = 24;
 /// Most rows of group labels above the plot; a label that fits in none is left out.
 pub const LABEL_ROWS: usize = 3;
 /// Height of one row of group labels, px.
-const LABEL_ROW_PX: i32 = 15;
+const LABEL_ROW_PX: i32 = 17;
 /// Width of the y-axis label area, px.
 const Y_AXIS_PX: i32 = 60;
 /// Height of the x-axis label area, px.
@@ -63,18 +63,26 @@ pub fn soc_points(schedule: &[ScheduleEntry]) -> Vec<(f64, f64)> {
     points.into_iter().map(|(t, s)| (t / 3600.0, s)).collect()
 }
 
-/// Estimated width in px of `text` at `size_px`: sans-serif glyphs average a little
-/// over half the font size. Used only to keep labels apart, with [`LABEL_GAP_PX`]
-/// to spare.
-fn text_width_px(text: &str, size_px: f64) -> f64 {
-    text.chars().count() as f64 * size_px * 0.6
+/// plotters' SVG backend writes a font of size `s` as `font-size` `s / 1.24`.
+const FONT_SCALE: f64 = 1.24;
+
+/// Estimated width in px of `text` in a plotters font of size `size`: sans-serif
+/// glyphs (DejaVu Sans, the widest common one) average about 0.52 em. Used only to keep
+/// labels apart, with [`LABEL_GAP_PX`] to spare.
+fn text_width_px(text: &str, size: f64) -> f64 {
+    text.chars().count() as f64 * size / FONT_SCALE * 0.55
 }
 
 /// Assigns each label, given as (centre x, width) in px and sorted by centre, to the
 /// first of `rows` rows where it does not overlap the label before it on that row;
 /// `None` when it fits in none (it is left out). Labels are kept inside
 /// `[left, right]`: the returned centre is shifted in from an edge when needed.
-pub fn stagger(labels: &[(f64, f64)], rows: usize, left: f64, right: f64) -> Vec<Option<(usize, f64)>> {
+pub fn stagger(
+    labels: &[(f64, f64)],
+    rows: usize,
+    left: f64,
+    right: f64,
+) -> Vec<Option<(usize, f64)>> {
     let mut row_end = vec![f64::NEG_INFINITY; rows];
     labels
         .iter()
@@ -82,7 +90,9 @@ pub fn stagger(labels: &[(f64, f64)], rows: usize, left: f64, right: f64) -> Vec
             let half = width / 2.0;
             let centre = centre.max(left + half).min(right - half);
             let start = centre - half;
-            let row = row_end.iter().position(|&end| end + LABEL_GAP_PX <= start)?;
+            let row = row_end
+                .iter()
+                .position(|&end| end + LABEL_GAP_PX <= start)?;
             row_end[row] = centre + half;
             Some((row, centre))
         })
@@ -180,19 +190,19 @@ impl Chart<'_> {
         root.draw(&Text::new(
             format!("State of charge: {}", truncate(self.title, TITLE_CHARS)),
             (MARGIN, MARGIN),
-            (FONT, 20.0)
+            (FONT, 24.0)
                 .into_font()
                 .style(FontStyle::Bold)
                 .color(&TEXT_COLOUR),
         ))?;
-        self.legend(&root, MARGIN + TITLE_PX)?;
+        let legend_bottom = self.legend(&root, MARGIN + TITLE_PX)?;
 
         // Group labels: placed in px before the plot is built, so that the plot starts
         // below the rows they need.
         let plot_left = f64::from(MARGIN + Y_AXIS_PX);
         let plot_right = f64::from(WIDTH as i32 - MARGIN);
         let to_px = |t_h: f64| plot_left + t_h / self.end_h * (plot_right - plot_left);
-        let label_size = 12.0;
+        let label_size = 15.0;
         let labels: Vec<(f64, f64)> = self
             .result
             .schedule
@@ -205,8 +215,13 @@ impl Chart<'_> {
             })
             .collect();
         let placed = stagger(&labels, LABEL_ROWS, plot_left, plot_right);
-        let rows_used = placed.iter().flatten().map(|(r, _)| r + 1).max().unwrap_or(0);
-        let labels_top = MARGIN + TITLE_PX + LEGEND_PX + 4;
+        let rows_used = placed
+            .iter()
+            .flatten()
+            .map(|(r, _)| r + 1)
+            .max()
+            .unwrap_or(0);
+        let labels_top = legend_bottom + 4;
         let plot_top = labels_top + rows_used as i32 * LABEL_ROW_PX + 6;
 
         let area = root.margin(plot_top as u32, MARGIN as u32, MARGIN as u32, MARGIN as u32);
@@ -218,8 +233,8 @@ impl Chart<'_> {
             .configure_mesh()
             .x_desc("time since plan start (h)")
             .y_desc("SOC (fraction of capacity)")
-            .label_style(text(13.0))
-            .axis_desc_style(text(14.0))
+            .label_style(text(15.0))
+            .axis_desc_style(text(16.0))
             .y_label_formatter(&|y| format!("{y:.1}"))
             .light_line_style(WHITE.mix(0.0))
             .bold_line_style(BLACK.mix(0.08))
@@ -281,7 +296,7 @@ impl Chart<'_> {
         ))?;
 
         // C-rate labels, in the strip between the axis and the reserve line.
-        let rate_size = 11.0;
+        let rate_size = 14.0;
         let rates: Vec<(f64, f64, String)> = charges
             .iter()
             .map(|&(from, to, c)| {
@@ -301,7 +316,7 @@ impl Chart<'_> {
             if let Some((row, centre)) = placement {
                 root.draw(&Text::new(
                     label.clone(),
-                    (centre.round() as i32, axis_y - 4 - row as i32 * 14),
+                    (centre.round() as i32, axis_y - 4 - row as i32 * 16),
                     (FONT, rate_size)
                         .into_font()
                         .color(&RGBColor(20, 110, 20))
@@ -313,14 +328,15 @@ impl Chart<'_> {
         Ok(())
     }
 
-    /// The legend, in a row of its own at `top`, outside the plot.
+    /// The legend, in rows of its own from `top`, outside the plot (a second row when
+    /// the items do not fit in one); returns the y of its bottom.
     fn legend(
         &self,
         root: &DrawingArea<SVGBackend<'_>, plotters::coord::Shift>,
         top: i32,
-    ) -> Result<(), Box<dyn std::error::Error>> {
-        let size = 13.0;
-        let mid = top + LEGEND_PX / 2 - 2;
+    ) -> Result<i32, Box<dyn std::error::Error>> {
+        let size = 16.0;
+        let mut mid = top + LEGEND_PX / 2 - 2;
         let baseline = &self.result.baseline;
         let plan_label = match self.result.decisions.target_soc {
             Some(target) => format!("plan (target {target:.2})"),
@@ -336,12 +352,17 @@ impl Chart<'_> {
                     c_rate_label(baseline.c_rate)
                 ),
             ),
-            ("reserve", format!("reserve ({:.2})", self.reserve_soc)),
-            ("charge", "plan charging, at its C-rate".to_string()),
+            ("reserve", format!("reserve {:.2}", self.reserve_soc)),
+            ("charge", "plan charging, C-rate".to_string()),
             ("release", "group release".to_string()),
         ];
         let mut x = MARGIN;
         for (kind, label) in items {
+            let width = 28 + text_width_px(&label, size) as i32;
+            if x > MARGIN && x + width > WIDTH as i32 - MARGIN {
+                x = MARGIN;
+                mid += LEGEND_PX;
+            }
             let swatch = [(x, mid), (x + 22, mid)];
             match kind {
                 "plan" => root.draw(&PathElement::new(swatch, PLAN_COLOUR.stroke_width(3)))?,
@@ -374,9 +395,9 @@ impl Chart<'_> {
                     .color(&TEXT_COLOUR)
                     .pos(Pos::new(HPos::Left, VPos::Center)),
             ))?;
-            x += 28 + text_width_px(&label, size) as i32 + 18;
+            x += width + 20;
         }
-        Ok(())
+        Ok(mid - LEGEND_PX / 2 + 2 + LEGEND_PX)
     }
 }
 
@@ -412,13 +433,18 @@ mod tests {
     #[test]
     fn staggered_labels_do_not_collide() {
         // Ten labels 20 px wide, centres 8 px apart: at most one in three fits a row.
-        let labels: Vec<(f64, f64)> = (0..10).map(|i| (100.0 + 8.0 * f64::from(i), 20.0)).collect();
+        let labels: Vec<(f64, f64)> = (0..10)
+            .map(|i| (100.0 + 8.0 * f64::from(i), 20.0))
+            .collect();
         let placed = stagger(&labels, 3, 0.0, 1000.0);
         for row in 0..3 {
             let spans: Vec<(f64, f64)> = placed
                 .iter()
                 .zip(&labels)
-                .filter_map(|(p, l)| p.filter(|(r, _)| *r == row).map(|(_, c)| (c - l.1 / 2.0, c + l.1 / 2.0)))
+                .filter_map(|(p, l)| {
+                    p.filter(|(r, _)| *r == row)
+                        .map(|(_, c)| (c - l.1 / 2.0, c + l.1 / 2.0))
+                })
                 .collect();
             for pair in spans.windows(2) {
                 assert!(pair[0].1 + LABEL_GAP_PX <= pair[1].0, "row {row}: {pair:?}");
@@ -445,7 +471,10 @@ mod tests {
     fn title_is_escaped_and_cut() {
         let svg = accessible("<svg a=\"1\"><g/></svg>".into(), "<script>x</script>");
         assert!(svg.starts_with("<svg a=\"1\" role=\"img\""), "{svg}");
-        assert!(svg.contains("&lt;script&gt;x&lt;/script&gt;</title><g/>"), "{svg}");
+        assert!(
+            svg.contains("&lt;script&gt;x&lt;/script&gt;</title><g/>"),
+            "{svg}"
+        );
         assert!(!svg.contains("<script>"));
         assert_eq!(truncate("abcdef", 4), "abc…");
         assert_eq!(truncate("abc", 4), "abc");

@@ -119,13 +119,11 @@ impl Browser {
                 ],
             }),
         );
-        let client = ClientBuilder::new(
-            hyper_util::client::legacy::connect::HttpConnector::new(),
-        )
-        .capabilities(capabilities)
-        .connect(&base)
-        .await
-        .expect("a Chromium session");
+        let client = ClientBuilder::new(hyper_util::client::legacy::connect::HttpConnector::new())
+            .capabilities(capabilities)
+            .connect(&base)
+            .await
+            .expect("a Chromium session");
         browser.client = Some(client);
         browser
     }
@@ -160,14 +158,20 @@ impl Browser {
     }
 
     async fn path(&self) -> String {
-        self.client().current_url().await.unwrap().path().to_string()
+        self.client()
+            .current_url()
+            .await
+            .unwrap()
+            .path()
+            .to_string()
     }
 
     async fn js(&self, script: &str) -> Value {
         self.client().execute(script, Vec::new()).await.unwrap()
     }
 
-    /// A screenshot of the whole page at `width` CSS px, as `name`.png.
+    /// A screenshot of the whole page at `width` CSS px, as `name`.png; the window
+    /// stays at that size (the next screenshot sets its own).
     async fn screenshot(&self, name: &str, width: u32) {
         let c = self.client();
         c.set_window_size(width, 900).await.unwrap();
@@ -190,7 +194,6 @@ impl Browser {
         assert_eq!(inner_w, json!(width), "the viewport of {name}");
         let png = c.screenshot().await.unwrap();
         std::fs::write(self.shots.join(format!("{name}.png")), png).unwrap();
-        c.set_window_size(1280, 900).await.unwrap();
     }
 
     /// A screenshot of one element, as `name`.png.
@@ -259,9 +262,7 @@ fn screenshots_dir() -> PathBuf {
 /// Ten per-group groups whose releases come close together (windows of 10 to 20
 /// minutes among hours): their labels would overlap on one row.
 fn crowded_request() -> String {
-    let windows_s = [
-        7200, 900, 600, 900, 5400, 600, 1200, 600, 7200, 3600,
-    ];
+    let windows_s = [7200, 900, 600, 900, 5400, 600, 1200, 600, 7200, 3600];
     let groups: Vec<Value> = windows_s
         .iter()
         .enumerate()
@@ -304,7 +305,8 @@ async fn a_person_reads_plans_and_requests_one_in_chromium() {
     let base = server.base.clone();
     let paper = server.accept(PAPER_5).await;
     let mut per_group: Value = serde_json::from_str(&per_group_request()).unwrap();
-    per_group["label"] = json!("paper case study, per group: a target SOC, speed and C-rate for each group");
+    per_group["label"] =
+        json!("paper case study, per group: a target SOC, speed and C-rate for each group");
     let per_group = server.accept(&per_group.to_string()).await;
     let crowded = server.accept(&crowded_request()).await;
     let paper_json = server.wait_final(&paper).await;
@@ -317,7 +319,11 @@ async fn a_person_reads_plans_and_requests_one_in_chromium() {
 
     // 1. The list, and the link to paper-5's plan.
     browser.goto(&format!("{base}/ui")).await;
-    assert_eq!(browser.path().await, "/ui/plans", "/ui redirects to the list");
+    assert_eq!(
+        browser.path().await,
+        "/ui/plans",
+        "/ui redirects to the list"
+    );
     let labels = browser.texts("table.plans tbody th a").await;
     assert_eq!(labels.len(), 3, "{labels:?}");
     browser.screenshot("list", 1280).await;
@@ -339,20 +345,32 @@ async fn a_person_reads_plans_and_requests_one_in_chromium() {
         serde_json::from_str(include_str!("../examples/plan-paper-5.json")).unwrap();
     let result = &paper_json["result"];
     let target = result["decisions"]["target_soc"].as_f64().unwrap();
-    let example_target = example["result"]["decisions"]["target_soc"].as_f64().unwrap();
+    let example_target = example["result"]["decisions"]["target_soc"]
+        .as_f64()
+        .unwrap();
     assert!((target - example_target).abs() < 1e-9);
     assert_eq!(browser.text("#target-soc .value").await, "0.59");
-    assert_eq!(browser.text("#target-soc .value").await, format!("{target:.2}"));
+    assert_eq!(
+        browser.text("#target-soc .value").await,
+        format!("{target:.2}")
+    );
     assert_eq!(browser.text("#status").await, "succeeded");
     assert_eq!(browser.text("#plan-title").await, paper5_label());
     let speed = result["decisions"]["speed_mps"].as_f64().unwrap();
-    assert_eq!(browser.text("#speed .value").await, format!("{speed:.2} m/s"));
+    assert_eq!(
+        browser.text("#speed .value").await,
+        format!("{speed:.2} m/s")
+    );
     // The five groups, in the schedule table.
     let groups = browser.texts("#schedule tbody th").await;
     assert_eq!(groups, ["g1", "g2", "g3", "g4", "g5"]);
     assert_eq!(groups.len(), result["schedule"].as_array().unwrap().len());
     let headers = browser.texts("#schedule thead th").await;
-    assert!(headers.contains(&"release (s)".to_string()) && headers.contains(&"speed (m/s)".to_string()), "{headers:?}");
+    assert!(
+        headers.contains(&"release (s)".to_string())
+            && headers.contains(&"speed (m/s)".to_string()),
+        "{headers:?}"
+    );
     // The baseline column, beside the plan's.
     let columns = browser.texts("#compare thead th").await;
     assert_eq!(columns, ["Figure", "Plan", "Baseline", "Saving"]);
@@ -365,15 +383,21 @@ async fn a_person_reads_plans_and_requests_one_in_chromium() {
         .await;
     let gain = result["savings"]["life_days"].as_f64().unwrap().round();
     assert_eq!(
-        life_row.as_str().unwrap().replace('\u{2009}', ""),
+        life_row.as_str().unwrap().replace('\u{202F}', ""),
         format!("+{gain} d")
     );
     // The chart, inline, titled with the label.
     let chart = browser
         .js("const s = document.querySelector('#chart svg'); return [s.querySelector('title').textContent, s.querySelectorAll('polyline, path').length, s.getBoundingClientRect().width]")
         .await;
-    assert!(chart[0].as_str().unwrap().ends_with(&paper5_label()), "{chart}");
-    assert!(chart[1].as_u64().unwrap() >= 3, "the lines are drawn: {chart}");
+    assert!(
+        chart[0].as_str().unwrap().ends_with(&paper5_label()),
+        "{chart}"
+    );
+    assert!(
+        chart[1].as_u64().unwrap() >= 3,
+        "the lines are drawn: {chart}"
+    );
     assert!(chart[2].as_f64().unwrap() > 600.0, "{chart}");
     // No script anywhere, and nothing loaded from elsewhere.
     let loads = browser
@@ -381,22 +405,45 @@ async fn a_person_reads_plans_and_requests_one_in_chromium() {
         .await;
     assert_eq!(loads, json!([0, []]));
     browser.screenshot("plan-paper-5", 1280).await;
-    browser.screenshot("plan-paper-5-phone", 390).await;
     browser.element_screenshot("#chart", "chart-paper-5").await;
+    // At phone width: the whole page, and its parts at full size.
+    browser.screenshot("plan-paper-5-phone", 390).await;
+    for (css, name) in [
+        ("main > .heading", "heading"),
+        ("dl.meta", "meta"),
+        ("ul.stats", "stats"),
+        ("#compare", "compare"),
+        ("#chart", "chart"),
+        ("#schedule", "schedule"),
+    ] {
+        browser
+            .element_screenshot(css, &format!("plan-paper-5-phone-{name}"))
+            .await;
+    }
 
     // The per-group plan and the ten crowded groups: their charts.
     browser.goto(&format!("{base}/ui/plans/{per_group}")).await;
     assert_eq!(browser.text("#target-soc .value").await, "per group");
     browser.screenshot("plan-per-group", 1280).await;
-    browser.element_screenshot("#chart", "chart-per-group").await;
+    browser
+        .element_screenshot("#chart", "chart-per-group")
+        .await;
     browser.goto(&format!("{base}/ui/plans/{crowded}")).await;
     assert_eq!(browser.texts("#schedule tbody th").await.len(), 10);
-    browser.element_screenshot("#chart", "chart-ten-groups").await;
+    browser
+        .element_screenshot("#chart", "chart-ten-groups")
+        .await;
 
     // 3. A request through the form: 303 to its page, which refreshes itself until
     // the plan has succeeded.
     browser.goto(&format!("{base}/ui/plans/new")).await;
-    let prefilled = browser.find("textarea#request").await.prop("value").await.unwrap().unwrap();
+    let prefilled = browser
+        .find("textarea#request")
+        .await
+        .prop("value")
+        .await
+        .unwrap()
+        .unwrap();
     assert_eq!(prefilled, PAPER_5, "prefilled with the paper's case study");
     browser.screenshot("form", 1280).await;
     let request = json!({"label": "form request: two groups", "task_groups": [
@@ -425,7 +472,7 @@ async fn a_person_reads_plans_and_requests_one_in_chromium() {
     // 4. A bad request: the form again, the text kept, the field named.
     let mut bad: Value = serde_json::from_str(PAPER_5).unwrap();
     bad["task_groups"][0]["distance_m"] = json!(-5);
-    let bad = bad.to_string();
+    let bad = serde_json::to_string_pretty(&bad).unwrap();
     let before = server.get("/plans").await.json::<Value>().await.unwrap()["plans"]
         .as_array()
         .unwrap()
@@ -436,7 +483,13 @@ async fn a_person_reads_plans_and_requests_one_in_chromium() {
         browser.texts(".errors code.field").await
     };
     assert_eq!(fields, ["task_groups[0].distance_m"]);
-    let kept = browser.find("textarea#request").await.prop("value").await.unwrap().unwrap();
+    let kept = browser
+        .find("textarea#request")
+        .await
+        .prop("value")
+        .await
+        .unwrap()
+        .unwrap();
     assert_eq!(kept, bad);
     let after = server.get("/plans").await.json::<Value>().await.unwrap()["plans"]
         .as_array()
@@ -447,7 +500,8 @@ async fn a_person_reads_plans_and_requests_one_in_chromium() {
 
     // 5. A label with a script in it: shown as text, not run.
     let hostile = r#"<script>document.title="pwned";window.pwned=1</script><img src=x onerror="window.pwned=2">"#;
-    let request = json!({"label": hostile, "task_groups": [{"distance_m": 5000, "window_s": 7200}]});
+    let request =
+        json!({"label": hostile, "task_groups": [{"distance_m": 5000, "window_s": 7200}]});
     browser.send_form(&base, &request.to_string()).await;
     browser
         .wait_path(|p| p.starts_with("/ui/plans/") && p != "/ui/plans/new" && p != "/ui/plans")
@@ -456,14 +510,21 @@ async fn a_person_reads_plans_and_requests_one_in_chromium() {
     let effects = browser
         .js("return [document.title, typeof window.pwned, document.scripts.length, document.images.length]")
         .await;
-    assert_eq!(effects[0], json!(format!("{hostile} · amr-planner")), "the title is the text");
+    assert_eq!(
+        effects[0],
+        json!(format!("{hostile} · amr-planner")),
+        "the title is the text"
+    );
     assert_eq!(effects[1], json!("undefined"), "no script ran");
     assert_eq!(effects[2], json!(0));
     assert_eq!(effects[3], json!(0));
     browser.goto(&format!("{base}/ui/plans")).await;
     let labels = browser.texts("table.plans tbody th a").await;
     assert!(labels.contains(&hostile.to_string()), "{labels:?}");
-    assert_eq!(browser.js("return typeof window.pwned").await, json!("undefined"));
+    assert_eq!(
+        browser.js("return typeof window.pwned").await,
+        json!("undefined")
+    );
     browser.screenshot("list-after", 1280).await;
 
     // 6. A form on another origin that posts to the service: refused, nothing stored.
@@ -476,7 +537,10 @@ async fn a_person_reads_plans_and_requests_one_in_chromium() {
     browser.find("#go").await.click().await.unwrap();
     browser.wait_path(|p| p == "/ui/plans").await;
     let refusal = browser.text("main").await;
-    assert!(refusal.contains("403") && refusal.contains("another site"), "{refusal}");
+    assert!(
+        refusal.contains("403") && refusal.contains("another site"),
+        "{refusal}"
+    );
     let after = server.get("/plans").await.json::<Value>().await.unwrap()["plans"]
         .as_array()
         .unwrap()

@@ -101,8 +101,7 @@ async fn pages_escape_what_users_wrote_and_send_their_security_headers() {
     assert_eq!(r.status(), 200);
     assert_eq!(r.headers()["content-security-policy"], SVG_CSP);
     assert_eq!(
-        SVG_CSP,
-        "default-src 'none'; style-src 'unsafe-inline'",
+        SVG_CSP, "default-src 'none'; style-src 'unsafe-inline'",
         "the policy API.md names"
     );
     assert_eq!(r.headers()["x-content-type-options"], "nosniff");
@@ -217,7 +216,9 @@ async fn the_form_refuses_cross_origin_posts_and_lists_every_violation() {
 
     // Not JSON: 400, the form again with the parser's message.
     let page = html(
-        post(None, None, form_body("{\"task_groups\": [")).await.unwrap(),
+        post(None, None, form_body("{\"task_groups\": ["))
+            .await
+            .unwrap(),
         400,
     )
     .await;
@@ -269,12 +270,20 @@ async fn an_unfinished_plan_refreshes_itself() {
     let id = server.accept(PAPER_5).await;
     server.wait_for(&id, |s| s == "running").await;
     let path = format!("/ui/plans/{id}");
-    let page = html(server.client.get(server.url(&path)).send().await.unwrap(), 200).await;
+    let page = html(
+        server.client.get(server.url(&path)).send().await.unwrap(),
+        200,
+    )
+    .await;
     assert!(page.contains("<meta http-equiv=\"refresh\" content=\"2\">"));
     assert!(page.contains("<span id=\"status\" class=\"badge running\">running</span>"));
     gate.open();
     server.wait_final(&id).await;
-    let page = html(server.client.get(server.url(&path)).send().await.unwrap(), 200).await;
+    let page = html(
+        server.client.get(server.url(&path)).send().await.unwrap(),
+        200,
+    )
+    .await;
     assert!(!page.contains("http-equiv=\"refresh\""));
     assert!(page.contains("badge succeeded"));
     server.stop().await;

@@ -226,7 +226,10 @@ struct ListPageParams {
 }
 
 /// `GET /ui/plans`: plans newest first, with a status filter and cursor paging.
-async fn list(State(state): State<AppState>, query: Result<QueryParams<ListPageParams>, ApiError>) -> Response {
+async fn list(
+    State(state): State<AppState>,
+    query: Result<QueryParams<ListPageParams>, ApiError>,
+) -> Response {
     let params = match query {
         Ok(QueryParams(params)) => params,
         Err(e) => return api_error_page(e),
@@ -335,7 +338,10 @@ async fn create(State(state): State<AppState>, request: Request) -> Response {
         .get(header::CONTENT_TYPE)
         .and_then(|v| v.to_str().ok())
         .and_then(|v| v.split(';').next())
-        .is_some_and(|v| v.trim().eq_ignore_ascii_case("application/x-www-form-urlencoded"));
+        .is_some_and(|v| {
+            v.trim()
+                .eq_ignore_ascii_case("application/x-www-form-urlencoded")
+        });
     if !is_form {
         return error_page(
             StatusCode::UNSUPPORTED_MEDIA_TYPE,
@@ -381,7 +387,11 @@ async fn create(State(state): State<AppState>, request: Request) -> Response {
         Err(e @ (ApiError::QueueFull { .. } | ApiError::DatabaseUnavailable(_))) => {
             let status = e.status();
             let detail = e.problem().detail.unwrap_or_default();
-            form_again(status, Some(format!("Nothing was stored: {detail}.")), Vec::new())
+            form_again(
+                status,
+                Some(format!("Nothing was stored: {detail}.")),
+                Vec::new(),
+            )
         }
         Err(e) => api_error_page(e),
     }
@@ -403,8 +413,14 @@ mod tests {
     fn same_origin_posts_pass_and_cross_site_ones_do_not() {
         let host = ("host", "127.0.0.1:8080");
         assert_eq!(cross_origin(&headers(&[host])), None, "not a browser");
-        assert_eq!(cross_origin(&headers(&[host, ("sec-fetch-site", "same-origin")])), None);
-        assert_eq!(cross_origin(&headers(&[host, ("sec-fetch-site", "none")])), None);
+        assert_eq!(
+            cross_origin(&headers(&[host, ("sec-fetch-site", "same-origin")])),
+            None
+        );
+        assert_eq!(
+            cross_origin(&headers(&[host, ("sec-fetch-site", "none")])),
+            None
+        );
         assert!(cross_origin(&headers(&[host, ("sec-fetch-site", "cross-site")])).is_some());
         assert!(cross_origin(&headers(&[host, ("sec-fetch-site", "same-site")])).is_some());
         // Sec-Fetch-Site decides when present, whatever Origin says.
@@ -414,7 +430,10 @@ mod tests {
             ("origin", "http://127.0.0.1:8080")
         ]))
         .is_some());
-        assert_eq!(cross_origin(&headers(&[host, ("origin", "http://127.0.0.1:8080")])), None);
+        assert_eq!(
+            cross_origin(&headers(&[host, ("origin", "http://127.0.0.1:8080")])),
+            None
+        );
         assert!(cross_origin(&headers(&[host, ("origin", "http://evil.example")])).is_some());
         assert!(cross_origin(&headers(&[host, ("origin", "null")])).is_some());
         assert!(cross_origin(&headers(&[host, ("origin", "http://127.0.0.1:8081")])).is_some());

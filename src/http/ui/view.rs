@@ -20,14 +20,15 @@ pub fn sig(x: f64, digits: i32) -> String {
     format!("{x:.decimals$}")
 }
 
-/// A whole number with thin spaces between thousands: `4 721`.
+/// A whole number with narrow no-break spaces between thousands (`4 721`), so that
+/// it never breaks across lines.
 pub fn grouped(x: f64) -> String {
     let rounded = x.round();
     let digits = format!("{}", rounded.abs() as u64);
     let mut out = String::new();
     for (i, c) in digits.chars().enumerate() {
         if i > 0 && (digits.len() - i) % 3 == 0 {
-            out.push('\u{2009}');
+            out.push('\u{202F}');
         }
         out.push(c);
     }
@@ -80,7 +81,9 @@ fn duration_s(s: f64) -> String {
 
 /// The plan's name for people: its label, or its id.
 fn title(plan: &Plan) -> String {
-    plan.label.clone().unwrap_or_else(|| format!("Plan {}", plan.id))
+    plan.label
+        .clone()
+        .unwrap_or_else(|| format!("Plan {}", plan.id))
 }
 
 /// How a status reads and which badge colour it takes.
@@ -167,7 +170,12 @@ impl ListRow {
             ),
             life_gain: result.map_or_else(
                 || "—".into(),
-                |r| format!("{} d", signed(r.savings.life_days, grouped(r.savings.life_days))),
+                |r| {
+                    format!(
+                        "{} d",
+                        signed(r.savings.life_days, grouped(r.savings.life_days))
+                    )
+                },
             ),
         }
     }
@@ -380,7 +388,11 @@ impl ResultView {
             Stat {
                 id: "target-soc",
                 name: "Target SOC",
-                value: if per_group { "per group".into() } else { target.clone() },
+                value: if per_group {
+                    "per group".into()
+                } else {
+                    target.clone()
+                },
                 note: if per_group {
                     format!("{target}; baseline {:.2}", base.target_soc)
                 } else {
@@ -391,7 +403,11 @@ impl ResultView {
             Stat {
                 id: "speed",
                 name: "Speed",
-                value: if per_group { "per group".into() } else { speed.clone() },
+                value: if per_group {
+                    "per group".into()
+                } else {
+                    speed.clone()
+                },
                 note: if per_group {
                     speed.clone()
                 } else {
@@ -402,7 +418,11 @@ impl ResultView {
             Stat {
                 id: "c-rate",
                 name: "Charge C-rate",
-                value: if per_group { "per group".into() } else { c_rate.clone() },
+                value: if per_group {
+                    "per group".into()
+                } else {
+                    c_rate.clone()
+                },
                 note: if per_group {
                     c_rate.clone()
                 } else {
@@ -429,15 +449,14 @@ impl ResultView {
             },
         ];
         let ah = |x: f64| sig(x, 4);
-        let row = |name: &str, part: bool, plan: String, baseline: String, saving: String| {
-            CompareRow {
+        let row =
+            |name: &str, part: bool, plan: String, baseline: String, saving: String| CompareRow {
                 name: name.to_string(),
                 part,
                 plan,
                 baseline,
                 saving,
-            }
-        };
+            };
         let compare = vec![
             row(
                 "Target SOC (fraction)",
@@ -537,7 +556,12 @@ impl ResultView {
         ];
         let s = &result.solver;
         let solver = vec![
-            fact("status", format!("{:?}", s.status).to_lowercase().replace("timelimit", "time limit")),
+            fact(
+                "status",
+                format!("{:?}", s.status)
+                    .to_lowercase()
+                    .replace("timelimit", "time limit"),
+            ),
             fact("stopped by", s.stopped_by.as_str().replace('_', " ")),
             fact("MILP objective (Ah)", sig(s.objective_ah, 6)),
             fact("best bound (Ah)", sig(s.best_bound_ah, 6)),
@@ -625,14 +649,17 @@ impl PlanPage {
             Some(Ok(view)) => (Some(view), None),
             Some(Err(e)) => {
                 tracing::error!(error = %e, "drawing a plan's chart failed");
-                (None, Some("The chart could not be drawn; the error was logged.".into()))
+                (
+                    None,
+                    Some("The chart could not be drawn; the error was logged.".into()),
+                )
             }
             None => (None, None),
         };
         let took = match (plan.started_at, plan.finished_at) {
-            (Some(a), Some(b)) if b >= a => {
-                Some(duration_s((b - a).num_microseconds().unwrap_or(0) as f64 / 1e6))
-            }
+            (Some(a), Some(b)) if b >= a => Some(duration_s(
+                (b - a).num_microseconds().unwrap_or(0) as f64 / 1e6,
+            )),
             _ => None,
         };
         let progress = plan.progress.as_ref().map(|p| {
@@ -653,7 +680,10 @@ impl PlanPage {
                 fact("URL", n.url.clone()),
                 fact("status", n.status.as_str().to_string()),
                 fact("attempts", n.attempts.to_string()),
-                fact("last error", n.last_error.clone().unwrap_or_else(|| "—".into())),
+                fact(
+                    "last error",
+                    n.last_error.clone().unwrap_or_else(|| "—".into()),
+                ),
                 fact("delivered", time(n.delivered_at)),
             ]
         });
@@ -663,7 +693,9 @@ impl PlanPage {
             status: Status::of(plan.status),
             mode: match plan.request.decisions {
                 DecisionMode::Paper => "paper (one target SOC, speed and C-rate)",
-                DecisionMode::PerGroup => "per group (a target SOC, speed and C-rate for each group)",
+                DecisionMode::PerGroup => {
+                    "per group (a target SOC, speed and C-rate for each group)"
+                }
             },
             groups: plan.request.task_groups.len(),
             created: time(Some(plan.created_at)),
@@ -674,9 +706,7 @@ impl PlanPage {
             progress,
             error: plan.error.as_ref().map(|p| {
                 (
-                    p.code
-                        .map(|c| format!("{c:?}"))
-                        .unwrap_or_default(),
+                    p.code.map(|c| format!("{c:?}")).unwrap_or_default(),
                     p.detail.clone().unwrap_or_default(),
                 )
             }),
@@ -701,16 +731,23 @@ pub struct FormPage {
     pub errors: Vec<FieldError>,
     /// The name of the textarea.
     pub field: &'static str,
+    /// "1 field is invalid", "3 fields are invalid".
+    pub errors_heading: String,
 }
 
 impl FormPage {
     /// The form holding `text`.
     pub fn new(text: String, message: Option<String>, errors: Vec<FieldError>) -> FormPage {
+        let errors_heading = match errors.len() {
+            1 => "1 field is invalid:".to_string(),
+            n => format!("{n} fields are invalid:"),
+        };
         FormPage {
             text,
             message,
             errors,
             field: super::REQUEST_FIELD,
+            errors_heading,
         }
     }
 }
@@ -737,11 +774,11 @@ mod tests {
         assert_eq!(sig(0.0013941805, 4), "0.001394");
         assert_eq!(sig(29.0610296, 3), "29.1");
         assert_eq!(sig(4720.78, 3), "4721");
-        assert_eq!(grouped(4720.786), "4\u{2009}721");
-        assert_eq!(grouped(2188.84), "2\u{2009}189");
-        assert_eq!(grouped(-1234567.0), "−1\u{2009}234\u{2009}567");
+        assert_eq!(grouped(4720.786), "4\u{202F}721");
+        assert_eq!(grouped(2188.84), "2\u{202F}189");
+        assert_eq!(grouped(-1234567.0), "−1\u{202F}234\u{202F}567");
         assert_eq!(grouped(12.0), "12");
-        assert_eq!(signed(2188.84, grouped(2188.84)), "+2\u{2009}189");
+        assert_eq!(signed(2188.84, grouped(2188.84)), "+2\u{202F}189");
         assert_eq!(signed(0.0, grouped(0.0)), "0");
         assert_eq!(rel_error(0.0), "0 %");
         assert_eq!(rel_error(0.0104), "1.04 %");
@@ -755,7 +792,15 @@ mod tests {
         let plan = crate::http::examples::plan();
         let page = PlanPage::new(&plan);
         let result = page.result.as_ref().unwrap();
-        let stat = |id: &str| result.stats.iter().find(|s| s.id == id).unwrap().value.clone();
+        let stat = |id: &str| {
+            result
+                .stats
+                .iter()
+                .find(|s| s.id == id)
+                .unwrap()
+                .value
+                .clone()
+        };
         assert_eq!(stat("target-soc"), "0.59");
         assert_eq!(stat("c-rate"), "0.50 C");
         assert_eq!(stat("speed"), "1.61 m/s");
@@ -763,6 +808,9 @@ mod tests {
         assert_eq!(result.schedule[0].len(), SCHEDULE_HEADERS.len());
         let html = page.render().unwrap();
         assert!(html.contains("<svg"), "the chart is inline");
-        assert!(!html.contains("http-equiv=\"refresh\""), "a final plan does not refresh");
+        assert!(
+            !html.contains("http-equiv=\"refresh\""),
+            "a final plan does not refresh"
+        );
     }
 }
