@@ -14,6 +14,8 @@ COPY src src
 COPY migrations migrations
 COPY benches benches
 COPY examples examples
+# The page templates and stylesheet of /ui, compiled into the binary.
+COPY templates templates
 RUN cargo build --release --locked --bin amr-planner
 
 # Runtime: a slim Debian of the same release (the binary links libstdc++ for HiGHS),

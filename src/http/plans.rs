@@ -510,14 +510,22 @@ async fn delete_plan(State(state): State<AppState>, Path(id): Path<String>) -> R
 
 /// SOC over time of the plan and the baseline, as SVG.
 ///
-/// The reserve SOC is a dashed line and each group's release a vertical mark.
+/// Titled with the plan's label (or its id). The reserve SOC is a dashed line, each
+/// group's release a vertical mark with its id (staggered so that ids do not overlap),
+/// and each charge of the plan a shaded band with its C-rate. The plan page
+/// `/ui/plans/{id}` shows the same drawing.
 #[utoipa::path(
     get,
     path = "/plans/{id}/soc.svg",
     tag = "plans",
     params(("id" = String, Path, description = "Plan id")),
     responses(
-        (status = 200, description = "The chart", body = String, content_type = "image/svg+xml"),
+        (status = 200, description = "The chart", body = String, content_type = "image/svg+xml",
+         headers(
+             ("Content-Security-Policy" = String,
+              description = "`default-src 'none'; style-src 'unsafe-inline'`: nothing in the drawing runs or loads"),
+             ("X-Content-Type-Options" = String, description = "`nosniff`"),
+         )),
         (status = 404, description = "No such plan", body = Problem, content_type = "application/problem+json"),
         (status = 409, description = "The plan has no result (yet)", body = Problem, content_type = "application/problem+json"),
         (status = 503, description = "The database is unavailable (locked, read-only, disk full)",

@@ -63,7 +63,8 @@ pub fn router(api_keys: Option<Arc<ApiKeys>>) -> Router<AppState> {
         .route("/ui/plans", get(list).post(create))
         .route("/ui/plans/new", get(new_form))
         .route("/ui/plans/{id}", get(show))
-        .route("/ui/style.css", get(stylesheet));
+        .route("/ui/style.css", get(stylesheet))
+        .route("/ui/{*rest}", get(no_such_page));
     let router = match api_keys {
         Some(keys) => {
             router.route_layer(axum::middleware::from_fn_with_state(keys, require_page_key))
@@ -201,6 +202,13 @@ fn api_error_page(error: ApiError) -> Response {
             .insert(header::RETRY_AFTER, HeaderValue::from(retry_after_s));
     }
     response
+}
+
+async fn no_such_page() -> Response {
+    error_page(
+        StatusCode::NOT_FOUND,
+        "There is no such page. The plans are listed at /ui/plans.",
+    )
 }
 
 async fn to_list() -> Redirect {
