@@ -9,12 +9,13 @@
 //! - [`cli`]: the command line (`amr-planner solve FILE.json`).
 //! - [`config`]: the service's flags, each with an env fallback.
 //! - [`http`]: axum routers (one per resource), extractors, the one error type
-//!   (problem+json) and the OpenAPI document.
+//!   (problem+json) and the OpenAPI document; and the pages for people under `/ui`
+//!   ([`http::ui`], askama templates in `templates/ui/`).
 //! - [`store`]: every SQL statement (SQLite now), behind the [`store::Store`] boundary:
 //!   plans, their job queue with leases, and their results as rows.
 //! - [`worker`]: the pool — claim a job, solve it on a blocking thread while
 //!   heartbeating, write the result, requeue the jobs of dead workers.
-//! - [`svg`]: the SOC chart of a plan.
+//! - [`svg`]: the SOC chart of a plan (for `soc.svg` and the plan page).
 //! - [`service`]: wires config, store, workers and HTTP together; graceful shutdown.
 //!
 //! A plan takes this path: request → validate ([`http::extract`]) → store (plan +

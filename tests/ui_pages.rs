@@ -102,7 +102,7 @@ async fn pages_escape_what_users_wrote_and_send_their_security_headers() {
     assert_eq!(r.headers()["content-security-policy"], SVG_CSP);
     assert_eq!(
         SVG_CSP, "default-src 'none'; style-src 'unsafe-inline'",
-        "the policy API.md names"
+        "the policy docs/api.md names"
     );
     assert_eq!(r.headers()["x-content-type-options"], "nosniff");
     let svg = r.text().await.unwrap();
