@@ -48,6 +48,32 @@ fn binary(var: &str, default: &str) -> PathBuf {
     path
 }
 
+/// A Chrome DevTools Protocol command, sent through chromedriver's
+/// `POST /session/{id}/goog/cdp/execute`.
+#[derive(Debug)]
+struct Cdp {
+    cmd: String,
+    params: Value,
+}
+
+impl fantoccini::wd::WebDriverCompatibleCommand for Cdp {
+    fn endpoint(
+        &self,
+        base_url: &url::Url,
+        session_id: Option<&str>,
+    ) -> Result<url::Url, url::ParseError> {
+        base_url.join(&format!(
+            "session/{}/goog/cdp/execute",
+            session_id.unwrap_or_default()
+        ))
+    }
+
+    fn method_and_body(&self, _url: &url::Url) -> (axum::http::Method, Option<String>) {
+        let body = json!({"cmd": self.cmd, "params": self.params});
+        (axum::http::Method::POST, Some(body.to_string()))
+    }
+}
+
 /// chromedriver and its Chromium; both are killed when this is dropped.
 struct Browser {
     client: Option<Client>,
@@ -170,30 +196,49 @@ impl Browser {
         self.client().execute(script, Vec::new()).await.unwrap()
     }
 
-    /// A screenshot of the whole page at `width` CSS px, as `name`.png; the window
-    /// stays at that size (the next screenshot sets its own).
-    async fn screenshot(&self, name: &str, width: u32) {
-        let c = self.client();
-        c.set_window_size(width, 900).await.unwrap();
-        // The window is a little larger than the viewport: size it so that the
-        // viewport holds the whole page.
-        for _ in 0..2 {
-            let sizes = self
-                .js("return [document.documentElement.scrollHeight, window.innerHeight, window.outerHeight, window.innerWidth, window.outerWidth]")
-                .await;
-            let n = |i: usize| sizes[i].as_u64().unwrap() as u32;
-            let (page_h, inner_h, outer_h, inner_w, outer_w) = (n(0), n(1), n(2), n(3), n(4));
-            c.set_window_size(
-                width + outer_w.saturating_sub(inner_w),
-                page_h + outer_h.saturating_sub(inner_h),
-            )
+    /// Runs a Chrome DevTools command through chromedriver (`goog/cdp/execute`).
+    async fn cdp(&self, cmd: &str, params: Value) -> Value {
+        self.client()
+            .issue_cmd(Cdp {
+                cmd: cmd.to_string(),
+                params,
+            })
             .await
+            .unwrap_or_else(|e| panic!("{cmd}: {e}"))
+    }
+
+    /// A screenshot of the whole page in a viewport `width` CSS px wide (a phone's
+    /// when `mobile`), as `name`.png. The viewport stays so until [`Browser::desktop`].
+    async fn screenshot_at(&self, name: &str, width: u32, mobile: bool) {
+        let metrics = |height: u64| json!({"width": width, "height": height, "deviceScaleFactor": 1, "mobile": mobile});
+        self.cdp("Emulation.setDeviceMetricsOverride", metrics(900))
+            .await;
+        let height = self
+            .js("return document.documentElement.scrollHeight")
+            .await
+            .as_u64()
             .unwrap();
-        }
-        let inner_w = self.js("return window.innerWidth").await;
-        assert_eq!(inner_w, json!(width), "the viewport of {name}");
-        let png = c.screenshot().await.unwrap();
+        self.cdp("Emulation.setDeviceMetricsOverride", metrics(height))
+            .await;
+        assert_eq!(
+            self.js("return window.innerWidth").await,
+            json!(width),
+            "the viewport of {name}"
+        );
+        let png = self.client().screenshot().await.unwrap();
         std::fs::write(self.shots.join(format!("{name}.png")), png).unwrap();
+    }
+
+    /// A screenshot of the whole page at desktop width, 1280 px, as `name`.png.
+    async fn screenshot(&self, name: &str) {
+        self.screenshot_at(name, 1280, false).await;
+        self.desktop().await;
+    }
+
+    /// Back to the window's own viewport.
+    async fn desktop(&self) {
+        self.cdp("Emulation.clearDeviceMetricsOverride", json!({}))
+            .await;
     }
 
     /// A screenshot of one element, as `name`.png.
@@ -326,7 +371,7 @@ async fn a_person_reads_plans_and_requests_one_in_chromium() {
     );
     let labels = browser.texts("table.plans tbody th a").await;
     assert_eq!(labels.len(), 3, "{labels:?}");
-    browser.screenshot("list", 1280).await;
+    browser.screenshot("list").await;
     browser
         .client()
         .find(Locator::LinkText(&paper5_label()))
@@ -404,10 +449,10 @@ async fn a_person_reads_plans_and_requests_one_in_chromium() {
         .js("return [document.scripts.length, performance.getEntriesByType('resource').map(e => e.name).filter(n => !n.startsWith(location.origin))]")
         .await;
     assert_eq!(loads, json!([0, []]));
-    browser.screenshot("plan-paper-5", 1280).await;
+    browser.screenshot("plan-paper-5").await;
     browser.element_screenshot("#chart", "chart-paper-5").await;
     // At phone width: the whole page, and its parts at full size.
-    browser.screenshot("plan-paper-5-phone", 390).await;
+    browser.screenshot_at("plan-paper-5-phone", 390, true).await;
     for (css, name) in [
         ("main > .heading", "heading"),
         ("dl.meta", "meta"),
@@ -420,11 +465,34 @@ async fn a_person_reads_plans_and_requests_one_in_chromium() {
             .element_screenshot(css, &format!("plan-paper-5-phone-{name}"))
             .await;
     }
+    browser.desktop().await;
 
     // The per-group plan and the ten crowded groups: their charts.
     browser.goto(&format!("{base}/ui/plans/{per_group}")).await;
-    assert_eq!(browser.text("#target-soc .value").await, "per group");
-    browser.screenshot("plan-per-group", 1280).await;
+    // Per group: the range of the targets the charging groups charge to, from the API.
+    let plan = server.get_plan(&per_group).await;
+    let targets: Vec<f64> = plan["result"]["schedule"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|e| e["charge_s"].as_f64().unwrap() > 0.0)
+        .map(|e| e["soc_after_charge"].as_f64().unwrap())
+        .collect();
+    let (lo, hi) = targets
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &t| {
+            (lo.min(t), hi.max(t))
+        });
+    assert!(plan["result"]["decisions"]["target_soc"].is_null());
+    assert_eq!(
+        browser.text("#target-soc .value").await,
+        format!("{lo:.2}–{hi:.2}")
+    );
+    assert!(browser
+        .text("#target-soc .note")
+        .await
+        .starts_with("per group"));
+    browser.screenshot("plan-per-group").await;
     browser
         .element_screenshot("#chart", "chart-per-group")
         .await;
@@ -445,7 +513,7 @@ async fn a_person_reads_plans_and_requests_one_in_chromium() {
         .unwrap()
         .unwrap();
     assert_eq!(prefilled, PAPER_5, "prefilled with the paper's case study");
-    browser.screenshot("form", 1280).await;
+    browser.screenshot("form").await;
     let request = json!({"label": "form request: two groups", "task_groups": [
         {"distance_m": 6000, "window_s": 7200}, {"distance_m": 9000, "window_s": 10800}]});
     browser.send_form(&base, &request.to_string()).await;
@@ -496,7 +564,7 @@ async fn a_person_reads_plans_and_requests_one_in_chromium() {
         .unwrap()
         .len();
     assert_eq!(before, after, "nothing stored");
-    browser.screenshot("form-errors", 1280).await;
+    browser.screenshot("form-errors").await;
 
     // 5. A label with a script in it: shown as text, not run.
     let hostile = r#"<script>document.title="pwned";window.pwned=1</script><img src=x onerror="window.pwned=2">"#;
@@ -525,7 +593,7 @@ async fn a_person_reads_plans_and_requests_one_in_chromium() {
         browser.js("return typeof window.pwned").await,
         json!("undefined")
     );
-    browser.screenshot("list-after", 1280).await;
+    browser.screenshot("list-after").await;
 
     // 6. A form on another origin that posts to the service: refused, nothing stored.
     let (elsewhere, site) = hostile_site(&base).await;

@@ -348,29 +348,20 @@ impl ResultView {
         let est = &result.estimate;
         let saving = &result.savings;
         let charging = || result.schedule.iter().filter(|e| e.charge_s > 0.0);
+        // The decisions, each one value in paper mode, or the range over the groups
+        // (over the groups that charge, for the target and the C-rate) per group.
         let (target, speed, c_rate) = match (
             result.decisions.target_soc,
             result.decisions.speed_mps,
             result.decisions.c_rate,
         ) {
-            (Some(s), Some(v), Some(c)) => (
-                format!("{s:.2}"),
-                format!("{v:.2} m/s"),
-                format!("{c:.2} C"),
-            ),
+            (Some(s), Some(v), Some(c)) => {
+                (format!("{s:.2}"), format!("{v:.2}"), format!("{c:.2}"))
+            }
             _ => (
-                format!(
-                    "{} (per group)",
-                    range(charging().map(|e| e.soc_after_charge), 2)
-                ),
-                format!(
-                    "{} m/s (per group)",
-                    range(result.schedule.iter().map(|e| e.speed_mps), 2)
-                ),
-                format!(
-                    "{} C (per group)",
-                    range(charging().filter_map(|e| e.c_rate), 2)
-                ),
+                range(charging().map(|e| e.soc_after_charge), 2),
+                range(result.schedule.iter().map(|e| e.speed_mps), 2),
+                range(charging().filter_map(|e| e.c_rate), 2),
             ),
         };
         let per_group = result.decisions.target_soc.is_none();
@@ -384,50 +375,33 @@ impl ResultView {
             grouped(base.estimate.projected_life_days),
         );
         let tone = |x: f64| if x > 0.0 { "good" } else { "" };
+        let baseline_note = |text: String| {
+            if per_group {
+                format!("per group · baseline {text}")
+            } else {
+                format!("baseline {text}")
+            }
+        };
         let stats = vec![
             Stat {
                 id: "target-soc",
                 name: "Target SOC",
-                value: if per_group {
-                    "per group".into()
-                } else {
-                    target.clone()
-                },
-                note: if per_group {
-                    format!("{target}; baseline {:.2}", base.target_soc)
-                } else {
-                    format!("baseline {:.2}", base.target_soc)
-                },
+                value: target.clone(),
+                note: baseline_note(format!("{:.2}", base.target_soc)),
                 tone: "",
             },
             Stat {
                 id: "speed",
                 name: "Speed",
-                value: if per_group {
-                    "per group".into()
-                } else {
-                    speed.clone()
-                },
-                note: if per_group {
-                    speed.clone()
-                } else {
-                    format!("baseline {:.2} m/s", base.speed_mps)
-                },
+                value: format!("{speed} m/s"),
+                note: baseline_note(format!("{:.2} m/s", base.speed_mps)),
                 tone: "",
             },
             Stat {
                 id: "c-rate",
                 name: "Charge C-rate",
-                value: if per_group {
-                    "per group".into()
-                } else {
-                    c_rate.clone()
-                },
-                note: if per_group {
-                    c_rate.clone()
-                } else {
-                    format!("baseline {:.2} C", base.c_rate)
-                },
+                value: format!("{c_rate} C"),
+                note: baseline_note(format!("{:.2} C", base.c_rate)),
                 tone: "",
             },
             Stat {
@@ -448,6 +422,7 @@ impl ResultView {
                 tone: tone(saving.life_days),
             },
         ];
+        let per_group_suffix = if per_group { " (per group)" } else { "" };
         let ah = |x: f64| sig(x, 4);
         let row =
             |name: &str, part: bool, plan: String, baseline: String, saving: String| CompareRow {
@@ -461,7 +436,7 @@ impl ResultView {
             row(
                 "Target SOC (fraction)",
                 false,
-                target,
+                format!("{target}{per_group_suffix}"),
                 format!(
                     "{:.2}{}",
                     base.target_soc,
@@ -472,14 +447,14 @@ impl ResultView {
             row(
                 "Speed (m/s)",
                 false,
-                speed.replace(" m/s", ""),
+                format!("{speed}{per_group_suffix}"),
                 format!("{:.2}", base.speed_mps),
                 String::new(),
             ),
             row(
                 "C-rate (1/h)",
                 false,
-                c_rate.replace(" C", ""),
+                format!("{c_rate}{per_group_suffix}"),
                 format!("{:.2}", base.c_rate),
                 String::new(),
             ),
