@@ -351,3 +351,59 @@ async fn with_api_keys_the_pages_ask_for_the_key_as_the_basic_password() {
     assert_eq!(r.status(), 401, "the API takes no Basic credentials");
     server.stop().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_failed_plan_says_why_and_a_cancelled_one_says_so() {
+    use amr_planner::model::budget::Observer;
+    use amr_planner::model::{PlanRequest, PlanResult, SolveError, SolveErrorCode};
+    let fail: amr_planner::worker::SolveFn = std::sync::Arc::new(
+        |_: &PlanRequest, _: Observer| -> Result<PlanResult, SolveError> {
+            Err(SolveError {
+                code: SolveErrorCode::Infeasible,
+                detail: "group <g3> cannot keep the reserve".into(),
+            })
+        },
+    );
+    let server = TestServer::start(Options {
+        solve: fail,
+        ..Options::default()
+    })
+    .await;
+    let id = server.accept(PAPER_5).await;
+    let plan = server.wait_final(&id).await;
+    assert_eq!(plan["status"], "failed");
+    let page = html(server.get(&format!("/ui/plans/{id}")).await, 200).await;
+    assert!(page.contains("badge failed"));
+    assert!(page.contains("No plan: <code>infeasible</code>"), "{page}");
+    assert!(page.contains("group &#60;g3&#62; cannot keep the reserve"));
+    assert!(!page.contains("id=\"chart\""), "no result, no chart");
+    assert!(!page.contains("http-equiv=\"refresh\""));
+    // soc.svg of a plan without a result is a 409 problem; the page links it anyway.
+    assert_eq!(
+        server.get(&format!("/plans/{id}/soc.svg")).await.status(),
+        409
+    );
+    server.stop().await;
+
+    let gate = Gate::new();
+    let server = TestServer::start(Options {
+        workers: 1,
+        solve: gate.solve(),
+        ..Options::default()
+    })
+    .await;
+    let id = server.accept(PAPER_5).await;
+    let r = server.post_empty(&format!("/plans/{id}/cancel")).await;
+    assert_eq!(r.status(), 200);
+    gate.open();
+    let page = html(server.get(&format!("/ui/plans/{id}")).await, 200).await;
+    assert!(page.contains("badge cancelled"));
+    assert!(page.contains("was cancelled before it finished"));
+    let list = html(server.get("/ui/plans?status=cancelled").await, 200).await;
+    assert!(list.contains(&format!("/ui/plans/{id}")));
+    assert!(list.contains("<option value=\"cancelled\" selected>"));
+    let list = html(server.get("/ui/plans?status=succeeded").await, 200).await;
+    assert!(!list.contains(&format!("/ui/plans/{id}")));
+    assert!(list.contains("No succeeded plans yet."));
+    server.stop().await;
+}

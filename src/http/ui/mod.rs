@@ -264,6 +264,7 @@ async fn list(
         Ok(id) => id,
         Err(e) => return api_error_page(e),
     };
+    let paged = before_id.is_some();
     let page_of = state
         .store
         .list(&ListQuery {
@@ -295,10 +296,7 @@ async fn list(
         }
         href
     });
-    page(
-        StatusCode::OK,
-        &ListPage::new(rows, status, next, params.cursor.is_some()),
-    )
+    page(StatusCode::OK, &ListPage::new(rows, status, next, paged))
 }
 
 /// `GET /ui/plans/{id}`: the plan page.

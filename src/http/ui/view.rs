@@ -60,6 +60,19 @@ pub fn rel_error(x: f64) -> String {
     }
 }
 
+/// The name an enum has in JSON: `time_limit`, `infeasible`.
+fn name(value: impl serde::Serialize) -> String {
+    match serde_json::to_value(value) {
+        Ok(serde_json::Value::String(name)) => name,
+        _ => String::new(),
+    }
+}
+
+/// That name as words: `time limit`.
+fn words(value: impl serde::Serialize) -> String {
+    name(value).replace('_', " ")
+}
+
 /// An RFC 3339 time as a person reads it, in UTC.
 fn time(t: Option<chrono::DateTime<chrono::Utc>>) -> String {
     t.map_or_else(
@@ -75,7 +88,8 @@ fn duration_s(s: f64) -> String {
     } else if s < 120.0 {
         format!("{} s", sig(s, 3))
     } else {
-        format!("{} min {} s", (s / 60.0).floor(), (s % 60.0).round())
+        let whole = s.round() as u64;
+        format!("{} min {} s", whole / 60, whole % 60)
     }
 }
 
@@ -531,12 +545,7 @@ impl ResultView {
         ];
         let s = &result.solver;
         let solver = vec![
-            fact(
-                "status",
-                format!("{:?}", s.status)
-                    .to_lowercase()
-                    .replace("timelimit", "time limit"),
-            ),
+            fact("status", words(s.status)),
             fact("stopped by", s.stopped_by.as_str().replace('_', " ")),
             fact("MILP objective (Ah)", sig(s.objective_ah, 6)),
             fact("best bound (Ah)", sig(s.best_bound_ah, 6)),
@@ -639,12 +648,11 @@ impl PlanPage {
         };
         let progress = plan.progress.as_ref().map(|p| {
             let mut text = format!(
-                "{:?}, {} elapsed, {} left of the time limit",
-                p.phase,
+                "{}, {} elapsed, {} left of the time limit",
+                words(p.phase),
                 duration_s(p.elapsed_ms / 1e3),
                 duration_s(p.remaining_ms / 1e3)
-            )
-            .to_lowercase();
+            );
             if let Some(gap) = p.gap {
                 text.push_str(&format!("; gap {}", rel_error(gap)));
             }
@@ -681,7 +689,7 @@ impl PlanPage {
             progress,
             error: plan.error.as_ref().map(|p| {
                 (
-                    p.code.map(|c| format!("{c:?}")).unwrap_or_default(),
+                    p.code.map(name).unwrap_or_default(),
                     p.detail.clone().unwrap_or_default(),
                 )
             }),
@@ -760,6 +768,11 @@ mod tests {
         assert_eq!(rel_error(1.63e-16), "1.6e-14 %");
         assert_eq!(range([0.5, 0.62, 0.45].into_iter(), 2), "0.45–0.62");
         assert_eq!(range([0.5, 0.5].into_iter(), 2), "0.50");
+        assert_eq!(duration_s(0.00075), "0.750 ms");
+        assert_eq!(duration_s(3.21), "3.21 s");
+        assert_eq!(duration_s(179.6), "3 min 0 s");
+        assert_eq!(words(crate::model::SolverStatus::TimeLimit), "time limit");
+        assert_eq!(name(crate::model::SolveErrorCode::Infeasible), "infeasible");
     }
 
     #[test]
