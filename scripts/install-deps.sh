@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # Installs what a fresh machine lacks to build highs-sys: cmake and libclang (bindgen),
 # and ccache to make HiGHS rebuilds cheap; for scripts/reliability.sh, curl and
-# Python's venv (its tools come from PyPI); and Debian's PostgreSQL server, which the
-# tests start throwaway instances of (scripts/pg-throwaway.sh; no system cluster is
-# created or started). Does nothing when they are present.
+# Python's venv (its tools come from PyPI); for the browser tests of the pages
+# (tests/ui_browser.rs), Debian's Chromium and its chromedriver; and Debian's PostgreSQL
+# server, which the tests start throwaway instances of (scripts/pg-throwaway.sh; no
+# system cluster is created or started). Does nothing when they are present.
 set -euo pipefail
 need=()
 command -v cmake >/dev/null 2>&1 || need+=(cmake)
@@ -13,6 +14,8 @@ fi
 command -v ccache >/dev/null 2>&1 || need+=(ccache)
 command -v curl >/dev/null 2>&1 || need+=(curl)
 python3 -c 'import ensurepip, venv' >/dev/null 2>&1 || need+=(python3-venv)
+[ -x /usr/bin/chromium ] || need+=(chromium)
+[ -x /usr/bin/chromedriver ] || need+=(chromium-driver)
 pg_missing=0
 ls /usr/lib/postgresql/*/bin/initdb >/dev/null 2>&1 || { need+=(postgresql); pg_missing=1; }
 if [ ${#need[@]} -gt 0 ]; then
