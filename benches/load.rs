@@ -1,22 +1,35 @@
-//! Service load: starts the real `amr-planner serve` on 127.0.0.1 with a fresh SQLite
-//! file, POSTs N = 10 paper-mode plans, and prints a Markdown table.
+//! Service load: starts the real `amr-planner serve` on 127.0.0.1 (one or more
+//! replicas) on a fresh database, POSTs N = 10 paper-mode plans, and prints a Markdown
+//! table.
 //!
-//! Load (docs/performance.md):
-//! `cargo bench --bench load -- [--rate 100] [--rate-seconds 10] [--plans 10000]`
+//! Load (docs/performance.md, "Service load"):
+//! `cargo bench --bench load -- [--rate 100] [--rate-seconds 10] [--plans 10000]
+//!  [--database-url URL | --postgres] [--replicas K] [--workers W]`
+//!
+//! The database: a fresh SQLite file in a temp folder (the default); `--database-url
+//! postgres://…`, in which a fresh database is created (`CREATE DATABASE`, so the URL's
+//! user needs that right) and left behind; or `--postgres`, which starts a throwaway
+//! PostgreSQL server of its own with `scripts/pg-throwaway.sh` in a temp folder, with the
+//! server's default settings (fsync and synchronous commit on: a benchmark measures a
+//! durable database), and stops and removes it at the end. `--replicas K` (PostgreSQL
+//! only) starts K servers on the same database; POSTs go to them round-robin.
+//! `--workers W` passes `--workers` to each (default: the server's, the number of cores).
 //!
 //! 1. Fixed rate: `--rate` POSTs per second for `--rate-seconds`; POST latency p50/p99.
 //! 2. Highest rate: `--plans` POSTs from 32 concurrent clients, then waits until every
-//!    plan has left the queue; end-to-end plans/s (first POST → last plan succeeded),
-//!    POST latency, the server's RSS (current and peak) and the SQLite size per plan.
+//!    plan has left the queue; end-to-end plans/s (first POST → last plan done),
+//!    POST latency, the CPU time each party used meanwhile (the servers, PostgreSQL
+//!    when `--postgres` started it, this load generator), the servers' RSS (current
+//!    and peak) and the database size per plan.
 //!
-//! Soak (docs/reliability.md, issue 5 item 6):
-//! `cargo bench --bench load -- --soak [--rate 50] [--seconds 600]`
+//! Soak (docs/reliability.md, issue 5 item 6), one replica:
+//! `cargo bench --bench load -- --soak [--rate 50] [--seconds 600] [--database-url URL | --postgres]`
 //!
 //! `--rate` POSTs per second for `--seconds`, each plan polled until it ends; the
 //! server's RSS every 10 s. It prints the plans sent, accepted and succeeded, the error
-//! responses by status, POST latency, RSS first / middle / last / max, the SQLite size
-//! and a memory verdict, and exits 1 unless there was no error response, every plan
-//! succeeded and memory was flat: RSS grew by at most 10 % over the second half.
+//! responses by status, POST latency, RSS first / middle / last / max, the database
+//! size and a memory verdict, and exits 1 unless there was no error response, every
+//! plan succeeded and memory was flat: RSS grew by at most 10 % over the second half.
 //!
 //! Every loop is bounded in count and time, and only loopback is used.
 
@@ -24,7 +37,7 @@ mod common;
 
 use std::collections::BTreeMap;
 use std::future::Future;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -61,6 +74,14 @@ fn arg(name: &str, default: f64) -> f64 {
         .unwrap_or(default)
 }
 
+fn arg_str(name: &str) -> Option<String> {
+    let args: Vec<String> = std::env::args().collect();
+    args.iter()
+        .position(|a| a == name)
+        .and_then(|i| args.get(i + 1))
+        .cloned()
+}
+
 fn flag(name: &str) -> bool {
     std::env::args().any(|a| a == name)
 }
@@ -72,18 +93,194 @@ fn free_port() -> u16 {
         .expect("a free loopback port")
 }
 
-async fn start(db: &Path) -> Server {
+/// The database the servers run on.
+enum Db {
+    /// A fresh SQLite file (in the temp folder that is dropped with it).
+    Sqlite {
+        path: PathBuf,
+        _dir: tempfile::TempDir,
+    },
+    /// A fresh database on a PostgreSQL server; `server` is set when the benchmark
+    /// started that server itself (`--postgres`).
+    Postgres {
+        url: String,
+        server: Option<PgThrowaway>,
+    },
+}
+
+impl Db {
+    fn url(&self) -> String {
+        match self {
+            Db::Sqlite { path, .. } => format!("sqlite://{}", path.display()),
+            Db::Postgres { url, .. } => url.clone(),
+        }
+    }
+
+    fn backend(&self) -> &'static str {
+        match self {
+            Db::Sqlite { .. } => "SQLite",
+            Db::Postgres {
+                server: Some(_), ..
+            } => "PostgreSQL 15 (throwaway server, default settings: fsync on)",
+            Db::Postgres { .. } => "PostgreSQL (--database-url)",
+        }
+    }
+
+    /// The database's size in bytes: the SQLite file with its WAL, or
+    /// `pg_database_size`.
+    async fn bytes(&self) -> u64 {
+        match self {
+            Db::Sqlite { path, .. } => ["", "-wal", "-shm"]
+                .iter()
+                .filter_map(|s| std::fs::metadata(format!("{}{s}", path.display())).ok())
+                .map(|m| m.len())
+                .sum(),
+            Db::Postgres { url, .. } => {
+                let Ok(pool) = sqlx::PgPool::connect(url).await else {
+                    return 0;
+                };
+                let size: i64 = sqlx::query_scalar("SELECT pg_database_size(current_database())")
+                    .fetch_one(&pool)
+                    .await
+                    .unwrap_or(0);
+                pool.close().await;
+                u64::try_from(size).unwrap_or(0)
+            }
+        }
+    }
+
+    /// The pid of the PostgreSQL server's postmaster, when the benchmark started it.
+    fn postmaster(&self) -> Option<u32> {
+        match self {
+            Db::Postgres {
+                server: Some(pg), ..
+            } => std::fs::read_to_string(pg.dir.join("data/postmaster.pid"))
+                .ok()?
+                .lines()
+                .next()?
+                .trim()
+                .parse()
+                .ok(),
+            _ => None,
+        }
+    }
+}
+
+/// A PostgreSQL server started by `scripts/pg-throwaway.sh` in a folder of its own;
+/// stopped and removed on drop.
+struct PgThrowaway {
+    dir: PathBuf,
+    /// The URL of its `postgres` database.
+    url: String,
+}
+
+fn script() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/pg-throwaway.sh")
+}
+
+impl PgThrowaway {
+    /// Starts a server with PostgreSQL's default settings (durable: fsync on). The
+    /// folder is directly in the temp dir, so that the `postgres` user the script runs
+    /// the server as (when root) can reach it.
+    fn start() -> PgThrowaway {
+        let dir =
+            std::env::temp_dir().join(format!("amr-bench-pg-{}", uuid::Uuid::new_v4().simple()));
+        // A port free a moment ago may be taken meanwhile: up to 5 tries.
+        for _ in 0..5 {
+            let out = Command::new("bash")
+                .arg(script())
+                .arg("start")
+                .arg(&dir)
+                .arg(free_port().to_string())
+                .output()
+                .expect("run pg-throwaway.sh start");
+            if out.status.success() {
+                let url = String::from_utf8_lossy(&out.stdout).trim().to_owned();
+                return PgThrowaway { dir, url };
+            }
+            eprintln!(
+                "pg-throwaway.sh start failed: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+        panic!(
+            "could not start a throwaway PostgreSQL server (scripts/install-deps.sh installs it)"
+        );
+    }
+}
+
+impl Drop for PgThrowaway {
+    fn drop(&mut self) {
+        let _ = Command::new("bash")
+            .arg(script())
+            .arg("stop")
+            .arg(&self.dir)
+            .arg("fast")
+            .status();
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
+}
+
+/// Creates a database with a new name on the server of `url`; its URL.
+async fn fresh_database(url: &str) -> String {
+    let name = format!("bench_{}", uuid::Uuid::new_v4().simple());
+    let admin = sqlx::PgPool::connect(url)
+        .await
+        .expect("connect to PostgreSQL");
+    sqlx::query(&format!("CREATE DATABASE {name}"))
+        .execute(&admin)
+        .await
+        .expect("CREATE DATABASE");
+    admin.close().await;
+    // The path of the URL is the database; any query string stays.
+    let mut parsed = url::Url::parse(url).expect("a database URL");
+    parsed.set_path(&format!("/{name}"));
+    parsed.to_string()
+}
+
+/// The database the flags ask for.
+async fn database() -> Db {
+    if flag("--postgres") {
+        let server = PgThrowaway::start();
+        let url = fresh_database(&server.url).await;
+        return Db::Postgres {
+            url,
+            server: Some(server),
+        };
+    }
+    match arg_str("--database-url") {
+        Some(url) if url.starts_with("postgres") => Db::Postgres {
+            url: fresh_database(&url).await,
+            server: None,
+        },
+        Some(url) => panic!("--database-url takes a postgres:// URL (the default is a fresh SQLite file), got {url}"),
+        None => {
+            let dir = tempfile::tempdir().expect("a temp dir");
+            Db::Sqlite {
+                path: dir.path().join("load.db"),
+                _dir: dir,
+            }
+        }
+    }
+}
+
+async fn start(url: &str) -> Server {
     let port = free_port();
+    let mut args = vec![
+        "serve".to_owned(),
+        "--bind".to_owned(),
+        format!("127.0.0.1:{port}"),
+        "--database-url".to_owned(),
+        url.to_owned(),
+        "--queue-capacity".to_owned(),
+        "1000000".to_owned(),
+    ];
+    if let Some(workers) = arg_str("--workers") {
+        args.extend(["--workers".to_owned(), workers]);
+    }
     let child = Command::new(env!("CARGO_BIN_EXE_amr-planner"))
-        .args([
-            "serve",
-            "--bind",
-            &format!("127.0.0.1:{port}"),
-            "--database-url",
-            &format!("sqlite://{}", db.display()),
-            "--queue-capacity",
-            "1000000",
-        ])
+        .args(&args)
         .env("RUST_LOG", "warn")
         .stdout(Stdio::null())
         .stderr(Stdio::inherit())
@@ -171,16 +368,89 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
     sorted[i]
 }
 
-async fn count(client: &reqwest::Client, base: &str, status: &str) -> usize {
-    let page: Value = client
-        .get(format!("{base}/plans?status={status}&limit=1"))
-        .send()
-        .await
-        .expect("GET /plans answers")
-        .json()
-        .await
-        .expect("a plan list");
-    page["plans"].as_array().map_or(0, |p| p.len())
+/// Plans still queued or running (the database's count, through any replica), or
+/// `None` when `/metrics` did not answer.
+async fn pending(client: &reqwest::Client, base: &str) -> Option<f64> {
+    Some(
+        metrics_plans(client, base, "queued").await?
+            + metrics_plans(client, base, "running").await?,
+    )
+}
+
+/// Waits, polling every 50 ms up to `limit`, until no plan is queued or running.
+async fn drain(client: &reqwest::Client, base: &str, limit: Duration) {
+    let deadline = Instant::now() + limit;
+    while Instant::now() < deadline && pending(client, base).await != Some(0.0) {
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
+/// CPU time (user + system, with reaped children's) of `pid`, in clock ticks.
+fn cpu_ticks(pid: u32) -> u64 {
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .ok()
+        .and_then(|s| {
+            // Fields after the command, which is in parentheses and may hold spaces.
+            let rest = s.rsplit_once(')')?.1;
+            let f: Vec<u64> = rest
+                .split_whitespace()
+                .skip(11) // state .. cmajflt: utime is field 14 of the line
+                .take(4)
+                .filter_map(|v| v.parse().ok())
+                .collect();
+            (f.len() == 4).then(|| f.iter().sum())
+        })
+        .unwrap_or(0)
+}
+
+/// CPU ticks of the PostgreSQL server: the postmaster (whose count includes the
+/// backends that exited) and its live children.
+fn postgres_ticks(postmaster: u32) -> u64 {
+    let mut ticks = cpu_ticks(postmaster);
+    if let Ok(entries) = std::fs::read_dir("/proc") {
+        for e in entries.flatten() {
+            let Some(pid) = e.file_name().to_str().and_then(|n| n.parse::<u32>().ok()) else {
+                continue;
+            };
+            let parent = std::fs::read_to_string(format!("/proc/{pid}/stat"))
+                .ok()
+                .and_then(|s| {
+                    s.rsplit_once(')')?
+                        .1
+                        .split_whitespace()
+                        .nth(1)?
+                        .parse()
+                        .ok()
+                });
+            if parent == Some(postmaster) {
+                ticks += cpu_ticks(pid);
+            }
+        }
+    }
+    ticks
+}
+
+/// Seconds per clock tick (`sysconf(_SC_CLK_TCK)`).
+fn tick_s() -> f64 {
+    // SAFETY: sysconf takes a constant and has no other effect.
+    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
+    1.0 / if hz > 0 { hz as f64 } else { 100.0 }
+}
+
+fn commit() -> String {
+    Command::new("git")
+        .args([
+            "-C",
+            env!("CARGO_MANIFEST_DIR"),
+            "rev-parse",
+            "--short",
+            "HEAD",
+        ])
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_owned())
+        .unwrap_or_else(|| "?".to_owned())
 }
 
 fn proc_status_kb(pid: u32, key: &str) -> u64 {
@@ -195,47 +465,44 @@ fn proc_status_kb(pid: u32, key: &str) -> u64 {
         .unwrap_or(0)
 }
 
-fn db_bytes(db: &Path) -> u64 {
-    ["", "-wal", "-shm"]
-        .iter()
-        .filter_map(|s| std::fs::metadata(format!("{}{s}", db.display())).ok())
-        .map(|m| m.len())
-        .sum()
-}
-
 /// The load benchmark: a fixed rate, then the highest rate (module docs).
-async fn load(server: &Server, db: &Path) {
+async fn load(servers: &[Server], db: &Db) {
     let rate = arg("--rate", 100.0);
     let rate_seconds = arg("--rate-seconds", 10.0);
     let plans = arg("--plans", 10_000.0) as usize;
-    let base = server.base.clone();
-    let pid = server.child.id();
+    let bases: Arc<Vec<String>> = Arc::new(servers.iter().map(|s| s.base.clone()).collect());
+    let base = bases[0].clone();
     let client = reqwest::Client::new();
+    let load_before = load_average();
 
-    // 1. Fixed rate.
+    // 1. Fixed rate, round-robin over the replicas.
     let n_fixed = (rate * rate_seconds) as usize;
     let mut fixed = at_rate(rate, n_fixed, |i| {
-        let (client, base, body) = (client.clone(), base.clone(), plan(i as u64));
+        let (client, body) = (client.clone(), plan(i as u64));
+        let base = bases[i % bases.len()].clone();
         async move { post_accepted(&client, &base, &body).await }
     })
     .await;
     fixed.sort_by(f64::total_cmp);
 
     // Let the fixed-rate plans drain so that phase 2 starts from an empty queue.
-    let deadline = Instant::now() + Duration::from_secs(600);
-    while Instant::now() < deadline
-        && count(&client, &base, "queued").await + count(&client, &base, "running").await > 0
-    {
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
+    drain(&client, &base, Duration::from_secs(600)).await;
 
-    // 2. Highest rate, end to end.
+    // 2. Highest rate, end to end, round-robin over the replicas.
+    let postmaster = db.postmaster();
+    let ticks = || {
+        let servers: u64 = servers.iter().map(|s| cpu_ticks(s.child.id())).sum();
+        let pg = postmaster.map(postgres_ticks);
+        (servers, pg, cpu_ticks(std::process::id()))
+    };
+    let ticks_before = ticks();
     let gate = Arc::new(Semaphore::new(32));
     let started = Instant::now();
     let mut tasks = Vec::with_capacity(plans);
     for i in 0..plans {
         let permit = gate.clone().acquire_owned().await.expect("semaphore");
-        let (client, base, body) = (client.clone(), base.clone(), plan(1_000_000 + i as u64));
+        let (client, body) = (client.clone(), plan(1_000_000 + i as u64));
+        let base = bases[i % bases.len()].clone();
         tasks.push(tokio::spawn(async move {
             let ms = post_accepted(&client, &base, &body).await;
             drop(permit);
@@ -247,22 +514,52 @@ async fn load(server: &Server, db: &Path) {
         burst.push(t.await.expect("POST task"));
     }
     let posted = started.elapsed().as_secs_f64();
-    let deadline = Instant::now() + Duration::from_secs(1800);
-    while Instant::now() < deadline
-        && count(&client, &base, "queued").await + count(&client, &base, "running").await > 0
-    {
-        tokio::time::sleep(Duration::from_millis(10)).await;
-    }
+    drain(&client, &base, Duration::from_secs(1800)).await;
     let done = started.elapsed().as_secs_f64();
+    let ticks_after = ticks();
     burst.sort_by(f64::total_cmp);
-    let failed = count(&client, &base, "failed").await;
-    let rss_mb = proc_status_kb(pid, "VmRSS:") as f64 / 1024.0;
-    let hwm_mb = proc_status_kb(pid, "VmHWM:") as f64 / 1024.0;
+    let failed = metrics_plans(&client, &base, "failed").await;
+    let succeeded = metrics_plans(&client, &base, "succeeded").await;
+    let mb = |kb: u64| kb as f64 / 1024.0;
+    let rss: Vec<u64> = servers
+        .iter()
+        .map(|s| proc_status_kb(s.child.id(), "VmRSS:"))
+        .collect();
+    let hwm: Vec<u64> = servers
+        .iter()
+        .map(|s| proc_status_kb(s.child.id(), "VmHWM:"))
+        .collect();
     let total = n_fixed + plans;
-    let bytes = db_bytes(db);
+    let bytes = db.bytes().await;
+    let tick = tick_s();
+    let cpu_servers = (ticks_after.0 - ticks_before.0) as f64 * tick;
+    let cpu_pg = ticks_after
+        .1
+        .zip(ticks_before.1)
+        .map(|(a, b)| a.saturating_sub(b) as f64 * tick);
+    let cpu_bench = (ticks_after.2 - ticks_before.2) as f64 * tick;
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let show = |n: Option<f64>| n.map_or("?".to_owned(), |v| v.to_string());
+    let per = |v: &[u64]| {
+        v.iter()
+            .map(|kb| format!("{:.0}", mb(*kb)))
+            .collect::<Vec<_>>()
+            .join(" + ")
+    };
 
     println!("| measure | value |");
     println!("|---|---|");
+    println!("| backend | {} |", db.backend());
+    println!(
+        "| replicas × workers | {} × {} |",
+        servers.len(),
+        arg_str("--workers").unwrap_or_else(|| format!("{cores} (default: cores)"))
+    );
+    println!(
+        "| commit; load average (1, 5, 15 min) before / after | {}; {load_before} / {} |",
+        commit(),
+        load_average()
+    );
     println!(
         "| POST p50 / p99 at {rate} req/s ({n_fixed} plans) | {:.2} / {:.2} ms |",
         percentile(&fixed, 0.5),
@@ -281,10 +578,28 @@ async fn load(server: &Server, db: &Path) {
         "| end to end, first POST → last plan done | {:.0} plans/s |",
         plans as f64 / done
     );
-    println!("| plans failed | {failed} |");
-    println!("| server RSS after {total} plans (peak) | {rss_mb:.0} MB ({hwm_mb:.0} MB) |");
     println!(
-        "| SQLite file, incl. WAL | {:.1} MB, {:.1} kB per plan |",
+        "| plans succeeded / failed (of {total}) | {} / {} |",
+        show(succeeded),
+        show(failed)
+    );
+    println!(
+        "| CPU during phase 2 ({done:.1} s × {cores} cores = {:.1} s): servers / PostgreSQL / load generator | {cpu_servers:.1} / {} / {cpu_bench:.1} s |",
+        done * cores as f64,
+        cpu_pg.map_or("not measured (external server)".to_owned(), |s| format!("{s:.1}"))
+    );
+    println!(
+        "| server RSS after {total} plans (peak), per replica | {} MB ({} MB) |",
+        per(&rss),
+        per(&hwm)
+    );
+    println!(
+        "| database size{} | {:.1} MB, {:.1} kB per plan |",
+        if matches!(db, Db::Sqlite { .. }) {
+            " (SQLite file, incl. WAL)"
+        } else {
+            " (`pg_database_size`)"
+        },
         bytes as f64 / 1e6,
         bytes as f64 / 1e3 / total as f64
     );
@@ -368,7 +683,7 @@ fn load_average() -> String {
 }
 
 /// The soak (module docs). Prints its table and returns whether it passed.
-async fn soak(server: &Server, db: &Path) -> bool {
+async fn soak(server: &Server, db: &Db) -> bool {
     let rate = arg("--rate", 50.0);
     let seconds = arg("--seconds", 600.0);
     let n = (rate * seconds) as usize;
@@ -427,7 +742,7 @@ async fn soak(server: &Server, db: &Path) -> bool {
     let max = rss_kb.iter().copied().max().unwrap_or(0);
     let growth = (last as f64 - middle as f64) / middle as f64;
     let flat = growth <= MAX_SECOND_HALF_GROWTH;
-    let bytes = db_bytes(db);
+    let bytes = db.bytes().await;
     let passed = errors.is_empty() && succeeded == n && flat;
 
     println!("| measure | value |");
@@ -465,8 +780,9 @@ async fn soak(server: &Server, db: &Path) -> bool {
         growth * 100.0,
         if flat { "flat" } else { "NOT flat" }
     );
+    println!("| backend | {} |", db.backend());
     println!(
-        "| SQLite file, incl. WAL | {:.1} MB, {:.1} kB per plan |",
+        "| database size | {:.1} MB, {:.1} kB per plan |",
         bytes as f64 / 1e6,
         bytes as f64 / 1e3 / n.max(1) as f64
     );
@@ -477,14 +793,28 @@ async fn soak(server: &Server, db: &Path) -> bool {
 
 #[tokio::main]
 async fn main() {
-    let dir = tempfile::tempdir().expect("a temp dir");
-    let db = dir.path().join("load.db");
-    let server = start(&db).await;
+    let replicas = arg("--replicas", 1.0) as usize;
+    assert!(replicas >= 1, "--replicas must be at least 1");
+    // Declared first, dropped last: the servers stop before their database does.
+    let db = database().await;
+    assert!(
+        replicas == 1 || matches!(db, Db::Postgres { .. }),
+        "--replicas > 1 needs PostgreSQL (--postgres or --database-url postgres://…): \
+         SQLite serves one process"
+    );
+    let url = db.url();
+    let mut servers = Vec::with_capacity(replicas);
+    for _ in 0..replicas {
+        servers.push(start(&url).await);
+    }
     if !flag("--soak") {
-        load(&server, &db).await;
-    } else if !soak(&server, &db).await {
-        drop(server);
-        drop(dir);
-        std::process::exit(1);
+        load(&servers, &db).await;
+    } else {
+        assert_eq!(replicas, 1, "the soak runs one replica");
+        if !soak(&servers[0], &db).await {
+            drop(servers);
+            drop(db);
+            std::process::exit(1);
+        }
     }
 }
