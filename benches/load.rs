@@ -11,7 +11,9 @@
 //! user needs that right) and left behind; or `--postgres`, which starts a throwaway
 //! PostgreSQL server of its own with `scripts/pg-throwaway.sh` in a temp folder, with the
 //! server's default settings (fsync and synchronous commit on: a benchmark measures a
-//! durable database), and stops and removes it at the end. `--replicas K` (PostgreSQL
+//! durable database), and stops and removes it at the end; `--postgres-settings
+//! a=b,c=d` passes server settings to it (for a comparison only, e.g.
+//! `synchronous_commit=off`). `--replicas K` (PostgreSQL
 //! only) starts K servers on the same database; POSTs go to them round-robin.
 //! `--workers W` passes `--workers` to each (default: the server's, the number of cores).
 //!
@@ -116,13 +118,22 @@ impl Db {
         }
     }
 
-    fn backend(&self) -> &'static str {
+    fn backend(&self) -> String {
         match self {
-            Db::Sqlite { .. } => "SQLite",
+            Db::Sqlite { .. } => "SQLite (WAL, synchronous=NORMAL)".to_owned(),
             Db::Postgres {
-                server: Some(_), ..
-            } => "PostgreSQL 15 (throwaway server, default settings: fsync on)",
-            Db::Postgres { .. } => "PostgreSQL (--database-url)",
+                server: Some(pg), ..
+            } if pg.settings.is_empty() => {
+                "PostgreSQL 15 (throwaway server, default settings: fsync and synchronous_commit on)"
+                    .to_owned()
+            }
+            Db::Postgres {
+                server: Some(pg), ..
+            } => format!(
+                "PostgreSQL 15 (throwaway server, default settings but {})",
+                pg.settings.join(", ")
+            ),
+            Db::Postgres { .. } => "PostgreSQL (--database-url)".to_owned(),
         }
     }
 
@@ -172,6 +183,8 @@ struct PgThrowaway {
     dir: PathBuf,
     /// The URL of its `postgres` database.
     url: String,
+    /// Settings other than PostgreSQL's defaults (`--postgres-settings`).
+    settings: Vec<String>,
 }
 
 fn script() -> PathBuf {
@@ -182,7 +195,7 @@ impl PgThrowaway {
     /// Starts a server with PostgreSQL's default settings (durable: fsync on). The
     /// folder is directly in the temp dir, so that the `postgres` user the script runs
     /// the server as (when root) can reach it.
-    fn start() -> PgThrowaway {
+    fn start(settings: Vec<String>) -> PgThrowaway {
         let dir =
             std::env::temp_dir().join(format!("amr-bench-pg-{}", uuid::Uuid::new_v4().simple()));
         // A port free a moment ago may be taken meanwhile: up to 5 tries.
@@ -192,11 +205,12 @@ impl PgThrowaway {
                 .arg("start")
                 .arg(&dir)
                 .arg(free_port().to_string())
+                .args(&settings)
                 .output()
                 .expect("run pg-throwaway.sh start");
             if out.status.success() {
                 let url = String::from_utf8_lossy(&out.stdout).trim().to_owned();
-                return PgThrowaway { dir, url };
+                return PgThrowaway { dir, url, settings };
             }
             eprintln!(
                 "pg-throwaway.sh start failed: {}",
@@ -242,7 +256,10 @@ async fn fresh_database(url: &str) -> String {
 /// The database the flags ask for.
 async fn database() -> Db {
     if flag("--postgres") {
-        let server = PgThrowaway::start();
+        let settings = arg_str("--postgres-settings")
+            .map(|s| s.split(',').map(str::to_owned).collect())
+            .unwrap_or_default();
+        let server = PgThrowaway::start(settings);
         let url = fresh_database(&server.url).await;
         return Db::Postgres {
             url,
