@@ -385,19 +385,27 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
     sorted[i]
 }
 
-/// Plans still queued or running (the database's count, through any replica), or
-/// `None` when `/metrics` did not answer.
-async fn pending(client: &reqwest::Client, base: &str) -> Option<f64> {
-    Some(
-        metrics_plans(client, base, "queued").await?
-            + metrics_plans(client, base, "running").await?,
-    )
+/// Whether any plan is `status` (the database's, through any replica): one indexed
+/// `GET /plans?status=…&limit=1`, `None` when it did not answer.
+async fn any(client: &reqwest::Client, base: &str, status: &str) -> Option<bool> {
+    let page: Value = client
+        .get(format!("{base}/plans?status={status}&limit=1"))
+        .send()
+        .await
+        .ok()?
+        .json()
+        .await
+        .ok()?;
+    Some(page["plans"].as_array().is_some_and(|p| !p.is_empty()))
 }
 
 /// Waits, polling every 50 ms up to `limit`, until no plan is queued or running.
 async fn drain(client: &reqwest::Client, base: &str, limit: Duration) {
     let deadline = Instant::now() + limit;
-    while Instant::now() < deadline && pending(client, base).await != Some(0.0) {
+    while Instant::now() < deadline
+        && (any(client, base, "queued").await != Some(false)
+            || any(client, base, "running").await != Some(false))
+    {
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
 }
