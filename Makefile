@@ -4,7 +4,7 @@
 # and a third runs it on PostgreSQL:
 #   make run-postgres  builds, starts (or reuses) a throwaway PostgreSQL server in
 #                      target/pg-dev on 127.0.0.1:55432, and runs the service on it;
-#                      `bash scripts/pg-throwaway.sh stop target/pg-dev` stops it
+#                      `make stop-postgres` stops that server (its data stays)
 # All install the system packages they need (cmake, libclang, postgresql) when missing.
 
 CARGO ?= cargo
@@ -15,7 +15,7 @@ export CMAKE_CXX_COMPILER_LAUNCHER := $(shell command -v ccache >/dev/null 2>&1 
 PG_DEV_DIR ?= $(CURDIR)/target/pg-dev
 PG_DEV_PORT ?= 55432
 
-.PHONY: deps build run run-postgres test lint bench
+.PHONY: deps build run run-postgres stop-postgres test lint bench
 
 deps:
 	@bash scripts/install-deps.sh
@@ -37,6 +37,9 @@ run-postgres: build
 	  echo "started a PostgreSQL server in $(PG_DEV_DIR) on 127.0.0.1:$(PG_DEV_PORT)"; \
 	fi
 	$(CARGO) run --release --locked -- serve --database-url "$$(bash scripts/pg-throwaway.sh url $(PG_DEV_DIR))"
+
+stop-postgres:
+	bash scripts/pg-throwaway.sh stop $(PG_DEV_DIR)
 
 test: deps
 	$(CARGO) test --release --locked
