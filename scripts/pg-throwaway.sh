@@ -16,6 +16,8 @@ set -euo pipefail
 
 cmd=${1:?usage: pg-throwaway.sh start|stop|url DIR [PORT]}
 dir=${2:?folder}
+# Absolute: the server resolves its socket folder (-k) from inside its data folder.
+case "$dir" in /*) ;; *) dir="$(pwd)/$dir" ;; esac
 user=amr
 password=amr
 

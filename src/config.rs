@@ -63,7 +63,8 @@ pub struct Config {
     pub lease_s: u64,
 
     /// Seconds that running solves may take to finish after SIGTERM or Ctrl-C; jobs
-    /// still running then are requeued by the next start.
+    /// still running then are requeued once their lease expires (by the next start, or
+    /// on PostgreSQL by any replica).
     #[arg(long, env = "AMR_PLANNER_SHUTDOWN_GRACE_S", default_value_t = 30)]
     pub shutdown_grace_s: u64,
 
