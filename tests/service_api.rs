@@ -10,7 +10,8 @@ use amr_planner::model::budget::Observer;
 use amr_planner::model::{self, PlanRequest, PlanResult, SolveError, SolveErrorCode};
 use serde_json::{json, Value};
 use service_common::{
-    assert_problem, count, raw_problem, read_response, Backend, Gate, Options, TestServer, PAPER_5,
+    assert_problem, count, gated_server, one_plan_held_running, raw_problem, read_response,
+    Backend, Gate, Options, TestServer, PAPER_5,
 };
 use tokio::io::AsyncWriteExt;
 
@@ -444,14 +445,7 @@ async fn solve_failures_fail_the_plan_and_the_worker_lives_on(backend: Backend) 
 }
 
 async fn list_pages_with_a_cursor(backend: Backend) {
-    let gate = Gate::new();
-    let server = TestServer::start(Options {
-        backend,
-        workers: 1,
-        solve: gate.solve(),
-        ..Options::default()
-    })
-    .await;
+    let (gate, server) = gated_server(backend).await;
     let mut ids = Vec::new();
     for _ in 0..5 {
         ids.push(server.accept(PAPER_5).await);
@@ -833,22 +827,6 @@ async fn a_thousand_waiters_leave_the_database_pool_free(backend: Backend) {
         assert_eq!(plan["status"], "succeeded");
     }
     server.stop().await;
-}
-
-/// A one-worker server whose solves wait behind a gate, with one paper-5 plan held
-/// `running`; returns the gate, the server and the plan's id.
-async fn one_plan_held_running(backend: Backend) -> (Arc<Gate>, TestServer, String) {
-    let gate = Gate::new();
-    let server = TestServer::start(Options {
-        backend,
-        workers: 1,
-        solve: gate.solve(),
-        ..Options::default()
-    })
-    .await;
-    let id = server.accept(PAPER_5).await;
-    server.wait_for(&id, |s| s == "running").await;
-    (gate, server, id)
 }
 
 on_both_backends! {

@@ -9,7 +9,7 @@ mod service_common;
 use amr_planner::http::plans::SVG_CSP;
 use amr_planner::http::ui::PAGE_CSP;
 use serde_json::{json, Value};
-use service_common::{Gate, Options, TestServer, PAPER_5};
+use service_common::{gated_server, one_plan_held_running, Backend, Options, TestServer, PAPER_5};
 
 /// A label that would run if it were not escaped, with the other characters HTML
 /// gives a meaning to.
@@ -260,15 +260,7 @@ async fn bad_input_is_a_page_and_never_a_500() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn an_unfinished_plan_refreshes_itself() {
-    let gate = Gate::new();
-    let server = TestServer::start(Options {
-        workers: 1,
-        solve: gate.solve(),
-        ..Options::default()
-    })
-    .await;
-    let id = server.accept(PAPER_5).await;
-    server.wait_for(&id, |s| s == "running").await;
+    let (gate, server, id) = one_plan_held_running(Backend::Sqlite).await;
     let path = format!("/ui/plans/{id}");
     let page = html(
         server.client.get(server.url(&path)).send().await.unwrap(),
@@ -385,13 +377,7 @@ async fn a_failed_plan_says_why_and_a_cancelled_one_says_so() {
     );
     server.stop().await;
 
-    let gate = Gate::new();
-    let server = TestServer::start(Options {
-        workers: 1,
-        solve: gate.solve(),
-        ..Options::default()
-    })
-    .await;
+    let (gate, server) = gated_server(Backend::Sqlite).await;
     let id = server.accept(PAPER_5).await;
     let r = server.post_empty(&format!("/plans/{id}/cancel")).await;
     assert_eq!(r.status(), 200);

@@ -315,6 +315,28 @@ pub async fn count(db: &impl Scalar, sql: &str) -> i64 {
     db.scalar(sql).await
 }
 
+/// A one-worker server on `backend` whose solves wait behind a gate.
+pub async fn gated_server(backend: Backend) -> (Arc<Gate>, TestServer) {
+    let gate = Gate::new();
+    let server = TestServer::start(Options {
+        backend,
+        workers: 1,
+        solve: gate.solve(),
+        ..Options::default()
+    })
+    .await;
+    (gate, server)
+}
+
+/// [`gated_server`] with one paper-5 plan held `running`; returns the gate, the server
+/// and the plan's id.
+pub async fn one_plan_held_running(backend: Backend) -> (Arc<Gate>, TestServer, String) {
+    let (gate, server) = gated_server(backend).await;
+    let id = server.accept(PAPER_5).await;
+    server.wait_for(&id, |s| s == "running").await;
+    (gate, server, id)
+}
+
 /// A gate that solves wait behind until the test opens it, to hold a plan in `running`.
 #[derive(Default)]
 pub struct Gate {
