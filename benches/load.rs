@@ -36,10 +36,14 @@
 //! Every loop is bounded in count and time, and only loopback is used.
 
 mod common;
+/// The tests' throwaway PostgreSQL server, started durable here.
+#[allow(dead_code)]
+#[path = "../tests/service_common/postgres.rs"]
+mod pg;
 
 use std::collections::BTreeMap;
 use std::future::Future;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -106,7 +110,7 @@ enum Db {
     /// started that server itself (`--postgres`).
     Postgres {
         url: String,
-        server: Option<PgThrowaway>,
+        server: Option<pg::PgServer>,
     },
 }
 
@@ -165,7 +169,7 @@ impl Db {
         match self {
             Db::Postgres {
                 server: Some(pg), ..
-            } => std::fs::read_to_string(pg.dir.join("data/postmaster.pid"))
+            } => std::fs::read_to_string(pg.dir().join("data/postmaster.pid"))
                 .ok()?
                 .lines()
                 .next()?
@@ -177,90 +181,14 @@ impl Db {
     }
 }
 
-/// A PostgreSQL server started by `scripts/pg-throwaway.sh` in a folder of its own;
-/// stopped and removed on drop.
-struct PgThrowaway {
-    dir: PathBuf,
-    /// The URL of its `postgres` database.
-    url: String,
-    /// Settings other than PostgreSQL's defaults (`--postgres-settings`).
-    settings: Vec<String>,
-}
-
-fn script() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/pg-throwaway.sh")
-}
-
-impl PgThrowaway {
-    /// Starts a server with PostgreSQL's default settings (durable: fsync on). The
-    /// folder is directly in the temp dir, so that the `postgres` user the script runs
-    /// the server as (when root) can reach it.
-    fn start(settings: Vec<String>) -> PgThrowaway {
-        let dir =
-            std::env::temp_dir().join(format!("amr-bench-pg-{}", uuid::Uuid::new_v4().simple()));
-        // A port free a moment ago may be taken meanwhile: up to 5 tries.
-        for _ in 0..5 {
-            let out = Command::new("bash")
-                .arg(script())
-                .arg("start")
-                .arg(&dir)
-                .arg(free_port().to_string())
-                .args(&settings)
-                .output()
-                .expect("run pg-throwaway.sh start");
-            if out.status.success() {
-                let url = String::from_utf8_lossy(&out.stdout).trim().to_owned();
-                return PgThrowaway { dir, url, settings };
-            }
-            eprintln!(
-                "pg-throwaway.sh start failed: {}",
-                String::from_utf8_lossy(&out.stderr)
-            );
-        }
-        let _ = std::fs::remove_dir_all(&dir);
-        panic!(
-            "could not start a throwaway PostgreSQL server (scripts/install-deps.sh installs it)"
-        );
-    }
-}
-
-impl Drop for PgThrowaway {
-    fn drop(&mut self) {
-        let _ = Command::new("bash")
-            .arg(script())
-            .arg("stop")
-            .arg(&self.dir)
-            .arg("fast")
-            .status();
-        let _ = std::fs::remove_dir_all(&self.dir);
-    }
-}
-
-/// Creates a database with a new name on the server of `url`; its URL.
-async fn fresh_database(url: &str) -> String {
-    let name = format!("bench_{}", uuid::Uuid::new_v4().simple());
-    let admin = sqlx::PgPool::connect(url)
-        .await
-        .expect("connect to PostgreSQL");
-    sqlx::query(&format!("CREATE DATABASE {name}"))
-        .execute(&admin)
-        .await
-        .expect("CREATE DATABASE");
-    admin.close().await;
-    // The path of the URL is the database; any query string stays.
-    let mut parsed = url::Url::parse(url).expect("a database URL");
-    parsed.set_path(&format!("/{name}"));
-    parsed.to_string()
-}
-
 /// The database the flags ask for.
 async fn database() -> Db {
     if flag("--postgres") {
         let settings = arg_str("--postgres-settings")
             .map(|s| s.split(',').map(str::to_owned).collect())
             .unwrap_or_default();
-        let server = PgThrowaway::start(settings);
-        let url = fresh_database(&server.url).await;
+        let server = pg::PgServer::start_durable(settings);
+        let url = pg::create_database(&server.url).await;
         return Db::Postgres {
             url,
             server: Some(server),
@@ -268,7 +196,7 @@ async fn database() -> Db {
     }
     match arg_str("--database-url") {
         Some(url) if url.starts_with("postgres") => Db::Postgres {
-            url: fresh_database(&url).await,
+            url: pg::create_database(&url).await,
             server: None,
         },
         Some(url) => panic!("--database-url takes a postgres:// URL (the default is a fresh SQLite file), got {url}"),

@@ -3,6 +3,7 @@
 //! runs it as the `postgres` user when the tests run as root). One server per test
 //! binary, shared, with a fresh database per test; it is stopped and its folder
 //! removed when the binary exits. A test that restarts the server starts its own.
+//! The load benchmark (`benches/load.rs`) includes this file too, for a durable server.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -17,24 +18,39 @@ fn script() -> PathBuf {
 pub struct PgServer {
     dir: PathBuf,
     port: u16,
-    settings: Vec<String>,
+    durable: bool,
+    /// The `name=value` settings it was started with, besides the defaults.
+    pub settings: Vec<String>,
     /// URL of its `postgres` database.
     pub url: String,
 }
 
 impl PgServer {
-    /// Starts a new server; `settings` are `name=value` server settings.
+    /// Starts a new server for tests, which need not wait for the disk; `settings` are
+    /// more `name=value` server settings.
     pub fn start(settings: &[&str]) -> PgServer {
+        PgServer::launch(false, settings.iter().map(|s| s.to_string()).collect())
+    }
+
+    /// Starts a new server with PostgreSQL's durable defaults (fsync and
+    /// synchronous_commit on), but for `settings`.
+    pub fn start_durable(settings: Vec<String>) -> PgServer {
+        PgServer::launch(true, settings)
+    }
+
+    fn launch(durable: bool, settings: Vec<String>) -> PgServer {
+        // Directly in the temp folder, so that the `postgres` user the script runs the
+        // server as (when root) can reach it.
         let dir = std::env::temp_dir().join(format!("amr-pg-{}", uuid::Uuid::new_v4().simple()));
-        let settings: Vec<String> = settings.iter().map(|s| s.to_string()).collect();
         // A port that was free a moment ago; another process may take it meanwhile,
         // so a start that fails is tried again on another.
         for _ in 0..5 {
             let port = free_port();
-            if let Some(url) = run(&dir, port, &settings) {
+            if let Some(url) = run(&dir, port, durable, &settings) {
                 return PgServer {
                     dir,
                     port,
+                    durable,
                     settings,
                     url,
                 };
@@ -63,10 +79,15 @@ impl PgServer {
     /// Starts the stopped server again on the same port, with the same data.
     pub fn restart(&self) {
         assert!(
-            run(&self.dir, self.port, &self.settings).is_some(),
+            run(&self.dir, self.port, self.durable, &self.settings).is_some(),
             "restarting PostgreSQL on port {} failed",
             self.port
         );
+    }
+
+    /// The server's folder (its data is in `data/`).
+    pub fn dir(&self) -> &Path {
+        &self.dir
     }
 
     /// A new, empty database on this server; its URL.
@@ -87,18 +108,23 @@ impl Drop for PgServer {
     }
 }
 
-fn run(dir: &Path, port: u16, settings: &[String]) -> Option<String> {
+fn run(dir: &Path, port: u16, durable: bool, settings: &[String]) -> Option<String> {
+    // The tests' data is thrown away: no need to wait for the disk.
+    let fast: &[&str] = if durable {
+        &[]
+    } else {
+        &[
+            "fsync=off",
+            "synchronous_commit=off",
+            "full_page_writes=off",
+        ]
+    };
     let out = Command::new("bash")
         .arg(script())
         .arg("start")
         .arg(dir)
         .arg(port.to_string())
-        // The tests' data is thrown away: no need to wait for the disk.
-        .args([
-            "fsync=off",
-            "synchronous_commit=off",
-            "full_page_writes=off",
-        ])
+        .args(fast)
         .args(settings)
         .output()
         .expect("run pg-throwaway.sh start");
@@ -144,9 +170,9 @@ pub async fn fresh_database() -> String {
     create_database(&url).await
 }
 
-/// Creates a database with a new name on the server of `url` (its `postgres`
-/// database); returns the new database's URL.
-async fn create_database(url: &str) -> String {
+/// Creates a database with a new name on the server of `url` (any database of it);
+/// returns the new database's URL, with the query string of `url` kept.
+pub async fn create_database(url: &str) -> String {
     let name = format!("t_{}", uuid::Uuid::new_v4().simple());
     let admin = sqlx::PgPool::connect(url)
         .await
@@ -156,5 +182,7 @@ async fn create_database(url: &str) -> String {
         .await
         .expect("CREATE DATABASE");
     admin.close().await;
-    url.replace("/postgres", &format!("/{name}"))
+    let mut parsed = url::Url::parse(url).expect("a database URL");
+    parsed.set_path(&format!("/{name}"));
+    parsed.to_string()
 }
