@@ -538,6 +538,8 @@ impl PgStore {
         finished: broadcast::Sender<String>,
         mut shutdown: watch::Receiver<bool>,
     ) {
+        // Whether a connection was had and lost, or could not be had: the next one to
+        // work then wakes every worker, for the notifications missed meanwhile.
         let mut lost = false;
         while !*shutdown.borrow() {
             let listening = async {
@@ -545,56 +547,28 @@ impl PgStore {
                 listener.listen_all([QUEUED, FINISHED]).await?;
                 Ok::<_, sqlx::Error>(listener)
             };
-            let mut listener = tokio::select! {
+            let listener = tokio::select! {
                 l = listening => l,
                 _ = shutdown.changed() => return,
             };
-            match &mut listener {
-                Ok(_) if lost => {
-                    info!("listening for notifications again");
-                    lost = false;
-                    wake.notify_waiters();
-                    wake.notify_one();
-                }
-                Ok(_) => {}
-                Err(e) => {
-                    if !lost {
-                        warn!(error = %e, "cannot listen for notifications; retrying");
-                        lost = true;
+            match listener {
+                Ok(mut listener) => {
+                    if lost {
+                        info!("listening for notifications again");
+                        wake_every_worker(&wake);
                     }
-                }
-            }
-            if let Ok(listener) = &mut listener {
-                loop {
-                    let next = tokio::select! {
-                        n = listener.try_recv() => n,
+                    let e = tokio::select! {
+                        e = forward(&mut listener, &wake, &finished) => e,
                         _ = shutdown.changed() => return,
                     };
-                    match next {
-                        Ok(Some(n)) if n.channel() == QUEUED => {
-                            metrics::counter!("amr_planner_notifications_total",
-                                              "channel" => "queued")
-                            .increment(1);
-                            wake.notify_one();
-                        }
-                        Ok(Some(n)) => {
-                            metrics::counter!("amr_planner_notifications_total",
-                                              "channel" => "finished")
-                            .increment(1);
-                            let _ = finished.send(n.payload().to_string());
-                        }
-                        // The connection was lost: notifications may have been missed.
-                        Ok(None) => {
-                            wake.notify_waiters();
-                            wake.notify_one();
-                        }
-                        Err(e) => {
-                            warn!(error = %e, "lost the notification connection; reconnecting");
-                            lost = true;
-                            break;
-                        }
-                    }
+                    warn!(error = %e, "lost the notification connection; reconnecting");
+                    lost = true;
                 }
+                Err(e) if !lost => {
+                    warn!(error = %e, "cannot listen for notifications; retrying");
+                    lost = true;
+                }
+                Err(_) => {}
             }
             tokio::select! {
                 _ = tokio::time::sleep(RELISTEN_AFTER) => {}
@@ -602,6 +576,40 @@ impl PgStore {
             }
         }
     }
+}
+
+/// Relays `listener`'s notifications until its connection fails for good: a queued
+/// job wakes a worker, a finished plan is sent on `finished`.
+async fn forward(
+    listener: &mut PgListener,
+    wake: &Notify,
+    finished: &broadcast::Sender<String>,
+) -> sqlx::Error {
+    loop {
+        match listener.try_recv().await {
+            Ok(Some(n)) => {
+                let queued = n.channel() == QUEUED;
+                let channel = if queued { "queued" } else { "finished" };
+                metrics::counter!("amr_planner_notifications_total", "channel" => channel)
+                    .increment(1);
+                if queued {
+                    wake.notify_one();
+                } else {
+                    let _ = finished.send(n.payload().to_string());
+                }
+            }
+            // The connection was lost and is opened again at the next call:
+            // notifications sent meanwhile are gone.
+            Ok(None) => wake_every_worker(wake),
+            Err(e) => return e,
+        }
+    }
+}
+
+/// Wakes every idle worker, and the next to go idle.
+fn wake_every_worker(wake: &Notify) {
+    wake.notify_waiters();
+    wake.notify_one();
 }
 
 impl StoredRow for PgRow {
