@@ -175,6 +175,16 @@ impl Browser {
         self.find(css).await.text().await.unwrap()
     }
 
+    /// What the form's request textarea holds now.
+    async fn request_text(&self) -> String {
+        self.find("textarea#request")
+            .await
+            .prop("value")
+            .await
+            .unwrap()
+            .unwrap()
+    }
+
     async fn texts(&self, css: &str) -> Vec<String> {
         let mut out = Vec::new();
         for e in self.client().find_all(Locator::Css(css)).await.unwrap() {
@@ -505,13 +515,7 @@ async fn a_person_reads_plans_and_requests_one_in_chromium() {
     // 3. A request through the form: 303 to its page, which refreshes itself until
     // the plan has succeeded.
     browser.goto(&format!("{base}/ui/plans/new")).await;
-    let prefilled = browser
-        .find("textarea#request")
-        .await
-        .prop("value")
-        .await
-        .unwrap()
-        .unwrap();
+    let prefilled = browser.request_text().await;
     assert_eq!(prefilled, PAPER_5, "prefilled with the paper's case study");
     browser.screenshot("form").await;
     let request = json!({"label": "form request: two groups", "task_groups": [
@@ -551,13 +555,7 @@ async fn a_person_reads_plans_and_requests_one_in_chromium() {
         browser.texts(".errors code.field").await
     };
     assert_eq!(fields, ["task_groups[0].distance_m"]);
-    let kept = browser
-        .find("textarea#request")
-        .await
-        .prop("value")
-        .await
-        .unwrap()
-        .unwrap();
+    let kept = browser.request_text().await;
     assert_eq!(kept, bad);
     let after = server.get("/plans").await.json::<Value>().await.unwrap()["plans"]
         .as_array()
