@@ -93,7 +93,7 @@ impl PgStore {
             .execute(&mut *tx)
             .await?;
         if let Some(key) = &plan.idempotency_key {
-            if let Some(seen) = keyed(&mut tx, key).await? {
+            if let Some(seen) = keyed(&mut *tx, key).await? {
                 tx.rollback().await?;
                 return self.replay(seen, &plan.body_sha256).await;
             }
@@ -127,9 +127,7 @@ impl PgStore {
             // (not possible under the lock, but the unique index is what guarantees it).
             tx.rollback().await?;
             let key = plan.idempotency_key.as_deref().unwrap_or_default();
-            let mut tx = self.pool.begin().await?;
-            let seen = keyed(&mut tx, key).await?;
-            tx.rollback().await?;
+            let seen = keyed(&self.pool, key).await?;
             let seen = seen.ok_or_else(|| StoreError::Corrupt(format!("key {key:?} vanished")))?;
             return self.replay(seen, &plan.body_sha256).await;
         }
@@ -170,9 +168,9 @@ impl PgStore {
     pub(super) async fn get(&self, id: &str) -> Result<Option<PlanRecord>> {
         // One snapshot for the plan and its result rows, so that a delete between the
         // reads cannot leave half a result.
-        let mut tx = self.pool.begin().await?;
-        sqlx::query("SET TRANSACTION ISOLATION LEVEL REPEATABLE READ READ ONLY")
-            .execute(&mut *tx)
+        let mut tx = self
+            .pool
+            .begin_with("BEGIN ISOLATION LEVEL REPEATABLE READ READ ONLY")
             .await?;
         let sql = format!(
             "SELECT {PLAN_COLUMNS} FROM plans p JOIN jobs j ON j.plan_id = p.id WHERE p.id = $1"
@@ -628,13 +626,10 @@ fn now() -> DateTime<Utc> {
 }
 
 /// The id and body hash of the plan an Idempotency-Key made, if any.
-async fn keyed(
-    tx: &mut Transaction<'static, sqlx::Postgres>,
-    key: &str,
-) -> Result<Option<(String, String)>> {
+async fn keyed<'e>(db: impl sqlx::PgExecutor<'e>, key: &str) -> Result<Option<(String, String)>> {
     let seen = sqlx::query("SELECT id, body_sha256 FROM plans WHERE idempotency_key = $1")
         .bind(key)
-        .fetch_optional(&mut **tx)
+        .fetch_optional(db)
         .await?;
     seen.map(|row| Ok((row.try_get("id")?, row.try_get("body_sha256")?)))
         .transpose()
