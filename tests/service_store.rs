@@ -6,7 +6,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use amr_planner::model::{self, PlanRequest};
-use amr_planner::store::{Enqueued, JobOutcome, NewPlan, PlanStatus, Store};
+use amr_planner::store::{Enqueued, JobOutcome, ListQuery, NewPlan, PlanStatus, Store};
 use amr_planner::worker::{self, Step, WorkerContext, MAX_ATTEMPTS};
 use service_common::{count, Backend, Db, TestDb};
 use tokio::sync::Notify;
@@ -155,6 +155,53 @@ async fn run_once_drains_the_queue_in_order(backend: Backend) {
     }
 }
 
+/// The list with figures reads each plan's result figures, the same as the whole
+/// result says, and none for a plan that has no result; and pages like the list.
+async fn the_list_with_figures_matches_each_result(backend: Backend) {
+    let (store, _dir) = store(backend).await;
+    let solved = enqueue(&store).await;
+    let job = store.claim("w", LONG).await.unwrap().unwrap();
+    let result = model::solve(&job.request).unwrap();
+    let outcome = JobOutcome::Succeeded(Box::new(result.clone()));
+    assert!(store.finish(&solved, "w", &outcome).await.unwrap());
+    let queued = enqueue(&store).await;
+    let query = ListQuery {
+        status: None,
+        limit: 1,
+        before_id: None,
+    };
+    let first = store.list_figures(&query).await.unwrap();
+    assert_eq!(first.plans.len(), 1);
+    let newest = &first.plans[0];
+    assert_eq!(newest.summary.id, queued);
+    assert!(!newest.solved);
+    assert_eq!(
+        (
+            newest.target_soc,
+            newest.fade_saving_pct,
+            newest.life_gain_days
+        ),
+        (None, None, None)
+    );
+    assert_eq!(first.next_before_id.as_deref(), Some(queued.as_str()));
+    let second = store
+        .list_figures(&ListQuery {
+            before_id: first.next_before_id.clone(),
+            ..query
+        })
+        .await
+        .unwrap();
+    assert_eq!(second.next_before_id, None);
+    let older = &second.plans[0];
+    assert_eq!(older.summary.id, solved);
+    assert_eq!(older.summary.status, PlanStatus::Succeeded);
+    assert!(older.solved);
+    assert_eq!(older.request, request());
+    assert_eq!(older.target_soc, result.decisions.target_soc);
+    assert_eq!(older.fade_saving_pct, Some(result.savings.fade_pct));
+    assert_eq!(older.life_gain_days, Some(result.savings.life_days));
+}
+
 async fn a_plan_of_2500_groups_reads_back_whole(backend: Backend) {
     let (store, _dir) = store(backend).await;
     let groups: Vec<_> = (0..2500)
@@ -251,6 +298,8 @@ on_both_backends! {
     a_job_whose_worker_dies_three_times_fails,
     #[tokio::test]
     run_once_drains_the_queue_in_order,
+    #[tokio::test]
+    the_list_with_figures_matches_each_result,
     #[tokio::test]
     a_plan_of_2500_groups_reads_back_whole,
     #[tokio::test]

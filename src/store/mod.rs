@@ -290,11 +290,29 @@ pub struct ListQuery {
 
 /// A page of plans, newest first.
 #[derive(Debug, Clone)]
-pub struct Page {
+pub struct Page<T = PlanSummary> {
     /// The plans on this page.
-    pub plans: Vec<PlanSummary>,
+    pub plans: Vec<T>,
     /// Id to continue after, when there are more plans.
     pub next_before_id: Option<String>,
+}
+
+/// A plan as the list page for people shows it: its summary, its request, and the
+/// figures of its result, without the result's schedules.
+#[derive(Debug, Clone)]
+pub struct ListedPlan {
+    /// The plan's summary.
+    pub summary: PlanSummary,
+    /// The normalised request.
+    pub request: PlanRequest,
+    /// True once the plan has a result.
+    pub solved: bool,
+    /// The result's target SOC (none in per-group mode).
+    pub target_soc: Option<f64>,
+    /// The result's fade saving against the baseline, %.
+    pub fade_saving_pct: Option<f64>,
+    /// The result's projected life gained against the baseline, days.
+    pub life_gain_days: Option<f64>,
 }
 
 /// What [`Store::enqueue`] did.
@@ -462,6 +480,12 @@ impl Store {
     /// A page of plans, newest first.
     pub async fn list(&self, query: &ListQuery) -> Result<Page> {
         on_backend!(self, s => s.list(query).await)
+    }
+
+    /// The same page, each plan with its request and its result's figures, in one
+    /// query (no schedule rows are read).
+    pub async fn list_figures(&self, query: &ListQuery) -> Result<Page<ListedPlan>> {
+        on_backend!(self, s => s.list_figures(query).await)
     }
 
     /// Cancels a queued or running plan. A running plan's worker loses its lease, so

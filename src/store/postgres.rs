@@ -25,11 +25,11 @@ use sqlx::{Row, Transaction};
 use tokio::sync::{broadcast, watch, Notify};
 use tracing::{info, warn};
 
-use super::rows::{self, StoredRow, PLAN_COLUMNS, SUMMARY_COLUMNS};
+use super::rows::{self, StoredRow, PLAN_COLUMNS};
 use super::{
     deadline_ms, time_text, Cancel, ClaimedJob, Delivery, DeliveryOutcome, Enqueued, JobOutcome,
-    ListQuery, NewPlan, NotifyState, Outage, Page, PlanRecord, PlanStatus, Recovered, Result,
-    StatusCounts, StoreError,
+    ListQuery, ListedPlan, NewPlan, NotifyState, Outage, Page, PlanRecord, PlanStatus, Recovered,
+    Result, StatusCounts, StoreError,
 };
 use crate::model::{PlanResult, SolveError};
 
@@ -190,17 +190,26 @@ impl PgStore {
     }
 
     pub(super) async fn list(&self, query: &ListQuery) -> Result<Page> {
-        let found = sqlx::query(&format!(
-            "SELECT {SUMMARY_COLUMNS} FROM plans \
-             WHERE ($1::text IS NULL OR status = $1) AND ($2::text IS NULL OR id < $2) \
-             ORDER BY id DESC LIMIT $3"
+        let found = self.list_rows(rows::LIST_SUMMARIES, query).await?;
+        rows::page(found, query.limit, rows::summary, |p| &p.id)
+    }
+
+    pub(super) async fn list_figures(&self, query: &ListQuery) -> Result<Page<ListedPlan>> {
+        let found = self.list_rows(rows::LIST_FIGURES, query).await?;
+        rows::page(found, query.limit, rows::listed, |p| &p.summary.id)
+    }
+
+    /// Up to `limit + 1` rows of `select` (`rows::LIST_*`), newest first.
+    async fn list_rows(&self, select: &str, query: &ListQuery) -> Result<Vec<PgRow>> {
+        Ok(sqlx::query(&format!(
+            "{select} WHERE ($1::text IS NULL OR p.status = $1) \
+               AND ($2::text IS NULL OR p.id < $2) ORDER BY p.id DESC LIMIT $3"
         ))
         .bind(query.status.map(PlanStatus::as_str))
         .bind(&query.before_id)
         .bind(i64::from(query.limit) + 1)
         .fetch_all(&self.pool)
-        .await?;
-        rows::page(found, query.limit)
+        .await?)
     }
 
     pub(super) async fn cancel(&self, id: &str) -> Result<Cancel> {

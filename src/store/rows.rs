@@ -6,8 +6,8 @@ use chrono::{DateTime, Utc};
 use sqlx::Row;
 
 use super::{
-    Delivery, DeliveryStatus, JobOutcome, NotifyState, Page, PlanRecord, PlanStatus, PlanSummary,
-    Result, StatusCounts, StoreError,
+    Delivery, DeliveryStatus, JobOutcome, ListedPlan, NotifyState, Page, PlanRecord, PlanStatus,
+    PlanSummary, Result, StatusCounts, StoreError,
 };
 use crate::model::{
     Approximation, BaselineResult, Coefficients, Decisions, Estimate, ObjectiveBreakdown,
@@ -19,8 +19,17 @@ use crate::model::{
 pub(super) const PLAN_COLUMNS: &str = "p.id, p.status, p.label, p.created_at, p.started_at, \
      p.finished_at, p.request_json, p.error_code, p.error_detail, j.attempts";
 
-/// Columns of `plans` that [`summary`] reads.
-pub(super) const SUMMARY_COLUMNS: &str = "id, status, label, created_at, started_at, finished_at";
+/// The plans (as `p`) of a list page, with the columns [`summary`] reads; a backend
+/// adds its `WHERE`, order and limit.
+pub(super) const LIST_SUMMARIES: &str =
+    "SELECT p.id, p.status, p.label, p.created_at, p.started_at, p.finished_at FROM plans p";
+
+/// The same with each plan's request and its `plan_results` row's figures
+/// (left-joined), the columns [`listed`] reads.
+pub(super) const LIST_FIGURES: &str = "SELECT p.id, p.status, p.label, p.created_at, \
+     p.started_at, p.finished_at, p.request_json, r.plan_id AS result_id, r.target_soc, \
+     r.savings_fade_pct, r.savings_life_days \
+     FROM plans p LEFT JOIN plan_results r ON r.plan_id = p.id";
 
 /// Columns of `deliveries` that [`delivery`] reads.
 pub(super) const DELIVERY_COLUMNS: &str = "plan_id, event_id, url, body, attempts, created_ms";
@@ -232,7 +241,7 @@ pub(super) fn plan_record(row: &impl StoredRow) -> Result<PlanRecord> {
     })
 }
 
-/// A plan as the list shows it, from [`SUMMARY_COLUMNS`].
+/// A plan as the list shows it, from [`LIST_SUMMARIES`].
 pub(super) fn summary(row: &impl StoredRow) -> Result<PlanSummary> {
     Ok(PlanSummary {
         id: row.text("id")?,
@@ -244,14 +253,19 @@ pub(super) fn summary(row: &impl StoredRow) -> Result<PlanSummary> {
     })
 }
 
-/// A page of the newest-first list from up to `limit + 1` rows of [`SUMMARY_COLUMNS`]:
-/// the extra row only tells that there are more.
-pub(super) fn page(mut found: Vec<impl StoredRow>, limit: u32) -> Result<Page> {
+/// A page of the newest-first list from up to `limit + 1` rows, each read by `decode`;
+/// the extra row only tells that there are more, and `id` names the last plan's id.
+pub(super) fn page<R: StoredRow, T>(
+    mut found: Vec<R>,
+    limit: u32,
+    decode: impl Fn(&R) -> Result<T>,
+    id: impl Fn(&T) -> &str,
+) -> Result<Page<T>> {
     let more = found.len() > limit as usize;
     found.truncate(limit as usize);
-    let plans = found.iter().map(summary).collect::<Result<Vec<_>>>()?;
+    let plans = found.iter().map(decode).collect::<Result<Vec<_>>>()?;
     let next_before_id = if more {
-        plans.last().map(|p| p.id.clone())
+        plans.last().map(|p| id(p).to_string())
     } else {
         None
     };
@@ -272,6 +286,18 @@ pub(super) fn status_counts(found: &[impl StoredRow]) -> Result<StatusCounts> {
         }
     }
     Ok(StatusCounts { counts })
+}
+
+/// A plan with its result's figures, from [`LIST_FIGURES`].
+pub(super) fn listed(row: &impl StoredRow) -> Result<ListedPlan> {
+    Ok(ListedPlan {
+        summary: summary(row)?,
+        request: parse_request(&row.text("request_json")?)?,
+        solved: row.opt_text("result_id")?.is_some(),
+        target_soc: row.opt_real("target_soc")?,
+        fade_saving_pct: row.opt_real("savings_fade_pct")?,
+        life_gain_days: row.opt_real("savings_life_days")?,
+    })
 }
 
 /// A claimed delivery, from [`DELIVERY_COLUMNS`].

@@ -20,11 +20,11 @@ use sqlx::sqlite::{
 };
 use sqlx::{Row, SqlitePool, Transaction};
 
-use super::rows::{self, StoredRow, PLAN_COLUMNS, SUMMARY_COLUMNS};
+use super::rows::{self, StoredRow, PLAN_COLUMNS};
 use super::{
     deadline_ms, now_text, parse_time, time_text, Cancel, ClaimedJob, Delivery, DeliveryOutcome,
-    Enqueued, JobOutcome, ListQuery, NewPlan, NotifyState, Outage, Page, PlanRecord, PlanStatus,
-    Recovered, Result, StatusCounts, StoreError,
+    Enqueued, JobOutcome, ListQuery, ListedPlan, NewPlan, NotifyState, Outage, Page, PlanRecord,
+    PlanStatus, Recovered, Result, StatusCounts, StoreError,
 };
 use crate::model::{PlanResult, SolveError};
 
@@ -312,17 +312,26 @@ impl SqliteStore {
     }
 
     pub(super) async fn list(&self, query: &ListQuery) -> Result<Page> {
-        let found = sqlx::query(&format!(
-            "SELECT {SUMMARY_COLUMNS} FROM plans \
-             WHERE (?1 IS NULL OR status = ?1) AND (?2 IS NULL OR id < ?2) \
-             ORDER BY id DESC LIMIT ?3"
+        let found = self.list_rows(rows::LIST_SUMMARIES, query).await?;
+        rows::page(found, query.limit, rows::summary, |p| &p.id)
+    }
+
+    pub(super) async fn list_figures(&self, query: &ListQuery) -> Result<Page<ListedPlan>> {
+        let found = self.list_rows(rows::LIST_FIGURES, query).await?;
+        rows::page(found, query.limit, rows::listed, |p| &p.summary.id)
+    }
+
+    /// Up to `limit + 1` rows of `select` (`rows::LIST_*`), newest first.
+    async fn list_rows(&self, select: &str, query: &ListQuery) -> Result<Vec<SqliteRow>> {
+        Ok(sqlx::query(&format!(
+            "{select} WHERE (?1 IS NULL OR p.status = ?1) AND (?2 IS NULL OR p.id < ?2) \
+             ORDER BY p.id DESC LIMIT ?3"
         ))
         .bind(query.status.map(PlanStatus::as_str))
         .bind(&query.before_id)
         .bind(i64::from(query.limit) + 1)
         .fetch_all(&self.pool)
-        .await?;
-        rows::page(found, query.limit)
+        .await?)
     }
 
     pub(super) async fn cancel(&self, id: &str) -> Result<Cancel> {

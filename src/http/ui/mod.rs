@@ -267,7 +267,7 @@ async fn list(
     let paged = before_id.is_some();
     let page_of = state
         .store
-        .list(&ListQuery {
+        .list_figures(&ListQuery {
             status,
             limit: LIST_PAGE,
             before_id,
@@ -277,17 +277,7 @@ async fn list(
         Ok(p) => p,
         Err(e) => return api_error_page(e.into()),
     };
-    // The list shows figures of each plan's result, which a summary does not carry:
-    // one read per row, at most LIST_PAGE.
-    let mut rows = Vec::with_capacity(page_of.plans.len());
-    for summary in &page_of.plans {
-        match state.store.get(&summary.id).await {
-            Ok(Some(record)) => rows.push(view::ListRow::new(&Plan::from(record))),
-            // Deleted between the two reads.
-            Ok(None) => {}
-            Err(e) => return api_error_page(e.into()),
-        }
-    }
+    let rows = page_of.plans.iter().map(view::ListRow::new).collect();
     let next = page_of.next_before_id.as_deref().map(|id| {
         let mut href = format!("/ui/plans?cursor={}", plans::encode_cursor(id));
         if let Some(status) = status {

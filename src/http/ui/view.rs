@@ -7,7 +7,7 @@ use askama::Template;
 use super::REFRESH_S;
 use crate::http::plans::Plan;
 use crate::model::{DecisionMode, FieldError, PlanResult, ScheduleEntry};
-use crate::store::PlanStatus;
+use crate::store::{ListedPlan, PlanStatus};
 
 /// A number with `digits` significant digits, without an exponent for the sizes a
 /// plan has (fades of a few mAh to lives of thousands of days).
@@ -161,35 +161,28 @@ pub struct ListRow {
 
 impl ListRow {
     /// The row of `plan`.
-    pub fn new(plan: &Plan) -> ListRow {
-        let result = plan.result.as_ref();
+    pub fn new(plan: &ListedPlan) -> ListRow {
+        let s = &plan.summary;
         ListRow {
-            href: format!("/ui/plans/{}", plan.id),
-            status: Status::of(plan.status),
-            title: plan.label.clone().unwrap_or_else(|| plan.id.clone()),
-            untitled: plan.label.is_none(),
-            created: time(Some(plan.created_at)),
+            href: format!("/ui/plans/{}", s.id),
+            status: Status::of(s.status),
+            title: s.label.clone().unwrap_or_else(|| s.id.clone()),
+            untitled: s.label.is_none(),
+            created: time(Some(s.created_at)),
             groups: plan.request.task_groups.len(),
-            target_soc: match (result, plan.request.decisions) {
-                (Some(r), _) => r
-                    .decisions
+            target_soc: match (plan.solved, plan.request.decisions) {
+                (true, _) => plan
                     .target_soc
                     .map_or_else(|| "per group".into(), |s| format!("{s:.2}")),
-                (None, DecisionMode::PerGroup) => "per group".into(),
-                (None, _) => "—".into(),
+                (false, DecisionMode::PerGroup) => "per group".into(),
+                (false, _) => "—".into(),
             },
-            fade_saving: result.map_or_else(
+            fade_saving: plan
+                .fade_saving_pct
+                .map_or_else(|| "—".into(), |pct| format!("{} %", sig(pct, 3))),
+            life_gain: plan.life_gain_days.map_or_else(
                 || "—".into(),
-                |r| format!("{} %", sig(r.savings.fade_pct, 3)),
-            ),
-            life_gain: result.map_or_else(
-                || "—".into(),
-                |r| {
-                    format!(
-                        "{} d",
-                        signed(r.savings.life_days, grouped(r.savings.life_days))
-                    )
-                },
+                |days| format!("{} d", signed(days, grouped(days))),
             ),
         }
     }
