@@ -9,6 +9,7 @@ pub mod degradation;
 pub(crate) mod lp;
 pub mod milp;
 pub mod polish;
+pub mod rainflow;
 pub mod simulate;
 pub mod types;
 pub mod validate;
