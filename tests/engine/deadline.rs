@@ -2,8 +2,7 @@
 //! the deadline logic, with no timed assert. The wall-time figures against the limit
 //! come from `examples/one_solve.rs` and are in docs/performance.md.
 
-#[path = "../benches/common/mod.rs"]
-mod common;
+use crate::common;
 
 use std::cell::RefCell;
 use std::time::Instant;

@@ -6,9 +6,7 @@
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
-use service_common::{count, per_group_request, wait_count, Invocation, Server, DEADLINE};
-
-mod service_common;
+use crate::common::{count, per_group_request, wait_count, Invocation, Server, DEADLINE};
 
 /// SIGKILLs in a row, each on a server started over the file the previous one left.
 const ROUNDS: usize = 5;
@@ -37,6 +35,7 @@ fn leased_by(row: &Row, pid: u32) -> bool {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn sigkill_five_times_in_a_row_loses_no_plan_and_solves_none_twice() {
+    let _heavy = crate::common::heavy().await;
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("plans.db");
     let body = per_group_request();

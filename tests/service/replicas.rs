@@ -3,16 +3,14 @@
 //! capacity raced across replicas, and the database server restarted mid-run. Every
 //! server, PostgreSQL included, runs on 127.0.0.1 and is started by the test.
 
-mod service_common;
-
 use std::time::{Duration, Instant};
 
-use serde_json::Value;
-use service_common::postgres::{self, PgServer};
-use service_common::{
+use crate::common::postgres::{self, PgServer};
+use crate::common::{
     count, long_per_group_request, per_group_request, wait_count, wait_count_at_least, Client, Db,
     Invocation, Server, DEADLINE, PAPER_5,
 };
+use serde_json::Value;
 
 /// One worker per replica, and a lease short enough for a quick recovery but long
 /// enough that a live replica under load keeps its leases.
@@ -45,6 +43,7 @@ async fn post_keyed(client: &Client, body: &str, key: &str) -> reqwest::Response
 /// the long plan twice (the killed attempt and the one after its lease expired).
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_replica_killed_mid_solve_loses_nothing_and_solves_nothing_twice() {
+    let _heavy = crate::common::heavy().await;
     let url = postgres::fresh_database().await;
     let db = Db::connect(&url).await;
     // The long plan is claimed by replica 0 alone: the others do not run yet.

@@ -5,15 +5,13 @@ use std::sync::atomic::AtomicUsize;
 use std::sync::Arc;
 use std::time::Duration;
 
+use crate::common::{count, Backend, Db, TestDb};
 use amr_planner::model::{self, PlanRequest};
 use amr_planner::store::{Enqueued, JobOutcome, ListQuery, NewPlan, PlanStatus, Store};
 use amr_planner::worker::{self, Step, WorkerContext, MAX_ATTEMPTS};
-use service_common::{count, Backend, Db, TestDb};
 use tokio::sync::Notify;
 
-mod service_common;
-
-const PAPER_5: &str = include_str!("../examples/paper-5.json");
+const PAPER_5: &str = include_str!("../../examples/paper-5.json");
 /// Long enough for any claim in these tests.
 const LONG: Duration = Duration::from_secs(600);
 /// Expires before the next statement.
@@ -243,6 +241,7 @@ fn db_bytes(dir: &std::path::Path) -> u64 {
 /// the others alone, and the file gives the space back (incremental vacuum). Prints
 /// the sizes for docs/service.md ("Retention").
 async fn a_sweep_of_10000_plans_gives_the_space_back(backend: Backend) {
+    let _heavy = crate::common::heavy().await;
     let (store, dir) = store(backend).await;
     let result = model::solve(&request()).unwrap();
     let n = 10_000;

@@ -189,6 +189,16 @@ impl Db {
     }
 }
 
+/// Held by the tests that load the machine or the database the most (a 10 000-plan
+/// sweep, a thousand waiting readers, replicas killed mid-solve, SIGKILL rounds), so
+/// that no two of them run at once. The service tests are one binary, whose tests run
+/// side by side; these were in binaries of their own, run one after another, and their
+/// bounds (a pool wait, a lease) were set for that.
+pub async fn heavy() -> tokio::sync::MutexGuard<'static, ()> {
+    static HEAVY: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
+    HEAVY.lock().await
+}
+
 /// Runs each named test function (an `async fn(Backend)`) once on SQLite and once
 /// on PostgreSQL, as `sqlite::NAME` and `postgres::NAME`, each with the attributes
 /// written before its name (`#[tokio::test]` and its flavour).
@@ -197,12 +207,12 @@ macro_rules! on_both_backends {
     ($($(#[$attr:meta])* $name:ident),+ $(,)?) => {
         mod sqlite {
             $( $(#[$attr])* async fn $name() {
-                super::$name($crate::service_common::Backend::Sqlite).await
+                super::$name($crate::common::Backend::Sqlite).await
             } )+
         }
         mod postgres {
             $( $(#[$attr])* async fn $name() {
-                super::$name($crate::service_common::Backend::Postgres).await
+                super::$name($crate::common::Backend::Postgres).await
             } )+
         }
     };

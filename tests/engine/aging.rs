@@ -8,7 +8,7 @@ use serde_json::json;
 
 fn request(extra: serde_json::Value) -> PlanRequest {
     let mut v: serde_json::Value =
-        serde_json::from_str(include_str!("../examples/paper-5.json")).unwrap();
+        serde_json::from_str(include_str!("../../examples/paper-5.json")).unwrap();
     if let serde_json::Value::Object(m) = extra {
         for (k, x) in m {
             v[k] = x;

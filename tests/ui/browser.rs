@@ -13,18 +13,16 @@
 //! are missing this test fails and says so. `CHROMIUM` and `CHROMEDRIVER` name other
 //! binaries.
 
-mod service_common;
-
 use std::net::TcpListener;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+use crate::common::{per_group_request, Options, TestServer, PAPER_5};
 use fantoccini::elements::Element;
 use fantoccini::{Client, ClientBuilder, Locator};
 use serde_json::{json, Value};
-use service_common::{per_group_request, Options, TestServer, PAPER_5};
 
 const CHROMIUM: &str = "/usr/bin/chromium";
 const CHROMEDRIVER: &str = "/usr/bin/chromedriver";
@@ -397,7 +395,7 @@ async fn a_person_reads_plans_and_requests_one_in_chromium() {
     // 2. Its figures, against the API's JSON of the same plan and the committed
     // example (examples/plan-paper-5.json: S̄ = 0.59, the paper's figure).
     let example: Value =
-        serde_json::from_str(include_str!("../examples/plan-paper-5.json")).unwrap();
+        serde_json::from_str(include_str!("../../examples/plan-paper-5.json")).unwrap();
     let result = &paper_json["result"];
     let target = result["decisions"]["target_soc"].as_f64().unwrap();
     let example_target = example["result"]["decisions"]["target_soc"]

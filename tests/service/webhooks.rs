@@ -3,18 +3,16 @@
 //! (SHA-256 from `sha2`, the HMAC construction of RFC 2104 written out here), not with
 //! the service's code.
 
-mod service_common;
-
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+use crate::common::{
+    assert_problem, Backend, Invocation, Options, Server, TestDb, TestServer, DEADLINE, PAPER_5,
+};
 use axum::http::{HeaderMap, StatusCode};
 use base64::engine::general_purpose::STANDARD;
 use base64::Engine;
 use serde_json::{json, Value};
-use service_common::{
-    assert_problem, Backend, Invocation, Options, Server, TestDb, TestServer, DEADLINE, PAPER_5,
-};
 use sha2::{Digest, Sha256};
 
 /// 32 bytes of key, as a Standard Webhooks secret.
@@ -196,7 +194,7 @@ async fn events_are_signed_and_a_failed_attempt_is_retried_with_the_same_id(back
     assert!(notify["last_error"].as_str().unwrap().contains("500"));
 
     // A cancelled plan sends plan.cancelled; a deleted one sends nothing.
-    let gate_free = with_notify(&service_common::long_per_group_request(60.0), &url);
+    let gate_free = with_notify(&crate::common::long_per_group_request(60.0), &url);
     let running = server.accept(&gate_free).await;
     server.wait_for(&running, |s| s == "running").await;
     let queued = server.accept(&with_notify(PAPER_5, &url)).await;
@@ -248,7 +246,7 @@ async fn a_notify_url_that_is_not_allowed_is_a_422_and_stores_nothing(backend: B
     }
     let db = server.db().await;
     assert_eq!(
-        service_common::count(&db, "SELECT COUNT(*) FROM plans").await,
+        crate::common::count(&db, "SELECT COUNT(*) FROM plans").await,
         0
     );
     // The allowed ones are accepted.

@@ -1,18 +1,16 @@
 //! The HTTP contract against a real server on 127.0.0.1:0 with a real SQLite file
 //! (issue 3, "must show" 1, 2, 3, 5, 6).
 
-mod service_common;
-
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 
-use amr_planner::model::budget::Observer;
-use amr_planner::model::{self, PlanRequest, PlanResult, SolveError, SolveErrorCode};
-use serde_json::{json, Value};
-use service_common::{
+use crate::common::{
     assert_problem, count, gated_server, one_plan_held_running, raw_problem, read_response,
     Backend, Gate, Options, TestServer, PAPER_5,
 };
+use amr_planner::model::budget::Observer;
+use amr_planner::model::{self, PlanRequest, PlanResult, SolveError, SolveErrorCode};
+use serde_json::{json, Value};
 use tokio::io::AsyncWriteExt;
 
 /// |a − b| within an absolute-plus-relative tolerance.
@@ -528,7 +526,7 @@ async fn a_running_plan_shows_its_progress(backend: Backend) {
     // 2000 varied groups in idle_only: polishing alone takes longer than the 3 s limit,
     // so the plan runs for about 3 s.
     let limit_ms = 3000.0;
-    let body = service_common::long_per_group_request(limit_ms / 1e3);
+    let body = crate::common::long_per_group_request(limit_ms / 1e3);
     let id = server.http.accept(&body).await;
     let mut seen = Vec::new();
     let last = loop {
@@ -632,7 +630,7 @@ async fn delete_removes_a_plan_and_everything_with_it(backend: Backend) {
 
     // A running solve that would take up to 600 s is abandoned by DELETE and by cancel:
     // the only worker then solves the next plan (wait_final gives up after its deadline).
-    let long = service_common::long_per_group_request(600.0);
+    let long = crate::common::long_per_group_request(600.0);
     for how in ["delete", "cancel"] {
         let big = server.accept(&long).await;
         server.wait_for(&big, |s| s == "running").await;
@@ -764,7 +762,7 @@ async fn retention_sweeps_finished_plans_and_leaves_the_others(backend: Backend)
         if r.status() == 404 {
             break;
         }
-        assert!(start.elapsed() < service_common::DEADLINE, "never swept");
+        assert!(start.elapsed() < crate::common::DEADLINE, "never swept");
         tokio::time::sleep(std::time::Duration::from_millis(50)).await;
     }
     assert_eq!(server.get_plan(&running).await["status"], "running");
@@ -788,6 +786,7 @@ async fn retention_sweeps_finished_plans_and_leaves_the_others(backend: Backend)
 /// they wait, a new plan is accepted and read; when the plan ends, every one of them
 /// gets it final.
 async fn a_thousand_waiters_leave_the_database_pool_free(backend: Backend) {
+    let _heavy = crate::common::heavy().await;
     // Two sockets per waiter in this process (client and server side).
     let want: libc::rlim_t = 8192;
     unsafe {

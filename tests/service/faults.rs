@@ -12,16 +12,14 @@ use std::process::Command;
 use std::str::FromStr;
 use std::time::{Duration, Instant};
 
+use crate::common::{
+    assert_problem, count, per_group_request, wait_count, Invocation, Server, DEADLINE,
+};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde_json::{json, Value};
-use service_common::{
-    assert_problem, count, per_group_request, wait_count, Invocation, Server, DEADLINE,
-};
 use sqlx::sqlite::SqliteConnectOptions;
 use sqlx::{ConnectOptions, Connection};
-
-mod service_common;
 
 /// The service's busy timeout (`src/store/sqlite.rs`): a lock held longer gives 503.
 const BUSY_TIMEOUT: Duration = Duration::from_secs(5);

@@ -4,7 +4,7 @@ use amr_planner::model::{parse_request, ParseError, PlanRequest};
 use serde_json::{json, Value};
 
 fn base() -> Value {
-    serde_json::from_str(include_str!("../examples/paper-5.json")).unwrap()
+    serde_json::from_str(include_str!("../../examples/paper-5.json")).unwrap()
 }
 
 /// Sets `path` (dotted, with `[i]` for arrays) of the JSON to `value`.
@@ -13,10 +13,11 @@ fn set(mut v: Value, path: &str, value: Value) -> Value {
     let parts: Vec<&str> = path.split('.').collect();
     for (n, part) in parts.iter().enumerate() {
         let (key, index) = match part.find('[') {
-            Some(i) => (
-                &part[..i],
-                Some(part[i + 1..part.len() - 1].parse::<usize>().unwrap()),
-            ),
+            Some(i) => {
+                let (key, index) = part.split_at(i);
+                let index = index.trim_start_matches('[').trim_end_matches(']');
+                (key, Some(index.parse::<usize>().unwrap()))
+            }
             None => (*part, None),
         };
         let last = n + 1 == parts.len();

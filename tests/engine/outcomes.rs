@@ -92,7 +92,8 @@ fn cli_prints_the_result_and_it_equals_the_library_result() {
     let (code, out, _) = cli(&["solve", "examples/paper-5.json"], b"");
     assert_eq!(code, 0);
     let printed: Value = serde_json::from_str(&out).unwrap();
-    let req = normalized(serde_json::from_str(include_str!("../examples/paper-5.json")).unwrap());
+    let req =
+        normalized(serde_json::from_str(include_str!("../../examples/paper-5.json")).unwrap());
     let r = solve(&req).unwrap();
     assert_eq!(
         printed["decisions"],
@@ -123,7 +124,10 @@ fn cli_reads_stdin_and_rejects_invalid_input_with_a_problem_and_exit_2() {
     assert_eq!(code, 2);
     let problem: Value = serde_json::from_str(&err).unwrap();
     assert_eq!(problem["status"], 400);
-    let (code, out, _) = cli(&["solve", "-"], include_bytes!("../examples/paper-5.json"));
+    let (code, out, _) = cli(
+        &["solve", "-"],
+        include_bytes!("../../examples/paper-5.json"),
+    );
     assert_eq!(code, 0);
     assert!(out.contains("\"target_soc\""));
 }

@@ -12,11 +12,9 @@ use serde_json::{json, Value};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
 
-use service_common::{
+use crate::common::{
     assert_problem, count, raw_problem, read_response, Options, TestServer, DEADLINE, PAPER_5,
 };
-
-mod service_common;
 
 /// A server whose configuration `configure` adjusts.
 async fn server_with(

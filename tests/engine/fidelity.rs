@@ -7,10 +7,7 @@ use amr_planner::model::simulate::{exact_objective, simulate, GroupDecision};
 use amr_planner::model::{milp, solve, MilpOptions, PlanRequest};
 use serde_json::{json, Value};
 
-/// The benchmarks' seeded groups shaped like paper-5 (3–19 km, 2–4 h windows).
-#[path = "../benches/common/mod.rs"]
-mod common;
-use common::task_groups as groups;
+use crate::common::task_groups as groups;
 
 fn request(body: Value) -> PlanRequest {
     serde_json::from_value::<PlanRequest>(body)

@@ -13,11 +13,9 @@ use serde_json::{json, Value};
 
 use tokio::io::AsyncWriteExt;
 
-use service_common::{
+use crate::common::{
     assert_problem, raw_problem, read_response, Options, TestServer, DEADLINE, PAPER_5,
 };
-
-mod service_common;
 
 const KEY: &str = "wms-prod-3f9c2a7d41b8e6f0";
 const OTHER_KEY: &str = "wms-test-0000000000000000";

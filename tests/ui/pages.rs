@@ -4,12 +4,10 @@
 //! the self-refresh of an unfinished plan, and bad input answered as a page, never a
 //! 500. `tests/ui_browser.rs` drives the same pages in Chromium.
 
-mod service_common;
-
+use crate::common::{gated_server, one_plan_held_running, Backend, Options, TestServer, PAPER_5};
 use amr_planner::http::plans::SVG_CSP;
 use amr_planner::http::ui::PAGE_CSP;
 use serde_json::{json, Value};
-use service_common::{gated_server, one_plan_held_running, Backend, Options, TestServer, PAPER_5};
 
 /// A label that would run if it were not escaped, with the other characters HTML
 /// gives a meaning to.

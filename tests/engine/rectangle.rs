@@ -86,7 +86,7 @@ fn plane_error_in_a_cell_is_at_most_a_quarter_of_the_cell_area() {
 /// to choose from.
 fn paper5() -> PlanRequest {
     let mut req =
-        serde_json::from_str::<PlanRequest>(include_str!("../examples/paper-5.json")).unwrap();
+        serde_json::from_str::<PlanRequest>(include_str!("../../examples/paper-5.json")).unwrap();
     req.linearization.soc_intervals = Some(2);
     req.linearization.time_intervals = Some(4);
     req.normalized().unwrap()
@@ -134,7 +134,7 @@ fn dropping_cell_membership_changes_the_optimum() {
 #[test]
 fn per_group_forms_agree_with_membership() {
     let mut v: serde_json::Value =
-        serde_json::from_str(include_str!("../examples/paper-5.json")).unwrap();
+        serde_json::from_str(include_str!("../../examples/paper-5.json")).unwrap();
     v["decisions"] = json!("per_group");
     v["task_groups"] = json!(v["task_groups"].as_array().unwrap()[..3]);
     // The paper's grid: the forms differ only where there are cells to choose from.
