@@ -165,7 +165,7 @@ fn accessible(svg: String, title: &str) -> String {
     let (head, rest) = svg.split_at(open_end);
     format!(
         "{head} role=\"img\" aria-label=\"{label}\"><title>{label}</title>{}",
-        &rest[1..],
+        rest.strip_prefix('>').unwrap_or(rest),
         label = xml_escape(&format!(
             "State of charge over time, plan against baseline: {title}"
         ))

@@ -83,7 +83,7 @@ pub fn parse_request(body: &[u8]) -> Result<PlanRequest, ParseError> {
 /// serde_json appends " at line L column C" to data errors; the field path says more.
 fn strip_position(msg: &str) -> String {
     match msg.rfind(" at line ") {
-        Some(i) => msg[..i].to_string(),
+        Some(i) => msg.get(..i).unwrap_or(msg).to_string(),
         None => msg.to_string(),
     }
 }

@@ -828,6 +828,50 @@ async fn a_thousand_waiters_leave_the_database_pool_free(backend: Backend) {
     server.stop().await;
 }
 
+/// A cursor is base64url text of at most 128 characters (docs/api.md, "List plans"):
+/// anything else is a 400 on the API and on the list page, never a 500. Among them the
+/// cursors that once panicked the handler, which sliced the text by bytes inside a
+/// character: non-ASCII text whose byte length leaves a lone final byte.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn malformed_cursors_are_a_400_and_never_a_500() {
+    let server = TestServer::start(Options::default()).await;
+    server.wait_final(&server.accept(PAPER_5).await).await;
+    let longest = "A".repeat(128);
+    let too_long = "A".repeat(129);
+    let very_long = "A".repeat(10_000);
+    let bad = [
+        // "aaaé": 5 bytes, so the old code cut at byte 4, inside the "é".
+        "aaa%C3%A9",
+        "%C3%A9",
+        "AAAA%E2%82%AC",
+        "%F0%9F%A6%80AAA",
+        too_long.as_str(),
+        very_long.as_str(),
+        "AA%20A",
+        "AA%2BA",
+    ];
+    for cursor in bad {
+        let r = server.get(&format!("/plans?cursor={cursor}")).await;
+        let body = assert_problem(r, 400).await;
+        assert!(
+            body["detail"].as_str().unwrap().contains("cursor"),
+            "{body}"
+        );
+        let r = server.get(&format!("/ui/plans?cursor={cursor}")).await;
+        assert_eq!(r.status(), 400, "/ui/plans?cursor={cursor}");
+        let page = r.text().await.unwrap();
+        assert!(page.contains("cursor"), "{page}");
+    }
+    // Odd-length base64url text, and the longest allowed, are cursors: a page each.
+    for cursor in ["AAAAA", "zzz", longest.as_str()] {
+        let r = server.get(&format!("/plans?cursor={cursor}")).await;
+        assert_eq!(r.status(), 200, "/plans?cursor={cursor}");
+        let r = server.get(&format!("/ui/plans?cursor={cursor}")).await;
+        assert_eq!(r.status(), 200, "/ui/plans?cursor={cursor}");
+    }
+    server.stop().await;
+}
+
 on_both_backends! {
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     paper5_is_queued_solved_listed_and_charted,

@@ -196,11 +196,7 @@ fn api_error_page(error: ApiError) -> Response {
     let problem = error.problem();
     let detail = problem.detail.unwrap_or(problem.title);
     let mut response = error_page(error.status(), &detail);
-    if let ApiError::QueueFull { retry_after_s } = error {
-        response
-            .headers_mut()
-            .insert(header::RETRY_AFTER, HeaderValue::from(retry_after_s));
-    }
+    error.set_retry_after(&mut response);
     response
 }
 
