@@ -11,10 +11,14 @@
 //! - [`http`]: axum routers (one per resource), extractors, the one error type
 //!   (problem+json) and the OpenAPI document; and the pages for people under `/ui`
 //!   ([`http::ui`], askama templates in `templates/ui/`).
-//! - [`store`]: every SQL statement (SQLite and PostgreSQL), behind the [`store::Store`] boundary:
-//!   plans, their job queue with leases, and their results as rows.
+//! - [`store`]: every SQL statement (SQLite and PostgreSQL, each written once),
+//!   behind the [`store::Store`] boundary: plans, their job queue with leases, and
+//!   their results as rows.
 //! - [`worker`]: the pool — claim a job, solve it on a blocking thread while
 //!   heartbeating, write the result, requeue the jobs of dead workers.
+//! - [`webhooks`]: which `notify.url` targets may be called, the signature, and the
+//!   loop that delivers the outbox.
+//! - [`retention`]: the background sweep of finished plans past their retention.
 //! - [`svg`]: the SOC chart of a plan (for `soc.svg` and the plan page).
 //! - [`service`]: wires config, store, workers and HTTP together; graceful shutdown.
 //!

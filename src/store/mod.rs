@@ -2,19 +2,35 @@
 //!
 //! Every SQL statement of the crate lives under this folder. The HTTP layer and the
 //! worker pool see only [`Store`] and the plain data types below. Two backends:
-//! SQLite (`sqlite.rs`, the embedded default, one process) and PostgreSQL
-//! (`postgres.rs`, any number of replicas on one queue: claims with
-//! `FOR UPDATE SKIP LOCKED`, wake-ups with `LISTEN/NOTIFY`). What they share, the
-//! reading and writing of rows, is in `rows.rs`.
+//! SQLite (the embedded default, one process) and PostgreSQL (any number of replicas
+//! on one queue: claims with `FOR UPDATE SKIP LOCKED`, wake-ups with `LISTEN/NOTIFY`).
+//!
+//! Each store operation is written once, for both backends:
+//!
+//! - `queue.rs`: the queue's rules (enqueue capacity, claim, lease, heartbeat, fenced
+//!   finish, requeue, cancel), on `jobs` alone;
+//! - `plans.rs`: the plans, and what a plan's row does at each step of its job;
+//! - `results.rs`: a result's rows; `outbox.rs`: the webhook outbox;
+//! - `rows.rs`: rows read back into types.
+//!
+//! What differs between the backends is in `dialect.rs` (placeholders, time encoding,
+//! how a transaction starts, row locks, NOTIFY), and how each connects in `sqlite.rs`
+//! and `postgres.rs`.
 //!
 //! The queue is at-least-once with a lease: a worker claims a job, heartbeats while
 //! it solves, and writes the result only while it still holds the lease, so a job
 //! that was requeued after a crash never ends with two results.
 
+mod dialect;
+mod outbox;
+mod plans;
 mod postgres;
+mod queue;
+mod results;
 mod rows;
 mod sqlite;
 
+use std::sync::LazyLock;
 use std::time::Duration;
 
 use chrono::{DateTime, Utc};
@@ -130,20 +146,18 @@ impl PlanStatus {
         PlanStatus::Cancelled,
     ];
 
-    /// The name used in JSON, in the database and in metric labels.
+    /// The name used in JSON, in the database and in metric labels: serde's, so that
+    /// the one `rename_all` above names it everywhere.
     pub fn as_str(self) -> &'static str {
-        match self {
-            PlanStatus::Queued => "queued",
-            PlanStatus::Running => "running",
-            PlanStatus::Succeeded => "succeeded",
-            PlanStatus::Failed => "failed",
-            PlanStatus::Cancelled => "cancelled",
-        }
+        static NAMES: LazyLock<[String; 5]> =
+            LazyLock::new(|| PlanStatus::ALL.map(|s| serde_name(&s)));
+        // The discriminant is the position in `ALL`, which lists the variants in order.
+        NAMES.get(self as usize).map_or("", String::as_str)
     }
 
     /// Parses [`PlanStatus::as_str`] back.
     pub fn parse(s: &str) -> Option<PlanStatus> {
-        PlanStatus::ALL.into_iter().find(|st| st.as_str() == s)
+        serde_json::from_value(serde_json::Value::String(s.to_string())).ok()
     }
 
     /// True once the plan can change no more.
@@ -180,13 +194,25 @@ pub enum DeliveryStatus {
 }
 
 impl DeliveryStatus {
-    /// The name used in JSON and in the database.
+    /// The name used in JSON and in the database: serde's.
     pub fn as_str(self) -> &'static str {
-        match self {
-            DeliveryStatus::Pending => "pending",
-            DeliveryStatus::Delivered => "delivered",
-            DeliveryStatus::Failed => "failed",
-        }
+        static NAMES: LazyLock<[String; 3]> = LazyLock::new(|| {
+            [
+                DeliveryStatus::Pending,
+                DeliveryStatus::Delivered,
+                DeliveryStatus::Failed,
+            ]
+            .map(|s| serde_name(&s))
+        });
+        NAMES.get(self as usize).map_or("", String::as_str)
+    }
+}
+
+/// The name serde gives a unit variant (its `rename_all`).
+fn serde_name<T: Serialize>(value: &T) -> String {
+    match serde_json::to_value(value) {
+        Ok(serde_json::Value::String(name)) => name,
+        _ => String::new(),
     }
 }
 
@@ -380,14 +406,10 @@ pub struct StatusCounts {
 /// The store the HTTP layer and the workers use.
 #[derive(Debug, Clone)]
 pub struct Store {
-    backend: Backend,
-}
-
-/// The databases this build can talk to; each variant owns its SQL.
-#[derive(Debug, Clone)]
-enum Backend {
-    Sqlite(sqlite::SqliteStore),
-    Postgres(postgres::PgStore),
+    db: dialect::Db,
+    /// PostgreSQL's connection for `LISTEN`, apart from the pool, so that
+    /// notifications never take a connection from the requests and workers.
+    listen_pool: Option<sqlx::PgPool>,
 }
 
 /// Connections each backend's pool opens at most, unless told otherwise
@@ -398,16 +420,6 @@ pub const DEFAULT_MAX_CONNECTIONS: u32 = 8;
 /// notification was lost (PostgreSQL; a SQLite file has one process, which wakes its
 /// own workers).
 const SHARED_QUEUE_POLL: Duration = Duration::from_secs(2);
-
-/// Runs `$call` on whichever backend `$store` has.
-macro_rules! on_backend {
-    ($store:expr, $s:ident => $call:expr) => {
-        match &$store.backend {
-            Backend::Sqlite($s) => $call,
-            Backend::Postgres($s) => $call,
-        }
-    };
-}
 
 impl Store {
     /// Opens the database at `url` (a SQLite file is created if missing) with the
@@ -420,30 +432,36 @@ impl Store {
     /// and applies the migrations: `sqlite://FILE` or `postgres://…` (also
     /// `postgresql://…`).
     pub async fn connect_with(url: &str, max_connections: u32) -> Result<Store> {
-        let backend = if url.starts_with("sqlite:") {
-            Backend::Sqlite(sqlite::SqliteStore::connect(url, max_connections).await?)
+        if url.starts_with("sqlite:") {
+            Ok(Store {
+                db: sqlite::connect(url, max_connections).await?,
+                listen_pool: None,
+            })
         } else if url.starts_with("postgres://") || url.starts_with("postgresql://") {
-            Backend::Postgres(postgres::PgStore::connect(url, max_connections).await?)
+            let (db, listen_pool) = postgres::connect(url, max_connections).await?;
+            Ok(Store {
+                db,
+                listen_pool: Some(listen_pool),
+            })
         } else {
-            return Err(StoreError::UnsupportedUrl(url.to_string()));
-        };
-        Ok(Store { backend })
+            Err(StoreError::UnsupportedUrl(url.to_string()))
+        }
     }
 
     /// The backend's name, for logs: `sqlite` or `postgres`.
     pub fn backend_name(&self) -> &'static str {
-        match &self.backend {
-            Backend::Sqlite(_) => "sqlite",
-            Backend::Postgres(_) => "postgres",
+        match &self.db {
+            dialect::Db::Sqlite(..) => "sqlite",
+            dialect::Db::Postgres(_) => "postgres",
         }
     }
 
     /// How long an idle worker sleeps before it looks at the queue without being woken:
     /// `None` when every enqueue wakes it (one process owns the database).
     pub fn poll_interval(&self) -> Option<Duration> {
-        match &self.backend {
-            Backend::Sqlite(_) => None,
-            Backend::Postgres(_) => Some(SHARED_QUEUE_POLL),
+        match &self.db {
+            dialect::Db::Sqlite(..) => None,
+            dialect::Db::Postgres(_) => Some(SHARED_QUEUE_POLL),
         }
     }
 
@@ -456,111 +474,115 @@ impl Store {
         finished: tokio::sync::broadcast::Sender<String>,
         shutdown: tokio::sync::watch::Receiver<bool>,
     ) {
-        if let Backend::Postgres(s) = &self.backend {
-            s.relay(wake, finished, shutdown).await;
+        if let Some(listen_pool) = &self.listen_pool {
+            postgres::relay(listen_pool, wake, finished, shutdown).await;
         }
     }
 
     /// Checks that the database answers.
     pub async fn ping(&self) -> Result<()> {
-        on_backend!(self, s => s.ping().await)
+        self.db.execute("SELECT 1", &[]).await.map(drop)
     }
 
     /// Stores a plan and its queued job in one transaction, unless the queue already
     /// holds `capacity` plans or the idempotency key says otherwise.
     pub async fn enqueue(&self, plan: NewPlan, capacity: u64) -> Result<Enqueued> {
-        on_backend!(self, s => s.enqueue(plan, capacity).await)
+        plans::enqueue(&self.db, plan, capacity).await
     }
 
     /// The plan with this id, with its result or error.
     pub async fn get(&self, id: &str) -> Result<Option<PlanRecord>> {
-        on_backend!(self, s => s.get(id).await)
+        plans::get(&self.db, id).await
     }
 
     /// A page of plans, newest first.
     pub async fn list(&self, query: &ListQuery) -> Result<Page> {
-        on_backend!(self, s => s.list(query).await)
+        plans::list(&self.db, query).await
     }
 
     /// The same page, each plan with its request and its result's figures, in one
     /// query (no schedule rows are read).
     pub async fn list_figures(&self, query: &ListQuery) -> Result<Page<ListedPlan>> {
-        on_backend!(self, s => s.list_figures(query).await)
+        plans::list_figures(&self.db, query).await
     }
 
     /// Cancels a queued or running plan. A running plan's worker loses its lease, so
     /// its result is discarded when it arrives.
     pub async fn cancel(&self, id: &str) -> Result<Cancel> {
-        on_backend!(self, s => s.cancel(id).await)
+        queue::cancel(&self.db, id).await
     }
 
     /// Deletes a plan with its job, result and everything stored with it; false when
     /// there was no such plan. Its Idempotency-Key goes with it.
     pub async fn delete(&self, id: &str) -> Result<bool> {
-        on_backend!(self, s => s.delete(id).await)
+        plans::delete(&self.db, id).await
     }
 
     /// Leases the oldest queued job to `owner` for `lease`, atomically.
     pub async fn claim(&self, owner: &str, lease: Duration) -> Result<Option<ClaimedJob>> {
-        on_backend!(self, s => s.claim(owner, lease).await)
+        queue::claim(&self.db, owner, lease).await
     }
 
     /// Extends `owner`'s lease on the job of `plan_id`. False when the lease is lost
     /// (the plan was cancelled, or the job was requeued).
     pub async fn heartbeat(&self, plan_id: &str, owner: &str, lease: Duration) -> Result<bool> {
-        on_backend!(self, s => s.heartbeat(plan_id, owner, lease).await)
+        queue::heartbeat(&self.db, plan_id, owner, lease).await
     }
 
     /// Records how `owner`'s attempt at `plan_id` ended, in one transaction, only if
     /// `owner` still holds the lease. False when the outcome was discarded.
     pub async fn finish(&self, plan_id: &str, owner: &str, outcome: &JobOutcome) -> Result<bool> {
-        on_backend!(self, s => s.finish(plan_id, owner, outcome).await)
+        queue::finish(&self.db, plan_id, owner, outcome).await
     }
 
     /// Puts jobs whose lease has expired back on the queue; a job that had its
     /// `max_attempts`-th attempt fails its plan instead.
     pub async fn requeue_expired(&self, max_attempts: u32) -> Result<Recovered> {
-        on_backend!(self, s => s.requeue_expired(max_attempts).await)
+        queue::requeue_expired(&self.db, max_attempts).await
     }
 
     /// Deletes up to `batch` finished plans (succeeded, failed, cancelled) that finished
     /// before `before`, as DELETE does; returns their ids.
     pub async fn sweep(&self, before: DateTime<Utc>, batch: u32) -> Result<Vec<String>> {
-        on_backend!(self, s => s.sweep(before, batch).await)
+        plans::sweep(&self.db, before, batch).await
     }
 
     /// Forgets the Idempotency-Keys of plans created before `before`; returns how many.
     pub async fn forget_keys(&self, before: DateTime<Utc>) -> Result<u64> {
-        on_backend!(self, s => s.forget_keys(before).await)
+        plans::forget_keys(&self.db, before).await
     }
 
     /// Returns the space deleted rows took to the file system, where the backend can.
     pub async fn reclaim_space(&self) -> Result<()> {
-        on_backend!(self, s => s.reclaim_space().await)
+        self.db.reclaim_space().await
     }
 
     /// Claims up to `limit` pending deliveries that are due, for `lease` (a crash
     /// mid-attempt leaves them due again after it).
     pub async fn due_deliveries(&self, limit: u32, lease: Duration) -> Result<Vec<Delivery>> {
-        on_backend!(self, s => s.due_deliveries(limit, lease).await)
+        outbox::due_deliveries(&self.db, limit, lease).await
     }
 
     /// Records the outcome of an attempt of `plan_id`'s delivery.
     pub async fn delivery_attempted(&self, plan_id: &str, outcome: &DeliveryOutcome) -> Result<()> {
-        on_backend!(self, s => s.delivery_attempted(plan_id, outcome).await)
+        outbox::delivery_attempted(&self.db, plan_id, outcome).await
     }
 
     /// How many plans are in each status.
     pub async fn status_counts(&self) -> Result<StatusCounts> {
-        on_backend!(self, s => s.status_counts().await)
+        plans::status_counts(&self.db).await
     }
 }
 
-/// Current time in the text form the store keeps (sortable RFC 3339, microseconds, `Z`).
-fn now_text() -> String {
-    time_text(Utc::now())
+/// Now, at the microsecond precision both backends keep (SQLite's text and
+/// PostgreSQL's `TIMESTAMPTZ`), so that what a caller is told equals what it reads
+/// back.
+fn now() -> DateTime<Utc> {
+    let t = Utc::now();
+    DateTime::from_timestamp_micros(t.timestamp_micros()).unwrap_or(t)
 }
 
+/// A time in the text form the SQLite store keeps (sortable RFC 3339, microseconds, `Z`).
 fn time_text(t: DateTime<Utc>) -> String {
     t.format("%Y-%m-%dT%H:%M:%S%.6fZ").to_string()
 }
@@ -574,4 +596,25 @@ fn parse_time(s: &str) -> Result<DateTime<Utc>> {
 /// Unix milliseconds `lease` from now: the deadline of a lease.
 fn deadline_ms(lease: Duration) -> i64 {
     Utc::now().timestamp_millis() + i64::try_from(lease.as_millis()).unwrap_or(i64::MAX / 2)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{DeliveryStatus, PlanStatus};
+
+    /// The names come from serde, in the order of the variants.
+    #[test]
+    fn status_names_are_serdes() {
+        let names: Vec<&str> = PlanStatus::ALL.iter().map(|s| s.as_str()).collect();
+        assert_eq!(
+            names,
+            ["queued", "running", "succeeded", "failed", "cancelled"]
+        );
+        for s in PlanStatus::ALL {
+            assert_eq!(PlanStatus::parse(s.as_str()), Some(s));
+        }
+        assert_eq!(PlanStatus::parse("sleeping"), None);
+        assert_eq!(DeliveryStatus::Delivered.as_str(), "delivered");
+        assert_eq!(DeliveryStatus::Failed.as_str(), "failed");
+    }
 }
