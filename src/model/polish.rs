@@ -31,7 +31,7 @@ use std::time::Instant;
 
 use super::lp::{highs_model, perspective_cuts, seconds_until, tangent_points, Columns};
 use super::simulate::{exact_objective, simulate, GroupDecision, Simulation, NO_CHARGE_SOC};
-use super::types::{CalendarForm, PlanRequest};
+use super::types::{CalendarForm, ChargeTiming, PlanRequest};
 
 /// Most rounds of (times LP, SOC DP).
 const MAX_ROUNDS: usize = 6;
@@ -167,6 +167,7 @@ fn times_lp(
     let mut charge: Vec<Option<(good_lp::Variable, f64)>> = Vec::new();
     let mut delay: Expression = 0.0.into();
     let whole = req.objective.calendar_aging == CalendarForm::WholeHorizon;
+    let jit = req.objective.charge_timing == ChargeTiming::JustInTime;
     let mut prev = v.initial_soc;
     for (i, g) in req.task_groups.iter().enumerate() {
         let target = current[i].target_soc;
@@ -201,14 +202,16 @@ fn times_lp(
         let tw = vars.add(variable().min(0.0));
         let late = vars.add(variable().min(0.0));
         rows.push((late - tw).eq(delay.clone() + t + tc.clone() - g.window_s));
+        // The idle is at the target, or just in time at the low SOC (docs/model.md §2.1).
+        let idle_soc = if jit { low } else { target };
         if whole {
-            // ∫SOC over the group: drive from prev to low, charge from low to target, idle at target.
+            // ∫SOC over the group: drive from prev to low, charge from low to target, idle.
             objective += phys.b_s
                 * ((prev - phys.delta_soc[i] / 2.0) * t
                     + ((low + target) / 2.0) * tc
-                    + target * tw);
+                    + idle_soc * tw);
         } else {
-            objective += (phys.a_s + phys.b_s * target) * tw;
+            objective += (phys.a_s + phys.b_s * idle_soc) * tw;
         }
         objective += phys.delay_ah_per_s * late;
         if whole && i + 1 == req.task_groups.len() {
@@ -308,6 +311,7 @@ fn chain_dp(
     let n = levels.len();
     let (c_lo, c_hi) = (v.c_rate.min, v.c_rate.max);
     let whole = req.objective.calendar_aging == CalendarForm::WholeHorizon;
+    let jit = req.objective.charge_timing == ChargeTiming::JustInTime;
     let mut layers: Vec<Vec<State>> = Vec::with_capacity(n);
     let mut prev_layer = vec![State {
         soc: v.initial_soc,
@@ -370,9 +374,15 @@ fn chain_dp(
                     ((window - t_slow).clamp(drive_lo, drive_hi), t_slow),
                     (longest, fill(longest)),
                 ];
+                // Just in time an idle second is at the low SOC, so the slowest C-rate
+                // that fits is no longer always best: keep the current one on offer too.
+                let current_rate = (
+                    e.drive_s,
+                    (3600.0 * q / current[i].c_rate).clamp(t_fast, t_slow),
+                );
                 let mut total = f64::INFINITY;
                 let mut c_rate = current[i].c_rate;
-                for (drive, charge_s) in candidates {
+                for (drive, charge_s) in candidates.into_iter().chain(jit.then_some(current_rate)) {
                     let charges = q > NO_CHARGE_SOC;
                     let charge_s = if charges { charge_s } else { 0.0 };
                     let c = if charges {
@@ -387,11 +397,15 @@ fn chain_dp(
                     };
                     let late = (drive + charge_s - window).max(0.0);
                     let idle = (window - drive - charge_s).max(0.0);
+                    let idle_soc = if jit { low } else { s };
                     let calendar = if whole {
-                        phys.b_s * (drive * (p + low) / 2.0 + charge_s * (low + s) / 2.0 + idle * s)
+                        phys.b_s
+                            * (drive * (p + low) / 2.0
+                                + charge_s * (low + s) / 2.0
+                                + idle * idle_soc)
                             + if i + 1 == n { phys.a_s * late } else { 0.0 }
                     } else {
-                        (phys.a_s + phys.b_s * s) * idle
+                        (phys.a_s + phys.b_s * idle_soc) * idle
                     };
                     let here = cost + fade + calendar + phys.delay_ah_per_s * late;
                     if here < total {
@@ -442,4 +456,66 @@ struct State {
     pred: usize,
     c_rate: f64,
     speed: f64,
+}
+
+/// Paper mode: the MILP's charge term holds e^{β(1/r − 1)} by tangent cuts, so its C-rate
+/// sits where two cuts meet, up to half a cut spacing from the exact optimum (paper-5 just
+/// in time: 0.75 against 0.729, docs/model.md §16). This step searches the C-rate between
+/// the neighbouring tangent points with the target SOC and the speed fixed, by golden
+/// section on the exact objective in the charge pace r = 1/c, and returns the best C-rate
+/// found, or `None` when none beats `decision`'s.
+pub fn refine_paper_c_rate(
+    req: &PlanRequest,
+    phys: &Physics,
+    initial_soc: f64,
+    decision: GroupDecision,
+    tangent_points: &[f64],
+) -> Option<f64> {
+    let n = req.task_groups.len();
+    let cost = |c: f64| {
+        let d = GroupDecision {
+            c_rate: c,
+            ..decision
+        };
+        let sim = simulate(req, phys, initial_soc, &vec![d; n]);
+        exact_objective(req, phys, &sim).total_ah
+    };
+    let (c_lo, c_hi) = (req.vehicle.c_rate.min, req.vehicle.c_rate.max);
+    let c = decision.c_rate;
+    let below = tangent_points
+        .iter()
+        .copied()
+        .filter(|&k| k < c)
+        .fold(c_lo, f64::max);
+    let above = tangent_points
+        .iter()
+        .copied()
+        .filter(|&k| k > c)
+        .fold(c_hi, f64::min);
+    if above - below <= 0.0 {
+        return None;
+    }
+    // Golden section in r over [1/above, 1/below].
+    let g = (5f64.sqrt() - 1.0) / 2.0;
+    let (mut a, mut b) = (1.0 / above, 1.0 / below);
+    let (mut x1, mut x2) = (b - g * (b - a), a + g * (b - a));
+    let (mut f1, mut f2) = (cost(1.0 / x1), cost(1.0 / x2));
+    for _ in 0..60 {
+        if b - a <= 1e-9 * b {
+            break;
+        }
+        if f1 <= f2 {
+            b = x2;
+            (x2, f2) = (x1, f1);
+            x1 = b - g * (b - a);
+            f1 = cost(1.0 / x1);
+        } else {
+            a = x1;
+            (x1, f1) = (x2, f2);
+            x2 = a + g * (b - a);
+            f2 = cost(1.0 / x2);
+        }
+    }
+    let (f, r) = if f1 <= f2 { (f1, x1) } else { (f2, x2) };
+    (f < cost(c) - MIN_GAIN * f.abs()).then_some((1.0 / r).clamp(c_lo, c_hi))
 }

@@ -2,7 +2,9 @@
 //! nonlinear estimate evaluated on a simulated schedule (docs/model.md §3, §5).
 
 use super::degradation::{soc_integral, Physics};
-use super::types::{CalendarForm, Estimate, ObjectiveBreakdown, PlanRequest, ScheduleEntry};
+use super::types::{
+    CalendarForm, ChargeTiming, Estimate, ObjectiveBreakdown, PlanRequest, ScheduleEntry,
+};
 
 /// Below this SOC a charge is treated as no charge at all (numerical noise of the MILP).
 pub const NO_CHARGE_SOC: f64 = 1e-9;
@@ -37,12 +39,32 @@ impl Simulation {
 }
 
 /// Simulates docs/model.md §2 exactly from the decisions, with the true max{} recursions
-/// (paper eqs. 9–10). `initial_soc` is S̄_0.
+/// (paper eqs. 9–10), charging when the request's `objective.charge_timing` says
+/// (docs/model.md §2.1). `initial_soc` is S̄_0.
 pub fn simulate(
     req: &PlanRequest,
     phys: &Physics,
     initial_soc: f64,
     decisions: &[GroupDecision],
+) -> Simulation {
+    simulate_timed(
+        req,
+        phys,
+        initial_soc,
+        decisions,
+        req.objective.charge_timing,
+    )
+}
+
+/// [`simulate`] with the charges placed by `timing` (the baseline keeps the paper's
+/// `after_tasks`). The timing moves only the charge within its group's window: every
+/// duration, delay and SOC level is the same (docs/model.md §2.1).
+pub fn simulate_timed(
+    req: &PlanRequest,
+    phys: &Physics,
+    initial_soc: f64,
+    decisions: &[GroupDecision],
+    timing: ChargeTiming,
 ) -> Simulation {
     let mut schedule = Vec::with_capacity(decisions.len());
     let mut release = 0.0;
@@ -60,6 +82,15 @@ pub fn simulate(
         };
         let busy = delay + drive + charge;
         let idle = (g.window_s - busy).max(0.0);
+        // Just in time, the idle comes first and the charge ends at the next release; a
+        // charge that does not fit (no idle) starts right after the drive either way.
+        let charge_start = release
+            + delay
+            + drive
+            + match timing {
+                ChargeTiming::AfterTasks => 0.0,
+                ChargeTiming::JustInTime => idle,
+            };
         schedule.push(ScheduleEntry {
             id: g.id.clone().unwrap_or_else(|| format!("g{}", i + 1)),
             release_s: release,
@@ -67,6 +98,7 @@ pub fn simulate(
             delay_s: delay,
             drive_s: drive,
             charge_s: charge,
+            charge_start_s: c_rate.map(|_| charge_start),
             idle_s: idle,
             speed_mps: dec.speed_mps,
             c_rate,
@@ -109,7 +141,7 @@ pub fn exact_objective(req: &PlanRequest, phys: &Physics, sim: &Simulation) -> O
         CalendarForm::IdleOnly => sim
             .schedule
             .iter()
-            .map(|e| (phys.a_s + phys.b_s * e.soc_after_charge) * e.idle_s)
+            .map(|e| (phys.a_s + phys.b_s * e.idle_soc()) * e.idle_s)
             .sum(),
     };
     let delay_ah = phys.delay_ah_per_s * sim.total_delay_s();

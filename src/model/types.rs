@@ -32,6 +32,20 @@ pub enum CalendarForm {
     IdleOnly,
 }
 
+/// When a group charges (docs/model.md §2.1).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum ChargeTiming {
+    /// Drive, charge at once, then idle at the target SOC until the next release: the
+    /// paper's timeline (the default).
+    #[default]
+    AfterTasks,
+    /// Drive, idle at the low SOC, then charge so that the charge ends at the next
+    /// release (for the last group, at the end of the horizon): calendar aging grows
+    /// with the SOC, so the robot ages less for the same decisions.
+    JustInTime,
+}
+
 /// A closed interval `[min, max]`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
@@ -183,6 +197,9 @@ pub struct ObjectiveSettings {
     /// λ: Ah of capacity fade one hour of task delay is worth. Default 0.1.
     #[schema(minimum = 0.0)]
     pub delay_weight_ah_per_h: f64,
+    /// When each group charges. Default `after_tasks`.
+    #[schema(schema_with = charge_timing_schema)]
+    pub charge_timing: ChargeTiming,
 }
 
 /// The schema of `objective.calendar_aging`: the enum inline, with its default. Left to
@@ -199,11 +216,30 @@ fn calendar_aging_schema() -> utoipa::openapi::Object {
     schema
 }
 
+/// The schema of `objective.charge_timing`, inline with its default (see
+/// [`calendar_aging_schema`]).
+fn charge_timing_schema() -> utoipa::openapi::Object {
+    use utoipa::openapi::{RefOr, Schema};
+    use utoipa::PartialSchema;
+    let RefOr::T(Schema::Object(mut schema)) = ChargeTiming::schema() else {
+        unreachable!("a unit-variant enum is an object schema")
+    };
+    schema.description = Some(
+        "When each group charges: `after_tasks` (at once, the paper's timeline) or \
+         `just_in_time` (idle at the low SOC, charge so that the charge ends at the next \
+         release). Default `after_tasks`."
+            .into(),
+    );
+    schema.default = serde_json::to_value(ChargeTiming::default()).ok();
+    schema
+}
+
 impl Default for ObjectiveSettings {
     fn default() -> Self {
         Self {
             calendar_aging: CalendarForm::WholeHorizon,
             delay_weight_ah_per_h: 0.1,
+            charge_timing: ChargeTiming::AfterTasks,
         }
     }
 }
@@ -609,6 +645,11 @@ pub struct ScheduleEntry {
     pub drive_s: f64,
     /// t_ci: charging time in s.
     pub charge_s: f64,
+    /// When the charge starts, in s from the plan start: right after the drive
+    /// (`after_tasks`, or a charge that does not fit before the next release), or so
+    /// that it ends at the next release (`just_in_time`). Null when the group charges
+    /// nothing.
+    pub charge_start_s: Option<f64>,
     /// t_wi: idle time until the next release, in s.
     pub idle_s: f64,
     /// v_i: driving speed in m/s.
@@ -621,6 +662,74 @@ pub struct ScheduleEntry {
     pub soc_after_tasks: f64,
     /// S̄_i: SOC (fraction) after charging.
     pub soc_after_charge: f64,
+}
+
+/// A stretch of a schedule row over which the SOC is linear in time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SocSegment {
+    /// Start, in s from the plan start.
+    pub start_s: f64,
+    /// Duration in s.
+    pub duration_s: f64,
+    /// SOC at the start.
+    pub soc_from: f64,
+    /// SOC at the end.
+    pub soc_to: f64,
+}
+
+impl ScheduleEntry {
+    /// Whether the group idles before it charges (`just_in_time`, docs/model.md §2.1):
+    /// its charge starts after the drive by more than half the idle (by the whole idle,
+    /// up to rounding). With no idle or no charge the order changes nothing.
+    pub fn idles_before_charging(&self) -> bool {
+        self.charge_start_s
+            .is_some_and(|c| c - (self.start_s + self.drive_s) > 0.5 * self.idle_s)
+    }
+
+    /// The SOC while the group idles: L_i when it idles before charging, S̄_i otherwise.
+    pub fn idle_soc(&self) -> f64 {
+        if self.idles_before_charging() {
+            self.soc_after_tasks
+        } else {
+            self.soc_after_charge
+        }
+    }
+
+    /// The row's drive, charge and idle, in the order they happen (docs/model.md §2, §2.1).
+    pub fn segments(&self) -> [SocSegment; 3] {
+        let driven = self.start_s + self.drive_s;
+        let drive = SocSegment {
+            start_s: self.start_s,
+            duration_s: self.drive_s,
+            soc_from: self.soc_start,
+            soc_to: self.soc_after_tasks,
+        };
+        let charge = |start_s| SocSegment {
+            start_s,
+            duration_s: self.charge_s,
+            soc_from: self.soc_after_tasks,
+            soc_to: self.soc_after_charge,
+        };
+        let idle = |start_s, soc| SocSegment {
+            start_s,
+            duration_s: self.idle_s,
+            soc_from: soc,
+            soc_to: soc,
+        };
+        if self.idles_before_charging() {
+            [
+                drive,
+                idle(driven, self.soc_after_tasks),
+                charge(driven + self.idle_s),
+            ]
+        } else {
+            [
+                drive,
+                charge(driven),
+                idle(driven + self.charge_s, self.soc_after_charge),
+            ]
+        }
+    }
 }
 
 /// The MILP objective (docs/model.md §4) evaluated exactly on a simulated schedule, in Ah.

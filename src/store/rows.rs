@@ -34,7 +34,7 @@ pub(super) const LIST_FIGURES: &str = "SELECT p.id, p.status, p.label, p.created
 /// Columns of `deliveries` that [`delivery`] reads.
 pub(super) const DELIVERY_COLUMNS: &str = "plan_id, event_id, url, body, attempts, created_ms";
 
-/// Schedule rows per INSERT statement: 15 parameters each stays well under both
+/// Schedule rows per INSERT statement: 16 parameters each stays well under both
 /// SQLite's limit of 32 766 bound parameters and PostgreSQL's of 65 535.
 pub(super) const SCHEDULE_ROWS_PER_INSERT: usize = 1_000;
 
@@ -169,7 +169,7 @@ macro_rules! insert_result {
                 let mut insert = ::sqlx::QueryBuilder::<$db>::new(
                     "INSERT INTO schedule_entries (plan_id, series, position, group_id, \
                          release_s, start_s, delay_s, drive_s, charge_s, idle_s, speed_mps, \
-                         c_rate, soc_start, soc_after_tasks, soc_after_charge) ",
+                         c_rate, soc_start, soc_after_tasks, soc_after_charge, charge_start_s) ",
                 );
                 insert.push_values(chunk, |mut row, (position, e)| {
                     row.push_bind(plan_id)
@@ -186,7 +186,8 @@ macro_rules! insert_result {
                         .push_bind(e.c_rate)
                         .push_bind(e.soc_start)
                         .push_bind(e.soc_after_tasks)
-                        .push_bind(e.soc_after_charge);
+                        .push_bind(e.soc_after_charge)
+                        .push_bind(e.charge_start_s);
                 });
                 insert.build().execute(&mut **tx).await?;
             }
@@ -400,6 +401,7 @@ pub(super) fn assemble_result<R: StoredRow>(
             delay_s: e.real("delay_s")?,
             drive_s: e.real("drive_s")?,
             charge_s: e.real("charge_s")?,
+            charge_start_s: e.opt_real("charge_start_s")?,
             idle_s: e.real("idle_s")?,
             speed_mps: e.real("speed_mps")?,
             c_rate: e.opt_real("c_rate")?,
