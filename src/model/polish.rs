@@ -376,13 +376,14 @@ fn chain_dp(
                 ];
                 // Just in time an idle second is at the low SOC, so the slowest C-rate
                 // that fits is no longer always best: keep the current one on offer too.
-                let current_rate = (
-                    e.drive_s,
-                    (3600.0 * q / current[i].c_rate).clamp(t_fast, t_slow),
-                );
+                let current_rate = jit.then(|| {
+                    // max/min, not clamp: q may be −1e-12 (no charge), t_fast > t_slow.
+                    let keep = (3600.0 * q / current[i].c_rate).max(t_fast).min(t_slow);
+                    (e.drive_s, keep)
+                });
                 let mut total = f64::INFINITY;
                 let mut c_rate = current[i].c_rate;
-                for (drive, charge_s) in candidates.into_iter().chain(jit.then_some(current_rate)) {
+                for (drive, charge_s) in candidates.into_iter().chain(current_rate) {
                     let charges = q > NO_CHARGE_SOC;
                     let charge_s = if charges { charge_s } else { 0.0 };
                     let c = if charges {
