@@ -5,6 +5,7 @@
 //! a normalised request in, a result (or a reasoned failure) out.
 
 pub mod budget;
+pub mod cells;
 pub mod degradation;
 pub(crate) mod lp;
 pub mod milp;
@@ -98,8 +99,16 @@ pub fn solve_within(
         objective_rel_error: relative(out.stats.objective_ah, objective.total_ah),
         charge_rel_error: out.charge_rel_error,
     };
-    let plan_estimate = estimate(&phys, &sim);
-    let baseline = baseline(req, &phys);
+    let mut plan_estimate = estimate(&phys, &sim);
+    let mut baseline = baseline(req, &phys);
+    // docs/model.md §3.4: every model's life, and the chosen model's estimates.
+    let life_by_model = cells::life_by_model(
+        req,
+        &sim.schedule,
+        &mut plan_estimate,
+        &baseline.schedule,
+        &mut baseline.estimate,
+    );
     let savings = Savings {
         objective_pct: percent_saved(baseline.objective.total_ah, objective.total_ah),
         fade_pct: percent_saved(baseline.estimate.total_fade_ah, plan_estimate.total_fade_ah),
@@ -138,6 +147,7 @@ pub fn solve_within(
         baseline,
         savings,
         coefficients,
+        life_by_model,
     })
 }
 

@@ -380,6 +380,10 @@ impl Default for CalendarParams {
 // carry their defaults in their own fields.
 #[serde(deny_unknown_fields)]
 pub struct DegradationParams {
+    /// The model the plan is estimated and optimised with: `paper` (the physics below)
+    /// or a fitted cell (docs/model.md §3.4). Default `paper`.
+    #[serde(default)]
+    pub model: super::cells::CellModel,
     /// Cycling model.
     #[serde(default)]
     #[serde(deserialize_with = "map_only::object")]
@@ -401,6 +405,7 @@ fn end_of_life_fade_default() -> f64 {
 impl Default for DegradationParams {
     fn default() -> Self {
         Self {
+            model: super::cells::CellModel::Paper,
             cycle: CycleParams::default(),
             calendar: CalendarParams::default(),
             end_of_life_fade: 0.2,
@@ -741,6 +746,10 @@ pub struct PlanResult {
     pub savings: Savings,
     /// Coefficients the MILP used.
     pub coefficients: Coefficients,
+    /// The projected life of plan and baseline under every built-in model, so that a
+    /// person sees how much the answer depends on the model (docs/model.md §3.4).
+    #[serde(default)]
+    pub life_by_model: Vec<super::cells::ModelLife>,
 }
 
 /// Why a solve produced no plan.

@@ -106,6 +106,8 @@ macro_rules! insert_result {
         let s = &r.solver;
         let charge_json = ::serde_json::to_string(&r.coefficients.charge_ah_per_soc)
             .map_err(|e| $crate::store::StoreError::Corrupt(format!("charge coefficients: {e}")))?;
+        let lives_json = ::serde_json::to_string(&r.life_by_model)
+            .map_err(|e| $crate::store::StoreError::Corrupt(format!("life_by_model: {e}")))?;
         let mut insert = ::sqlx::QueryBuilder::<$db>::new(
             "INSERT INTO plan_results (plan_id, solver_status, objective_ah, best_bound_ah, \
                  mip_gap, build_ms, solve_ms, variables, binaries, constraints, target_soc, \
@@ -114,7 +116,7 @@ macro_rules! insert_result {
                  baseline_speed_mps, baseline_c_rate, baseline_adjusted, savings_objective_pct, \
                  savings_fade_pct, savings_life_days, calendar_ah_per_h, calendar_ah_per_soc_h, \
                  charge_ah_per_soc_json, c_rate_stress_per_c, delay_ah_per_h, total_ms, \
-                 polish_ms, polish_rounds, stopped_by) ",
+                 polish_ms, polish_rounds, stopped_by, life_by_model_json) ",
         );
         insert.push_values([()], |mut row, ()| {
             row.push_bind(plan_id)
@@ -150,7 +152,8 @@ macro_rules! insert_result {
                 .push_bind(s.total_ms)
                 .push_bind(s.polish_ms)
                 .push_bind(s.polish_rounds as i64)
-                .push_bind(s.stopped_by.as_str());
+                .push_bind(s.stopped_by.as_str())
+                .push_bind(lives_json.as_str());
         });
         insert.build().execute(&mut **tx).await?;
         for (series, schedule, estimate, objective) in [
@@ -499,6 +502,8 @@ pub(super) fn assemble_result<R: StoredRow>(
             c_rate_stress_per_c: r.real("c_rate_stress_per_c")?,
             delay_ah_per_h: r.real("delay_ah_per_h")?,
         },
+        life_by_model: serde_json::from_str(&r.text("life_by_model_json")?)
+            .map_err(|e| StoreError::Corrupt(format!("life_by_model: {e}")))?,
     })
 }
 

@@ -331,6 +331,8 @@ pub struct ResultView {
     pub solver: Vec<Fact>,
     /// Approximation errors.
     pub approximation: Vec<Fact>,
+    /// The life of plan and baseline under each built-in model (docs/model.md §3.4).
+    pub models: Vec<super::models::ModelRow>,
 }
 
 /// The range of a per-group figure, `0.45–0.62`, or its single value.
@@ -575,6 +577,7 @@ impl ResultView {
             baseline_adjusted: base.adjusted,
             solver,
             approximation,
+            models: super::models::rows(&result.life_by_model, plan.request.degradation.model),
         })
     }
 }
