@@ -5,51 +5,71 @@
 //! Each case is one plan's or one baseline's duty (its horizon's SOC path repeated to a
 //! day, sampled every 60 s) under one cell, for a new battery, with our capacity at
 //! min(`years_at`, end of life) and our years to end of life capped at `years_cap`.
-//! BLAST-Lite is slow (about 7 ms per window, one window a day), so the cases keep its
-//! run short where the cell would live long: the LTO cell is run at 45 °C, inside its
-//! tested 30–60 °C, and some cases end life at 10 % fade instead of 20 %.
+//! The cases are listed in `plans()`, with why they are what they are.
 #[path = "../benches/common/mod.rs"]
 mod common;
 
-use amr_planner::model::cells::{data::CELLS, duty_block, reference_figures, CellModel};
+use amr_planner::model::cells::{duty_block, reference_figures, CellModel};
 use amr_planner::model::{solve, ScheduleEntry};
 use serde_json::{json, Value};
+
+/// One comparison: a seeded plan (`mode`, `seed`, `groups`) and the cell it runs under.
+struct Plan {
+    mode: &'static str,
+    seed: u64,
+    groups: usize,
+    model: CellModel,
+    temperature_c: f64,
+    end_of_life_fade: f64,
+    years_cap: f64,
+}
+
+/// The cases, chosen so that blast-lite runs for about three minutes in all (it takes
+/// about 7 ms a window, and a window is at most a day): the MJ1 cell ends its life in
+/// under two years; the LFP cell in 9–13 years, so one plan runs to 20 % fade and the
+/// others to 10 %; the LTO cell does not reach end of life in 30 years on these duties
+/// (a full run of it takes blast-lite 90–200 s), so it is compared at 45 °C (inside its
+/// tested 30–60 °C) over 5 years: its capacity then, and the years capped at 5.
+fn plans() -> Vec<Plan> {
+    use CellModel::*;
+    let p = |mode, seed, groups, model, temperature_c, end_of_life_fade, years_cap| Plan {
+        mode,
+        seed,
+        groups,
+        model,
+        temperature_c,
+        end_of_life_fade,
+        years_cap,
+    };
+    vec![
+        p("paper", 24_001, 4, Nmc811GrsiLgmj1, 25.0, 0.2, 30.0),
+        p("per_group", 24_002, 5, Nmc811GrsiLgmj1, 25.0, 0.2, 30.0),
+        p("per_group", 24_003, 3, Nmc811GrsiLgmj1, 25.0, 0.2, 30.0),
+        p("paper", 24_001, 4, LfpGr250ah, 25.0, 0.2, 30.0),
+        p("per_group", 24_002, 5, LfpGr250ah, 25.0, 0.1, 30.0),
+        p("paper", 24_004, 6, LfpGr250ah, 25.0, 0.1, 30.0),
+        p("paper", 24_001, 4, NmcLto10ah, 45.0, 0.2, 5.0),
+        p("per_group", 24_002, 5, NmcLto10ah, 45.0, 0.2, 5.0),
+    ]
+}
 
 fn main() {
     let out = std::env::args()
         .nth(1)
         .expect("usage: cells_profiles OUT.json");
     let mut cases = Vec::new();
-    let plans = [
-        ("paper", 24_001, 4, 0.2),
-        ("per_group", 24_002, 5, 0.2),
-        ("per_group", 24_003, 3, 0.1),
-    ];
-    for (mode, seed, n, end_of_life_fade) in plans {
-        for temperature_c in [25.0, 45.0] {
-            let req = common::request(
-                n,
-                seed,
-                json!({"decisions": mode, "vehicle": {"temperature_c": temperature_c}}),
-            );
-            let result = solve(&req).expect("seeded plan solves");
-            for cell in CELLS
-                .iter()
-                .filter(|c| temperature(c.model) == temperature_c)
-            {
-                for (series, schedule) in [
-                    ("plan", &result.schedule),
-                    ("baseline", &result.baseline.schedule),
-                ] {
-                    cases.push(case(
-                        format!("{mode}-{seed}-{series}"),
-                        cell.model,
-                        temperature_c,
-                        1.0 - end_of_life_fade,
-                        schedule,
-                    ));
-                }
-            }
+    for p in &plans() {
+        let req = common::request(
+            p.groups,
+            p.seed,
+            json!({"decisions": p.mode, "vehicle": {"temperature_c": p.temperature_c}}),
+        );
+        let result = solve(&req).expect("seeded plan solves");
+        for (series, schedule) in [
+            ("plan", &result.schedule),
+            ("baseline", &result.baseline.schedule),
+        ] {
+            cases.push(case(format!("{}-{}-{series}", p.mode, p.seed), p, schedule));
         }
     }
     let doc = json!({"cases": cases});
@@ -60,30 +80,16 @@ fn main() {
     );
 }
 
-/// The LTO cell barely ages at 25 °C (30 years of it take BLAST-Lite over a minute);
-/// 45 °C is inside its tested range and ends its life sooner.
-fn temperature(model: CellModel) -> f64 {
-    if model == CellModel::NmcLto10ah {
-        45.0
-    } else {
-        25.0
-    }
-}
-
-fn case(
-    name: String,
-    model: CellModel,
-    temperature_c: f64,
-    q_end: f64,
-    schedule: &[ScheduleEntry],
-) -> Value {
-    let cell = model.cell().expect("a fitted cell");
+fn case(name: String, p: &Plan, schedule: &[ScheduleEntry]) -> Value {
+    let cell = p.model.cell().expect("a fitted cell");
     let (block, repeats) = duty_block(schedule);
-    let (years_at, years_cap) = (10.0, 30.0);
-    let (q_at, years) = reference_figures(cell, temperature_c, &block, q_end, years_at, years_cap);
+    let q_end = 1.0 - p.end_of_life_fade;
+    let years_at = 10.0;
+    let (q_at, years) =
+        reference_figures(cell, p.temperature_c, &block, q_end, years_at, p.years_cap);
     json!({
-        "name": name, "cell": model.as_str(), "temperature_c": temperature_c,
-        "horizons_per_block": repeats, "q_end": q_end, "years_at": years_at, "years_cap": years_cap,
+        "name": name, "cell": p.model.as_str(), "temperature_c": p.temperature_c,
+        "horizons_per_block": repeats, "q_end": q_end, "years_at": years_at, "years_cap": p.years_cap,
         "time_s": block.time_s, "soc": block.soc,
         "ours": {"q_at": q_at, "years": years},
     })

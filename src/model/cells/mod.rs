@@ -185,7 +185,7 @@ pub fn duty_block(schedule: &[ScheduleEntry]) -> (Block, usize) {
 
 /// Longest pre-aging of a used battery (docs/model.md §3.4 item 1), in days: a state of
 /// health the baseline's duty does not reach in this time is taken as reached then.
-const MAX_PRE_AGING_DAYS: f64 = 100.0 * 365.0;
+const MAX_PRE_AGING_DAYS: f64 = 50.0 * 365.0;
 
 /// A new cell aged on `block` until q ≤ `q_target` (a used battery, docs/model.md §3.4
 /// item 1); its clock is reset, so that life is counted from now.
