@@ -1,7 +1,9 @@
 //! Fidelity of per-group plans to the battery (issue "Plans that really spare the
 //! battery"): on seeded per-group requests, how often a plan projects more fade or a
-//! shorter life than the rule-based baseline, the MILP's charge-term error, and the
-//! wall time of a whole solve, for each charge-term formulation (`ChargeForm`).
+//! shorter life than the rule-based baseline, the MILP's charge-term error, how far the
+//! per-event count is from the rainflow count of the plan's cycling, and the wall time of a
+//! whole solve, for each charge-term formulation (`ChargeForm`), and for the default one
+//! without polishing's exact moves.
 //!
 //! `cargo bench --bench fidelity` (add `-- --instances 100` for more). Two families:
 //! - **random**: N = 3–10 groups shaped like paper-5 (3–19 km, 2–4 h), every other
@@ -13,6 +15,8 @@ mod common;
 
 use std::time::Instant;
 
+use amr_planner::model::degradation::Physics;
+use amr_planner::model::simulate::event_cycle_fade_ah;
 use amr_planner::model::{solve_with, ChargeForm, MilpOptions, PlanRequest};
 use serde_json::json;
 
@@ -46,26 +50,29 @@ fn main() {
         .and_then(|i| args.get(i + 1))
         .and_then(|s| s.parse().ok())
         .unwrap_or(30);
-    println!("| family | calendar | form | plans | more fade | shorter life | objective above baseline | mean fade saved | objective above the best form: mean / max | mean charge_rel_error | max charge_rel_error | mean ms | max ms |");
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("| family | calendar | form | plans | more fade | shorter life | objective above baseline | mean fade saved | objective above the best form: mean / max | rainflow / per-event cycling: median / max | mean charge_rel_error | max charge_rel_error | mean ms | max ms |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for family in ["random", "baseline-feasible"] {
         for calendar in ["whole_horizon", "idle_only"] {
             let reqs = requests(family, count, calendar);
             let mut rows = Vec::new();
             let mut best = vec![f64::INFINITY; reqs.len()];
-            for (name, form) in [
-                ("reserve", ChargeForm::Reserve),
-                ("reference", ChargeForm::Reference),
-                ("swing", ChargeForm::Swing),
+            for (name, form, exact_moves) in [
+                ("reserve", ChargeForm::Reserve, true),
+                ("reference", ChargeForm::Reference, true),
+                ("swing", ChargeForm::Swing, true),
+                ("default, no exact moves", ChargeForm::Auto, false),
             ] {
                 let opts = MilpOptions {
                     charge: form,
+                    exact_moves,
                     ..MilpOptions::default()
                 };
                 let (mut more_fade, mut shorter, mut above) = (0, 0, 0);
                 let (mut fade_saved, mut err_sum, mut err_max) = (0.0, 0.0, 0.0f64);
                 let (mut ms_sum, mut ms_max) = (0.0, 0.0f64);
                 let mut objectives = Vec::new();
+                let mut undercount = Vec::new();
                 for req in &reqs {
                     let t = Instant::now();
                     let r = solve_with(req, &opts).expect("bench instance solves");
@@ -79,7 +86,16 @@ fn main() {
                     fade_saved += r.savings.fade_pct;
                     err_sum += r.approximation.charge_rel_error;
                     err_max = err_max.max(r.approximation.charge_rel_error);
+                    // The plan's cycling by rainflow against the per-event count of the
+                    // same schedule (docs/model.md §3.1).
+                    let per_event = event_cycle_fade_ah(&Physics::new(req), &r.schedule);
+                    if per_event > 0.0 {
+                        undercount.push(r.estimate.cycle_fade_ah / per_event);
+                    }
                 }
+                undercount.sort_by(f64::total_cmp);
+                let median = undercount.get(undercount.len() / 2).copied().unwrap_or(1.0);
+                let most = undercount.last().copied().unwrap_or(1.0);
                 for (b, o) in best.iter_mut().zip(&objectives) {
                     *b = b.min(*o);
                 }
@@ -90,7 +106,7 @@ fn main() {
                     fade_saved / k
                 );
                 let tail = format!(
-                    " {:.3} | {:.3} | {:.1} | {:.1} |",
+                    " {median:.3} / {most:.3} | {:.3} | {:.3} | {:.1} | {:.1} |",
                     err_sum / k,
                     err_max,
                     ms_sum / k,

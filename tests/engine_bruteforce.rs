@@ -10,8 +10,11 @@
 //! - **per-group mode** (N ≤ 3): for each target-SOC vector S̄ of a grid, refined by pattern
 //!   searches from every discrete local minimum of the grid, an LP (good_lp + HiGHS, written
 //!   here) over the drive, charge, delay and idle times.
-//!   With S̄ fixed every q_i is fixed, the products S̄_i·(time) are linear, and the charge term
-//!   is the perspective of ψ(c) = c·e^{β(c−1)}, represented by 200 tangent cuts. When delay is
+//!   With S̄ fixed every q_i is fixed, the products S̄_i·(time) are linear, and so is the SOC
+//!   path: its rainflow cycles (docs/model.md §3.1, counted here by the four-point rule, not
+//!   the engine's stack) cost C_rf at 1 C, and the charge term C_rf·F̄ is
+//!   (C_rf/Q)·Σ_i q_i·e^{β(c_i−1)}, the perspective of ψ(c) = c·e^{β(c−1)} in each
+//!   (q_i, t_ci), represented by 200 tangent cuts. When delay is
 //!   cheaper than idling at a lower SOC (λ/3600 ≤ b_s·(S_max − S_min), docs/model.md §4), the
 //!   no-late-idling complementarity is not automatic; the fixed-S̄ problem is then the minimum
 //!   of one LP per complementarity pattern (each group either on time or without idle).
@@ -40,6 +43,10 @@ use good_lp::{variable, Expression, ProblemVariables, Solution, SolverModel, Var
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde_json::json;
+
+#[path = "support/rainflow.rs"]
+mod rainflow;
+use rainflow::closed_rainflow;
 
 // ---------------------------------------------------------------------------------------------
 // docs/model.md §1 and §3 defaults, restated here so that the brute force does not read them from
@@ -155,17 +162,41 @@ impl Instance {
         self.cycle_scale * bracket((low + high) / 2.0, (high - low).max(0.0) / 2.0)
     }
 
-    /// K_i of every group at a fixed target-SOC vector (per-group mode, from S_0).
-    fn k_at(&self, soc: &[f64]) -> Vec<f64> {
+    /// The cycling fade at 1 C, in Ah, of the SOC path S_0, L_1, S̄_1, … counted by rainflow
+    /// for a repeating horizon (docs/model.md §3.1): Σ over cycles of K(lo, hi)·(hi − lo).
+    fn path_cost(&self, path: &[f64]) -> f64 {
+        closed_rainflow(path)
+            .iter()
+            .map(|&(lo, hi)| self.k(lo, hi) * (hi - lo))
+            .sum()
+    }
+
+    /// The SOC path of a target-SOC vector from S_0 (per-group mode): S_0, L_1, S̄_1, ….
+    fn path_at(&self, soc: &[f64]) -> Vec<f64> {
+        let mut path = vec![self.s0];
         let mut prev = self.s0;
-        soc.iter()
-            .enumerate()
-            .map(|(i, &s)| {
-                let low = prev - self.delta_soc[i];
-                prev = s;
-                self.k(low, s)
-            })
-            .collect()
+        for (i, &s) in soc.iter().enumerate() {
+            let low = prev - self.delta_soc[i];
+            path.extend([low, s.max(low)]);
+            prev = s.max(low);
+        }
+        path
+    }
+
+    /// The charge coefficient of every group at a fixed target-SOC vector (per-group mode,
+    /// from S_0): with S̄ fixed the path and its cycles are fixed, and the charge term is
+    /// (C_rf/Q)·Σ_i q_i·e^{β(c_i−1)} (F̄ weighs each C-rate factor by its q), so every
+    /// charge has the coefficient C_rf/Q.
+    fn k_at(&self, soc: &[f64]) -> Vec<f64> {
+        let q_total: f64 = charges(self, soc)
+            .map(|q| q.iter().filter(|&&q| q > NO_CHARGE_SOC).sum())
+            .unwrap_or(0.0);
+        let per_unit = if q_total > 0.0 {
+            self.path_cost(&self.path_at(soc)) / q_total
+        } else {
+            0.0
+        };
+        vec![per_unit; soc.len()]
     }
 
     /// The lowest feasible S̄ of paper mode.
@@ -376,19 +407,23 @@ fn evaluate(inst: &Instance, s0: f64, decs: &[Dec]) -> Eval {
     let mut feasible = true;
     let mut prev = s0;
     let mut late = 0.0; // Δt_i
-    let mut charge = 0.0;
     let mut soc_integral = 0.0;
     let mut idle_calendar = 0.0;
     let mut delay_sum = 0.0; // Σ_{i=2}^{N+1} Δt_i
+                             // The SOC path for the rainflow count, and Σ q_i and Σ q_i·F(c_i) for F̄ (§3.1).
+    let mut path = vec![s0];
+    let (mut charged, mut weighted) = (0.0, 0.0);
     for (i, d) in decs.iter().enumerate() {
         let drive = inst.distance_m[i] / d.speed;
         let low = prev - inst.delta_soc[i];
         let q = d.soc - low;
         feasible &= low >= RESERVE_SOC - FEAS && d.soc <= MAX_SOC + FEAS && q >= -FEAS;
         feasible &= d.speed >= SPEED.0 * (1.0 - FEAS) && d.speed <= SPEED.1 * (1.0 + FEAS);
+        path.extend([low, d.soc.max(low)]);
         let charge_s = if q > NO_CHARGE_SOC {
             feasible &= d.c_rate >= C_RATE.0 * (1.0 - FEAS) && d.c_rate <= C_RATE.1 * (1.0 + FEAS);
-            charge += inst.k(low, d.soc) * q * (inst.beta * (d.c_rate - 1.0)).exp();
+            charged += q;
+            weighted += q * (inst.beta * (d.c_rate - 1.0)).exp();
             3600.0 * q / d.c_rate
         } else {
             0.0
@@ -404,6 +439,12 @@ fn evaluate(inst: &Instance, s0: f64, decs: &[Dec]) -> Eval {
     if inst.per_group {
         feasible &= prev >= inst.s_end - FEAS;
     }
+    let f_bar = if charged > 0.0 {
+        weighted / charged
+    } else {
+        1.0
+    };
+    let charge = inst.path_cost(&path) * f_bar;
     let calendar = if inst.whole_horizon {
         inst.a_s * (inst.horizon_s() + late) + inst.b_s * soc_integral
     } else {
@@ -857,7 +898,8 @@ fn solve_lp(
             })
         })
         .collect();
-    // With S̄ fixed every charge's swing and level is fixed: K_i is a constant.
+    // With S̄ fixed the SOC path and its rainflow cycles are fixed: every charge's
+    // coefficient is the constant C_rf/Q.
     let k_charge = inst.k_at(soc);
     let on_time = |i: usize| pattern.map(|p| p & (1 << i) != 0);
     // late[i] is Δt_{i+1} of docs/model.md (1-based): the delay group i causes to the next group,

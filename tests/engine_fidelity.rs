@@ -12,6 +12,9 @@ use serde_json::{json, Value};
 mod common;
 use common::task_groups as groups;
 
+#[path = "support/rainflow.rs"]
+mod rainflow;
+
 fn request(body: Value) -> PlanRequest {
     serde_json::from_value::<PlanRequest>(body)
         .expect("request parses")
@@ -187,5 +190,132 @@ fn per_group_plans_never_cost_more_than_the_baseline() {
         }
     }
     println!("least objective saving against the baseline: {worst_saving:.2} %");
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// A schedule of two groups along the SOC path of docs/model.md §3.1's example,
+/// 0.8 → 0.3 → 0.6 → 0.4 → 0.8, charged at `c1` and `c2`.
+fn example_schedule(c1: f64, c2: f64) -> Vec<amr_planner::model::ScheduleEntry> {
+    let row = |start: f64, low: f64, high: f64, c: f64| amr_planner::model::ScheduleEntry {
+        id: String::new(),
+        release_s: 0.0,
+        start_s: 0.0,
+        delay_s: 0.0,
+        drive_s: 1.0,
+        charge_s: 3600.0 * (high - low) / c,
+        idle_s: 0.0,
+        speed_mps: 1.0,
+        c_rate: Some(c),
+        soc_start: start,
+        soc_after_tasks: low,
+        soc_after_charge: high,
+    };
+    vec![row(0.8, 0.3, 0.6, c1), row(0.6, 0.4, 0.8, c2)]
+}
+
+/// docs/model.md §3.1's worked example, by hand from the published constants (25 °C, 100 Ah,
+/// A_cyc = 1). Rainflow: one cycle 0.3↔0.8 (σ = 0.25, μ = 0.55) and one 0.4↔0.6 (σ = 0.1,
+/// μ = 0.5):
+/// - B(0.55, 0.25) = −4.092e−4·0.25·e^{−1.19185} + 1.408e−5·e^{1.5325}
+///   = −3.10643e−5 + 6.51867e−5 = 3.41224e−5, times 0.5·100 Ah = 1.706119e−3;
+/// - B(0.5, 0.1) = −4.092e−5·e^{−1.0835} + 1.408e−5·e^{0.613} = −1.38477e−5 + 2.59911e−5
+///   = 1.21434e−5, times 0.2·100 Ah = 2.42869e−4;
+///
+/// 1.948988e−3 Ah in all (the spec's 0.001949). Per event: 0.3→0.6 (σ = 0.15, μ = 0.45) and
+/// 0.4→0.8 (σ = 0.2, μ = 0.6), 0.001392 Ah. With 0.5 C then 2 C, F̄ = (0.3·F(0.5) + 0.4·F(2))/0.7
+/// with β = 370.3/(8.314·298.15) = 0.149386: F(0.5) = 0.928029, F(2) = 1.161121, F̄ = 1.061224,
+/// so 2.068313e−3 (the spec's 0.002068) against 0.001531 per event.
+#[test]
+fn the_rainflow_example_of_the_model() {
+    use amr_planner::model::simulate::{cycle_fade_ah, event_cycle_fade_ah};
+    let req = request(json!({"task_groups": groups(2, 1)}));
+    let phys = Physics::new(&req);
+    let at_1c = example_schedule(1.0, 1.0);
+    let rainflow = cycle_fade_ah(&phys, &at_1c);
+    assert!(close(rainflow, 1.948988e-3, 2e-6), "{rainflow:e}");
+    let per_event = event_cycle_fade_ah(&phys, &at_1c);
+    assert!((per_event - 0.001392).abs() < 5e-7, "{per_event:e}");
+    assert!((rainflow / per_event - 1.40).abs() < 0.005);
+    let mixed = example_schedule(0.5, 2.0);
+    let rainflow = cycle_fade_ah(&phys, &mixed);
+    assert!(close(rainflow, 2.068313e-3, 2e-6), "{rainflow:e}");
+    let per_event = event_cycle_fade_ah(&phys, &mixed);
+    assert!((per_event - 0.001531).abs() < 5e-7, "{per_event:e}");
+}
+
+/// The cycling fade of a schedule by this file's own count: the four-point rainflow of
+/// `support/rainflow.rs` on the path S_0, L_1, S̄_1, …, each cycle at the engine's bracket
+/// (checked by hand above), times F̄ = Σ q_i·F(c_i)/Σ q_i with F(c) = e^{β(c−1)} written here.
+fn rainflow_fade(phys: &Physics, schedule: &[amr_planner::model::ScheduleEntry]) -> f64 {
+    let mut path = vec![schedule[0].soc_start];
+    let (mut charged, mut weighted) = (0.0, 0.0);
+    for e in schedule {
+        path.extend([e.soc_after_tasks, e.soc_after_charge]);
+        if let Some(c) = e.c_rate {
+            let q = e.soc_after_charge - e.soc_after_tasks;
+            charged += q;
+            weighted += q * (phys.beta * (c - 1.0)).exp();
+        }
+    }
+    let f_bar = if charged > 0.0 {
+        weighted / charged
+    } else {
+        1.0
+    };
+    let at_1c: f64 = rainflow::closed_rainflow(&path)
+        .iter()
+        .map(|&(lo, hi)| phys.swing_coefficient(lo, hi) * (hi - lo))
+        .sum();
+    at_1c * f_bar
+}
+
+/// On 120 seeded per-group requests (N = 3–12, both calendar forms, S_0 = S_end = 0.8 by
+/// default, the baseline's 0.8 too), `objective.charge_ah` and `estimate.cycle_fade_ah` of
+/// the plan and of the baseline are the rainflow count of their schedules, and no plan's
+/// exact objective is above its baseline's (docs/model.md §3.1, §5.3).
+#[test]
+fn plans_report_the_rainflow_count_and_never_cost_more_than_the_baseline() {
+    let mut failures = Vec::new();
+    let mut split = 0;
+    for calendar in ["whole_horizon", "idle_only"] {
+        for seed in 0..60u64 {
+            let n = 3 + (seed % 10) as usize;
+            let req = request(json!({
+                "decisions": "per_group",
+                "objective": {"calendar_aging": calendar},
+                "task_groups": groups(n, 31_000 + seed),
+            }));
+            let phys = Physics::new(&req);
+            let r = solve(&req).expect("solves");
+            for (what, schedule, objective, estimate) in [
+                ("plan", &r.schedule, &r.objective, &r.estimate),
+                (
+                    "baseline",
+                    &r.baseline.schedule,
+                    &r.baseline.objective,
+                    &r.baseline.estimate,
+                ),
+            ] {
+                let count = rainflow_fade(&phys, schedule);
+                if !close(objective.charge_ah, count, 1e-9)
+                    || !close(estimate.cycle_fade_ah, count, 1e-9)
+                {
+                    failures.push(format!(
+                        "{calendar} seed {seed} {what}: charge_ah {:e}, cycle_fade_ah {:e}, rainflow {count:e}",
+                        objective.charge_ah, estimate.cycle_fade_ah
+                    ));
+                }
+            }
+            let per_event = amr_planner::model::simulate::event_cycle_fade_ah(&phys, &r.schedule);
+            split += usize::from(!close(per_event, r.objective.charge_ah, 1e-9));
+            if r.objective.total_ah > r.baseline.objective.total_ah {
+                failures.push(format!(
+                    "{calendar} seed {seed} N={n}: plan {:e} > baseline {:e}",
+                    r.objective.total_ah, r.baseline.objective.total_ah
+                ));
+            }
+        }
+    }
+    println!("{split} of 120 plans have a cycle that spans several charges");
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }

@@ -1,6 +1,7 @@
 //! Degradation models (docs/model.md §3) and the coefficients the MILP takes from them
 //! (docs/model.md §4).
 
+use super::rainflow::Cycle;
 use super::types::{PlanRequest, ScheduleEntry};
 
 /// Gas constant R in J/(mol K).
@@ -93,25 +94,35 @@ impl Physics {
         (self.beta * (c_rate - 1.0)).exp()
     }
 
-    /// The charge coefficient of one charge event from `low` up to `high`: the bracket at
-    /// the event's own level and swing, μ = (low + high)/2 and σ = (high − low)/2, times
-    /// C_nom and the Arrhenius factor, in Ah of fade per unit SOC charged at 1 C
-    /// (docs/model.md §3.1 and §4, the revised charge term). The one place the bracket meets
-    /// a charge event: the estimate, the exact objective and the MILP all go through it.
+    /// The charge coefficient of one cycle or charge event from `low` up to `high`: the
+    /// bracket at its own level and swing, μ = (low + high)/2 and σ = (high − low)/2, times
+    /// C_nom and the Arrhenius factor, in Ah of fade per unit SOC at 1 C (docs/model.md
+    /// §3.1 and §4). The one place the bracket meets a range of SOC: the rainflow count
+    /// (estimate, exact objective) and the MILP's per-event surrogate all go through it.
     pub fn swing_coefficient(&self, low: f64, high: f64) -> f64 {
         self.cycle_bracket(0.5 * (low + high), 0.5 * (high - low).max(0.0))
             * self.c_nom
             * self.cycle_arrhenius
     }
 
-    /// Cycling fade in Ah of one charge event from `low` up to `high` at `c_rate`
-    /// (docs/model.md §3.1): C_nom·A_cyc·B(μ, σ)·q·e^{β(c−1)}.
+    /// Cycling fade in Ah of one charge event from `low` up to `high` at `c_rate`, priced on
+    /// its own (the MILP's per-event surrogate, docs/model.md §4): C_nom·A_cyc·B(μ, σ)·q·e^{β(c−1)}.
     pub fn charge_event_fade_ah(&self, low: f64, high: f64, c_rate: f64) -> f64 {
         let q = high - low;
         if q <= 0.0 {
             return 0.0;
         }
         self.swing_coefficient(low, high) * q * self.c_rate_factor(c_rate)
+    }
+
+    /// Cycling fade in Ah of rainflow cycles at 1 C (docs/model.md §3.1): each cycle
+    /// [lo, hi] costs C_nom·A_cyc·B(μ, σ)·(hi − lo), times its count. The C-rate factor F̄
+    /// is the caller's.
+    pub fn cycles_fade_ah(&self, cycles: &[Cycle]) -> f64 {
+        cycles
+            .iter()
+            .map(|c| self.swing_coefficient(c.low, c.high) * c.range() * c.count)
+            .sum()
     }
 
     /// An upper bound of [`Self::swing_coefficient`] over every charge event between

@@ -60,20 +60,60 @@ pub fn solve_within(
             at: budget.work_deadline(),
             budget,
         };
-        let polished = polish::polish(req, &phys, &soc_lo, out.decisions, stop);
-        out.decisions = polished.decisions;
+        let milp_plan = out.decisions.clone();
+        // The MILP's plan polished on its own surrogate (per charge event, no moves) is one
+        // more candidate; then the exact (rainflow) polish from the better of the two.
+        let surrogate = polish::polish(
+            req,
+            &phys,
+            &soc_lo,
+            milp_plan.clone(),
+            stop,
+            false,
+            polish::Count::PerEvent,
+        );
+        let exact_of = |d: &[GroupDecision]| {
+            exact_objective(req, &phys, &simulate(req, &phys, out.initial_soc, d)).total_ah
+        };
+        let start = if exact_of(&surrogate.decisions) < exact_of(&milp_plan) {
+            surrogate.decisions.clone()
+        } else {
+            milp_plan.clone()
+        };
+        let polished = polish::polish(
+            req,
+            &phys,
+            &soc_lo,
+            start,
+            stop,
+            opts.exact_moves,
+            polish::Count::Rainflow,
+        );
         out.polish_ms += polishing.elapsed().as_secs_f64() * 1e3;
-        out.polish_rounds += polished.rounds;
-        out.polish_cut_short |= polished.cut_short;
-        // Never worse than the polished warm start, the MILP's reference plan.
-        if let Some(reference) = out.reference.take() {
-            let true_cost = |d: &[GroupDecision]| {
-                exact_objective(req, &phys, &simulate(req, &phys, out.initial_soc, d)).total_ah
-            };
-            if true_cost(&reference) < true_cost(&out.decisions) {
-                out.decisions = reference;
-            }
-        }
+        out.polish_rounds += polished.rounds + surrogate.rounds;
+        out.polish_cut_short |= polished.cut_short || surrogate.cut_short;
+        // docs/model.md §5.3: never worse, on the exact objective, than the MILP's own
+        // plan, the polished warm start (the MILP's reference plan) or the baseline's rule
+        // driven from the robot's own start.
+        let candidates = [
+            Some(milp_plan),
+            Some(surrogate.decisions),
+            out.reference.take(),
+            baseline_rule_plan(req, &phys, &soc_lo),
+        ];
+        out.decisions = candidates
+            .into_iter()
+            .flatten()
+            .fold(polished.decisions, |best, other| {
+                let exact = |d: &[GroupDecision]| {
+                    exact_objective(req, &phys, &simulate(req, &phys, out.initial_soc, d)).total_ah
+                };
+                if exact(&other) < exact(&best) {
+                    other
+                } else {
+                    best
+                }
+            });
     }
 
     budget.enter(SolvePhase::Estimating);
@@ -158,8 +198,10 @@ pub fn coefficients(req: &PlanRequest, phys: &Physics, schedule: &[ScheduleEntry
     }
 }
 
-/// The paper's rule-based benchmark (docs/model.md §6): S̄ = 0.8, v = v^U, c = c^U, S_0 = S̄.
-pub fn baseline(req: &PlanRequest, phys: &Physics) -> BaselineResult {
+/// The baseline's decision (docs/model.md §6): S̄ = `baseline.target_soc` raised to
+/// S_min + max ΔS_i where that is lower (and capped at S_max), v = v^U, c = c^U; and
+/// whether S̄ had to move.
+fn baseline_rule(req: &PlanRequest, phys: &Physics) -> (GroupDecision, bool) {
     let v = &req.vehicle;
     let max_ds = phys.delta_soc.iter().cloned().fold(0.0, f64::max);
     let mut target = req.baseline.target_soc;
@@ -177,6 +219,34 @@ pub fn baseline(req: &PlanRequest, phys: &Physics) -> BaselineResult {
         speed_mps: v.speed_mps.max,
         c_rate: v.c_rate.max,
     };
+    (d, adjusted)
+}
+
+/// The baseline's rule as a per-group plan from the robot's own start S_0 (the last
+/// group charging to lo_N = max(S_min, S_end) where that is higher): a feasible plan whenever its targets
+/// are within the SOC bounds `soc_lo`..S_max. Where S_0 = S̄ = S_end it is the baseline
+/// itself, so the plan is never worse than the baseline there.
+fn baseline_rule_plan(
+    req: &PlanRequest,
+    phys: &Physics,
+    soc_lo: &[f64],
+) -> Option<Vec<GroupDecision>> {
+    let (d, _) = baseline_rule(req, phys);
+    let mut plan = vec![d; req.task_groups.len()];
+    if let Some(last) = plan.last_mut() {
+        last.target_soc = last.target_soc.max(soc_lo.last().copied().unwrap_or(0.0));
+    }
+    let within = plan
+        .iter()
+        .zip(soc_lo)
+        .all(|(d, lo)| d.target_soc >= *lo && d.target_soc <= req.vehicle.max_soc);
+    within.then_some(plan)
+}
+
+/// The paper's rule-based benchmark (docs/model.md §6): S̄ = 0.8, v = v^U, c = c^U, S_0 = S̄.
+pub fn baseline(req: &PlanRequest, phys: &Physics) -> BaselineResult {
+    let (d, adjusted) = baseline_rule(req, phys);
+    let target = d.target_soc;
     let sim = simulate(req, phys, target, &vec![d; req.task_groups.len()]);
     BaselineResult {
         target_soc: target,

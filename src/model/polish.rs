@@ -1,26 +1,34 @@
-//! Local improvement of a per-group plan on the *true* objective (docs/model.md §4 with exact
-//! products and the charge term at each event's actual swing and level), after the MILP.
+//! Local improvement of a per-group plan on the *exact* objective (docs/model.md §5.3: exact
+//! products, the charge term as the rainflow count of §3.1), after the MILP.
 //!
-//! Two exact steps alternate until a round gains nothing:
+//! The chain steps (SOCs, times) alternate until a round gains nothing; then one round of
+//! moves and times, and the chain steps again if it gained, until neither gains:
 //!
-//! - **times**: with the target SOCs fixed, every bracket is a constant and the objective
-//!   is an LP in the drive, charge, idle and delay times (exact up to the tangent planes
-//!   of the C-rate perspective);
-//! - **SOCs**: with the drive times and the delays that reach each group fixed, the
-//!   objective is a chain Σ_i f_i(S̄_{i−1}, S̄_i), solved by dynamic programming over a
+//! - **SOCs** (a proposal): with the drive times and the delays that reach each group
+//!   fixed, the objective with each charge priced on its own swing (the MILP's per-event
+//!   surrogate) is a chain Σ_i f_i(S̄_{i−1}, S̄_i), solved by dynamic programming over a
 //!   SOC grid, then again on a finer grid around that answer. Each pair's charge takes
 //!   the slot the drive leaves in the window at the slowest C-rate that fits it (a slower
 //!   charge costs less cycling, and time spent charging costs less calendar aging than
 //!   idling at the charged level), so the step also chooses the C-rates and may add or
-//!   drop a charge.
+//!   drop a charge. The chain cannot see a cycle that spans several charges;
+//! - **moves** (exact): the rainflow count is not a chain, so charge is moved between
+//!   pairs of groups i < j, raising or lowering S̄_i … S̄_{j−1} together (q_i and q_j
+//!   change by ±δ, the levels between shift), in a pattern search over δ, each candidate
+//!   costed on the exact objective. This is the step that merges partial charges into the
+//!   deep cycle a cell lives anyway, or moves a top-up where it costs least;
+//! - **times** (exact): with the target SOCs fixed, the SOC path and so its rainflow
+//!   cycles are fixed, and the charge term is (C_rf/Q)·Σ_i q_i·e^{β(c_i−1)} with C_rf the
+//!   cycles' cost at 1 C and Q = Σ q_i: an LP in the drive, charge, idle and delay times
+//!   (exact up to the tangent planes of the C-rate perspective).
 //!
-//! A candidate is kept only when its simulated true objective is lower, so polishing
+//! A candidate is kept only when its simulated exact objective is lower, so polishing
 //! never returns a plan worse than the one it was given.
 //!
 //! Polishing works against a stop time (the solve's deadline, docs/model.md §10): the
-//! DP checks it after every group and the LP gets what is left of it as HiGHS's time
-//! limit. A step that the stop time cuts short yields nothing, and the best plan so far
-//! is returned.
+//! DP checks it after every group, the moves after every group pair's sweep, and the LP
+//! gets what is left of it as HiGHS's time limit. A step that the stop time cuts short
+//! yields what it had found, and the best plan so far is returned.
 
 use good_lp::{variable, Expression, ProblemVariables, Solution};
 use highs::{HighsModelStatus, HighsSolutionStatus};
@@ -30,11 +38,15 @@ use super::degradation::Physics;
 use std::time::Instant;
 
 use super::lp::{highs_model, perspective_cuts, seconds_until, tangent_points, Columns};
-use super::simulate::{exact_objective, simulate, GroupDecision, Simulation, NO_CHARGE_SOC};
+use super::rainflow;
+use super::simulate::{
+    event_cycle_fade_ah, exact_objective, simulate, simulate_into, soc_path, GroupDecision,
+    Simulation, NO_CHARGE_SOC,
+};
 use super::types::{CalendarForm, PlanRequest};
 
-/// Most rounds of (times LP, SOC DP).
-const MAX_ROUNDS: usize = 6;
+/// Most rounds of (SOC DP or exact moves, times LP).
+const MAX_ROUNDS: usize = 8;
 /// Tangent planes of the C-rate perspective in the times LP.
 const CUTS: usize = 32;
 /// A round that gains less than this (relative) ends the polishing.
@@ -46,9 +58,101 @@ const FINE_SPAN: f64 = 1.5;
 /// … in steps of a coarse step divided by this.
 const FINE_DIVISIONS: f64 = 8.0;
 
-fn exact(req: &PlanRequest, phys: &Physics, decisions: &[GroupDecision]) -> f64 {
-    let sim = simulate(req, phys, req.vehicle.initial_soc, decisions);
-    exact_objective(req, phys, &sim).total_ah
+/// Steps δ of the pattern search of [`pair_moves`], in SOC, largest first: every one for
+/// plans of at most [`MOVE_SPAN`] groups, the last [`LONG_PLAN_STEPS`] for longer ones.
+const MOVE_STEPS: [f64; 8] = [0.16, 0.08, 0.04, 0.02, 0.01, 0.005, 0.0025, 0.001];
+/// Steps of a plan longer than [`MOVE_SPAN`] groups, where every sweep costs O(N²).
+const LONG_PLAN_STEPS: [f64; 3] = [0.04, 0.01, 0.0025];
+/// Most groups a move spans (j − i) when the plan has more groups than this; shorter
+/// plans try every pair.
+pub const MOVE_SPAN: usize = 8;
+/// Most sweeps over the pairs at one step δ.
+const MOVE_SWEEPS: usize = 2;
+
+/// The exact objective of decisions from the request's initial SOC, with one reusable
+/// simulation so that the search loops allocate nothing per row.
+struct Exact<'a> {
+    req: &'a PlanRequest,
+    phys: &'a Physics,
+    sim: Simulation,
+    /// Count the cycling per charge event (the MILP's surrogate, [`Count::PerEvent`])
+    /// instead of by rainflow.
+    per_event: bool,
+}
+
+impl<'a> Exact<'a> {
+    fn new(req: &'a PlanRequest, phys: &'a Physics) -> Self {
+        Self::counting(req, phys, Count::Rainflow)
+    }
+
+    fn counting(req: &'a PlanRequest, phys: &'a Physics, count: Count) -> Self {
+        Self {
+            req,
+            phys,
+            per_event: count == Count::PerEvent,
+            sim: Simulation {
+                schedule: Vec::with_capacity(req.task_groups.len()),
+                overrun_s: 0.0,
+                duration_s: 0.0,
+            },
+        }
+    }
+
+    fn cost(&mut self, decisions: &[GroupDecision]) -> f64 {
+        let (req, phys) = (self.req, self.phys);
+        simulate_into(
+            req,
+            phys,
+            req.vehicle.initial_soc,
+            decisions,
+            false,
+            &mut self.sim,
+        );
+        let objective = exact_objective(req, phys, &self.sim);
+        if self.per_event {
+            objective.total_ah - objective.charge_ah + event_cycle_fade_ah(phys, &self.sim.schedule)
+        } else {
+            objective.total_ah
+        }
+    }
+}
+
+/// Which cycle count polishing minimises.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Count {
+    /// The cycles of the SOC path by rainflow: the exact objective (docs/model.md §5.3).
+    Rainflow,
+    /// Every charge event on its own swing: the MILP's surrogate. A plan polished on it is
+    /// one more candidate for the exact objective to judge (`model::solve_within`): the
+    /// chain steps find the refill-per-group plans that the rainflow landscape, with its
+    /// kinks where cycles merge, hides from them.
+    PerEvent,
+}
+
+/// One polishing step: candidates from the current decisions, best first, or `None`.
+type Step =
+    fn(&PlanRequest, &Physics, &[f64], &[GroupDecision], Stop) -> Option<Vec<Vec<GroupDecision>>>;
+
+/// [`socs_dp`] as a [`Step`].
+fn socs_only(
+    req: &PlanRequest,
+    phys: &Physics,
+    soc_lo: &[f64],
+    current: &[GroupDecision],
+    stop: Stop,
+) -> Option<Vec<Vec<GroupDecision>>> {
+    socs_dp(req, phys, soc_lo, current, stop).map(|c| vec![c])
+}
+
+/// [`times_lp`] as a [`Step`].
+fn times_only(
+    req: &PlanRequest,
+    phys: &Physics,
+    soc_lo: &[f64],
+    current: &[GroupDecision],
+    stop: Stop,
+) -> Option<Vec<Vec<GroupDecision>>> {
+    times_lp(req, phys, soc_lo, current, stop).map(|c| vec![c])
 }
 
 /// When polishing must stop: a point in time, or earlier if the solve is abandoned.
@@ -79,23 +183,30 @@ pub struct Polished {
     pub cut_short: bool,
 }
 
-/// Improves per-group decisions by alternating the two exact steps until a round gains
-/// nothing, [`MAX_ROUNDS`] have run, or `stop` passes.
+/// Improves per-group decisions: rounds of the chain steps (SOCs, times) until one gains
+/// nothing, then one round of the exact moves (moves, times) and, if it gained, the chain
+/// steps again, until a round gains nothing, [`MAX_ROUNDS`] have run, or `stop` passes. `moves` off leaves the exact moves out (to measure them).
 pub fn polish(
     req: &PlanRequest,
     phys: &Physics,
     soc_lo: &[f64],
     decisions: Vec<GroupDecision>,
     stop: Stop,
+    moves: bool,
+    count: Count,
 ) -> Polished {
+    let mut exact = Exact::counting(req, phys, count);
     let mut best = decisions;
-    let mut best_obj = exact(req, phys, &best);
+    let mut best_obj = exact.cost(&best);
     let mut out = Polished {
         decisions: Vec::new(),
         rounds: 0,
         improved: 0,
         cut_short: false,
     };
+    // The chain steps until they gain nothing, then the exact moves as the escape: they
+    // cost O(N²) evaluations, so they run only where the cheap steps are stuck.
+    let (mut escape, mut escaped) = (false, false);
     for _ in 0..MAX_ROUNDS {
         let before = best_obj;
         if stop.reached() {
@@ -103,23 +214,50 @@ pub fn polish(
             break;
         }
         out.rounds += 1;
-        for step in [socs_dp, times_lp] {
+        // Each step's candidates, and whether a candidate that the exact count rejects is
+        // tried again at its best times (the times step).
+        let steps: [(Step, bool); 2] = if escape {
+            [(pair_moves, true), (times_only, false)]
+        } else {
+            [(socs_only, true), (times_only, false)]
+        };
+        for (step, refit_rejected) in steps {
             if stop.reached() {
                 out.cut_short = true;
                 break;
             }
-            if let Some(candidate) = step(req, phys, soc_lo, &best, stop) {
-                let obj = exact(req, phys, &candidate);
+            for candidate in step(req, phys, soc_lo, &best, stop).unwrap_or_default() {
+                let obj = exact.cost(&candidate);
                 if obj < best_obj - MIN_GAIN * best_obj.abs() {
                     best = candidate;
                     best_obj = obj;
                     out.improved += 1;
+                    break;
+                }
+                if !refit_rejected || stop.reached() {
+                    continue;
+                }
+                // The candidate's target SOCs may still win at their best times.
+                if let Some(refit) = times_lp(req, phys, soc_lo, &candidate, stop) {
+                    let obj = exact.cost(&refit);
+                    if obj < best_obj - MIN_GAIN * best_obj.abs() {
+                        best = refit;
+                        best_obj = obj;
+                        out.improved += 1;
+                        break;
+                    }
                 }
             }
         }
-        if out.cut_short || best_obj >= before - MIN_GAIN * before.abs() {
+        let gained = best_obj < before - MIN_GAIN * before.abs();
+        if out.cut_short || (escape && !gained) || (!gained && (!moves || escaped)) {
             break;
         }
+        // After an escape that gained, the chain steps again; after a chain round that
+        // gained nothing, the escape: as often as it gains on a short plan, once on a
+        // long one (its O(N²) evaluations).
+        escaped |= escape && req.task_groups.len() > MOVE_SPAN;
+        escape = !escape && !gained;
     }
     out.decisions = best;
     out
@@ -148,8 +286,9 @@ fn solve_lp(
     Some(read(&cols))
 }
 
-/// The target SOCs fixed: the exact LP in drive, charge, idle and delay times. Every
-/// charge's bracket is a constant at its (fixed) swing and level.
+/// The target SOCs fixed: the exact LP in drive, charge, idle and delay times. The SOC
+/// path is fixed, so the rainflow cycles are, and every charge costs the same C_rf/Q per
+/// unit at 1 C.
 fn times_lp(
     req: &PlanRequest,
     phys: &Physics,
@@ -167,6 +306,21 @@ fn times_lp(
     let mut charge: Vec<Option<(good_lp::Variable, f64)>> = Vec::new();
     let mut delay: Expression = 0.0.into();
     let whole = req.objective.calendar_aging == CalendarForm::WholeHorizon;
+    // The targets fixed, so is the SOC path and its rainflow count: every charge is priced
+    // at the cycles' cost per unit charged, C_rf/Q (docs/model.md §3.1: F̄ weighs each
+    // charge's C-rate factor by its q), and Σ_i (C_rf/Q)·q_i·F(c_i) is the exact charge term.
+    let fixed = simulate(req, phys, v.initial_soc, current);
+    let charged: f64 = fixed
+        .schedule
+        .iter()
+        .filter(|e| e.c_rate.is_some())
+        .map(|e| e.soc_after_charge - e.soc_after_tasks)
+        .sum();
+    let per_unit = if charged > 0.0 {
+        phys.cycles_fade_ah(&rainflow::closed_cycles(&soc_path(&fixed.schedule))) / charged
+    } else {
+        0.0
+    };
     let mut prev = v.initial_soc;
     for (i, g) in req.task_groups.iter().enumerate() {
         let target = current[i].target_soc;
@@ -179,7 +333,7 @@ fn times_lp(
         );
         let tc: Expression = if q > NO_CHARGE_SOC {
             let tc = vars.add(variable().min(3600.0 * q / c_hi).max(3600.0 * q / c_lo));
-            let k = phys.swing_coefficient(low, target);
+            let k = per_unit;
             if k > 0.0 {
                 let eta: Expression = vars.add(variable().min(0.0)).into();
                 rows.extend(perspective_cuts(
@@ -241,6 +395,141 @@ fn times_lp(
         },
         stop,
     )
+}
+
+/// The exact step: a pattern search over moves of charge between two groups i < j. A
+/// move raises (or lowers) S̄_i … S̄_{j−1} by δ: group i charges δ more, group j δ less
+/// (j = N: the plan ends δ higher), and the levels between shift. Speeds are kept, and the
+/// C-rates of groups i and j either kept or set to keep their charge times (the times step
+/// re-fits them all after). Every candidate within the SOC bounds is costed
+/// on the exact objective, and the first that lowers it is taken; δ shrinks when a sweep
+/// over every pair finds nothing. Returns the improved plan, or, when no move helped at
+/// the old times, the closest moves ([`NearMisses`]), for the times step to refit.
+fn pair_moves(
+    req: &PlanRequest,
+    phys: &Physics,
+    soc_lo: &[f64],
+    current: &[GroupDecision],
+    stop: Stop,
+) -> Option<Vec<Vec<GroupDecision>>> {
+    let n = current.len();
+    let v = &req.vehicle;
+    let s_max = v.max_soc;
+    let span = if n > MOVE_SPAN { MOVE_SPAN } else { n };
+    let mut exact = Exact::new(req, phys);
+    let mut best = current.to_vec();
+    let mut best_obj = exact.cost(&best);
+    let mut improved = false;
+    let mut near_misses = NearMisses::default();
+    let mut candidate = best.clone();
+    // S̄_{k−1}, with S̄_{−1} = S_0, and the least S̄_k that charges nothing at k.
+    let before = |d: &[GroupDecision], k: usize| {
+        if k == 0 {
+            req.vehicle.initial_soc
+        } else {
+            d[k - 1].target_soc
+        }
+    };
+    let steps: &[f64] = if n > MOVE_SPAN {
+        &LONG_PLAN_STEPS
+    } else {
+        &MOVE_STEPS
+    };
+    for &delta in steps {
+        let mut found = true;
+        for _ in 0..MOVE_SWEEPS {
+            if !found {
+                break;
+            }
+            found = false;
+            for i in 0..n {
+                if stop.reached() {
+                    return improved.then_some(vec![best]);
+                }
+                for j in i + 1..=(i + span).min(n) {
+                    for step in [delta, -delta] {
+                        candidate.copy_from_slice(&best);
+                        let mut ok = true;
+                        for (k, d) in candidate.iter_mut().enumerate().take(j).skip(i) {
+                            d.target_soc += step;
+                            ok &=
+                                d.target_soc >= soc_lo[k] - 1e-12 && d.target_soc <= s_max + 1e-12;
+                        }
+                        // No group may charge less than nothing.
+                        ok &= candidate[i].target_soc
+                            >= before(&candidate, i) - phys.delta_soc[i] - 1e-12;
+                        if j < n {
+                            ok &= candidate[j].target_soc
+                                >= before(&candidate, j) - phys.delta_soc[j] - 1e-12;
+                        }
+                        if !ok {
+                            continue;
+                        }
+                        // Two variants: the C-rates kept (the charge times change), and the
+                        // charge times kept where the C-rate bounds allow (the C-rates change),
+                        // so that a move in a full window need not make the next group late.
+                        for keep_times in [false, true] {
+                            if keep_times {
+                                for k in [i, j] {
+                                    let Some(old) = best.get(k) else { continue };
+                                    let q_old =
+                                        old.target_soc - before(&best, k) + phys.delta_soc[k];
+                                    let q_new = candidate[k].target_soc - before(&candidate, k)
+                                        + phys.delta_soc[k];
+                                    if q_old > NO_CHARGE_SOC && q_new > NO_CHARGE_SOC {
+                                        candidate[k].c_rate = (old.c_rate * q_new / q_old)
+                                            .clamp(v.c_rate.min, v.c_rate.max);
+                                    }
+                                }
+                            }
+                            let obj = exact.cost(&candidate);
+                            if obj < best_obj - MIN_GAIN * best_obj.abs() {
+                                best.copy_from_slice(&candidate);
+                                best_obj = obj;
+                                improved = true;
+                                found = true;
+                                break;
+                            }
+                            if !improved {
+                                let first = if n > MOVE_SPAN { 0 } else { i };
+                                near_misses.offer((step, first), obj, &candidate);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    if improved {
+        Some(vec![best])
+    } else {
+        Some(near_misses.into_candidates()).filter(|c| !c.is_empty())
+    }
+}
+
+/// The move of each step ±δ (and, on a short plan, each first group i) that came closest
+/// to the current plan without beating it at its old times: at its best times (the times
+/// step) it may (a move in a full window, or into another basin of the rainflow count), so
+/// the large steps get their refit too. Kept in the order first offered: largest δ first.
+#[derive(Default)]
+struct NearMisses(Vec<((u64, usize), f64, Vec<GroupDecision>)>);
+
+impl NearMisses {
+    fn offer(&mut self, key: (f64, usize), obj: f64, candidate: &[GroupDecision]) {
+        let key = (key.0.to_bits(), key.1);
+        match self.0.iter_mut().find(|m| m.0 == key) {
+            Some(m) if obj < m.1 => {
+                m.1 = obj;
+                m.2 = candidate.to_vec();
+            }
+            Some(_) => {}
+            None => self.0.push((key, obj, candidate.to_vec())),
+        }
+    }
+
+    fn into_candidates(self) -> Vec<Vec<GroupDecision>> {
+        self.0.into_iter().map(|(_, _, c)| c).collect()
+    }
 }
 
 /// The SOC step: dynamic programming over the target SOCs with the drive times and the
@@ -415,11 +704,22 @@ fn chain_dp(
         layers.push(layer);
         prev_layer = layers[i].clone();
     }
+    // The horizon repeats, so a plan that ends below S_0 rises back to it before the next
+    // repeat (docs/model.md §3.1): priced here as one more event, so that the chain sees
+    // what ending low costs.
+    let closing = |end: f64| {
+        let start = v.initial_soc;
+        if end < start {
+            phys.swing_coefficient(end, start) * (start - end)
+        } else {
+            0.0
+        }
+    };
     let (mut at, _) = layers[n - 1]
         .iter()
         .enumerate()
         .filter(|(_, st)| st.cost.is_finite())
-        .min_by(|a, b| a.1.cost.total_cmp(&b.1.cost))?;
+        .min_by(|a, b| (a.1.cost + closing(a.1.soc)).total_cmp(&(b.1.cost + closing(b.1.soc))))?;
     let mut out = vec![current[0]; n];
     for i in (0..n).rev() {
         let st = &layers[i][at];

@@ -2,6 +2,7 @@
 //! nonlinear estimate evaluated on a simulated schedule (docs/model.md §3, §5).
 
 use super::degradation::{soc_integral, Physics};
+use super::rainflow;
 use super::types::{CalendarForm, Estimate, ObjectiveBreakdown, PlanRequest, ScheduleEntry};
 
 /// Below this SOC a charge is treated as no charge at all (numerical noise of the MILP).
@@ -44,7 +45,27 @@ pub fn simulate(
     initial_soc: f64,
     decisions: &[GroupDecision],
 ) -> Simulation {
-    let mut schedule = Vec::with_capacity(decisions.len());
+    let mut sim = Simulation {
+        schedule: Vec::with_capacity(decisions.len()),
+        overrun_s: 0.0,
+        duration_s: 0.0,
+    };
+    simulate_into(req, phys, initial_soc, decisions, true, &mut sim);
+    sim
+}
+
+/// [`simulate`] into an existing simulation, reusing its rows' memory: the inner loops of
+/// polishing evaluate thousands of candidates. With `named` false the rows' ids are left
+/// empty (no allocation); everything else is the same.
+pub fn simulate_into(
+    req: &PlanRequest,
+    phys: &Physics,
+    initial_soc: f64,
+    decisions: &[GroupDecision],
+    named: bool,
+    sim: &mut Simulation,
+) {
+    sim.schedule.clear();
     let mut release = 0.0;
     let mut delay = 0.0;
     let mut soc = initial_soc;
@@ -60,8 +81,13 @@ pub fn simulate(
         };
         let busy = delay + drive + charge;
         let idle = (g.window_s - busy).max(0.0);
-        schedule.push(ScheduleEntry {
-            id: g.id.clone().unwrap_or_else(|| format!("g{}", i + 1)),
+        let id = match (&g.id, named) {
+            (Some(id), true) => id.clone(),
+            (None, true) => format!("g{}", i + 1),
+            (_, false) => String::new(),
+        };
+        sim.schedule.push(ScheduleEntry {
+            id,
             release_s: release,
             start_s: release + delay,
             delay_s: delay,
@@ -78,17 +104,56 @@ pub fn simulate(
         release += g.window_s;
         soc = high;
     }
-    Simulation {
-        schedule,
-        overrun_s: delay,
-        duration_s: release + delay,
+    sim.overrun_s = delay;
+    sim.duration_s = release + delay;
+}
+
+/// The SOC path a cell lives over a schedule: S_0, L_1, S̄_1, …, L_N, S̄_N (docs/model.md
+/// §3.1), where S̄_i = L_i for a group that charges nothing.
+pub fn soc_path(schedule: &[ScheduleEntry]) -> Vec<f64> {
+    let mut path = Vec::with_capacity(2 * schedule.len() + 1);
+    if let Some(first) = schedule.first() {
+        path.push(first.soc_start);
+    }
+    for e in schedule {
+        path.push(e.soc_after_tasks);
+        path.push(e.soc_after_charge);
+    }
+    path
+}
+
+/// F̄ = Σ_i q_i·F(c_i) / Σ_i q_i, the horizon's charge-weighted C-rate factor
+/// (docs/model.md §3.1); 1 when nothing is charged.
+pub fn charge_weighted_c_rate_factor(phys: &Physics, schedule: &[ScheduleEntry]) -> f64 {
+    let (weighted, charged) = schedule
+        .iter()
+        .filter_map(|e| {
+            let q = e.soc_after_charge - e.soc_after_tasks;
+            e.c_rate.map(|c| (q * phys.c_rate_factor(c), q))
+        })
+        .fold((0.0, 0.0), |(w, q), (dw, dq)| (w + dw, q + dq));
+    if charged > 0.0 {
+        weighted / charged
+    } else {
+        1.0
     }
 }
 
-/// Cycling fade in Ah of every charge event of a schedule, each at its own swing, level
-/// and C-rate (docs/model.md §3.1). It is both the exact objective's charge term and the
-/// estimate's cycling fade: one function, so the two are equal by construction.
+/// Cycling fade in Ah of a schedule as the cell sees it (docs/model.md §3.1): the cycles
+/// of its SOC path counted by rainflow for a repeating horizon, each priced at its own
+/// swing and mean, times the charge-weighted C-rate factor F̄. It is both the exact
+/// objective's charge term and the estimate's cycling fade: one function, so the two are
+/// equal by construction.
 pub fn cycle_fade_ah(phys: &Physics, schedule: &[ScheduleEntry]) -> f64 {
+    phys.cycles_fade_ah(&rainflow::closed_cycles(&soc_path(schedule)))
+        * charge_weighted_c_rate_factor(phys, schedule)
+}
+
+/// The per-event count of the earlier specification: every charge event priced on its own
+/// swing, level and C-rate, Σ_i C_nom·A_cyc·B(μ_i, σ_i)·q_i·e^{β(c_i−1)}. It is the MILP's
+/// surrogate of [`cycle_fade_ah`] (docs/model.md §4, the charge term), equal to it where
+/// each charge refills what its group used at one C-rate for all (paper mode).
+pub fn event_cycle_fade_ah(phys: &Physics, schedule: &[ScheduleEntry]) -> f64 {
     schedule
         .iter()
         .filter_map(|e| {
@@ -98,8 +163,8 @@ pub fn cycle_fade_ah(phys: &Physics, schedule: &[ScheduleEntry]) -> f64 {
         .sum()
 }
 
-/// The objective of docs/model.md §4 evaluated exactly on a schedule (exact products, the
-/// charge term at each event's actual swing and level, exact C-rate factor), in Ah.
+/// The objective of docs/model.md §4 evaluated exactly on a schedule (§5.3: exact products,
+/// the charge term as the rainflow count of §3.1), in Ah.
 pub fn exact_objective(req: &PlanRequest, phys: &Physics, sim: &Simulation) -> ObjectiveBreakdown {
     let charge_ah = cycle_fade_ah(phys, &sim.schedule);
     let calendar_ah = match req.objective.calendar_aging {

@@ -626,7 +626,8 @@ pub struct ScheduleEntry {
 /// The MILP objective (docs/model.md §4) evaluated exactly on a simulated schedule, in Ah.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema, Default)]
 pub struct ObjectiveBreakdown {
-    /// Σ η_ci: charging term in Ah.
+    /// η_cyc: charging term in Ah, the cycling fade of the schedule's SOC path with its
+    /// cycles counted by rainflow (docs/model.md §3.1); equal to `estimate.cycle_fade_ah`.
     pub charge_ah: f64,
     /// E_cal: calendar term in Ah, in the requested form.
     pub calendar_ah: f64,
@@ -647,10 +648,11 @@ pub struct Approximation {
     pub product_rel_error: f64,
     /// |MILP objective − exact objective| / |exact objective|.
     pub objective_rel_error: f64,
-    /// |MILP charge term − true cycling fade| / true cycling fade, both at the MILP's own
-    /// decisions: how far the MILP's linear charge term (coefficients at a reference
-    /// plan's swings, docs/model.md) is from the cycling fade at each charge's actual
-    /// swing and level. 0 in paper mode, where the charge term is exact.
+    /// |MILP charge term − rainflow cycling fade| / rainflow cycling fade, both at the
+    /// MILP's own decisions: how far the MILP's surrogate (each charge event priced on its
+    /// own, with coefficients at a reference plan's swings, docs/model.md §4.6) is from the
+    /// cycles a cell lives, counted by rainflow (§3.1). 0 in paper mode, where each charge
+    /// refills what its group used and the surrogate is exact.
     #[serde(default)]
     pub charge_rel_error: f64,
 }
@@ -658,7 +660,9 @@ pub struct Approximation {
 /// Nonlinear degradation estimate of a schedule (docs/model.md §3).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema, Default)]
 pub struct Estimate {
-    /// Cycling fade over all charge events (Lam & Bauer with the C-rate term), in Ah.
+    /// Cycling fade in Ah: the cycles of the SOC path counted by rainflow for a repeating
+    /// horizon, each priced by Lam & Bauer at its own swing and mean, times the
+    /// charge-weighted C-rate factor (docs/model.md §3.1).
     pub cycle_fade_ah: f64,
     /// Calendar fade over the whole horizon (closed form of eq. 2a), in Ah.
     pub calendar_fade_ah: f64,
@@ -712,7 +716,10 @@ pub struct Coefficients {
     pub calendar_ah_per_soc_h: f64,
     /// K_i: charge coefficient of each group's charge event in Ah per unit SOC charged at
     /// 1 C, C_nom·A_cyc·B(μ_i, σ_i) at the event's actual swing and level (the limit q → 0
-    /// when the group charges nothing), so that the charge term is Σ K_i·q_i·e^{β(c_i−1)}.
+    /// when the group charges nothing): the MILP's per-event surrogate of the charge term,
+    /// Σ K_i·q_i·e^{β(c_i−1)}. It equals `objective.charge_ah` where each charge refills
+    /// what its group used at one C-rate (paper mode); elsewhere the charge term is the
+    /// rainflow count of the SOC path (docs/model.md §3.1).
     pub charge_ah_per_soc: Vec<f64>,
     /// β: C-rate stress per C (η scales with e^{β(c−1)}).
     pub c_rate_stress_per_c: f64,

@@ -64,6 +64,10 @@ pub struct MilpOptions {
     /// before the MILP (it is the charge term's reference plan and HiGHS's incumbent),
     /// and the MILP's plan after it.
     pub polish: bool,
+    /// Per-group polishing: run the exact moves (`polish.rs`) where the chain steps are
+    /// stuck. They see the cycles that span several charges, which the per-event chain
+    /// cannot; off only to measure what they buy (`benches/fidelity.rs`).
+    pub exact_moves: bool,
     /// Let HiGHS print its log on stdout (diagnosis only).
     pub highs_log: bool,
     /// Convex-hull form: on a time axis that starts at 0 (idle, overrun), the cells of the
@@ -84,6 +88,7 @@ impl Default for MilpOptions {
             fix_paper_soc: true,
             dominance_bounds: true,
             polish: true,
+            exact_moves: true,
             highs_log: false,
             zero_edge: true,
         }
@@ -158,6 +163,10 @@ pub fn solve_milp(
                 at: budget.share_from_now(WARM_POLISH_SHARE),
                 budget,
             },
+            // The warm start only seeds the MILP: a long plan's moves, O(N²) evaluations,
+            // are kept for the plan the MILP returns.
+            opts.exact_moves && req.task_groups.len() <= super::polish::MOVE_SPAN,
+            super::polish::Count::Rainflow,
         );
         warm_polish = (
             polishing.elapsed().as_secs_f64() * 1e3,
