@@ -11,6 +11,9 @@ mod bruteforce;
 mod deadline;
 mod fidelity;
 mod outcomes;
+/// An independent rainflow count (four-point rule) that the fidelity and brute-force tests
+/// check the engine's count against.
+mod rainflow;
 mod rectangle;
 mod reference;
 mod validation;
