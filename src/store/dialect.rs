@@ -52,7 +52,7 @@ const ENQUEUE_LOCK: i64 = 0x0061_6d72_706c_616e;
 
 /// A value bound to a `?` of a statement.
 #[derive(Debug, Clone, Copy)]
-pub(super) enum Arg<'a> {
+pub enum Arg<'a> {
     /// Text, or NULL.
     Text(Option<&'a str>),
     /// An integer, or NULL.
@@ -180,7 +180,7 @@ pub(super) fn numbered(sql: &str) -> String {
 }
 
 /// A row of either backend.
-pub(super) enum Row {
+pub enum Row {
     /// A SQLite row.
     Sqlite(SqliteRow),
     /// A PostgreSQL row.
@@ -243,7 +243,7 @@ pub(super) enum Db {
 
 /// A transaction of either backend. Dropped without [`Tx::commit`], it rolls back.
 #[derive(Debug)]
-pub(super) enum Tx {
+pub enum Tx {
     /// On SQLite.
     Sqlite(Transaction<'static, Sqlite>, Arc<ReadOnlyRefusals>),
     /// On PostgreSQL.
@@ -382,7 +382,7 @@ impl Db {
 
 impl Tx {
     /// Runs a statement in the transaction; returns the rows it changed.
-    pub(super) async fn execute(&mut self, sql: &str, args: &[Arg<'_>]) -> Result<u64> {
+    pub async fn execute(&mut self, sql: &str, args: &[Arg<'_>]) -> Result<u64> {
         match self {
             Tx::Sqlite(tx, refusals) => {
                 Ok(run!(&mut **tx, refusals, sql, args, execute)?.rows_affected())
@@ -392,11 +392,7 @@ impl Tx {
     }
 
     /// Runs a statement in the transaction; returns its first row, if any.
-    pub(super) async fn fetch_optional(
-        &mut self,
-        sql: &str,
-        args: &[Arg<'_>],
-    ) -> Result<Option<Row>> {
+    pub async fn fetch_optional(&mut self, sql: &str, args: &[Arg<'_>]) -> Result<Option<Row>> {
         match self {
             Tx::Sqlite(tx, refusals) => {
                 Ok(run!(&mut **tx, refusals, sql, args, fetch_optional)?.map(Row::Sqlite))
@@ -408,7 +404,7 @@ impl Tx {
     }
 
     /// Runs a statement in the transaction; returns its one row (an error if none).
-    pub(super) async fn fetch_one(&mut self, sql: &str, args: &[Arg<'_>]) -> Result<Row> {
+    pub async fn fetch_one(&mut self, sql: &str, args: &[Arg<'_>]) -> Result<Row> {
         match self {
             Tx::Sqlite(tx, refusals) => Ok(Row::Sqlite(run!(
                 &mut **tx, refusals, sql, args, fetch_one
@@ -418,7 +414,7 @@ impl Tx {
     }
 
     /// Runs a statement in the transaction; returns its rows.
-    pub(super) async fn fetch_all(&mut self, sql: &str, args: &[Arg<'_>]) -> Result<Vec<Row>> {
+    pub async fn fetch_all(&mut self, sql: &str, args: &[Arg<'_>]) -> Result<Vec<Row>> {
         match self {
             Tx::Sqlite(tx, refusals) => Ok(run!(&mut **tx, refusals, sql, args, fetch_all)?
                 .into_iter()
@@ -470,7 +466,7 @@ impl Tx {
     }
 
     /// Commits.
-    pub(super) async fn commit(self) -> Result<()> {
+    pub async fn commit(self) -> Result<()> {
         match self {
             Tx::Sqlite(tx, refusals) => tx.commit().await.map_err(|e| sqlite_error(&refusals, e)),
             Tx::Postgres(tx) => Ok(tx.commit().await?),
@@ -478,7 +474,7 @@ impl Tx {
     }
 
     /// Rolls back.
-    pub(super) async fn rollback(self) -> Result<()> {
+    pub async fn rollback(self) -> Result<()> {
         match self {
             Tx::Sqlite(tx, _) => Ok(tx.rollback().await?),
             Tx::Postgres(tx) => Ok(tx.rollback().await?),

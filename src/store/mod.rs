@@ -9,6 +9,9 @@
 //!
 //! - `queue.rs`: the queue's rules (enqueue capacity, claim, lease, heartbeat, fenced
 //!   finish, requeue, cancel), on `jobs` alone;
+//! - `kind.rs`: kinds of job ([`JobKind`]): what a job's subject does at each step of
+//!   its job, how its request is solved, what its event and link are called;
+//! - `plan_kind.rs`: plans, the first kind ([`PlanKind`]);
 //! - `plans.rs`: the plans, and what a plan's row does at each step of its job;
 //! - `results.rs`: a result's rows; `outbox.rs`: the webhook outbox;
 //! - `rows.rs`: rows read back into types.
@@ -22,7 +25,9 @@
 //! that was requeued after a crash never ends with two results.
 
 mod dialect;
+mod kind;
 mod outbox;
+mod plan_kind;
 mod plans;
 mod postgres;
 mod queue;
@@ -30,7 +35,7 @@ mod results;
 mod rows;
 mod sqlite;
 
-use std::sync::LazyLock;
+use std::sync::{Arc, LazyLock};
 use std::time::Duration;
 
 use chrono::{DateTime, Utc};
@@ -38,6 +43,11 @@ use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
 use crate::model::{PlanRequest, PlanResult, SolveError};
+
+pub use dialect::{Arg, Row, Tx};
+pub use kind::{Claimed, JobKind, Outcome, Payload, StepFuture};
+pub use plan_kind::{PlanKind, SolveFn};
+pub use rows::StoredRow;
 
 /// What can go wrong in the store. Callers log it; the HTTP layer answers 503 for an
 /// [`StoreError::Unavailable`] and 500 for the rest, never with its text.
@@ -365,7 +375,7 @@ pub enum Cancel {
     NotFound,
 }
 
-/// A job a worker has leased.
+/// A plan's job a worker has leased ([`Store::claim`]).
 #[derive(Debug, Clone)]
 pub struct ClaimedJob {
     /// The plan to solve.
@@ -376,7 +386,7 @@ pub struct ClaimedJob {
     pub request: PlanRequest,
 }
 
-/// How a claimed job ended, as the worker reports it.
+/// How a claimed plan's job ended ([`Store::finish`]).
 #[derive(Debug, Clone)]
 pub enum JobOutcome {
     /// The engine returned a plan.
@@ -407,6 +417,9 @@ pub struct StatusCounts {
 #[derive(Debug, Clone)]
 pub struct Store {
     db: dialect::Db,
+    /// The kinds of job this process serves: plans, and any registered with
+    /// [`Store::with_kind`].
+    kinds: kind::Kinds,
     /// PostgreSQL's connection for `LISTEN`, apart from the pool, so that
     /// notifications never take a connection from the requests and workers.
     listen_pool: Option<sqlx::PgPool>,
@@ -435,17 +448,39 @@ impl Store {
         if url.starts_with("sqlite:") {
             Ok(Store {
                 db: sqlite::connect(url, max_connections).await?,
+                kinds: Store::default_kinds(),
                 listen_pool: None,
             })
         } else if url.starts_with("postgres://") || url.starts_with("postgresql://") {
             let (db, listen_pool) = postgres::connect(url, max_connections).await?;
             Ok(Store {
                 db,
+                kinds: Store::default_kinds(),
                 listen_pool: Some(listen_pool),
             })
         } else {
             Err(StoreError::UnsupportedUrl(url.to_string()))
         }
+    }
+
+    /// Plans, solved by the engine.
+    fn default_kinds() -> kind::Kinds {
+        kind::Kinds::default().with(Arc::new(PlanKind::engine()))
+    }
+
+    /// This store serving `kind` too, in place of any kind of the same name (plans
+    /// solved by another [`SolveFn`]: `PlanKind::new(solve)`).
+    pub fn with_kind(mut self, kind: Arc<dyn JobKind>) -> Store {
+        self.kinds = self.kinds.with(kind);
+        self
+    }
+
+    /// The plan kind this store serves.
+    fn plan_kind(&self) -> Result<Arc<dyn JobKind>> {
+        self.kinds
+            .get(PlanKind::NAME)
+            .cloned()
+            .ok_or_else(|| StoreError::Corrupt("no plan kind".into()))
     }
 
     /// The backend's name, for logs: `sqlite` or `postgres`.
@@ -487,7 +522,36 @@ impl Store {
     /// Stores a plan and its queued job in one transaction, unless the queue already
     /// holds `capacity` plans or the idempotency key says otherwise.
     pub async fn enqueue(&self, plan: NewPlan, capacity: u64) -> Result<Enqueued> {
-        plans::enqueue(&self.db, plan, capacity).await
+        plans::enqueue(&self.db, &*self.plan_kind()?, plan, capacity).await
+    }
+
+    /// Stores a new subject of the kind called `kind` with `request` (the kind's own
+    /// type, for its [`JobKind::stored`]) and queues its job, in one transaction,
+    /// unless the queue already holds `capacity` jobs. Returns the subject's id, or
+    /// `None` when the queue was full or the kind stored nothing.
+    pub async fn submit(
+        &self,
+        kind: &str,
+        request: &Payload,
+        capacity: u64,
+    ) -> Result<Option<String>> {
+        let kind = self
+            .kinds
+            .get(kind)
+            .cloned()
+            .ok_or_else(|| StoreError::Corrupt(format!("no kind {kind:?}")))?;
+        let subject_id = uuid::Uuid::now_v7().to_string();
+        let mut tx = self.db.begin_enqueue().await?;
+        match queue::enqueue(&mut tx, &*kind, &subject_id, request, capacity).await? {
+            queue::Enqueue::Queued => {
+                tx.commit().await?;
+                Ok(Some(subject_id))
+            }
+            queue::Enqueue::Full | queue::Enqueue::Conflict => {
+                tx.rollback().await?;
+                Ok(None)
+            }
+        }
     }
 
     /// The plan with this id, with its result or error.
@@ -509,7 +573,18 @@ impl Store {
     /// Cancels a queued or running plan. A running plan's worker loses its lease, so
     /// its result is discarded when it arrives.
     pub async fn cancel(&self, id: &str) -> Result<Cancel> {
-        queue::cancel(&self.db, id).await
+        let found = queue::cancel(&self.db, &*self.plan_kind()?, id).await?;
+        if found == queue::Cancelled::NotFound {
+            return Ok(Cancel::NotFound);
+        }
+        let record = plans::get(&self.db, id)
+            .await?
+            .ok_or_else(|| StoreError::Corrupt(format!("plan {id} vanished")))?;
+        Ok(if found == queue::Cancelled::Now {
+            Cancel::Cancelled(record)
+        } else {
+            Cancel::AlreadyFinished(record)
+        })
     }
 
     /// Deletes a plan with its job, result and everything stored with it; false when
@@ -518,27 +593,68 @@ impl Store {
         plans::delete(&self.db, id).await
     }
 
-    /// Leases the oldest queued job to `owner` for `lease`, atomically.
+    /// Leases the oldest queued job of any kind this store serves to `owner` for
+    /// `lease`, atomically; its kind has marked its subject running and decoded its
+    /// request.
+    pub async fn claim_job(&self, owner: &str, lease: Duration) -> Result<Option<Claimed>> {
+        queue::claim(&self.db, &self.kinds, owner, lease).await
+    }
+
+    /// Extends `owner`'s lease on job `job_id`. False when the lease is lost (the
+    /// subject was cancelled or deleted, or the job was requeued).
+    pub async fn heartbeat_job(&self, job_id: &str, owner: &str, lease: Duration) -> Result<bool> {
+        queue::heartbeat(&self.db, job_id, owner, lease).await
+    }
+
+    /// Records how `owner`'s attempt at job `job_id` ended, in one transaction, only
+    /// if `owner` still holds the lease. False when the outcome was discarded.
+    pub async fn finish_job(&self, job_id: &str, owner: &str, outcome: &Outcome) -> Result<bool> {
+        queue::finish(&self.db, &self.kinds, job_id, owner, outcome).await
+    }
+
+    /// Leases the oldest queued plan job to `owner` for `lease` ([`Store::claim_job`]
+    /// restricted to plans, with the plan's request as its type).
     pub async fn claim(&self, owner: &str, lease: Duration) -> Result<Option<ClaimedJob>> {
-        queue::claim(&self.db, owner, lease).await
+        let plans_only = kind::Kinds::default().with(self.plan_kind()?);
+        let Some(job) = queue::claim(&self.db, &plans_only, owner, lease).await? else {
+            return Ok(None);
+        };
+        let request = job
+            .request
+            .downcast::<PlanRequest>()
+            .map_err(|_| StoreError::Corrupt("a plan job without a plan request".into()))?;
+        Ok(Some(ClaimedJob {
+            plan_id: job.subject_id,
+            attempt: job.attempt,
+            request: *request,
+        }))
     }
 
-    /// Extends `owner`'s lease on the job of `plan_id`. False when the lease is lost
-    /// (the plan was cancelled, or the job was requeued).
+    /// Extends `owner`'s lease on the job of plan `plan_id` ([`Store::heartbeat_job`]).
     pub async fn heartbeat(&self, plan_id: &str, owner: &str, lease: Duration) -> Result<bool> {
-        queue::heartbeat(&self.db, plan_id, owner, lease).await
+        match queue::job_of(&self.db, PlanKind::NAME, plan_id).await? {
+            Some(job_id) => self.heartbeat_job(&job_id, owner, lease).await,
+            None => Ok(false),
+        }
     }
 
-    /// Records how `owner`'s attempt at `plan_id` ended, in one transaction, only if
-    /// `owner` still holds the lease. False when the outcome was discarded.
+    /// Records how `owner`'s attempt at plan `plan_id` ended ([`Store::finish_job`]).
     pub async fn finish(&self, plan_id: &str, owner: &str, outcome: &JobOutcome) -> Result<bool> {
-        queue::finish(&self.db, plan_id, owner, outcome).await
+        let Some(job_id) = queue::job_of(&self.db, PlanKind::NAME, plan_id).await? else {
+            return Ok(false);
+        };
+        let outcome = match outcome {
+            JobOutcome::Succeeded(result) => Outcome::Succeeded(Box::new((**result).clone())),
+            JobOutcome::Failed(err) => Outcome::Failed(err.clone()),
+            JobOutcome::Retry(reason) => Outcome::Retry(reason.clone()),
+        };
+        self.finish_job(&job_id, owner, &outcome).await
     }
 
     /// Puts jobs whose lease has expired back on the queue; a job that had its
-    /// `max_attempts`-th attempt fails its plan instead.
+    /// `max_attempts`-th attempt fails its subject instead.
     pub async fn requeue_expired(&self, max_attempts: u32) -> Result<Recovered> {
-        queue::requeue_expired(&self.db, max_attempts).await
+        queue::requeue_expired(&self.db, &self.kinds, max_attempts).await
     }
 
     /// Deletes up to `batch` finished plans (succeeded, failed, cancelled) that finished

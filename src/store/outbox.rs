@@ -7,13 +7,15 @@ use std::time::Duration;
 use chrono::{DateTime, Utc};
 
 use super::dialect::{args, Db, Tx};
+use super::kind::JobKind;
 use super::rows::{self, StoredRow};
 use super::{now, time_text, Delivery, DeliveryOutcome, NotifyState, PlanStatus, Result};
 
 /// Writes the webhook event of a plan that just became final, in the transaction that
-/// made it so: nothing when the request has no `notify`.
+/// made it so, named as its `kind` names it: nothing when the request has no `notify`.
 pub(super) async fn write(
     tx: &mut Tx,
+    kind: &dyn JobKind,
     plan_id: &str,
     status: PlanStatus,
     finished_at: DateTime<Utc>,
@@ -29,7 +31,7 @@ pub(super) async fn write(
     else {
         return Ok(());
     };
-    let body = rows::event_body(plan_id, status, &time_text(finished_at), summary);
+    let body = rows::event_body(kind, plan_id, status, &time_text(finished_at), summary);
     let now_ms = Utc::now().timestamp_millis();
     tx.execute(
         "INSERT INTO deliveries (plan_id, event_id, url, body, status, attempts, created_ms, \

@@ -1,23 +1,31 @@
 //! Plans, written once for both backends: storing a request with its queued job,
 //! reading plans and pages of them back, deleting and sweeping them, and what a
-//! plan's row does at each step of its job (claimed, requeued, succeeded, failed,
-//! cancelled), which the queue (`queue.rs`) calls in its own transaction.
+//! plan's row does at each step of its job (stored, claimed, requeued, succeeded,
+//! failed, cancelled), which the plan kind (`plan_kind.rs`) does when the queue
+//! (`queue.rs`) calls it in its own transaction.
 
 use chrono::{DateTime, Utc};
 
 use super::dialect::{args, Channel, Db, Row, Tx};
+use super::kind::{JobKind, Payload};
+use super::plan_kind::PlanKind;
+use super::queue::{self, Enqueue};
 use super::rows::{self, StoredRow, PLAN_COLUMNS};
 use super::{
-    now, outbox, queue, results, Enqueued, ListQuery, ListedPlan, NewPlan, Page, PlanRecord,
-    PlanStatus, Result, StatusCounts, StoreError,
+    now, outbox, results, Enqueued, ListQuery, ListedPlan, NewPlan, Page, PlanRecord, PlanStatus,
+    Result, StatusCounts, StoreError,
 };
 use crate::model::{PlanRequest, PlanResult, SolveError};
 
 /// Stores a plan and its queued job in one transaction, unless the queue already
 /// holds `capacity` jobs or the idempotency key says otherwise. An Idempotency-Key is
 /// a unique column, and the insert is `ON CONFLICT DO NOTHING`.
-pub(super) async fn enqueue(db: &Db, plan: NewPlan, capacity: u64) -> Result<Enqueued> {
-    let request_json = rows::request_json(&plan.request)?;
+pub(super) async fn enqueue(
+    db: &Db,
+    kind: &dyn JobKind,
+    plan: NewPlan,
+    capacity: u64,
+) -> Result<Enqueued> {
     let mut tx = db.begin_enqueue().await?;
     if let Some(key) = &plan.idempotency_key {
         if let Some(seen) = keyed(&mut tx, key).await? {
@@ -25,42 +33,34 @@ pub(super) async fn enqueue(db: &Db, plan: NewPlan, capacity: u64) -> Result<Enq
             return replay(db, seen, &plan.body_sha256).await;
         }
     }
-    if queue::queued(&mut tx).await? >= capacity {
-        tx.rollback().await?;
-        return Ok(Enqueued::QueueFull);
-    }
     let id = uuid::Uuid::now_v7().to_string();
     let created_at = now();
-    let inserted = tx
-        .fetch_optional(
-            "INSERT INTO plans (id, status, label, request_json, idempotency_key, body_sha256, \
-                                created_at, notify_url) \
-             VALUES (?, 'queued', ?, ?, ?, ?, ?, ?) \
-             ON CONFLICT (idempotency_key) DO NOTHING RETURNING id",
-            args![
-                &id,
-                &plan.request.label,
-                &request_json,
-                &plan.idempotency_key,
-                &plan.body_sha256,
-                created_at,
-                plan.request.notify.as_ref().map(|n| n.url.as_str()),
-            ],
-        )
-        .await?;
-    if inserted.is_none() {
-        // Another transaction stored the key between the look-up and the insert (not
-        // possible under the enqueue's lock, but the unique index is what guarantees it).
-        tx.rollback().await?;
-        let key = plan.idempotency_key.as_deref().unwrap_or_default();
-        let mut read = db.begin_read().await?;
-        let seen = keyed(&mut read, key).await?;
-        read.commit().await?;
-        let seen = seen.ok_or_else(|| StoreError::Corrupt(format!("key {key:?} vanished")))?;
-        return replay(db, seen, &plan.body_sha256).await;
+    let key = plan.idempotency_key.clone();
+    let body_sha256 = plan.body_sha256.clone();
+    let request: Payload = Box::new(StoredPlan { plan, created_at });
+    match queue::enqueue(&mut tx, kind, &id, &request, capacity).await? {
+        Enqueue::Queued => {}
+        Enqueue::Full => {
+            tx.rollback().await?;
+            return Ok(Enqueued::QueueFull);
+        }
+        Enqueue::Conflict => {
+            // Another transaction stored the key between the look-up and the insert (not
+            // possible under the enqueue's lock, but the unique index is what guarantees it).
+            tx.rollback().await?;
+            let key = key.as_deref().unwrap_or_default();
+            let mut read = db.begin_read().await?;
+            let seen = keyed(&mut read, key).await?;
+            read.commit().await?;
+            let seen = seen.ok_or_else(|| StoreError::Corrupt(format!("key {key:?} vanished")))?;
+            return replay(db, seen, &body_sha256).await;
+        }
     }
-    queue::push(&mut tx, &id).await?;
     tx.commit().await?;
+    let plan = request
+        .downcast::<StoredPlan>()
+        .map_err(|_| StoreError::Corrupt("the stored plan changed type".into()))?
+        .plan;
     // The plan as stored, not re-read: a worker may claim it the moment it commits,
     // and the client is told what it queued.
     Ok(Enqueued::Created(PlanRecord {
@@ -76,6 +76,38 @@ pub(super) async fn enqueue(db: &Db, plan: NewPlan, capacity: u64) -> Result<Enq
         error: None,
         attempts: 0,
     }))
+}
+
+/// A new plan as its kind stores it ([`stored`]): the request and when it came.
+pub(super) struct StoredPlan {
+    /// The request, its key and its body's hash.
+    pub(super) plan: NewPlan,
+    /// When it was accepted.
+    pub(super) created_at: DateTime<Utc>,
+}
+
+/// Stores the row of a new plan `id`; false when its Idempotency-Key is taken.
+pub(super) async fn stored(tx: &mut Tx, id: &str, new: &StoredPlan) -> Result<bool> {
+    let plan = &new.plan;
+    let request_json = rows::request_json(&plan.request)?;
+    let inserted = tx
+        .fetch_optional(
+            "INSERT INTO plans (id, status, label, request_json, idempotency_key, body_sha256, \
+                                created_at, notify_url) \
+             VALUES (?, 'queued', ?, ?, ?, ?, ?, ?) \
+             ON CONFLICT (idempotency_key) DO NOTHING RETURNING id",
+            args![
+                id,
+                &plan.request.label,
+                &request_json,
+                &plan.idempotency_key,
+                &plan.body_sha256,
+                new.created_at,
+                plan.request.notify.as_ref().map(|n| n.url.as_str()),
+            ],
+        )
+        .await?;
+    Ok(inserted.is_some())
 }
 
 /// The id and body hash of the plan an Idempotency-Key made, if any.
@@ -107,7 +139,8 @@ async fn replay(db: &Db, seen: (String, String), body_sha256: &str) -> Result<En
 pub(super) async fn get(db: &Db, id: &str) -> Result<Option<PlanRecord>> {
     let mut tx = db.begin_read().await?;
     let sql = format!(
-        "SELECT {PLAN_COLUMNS} FROM plans p JOIN jobs j ON j.plan_id = p.id WHERE p.id = ?"
+        "SELECT {PLAN_COLUMNS} FROM plans p JOIN jobs j ON j.kind = 'plan' AND j.subject_id = p.id \
+         WHERE p.id = ?"
     );
     let Some(row) = tx.fetch_optional(&sql, args![id]).await? else {
         tx.rollback().await?;
@@ -148,20 +181,17 @@ async fn list_rows(db: &Db, select: &str, query: &ListQuery) -> Result<Vec<Row>>
         .await
 }
 
-/// Removes the plan and, by `ON DELETE CASCADE`, its job, result, schedule, estimates
-/// and delivery. A worker still solving it loses its lease with the job row, so its
-/// fenced write finds nothing to update and the outcome is dropped.
+/// Removes the plan with its job and, by `ON DELETE CASCADE`, its result, schedule,
+/// estimates and delivery. A worker still solving it loses its lease with the job row,
+/// so its fenced write finds nothing to update and the outcome is dropped.
 pub(super) async fn delete(db: &Db, id: &str) -> Result<bool> {
     let mut tx = db.begin_write().await?;
     // The job first (module docs of `queue.rs`).
-    let sql = format!(
-        "SELECT 1 FROM jobs WHERE plan_id = ? {}",
-        tx.lock("FOR UPDATE")
-    );
-    tx.execute(&sql, args![id]).await?;
+    queue::lock_jobs(&mut tx, PlanKind::NAME, &[id]).await?;
     let deleted = tx
         .execute("DELETE FROM plans WHERE id = ?", args![id])
         .await?;
+    queue::remove(&mut tx, PlanKind::NAME, &[id]).await?;
     if deleted > 0 {
         tx.notify(Channel::Finished, id).await?;
     }
@@ -178,7 +208,7 @@ pub(super) async fn sweep(db: &Db, before: DateTime<Utc>, batch: u32) -> Result<
     let mut tx = db.begin_write().await?;
     let sql = format!(
         "DELETE FROM plans WHERE id IN ( \
-             SELECT p.id FROM plans p JOIN jobs j ON j.plan_id = p.id \
+             SELECT p.id FROM plans p JOIN jobs j ON j.kind = 'plan' AND j.subject_id = p.id \
              WHERE p.status IN ('succeeded', 'failed', 'cancelled') AND p.finished_at < ? \
                AND NOT EXISTS (SELECT 1 FROM deliveries d \
                                WHERE d.plan_id = p.id AND d.status = 'pending') \
@@ -191,6 +221,8 @@ pub(super) async fn sweep(db: &Db, before: DateTime<Utc>, batch: u32) -> Result<
         .iter()
         .map(|row| row.text("id"))
         .collect::<Result<Vec<_>>>()?;
+    let swept: Vec<&str> = ids.iter().map(String::as_str).collect();
+    queue::remove(&mut tx, PlanKind::NAME, &swept).await?;
     tx.notify_all(Channel::Finished, &ids).await?;
     tx.commit().await?;
     Ok(ids)
@@ -242,6 +274,7 @@ pub(super) async fn requeued(tx: &mut Tx, id: &str) -> Result<()> {
 /// The plan of a job that solved has its result, and its event is in the outbox.
 pub(super) async fn succeeded(
     tx: &mut Tx,
+    kind: &dyn JobKind,
     id: &str,
     result: &PlanResult,
     now: DateTime<Utc>,
@@ -255,13 +288,14 @@ pub(super) async fn succeeded(
     .await?;
     results::insert(tx, id, result).await?;
     let summary = rows::success_summary(result);
-    outbox::write(tx, id, PlanStatus::Succeeded, now, summary).await
+    outbox::write(tx, kind, id, PlanStatus::Succeeded, now, summary).await
 }
 
 /// The plan of a job that failed for good fails with `err`, and its event is in the
 /// outbox.
 pub(super) async fn failed(
     tx: &mut Tx,
+    kind: &dyn JobKind,
     id: &str,
     err: &SolveError,
     now: DateTime<Utc>,
@@ -274,15 +308,36 @@ pub(super) async fn failed(
         args![now, code.as_str(), &err.detail, id],
     )
     .await?;
-    outbox::write(tx, id, PlanStatus::Failed, now, serde_json::Value::Null).await
+    outbox::write(
+        tx,
+        kind,
+        id,
+        PlanStatus::Failed,
+        now,
+        serde_json::Value::Null,
+    )
+    .await
 }
 
 /// The plan of a cancelled job is cancelled, and its event is in the outbox.
-pub(super) async fn cancelled(tx: &mut Tx, id: &str, now: DateTime<Utc>) -> Result<()> {
+pub(super) async fn cancelled(
+    tx: &mut Tx,
+    kind: &dyn JobKind,
+    id: &str,
+    now: DateTime<Utc>,
+) -> Result<()> {
     tx.execute(
         "UPDATE plans SET status = 'cancelled', finished_at = ? WHERE id = ?",
         args![now, id],
     )
     .await?;
-    outbox::write(tx, id, PlanStatus::Cancelled, now, serde_json::Value::Null).await
+    outbox::write(
+        tx,
+        kind,
+        id,
+        PlanStatus::Cancelled,
+        now,
+        serde_json::Value::Null,
+    )
+    .await
 }

@@ -5,9 +5,10 @@ use chrono::{DateTime, Utc};
 use serde::de::DeserializeOwned;
 use serde::Serialize;
 
+use super::kind::JobKind;
 use super::{
-    Delivery, DeliveryStatus, JobOutcome, ListedPlan, NotifyState, Page, PlanRecord, PlanStatus,
-    PlanSummary, Result, StatusCounts, StoreError,
+    Delivery, DeliveryStatus, ListedPlan, NotifyState, Page, PlanRecord, PlanStatus, PlanSummary,
+    Result, StatusCounts, StoreError,
 };
 use crate::model::{
     Approximation, BaselineResult, Coefficients, Decisions, Estimate, ObjectiveBreakdown,
@@ -35,7 +36,7 @@ pub(super) const DELIVERY_COLUMNS: &str = "plan_id, event_id, url, body, attempt
 
 /// A row of either backend, read by column name. Times are the one column type the
 /// backends keep differently: RFC 3339 text on SQLite, `TIMESTAMPTZ` on PostgreSQL.
-pub(super) trait StoredRow {
+pub trait StoredRow {
     /// A non-null text column.
     fn text(&self, col: &str) -> Result<String>;
     /// A nullable text column.
@@ -220,22 +221,26 @@ pub(super) fn fresh_notify(request: &PlanRequest) -> Option<NotifyState> {
     })
 }
 
-/// The webhook event of a plan that just became final, as the outbox stores it.
+/// The webhook event of a subject that just became final, as the outbox stores it:
+/// its type and link as its kind names them.
 pub(super) fn event_body(
-    plan_id: &str,
+    kind: &dyn JobKind,
+    subject_id: &str,
     status: PlanStatus,
     finished_at: &str,
     summary: serde_json::Value,
 ) -> String {
-    serde_json::json!({
-        "type": format!("plan.{}", status.as_str()),
-        "plan_id": plan_id,
-        "status": status.as_str(),
-        "finished_at": finished_at,
-        "summary": summary,
-        "links": {"plan": format!("/plans/{plan_id}")},
-    })
-    .to_string()
+    let name = kind.name();
+    let mut links = serde_json::Map::new();
+    links.insert(name.to_string(), kind.link(subject_id).into());
+    let mut body = serde_json::Map::new();
+    body.insert("type".into(), kind.event_type(status).into());
+    body.insert(format!("{name}_id"), subject_id.into());
+    body.insert("status".into(), status.as_str().into());
+    body.insert("finished_at".into(), finished_at.into());
+    body.insert("summary".into(), summary);
+    body.insert("links".into(), links.into());
+    serde_json::Value::Object(body).to_string()
 }
 
 /// The event summary of a succeeded plan.
@@ -365,16 +370,6 @@ pub(super) fn assemble_result<R: StoredRow>(
             delay_ah_per_h: r.real("delay_ah_per_h")?,
         },
     })
-}
-
-/// The job's next state and its `last_error` once an attempt ended with `outcome`:
-/// queued again for a retry, done otherwise.
-pub(super) fn job_after(outcome: &JobOutcome) -> (&'static str, Option<&str>) {
-    match outcome {
-        JobOutcome::Retry(reason) => ("queued", Some(reason.as_str())),
-        JobOutcome::Failed(err) => ("done", Some(err.detail.as_str())),
-        JobOutcome::Succeeded(_) => ("done", None),
-    }
 }
 
 /// The request the worker solves, as stored.

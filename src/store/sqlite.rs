@@ -87,7 +87,7 @@ pub(super) async fn connect(url: &str, max_connections: u32) -> Result<Db> {
 /// read-only `-shm`, and have every write refused although `sqlite3_db_readonly` says 0.
 /// So any connection opened before the last refusal is closed before it is handed out.
 #[derive(Debug, Default)]
-pub(super) struct ReadOnlyRefusals {
+pub struct ReadOnlyRefusals {
     last: Mutex<Option<Instant>>,
 }
 

@@ -432,7 +432,7 @@ async fn solve_failures_fail_the_plan_and_the_worker_lives_on(backend: Backend) 
     let db = server.db().await;
     let attempts = count(
         &db,
-        &format!("SELECT attempts FROM jobs WHERE plan_id = '{panic}'"),
+        &format!("SELECT attempts FROM jobs WHERE subject_id = '{panic}'"),
     )
     .await;
     assert_eq!(attempts, 1, "a panicking solve is not retried");

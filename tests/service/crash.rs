@@ -19,7 +19,7 @@ type Row = (String, String, Option<String>, i64, Option<String>);
 async fn rows(pool: &sqlx::SqlitePool) -> Vec<Row> {
     sqlx::query_as(
         "SELECT p.id, p.status, p.finished_at, j.attempts, j.lease_owner \
-         FROM plans p JOIN jobs j ON j.plan_id = p.id ORDER BY p.id",
+         FROM plans p JOIN jobs j ON j.subject_id = p.id ORDER BY p.id",
     )
     .fetch_all(pool)
     .await

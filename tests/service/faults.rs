@@ -86,7 +86,7 @@ async fn pool(db: &Path) -> sqlx::SqlitePool {
 /// Every plan in the file: (id, status, attempts).
 async fn plans(pool: &sqlx::SqlitePool) -> Vec<(String, String, i64)> {
     sqlx::query_as(
-        "SELECT p.id, p.status, j.attempts FROM plans p JOIN jobs j ON j.plan_id = p.id \
+        "SELECT p.id, p.status, j.attempts FROM plans p JOIN jobs j ON j.subject_id = p.id \
          ORDER BY p.id",
     )
     .fetch_all(pool)

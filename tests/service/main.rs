@@ -11,6 +11,7 @@ mod api;
 mod auth;
 mod crash;
 mod faults;
+mod kinds;
 mod limits;
 mod openapi;
 mod replicas;

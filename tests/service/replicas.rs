@@ -71,7 +71,7 @@ async fn a_replica_killed_mid_solve_loses_nothing_and_solves_nothing_twice() {
     let held = count(
         &db,
         &format!(
-            "SELECT COUNT(*) FROM jobs WHERE state = 'running' AND plan_id = '{long}' \
+            "SELECT COUNT(*) FROM jobs WHERE state = 'running' AND subject_id = '{long}' \
              AND lease_owner LIKE '{pid}-%'"
         ),
     )
@@ -96,7 +96,7 @@ async fn a_replica_killed_mid_solve_loses_nothing_and_solves_nothing_twice() {
     assert_eq!(count(&db, "SELECT COUNT(*) FROM estimates").await, 602);
     let long_attempts = count(
         &db,
-        &format!("SELECT attempts FROM jobs WHERE plan_id = '{long}'"),
+        &format!("SELECT attempts FROM jobs WHERE subject_id = '{long}'"),
     )
     .await;
     assert_eq!(long_attempts, 2, "the killed attempt and the one after it");

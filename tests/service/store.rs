@@ -121,7 +121,6 @@ async fn run_once_drains_the_queue_in_order(backend: Backend) {
     let ctx = WorkerContext {
         store: store.clone(),
         wake: Arc::new(Notify::new()),
-        solve: worker::engine(),
         lease: LONG,
         instance: "test".into(),
         alive: Arc::new(AtomicUsize::new(0)),
