@@ -16,4 +16,5 @@ mod limits;
 mod openapi;
 mod replicas;
 mod store;
+mod upgrade;
 mod webhooks;
