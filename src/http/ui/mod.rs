@@ -17,6 +17,7 @@
 //! The pages are not in the OpenAPI document: it describes the machine interface,
 //! and these are its view for people (docs/api.md, "Pages for people").
 
+mod result_view;
 pub mod view;
 
 use std::sync::Arc;

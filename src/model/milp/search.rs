@@ -7,7 +7,8 @@ use std::time::Instant;
 use good_lp::{Expression, ProblemVariables, Solution};
 use highs::HighsModelStatus;
 
-use super::variables::{Bounds, Builder, Core};
+use super::builder::Builder;
+use super::variables::{Bounds, Core};
 use super::{MilpOptions, MilpOutcome, OBJECTIVE_SCALE};
 use crate::model::budget::Budget;
 use crate::model::degradation::Physics;
@@ -36,7 +37,7 @@ pub(super) struct Assembled<'a> {
 /// Solves the assembled model and reads the outcome. HiGHS's own time limit is what is
 /// left before `highs_until` (never more than the request's limit), and it reports its
 /// progress to the budget.
-pub(super) fn solve(
+pub(super) fn run_highs(
     mut m: Builder,
     a: Assembled,
     opts: &MilpOptions,
@@ -60,29 +61,9 @@ pub(super) fn solve(
         budget.enter(SolvePhase::Solving);
         (None, column_index(&vars))
     } else {
-        let (mut model, index) =
+        let (model, index) =
             highs_model(vars, &a.objective, rows, highs_s, req.solver.mip_rel_gap)?;
-        if opts.highs_log {
-            for flag in ["output_flag", "log_to_console"] {
-                model
-                    .try_set_option(flag, true)
-                    .map_err(|e| solver_error(&format!("{e:?}")))?;
-            }
-        }
-        // HiGHS's presolve does not stop for its time limit or our interrupt: at N = 10 000
-        // (534 000 rows) it took 1.4 s of a 0.4 s limit. When the time HiGHS gets is under
-        // twice what presolve is expected to take, it goes without: the simplex that
-        // follows stops within milliseconds of `highs_until`.
-        if highs_s < 2.0 * PRESOLVE_S_PER_ROW * constraints as f64 {
-            model
-                .try_set_option("presolve", "off")
-                .map_err(|e| solver_error(&format!("{e:?}")))?;
-        }
-        if opts.warm_start {
-            model
-                .try_set_solution(Some(&start), None, None, None)
-                .map_err(|e| solver_error(&format!("{e:?}")))?;
-        }
+        let model = configured(model, opts, highs_s, constraints, &start)?;
         budget.enter(SolvePhase::Solving);
         let solving = Instant::now();
         let solved = solve_watched(model, budget, OBJECTIVE_SCALE, highs_until)?;
@@ -116,18 +97,7 @@ pub(super) fn solve(
     };
     let (initial_soc, decisions) = decisions(req, phys, b, c, &cols);
 
-    let (mut err_sum, mut exact_sum, mut w_sum) = (0.0, 0.0, 0.0);
-    for p in &m.products {
-        let exact = cols.eval(&p.s) * cols.eval(&p.x);
-        let w = cols.eval(&p.w);
-        err_sum += (w - exact).abs();
-        exact_sum += exact.abs();
-        w_sum += w.abs();
-    }
-    // Relative to the larger of Σ|S̄·X| and Σ|w|: a plane that is off where the exact
-    // product is 0 (a corner of the grid) counts as 100 % off, not as 0 or infinity.
-    let scale = exact_sum.max(w_sum);
-    let product_rel_error = if scale > 0.0 { err_sum / scale } else { 0.0 };
+    let product_rel_error = product_rel_error(&m, &cols);
     // The MILP's charge term against the true cycling fade of its own decisions.
     let milp_charge = cols.eval(&a.charge_term);
     let true_charge = cycle_fade_ah(phys, &simulate(req, phys, initial_soc, &decisions).schedule);
@@ -168,6 +138,59 @@ pub(super) fn solve(
         polish_rounds: 0,
         polish_cut_short: false,
     })
+}
+
+/// The HiGHS options of one search: its log when asked for, presolve off when the
+/// time is short, and the warm start.
+fn configured(
+    mut model: highs::Model,
+    opts: &MilpOptions,
+    highs_s: f64,
+    constraints: u64,
+    start: &[f64],
+) -> Result<highs::Model, SolveError> {
+    if opts.highs_log {
+        for flag in ["output_flag", "log_to_console"] {
+            model
+                .try_set_option(flag, true)
+                .map_err(|e| solver_error(&format!("{e:?}")))?;
+        }
+    }
+    // HiGHS's presolve does not stop for its time limit or our interrupt: at N = 10 000
+    // (534 000 rows) it took 1.4 s of a 0.4 s limit. When the time HiGHS gets is under
+    // twice what presolve is expected to take, it goes without: the simplex that
+    // follows stops within milliseconds of `highs_until`.
+    if highs_s < 2.0 * PRESOLVE_S_PER_ROW * constraints as f64 {
+        model
+            .try_set_option("presolve", "off")
+            .map_err(|e| solver_error(&format!("{e:?}")))?;
+    }
+    if opts.warm_start {
+        model
+            .try_set_solution(Some(start), None, None, None)
+            .map_err(|e| solver_error(&format!("{e:?}")))?;
+    }
+    Ok(model)
+}
+
+/// Σ|w − S̄·X| of the products at the solution, relative to the larger of Σ|S̄·X| and
+/// Σ|w|: a plane that is off where the exact product is 0 (a corner of the grid)
+/// counts as 100 % off, not as 0 or infinity.
+fn product_rel_error(m: &Builder, cols: &Columns) -> f64 {
+    let (mut err_sum, mut exact_sum, mut w_sum) = (0.0, 0.0, 0.0);
+    for p in &m.products {
+        let exact = cols.eval(&p.s) * cols.eval(&p.x);
+        let w = cols.eval(&p.w);
+        err_sum += (w - exact).abs();
+        exact_sum += exact.abs();
+        w_sum += w.abs();
+    }
+    let scale = exact_sum.max(w_sum);
+    if scale > 0.0 {
+        err_sum / scale
+    } else {
+        0.0
+    }
 }
 
 /// HiGHS's status and the column values to read: its solution, or the warm start
