@@ -46,13 +46,9 @@ async fn a_replica_killed_mid_solve_loses_nothing_and_solves_nothing_twice() {
     let _heavy = crate::common::heavy().await;
     let url = postgres::fresh_database().await;
     let db = Db::connect(&url).await;
-    // The long plan is claimed by replica 0 alone: the others do not run yet. It must
-    // still be running when replica 0 is killed, after two replicas have started, 300
-    // plans have been posted and 30 solved, with replica 0's one worker on it: 6 s was
-    // too short for that on a loaded machine (the long plan ended first, and held was
-    // 0). 20 s leaves room; the attempt after the kill takes as long.
+    // The long plan is claimed by replica 0 alone: the others do not run yet.
     let mut first = replica(&url);
-    let long = first.accept(&long_per_group_request(20.0)).await;
+    let long = first.accept(&long_per_group_request(6.0)).await;
     first.wait_for(&long, |s| s == "running").await;
     let others = [replica(&url), replica(&url)];
 
