@@ -10,7 +10,8 @@ fn main() {
     let n: usize = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(1000);
     let calendar = args.get(2).map_or("idle_only", String::as_str);
     // Env: TL, the time limit in s (default 60); GRID, the rectangle grid as "NsxNt"
-    // (default: the calendar form's); HIGHS_LOG, HiGHS's log on stdout.
+    // (default: the calendar form's); HIGHS_LOG, HiGHS's log on stdout; NO_MOVES, polishing
+    // without the exact moves.
     let limit: f64 = std::env::var("TL")
         .ok()
         .and_then(|s| s.parse().ok())
@@ -31,6 +32,7 @@ fn main() {
     let t = Instant::now();
     let opts = amr_planner::model::MilpOptions {
         highs_log: std::env::var_os("HIGHS_LOG").is_some(),
+        exact_moves: std::env::var_os("NO_MOVES").is_none(),
         ..Default::default()
     };
     let r = amr_planner::model::solve_with(&req, &opts).expect("solves");

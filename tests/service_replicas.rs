@@ -49,7 +49,7 @@ async fn a_replica_killed_mid_solve_loses_nothing_and_solves_nothing_twice() {
     let db = Db::connect(&url).await;
     // The long plan is claimed by replica 0 alone: the others do not run yet.
     let mut first = replica(&url);
-    let long = first.accept(&long_per_group_request(6.0)).await;
+    let long = first.accept(&long_per_group_request(8.0)).await;
     first.wait_for(&long, |s| s == "running").await;
     let others = [replica(&url), replica(&url)];
 
@@ -62,10 +62,13 @@ async fn a_replica_killed_mid_solve_loses_nothing_and_solves_nothing_twice() {
         };
         accepted.push(target.accept(&body).await);
     }
+    // Some of the others' plans have succeeded while replica 0 still holds the long one:
+    // 10 of them, about 2.5 s of two workers (a per-group paper-5 solve takes 0.2–0.5 s,
+    // and the long plan holds its worker for 8 s).
     wait_count_at_least(
         &db,
         "SELECT COUNT(*) FROM plans WHERE status = 'succeeded'",
-        30,
+        10,
     )
     .await;
     let pid = first.child.id();

@@ -119,10 +119,13 @@ impl Physics {
     /// [lo, hi] costs C_nom·A_cyc·B(μ, σ)·(hi − lo), times its count. The C-rate factor F̄
     /// is the caller's.
     pub fn cycles_fade_ah(&self, cycles: &[Cycle]) -> f64 {
-        cycles
-            .iter()
-            .map(|c| self.swing_coefficient(c.low, c.high) * c.range() * c.count)
-            .sum()
+        cycles.iter().map(|c| self.cycle_fade_ah(c)).sum()
+    }
+
+    /// One cycle's fade at 1 C, in Ah: C_nom·A_cyc·B(μ, σ)·range·count
+    /// ([`Self::swing_coefficient`] of its ends times its range and count).
+    pub fn cycle_fade_ah(&self, c: &Cycle) -> f64 {
+        self.swing_coefficient(c.low, c.high) * c.range() * c.count
     }
 
     /// An upper bound of [`Self::swing_coefficient`] over every charge event between

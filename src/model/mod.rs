@@ -61,17 +61,23 @@ pub fn solve_within(
             budget,
         };
         let milp_plan = out.decisions.clone();
-        // The MILP's plan polished on its own surrogate (per charge event, no moves) is one
-        // more candidate; then the exact (rainflow) polish from the better of the two.
-        let surrogate = polish::polish(
-            req,
-            &phys,
-            &soc_lo,
-            milp_plan.clone(),
-            stop,
-            false,
-            polish::Count::PerEvent,
-        );
+        // On a short plan, the MILP's plan polished on its own surrogate (per charge event,
+        // no moves) is one more candidate; then the exact (rainflow) polish from the better
+        // of the two. On the bench's longer plans (N = 20 … 500, both calendar forms) that
+        // candidate never won, and it cost a fifth of the solve (docs/performance.md).
+        let surrogate = if req.task_groups.len() <= polish::SHORT_PLAN {
+            polish::polish(
+                req,
+                &phys,
+                &soc_lo,
+                milp_plan.clone(),
+                stop,
+                polish::Moves::Off,
+                polish::Count::PerEvent,
+            )
+        } else {
+            polish::Polished::unchanged(milp_plan.clone())
+        };
         let exact_of = |d: &[GroupDecision]| {
             exact_objective(req, &phys, &simulate(req, &phys, out.initial_soc, d)).total_ah
         };
@@ -80,13 +86,18 @@ pub fn solve_within(
         } else {
             milp_plan.clone()
         };
+        let moves = if opts.exact_moves {
+            polish::Moves::Escape
+        } else {
+            polish::Moves::Off
+        };
         let polished = polish::polish(
             req,
             &phys,
             &soc_lo,
             start,
             stop,
-            opts.exact_moves,
+            moves,
             polish::Count::Rainflow,
         );
         out.polish_ms += polishing.elapsed().as_secs_f64() * 1e3;

@@ -38,10 +38,9 @@ use super::degradation::Physics;
 use std::time::Instant;
 
 use super::lp::{highs_model, perspective_cuts, seconds_until, tangent_points, Columns};
-use super::rainflow;
 use super::simulate::{
-    event_cycle_fade_ah, exact_objective, simulate, simulate_into, soc_path, GroupDecision,
-    Simulation, NO_CHARGE_SOC,
+    cycles_fade_at_1c_ah, event_cycle_fade_ah, exact_objective_with, simulate, simulate_into,
+    CycleScratch, GroupDecision, Simulation, NO_CHARGE_SOC,
 };
 use super::types::{CalendarForm, PlanRequest};
 
@@ -59,13 +58,17 @@ const FINE_SPAN: f64 = 1.5;
 const FINE_DIVISIONS: f64 = 8.0;
 
 /// Steps δ of the pattern search of [`pair_moves`], in SOC, largest first: every one for
-/// plans of at most [`MOVE_SPAN`] groups, the last [`LONG_PLAN_STEPS`] for longer ones.
+/// plans of at most [`SHORT_PLAN`] groups, the last [`LONG_PLAN_STEPS`] for longer ones.
 const MOVE_STEPS: [f64; 8] = [0.16, 0.08, 0.04, 0.02, 0.01, 0.005, 0.0025, 0.001];
-/// Steps of a plan longer than [`MOVE_SPAN`] groups, where every sweep costs O(N²).
+/// Steps of a plan longer than [`SHORT_PLAN`] groups, where every sweep costs O(N²).
 const LONG_PLAN_STEPS: [f64; 3] = [0.04, 0.01, 0.0025];
-/// Most groups a move spans (j − i) when the plan has more groups than this; shorter
-/// plans try every pair.
-pub const MOVE_SPAN: usize = 8;
+/// Plans of at most this many groups try a move over every pair of groups, at every step
+/// of [`MOVE_STEPS`], in every escape round.
+pub const SHORT_PLAN: usize = 8;
+/// Most groups a move of a longer plan spans (j − i). On the bench's N = 50 and 200
+/// plans of both calendar forms, 4 finds the same plans as 8 in half the time (2 does
+/// not; docs/performance.md).
+const LONG_PLAN_SPAN: usize = 4;
 /// Most sweeps over the pairs at one step δ.
 const MOVE_SWEEPS: usize = 2;
 
@@ -75,6 +78,7 @@ struct Exact<'a> {
     req: &'a PlanRequest,
     phys: &'a Physics,
     sim: Simulation,
+    scratch: CycleScratch,
     /// Count the cycling per charge event (the MILP's surrogate, [`Count::PerEvent`])
     /// instead of by rainflow.
     per_event: bool,
@@ -90,6 +94,7 @@ impl<'a> Exact<'a> {
             req,
             phys,
             per_event: count == Count::PerEvent,
+            scratch: CycleScratch::default(),
             sim: Simulation {
                 schedule: Vec::with_capacity(req.task_groups.len()),
                 overrun_s: 0.0,
@@ -108,7 +113,7 @@ impl<'a> Exact<'a> {
             false,
             &mut self.sim,
         );
-        let objective = exact_objective(req, phys, &self.sim);
+        let objective = exact_objective_with(req, phys, &self.sim, &mut self.scratch);
         if self.per_event {
             objective.total_ah - objective.charge_ah + event_cycle_fade_ah(phys, &self.sim.schedule)
         } else {
@@ -155,6 +160,15 @@ fn times_only(
     times_lp(req, phys, soc_lo, current, stop).map(|c| vec![c])
 }
 
+/// Whether and when [`polish`] runs the exact moves ([`pair_moves`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Moves {
+    /// The chain steps only.
+    Off,
+    /// The chain steps until they gain nothing, then the moves as the escape.
+    Escape,
+}
+
 /// When polishing must stop: a point in time, or earlier if the solve is abandoned.
 #[derive(Clone, Copy)]
 pub struct Stop<'b, 'o> {
@@ -183,16 +197,29 @@ pub struct Polished {
     pub cut_short: bool,
 }
 
+impl Polished {
+    /// Decisions that no polishing ran on.
+    pub fn unchanged(decisions: Vec<GroupDecision>) -> Self {
+        Self {
+            decisions,
+            rounds: 0,
+            improved: 0,
+            cut_short: false,
+        }
+    }
+}
+
 /// Improves per-group decisions: rounds of the chain steps (SOCs, times) until one gains
 /// nothing, then one round of the exact moves (moves, times) and, if it gained, the chain
-/// steps again, until a round gains nothing, [`MAX_ROUNDS`] have run, or `stop` passes. `moves` off leaves the exact moves out (to measure them).
+/// steps again, until a round gains nothing, [`MAX_ROUNDS`] have run, or `stop` passes.
+/// `moves` says whether the moves run, and whether before the chain steps ([`Moves`]).
 pub fn polish(
     req: &PlanRequest,
     phys: &Physics,
     soc_lo: &[f64],
     decisions: Vec<GroupDecision>,
     stop: Stop,
-    moves: bool,
+    moves: Moves,
     count: Count,
 ) -> Polished {
     let mut exact = Exact::counting(req, phys, count);
@@ -227,6 +254,10 @@ pub fn polish(
                 break;
             }
             for candidate in step(req, phys, soc_lo, &best, stop).unwrap_or_default() {
+                if candidate == best {
+                    // The step's own fixed point: nothing to cost, nothing to refit.
+                    continue;
+                }
                 let obj = exact.cost(&candidate);
                 if obj < best_obj - MIN_GAIN * best_obj.abs() {
                     best = candidate;
@@ -250,13 +281,13 @@ pub fn polish(
             }
         }
         let gained = best_obj < before - MIN_GAIN * before.abs();
-        if out.cut_short || (escape && !gained) || (!gained && (!moves || escaped)) {
+        if out.cut_short || (escape && !gained) || (!gained && (moves == Moves::Off || escaped)) {
             break;
         }
         // After an escape that gained, the chain steps again; after a chain round that
         // gained nothing, the escape: as often as it gains on a short plan, once on a
         // long one (its O(N²) evaluations).
-        escaped |= escape && req.task_groups.len() > MOVE_SPAN;
+        escaped |= escape && req.task_groups.len() > SHORT_PLAN;
         escape = !escape && !gained;
     }
     out.decisions = best;
@@ -271,7 +302,11 @@ fn solve_lp(
     read: impl FnOnce(&Columns) -> Vec<GroupDecision>,
     stop: Stop,
 ) -> Option<Vec<GroupDecision>> {
-    let (model, index) = highs_model(vars, objective, rows, seconds_until(stop.at), 0.0).ok()?;
+    let (mut model, index) =
+        highs_model(vars, objective, rows, seconds_until(stop.at), 0.0).ok()?;
+    // These LPs are banded and small per group: presolve costs more than it saves (N = 200:
+    // 44 ms an LP with it, 17 ms without, the same optimum; docs/performance.md).
+    model.try_set_option("presolve", "off").ok()?;
     let solved = model.try_solve().ok()?;
     if solved.status() != HighsModelStatus::Optimal
         || solved.primal_solution_status() != HighsSolutionStatus::Feasible
@@ -317,7 +352,7 @@ fn times_lp(
         .map(|e| e.soc_after_charge - e.soc_after_tasks)
         .sum();
     let per_unit = if charged > 0.0 {
-        phys.cycles_fade_ah(&rainflow::closed_cycles(&soc_path(&fixed.schedule))) / charged
+        cycles_fade_at_1c_ah(phys, &fixed.schedule, &mut CycleScratch::default()) / charged
     } else {
         0.0
     };
@@ -415,7 +450,7 @@ fn pair_moves(
     let n = current.len();
     let v = &req.vehicle;
     let s_max = v.max_soc;
-    let span = if n > MOVE_SPAN { MOVE_SPAN } else { n };
+    let span = if n > SHORT_PLAN { LONG_PLAN_SPAN } else { n };
     let mut exact = Exact::new(req, phys);
     let mut best = current.to_vec();
     let mut best_obj = exact.cost(&best);
@@ -430,7 +465,7 @@ fn pair_moves(
             d[k - 1].target_soc
         }
     };
-    let steps: &[f64] = if n > MOVE_SPAN {
+    let steps: &[f64] = if n > SHORT_PLAN {
         &LONG_PLAN_STEPS
     } else {
         &MOVE_STEPS
@@ -470,6 +505,7 @@ fn pair_moves(
                         // so that a move in a full window need not make the next group late.
                         for keep_times in [false, true] {
                             if keep_times {
+                                let mut changed = false;
                                 for k in [i, j] {
                                     let Some(old) = best.get(k) else { continue };
                                     let q_old =
@@ -477,9 +513,15 @@ fn pair_moves(
                                     let q_new = candidate[k].target_soc - before(&candidate, k)
                                         + phys.delta_soc[k];
                                     if q_old > NO_CHARGE_SOC && q_new > NO_CHARGE_SOC {
-                                        candidate[k].c_rate = (old.c_rate * q_new / q_old)
+                                        let c = (old.c_rate * q_new / q_old)
                                             .clamp(v.c_rate.min, v.c_rate.max);
+                                        changed |= c != candidate[k].c_rate;
+                                        candidate[k].c_rate = c;
                                     }
+                                }
+                                if !changed {
+                                    // The same candidate as with the C-rates kept.
+                                    continue;
                                 }
                             }
                             let obj = exact.cost(&candidate);
@@ -491,7 +533,7 @@ fn pair_moves(
                                 break;
                             }
                             if !improved {
-                                let first = if n > MOVE_SPAN { 0 } else { i };
+                                let first = if n > SHORT_PLAN { 0 } else { i };
                                 near_misses.offer((step, first), obj, &candidate);
                             }
                         }
@@ -511,6 +553,8 @@ fn pair_moves(
 /// to the current plan without beating it at its old times: at its best times (the times
 /// step) it may (a move in a full window, or into another basin of the rainflow count), so
 /// the large steps get their refit too. Kept in the order first offered: largest δ first.
+/// (Keyed by ±δ alone, a brute-force instance of N = 3 ended 11.7 % above the optimum,
+/// where the move it needed was the near miss of its first group.)
 #[derive(Default)]
 struct NearMisses(Vec<((u64, usize), f64, Vec<GroupDecision>)>);
 
@@ -597,6 +641,7 @@ fn chain_dp(
     let n = levels.len();
     let (c_lo, c_hi) = (v.c_rate.min, v.c_rate.max);
     let whole = req.objective.calendar_aging == CalendarForm::WholeHorizon;
+    let (factor_lo, factor_hi) = (phys.c_rate_factor(c_lo), phys.c_rate_factor(c_hi));
     let mut layers: Vec<Vec<State>> = Vec::with_capacity(n);
     let mut prev_layer = vec![State {
         soc: v.initial_soc,
@@ -670,7 +715,16 @@ fn chain_dp(
                         current[i].c_rate
                     };
                     let fade = if charges {
-                        k * q * phys.c_rate_factor(c)
+                        // The bounds are the common case (a charge at the slowest C-rate
+                        // that fits, or the fastest): their factors are computed once.
+                        let factor = if c == c_lo {
+                            factor_lo
+                        } else if c == c_hi {
+                            factor_hi
+                        } else {
+                            phys.c_rate_factor(c)
+                        };
+                        k * q * factor
                     } else {
                         0.0
                     };

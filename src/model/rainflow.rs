@@ -56,7 +56,13 @@ impl Cycle {
 /// dropped. Non-finite values are not expected (the path of a simulated schedule).
 pub fn turning_points(path: &[f64]) -> Vec<f64> {
     let mut out: Vec<f64> = Vec::with_capacity(path.len());
-    for &x in path {
+    push_turning_points(path.iter().copied(), &mut out);
+    out
+}
+
+/// [`turning_points`] of `path`, appended to `out` (which the caller clears).
+fn push_turning_points(path: impl IntoIterator<Item = f64>, out: &mut Vec<f64>) {
+    for x in path {
         match out.as_slice() {
             [] => out.push(x),
             [.., last] if x == *last => {}
@@ -69,18 +75,21 @@ pub fn turning_points(path: &[f64]) -> Vec<f64> {
             _ => out.push(x),
         }
     }
-    out
 }
 
 /// The stack rule of ASTM E1049-85 §5.4.4 on turning points. While the latest range X
 /// is at least the one before it, Y, Y is counted and its two points are discarded; a Y
 /// that holds the history's starting point is a half cycle, and only its first point is
 /// discarded (`half_at_start`; a repeating history rotated to its highest point never
-/// meets that case with a strictly smaller X, so it counts it whole). Returns the counted
-/// cycles and what is left on the stack.
-fn stack_rule(points: &[f64], half_at_start: bool) -> (Vec<Cycle>, Vec<f64>) {
-    let mut cycles = Vec::new();
-    let mut stack: Vec<f64> = Vec::with_capacity(points.len());
+/// meets that case with a strictly smaller X, so it counts it whole). Each counted cycle
+/// goes to `counted`; what is left on the stack stays in `stack` (cleared first).
+fn stack_rule(
+    points: &[f64],
+    half_at_start: bool,
+    stack: &mut Vec<f64>,
+    mut counted: impl FnMut(Cycle),
+) {
+    stack.clear();
     for &p in points {
         stack.push(p);
         while let [.., a, b, c] = stack[..] {
@@ -89,16 +98,23 @@ fn stack_rule(points: &[f64], half_at_start: bool) -> (Vec<Cycle>, Vec<f64>) {
                 break;
             }
             if half_at_start && stack.len() == 3 {
-                cycles.push(Cycle::between(a, b, 0.5));
+                counted(Cycle::between(a, b, 0.5));
                 stack.remove(0);
             } else {
-                cycles.push(Cycle::between(a, b, 1.0));
+                counted(Cycle::between(a, b, 1.0));
                 let n = stack.len();
                 stack.drain(n - 3..n - 1);
             }
         }
     }
-    (cycles, stack)
+}
+
+/// Reusable memory for [`closed_cycles_with`], so that a loop that counts thousands of
+/// paths (polishing's moves) allocates nothing per path.
+#[derive(Debug, Default, Clone)]
+pub struct Scratch {
+    points: Vec<f64>,
+    stack: Vec<f64>,
 }
 
 /// Whole cycles of a path that repeats (docs/model.md §3.1): `path` is one repeat
@@ -107,8 +123,15 @@ fn stack_rule(points: &[f64], half_at_start: bool) -> (Vec<Cycle>, Vec<f64>) {
 /// rotated to start and end at its highest point (any occurrence gives the same count)
 /// and counted by the rule for repeating histories: every cycle is whole.
 pub fn closed_cycles(path: &[f64]) -> Vec<Cycle> {
+    let mut cycles = Vec::new();
+    closed_cycles_with(path, &mut Scratch::default(), |c| cycles.push(c));
+    cycles
+}
+
+/// [`closed_cycles`], each cycle handed to `counted` as it is counted, in `scratch`'s memory.
+pub fn closed_cycles_with(path: &[f64], scratch: &mut Scratch, counted: impl FnMut(Cycle)) {
     let (Some(&first), Some(&last)) = (path.first(), path.last()) else {
-        return Vec::new();
+        return;
     };
     // One lap of the loop, without its closing point.
     let lap: &[f64] = if last == first {
@@ -122,23 +145,28 @@ pub fn closed_cycles(path: &[f64]) -> Vec<Cycle> {
         .max_by(|a, b| a.1.total_cmp(b.1))
         .map(|(i, _)| i)
     else {
-        return Vec::new();
+        return;
     };
     let (head, tail) = lap.split_at(top);
-    let rotated: Vec<f64> = tail
+    let rotated = tail
         .iter()
         .chain(head)
         .copied()
-        .chain(std::iter::once(lap[top]))
-        .collect();
-    stack_rule(&turning_points(&rotated), false).0
+        .chain(std::iter::once(lap[top]));
+    scratch.points.clear();
+    push_turning_points(rotated, &mut scratch.points);
+    stack_rule(&scratch.points, false, &mut scratch.stack, counted);
 }
 
 /// Cycles of one pass of a history that does not repeat (ASTM E1049-85 §5.4.4): whole
 /// cycles where the stack rule closes them, and half cycles for the ranges that hold the
 /// starting point and for every range of the residue.
 pub fn open_cycles(path: &[f64]) -> Vec<Cycle> {
-    let (mut cycles, residue) = stack_rule(&turning_points(path), true);
+    let mut cycles = Vec::new();
+    let mut residue = Vec::new();
+    stack_rule(&turning_points(path), true, &mut residue, |c| {
+        cycles.push(c)
+    });
     cycles.extend(residue.windows(2).map(|w| Cycle::between(w[0], w[1], 0.5)));
     cycles
 }

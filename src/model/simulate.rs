@@ -112,6 +112,12 @@ pub fn simulate_into(
 /// §3.1), where S̄_i = L_i for a group that charges nothing.
 pub fn soc_path(schedule: &[ScheduleEntry]) -> Vec<f64> {
     let mut path = Vec::with_capacity(2 * schedule.len() + 1);
+    push_soc_path(schedule, &mut path);
+    path
+}
+
+/// [`soc_path`] appended to `path` (which the caller clears).
+fn push_soc_path(schedule: &[ScheduleEntry], path: &mut Vec<f64>) {
     if let Some(first) = schedule.first() {
         path.push(first.soc_start);
     }
@@ -119,7 +125,31 @@ pub fn soc_path(schedule: &[ScheduleEntry]) -> Vec<f64> {
         path.push(e.soc_after_tasks);
         path.push(e.soc_after_charge);
     }
-    path
+}
+
+/// Reusable memory for counting a schedule's cycles ([`exact_objective_with`]): the SOC
+/// path and the rainflow count's, so that polishing's search loops allocate nothing per
+/// candidate.
+#[derive(Debug, Default, Clone)]
+pub struct CycleScratch {
+    path: Vec<f64>,
+    rainflow: rainflow::Scratch,
+}
+
+/// The rainflow count of a schedule's SOC path priced at 1 C: Σ over its cycles of
+/// C_nom·A_cyc·B(μ, σ)·range (docs/model.md §3.1, before the C-rate factor F̄).
+pub fn cycles_fade_at_1c_ah(
+    phys: &Physics,
+    schedule: &[ScheduleEntry],
+    scratch: &mut CycleScratch,
+) -> f64 {
+    scratch.path.clear();
+    push_soc_path(schedule, &mut scratch.path);
+    let mut fade = 0.0;
+    rainflow::closed_cycles_with(&scratch.path, &mut scratch.rainflow, |c| {
+        fade += phys.cycle_fade_ah(&c);
+    });
+    fade
 }
 
 /// F̄ = Σ_i q_i·F(c_i) / Σ_i q_i, the horizon's charge-weighted C-rate factor
@@ -145,8 +175,16 @@ pub fn charge_weighted_c_rate_factor(phys: &Physics, schedule: &[ScheduleEntry])
 /// objective's charge term and the estimate's cycling fade: one function, so the two are
 /// equal by construction.
 pub fn cycle_fade_ah(phys: &Physics, schedule: &[ScheduleEntry]) -> f64 {
-    phys.cycles_fade_ah(&rainflow::closed_cycles(&soc_path(schedule)))
-        * charge_weighted_c_rate_factor(phys, schedule)
+    cycle_fade_ah_with(phys, schedule, &mut CycleScratch::default())
+}
+
+/// [`cycle_fade_ah`] in `scratch`'s memory.
+pub fn cycle_fade_ah_with(
+    phys: &Physics,
+    schedule: &[ScheduleEntry],
+    scratch: &mut CycleScratch,
+) -> f64 {
+    cycles_fade_at_1c_ah(phys, schedule, scratch) * charge_weighted_c_rate_factor(phys, schedule)
 }
 
 /// The per-event count of the earlier specification: every charge event priced on its own
@@ -166,7 +204,17 @@ pub fn event_cycle_fade_ah(phys: &Physics, schedule: &[ScheduleEntry]) -> f64 {
 /// The objective of docs/model.md §4 evaluated exactly on a schedule (§5.3: exact products,
 /// the charge term as the rainflow count of §3.1), in Ah.
 pub fn exact_objective(req: &PlanRequest, phys: &Physics, sim: &Simulation) -> ObjectiveBreakdown {
-    let charge_ah = cycle_fade_ah(phys, &sim.schedule);
+    exact_objective_with(req, phys, sim, &mut CycleScratch::default())
+}
+
+/// [`exact_objective`] in `scratch`'s memory.
+pub fn exact_objective_with(
+    req: &PlanRequest,
+    phys: &Physics,
+    sim: &Simulation,
+    scratch: &mut CycleScratch,
+) -> ObjectiveBreakdown {
+    let charge_ah = cycle_fade_ah_with(phys, &sim.schedule, scratch);
     let calendar_ah = match req.objective.calendar_aging {
         CalendarForm::WholeHorizon => {
             phys.a_s * sim.duration_s + phys.b_s * soc_integral(&sim.schedule)

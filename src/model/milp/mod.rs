@@ -30,7 +30,7 @@ pub use variables::{infeasibility, lateness_is_dominated, soc_lower_bounds};
 use super::budget::{Budget, HIGHS_SHARE, WARM_POLISH_SHARE};
 use super::degradation::Physics;
 use super::lp::tangent_points;
-use super::polish::{polish, Stop};
+use super::polish::{polish, Count, Moves, Stop};
 use super::simulate::{simulate, GroupDecision};
 use super::types::{DecisionMode, PlanRequest, SolveError, SolveErrorCode, SolverStats};
 use variables::Builder;
@@ -163,10 +163,12 @@ pub fn solve_milp(
                 at: budget.share_from_now(WARM_POLISH_SHARE),
                 budget,
             },
-            // The warm start only seeds the MILP: a long plan's moves, O(N²) evaluations,
-            // are kept for the plan the MILP returns.
-            opts.exact_moves && req.task_groups.len() <= super::polish::MOVE_SPAN,
-            super::polish::Count::Rainflow,
+            // The warm start seeds the MILP, whose charge term is the per-event surrogate:
+            // it is polished on that surrogate, without the exact moves (kept for the plan
+            // the MILP returns). Polished on the rainflow count instead, it made HiGHS's
+            // branch and bound slower (paper-5 per-group 2 × 4: 167 → 252 ms).
+            Moves::Off,
+            Count::PerEvent,
         );
         warm_polish = (
             polishing.elapsed().as_secs_f64() * 1e3,
