@@ -8,8 +8,13 @@
 # All install the system packages they need (cmake, libclang, postgresql) when missing.
 
 CARGO ?= cargo
-export CMAKE_C_COMPILER_LAUNCHER := $(shell command -v ccache >/dev/null 2>&1 && echo ccache)
-export CMAKE_CXX_COMPILER_LAUNCHER := $(shell command -v ccache >/dev/null 2>&1 && echo ccache)
+# Cargo with ccache as HiGHS's compiler launcher once `deps` has installed it. Decided
+# in each recipe, not when make reads this file: then a first `make test` on a fresh
+# machine decided before install-deps had installed ccache, `make run` after it decided
+# with ccache, and cargo rebuilt HiGHS for the changed environment. Now every target
+# builds in the same environment and reuses the others' build.
+CARGO_CCACHE = if command -v ccache >/dev/null 2>&1; then \
+	  export CMAKE_C_COMPILER_LAUNCHER=ccache CMAKE_CXX_COMPILER_LAUNCHER=ccache; fi; $(CARGO)
 
 # Absolute: PostgreSQL resolves its socket folder (-k DIR) from inside its data folder.
 PG_DEV_DIR ?= $(CURDIR)/target/pg-dev
@@ -20,11 +25,15 @@ PG_DEV_PORT ?= 55432
 deps:
 	@bash scripts/install-deps.sh
 
+# The binary is built as `cargo test` builds it (with the test crates), not by `cargo
+# build`: the tests' dev-dependencies change the features of the build tools that HiGHS's
+# bindings are made with (bindgen's syn, regex, …), so a plain `cargo build` after `make
+# test` would rebuild HiGHS, and `make test` after `make run` again.
 build: deps
-	$(CARGO) build --release --locked
+	$(CARGO_CCACHE) test --release --locked --no-run
 
 run: build
-	$(CARGO) run --release --locked -- serve
+	./target/release/amr-planner serve
 
 # Reuses the server when its postmaster still runs; otherwise (re)starts it on the same
 # data (initdb only the first time). Its data stays in $(PG_DEV_DIR) across runs.
@@ -36,17 +45,17 @@ run-postgres: build
 	  bash scripts/pg-throwaway.sh start $(PG_DEV_DIR) $(PG_DEV_PORT) >/dev/null && \
 	  echo "started a PostgreSQL server in $(PG_DEV_DIR) on 127.0.0.1:$(PG_DEV_PORT)"; \
 	fi
-	$(CARGO) run --release --locked -- serve --database-url "$$(bash scripts/pg-throwaway.sh url $(PG_DEV_DIR))"
+	./target/release/amr-planner serve --database-url "$$(bash scripts/pg-throwaway.sh url $(PG_DEV_DIR))"
 
 stop-postgres:
 	bash scripts/pg-throwaway.sh stop $(PG_DEV_DIR)
 
 test: deps
-	$(CARGO) test --release --locked
+	$(CARGO_CCACHE) test --release --locked
 
 lint: deps
 	$(CARGO) fmt --all -- --check
-	$(CARGO) clippy --release --locked --all-targets -- -D warnings
+	$(CARGO_CCACHE) clippy --release --locked --all-targets -- -D warnings
 
 bench: deps
-	$(CARGO) bench --bench solve
+	$(CARGO_CCACHE) bench --bench solve

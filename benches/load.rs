@@ -38,7 +38,7 @@
 mod common;
 /// The tests' throwaway PostgreSQL server, started durable here.
 #[allow(dead_code)]
-#[path = "../tests/service_common/postgres.rs"]
+#[path = "../tests/common/postgres.rs"]
 mod pg;
 
 use std::collections::BTreeMap;

@@ -2,7 +2,7 @@
 # Installs what a fresh machine lacks to build highs-sys: cmake and libclang (bindgen),
 # and ccache to make HiGHS rebuilds cheap; for scripts/reliability.sh, curl and
 # Python's venv (its tools come from PyPI); for the browser tests of the pages
-# (tests/ui_browser.rs), Debian's Chromium and its chromedriver; and Debian's PostgreSQL
+# (tests/ui/browser.rs), Debian's Chromium and its chromedriver; and Debian's PostgreSQL
 # server, which the tests start throwaway instances of (scripts/pg-throwaway.sh; no
 # system cluster is created or started). Does nothing when they are present.
 set -euo pipefail

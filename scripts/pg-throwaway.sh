@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # A throwaway PostgreSQL server in a folder of its own, on a loopback port: for the
-# tests (tests/service_common/postgres.rs), the load benchmark and `make run-postgres`.
+# tests (tests/common/postgres.rs), the load benchmark and `make run-postgres`.
 # Needs Debian's postgresql package (scripts/install-deps.sh installs it); no system
 # service is used or started.
 #

@@ -3,18 +3,33 @@
 //!
 //! # Layout
 //!
-//! - [`model`]: the planning domain, with no I/O — request and result types,
-//!   validation, degradation models, exact simulation, baseline, and the MILP
-//!   (good_lp + HiGHS). [`model::solve`] is the pure function everything calls.
+//! - [`model`]: the planning domain, with no I/O. [`model::types`] (request,
+//!   result, progress), [`model::validate`], [`model::degradation`] (the fade
+//!   models), [`model::rainflow`] (the cycle count), [`model::simulate`] (the exact
+//!   timeline and objective), `model::lp` (HiGHS plumbing), [`model::budget`] (the
+//!   one deadline and the progress reports), [`model::milp`] (the MILP: `builder`,
+//!   `variables`, `rectangle`, `charge`, `calendar`, and `search`, which runs HiGHS)
+//!   and [`model::polish`]. [`model::solve`] is the pure function everything calls;
+//!   the solves under it are named for what they do: [`model::milp::solve_milp`]
+//!   builds and searches the MILP, `milp::search::run_highs` runs HiGHS on it, and
+//!   `lp::solve_watched` runs one HiGHS model under the budget.
 //! - [`cli`]: the command line (`amr-planner solve FILE.json`).
 //! - [`config`]: the service's flags, each with an env fallback.
-//! - [`http`]: axum routers (one per resource), extractors, the one error type
-//!   (problem+json) and the OpenAPI document; and the pages for people under `/ui`
-//!   ([`http::ui`], askama templates in `templates/ui/`).
-//! - [`store`]: every SQL statement (SQLite and PostgreSQL), behind the [`store::Store`] boundary:
-//!   plans, their job queue with leases, and their results as rows.
-//! - [`worker`]: the pool — claim a job, solve it on a blocking thread while
-//!   heartbeating, write the result, requeue the jobs of dead workers.
+//! - [`http`]: axum routers (one per resource: [`http::plans`], [`http::ops`]),
+//!   extractors ([`http::extract`]), API keys ([`http::auth`]), the one error type
+//!   (problem+json, [`http::error`]), the OpenAPI document and its examples
+//!   ([`http::examples`]); and the pages for people under `/ui` ([`http::ui`], with
+//!   [`http::ui::view`] and `result_view`; askama templates in `templates/ui/`).
+//! - [`store`]: every SQL statement (SQLite and PostgreSQL, each written once),
+//!   behind the [`store::Store`] boundary: the job queue with leases, on jobs of
+//!   any kind ([`store::JobKind`]; plans are [`store::PlanKind`]), the plans, and
+//!   their results as rows.
+//! - [`worker`]: the pool — claim a job of any kind, have its kind solve it on a
+//!   blocking thread while heartbeating, write the result, requeue the jobs of dead
+//!   workers.
+//! - [`webhooks`]: which `notify.url` targets may be called, the signature, and the
+//!   loop that delivers the outbox.
+//! - [`retention`]: the background sweep of finished plans past their retention.
 //! - [`svg`]: the SOC chart of a plan (for `soc.svg` and the plan page).
 //! - [`service`]: wires config, store, workers and HTTP together; graceful shutdown.
 //!

@@ -20,7 +20,7 @@ use tracing::{debug, info, warn};
 use crate::config::{Config, LogFormat};
 use crate::http::auth::ApiKeys;
 use crate::http::{self, AppState};
-use crate::store::Store;
+use crate::store::{PlanKind, Store};
 use crate::worker::{self, SolveFn, WorkerContext};
 
 /// Plan ids a slow `Prefer: wait` reader may fall behind by before it re-reads its plan
@@ -36,7 +36,8 @@ pub struct Service {
 
 impl Service {
     /// Opens the store, starts the workers and binds the listener; returns once the
-    /// service accepts connections. `solve` is what each job runs ([`worker::engine`]).
+    /// service accepts connections. `solve` is what each plan's job runs
+    /// ([`worker::engine`]).
     pub async fn start(config: &Config, solve: SolveFn) -> anyhow::Result<Service> {
         let api_keys = config
             .api_keys_file
@@ -50,7 +51,8 @@ impl Service {
         )?);
         let store = Store::connect_with(&config.database_url, config.max_connections)
             .await
-            .with_context(|| format!("opening {}", config.database_url))?;
+            .with_context(|| format!("opening {}", config.database_url))?
+            .with_kind(Arc::new(PlanKind::new(solve)));
         let listener = tokio::net::TcpListener::bind(config.bind)
             .await
             .with_context(|| format!("binding {}", config.bind))?;
@@ -63,7 +65,6 @@ impl Service {
         let ctx = WorkerContext {
             store: store.clone(),
             wake: wake.clone(),
-            solve,
             lease: config.lease(),
             instance: format!("{}-{}", std::process::id(), uuid::Uuid::new_v4().simple()),
             alive: alive.clone(),

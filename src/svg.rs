@@ -165,12 +165,19 @@ fn accessible(svg: String, title: &str) -> String {
     let (head, rest) = svg.split_at(open_end);
     format!(
         "{head} role=\"img\" aria-label=\"{label}\"><title>{label}</title>{}",
-        &rest[1..],
+        rest.strip_prefix('>').unwrap_or(rest),
         label = xml_escape(&format!(
             "State of charge over time, plan against baseline: {title}"
         ))
     )
 }
+
+/// The plot area of the chart: hours against SOC.
+type Plot<'a, 'b> = ChartContext<
+    'a,
+    SVGBackend<'b>,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
 
 struct Chart<'a> {
     result: &'a PlanResult,
@@ -182,19 +189,15 @@ struct Chart<'a> {
 }
 
 impl Chart<'_> {
+    /// Draws the chart: the title and legend, the group labels above the plot, the
+    /// charge bands, the release marks, the reserve line, both SOC paths and the
+    /// C-rates of the charges.
     fn draw(&self, svg: &mut String) -> Result<(), Box<dyn std::error::Error>> {
         let root = SVGBackend::with_string(svg, (WIDTH, HEIGHT)).into_drawing_area();
         root.fill(&WHITE)?;
         let text = |size: f64| (FONT, size).into_font().color(&TEXT_COLOUR);
 
-        root.draw(&Text::new(
-            format!("State of charge: {}", truncate(self.title, TITLE_CHARS)),
-            (MARGIN, MARGIN),
-            (FONT, 24.0)
-                .into_font()
-                .style(FontStyle::Bold)
-                .color(&TEXT_COLOUR),
-        ))?;
+        self.title(&root)?;
         let legend_bottom = self.legend(&root, MARGIN + TITLE_PX)?;
 
         // Group labels: placed in px before the plot is built, so that the plot starts
@@ -203,10 +206,7 @@ impl Chart<'_> {
         let plot_right = f64::from(WIDTH as i32 - MARGIN);
         let to_px = |t_h: f64| plot_left + t_h / self.end_h * (plot_right - plot_left);
         let label_size = 15.0;
-        let labels: Vec<(f64, f64)> = self
-            .result
-            .schedule
-            .iter()
+        let labels: Vec<(f64, f64)> = (self.result.schedule.iter())
             .map(|e| {
                 (
                     to_px(e.release_s / 3600.0),
@@ -241,16 +241,7 @@ impl Chart<'_> {
             .draw()?;
 
         // Charges of the plan: a band over the plot, and the C-rate at its foot.
-        let charges: Vec<(f64, f64, f64)> = self
-            .result
-            .schedule
-            .iter()
-            .filter(|e| e.charge_s > 0.0)
-            .map(|e| {
-                let from = (e.start_s + e.drive_s) / 3600.0;
-                (from, from + e.charge_s / 3600.0, e.c_rate.unwrap_or(0.0))
-            })
-            .collect();
+        let charges = self.charges();
         chart.draw_series(charges.iter().map(|&(from, to, _)| {
             Rectangle::new([(from, 0.0), (to, 1.0)], CHARGE_COLOUR.mix(0.13).filled())
         }))?;
@@ -280,20 +271,7 @@ impl Chart<'_> {
             }
         }
 
-        chart.draw_series(DashedLineSeries::new(
-            vec![(0.0, self.reserve_soc), (self.end_h, self.reserve_soc)],
-            8,
-            4,
-            RESERVE_COLOUR.stroke_width(2),
-        ))?;
-        chart.draw_series(LineSeries::new(
-            self.baseline.iter().copied(),
-            BASELINE_COLOUR.stroke_width(2),
-        ))?;
-        chart.draw_series(LineSeries::new(
-            self.plan.iter().copied(),
-            PLAN_COLOUR.stroke_width(3),
-        ))?;
+        self.lines(&mut chart)?;
 
         // C-rate labels, in the strip between the axis and the reserve line.
         let rate_size = 14.0;
@@ -326,6 +304,52 @@ impl Chart<'_> {
         }
         root.present()?;
         Ok(())
+    }
+
+    /// The reserve line and the SOC paths of the baseline and the plan.
+    fn lines(&self, chart: &mut Plot<'_, '_>) -> Result<(), Box<dyn std::error::Error>> {
+        chart.draw_series(DashedLineSeries::new(
+            vec![(0.0, self.reserve_soc), (self.end_h, self.reserve_soc)],
+            8,
+            4,
+            RESERVE_COLOUR.stroke_width(2),
+        ))?;
+        chart.draw_series(LineSeries::new(
+            self.baseline.iter().copied(),
+            BASELINE_COLOUR.stroke_width(2),
+        ))?;
+        chart.draw_series(LineSeries::new(
+            self.plan.iter().copied(),
+            PLAN_COLOUR.stroke_width(3),
+        ))?;
+        Ok(())
+    }
+
+    /// The title, at the top left.
+    fn title(
+        &self,
+        root: &DrawingArea<SVGBackend<'_>, plotters::coord::Shift>,
+    ) -> Result<(), Box<dyn std::error::Error>> {
+        root.draw(&Text::new(
+            format!("State of charge: {}", truncate(self.title, TITLE_CHARS)),
+            (MARGIN, MARGIN),
+            (FONT, 24.0)
+                .into_font()
+                .style(FontStyle::Bold)
+                .color(&TEXT_COLOUR),
+        ))?;
+        Ok(())
+    }
+
+    /// The plan's charges: (from, to) in hours and the C-rate.
+    fn charges(&self) -> Vec<(f64, f64, f64)> {
+        (self.result.schedule.iter())
+            .filter(|e| e.charge_s > 0.0)
+            .map(|e| {
+                let from = (e.start_s + e.drive_s) / 3600.0;
+                (from, from + e.charge_s / 3600.0, e.c_rate.unwrap_or(0.0))
+            })
+            .collect()
     }
 
     /// The legend, in rows of its own from `top`, outside the plot (a second row when

@@ -17,20 +17,15 @@ use tokio::sync::{broadcast, watch, Notify};
 use tokio::task::JoinSet;
 use tracing::{error, info, info_span, warn, Instrument};
 
-use crate::model::budget::{Observer, Watch};
-use crate::model::{self, PlanRequest, PlanResult, Progress, SolveError, SolveErrorCode};
-use crate::store::{ClaimedJob, JobOutcome, Store, StoreError};
+use crate::model::budget::Watch;
+use crate::model::{self, Progress, SolveError, SolveErrorCode};
+pub use crate::store::SolveFn;
+use crate::store::{Claimed, Outcome, Store, StoreError};
 
 /// Attempts a job gets (claims, counting those whose worker died) before its plan fails.
 pub const MAX_ATTEMPTS: u32 = 3;
 
-/// The function a worker calls to solve a normalised request, telling the observer
-/// where it is: [`model::solve_observed`] in the service, something slower or failing
-/// in tests.
-pub type SolveFn =
-    Arc<dyn Fn(&PlanRequest, Observer) -> Result<PlanResult, SolveError> + Send + Sync>;
-
-/// The engine's pure solve, as a [`SolveFn`].
+/// The engine's pure solve, as a [`SolveFn`] (the plan kind's, `store::PlanKind`).
 pub fn engine() -> SolveFn {
     Arc::new(model::solve_observed)
 }
@@ -116,10 +111,9 @@ impl Watch for JobWatch {
 pub struct WorkerContext {
     /// Where jobs come from and outcomes go.
     pub store: Store,
-    /// Signalled when a job may be waiting; workers sleep on it.
+    /// Signalled when a job may be waiting; workers sleep on it. Each job is solved
+    /// by its kind, which the store knows.
     pub wake: Arc<Notify>,
-    /// The solve each job runs.
-    pub solve: SolveFn,
     /// How long a claim lasts without a heartbeat.
     pub lease: Duration,
     /// Prefix of the lease-owner names, unique to this process.
@@ -146,12 +140,12 @@ pub enum Step {
     EmptyQueue,
     /// A job was solved and its outcome stored.
     Completed {
-        /// The plan.
+        /// Its subject (for a plan's job, the plan).
         plan_id: String,
     },
     /// A job was solved but its lease was gone (cancelled or requeued): outcome dropped.
     Discarded {
-        /// The plan.
+        /// Its subject (for a plan's job, the plan).
         plan_id: String,
     },
 }
@@ -272,30 +266,37 @@ async fn recovery_loop(ctx: WorkerContext, mut shutdown: watch::Receiver<bool>) 
 /// Claims one job and runs it to a stored outcome. Tests call this to drain the
 /// queue step by step.
 pub async fn run_once(ctx: &WorkerContext, owner: &str) -> Result<Step, StoreError> {
-    let Some(job) = ctx.store.claim(owner, ctx.lease).await? else {
+    let Some(job) = ctx.store.claim_job(owner, ctx.lease).await? else {
         return Ok(Step::EmptyQueue);
     };
     // More jobs may be waiting: let another idle worker look.
     ctx.wake.notify_one();
-    let span = info_span!("job", plan_id = %job.plan_id, attempt = job.attempt, worker = %owner);
+    let span = info_span!("job", kind = job.kind.name(), subject_id = %job.subject_id,
+                          attempt = job.attempt, worker = %owner);
     run_job(ctx, owner, job).instrument(span).await
 }
 
-async fn run_job(ctx: &WorkerContext, owner: &str, job: ClaimedJob) -> Result<Step, StoreError> {
+async fn run_job(ctx: &WorkerContext, owner: &str, job: Claimed) -> Result<Step, StoreError> {
     info!("solving");
     let started = Instant::now();
-    let solve = ctx.solve.clone();
-    let request = job.request;
+    let Claimed {
+        job_id,
+        kind,
+        subject_id,
+        attempt,
+        request,
+    } = job;
     let span = tracing::Span::current();
     let watch = JobWatch {
         board: ctx.progress.clone(),
-        plan_id: job.plan_id.clone(),
-        abandoned: ctx.progress.start(&job.plan_id),
+        plan_id: subject_id.clone(),
+        abandoned: ctx.progress.start(&subject_id),
     };
     let abandoned = watch.abandoned.clone();
     let mut task = tokio::task::spawn_blocking(move || {
-        let solved = span
-            .in_scope(|| std::panic::catch_unwind(AssertUnwindSafe(|| solve(&request, &watch))));
+        let solved = span.in_scope(|| {
+            std::panic::catch_unwind(AssertUnwindSafe(|| kind.solve(&request, &watch)))
+        });
         watch.board.remove(&watch.plan_id);
         solved
     });
@@ -306,7 +307,7 @@ async fn run_job(ctx: &WorkerContext, owner: &str, job: ClaimedJob) -> Result<St
         tokio::select! {
             joined = &mut task => break joined,
             _ = heartbeat.tick(), if lease_held => {
-                match ctx.store.heartbeat(&job.plan_id, owner, ctx.lease).await {
+                match ctx.store.heartbeat_job(&job_id, owner, ctx.lease).await {
                     Ok(true) => {}
                     Ok(false) => {
                         info!("lease lost (cancelled, deleted or requeued); the solve is abandoned");
@@ -320,20 +321,20 @@ async fn run_job(ctx: &WorkerContext, owner: &str, job: ClaimedJob) -> Result<St
     };
     let elapsed = started.elapsed();
     let outcome = match joined {
-        Ok(Ok(Ok(result))) => JobOutcome::Succeeded(Box::new(result)),
+        Ok(Ok(Ok(result))) => Outcome::Succeeded(result),
         Ok(Ok(Err(err))) => match err.code {
-            SolveErrorCode::SolverError if job.attempt < MAX_ATTEMPTS => {
+            SolveErrorCode::SolverError if attempt < MAX_ATTEMPTS => {
                 warn!(detail = %err.detail, "solver error; the job will be retried");
-                JobOutcome::Retry(err.detail)
+                Outcome::Retry(err.detail)
             }
-            _ => JobOutcome::Failed(err),
+            _ => Outcome::Failed(err),
         },
         Ok(Err(panic)) => {
             error!(
                 panic = panic_text(&*panic),
                 "the solve panicked; the plan fails"
             );
-            JobOutcome::Failed(SolveError {
+            Outcome::Failed(SolveError {
                 code: SolveErrorCode::SolverError,
                 detail: "the solver failed unexpectedly on this request".into(),
             })
@@ -343,20 +344,20 @@ async fn run_job(ctx: &WorkerContext, owner: &str, job: ClaimedJob) -> Result<St
             // expire and the job will run again.
             warn!(error = %join, "solve task did not finish");
             return Ok(Step::Discarded {
-                plan_id: job.plan_id,
+                plan_id: subject_id,
             });
         }
     };
     let label = match &outcome {
-        JobOutcome::Succeeded(_) => "succeeded",
-        JobOutcome::Failed(_) => "failed",
-        JobOutcome::Retry(_) => "retry",
+        Outcome::Succeeded(_) => "succeeded",
+        Outcome::Failed(_) => "failed",
+        Outcome::Retry(_) => "retry",
     };
     metrics::histogram!("amr_planner_solve_seconds", "outcome" => label)
         .record(elapsed.as_secs_f64());
-    let stored = store_outcome(ctx, owner, &job.plan_id, &outcome).await;
-    // Waiters re-read the plan whatever happened to the write (no receiver is fine).
-    let _ = ctx.finished.send(job.plan_id.clone());
+    let stored = store_outcome(ctx, owner, &job_id, &outcome).await;
+    // Waiters re-read the subject whatever happened to the write (no receiver is fine).
+    let _ = ctx.finished.send(subject_id.clone());
     let stored = stored?;
     if stored {
         info!(
@@ -366,7 +367,7 @@ async fn run_job(ctx: &WorkerContext, owner: &str, job: ClaimedJob) -> Result<St
         );
         metrics::counter!("amr_planner_jobs_total", "outcome" => label).increment(1);
         Ok(Step::Completed {
-            plan_id: job.plan_id,
+            plan_id: subject_id,
         })
     } else {
         info!(
@@ -375,7 +376,7 @@ async fn run_job(ctx: &WorkerContext, owner: &str, job: ClaimedJob) -> Result<St
         );
         metrics::counter!("amr_planner_jobs_total", "outcome" => "discarded").increment(1);
         Ok(Step::Discarded {
-            plan_id: job.plan_id,
+            plan_id: subject_id,
         })
     }
 }
@@ -387,12 +388,12 @@ async fn run_job(ctx: &WorkerContext, owner: &str, job: ClaimedJob) -> Result<St
 async fn store_outcome(
     ctx: &WorkerContext,
     owner: &str,
-    plan_id: &str,
-    outcome: &JobOutcome,
+    job_id: &str,
+    outcome: &Outcome,
 ) -> Result<bool, StoreError> {
     let mut wait = Duration::from_millis(100);
     loop {
-        match ctx.store.finish(plan_id, owner, outcome).await {
+        match ctx.store.finish_job(job_id, owner, outcome).await {
             Err(StoreError::Unavailable { outage, source }) => {
                 warn!(%outage, error = %source, retry_in_ms = wait.as_millis() as u64,
                       "cannot store the outcome yet; keeping it");

@@ -270,7 +270,7 @@ mod tests {
             }
         );
         assert!(!err.to_string().contains(KEY));
-        let not_hex = format!("{}g", &digest[..63]);
+        let not_hex = format!("{}g", digest.get(..63).unwrap());
         assert!(matches!(
             ApiKeys::parse(&not_hex),
             Err(KeysFileError::Malformed { line: 1, .. })

@@ -263,22 +263,35 @@ impl ApiError {
     }
 }
 
+impl ApiError {
+    /// Seconds a client should wait before it tries again, for the errors that clear
+    /// by themselves (a full queue, a database outage): the `Retry-After` of the API's
+    /// problem and of the pages' error page alike.
+    pub fn retry_after_s(&self) -> Option<u64> {
+        match self {
+            ApiError::QueueFull { retry_after_s } => Some(*retry_after_s),
+            ApiError::DatabaseUnavailable(outage) => Some(outage_retry_after_s(*outage)),
+            _ => None,
+        }
+    }
+
+    /// Sets `Retry-After` on `response` when [`ApiError::retry_after_s`] has one.
+    pub fn set_retry_after(&self, response: &mut Response) {
+        if let Some(s) = self.retry_after_s() {
+            response
+                .headers_mut()
+                .insert(header::RETRY_AFTER, HeaderValue::from(s));
+        }
+    }
+}
+
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
         if let ApiError::Internal(text) = &self {
             tracing::error!(error = %text, "internal error");
         }
         let mut response = problem_response(&self.problem());
-        let retry_after_s = match self {
-            ApiError::QueueFull { retry_after_s } => Some(retry_after_s),
-            ApiError::DatabaseUnavailable(outage) => Some(outage_retry_after_s(outage)),
-            _ => None,
-        };
-        if let Some(s) = retry_after_s {
-            response
-                .headers_mut()
-                .insert(header::RETRY_AFTER, HeaderValue::from(s));
-        }
+        self.set_retry_after(&mut response);
         // RFC 6750 §3: the challenge, with an error code when a key was sent.
         if let ApiError::Unauthorized { invalid_key } = self {
             let challenge = if invalid_key {

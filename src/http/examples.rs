@@ -3,7 +3,7 @@
 //!
 //! Every example comes from real code rather than being typed in: the request is
 //! `examples/paper-5.json`, the paper's case study; the succeeded plan is
-//! `examples/plan-paper-5.json`, which `tests/service_openapi.rs` checks against a
+//! `examples/plan-paper-5.json`, which `tests/service/openapi.rs` checks against a
 //! fresh solve of that request (and rewrites with `UPDATE_EXAMPLES=1`). The queued,
 //! cancelled and listed forms are derived from that plan, the chart is rendered by
 //! `crate::svg`, the 422 problem is what the validator says of a bad request, and every

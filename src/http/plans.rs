@@ -302,9 +302,16 @@ pub(super) fn encode_cursor(id: &str) -> String {
     URL_SAFE_NO_PAD.encode(id)
 }
 
-/// Any base64url text is a cursor: it decodes (trailing bits ignored, bytes that
-/// are not UTF-8 replaced) to the id the page starts below, so a cursor this
-/// service did not give out yields a page too, never an error. Other text is 400.
+/// Most characters a cursor may have: one this service gives out is 48 (a 36-byte
+/// UUID in base64url), so anything much longer is not a cursor, and its decoding
+/// is not worth the work.
+pub(super) const MAX_CURSOR_CHARS: usize = 128;
+
+/// Any base64url text of at most [`MAX_CURSOR_CHARS`] characters is a cursor: it
+/// decodes (trailing bits ignored, bytes that are not UTF-8 replaced) to the id the
+/// page starts below, so a cursor this service did not give out yields a page too,
+/// never an error. Other text (empty, too long, or with a character outside the
+/// base64url alphabet, such as any non-ASCII one) is 400.
 pub(super) fn decode_cursor(cursor: &str) -> Result<String> {
     const LENIENT: GeneralPurpose = GeneralPurpose::new(
         &alphabet::URL_SAFE,
@@ -316,11 +323,21 @@ pub(super) fn decode_cursor(cursor: &str) -> Result<String> {
     if cursor.is_empty() {
         return Err(ApiError::BadRequest("cursor must not be empty".into()));
     }
-    // A lone final character carries no whole byte; drop it.
-    let usable = if cursor.len() % 4 == 1 {
-        &cursor[..cursor.len() - 1]
-    } else {
-        cursor
+    if cursor.len() > MAX_CURSOR_CHARS {
+        return Err(ApiError::BadRequest(format!(
+            "cursor must be at most {MAX_CURSOR_CHARS} characters"
+        )));
+    }
+    let is_base64url = |b: u8| b.is_ascii_alphanumeric() || b == b'-' || b == b'_';
+    if !cursor.bytes().all(is_base64url) {
+        return Err(ApiError::BadRequest("cursor is not base64url text".into()));
+    }
+    // Every character is one ASCII byte now, so the bytes are the characters. A lone
+    // final character carries no whole byte; drop it.
+    let bytes = cursor.as_bytes();
+    let usable = match bytes.split_last() {
+        Some((_, whole)) if bytes.len() % 4 == 1 => whole,
+        _ => bytes,
     };
     LENIENT
         .decode(usable)

@@ -83,7 +83,7 @@ pub fn parse_request(body: &[u8]) -> Result<PlanRequest, ParseError> {
 /// serde_json appends " at line L column C" to data errors; the field path says more.
 fn strip_position(msg: &str) -> String {
     match msg.rfind(" at line ") {
-        Some(i) => msg[..i].to_string(),
+        Some(i) => msg.get(..i).unwrap_or(msg).to_string(),
         None => msg.to_string(),
     }
 }
@@ -147,35 +147,37 @@ impl Checker {
     }
 }
 
-impl PlanRequest {
-    /// Validates the request (docs/model.md §7) and returns it with every default
-    /// filled in: group ids `g1`, `g2`, …, `final_soc` = `initial_soc` and the
-    /// rectangle grid of the calendar form (`Linearization::grid`).
-    /// On failure, every violation is returned at once.
-    pub fn normalized(mut self) -> Result<PlanRequest, Vec<FieldError>> {
-        let mut c = Checker { errors: Vec::new() };
-        let v = &self.vehicle;
-        if let Some(label) = &self.label {
+/// One checker per section of the request, in the order the errors are reported.
+impl Checker {
+    /// The label: at most `MAX_LABEL_CHARS` characters.
+    fn label(&mut self, r: &PlanRequest) {
+        if let Some(label) = &r.label {
             if label.chars().count() > MAX_LABEL_CHARS {
-                c.errors.push(FieldError::new(
+                self.errors.push(FieldError::new(
                     "label",
                     format!("must be at most {MAX_LABEL_CHARS} characters"),
                 ));
             }
         }
-        c.positive("vehicle.capacity_ah", v.capacity_ah);
-        c.positive("vehicle.nominal_voltage_v", v.nominal_voltage_v);
-        c.positive("vehicle.energy_kwh_per_km", v.energy_kwh_per_km);
-        c.positive_range("vehicle.speed_mps", v.speed_mps);
-        c.positive_range("vehicle.c_rate", v.c_rate);
-        c.within("vehicle.reserve_soc", v.reserve_soc, 0.0, 1.0);
-        c.within("vehicle.max_soc", v.max_soc, 0.0, 1.0);
-        c.within("vehicle.initial_soc", v.initial_soc, 0.0, 1.0);
+    }
+
+    /// The vehicle: positive sizes and ranges, SOCs in [0, 1], the reserve below the
+    /// top, the fade below the capacity, a temperature the models cover.
+    fn vehicle(&mut self, r: &PlanRequest) {
+        let v = &r.vehicle;
+        self.positive("vehicle.capacity_ah", v.capacity_ah);
+        self.positive("vehicle.nominal_voltage_v", v.nominal_voltage_v);
+        self.positive("vehicle.energy_kwh_per_km", v.energy_kwh_per_km);
+        self.positive_range("vehicle.speed_mps", v.speed_mps);
+        self.positive_range("vehicle.c_rate", v.c_rate);
+        self.within("vehicle.reserve_soc", v.reserve_soc, 0.0, 1.0);
+        self.within("vehicle.max_soc", v.max_soc, 0.0, 1.0);
+        self.within("vehicle.initial_soc", v.initial_soc, 0.0, 1.0);
         if let Some(f) = v.final_soc {
-            c.within("vehicle.final_soc", f, 0.0, 1.0);
+            self.within("vehicle.final_soc", f, 0.0, 1.0);
         }
         if v.reserve_soc.is_finite() && v.max_soc.is_finite() && v.reserve_soc >= v.max_soc {
-            c.errors.push(FieldError::new(
+            self.errors.push(FieldError::new(
                 "vehicle.reserve_soc",
                 format!(
                     "reserve_soc {} must be below max_soc {}",
@@ -183,97 +185,107 @@ impl PlanRequest {
                 ),
             ));
         }
-        c.non_negative("vehicle.capacity_fade_ah", v.capacity_fade_ah);
+        self.non_negative("vehicle.capacity_fade_ah", v.capacity_fade_ah);
         if v.capacity_fade_ah.is_finite()
             && v.capacity_ah.is_finite()
             && v.capacity_fade_ah >= v.capacity_ah
         {
-            c.errors.push(FieldError::new(
+            self.errors.push(FieldError::new(
                 "vehicle.capacity_fade_ah",
                 "must be below capacity_ah",
             ));
         }
-        c.within("vehicle.temperature_c", v.temperature_c, -40.0, 80.0);
+        self.within("vehicle.temperature_c", v.temperature_c, -40.0, 80.0);
+    }
 
-        c.non_negative(
+    /// The objective, baseline, linearization and solver settings.
+    fn settings(&mut self, r: &PlanRequest) {
+        self.non_negative(
             "objective.delay_weight_ah_per_h",
-            self.objective.delay_weight_ah_per_h,
+            r.objective.delay_weight_ah_per_h,
         );
-        c.within("baseline.target_soc", self.baseline.target_soc, 0.0, 1.0);
+        self.within("baseline.target_soc", r.baseline.target_soc, 0.0, 1.0);
         for (name, count) in [
-            (
-                "linearization.soc_intervals",
-                self.linearization.soc_intervals,
-            ),
+            ("linearization.soc_intervals", r.linearization.soc_intervals),
             (
                 "linearization.time_intervals",
-                self.linearization.time_intervals,
+                r.linearization.time_intervals,
             ),
         ] {
             let Some(n) = count else { continue };
             if !(1..=MAX_INTERVALS).contains(&n) {
-                c.errors.push(FieldError::new(
+                self.errors.push(FieldError::new(
                     name,
                     format!("must be in [1, {MAX_INTERVALS}], got {n}"),
                 ));
             }
         }
-        let tl = self.solver.time_limit_s;
-        if c.finite("solver.time_limit_s", tl) && !(tl > 0.0 && tl <= MAX_TIME_LIMIT_S) {
-            c.errors.push(FieldError::new(
+        let tl = r.solver.time_limit_s;
+        if self.finite("solver.time_limit_s", tl) && !(tl > 0.0 && tl <= MAX_TIME_LIMIT_S) {
+            self.errors.push(FieldError::new(
                 "solver.time_limit_s",
                 format!("must be in (0, {MAX_TIME_LIMIT_S}], got {tl}"),
             ));
         }
-        let gap = self.solver.mip_rel_gap;
-        if c.finite("solver.mip_rel_gap", gap) && !(0.0..1.0).contains(&gap) {
-            c.errors.push(FieldError::new(
+        let gap = r.solver.mip_rel_gap;
+        if self.finite("solver.mip_rel_gap", gap) && !(0.0..1.0).contains(&gap) {
+            self.errors.push(FieldError::new(
                 "solver.mip_rel_gap",
                 format!("must be in [0, 1), got {gap}"),
             ));
         }
+    }
 
-        let d = &self.degradation;
+    /// The degradation parameters: finite, and non-negative where a sign would make
+    /// the model wrong.
+    fn degradation(&mut self, r: &PlanRequest) {
+        let d = &r.degradation;
         for (name, x) in [
             ("degradation.cycle.k1", d.cycle.k1),
             ("degradation.cycle.k2", d.cycle.k2),
             ("degradation.cycle.k3", d.cycle.k3),
             ("degradation.cycle.k4", d.cycle.k4),
         ] {
-            c.any(name, x);
+            self.any(name, x);
         }
-        c.non_negative(
+        self.non_negative(
             "degradation.cycle.activation_j_per_mol",
             d.cycle.activation_j_per_mol,
         );
         // A negative C-rate stress would make fast charging gentler, and the
         // charge term non-convex (docs/model.md §4, perspective cuts).
-        c.non_negative(
+        self.non_negative(
             "degradation.cycle.c_rate_j_per_mol",
             d.cycle.c_rate_j_per_mol,
         );
-        c.non_negative("degradation.calendar.k_a_per_s", d.calendar.k_a_per_s);
-        c.non_negative("degradation.calendar.k_b_per_s", d.calendar.k_b_per_s);
-        c.non_negative(
+        self.non_negative("degradation.calendar.k_a_per_s", d.calendar.k_a_per_s);
+        self.non_negative("degradation.calendar.k_b_per_s", d.calendar.k_b_per_s);
+        self.non_negative(
             "degradation.calendar.activation_a_j_per_mol",
             d.calendar.activation_a_j_per_mol,
         );
-        c.non_negative(
+        self.non_negative(
             "degradation.calendar.activation_b_j_per_mol",
             d.calendar.activation_b_j_per_mol,
         );
-        c.within("degradation.calendar.alpha", d.calendar.alpha, 0.0, 1000.0);
+        self.within("degradation.calendar.alpha", d.calendar.alpha, 0.0, 1000.0);
         let eol = d.end_of_life_fade;
-        if c.finite("degradation.end_of_life_fade", eol) && !(eol > 0.0 && eol <= 1.0) {
-            c.errors.push(FieldError::new(
+        if self.finite("degradation.end_of_life_fade", eol) && !(eol > 0.0 && eol <= 1.0) {
+            self.errors.push(FieldError::new(
                 "degradation.end_of_life_fade",
                 format!("must be in (0, 1], got {eol}"),
             ));
         }
+    }
 
-        let n = self.task_groups.len();
+    /// The task groups: how many, the per-group model's size, unique ids, positive
+    /// distances and windows, each group possible on one charge, and (per group) a
+    /// first group and a final SOC the vehicle can reach.
+    fn groups(&mut self, r: &PlanRequest) {
+        let v = &r.vehicle;
+        let n = r.task_groups.len();
         if n == 0 || n > MAX_TASK_GROUPS {
-            c.errors.push(FieldError::new(
+            self.errors.push(FieldError::new(
                 "task_groups",
                 format!("must hold 1 to {MAX_TASK_GROUPS} task groups, got {n}"),
             ));
@@ -281,11 +293,11 @@ impl PlanRequest {
         // Per-group models grow with groups × grid cells, about 4 kB per group·cell
         // (docs/model.md §10, "Time limit"); the cap bounds a worker's memory near 1 GB.
         // Paper mode fixes S̄, has no products, and needs no cap.
-        let (ns, nt) = self.linearization.grid(self.objective.calendar_aging);
+        let (ns, nt) = r.linearization.grid(r.objective.calendar_aging);
         let size = n as u64 * u64::from(ns) * u64::from(nt);
-        if self.decisions == DecisionMode::PerGroup && c.errors.is_empty() && size > MAX_GROUP_CELLS
+        if r.decisions == DecisionMode::PerGroup && self.errors.is_empty() && size > MAX_GROUP_CELLS
         {
-            c.errors.push(FieldError::new(
+            self.errors.push(FieldError::new(
                 "linearization",
                 format!(
                     "per-group mode: task groups × soc_intervals × time_intervals = {n} × {ns} × {nt} = {size} is over the limit of {MAX_GROUP_CELLS}; use fewer intervals or split the batch"
@@ -293,29 +305,29 @@ impl PlanRequest {
             ));
         }
         let usable = v.max_soc - v.reserve_soc;
-        let k_v = soc_per_metre(&self);
-        let physics_ok = c.errors.is_empty();
+        let k_v = soc_per_metre(r);
+        let physics_ok = self.errors.is_empty();
         let mut seen = std::collections::HashSet::new();
-        for (i, g) in self.task_groups.iter().enumerate() {
+        for (i, g) in r.task_groups.iter().enumerate() {
             if let Some(id) = &g.id {
                 if id.is_empty() || id.chars().count() > 64 {
-                    c.errors.push(FieldError::new(
+                    self.errors.push(FieldError::new(
                         format!("task_groups[{i}].id"),
                         "must be 1 to 64 characters",
                     ));
                 } else if !seen.insert(id.clone()) {
-                    c.errors.push(FieldError::new(
+                    self.errors.push(FieldError::new(
                         format!("task_groups[{i}].id"),
                         format!("id {id:?} is used by an earlier group; ids must be unique"),
                     ));
                 }
             }
-            c.positive(&format!("task_groups[{i}].distance_m"), g.distance_m);
-            c.positive(&format!("task_groups[{i}].window_s"), g.window_s);
+            self.positive(&format!("task_groups[{i}].distance_m"), g.distance_m);
+            self.positive(&format!("task_groups[{i}].window_s"), g.window_s);
             let ds = k_v * g.distance_m;
             if physics_ok && g.distance_m.is_finite() && g.distance_m > 0.0 && ds > usable {
                 let name = g.id.clone().unwrap_or_else(|| format!("g{}", i + 1));
-                c.errors.push(FieldError::new(
+                self.errors.push(FieldError::new(
                     format!("task_groups[{i}].distance_m"),
                     format!(
                         "group {name} needs ΔS = {ds:.4} of SOC, more than max_soc − reserve_soc = {usable:.4}: it cannot be done on one charge"
@@ -323,11 +335,11 @@ impl PlanRequest {
                 ));
             }
         }
-        if physics_ok && self.decisions == DecisionMode::PerGroup {
-            if let Some(g) = self.task_groups.first() {
+        if physics_ok && r.decisions == DecisionMode::PerGroup {
+            if let Some(g) = r.task_groups.first() {
                 let left = v.initial_soc - k_v * g.distance_m;
                 if g.distance_m.is_finite() && left < v.reserve_soc {
-                    c.errors.push(FieldError::new(
+                    self.errors.push(FieldError::new(
                         "vehicle.initial_soc",
                         format!(
                             "initial_soc {} minus the first group's ΔS {:.4} leaves {left:.4}, below reserve_soc {}",
@@ -340,7 +352,7 @@ impl PlanRequest {
             }
             let end = v.final_soc.unwrap_or(v.initial_soc);
             if end.is_finite() && !(v.reserve_soc..=v.max_soc).contains(&end) {
-                c.errors.push(FieldError::new(
+                self.errors.push(FieldError::new(
                     "vehicle.final_soc",
                     format!(
                         "final_soc {end} must be in [reserve_soc, max_soc] = [{}, {}]",
@@ -349,6 +361,21 @@ impl PlanRequest {
                 ));
             }
         }
+    }
+}
+
+impl PlanRequest {
+    /// Validates the request (docs/model.md §7) and returns it with every default
+    /// filled in: group ids `g1`, `g2`, …, `final_soc` = `initial_soc` and the
+    /// rectangle grid of the calendar form (`Linearization::grid`).
+    /// On failure, every violation is returned at once.
+    pub fn normalized(mut self) -> Result<PlanRequest, Vec<FieldError>> {
+        let mut c = Checker { errors: Vec::new() };
+        c.label(&self);
+        c.vehicle(&self);
+        c.settings(&self);
+        c.degradation(&self);
+        c.groups(&self);
         if !c.errors.is_empty() {
             return Err(c.errors);
         }

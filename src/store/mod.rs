@@ -2,26 +2,56 @@
 //!
 //! Every SQL statement of the crate lives under this folder. The HTTP layer and the
 //! worker pool see only [`Store`] and the plain data types below. Two backends:
-//! SQLite (`sqlite.rs`, the embedded default, one process) and PostgreSQL
-//! (`postgres.rs`, any number of replicas on one queue: claims with
-//! `FOR UPDATE SKIP LOCKED`, wake-ups with `LISTEN/NOTIFY`). What they share, the
-//! reading and writing of rows, is in `rows.rs`.
+//! SQLite (the embedded default, one process) and PostgreSQL (any number of replicas
+//! on one queue: claims with `FOR UPDATE SKIP LOCKED`, wake-ups with `LISTEN/NOTIFY`).
+//!
+//! Each store operation is written once, for both backends:
+//!
+//! - `queue.rs`: the queue's rules (enqueue capacity, claim, lease, heartbeat, fenced
+//!   finish, requeue, cancel), on `jobs` alone;
+//! - `kind.rs`: kinds of job ([`JobKind`]): what a job's subject does at each step of
+//!   its job, how its request is solved, what its event and link are called;
+//! - `plan_kind.rs`: plans, the first kind ([`PlanKind`]);
+//! - `plans.rs`: the plans, and what a plan's row does at each step of its job;
+//! - `results.rs`: a result's rows; `outbox.rs`: the webhook outbox;
+//! - `rows.rs`: rows read back into types; `records.rs`: the plain data types.
+//!
+//! What differs between the backends is in `dialect.rs` (placeholders, time encoding,
+//! how a transaction starts, row locks, NOTIFY), and how each connects in `sqlite.rs`
+//! and `postgres.rs`.
 //!
 //! The queue is at-least-once with a lease: a worker claims a job, heartbeats while
 //! it solves, and writes the result only while it still holds the lease, so a job
 //! that was requeued after a crash never ends with two results.
 
+mod dialect;
+mod kind;
+mod outbox;
+mod plan_kind;
+mod plans;
 mod postgres;
+mod queue;
+mod records;
+mod results;
 mod rows;
 mod sqlite;
 
+use std::sync::Arc;
 use std::time::Duration;
 
 use chrono::{DateTime, Utc};
-use serde::{Deserialize, Serialize};
-use utoipa::ToSchema;
 
-use crate::model::{PlanRequest, PlanResult, SolveError};
+use crate::model::PlanRequest;
+
+pub use dialect::{Arg, Row, Tx};
+pub use kind::{Claimed, JobKind, Outcome, Payload, StepFuture};
+pub use plan_kind::{PlanKind, SolveFn};
+pub use records::{
+    Cancel, ClaimedJob, Delivery, DeliveryOutcome, DeliveryStatus, Enqueued, JobOutcome, ListQuery,
+    ListedPlan, NewPlan, NotifyState, Page, PlanRecord, PlanStatus, PlanSummary, Recovered,
+    StatusCounts,
+};
+pub use rows::StoredRow;
 
 /// What can go wrong in the store. Callers log it; the HTTP layer answers 503 for an
 /// [`StoreError::Unavailable`] and 500 for the rest, never with its text.
@@ -104,290 +134,16 @@ pub enum Outage {
 /// `Result` with [`StoreError`] as the default error.
 pub type Result<T, E = StoreError> = std::result::Result<T, E>;
 
-/// Life cycle of a plan (docs/api.md).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, ToSchema)]
-#[serde(rename_all = "snake_case")]
-pub enum PlanStatus {
-    /// Accepted and waiting for a worker.
-    Queued,
-    /// A worker is solving it.
-    Running,
-    /// Solved; the result is there.
-    Succeeded,
-    /// No plan: infeasible, no solution in the time limit, or a solver failure.
-    Failed,
-    /// Cancelled by a client before it finished.
-    Cancelled,
-}
-
-impl PlanStatus {
-    /// Every status, in life-cycle order (metrics report each one).
-    pub const ALL: [PlanStatus; 5] = [
-        PlanStatus::Queued,
-        PlanStatus::Running,
-        PlanStatus::Succeeded,
-        PlanStatus::Failed,
-        PlanStatus::Cancelled,
-    ];
-
-    /// The name used in JSON, in the database and in metric labels.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            PlanStatus::Queued => "queued",
-            PlanStatus::Running => "running",
-            PlanStatus::Succeeded => "succeeded",
-            PlanStatus::Failed => "failed",
-            PlanStatus::Cancelled => "cancelled",
-        }
-    }
-
-    /// Parses [`PlanStatus::as_str`] back.
-    pub fn parse(s: &str) -> Option<PlanStatus> {
-        PlanStatus::ALL.into_iter().find(|st| st.as_str() == s)
-    }
-
-    /// True once the plan can change no more.
-    pub fn is_final(self) -> bool {
-        matches!(
-            self,
-            PlanStatus::Succeeded | PlanStatus::Failed | PlanStatus::Cancelled
-        )
-    }
-}
-
-/// A validated, normalised request to be stored with its queued job.
-#[derive(Debug, Clone)]
-pub struct NewPlan {
-    /// The request with every default filled in; this is what the worker solves.
-    pub request: PlanRequest,
-    /// The client's Idempotency-Key header, when it sent one.
-    pub idempotency_key: Option<String>,
-    /// Hex SHA-256 of the body as received, to tell a replay from a reused key.
-    pub body_sha256: String,
-}
-
-/// Where the webhook event of a plan is (docs/api.md "Webhooks").
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
-#[serde(rename_all = "snake_case")]
-pub enum DeliveryStatus {
-    /// The plan is not final yet, or its event is still being delivered (retried with
-    /// back-off for 24 h).
-    Pending,
-    /// The target answered 2xx.
-    Delivered,
-    /// 24 h of attempts failed, or the target is no longer allowed.
-    Failed,
-}
-
-impl DeliveryStatus {
-    /// The name used in JSON and in the database.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            DeliveryStatus::Pending => "pending",
-            DeliveryStatus::Delivered => "delivered",
-            DeliveryStatus::Failed => "failed",
-        }
-    }
-}
-
-/// The `notify` state a plan shows.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-pub struct NotifyState {
-    /// The target.
-    pub url: String,
-    /// Where the delivery of the plan's final event is.
-    pub status: DeliveryStatus,
-    /// Attempts made so far.
-    pub attempts: u32,
-    /// Why the last attempt failed.
-    pub last_error: Option<String>,
-    /// When the target acknowledged the event.
-    pub delivered_at: Option<DateTime<Utc>>,
-}
-
-/// An event due for delivery, claimed by the delivery loop.
-#[derive(Debug, Clone)]
-pub struct Delivery {
-    /// The plan the event is about.
-    pub plan_id: String,
-    /// `webhook-id`.
-    pub event_id: String,
-    /// The target.
-    pub url: String,
-    /// The event as sent.
-    pub body: String,
-    /// Attempts before this one.
-    pub attempts: u32,
-    /// When the event was written (Unix ms).
-    pub created_ms: i64,
-}
-
-/// What an attempt of a delivery came to.
-#[derive(Debug, Clone)]
-pub enum DeliveryOutcome {
-    /// A 2xx answer.
-    Delivered,
-    /// Failed; try again at this Unix ms.
-    RetryAt(i64, String),
-    /// Failed for good.
-    Failed(String),
-}
-
-/// A stored plan, with its result or error once it has one.
-#[derive(Debug, Clone)]
-pub struct PlanRecord {
-    /// Opaque id (UUID v7 text).
-    pub id: String,
-    /// Where the plan is in its life cycle.
-    pub status: PlanStatus,
-    /// The request's label, copied out for listings.
-    pub label: Option<String>,
-    /// When the plan was accepted.
-    pub created_at: DateTime<Utc>,
-    /// When its latest attempt was claimed by a worker.
-    pub started_at: Option<DateTime<Utc>>,
-    /// When it succeeded, failed or was cancelled.
-    pub finished_at: Option<DateTime<Utc>>,
-    /// The normalised request.
-    pub request: PlanRequest,
-    /// The result, when `status` is succeeded.
-    pub result: Option<PlanResult>,
-    /// Why there is no plan, when `status` is failed.
-    pub error: Option<SolveError>,
-    /// How many times a worker has claimed the job.
-    pub attempts: u32,
-    /// The delivery of its webhook event, when the request has `notify`.
-    pub notify: Option<NotifyState>,
-}
-
-/// A plan as the list shows it: no request, no result.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-pub struct PlanSummary {
-    /// Opaque id of the plan.
-    pub id: String,
-    /// Where the plan is in its life cycle.
-    pub status: PlanStatus,
-    /// The request's label.
-    pub label: Option<String>,
-    /// When the plan was accepted (RFC 3339 UTC).
-    pub created_at: DateTime<Utc>,
-    /// When its latest attempt started.
-    pub started_at: Option<DateTime<Utc>>,
-    /// When it finished.
-    pub finished_at: Option<DateTime<Utc>>,
-}
-
-/// One page of the newest-first list.
-#[derive(Debug, Clone)]
-pub struct ListQuery {
-    /// Only plans in this status, when given.
-    pub status: Option<PlanStatus>,
-    /// Most plans on the page.
-    pub limit: u32,
-    /// Only plans older than this id (the previous page's last one).
-    pub before_id: Option<String>,
-}
-
-/// A page of plans, newest first.
-#[derive(Debug, Clone)]
-pub struct Page<T = PlanSummary> {
-    /// The plans on this page.
-    pub plans: Vec<T>,
-    /// Id to continue after, when there are more plans.
-    pub next_before_id: Option<String>,
-}
-
-/// A plan as the list page for people shows it: its summary, its request, and the
-/// figures of its result, without the result's schedules.
-#[derive(Debug, Clone)]
-pub struct ListedPlan {
-    /// The plan's summary.
-    pub summary: PlanSummary,
-    /// The normalised request.
-    pub request: PlanRequest,
-    /// True once the plan has a result.
-    pub solved: bool,
-    /// The result's target SOC (none in per-group mode).
-    pub target_soc: Option<f64>,
-    /// The result's fade saving against the baseline, %.
-    pub fade_saving_pct: Option<f64>,
-    /// The result's projected life gained against the baseline, days.
-    pub life_gain_days: Option<f64>,
-}
-
-/// What [`Store::enqueue`] did.
-#[derive(Debug, Clone)]
-pub enum Enqueued {
-    /// A new plan and its job were stored.
-    Created(PlanRecord),
-    /// The Idempotency-Key was seen before with the same body: the plan it made.
-    Replayed(PlanRecord),
-    /// The Idempotency-Key was seen before with another body; nothing was stored.
-    KeyReused,
-    /// The queue holds `capacity` plans already; nothing was stored.
-    QueueFull,
-}
-
-/// What [`Store::cancel`] did.
-#[derive(Debug, Clone)]
-pub enum Cancel {
-    /// The plan was queued or running and is now cancelled.
-    Cancelled(PlanRecord),
-    /// The plan had finished already and was left alone.
-    AlreadyFinished(PlanRecord),
-    /// No plan has that id.
-    NotFound,
-}
-
-/// A job a worker has leased.
-#[derive(Debug, Clone)]
-pub struct ClaimedJob {
-    /// The plan to solve.
-    pub plan_id: String,
-    /// 1 for the first claim, 2 after one requeue, …
-    pub attempt: u32,
-    /// The normalised request to solve.
-    pub request: PlanRequest,
-}
-
-/// How a claimed job ended, as the worker reports it.
-#[derive(Debug, Clone)]
-pub enum JobOutcome {
-    /// The engine returned a plan.
-    Succeeded(Box<PlanResult>),
-    /// The plan fails for good with this reason.
-    Failed(SolveError),
-    /// The attempt failed in a way worth another try; the text is kept as `last_error`.
-    Retry(String),
-}
-
-/// What [`Store::requeue_expired`] did.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct Recovered {
-    /// Jobs whose lease had expired and that are queued again.
-    pub requeued: u64,
-    /// Jobs whose lease had expired on their last allowed attempt; their plans failed.
-    pub failed: u64,
-}
-
-/// Plans per status, for metrics.
-#[derive(Debug, Clone, Default)]
-pub struct StatusCounts {
-    /// Count of each status, in [`PlanStatus::ALL`] order.
-    pub counts: Vec<(PlanStatus, u64)>,
-}
-
 /// The store the HTTP layer and the workers use.
 #[derive(Debug, Clone)]
 pub struct Store {
-    backend: Backend,
-}
-
-/// The databases this build can talk to; each variant owns its SQL.
-#[derive(Debug, Clone)]
-enum Backend {
-    Sqlite(sqlite::SqliteStore),
-    Postgres(postgres::PgStore),
+    db: dialect::Db,
+    /// The kinds of job this process serves: plans, and any registered with
+    /// [`Store::with_kind`].
+    kinds: kind::Kinds,
+    /// PostgreSQL's connection for `LISTEN`, apart from the pool, so that
+    /// notifications never take a connection from the requests and workers.
+    listen_pool: Option<sqlx::PgPool>,
 }
 
 /// Connections each backend's pool opens at most, unless told otherwise
@@ -398,16 +154,6 @@ pub const DEFAULT_MAX_CONNECTIONS: u32 = 8;
 /// notification was lost (PostgreSQL; a SQLite file has one process, which wakes its
 /// own workers).
 const SHARED_QUEUE_POLL: Duration = Duration::from_secs(2);
-
-/// Runs `$call` on whichever backend `$store` has.
-macro_rules! on_backend {
-    ($store:expr, $s:ident => $call:expr) => {
-        match &$store.backend {
-            Backend::Sqlite($s) => $call,
-            Backend::Postgres($s) => $call,
-        }
-    };
-}
 
 impl Store {
     /// Opens the database at `url` (a SQLite file is created if missing) with the
@@ -420,30 +166,58 @@ impl Store {
     /// and applies the migrations: `sqlite://FILE` or `postgres://…` (also
     /// `postgresql://…`).
     pub async fn connect_with(url: &str, max_connections: u32) -> Result<Store> {
-        let backend = if url.starts_with("sqlite:") {
-            Backend::Sqlite(sqlite::SqliteStore::connect(url, max_connections).await?)
+        if url.starts_with("sqlite:") {
+            Ok(Store {
+                db: sqlite::connect(url, max_connections).await?,
+                kinds: Store::default_kinds(),
+                listen_pool: None,
+            })
         } else if url.starts_with("postgres://") || url.starts_with("postgresql://") {
-            Backend::Postgres(postgres::PgStore::connect(url, max_connections).await?)
+            let (db, listen_pool) = postgres::connect(url, max_connections).await?;
+            Ok(Store {
+                db,
+                kinds: Store::default_kinds(),
+                listen_pool: Some(listen_pool),
+            })
         } else {
-            return Err(StoreError::UnsupportedUrl(url.to_string()));
-        };
-        Ok(Store { backend })
+            Err(StoreError::UnsupportedUrl(url.to_string()))
+        }
+    }
+
+    /// Plans, solved by the engine.
+    fn default_kinds() -> kind::Kinds {
+        kind::Kinds::default().with(Arc::new(PlanKind::engine()))
+    }
+
+    /// This store serving `kind` too, in place of any kind of the same name (plans
+    /// solved by another [`SolveFn`]: `PlanKind::new(solve)`).
+    pub fn with_kind(mut self, kind: Arc<dyn JobKind>) -> Store {
+        self.kinds = self.kinds.with(kind);
+        self
+    }
+
+    /// The plan kind this store serves.
+    fn plan_kind(&self) -> Result<Arc<dyn JobKind>> {
+        self.kinds
+            .get(PlanKind::NAME)
+            .cloned()
+            .ok_or_else(|| StoreError::Corrupt("no plan kind".into()))
     }
 
     /// The backend's name, for logs: `sqlite` or `postgres`.
     pub fn backend_name(&self) -> &'static str {
-        match &self.backend {
-            Backend::Sqlite(_) => "sqlite",
-            Backend::Postgres(_) => "postgres",
+        match &self.db {
+            dialect::Db::Sqlite(..) => "sqlite",
+            dialect::Db::Postgres(_) => "postgres",
         }
     }
 
     /// How long an idle worker sleeps before it looks at the queue without being woken:
     /// `None` when every enqueue wakes it (one process owns the database).
     pub fn poll_interval(&self) -> Option<Duration> {
-        match &self.backend {
-            Backend::Sqlite(_) => None,
-            Backend::Postgres(_) => Some(SHARED_QUEUE_POLL),
+        match &self.db {
+            dialect::Db::Sqlite(..) => None,
+            dialect::Db::Postgres(_) => Some(SHARED_QUEUE_POLL),
         }
     }
 
@@ -456,111 +230,196 @@ impl Store {
         finished: tokio::sync::broadcast::Sender<String>,
         shutdown: tokio::sync::watch::Receiver<bool>,
     ) {
-        if let Backend::Postgres(s) = &self.backend {
-            s.relay(wake, finished, shutdown).await;
+        if let Some(listen_pool) = &self.listen_pool {
+            postgres::relay(listen_pool, wake, finished, shutdown).await;
         }
     }
 
     /// Checks that the database answers.
     pub async fn ping(&self) -> Result<()> {
-        on_backend!(self, s => s.ping().await)
+        self.db.execute("SELECT 1", &[]).await.map(drop)
     }
 
     /// Stores a plan and its queued job in one transaction, unless the queue already
     /// holds `capacity` plans or the idempotency key says otherwise.
     pub async fn enqueue(&self, plan: NewPlan, capacity: u64) -> Result<Enqueued> {
-        on_backend!(self, s => s.enqueue(plan, capacity).await)
+        plans::enqueue(&self.db, &*self.plan_kind()?, plan, capacity).await
+    }
+
+    /// Stores a new subject of the kind called `kind` with `request` (the kind's own
+    /// type, for its [`JobKind::stored`]) and queues its job, in one transaction,
+    /// unless the queue already holds `capacity` jobs. Returns the subject's id, or
+    /// `None` when the queue was full or the kind stored nothing.
+    pub async fn submit(
+        &self,
+        kind: &str,
+        request: &Payload,
+        capacity: u64,
+    ) -> Result<Option<String>> {
+        let kind = self
+            .kinds
+            .get(kind)
+            .cloned()
+            .ok_or_else(|| StoreError::Corrupt(format!("no kind {kind:?}")))?;
+        let subject_id = uuid::Uuid::now_v7().to_string();
+        let mut tx = self.db.begin_enqueue().await?;
+        match queue::enqueue(&mut tx, &*kind, &subject_id, request, capacity).await? {
+            queue::Enqueue::Queued => {
+                tx.commit().await?;
+                Ok(Some(subject_id))
+            }
+            queue::Enqueue::Full | queue::Enqueue::Conflict => {
+                tx.rollback().await?;
+                Ok(None)
+            }
+        }
     }
 
     /// The plan with this id, with its result or error.
     pub async fn get(&self, id: &str) -> Result<Option<PlanRecord>> {
-        on_backend!(self, s => s.get(id).await)
+        plans::get(&self.db, id).await
     }
 
     /// A page of plans, newest first.
     pub async fn list(&self, query: &ListQuery) -> Result<Page> {
-        on_backend!(self, s => s.list(query).await)
+        plans::list(&self.db, query).await
     }
 
     /// The same page, each plan with its request and its result's figures, in one
     /// query (no schedule rows are read).
     pub async fn list_figures(&self, query: &ListQuery) -> Result<Page<ListedPlan>> {
-        on_backend!(self, s => s.list_figures(query).await)
+        plans::list_figures(&self.db, query).await
     }
 
     /// Cancels a queued or running plan. A running plan's worker loses its lease, so
     /// its result is discarded when it arrives.
     pub async fn cancel(&self, id: &str) -> Result<Cancel> {
-        on_backend!(self, s => s.cancel(id).await)
+        let found = queue::cancel(&self.db, &*self.plan_kind()?, id).await?;
+        if found == queue::Cancelled::NotFound {
+            return Ok(Cancel::NotFound);
+        }
+        let record = plans::get(&self.db, id)
+            .await?
+            .ok_or_else(|| StoreError::Corrupt(format!("plan {id} vanished")))?;
+        Ok(if found == queue::Cancelled::Now {
+            Cancel::Cancelled(record)
+        } else {
+            Cancel::AlreadyFinished(record)
+        })
     }
 
     /// Deletes a plan with its job, result and everything stored with it; false when
     /// there was no such plan. Its Idempotency-Key goes with it.
     pub async fn delete(&self, id: &str) -> Result<bool> {
-        on_backend!(self, s => s.delete(id).await)
+        plans::delete(&self.db, id).await
     }
 
-    /// Leases the oldest queued job to `owner` for `lease`, atomically.
+    /// Leases the oldest queued job of any kind this store serves to `owner` for
+    /// `lease`, atomically; its kind has marked its subject running and decoded its
+    /// request.
+    pub async fn claim_job(&self, owner: &str, lease: Duration) -> Result<Option<Claimed>> {
+        queue::claim(&self.db, &self.kinds, owner, lease).await
+    }
+
+    /// Extends `owner`'s lease on job `job_id`. False when the lease is lost (the
+    /// subject was cancelled or deleted, or the job was requeued).
+    pub async fn heartbeat_job(&self, job_id: &str, owner: &str, lease: Duration) -> Result<bool> {
+        queue::heartbeat(&self.db, job_id, owner, lease).await
+    }
+
+    /// Records how `owner`'s attempt at job `job_id` ended, in one transaction, only
+    /// if `owner` still holds the lease. False when the outcome was discarded.
+    pub async fn finish_job(&self, job_id: &str, owner: &str, outcome: &Outcome) -> Result<bool> {
+        queue::finish(&self.db, &self.kinds, job_id, owner, outcome).await
+    }
+
+    /// Leases the oldest queued plan job to `owner` for `lease` ([`Store::claim_job`]
+    /// restricted to plans, with the plan's request as its type).
     pub async fn claim(&self, owner: &str, lease: Duration) -> Result<Option<ClaimedJob>> {
-        on_backend!(self, s => s.claim(owner, lease).await)
+        let plans_only = kind::Kinds::default().with(self.plan_kind()?);
+        let Some(job) = queue::claim(&self.db, &plans_only, owner, lease).await? else {
+            return Ok(None);
+        };
+        let request = job
+            .request
+            .downcast::<PlanRequest>()
+            .map_err(|_| StoreError::Corrupt("a plan job without a plan request".into()))?;
+        Ok(Some(ClaimedJob {
+            plan_id: job.subject_id,
+            attempt: job.attempt,
+            request: *request,
+        }))
     }
 
-    /// Extends `owner`'s lease on the job of `plan_id`. False when the lease is lost
-    /// (the plan was cancelled, or the job was requeued).
+    /// Extends `owner`'s lease on the job of plan `plan_id` ([`Store::heartbeat_job`]).
     pub async fn heartbeat(&self, plan_id: &str, owner: &str, lease: Duration) -> Result<bool> {
-        on_backend!(self, s => s.heartbeat(plan_id, owner, lease).await)
+        match queue::job_of(&self.db, PlanKind::NAME, plan_id).await? {
+            Some(job_id) => self.heartbeat_job(&job_id, owner, lease).await,
+            None => Ok(false),
+        }
     }
 
-    /// Records how `owner`'s attempt at `plan_id` ended, in one transaction, only if
-    /// `owner` still holds the lease. False when the outcome was discarded.
+    /// Records how `owner`'s attempt at plan `plan_id` ended ([`Store::finish_job`]).
     pub async fn finish(&self, plan_id: &str, owner: &str, outcome: &JobOutcome) -> Result<bool> {
-        on_backend!(self, s => s.finish(plan_id, owner, outcome).await)
+        let Some(job_id) = queue::job_of(&self.db, PlanKind::NAME, plan_id).await? else {
+            return Ok(false);
+        };
+        let outcome = match outcome {
+            JobOutcome::Succeeded(result) => Outcome::Succeeded(Box::new((**result).clone())),
+            JobOutcome::Failed(err) => Outcome::Failed(err.clone()),
+            JobOutcome::Retry(reason) => Outcome::Retry(reason.clone()),
+        };
+        self.finish_job(&job_id, owner, &outcome).await
     }
 
     /// Puts jobs whose lease has expired back on the queue; a job that had its
-    /// `max_attempts`-th attempt fails its plan instead.
+    /// `max_attempts`-th attempt fails its subject instead.
     pub async fn requeue_expired(&self, max_attempts: u32) -> Result<Recovered> {
-        on_backend!(self, s => s.requeue_expired(max_attempts).await)
+        queue::requeue_expired(&self.db, &self.kinds, max_attempts).await
     }
 
     /// Deletes up to `batch` finished plans (succeeded, failed, cancelled) that finished
     /// before `before`, as DELETE does; returns their ids.
     pub async fn sweep(&self, before: DateTime<Utc>, batch: u32) -> Result<Vec<String>> {
-        on_backend!(self, s => s.sweep(before, batch).await)
+        plans::sweep(&self.db, before, batch).await
     }
 
     /// Forgets the Idempotency-Keys of plans created before `before`; returns how many.
     pub async fn forget_keys(&self, before: DateTime<Utc>) -> Result<u64> {
-        on_backend!(self, s => s.forget_keys(before).await)
+        plans::forget_keys(&self.db, before).await
     }
 
     /// Returns the space deleted rows took to the file system, where the backend can.
     pub async fn reclaim_space(&self) -> Result<()> {
-        on_backend!(self, s => s.reclaim_space().await)
+        self.db.reclaim_space().await
     }
 
     /// Claims up to `limit` pending deliveries that are due, for `lease` (a crash
     /// mid-attempt leaves them due again after it).
     pub async fn due_deliveries(&self, limit: u32, lease: Duration) -> Result<Vec<Delivery>> {
-        on_backend!(self, s => s.due_deliveries(limit, lease).await)
+        outbox::due_deliveries(&self.db, limit, lease).await
     }
 
     /// Records the outcome of an attempt of `plan_id`'s delivery.
     pub async fn delivery_attempted(&self, plan_id: &str, outcome: &DeliveryOutcome) -> Result<()> {
-        on_backend!(self, s => s.delivery_attempted(plan_id, outcome).await)
+        outbox::delivery_attempted(&self.db, plan_id, outcome).await
     }
 
     /// How many plans are in each status.
     pub async fn status_counts(&self) -> Result<StatusCounts> {
-        on_backend!(self, s => s.status_counts().await)
+        plans::status_counts(&self.db).await
     }
 }
 
-/// Current time in the text form the store keeps (sortable RFC 3339, microseconds, `Z`).
-fn now_text() -> String {
-    time_text(Utc::now())
+/// Now, at the microsecond precision both backends keep (SQLite's text and
+/// PostgreSQL's `TIMESTAMPTZ`), so that what a caller is told equals what it reads
+/// back.
+fn now() -> DateTime<Utc> {
+    let t = Utc::now();
+    DateTime::from_timestamp_micros(t.timestamp_micros()).unwrap_or(t)
 }
 
+/// A time in the text form the SQLite store keeps (sortable RFC 3339, microseconds, `Z`).
 fn time_text(t: DateTime<Utc>) -> String {
     t.format("%Y-%m-%dT%H:%M:%S%.6fZ").to_string()
 }

@@ -1,18 +1,18 @@
-//! What both backends share: reading plans, results and deliveries back from their
-//! rows, and writing a result's rows. The SQL of each backend stays in its own file;
-//! the columns, and what they mean, are the same on both (`migrations/*`).
+//! Reading plans, results and deliveries back from their rows, the same on both
+//! backends: the columns, and what they mean, are the same on both (`migrations/*`).
 
 use chrono::{DateTime, Utc};
-use sqlx::Row;
+use serde::de::DeserializeOwned;
+use serde::Serialize;
 
+use super::kind::JobKind;
 use super::{
-    Delivery, DeliveryStatus, JobOutcome, ListedPlan, NotifyState, Page, PlanRecord, PlanStatus,
-    PlanSummary, Result, StatusCounts, StoreError,
+    Delivery, DeliveryStatus, ListedPlan, NotifyState, Page, PlanRecord, PlanStatus, PlanSummary,
+    Result, StatusCounts, StoreError,
 };
 use crate::model::{
     Approximation, BaselineResult, Coefficients, Decisions, Estimate, ObjectiveBreakdown,
     PlanRequest, PlanResult, Savings, ScheduleEntry, SolveError, SolveErrorCode, SolverStats,
-    SolverStatus, StoppedBy,
 };
 
 /// Columns of `plans` (as `p`) and `jobs` (as `j`) that [`plan_record`] reads.
@@ -34,13 +34,9 @@ pub(super) const LIST_FIGURES: &str = "SELECT p.id, p.status, p.label, p.created
 /// Columns of `deliveries` that [`delivery`] reads.
 pub(super) const DELIVERY_COLUMNS: &str = "plan_id, event_id, url, body, attempts, created_ms";
 
-/// Schedule rows per INSERT statement: 15 parameters each stays well under both
-/// SQLite's limit of 32 766 bound parameters and PostgreSQL's of 65 535.
-pub(super) const SCHEDULE_ROWS_PER_INSERT: usize = 1_000;
-
 /// A row of either backend, read by column name. Times are the one column type the
 /// backends keep differently: RFC 3339 text on SQLite, `TIMESTAMPTZ` on PostgreSQL.
-pub(super) trait StoredRow: Row {
+pub trait StoredRow {
     /// A non-null text column.
     fn text(&self, col: &str) -> Result<String>;
     /// A nullable text column.
@@ -95,133 +91,12 @@ macro_rules! stored_row_accessors {
 }
 pub(super) use stored_row_accessors;
 
-/// Writes the rows of a succeeded plan's result (`plan_results`, `schedule_entries`,
-/// `estimates`) inside the transaction `$tx` of backend `$db`: one function body for
-/// both, with `QueryBuilder` writing each backend's placeholders.
-macro_rules! insert_result {
-    ($db:ty, $tx:expr, $plan_id:expr, $result:expr) => {{
-        let tx: &mut ::sqlx::Transaction<'static, $db> = $tx;
-        let plan_id: &str = $plan_id;
-        let r: &$crate::model::PlanResult = $result;
-        let s = &r.solver;
-        let charge_json = ::serde_json::to_string(&r.coefficients.charge_ah_per_soc)
-            .map_err(|e| $crate::store::StoreError::Corrupt(format!("charge coefficients: {e}")))?;
-        let mut insert = ::sqlx::QueryBuilder::<$db>::new(
-            "INSERT INTO plan_results (plan_id, solver_status, objective_ah, best_bound_ah, \
-                 mip_gap, build_ms, solve_ms, variables, binaries, constraints, target_soc, \
-                 speed_mps, c_rate, drive_time_rel_error, charge_time_rel_error, \
-                 product_rel_error, objective_rel_error, charge_rel_error, baseline_target_soc, \
-                 baseline_speed_mps, baseline_c_rate, baseline_adjusted, savings_objective_pct, \
-                 savings_fade_pct, savings_life_days, calendar_ah_per_h, calendar_ah_per_soc_h, \
-                 charge_ah_per_soc_json, c_rate_stress_per_c, delay_ah_per_h, total_ms, \
-                 polish_ms, polish_rounds, stopped_by) ",
-        );
-        insert.push_values([()], |mut row, ()| {
-            row.push_bind(plan_id)
-                .push_bind($crate::store::rows::solver_status_text(s.status))
-                .push_bind(s.objective_ah)
-                .push_bind(s.best_bound_ah)
-                .push_bind(s.mip_gap)
-                .push_bind(s.build_ms)
-                .push_bind(s.solve_ms)
-                .push_bind(s.variables as i64)
-                .push_bind(s.binaries as i64)
-                .push_bind(s.constraints as i64)
-                .push_bind(r.decisions.target_soc)
-                .push_bind(r.decisions.speed_mps)
-                .push_bind(r.decisions.c_rate)
-                .push_bind(r.approximation.drive_time_rel_error)
-                .push_bind(r.approximation.charge_time_rel_error)
-                .push_bind(r.approximation.product_rel_error)
-                .push_bind(r.approximation.objective_rel_error)
-                .push_bind(r.approximation.charge_rel_error)
-                .push_bind(r.baseline.target_soc)
-                .push_bind(r.baseline.speed_mps)
-                .push_bind(r.baseline.c_rate)
-                .push_bind(r.baseline.adjusted)
-                .push_bind(r.savings.objective_pct)
-                .push_bind(r.savings.fade_pct)
-                .push_bind(r.savings.life_days)
-                .push_bind(r.coefficients.calendar_ah_per_h)
-                .push_bind(r.coefficients.calendar_ah_per_soc_h)
-                .push_bind(charge_json.as_str())
-                .push_bind(r.coefficients.c_rate_stress_per_c)
-                .push_bind(r.coefficients.delay_ah_per_h)
-                .push_bind(s.total_ms)
-                .push_bind(s.polish_ms)
-                .push_bind(s.polish_rounds as i64)
-                .push_bind(s.stopped_by.as_str());
-        });
-        insert.build().execute(&mut **tx).await?;
-        for (series, schedule, estimate, objective) in [
-            ("plan", &r.schedule, &r.estimate, &r.objective),
-            (
-                "baseline",
-                &r.baseline.schedule,
-                &r.baseline.estimate,
-                &r.baseline.objective,
-            ),
-        ] {
-            // Multi-row INSERTs: a 10 000-group plan writes 20 000 rows inside the
-            // transaction, and one statement per row made that the slowest part of a job.
-            let rows: Vec<_> = schedule.iter().enumerate().collect();
-            for chunk in rows.chunks($crate::store::rows::SCHEDULE_ROWS_PER_INSERT) {
-                let mut insert = ::sqlx::QueryBuilder::<$db>::new(
-                    "INSERT INTO schedule_entries (plan_id, series, position, group_id, \
-                         release_s, start_s, delay_s, drive_s, charge_s, idle_s, speed_mps, \
-                         c_rate, soc_start, soc_after_tasks, soc_after_charge) ",
-                );
-                insert.push_values(chunk, |mut row, (position, e)| {
-                    row.push_bind(plan_id)
-                        .push_bind(series)
-                        .push_bind(*position as i64)
-                        .push_bind(e.id.as_str())
-                        .push_bind(e.release_s)
-                        .push_bind(e.start_s)
-                        .push_bind(e.delay_s)
-                        .push_bind(e.drive_s)
-                        .push_bind(e.charge_s)
-                        .push_bind(e.idle_s)
-                        .push_bind(e.speed_mps)
-                        .push_bind(e.c_rate)
-                        .push_bind(e.soc_start)
-                        .push_bind(e.soc_after_tasks)
-                        .push_bind(e.soc_after_charge);
-                });
-                insert.build().execute(&mut **tx).await?;
-            }
-            let mut insert = ::sqlx::QueryBuilder::<$db>::new(
-                "INSERT INTO estimates (plan_id, series, cycle_fade_ah, calendar_fade_ah, \
-                     total_fade_ah, total_fade_pct, total_delay_s, projected_life_days, \
-                     objective_charge_ah, objective_calendar_ah, objective_delay_ah, \
-                     objective_total_ah) ",
-            );
-            insert.push_values([()], |mut row, ()| {
-                row.push_bind(plan_id)
-                    .push_bind(series)
-                    .push_bind(estimate.cycle_fade_ah)
-                    .push_bind(estimate.calendar_fade_ah)
-                    .push_bind(estimate.total_fade_ah)
-                    .push_bind(estimate.total_fade_pct)
-                    .push_bind(estimate.total_delay_s)
-                    .push_bind(estimate.projected_life_days)
-                    .push_bind(objective.charge_ah)
-                    .push_bind(objective.calendar_ah)
-                    .push_bind(objective.delay_ah)
-                    .push_bind(objective.total_ah);
-            });
-            insert.build().execute(&mut **tx).await?;
-        }
-    }};
-}
-pub(super) use insert_result;
-
 /// A plan from [`PLAN_COLUMNS`], without its result and notify state.
 pub(super) fn plan_record(row: &impl StoredRow) -> Result<PlanRecord> {
     let s = summary(row)?;
     let error = match row.opt_text("error_code")? {
         Some(code) => Some(SolveError {
-            code: parse_error_code(&code)?,
+            code: from_name(&code, "error code")?,
             detail: row.opt_text("error_detail")?.unwrap_or_default(),
         }),
         None => None,
@@ -325,12 +200,7 @@ pub(super) fn notify_state(url: String, row: Option<&impl StoredRow>) -> Result<
             delivered_at: None,
         });
     };
-    let status = match row.text("status")?.as_str() {
-        "pending" => DeliveryStatus::Pending,
-        "delivered" => DeliveryStatus::Delivered,
-        "failed" => DeliveryStatus::Failed,
-        other => return Err(StoreError::Corrupt(format!("delivery status {other:?}"))),
-    };
+    let status = from_name(&row.text("status")?, "delivery status")?;
     Ok(NotifyState {
         url,
         status,
@@ -351,22 +221,26 @@ pub(super) fn fresh_notify(request: &PlanRequest) -> Option<NotifyState> {
     })
 }
 
-/// The webhook event of a plan that just became final, as the outbox stores it.
+/// The webhook event of a subject that just became final, as the outbox stores it:
+/// its type and link as its kind names them.
 pub(super) fn event_body(
-    plan_id: &str,
+    kind: &dyn JobKind,
+    subject_id: &str,
     status: PlanStatus,
     finished_at: &str,
     summary: serde_json::Value,
 ) -> String {
-    serde_json::json!({
-        "type": format!("plan.{}", status.as_str()),
-        "plan_id": plan_id,
-        "status": status.as_str(),
-        "finished_at": finished_at,
-        "summary": summary,
-        "links": {"plan": format!("/plans/{plan_id}")},
-    })
-    .to_string()
+    let name = kind.name();
+    let mut links = serde_json::Map::new();
+    links.insert(name.to_string(), kind.link(subject_id).into());
+    let mut body = serde_json::Map::new();
+    body.insert("type".into(), kind.event_type(status).into());
+    body.insert(format!("{name}_id"), subject_id.into());
+    body.insert("status".into(), status.as_str().into());
+    body.insert("finished_at".into(), finished_at.into());
+    body.insert("summary".into(), summary);
+    body.insert("links".into(), links.into());
+    serde_json::Value::Object(body).to_string()
 }
 
 /// The event summary of a succeeded plan.
@@ -444,7 +318,7 @@ pub(super) fn assemble_result<R: StoredRow>(
     let charge_json = r.text("charge_ah_per_soc_json")?;
     Ok(PlanResult {
         solver: SolverStats {
-            status: parse_solver_status(&r.text("solver_status")?)?,
+            status: from_name(&r.text("solver_status")?, "solver status")?,
             objective_ah: r.real("objective_ah")?,
             best_bound_ah: r.real("best_bound_ah")?,
             mip_gap: r.real("mip_gap")?,
@@ -453,11 +327,7 @@ pub(super) fn assemble_result<R: StoredRow>(
             total_ms: r.real("total_ms")?,
             polish_ms: r.real("polish_ms")?,
             polish_rounds: r.count("polish_rounds")?,
-            stopped_by: {
-                let name = r.text("stopped_by")?;
-                StoppedBy::parse(&name)
-                    .ok_or_else(|| StoreError::Corrupt(format!("stopped_by {name:?}")))?
-            },
+            stopped_by: from_name(&r.text("stopped_by")?, "stopped_by")?,
             variables: r.count("variables")?,
             binaries: r.count("binaries")?,
             constraints: r.count("constraints")?,
@@ -502,16 +372,6 @@ pub(super) fn assemble_result<R: StoredRow>(
     })
 }
 
-/// The job's next state and its `last_error` once an attempt ended with `outcome`:
-/// queued again for a retry, done otherwise.
-pub(super) fn job_after(outcome: &JobOutcome) -> (&'static str, Option<&str>) {
-    match outcome {
-        JobOutcome::Retry(reason) => ("queued", Some(reason.as_str())),
-        JobOutcome::Failed(err) => ("done", Some(err.detail.as_str())),
-        JobOutcome::Succeeded(_) => ("done", None),
-    }
-}
-
 /// The request the worker solves, as stored.
 pub(super) fn request_json(request: &PlanRequest) -> Result<String> {
     serde_json::to_string(request)
@@ -520,7 +380,7 @@ pub(super) fn request_json(request: &PlanRequest) -> Result<String> {
 
 /// Parses a stored status.
 pub(super) fn parse_status(s: &str) -> Result<PlanStatus> {
-    PlanStatus::parse(s).ok_or_else(|| StoreError::Corrupt(format!("status {s:?}")))
+    from_name(s, "status")
 }
 
 /// Parses a stored request.
@@ -528,39 +388,23 @@ pub(super) fn parse_request(json: &str) -> Result<PlanRequest> {
     serde_json::from_str(json).map_err(|e| StoreError::Corrupt(format!("stored request: {e}")))
 }
 
-/// The stored name of a solver status.
-pub(super) fn solver_status_text(status: SolverStatus) -> &'static str {
-    match status {
-        SolverStatus::Optimal => "optimal",
-        SolverStatus::TimeLimit => "time_limit",
+/// The name a unit variant is stored as: the one serde gives it (its `rename_all`),
+/// which is also its JSON name, so the database, the API and the docs agree.
+pub(super) fn name_of<T: Serialize>(value: &T) -> Result<String> {
+    match serde_json::to_value(value) {
+        Ok(serde_json::Value::String(name)) => Ok(name),
+        _ => Err(StoreError::Corrupt(format!(
+            "{} has no name",
+            std::any::type_name::<T>()
+        ))),
     }
 }
 
-fn parse_solver_status(s: &str) -> Result<SolverStatus> {
-    [SolverStatus::Optimal, SolverStatus::TimeLimit]
-        .into_iter()
-        .find(|st| solver_status_text(*st) == s)
-        .ok_or_else(|| StoreError::Corrupt(format!("solver status {s:?}")))
-}
-
-/// The stored name of an error code.
-pub(super) fn error_code_text(code: SolveErrorCode) -> &'static str {
-    match code {
-        SolveErrorCode::Infeasible => "infeasible",
-        SolveErrorCode::NoSolutionInTimeLimit => "no_solution_in_time_limit",
-        SolveErrorCode::SolverError => "solver_error",
-    }
-}
-
-fn parse_error_code(s: &str) -> Result<SolveErrorCode> {
-    [
-        SolveErrorCode::Infeasible,
-        SolveErrorCode::NoSolutionInTimeLimit,
-        SolveErrorCode::SolverError,
-    ]
-    .into_iter()
-    .find(|c| error_code_text(*c) == s)
-    .ok_or_else(|| StoreError::Corrupt(format!("error code {s:?}")))
+/// The unit variant stored as `name` ([`name_of`]); `what` names the column for the
+/// error.
+pub(super) fn from_name<T: DeserializeOwned>(name: &str, what: &str) -> Result<T> {
+    serde_json::from_value(serde_json::Value::String(name.to_string()))
+        .map_err(|_| StoreError::Corrupt(format!("{what} {name:?}")))
 }
 
 /// Why the plan of a job whose worker died `max_attempts` times fails.

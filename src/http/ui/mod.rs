@@ -17,6 +17,7 @@
 //! The pages are not in the OpenAPI document: it describes the machine interface,
 //! and these are its view for people (docs/api.md, "Pages for people").
 
+mod result_view;
 pub mod view;
 
 use std::sync::Arc;
@@ -196,11 +197,7 @@ fn api_error_page(error: ApiError) -> Response {
     let problem = error.problem();
     let detail = problem.detail.unwrap_or(problem.title);
     let mut response = error_page(error.status(), &detail);
-    if let ApiError::QueueFull { retry_after_s } = error {
-        response
-            .headers_mut()
-            .insert(header::RETRY_AFTER, HeaderValue::from(retry_after_s));
-    }
+    error.set_retry_after(&mut response);
     response
 }
 

@@ -4,9 +4,11 @@
 
 use askama::Template;
 
+use super::result_view::fact;
+pub use super::result_view::{CompareRow, Fact, ResultView, Stat, SCHEDULE_HEADERS};
 use super::REFRESH_S;
 use crate::http::plans::Plan;
-use crate::model::{DecisionMode, FieldError, PlanResult, ScheduleEntry};
+use crate::model::{DecisionMode, FieldError};
 use crate::store::{ListedPlan, PlanStatus};
 
 /// A number with `digits` significant digits, without an exponent for the sizes a
@@ -40,7 +42,7 @@ pub fn grouped(x: f64) -> String {
 }
 
 /// A signed figure: `+2 189`, `−12`, `0`.
-fn signed(x: f64, text: String) -> String {
+pub(super) fn signed(x: f64, text: String) -> String {
     if x > 0.0 && text != "0" {
         format!("+{text}")
     } else {
@@ -69,7 +71,7 @@ fn name(value: impl serde::Serialize) -> String {
 }
 
 /// That name as words: `time limit`.
-fn words(value: impl serde::Serialize) -> String {
+pub(super) fn words(value: impl serde::Serialize) -> String {
     name(value).replace('_', " ")
 }
 
@@ -229,353 +231,6 @@ impl ListPage {
             next,
             paged,
         }
-    }
-}
-
-/// A figure of the summary: a name, a value, and a line under it.
-#[derive(Debug, Clone)]
-pub struct Stat {
-    /// The element id, for tests and for links.
-    pub id: &'static str,
-    /// What it is.
-    pub name: &'static str,
-    /// The value with its unit.
-    pub value: String,
-    /// A short comparison or explanation.
-    pub note: String,
-    /// CSS class: `good` for a saving, empty otherwise.
-    pub tone: &'static str,
-}
-
-/// A row of the plan-against-baseline table.
-#[derive(Debug, Clone)]
-pub struct CompareRow {
-    /// What the row measures, with its unit.
-    pub name: String,
-    /// True for a sub-row (a term of the row above).
-    pub part: bool,
-    /// The plan's figure.
-    pub plan: String,
-    /// The baseline's figure.
-    pub baseline: String,
-    /// The saving, when the row has one.
-    pub saving: String,
-}
-
-/// A name and a value of the solver statistics, the approximation errors or the
-/// delivery.
-#[derive(Debug, Clone)]
-pub struct Fact {
-    /// What it is, with its unit.
-    pub name: &'static str,
-    /// Its value.
-    pub value: String,
-}
-
-fn fact(name: &'static str, value: String) -> Fact {
-    Fact { name, value }
-}
-
-/// The headers of the schedule table: every column of `schedule`, with its unit.
-pub const SCHEDULE_HEADERS: [&str; 12] = [
-    "group",
-    "release (s)",
-    "start (s)",
-    "delay (s)",
-    "drive (s)",
-    "charge (s)",
-    "idle (s)",
-    "speed (m/s)",
-    "C-rate (1/h)",
-    "SOC at start",
-    "SOC after tasks",
-    "SOC after charge",
-];
-
-/// The cells of one schedule row, in the order of [`SCHEDULE_HEADERS`].
-fn schedule_row(e: &ScheduleEntry) -> Vec<String> {
-    vec![
-        e.id.clone(),
-        grouped(e.release_s),
-        grouped(e.start_s),
-        grouped(e.delay_s),
-        grouped(e.drive_s),
-        grouped(e.charge_s),
-        grouped(e.idle_s),
-        format!("{:.3}", e.speed_mps),
-        e.c_rate.map_or_else(|| "—".into(), |c| format!("{c:.2}")),
-        format!("{:.3}", e.soc_start),
-        format!("{:.3}", e.soc_after_tasks),
-        format!("{:.3}", e.soc_after_charge),
-    ]
-}
-
-/// What a succeeded plan shows.
-#[derive(Debug, Clone)]
-pub struct ResultView {
-    /// The verdict in one sentence.
-    pub verdict: String,
-    /// The headline figures.
-    pub stats: Vec<Stat>,
-    /// Plan against baseline.
-    pub compare: Vec<CompareRow>,
-    /// The SOC chart (SVG markup drawn by `crate::svg`, every text in it escaped).
-    pub chart: String,
-    /// The plan's schedule.
-    pub schedule: Vec<Vec<String>>,
-    /// The baseline's schedule.
-    pub baseline_schedule: Vec<Vec<String>>,
-    /// True when the baseline's target was raised or lowered to be feasible.
-    pub baseline_adjusted: bool,
-    /// Solver statistics.
-    pub solver: Vec<Fact>,
-    /// Approximation errors.
-    pub approximation: Vec<Fact>,
-}
-
-/// The range of a per-group figure, `0.45–0.62`, or its single value.
-fn range(values: impl Iterator<Item = f64>, digits: usize) -> String {
-    let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
-        (lo.min(v), hi.max(v))
-    });
-    if !lo.is_finite() {
-        return "—".into();
-    }
-    let (lo, hi) = (format!("{lo:.digits$}"), format!("{hi:.digits$}"));
-    if lo == hi {
-        lo
-    } else {
-        format!("{lo}–{hi}")
-    }
-}
-
-impl ResultView {
-    fn new(plan: &Plan, result: &PlanResult) -> Result<ResultView, String> {
-        let base = &result.baseline;
-        let est = &result.estimate;
-        let saving = &result.savings;
-        let charging = || result.schedule.iter().filter(|e| e.charge_s > 0.0);
-        // The decisions, each one value in paper mode, or the range over the groups
-        // (over the groups that charge, for the target and the C-rate) per group.
-        let (target, speed, c_rate) = match (
-            result.decisions.target_soc,
-            result.decisions.speed_mps,
-            result.decisions.c_rate,
-        ) {
-            (Some(s), Some(v), Some(c)) => {
-                (format!("{s:.2}"), format!("{v:.2}"), format!("{c:.2}"))
-            }
-            _ => (
-                range(charging().map(|e| e.soc_after_charge), 2),
-                range(result.schedule.iter().map(|e| e.speed_mps), 2),
-                range(charging().filter_map(|e| e.c_rate), 2),
-            ),
-        };
-        let per_group = result.decisions.target_soc.is_none();
-        let verdict = format!(
-            "This plan {} {} % of the battery fade of the baseline, and the battery is projected to last {} days {} ({} against {} days).",
-            if saving.fade_pct >= 0.0 { "saves" } else { "costs" },
-            sig(saving.fade_pct.abs(), 3),
-            grouped(saving.life_days.abs()),
-            if saving.life_days >= 0.0 { "longer" } else { "shorter" },
-            grouped(est.projected_life_days),
-            grouped(base.estimate.projected_life_days),
-        );
-        let tone = |x: f64| if x > 0.0 { "good" } else { "" };
-        let baseline_note = |text: String| {
-            if per_group {
-                format!("per group · baseline {text}")
-            } else {
-                format!("baseline {text}")
-            }
-        };
-        let stats = vec![
-            Stat {
-                id: "target-soc",
-                name: "Target SOC",
-                value: target.clone(),
-                note: baseline_note(format!("{:.2}", base.target_soc)),
-                tone: "",
-            },
-            Stat {
-                id: "speed",
-                name: "Speed",
-                value: format!("{speed} m/s"),
-                note: baseline_note(format!("{:.2} m/s", base.speed_mps)),
-                tone: "",
-            },
-            Stat {
-                id: "c-rate",
-                name: "Charge C-rate",
-                value: format!("{c_rate} C"),
-                note: baseline_note(format!("{:.2} C", base.c_rate)),
-                tone: "",
-            },
-            Stat {
-                id: "fade-saving",
-                name: "Fade saving",
-                value: format!("{} %", sig(saving.fade_pct, 3)),
-                note: format!("objective {} %", sig(saving.objective_pct, 3)),
-                tone: tone(saving.fade_pct),
-            },
-            Stat {
-                id: "life",
-                name: "Projected life",
-                value: format!("{} days", grouped(est.projected_life_days)),
-                note: format!(
-                    "{} days against the baseline",
-                    signed(saving.life_days, grouped(saving.life_days))
-                ),
-                tone: tone(saving.life_days),
-            },
-        ];
-        let per_group_suffix = if per_group { " (per group)" } else { "" };
-        let ah = |x: f64| sig(x, 4);
-        let row =
-            |name: &str, part: bool, plan: String, baseline: String, saving: String| CompareRow {
-                name: name.to_string(),
-                part,
-                plan,
-                baseline,
-                saving,
-            };
-        let compare = vec![
-            row(
-                "Target SOC (fraction)",
-                false,
-                format!("{target}{per_group_suffix}"),
-                format!(
-                    "{:.2}{}",
-                    base.target_soc,
-                    if base.adjusted { " (adjusted)" } else { "" }
-                ),
-                String::new(),
-            ),
-            row(
-                "Speed (m/s)",
-                false,
-                format!("{speed}{per_group_suffix}"),
-                format!("{:.2}", base.speed_mps),
-                String::new(),
-            ),
-            row(
-                "C-rate (1/h)",
-                false,
-                format!("{c_rate}{per_group_suffix}"),
-                format!("{:.2}", base.c_rate),
-                String::new(),
-            ),
-            row(
-                "Exact objective (Ah)",
-                false,
-                ah(result.objective.total_ah),
-                ah(base.objective.total_ah),
-                format!("{} %", sig(saving.objective_pct, 3)),
-            ),
-            row(
-                "charge term (Ah)",
-                true,
-                ah(result.objective.charge_ah),
-                ah(base.objective.charge_ah),
-                String::new(),
-            ),
-            row(
-                "calendar term (Ah)",
-                true,
-                ah(result.objective.calendar_ah),
-                ah(base.objective.calendar_ah),
-                String::new(),
-            ),
-            row(
-                "delay term (Ah)",
-                true,
-                ah(result.objective.delay_ah),
-                ah(base.objective.delay_ah),
-                String::new(),
-            ),
-            row(
-                "Estimated fade (Ah)",
-                false,
-                ah(est.total_fade_ah),
-                ah(base.estimate.total_fade_ah),
-                format!("{} %", sig(saving.fade_pct, 3)),
-            ),
-            row(
-                "cycling (Ah)",
-                true,
-                ah(est.cycle_fade_ah),
-                ah(base.estimate.cycle_fade_ah),
-                String::new(),
-            ),
-            row(
-                "calendar (Ah)",
-                true,
-                ah(est.calendar_fade_ah),
-                ah(base.estimate.calendar_fade_ah),
-                String::new(),
-            ),
-            row(
-                "of capacity (%)",
-                true,
-                sig(est.total_fade_pct, 4),
-                sig(base.estimate.total_fade_pct, 4),
-                String::new(),
-            ),
-            row(
-                "Projected life (days)",
-                false,
-                grouped(est.projected_life_days),
-                grouped(base.estimate.projected_life_days),
-                format!("{} d", signed(saving.life_days, grouped(saving.life_days))),
-            ),
-            row(
-                "Total delay (s)",
-                false,
-                grouped(est.total_delay_s),
-                grouped(base.estimate.total_delay_s),
-                String::new(),
-            ),
-        ];
-        let s = &result.solver;
-        let solver = vec![
-            fact("status", words(s.status)),
-            fact("stopped by", s.stopped_by.as_str().replace('_', " ")),
-            fact("MILP objective (Ah)", sig(s.objective_ah, 6)),
-            fact("best bound (Ah)", sig(s.best_bound_ah, 6)),
-            fact("MIP gap", rel_error(s.mip_gap)),
-            fact("build (ms)", sig(s.build_ms, 3)),
-            fact("HiGHS solve (ms)", sig(s.solve_ms, 3)),
-            fact("polish (ms)", sig(s.polish_ms, 3)),
-            fact("total (ms)", sig(s.total_ms, 3)),
-            fact("polish rounds", s.polish_rounds.to_string()),
-            fact("variables", s.variables.to_string()),
-            fact("binaries", s.binaries.to_string()),
-            fact("constraints", s.constraints.to_string()),
-        ];
-        let a = &result.approximation;
-        let approximation = vec![
-            fact("drive time", rel_error(a.drive_time_rel_error)),
-            fact("charge time", rel_error(a.charge_time_rel_error)),
-            fact("charge term", rel_error(a.charge_rel_error)),
-            fact("SOC × time products", rel_error(a.product_rel_error)),
-            fact("objective", rel_error(a.objective_rel_error)),
-        ];
-        let chart = crate::svg::soc_chart(
-            result,
-            plan.request.vehicle.reserve_soc,
-            plan.label.as_deref().unwrap_or(&plan.id),
-        )?;
-        Ok(ResultView {
-            verdict,
-            stats,
-            compare,
-            chart,
-            schedule: result.schedule.iter().map(schedule_row).collect(),
-            baseline_schedule: base.schedule.iter().map(schedule_row).collect(),
-            baseline_adjusted: base.adjusted,
-            solver,
-            approximation,
-        })
     }
 }
 
@@ -742,6 +397,7 @@ pub struct ErrorPage {
 
 #[cfg(test)]
 mod tests {
+    use super::super::result_view::range;
     use super::*;
 
     #[test]

@@ -14,7 +14,8 @@
 
 use good_lp::Expression;
 
-use super::variables::{Bounds, Builder, Core};
+use super::builder::Builder;
+use super::variables::{Bounds, Core};
 use crate::model::degradation::Physics;
 use crate::model::lp::perspective_cuts;
 use crate::model::simulate::Simulation;

@@ -13,10 +13,11 @@
 //! an incumbent, even when a tiny time limit stops it early. The HiGHS model is taken out
 //! of good_lp (`into_inner`) to read a truthful status, gap and dual bound.
 
+mod builder;
 mod calendar;
 mod charge;
 mod rectangle;
-mod solve;
+mod search;
 mod variables;
 
 use std::time::Instant;
@@ -33,7 +34,7 @@ use super::lp::tangent_points;
 use super::polish::{polish, Count, Moves, Stop};
 use super::simulate::{simulate, GroupDecision};
 use super::types::{DecisionMode, PlanRequest, SolveError, SolveErrorCode, SolverStats};
-use variables::Builder;
+use builder::Builder;
 
 /// The objective is passed to HiGHS in mAh, so that its absolute tolerances
 /// (1e-6) do not end the search early on objectives of a few Ah (docs/model.md §4).
@@ -123,6 +124,42 @@ pub struct MilpOutcome {
     pub polish_cut_short: bool,
 }
 
+/// The warm start polished within [`WARM_POLISH_SHARE`] of the budget (per-group
+/// mode), and what polishing took: ms, rounds, and whether it was cut short.
+fn polished_warm_start(
+    req: &PlanRequest,
+    phys: &Physics,
+    budget: &Budget,
+    b: &variables::Bounds,
+    start_decisions: Vec<GroupDecision>,
+) -> (Vec<GroupDecision>, (f64, usize, bool)) {
+    // The polished warm start is the charge term's reference plan and a far better
+    // incumbent than the plain one (2 × 4, N = 10 whole_horizon: 1.2 s → 0.2 s).
+    let polishing = Instant::now();
+    let polished = polish(
+        req,
+        phys,
+        &b.soc_lo,
+        start_decisions,
+        Stop {
+            at: budget.share_from_now(WARM_POLISH_SHARE),
+            budget,
+        },
+        // The warm start seeds the MILP, whose charge term is the per-event surrogate:
+        // it is polished on that surrogate, without the exact moves (kept for the plan
+        // the MILP returns). Polished on the rainflow count instead, it made HiGHS's
+        // branch and bound slower (paper-5 per-group 2 × 4: 167 → 252 ms).
+        Moves::Off,
+        Count::PerEvent,
+    );
+    let took = (
+        polishing.elapsed().as_secs_f64() * 1e3,
+        polished.rounds,
+        polished.cut_short,
+    );
+    (polished.decisions, took)
+}
+
 /// Builds and solves the MILP of docs/model.md §4 for a normalised request, within `budget`:
 /// polishing the warm start may use [`WARM_POLISH_SHARE`] of it, HiGHS what is left
 /// less the share kept for polishing its plan ([`HIGHS_SHARE`], per-group mode) and
@@ -151,31 +188,8 @@ pub fn solve_milp(
     let mut reference = None;
     let mut warm_polish = (0.0, 0, false);
     if opts.polish && per_group {
-        // The polished warm start is the charge term's reference plan and a far better
-        // incumbent than the plain one (2 × 4, N = 10 whole_horizon: 1.2 s → 0.2 s).
-        let polishing = Instant::now();
-        let polished = polish(
-            req,
-            phys,
-            &b.soc_lo,
-            start_decisions,
-            Stop {
-                at: budget.share_from_now(WARM_POLISH_SHARE),
-                budget,
-            },
-            // The warm start seeds the MILP, whose charge term is the per-event surrogate:
-            // it is polished on that surrogate, without the exact moves (kept for the plan
-            // the MILP returns). Polished on the rainflow count instead, it made HiGHS's
-            // branch and bound slower (paper-5 per-group 2 × 4: 167 → 252 ms).
-            Moves::Off,
-            Count::PerEvent,
-        );
-        warm_polish = (
-            polishing.elapsed().as_secs_f64() * 1e3,
-            polished.rounds,
-            polished.cut_short,
-        );
-        start_decisions = polished.decisions;
+        let (polished, took) = polished_warm_start(req, phys, budget, &b, start_decisions);
+        (start_decisions, warm_polish) = (polished, took);
         reference = Some(start_decisions.clone());
     }
     let st = simulate(req, phys, start_soc, &start_decisions);
@@ -231,9 +245,9 @@ pub fn solve_milp(
     } else {
         budget.work_deadline()
     };
-    let mut out = solve::solve(
+    let mut out = search::run_highs(
         m,
-        solve::Assembled {
+        search::Assembled {
             req,
             phys,
             bounds: &b,

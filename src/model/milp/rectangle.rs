@@ -4,33 +4,9 @@
 
 use good_lp::Expression;
 
-use super::variables::Builder;
+pub use super::builder::RectangleForm;
+use super::builder::{Builder, Product};
 use crate::model::lp::degenerate;
-
-/// How the choice of rectangle (cell) is written (docs/model.md §4, correction 4).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum RectangleForm {
-    /// Disaggregated (convex-hull) form: one copy of S̄ and X per cell, bounded by the
-    /// cell's binary times the cell's bounds. Membership is built in.
-    #[default]
-    ConvexHull,
-    /// Big-M per cell with the smallest valid M. `membership: false` drops the
-    /// cell-membership constraints, as the paper does; only tests use that, to show
-    /// why they are needed.
-    BigM {
-        /// Whether S̄ and X are forced into the chosen cell.
-        membership: bool,
-    },
-}
-
-/// One bilinear product w ≈ s·x, kept to measure its error after the solve.
-pub(super) struct Product {
-    pub(super) w: Expression,
-    pub(super) s: Expression,
-    pub(super) x: Expression,
-    /// Largest |w − s·x| over the box: (ΔS/2)(Δτ/2) of a cell, 0 when exact.
-    pub(super) max_error: f64,
-}
 
 /// Grid points lo = g_1 < … < g_{n+1} = hi (docs/model.md §4, correction 1).
 pub(crate) fn grid(lo: f64, hi: f64, n: usize) -> Vec<f64> {

@@ -2,46 +2,12 @@
 //! times, delay and idle with the exact balance, the warm start that fills every column,
 //! and the dominance bounds.
 
-use good_lp::{variable, Constraint, Expression, ProblemVariables, Variable};
+use good_lp::{Expression, Variable};
 
-use super::rectangle::{Product, RectangleForm};
+use super::builder::Builder;
 use crate::model::degradation::Physics;
 use crate::model::simulate::{GroupDecision, Simulation};
 use crate::model::types::{DecisionMode, PlanRequest};
-
-/// Collects columns (with bounds and warm-start values), rows and products.
-pub(super) struct Builder {
-    pub(super) vars: ProblemVariables,
-    pub(super) start: Vec<f64>,
-    pub(super) binaries: u64,
-    pub(super) rows: Vec<Constraint>,
-    pub(super) products: Vec<Product>,
-    pub(super) form: RectangleForm,
-    pub(super) zero_edge: bool,
-    pub(super) soc_intervals: usize,
-    pub(super) time_intervals: usize,
-}
-
-impl Builder {
-    /// A continuous column in [lo, hi] with its warm-start value.
-    pub(super) fn var(&mut self, lo: f64, hi: f64, start: f64) -> Variable {
-        let hi = hi.max(lo);
-        self.start.push(start.clamp(lo, hi));
-        self.vars.add(variable().min(lo).max(hi))
-    }
-
-    /// A binary column with its warm-start value.
-    pub(super) fn binary(&mut self, on: bool) -> Variable {
-        self.binaries += 1;
-        self.start.push(if on { 1.0 } else { 0.0 });
-        self.vars.add(variable().binary())
-    }
-
-    /// A row.
-    pub(super) fn row(&mut self, c: Constraint) {
-        self.rows.push(c);
-    }
-}
 
 /// Static bounds of the model, derived from the variable bounds (docs/model.md §4).
 pub(super) struct Bounds {

@@ -1,0 +1,314 @@
+//! The plain data the store takes and gives: plans' statuses, records, summaries and
+//! pages, deliveries, and what each store operation did.
+
+use std::sync::LazyLock;
+
+use chrono::{DateTime, Utc};
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+
+use crate::model::{PlanRequest, PlanResult, SolveError};
+
+/// Life cycle of a plan (docs/api.md).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum PlanStatus {
+    /// Accepted and waiting for a worker.
+    Queued,
+    /// A worker is solving it.
+    Running,
+    /// Solved; the result is there.
+    Succeeded,
+    /// No plan: infeasible, no solution in the time limit, or a solver failure.
+    Failed,
+    /// Cancelled by a client before it finished.
+    Cancelled,
+}
+
+impl PlanStatus {
+    /// Every status, in life-cycle order (metrics report each one).
+    pub const ALL: [PlanStatus; 5] = [
+        PlanStatus::Queued,
+        PlanStatus::Running,
+        PlanStatus::Succeeded,
+        PlanStatus::Failed,
+        PlanStatus::Cancelled,
+    ];
+
+    /// The name used in JSON, in the database and in metric labels: serde's, so that
+    /// the one `rename_all` above names it everywhere.
+    pub fn as_str(self) -> &'static str {
+        static NAMES: LazyLock<[String; 5]> =
+            LazyLock::new(|| PlanStatus::ALL.map(|s| serde_name(&s)));
+        // The discriminant is the position in `ALL`, which lists the variants in order.
+        NAMES.get(self as usize).map_or("", String::as_str)
+    }
+
+    /// Parses [`PlanStatus::as_str`] back.
+    pub fn parse(s: &str) -> Option<PlanStatus> {
+        serde_json::from_value(serde_json::Value::String(s.to_string())).ok()
+    }
+
+    /// True once the plan can change no more.
+    pub fn is_final(self) -> bool {
+        matches!(
+            self,
+            PlanStatus::Succeeded | PlanStatus::Failed | PlanStatus::Cancelled
+        )
+    }
+}
+
+/// A validated, normalised request to be stored with its queued job.
+#[derive(Debug, Clone)]
+pub struct NewPlan {
+    /// The request with every default filled in; this is what the worker solves.
+    pub request: PlanRequest,
+    /// The client's Idempotency-Key header, when it sent one.
+    pub idempotency_key: Option<String>,
+    /// Hex SHA-256 of the body as received, to tell a replay from a reused key.
+    pub body_sha256: String,
+}
+
+/// Where the webhook event of a plan is (docs/api.md "Webhooks").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum DeliveryStatus {
+    /// The plan is not final yet, or its event is still being delivered (retried with
+    /// back-off for 24 h).
+    Pending,
+    /// The target answered 2xx.
+    Delivered,
+    /// 24 h of attempts failed, or the target is no longer allowed.
+    Failed,
+}
+
+impl DeliveryStatus {
+    /// The name used in JSON and in the database: serde's.
+    pub fn as_str(self) -> &'static str {
+        static NAMES: LazyLock<[String; 3]> = LazyLock::new(|| {
+            [
+                DeliveryStatus::Pending,
+                DeliveryStatus::Delivered,
+                DeliveryStatus::Failed,
+            ]
+            .map(|s| serde_name(&s))
+        });
+        NAMES.get(self as usize).map_or("", String::as_str)
+    }
+}
+
+/// The name serde gives a unit variant (its `rename_all`).
+fn serde_name<T: Serialize>(value: &T) -> String {
+    match serde_json::to_value(value) {
+        Ok(serde_json::Value::String(name)) => name,
+        _ => String::new(),
+    }
+}
+
+/// The `notify` state a plan shows.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct NotifyState {
+    /// The target.
+    pub url: String,
+    /// Where the delivery of the plan's final event is.
+    pub status: DeliveryStatus,
+    /// Attempts made so far.
+    pub attempts: u32,
+    /// Why the last attempt failed.
+    pub last_error: Option<String>,
+    /// When the target acknowledged the event.
+    pub delivered_at: Option<DateTime<Utc>>,
+}
+
+/// An event due for delivery, claimed by the delivery loop.
+#[derive(Debug, Clone)]
+pub struct Delivery {
+    /// The plan the event is about.
+    pub plan_id: String,
+    /// `webhook-id`.
+    pub event_id: String,
+    /// The target.
+    pub url: String,
+    /// The event as sent.
+    pub body: String,
+    /// Attempts before this one.
+    pub attempts: u32,
+    /// When the event was written (Unix ms).
+    pub created_ms: i64,
+}
+
+/// What an attempt of a delivery came to.
+#[derive(Debug, Clone)]
+pub enum DeliveryOutcome {
+    /// A 2xx answer.
+    Delivered,
+    /// Failed; try again at this Unix ms.
+    RetryAt(i64, String),
+    /// Failed for good.
+    Failed(String),
+}
+
+/// A stored plan, with its result or error once it has one.
+#[derive(Debug, Clone)]
+pub struct PlanRecord {
+    /// Opaque id (UUID v7 text).
+    pub id: String,
+    /// Where the plan is in its life cycle.
+    pub status: PlanStatus,
+    /// The request's label, copied out for listings.
+    pub label: Option<String>,
+    /// When the plan was accepted.
+    pub created_at: DateTime<Utc>,
+    /// When its latest attempt was claimed by a worker.
+    pub started_at: Option<DateTime<Utc>>,
+    /// When it succeeded, failed or was cancelled.
+    pub finished_at: Option<DateTime<Utc>>,
+    /// The normalised request.
+    pub request: PlanRequest,
+    /// The result, when `status` is succeeded.
+    pub result: Option<PlanResult>,
+    /// Why there is no plan, when `status` is failed.
+    pub error: Option<SolveError>,
+    /// How many times a worker has claimed the job.
+    pub attempts: u32,
+    /// The delivery of its webhook event, when the request has `notify`.
+    pub notify: Option<NotifyState>,
+}
+
+/// A plan as the list shows it: no request, no result.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct PlanSummary {
+    /// Opaque id of the plan.
+    pub id: String,
+    /// Where the plan is in its life cycle.
+    pub status: PlanStatus,
+    /// The request's label.
+    pub label: Option<String>,
+    /// When the plan was accepted (RFC 3339 UTC).
+    pub created_at: DateTime<Utc>,
+    /// When its latest attempt started.
+    pub started_at: Option<DateTime<Utc>>,
+    /// When it finished.
+    pub finished_at: Option<DateTime<Utc>>,
+}
+
+/// One page of the newest-first list.
+#[derive(Debug, Clone)]
+pub struct ListQuery {
+    /// Only plans in this status, when given.
+    pub status: Option<PlanStatus>,
+    /// Most plans on the page.
+    pub limit: u32,
+    /// Only plans older than this id (the previous page's last one).
+    pub before_id: Option<String>,
+}
+
+/// A page of plans, newest first.
+#[derive(Debug, Clone)]
+pub struct Page<T = PlanSummary> {
+    /// The plans on this page.
+    pub plans: Vec<T>,
+    /// Id to continue after, when there are more plans.
+    pub next_before_id: Option<String>,
+}
+
+/// A plan as the list page for people shows it: its summary, its request, and the
+/// figures of its result, without the result's schedules.
+#[derive(Debug, Clone)]
+pub struct ListedPlan {
+    /// The plan's summary.
+    pub summary: PlanSummary,
+    /// The normalised request.
+    pub request: PlanRequest,
+    /// True once the plan has a result.
+    pub solved: bool,
+    /// The result's target SOC (none in per-group mode).
+    pub target_soc: Option<f64>,
+    /// The result's fade saving against the baseline, %.
+    pub fade_saving_pct: Option<f64>,
+    /// The result's projected life gained against the baseline, days.
+    pub life_gain_days: Option<f64>,
+}
+
+/// What [`Store::enqueue`](super::Store::enqueue) did.
+#[derive(Debug, Clone)]
+pub enum Enqueued {
+    /// A new plan and its job were stored.
+    Created(PlanRecord),
+    /// The Idempotency-Key was seen before with the same body: the plan it made.
+    Replayed(PlanRecord),
+    /// The Idempotency-Key was seen before with another body; nothing was stored.
+    KeyReused,
+    /// The queue holds `capacity` plans already; nothing was stored.
+    QueueFull,
+}
+
+/// What [`Store::cancel`](super::Store::cancel) did.
+#[derive(Debug, Clone)]
+pub enum Cancel {
+    /// The plan was queued or running and is now cancelled.
+    Cancelled(PlanRecord),
+    /// The plan had finished already and was left alone.
+    AlreadyFinished(PlanRecord),
+    /// No plan has that id.
+    NotFound,
+}
+
+/// A plan's job a worker has leased ([`Store::claim`](super::Store::claim)).
+#[derive(Debug, Clone)]
+pub struct ClaimedJob {
+    /// The plan to solve.
+    pub plan_id: String,
+    /// 1 for the first claim, 2 after one requeue, …
+    pub attempt: u32,
+    /// The normalised request to solve.
+    pub request: PlanRequest,
+}
+
+/// How a claimed plan's job ended ([`Store::finish`](super::Store::finish)).
+#[derive(Debug, Clone)]
+pub enum JobOutcome {
+    /// The engine returned a plan.
+    Succeeded(Box<PlanResult>),
+    /// The plan fails for good with this reason.
+    Failed(SolveError),
+    /// The attempt failed in a way worth another try; the text is kept as `last_error`.
+    Retry(String),
+}
+
+/// What [`Store::requeue_expired`](super::Store::requeue_expired) did.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Recovered {
+    /// Jobs whose lease had expired and that are queued again.
+    pub requeued: u64,
+    /// Jobs whose lease had expired on their last allowed attempt; their plans failed.
+    pub failed: u64,
+}
+
+/// Plans per status, for metrics.
+#[derive(Debug, Clone, Default)]
+pub struct StatusCounts {
+    /// Count of each status, in [`PlanStatus::ALL`] order.
+    pub counts: Vec<(PlanStatus, u64)>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{DeliveryStatus, PlanStatus};
+
+    /// The names come from serde, in the order of the variants.
+    #[test]
+    fn status_names_are_serdes() {
+        let names: Vec<&str> = PlanStatus::ALL.iter().map(|s| s.as_str()).collect();
+        assert_eq!(
+            names,
+            ["queued", "running", "succeeded", "failed", "cancelled"]
+        );
+        for s in PlanStatus::ALL {
+            assert_eq!(PlanStatus::parse(s.as_str()), Some(s));
+        }
+        assert_eq!(PlanStatus::parse("sleeping"), None);
+        assert_eq!(DeliveryStatus::Delivered.as_str(), "delivered");
+        assert_eq!(DeliveryStatus::Failed.as_str(), "failed");
+    }
+}

@@ -1,0 +1,19 @@
+//! The engine's tests: the planning model as a pure function, request in, result out,
+//! against closed forms, brute force, the paper's figures and the CLI's contract. One
+//! crate, so that the suite links HiGHS once; each file is a module.
+
+/// The benchmarks' seeded groups shaped like paper-5 (3–19 km, 2–4 h windows).
+#[path = "../../benches/common/mod.rs"]
+mod common;
+
+mod aging;
+mod bruteforce;
+mod deadline;
+mod fidelity;
+mod outcomes;
+/// An independent rainflow count (four-point rule) that the fidelity and brute-force tests
+/// check the engine's count against.
+mod rainflow;
+mod rectangle;
+mod reference;
+mod validation;

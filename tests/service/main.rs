@@ -1,0 +1,20 @@
+//! The service's tests: the HTTP contract, the store on both backends, the queue, its
+//! faults and replicas, webhooks and the OpenAPI document, against a real server on
+//! 127.0.0.1 port 0 and a real database. One crate, so that the suite links once; each
+//! file is a module, and the helpers (`tests/common/`) are a plain module.
+
+#[macro_use]
+#[path = "../common/mod.rs"]
+mod common;
+
+mod api;
+mod auth;
+mod crash;
+mod faults;
+mod kinds;
+mod limits;
+mod openapi;
+mod replicas;
+mod store;
+mod upgrade;
+mod webhooks;

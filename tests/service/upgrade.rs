@@ -1,0 +1,106 @@
+//! A SQLite database from before jobs had kinds opens and serves its plans.
+//!
+//! `fixtures/before-job-kinds.sqlite` was made by the binary of commit 0a8074b+ (the
+//! last before migration 0005), over HTTP: the paper-5 plan solved (with the
+//! Idempotency-Key `old-db-paper-5`), a 400-group plan running when the server was
+//! SIGKILLed, a small plan queued behind it (key `queued-before`), and a plan
+//! cancelled; `fixtures/before-job-kinds.*.json` are the old server's answers to
+//! `GET /plans/{id}` for the solved and the cancelled plan. The new code migrates a
+//! copy, answers the same, and goes on with the queued and the running plan.
+
+use crate::common::{count, init_log, Client, Db};
+use amr_planner::config::Config;
+use amr_planner::service::Service;
+use amr_planner::worker;
+use serde_json::Value;
+
+const FIXTURE: &[u8] = include_bytes!("fixtures/before-job-kinds.sqlite");
+const SUCCEEDED: &str = include_str!("fixtures/before-job-kinds.succeeded.json");
+const CANCELLED: &str = include_str!("fixtures/before-job-kinds.cancelled.json");
+const PAPER_5: &str = include_str!("../../examples/paper-5.json");
+
+const SUCCEEDED_ID: &str = "01a28785-4287-73f2-b4d8-515145bc7e22";
+const RUNNING_ID: &str = "01a28785-5a1d-73d3-beb6-ad8374023c52";
+const QUEUED_ID: &str = "01a28785-5abd-75a1-b1cf-4d6d44449a09";
+const CANCELLED_ID: &str = "01a28785-5acf-7720-97ca-0bbf7231c4df";
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_database_from_before_job_kinds_serves_its_plans() {
+    init_log();
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("old.db");
+    std::fs::write(&file, FIXTURE).unwrap();
+    let url = format!("sqlite://{}", file.display());
+    let mut config = Config::from_env();
+    config.bind = "127.0.0.1:0".parse().unwrap();
+    config.database_url = url.clone();
+    config.workers = std::num::NonZeroUsize::new(2);
+    let service = Service::start(&config, worker::engine()).await.unwrap();
+    let http = Client::new(format!("http://{}", service.addr()));
+
+    // Finished plans read back as the old server answered, field for field.
+    for (id, before) in [(SUCCEEDED_ID, SUCCEEDED), (CANCELLED_ID, CANCELLED)] {
+        let before: Value = serde_json::from_str(before).unwrap();
+        assert_eq!(http.get_plan(id).await, before, "plan {id}");
+    }
+    let r = http.get(&format!("/plans/{SUCCEEDED_ID}/soc.svg")).await;
+    assert_eq!(r.status(), 200);
+
+    // Its Idempotency-Keys still name their plans (the fixture's body was sent by
+    // `curl --data @examples/paper-5.json`, which drops the line breaks).
+    let r = reqwest::Client::new()
+        .post(http.url("/plans"))
+        .header("content-type", "application/json")
+        .header("idempotency-key", "old-db-paper-5")
+        .body(PAPER_5.replace(['\n', '\r'], ""))
+        .send()
+        .await
+        .unwrap();
+    assert!(r.status().is_success(), "{}", r.status());
+    let replayed: Value = r.json().await.unwrap();
+    assert_eq!(replayed["id"], SUCCEEDED_ID);
+
+    // The plan that was queued is solved; the one whose worker died is running again
+    // (its lease expired long ago) or queued, and can be cancelled.
+    let queued = http.wait_final(QUEUED_ID).await;
+    assert_eq!(queued["status"], "succeeded", "{queued}");
+    assert_eq!(queued["result"]["schedule"].as_array().unwrap().len(), 1);
+    let r = http
+        .post_empty(&format!("/plans/{RUNNING_ID}/cancel"))
+        .await;
+    assert_eq!(r.status(), 200);
+    let running: Value = r.json().await.unwrap();
+    assert_eq!(running["status"], "cancelled");
+
+    // The list has all four, newest first, and every job is a plan's, with the id of
+    // the plan it had.
+    let list: Value = http.get("/plans").await.json().await.unwrap();
+    let ids: Vec<&str> = list["plans"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["id"].as_str().unwrap())
+        .collect();
+    assert_eq!(ids, [CANCELLED_ID, QUEUED_ID, RUNNING_ID, SUCCEEDED_ID]);
+    let db = Db::connect(&url).await;
+    assert_eq!(
+        count(
+            &db,
+            "SELECT COUNT(*) FROM jobs WHERE kind = 'plan' AND id = subject_id"
+        )
+        .await,
+        4
+    );
+    // A plan accepted now gets a job of its own id.
+    let new = http.accept(PAPER_5).await;
+    assert_eq!(http.wait_final(&new).await["status"], "succeeded");
+    assert_eq!(
+        count(
+            &db,
+            &format!("SELECT COUNT(*) FROM jobs WHERE subject_id = '{new}' AND id <> subject_id")
+        )
+        .await,
+        1
+    );
+    service.shutdown().await.unwrap();
+}

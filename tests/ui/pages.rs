@@ -1,0 +1,393 @@
+//! The pages for people (issue 12) over plain HTTP against a real server on
+//! 127.0.0.1: the redirect, the security headers, escaping of every user-supplied
+//! string, the same-origin check of the form, the Basic key prompt with API keys on,
+//! the self-refresh of an unfinished plan, and bad input answered as a page, never a
+//! 500. `tests/ui_browser.rs` drives the same pages in Chromium.
+
+use crate::common::{gated_server, one_plan_held_running, Backend, Options, TestServer, PAPER_5};
+use amr_planner::http::plans::SVG_CSP;
+use amr_planner::http::ui::PAGE_CSP;
+use serde_json::{json, Value};
+
+/// A label that would run if it were not escaped, with the other characters HTML
+/// gives a meaning to.
+const HOSTILE_LABEL: &str = r#"<script>document.title="pwned"</script> & "quotes" 'too'"#;
+
+/// A client that does not follow redirects, to see the 303s.
+fn no_redirects() -> reqwest::Client {
+    reqwest::Client::builder()
+        .redirect(reqwest::redirect::Policy::none())
+        .build()
+        .unwrap()
+}
+
+/// Asserts the headers every page carries.
+fn assert_page_headers(r: &reqwest::Response) {
+    let h = r.headers();
+    assert_eq!(h["content-security-policy"], PAGE_CSP, "{}", r.url());
+    assert_eq!(h["x-content-type-options"], "nosniff", "{}", r.url());
+    assert_eq!(h["x-frame-options"], "DENY");
+}
+
+async fn html(r: reqwest::Response, status: u16) -> String {
+    assert_eq!(r.status(), status, "{}", r.url());
+    assert_page_headers(&r);
+    assert!(
+        r.headers()["content-type"]
+            .to_str()
+            .unwrap()
+            .starts_with("text/html"),
+        "{:?}",
+        r.headers()
+    );
+    r.text().await.unwrap()
+}
+
+/// The form's body for `request`, as a browser encodes it.
+fn form_body(request: &str) -> String {
+    url::form_urlencoded::Serializer::new(String::new())
+        .append_pair("request", request)
+        .finish()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn pages_escape_what_users_wrote_and_send_their_security_headers() {
+    let server = TestServer::start(Options::default()).await;
+    let c = no_redirects();
+
+    let r = c.get(server.url("/ui")).send().await.unwrap();
+    assert_eq!(r.status(), 303);
+    assert_eq!(r.headers()["location"], "/ui/plans");
+
+    let mut request: Value = serde_json::from_str(PAPER_5).unwrap();
+    request["label"] = json!(HOSTILE_LABEL);
+    request["task_groups"][0]["id"] = json!("<b>g1</b>");
+    let id = server.accept(&request.to_string()).await;
+    let plan = server.wait_final(&id).await;
+    assert_eq!(plan["status"], "succeeded", "{plan}");
+
+    let escaped_label = "&#60;script&#62;document.title=&#34;pwned&#34;&#60;/script&#62; &#38; &#34;quotes&#34; &#39;too&#39;";
+    for path in ["/ui/plans".to_string(), format!("/ui/plans/{id}")] {
+        let page = html(c.get(server.url(&path)).send().await.unwrap(), 200).await;
+        assert!(!page.contains("<script"), "{path}: an unescaped script tag");
+        assert!(!page.contains("<b>g1"), "{path}: an unescaped group id");
+        assert!(
+            page.contains(escaped_label),
+            "{path}: the label is not shown escaped"
+        );
+    }
+    let page = html(
+        c.get(server.url(&format!("/ui/plans/{id}")))
+            .send()
+            .await
+            .unwrap(),
+        200,
+    )
+    .await;
+    // The group id, in the schedule table and in the chart's labels.
+    assert!(page.contains("&#60;b&#62;g1&#60;/b&#62;"), "schedule table");
+    assert!(page.contains("&lt;b&gt;g1&lt;/b&gt;"), "chart label");
+    // The request, shown as JSON text, is escaped too.
+    assert!(page.contains("&#60;script&#62;document.title=\\&#34;pwned"));
+
+    // soc.svg escapes the label and cannot run anything.
+    let r = c
+        .get(server.url(&format!("/plans/{id}/soc.svg")))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 200);
+    assert_eq!(r.headers()["content-security-policy"], SVG_CSP);
+    assert_eq!(
+        SVG_CSP, "default-src 'none'; style-src 'unsafe-inline'",
+        "the policy docs/api.md names"
+    );
+    assert_eq!(r.headers()["x-content-type-options"], "nosniff");
+    let svg = r.text().await.unwrap();
+    assert!(!svg.contains("<script") && !svg.contains("<b>"));
+    assert!(svg.contains("State of charge: &lt;script&gt;document.title=&quot;pwned&quot;&lt;/script&gt; &amp; &quot;quotes&quot; &apos;too&apos;"));
+
+    // The stylesheet is served from the binary.
+    let r = c.get(server.url("/ui/style.css")).send().await.unwrap();
+    assert_eq!(r.status(), 200);
+    assert!(r.headers()["content-type"]
+        .to_str()
+        .unwrap()
+        .starts_with("text/css"));
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_form_refuses_cross_origin_posts_and_lists_every_violation() {
+    let server = TestServer::start(Options::default()).await;
+    let c = no_redirects();
+    let host = server.base.trim_start_matches("http://").to_string();
+    let post = |origin: Option<&str>, site: Option<&str>, body: String| {
+        let mut r = c
+            .post(server.url("/ui/plans"))
+            .header("content-type", "application/x-www-form-urlencoded")
+            .body(body);
+        if let Some(o) = origin {
+            r = r.header("origin", o);
+        }
+        if let Some(s) = site {
+            r = r.header("sec-fetch-site", s);
+        }
+        r.send()
+    };
+    let plans = || async {
+        let list: Value = server.get("/plans").await.json().await.unwrap();
+        list["plans"].as_array().unwrap().len()
+    };
+
+    // Cross-site: refused, and nothing is stored.
+    let page = html(
+        post(Some("http://evil.example"), None, form_body(PAPER_5))
+            .await
+            .unwrap(),
+        403,
+    )
+    .await;
+    assert!(page.contains("another origin"), "{page}");
+    let r = post(
+        Some(&format!("http://{host}")),
+        Some("cross-site"),
+        form_body(PAPER_5),
+    )
+    .await
+    .unwrap();
+    html(r, 403).await;
+    let r = post(None, Some("same-site"), form_body(PAPER_5))
+        .await
+        .unwrap();
+    html(r, 403).await;
+    assert_eq!(plans().await, 0);
+
+    // Same origin: 303 to the plan's page, the plan made as POST /plans makes it.
+    let r = post(
+        Some(&format!("http://{host}")),
+        Some("same-origin"),
+        form_body(PAPER_5),
+    )
+    .await
+    .unwrap();
+    assert_eq!(r.status(), 303);
+    let location = r.headers()["location"].to_str().unwrap().to_string();
+    let id = location.strip_prefix("/ui/plans/").unwrap();
+    let plan = server.wait_final(id).await;
+    assert_eq!(plan["status"], "succeeded");
+    let target = plan["result"]["decisions"]["target_soc"].as_f64().unwrap();
+    assert!((target - 0.59).abs() < 1e-9, "{target}");
+    assert_eq!(plans().await, 1);
+
+    // Invalid: the form again, 422, the text kept (escaped), every violation by path.
+    let mut bad: Value = serde_json::from_str(PAPER_5).unwrap();
+    bad["task_groups"][0]["distance_m"] = json!(-5);
+    bad["task_groups"][3]["window_s"] = json!(0);
+    bad["vehicle"] = json!({"capacity": 10});
+    let text = serde_json::to_string_pretty(&bad).unwrap();
+    let page = html(post(None, None, form_body(&text)).await.unwrap(), 422).await;
+    assert!(page.contains("vehicle.capacity"), "{page}");
+    // Unknown fields are reported first and alone (as the API does): fix, send again.
+    bad["vehicle"] = json!({});
+    let text = serde_json::to_string_pretty(&bad).unwrap();
+    let page = html(post(None, None, form_body(&text)).await.unwrap(), 422).await;
+    for field in ["task_groups[0].distance_m", "task_groups[3].window_s"] {
+        assert!(
+            page.contains(&format!("<code class=\"field\">{field}</code>")),
+            "{field}: {page}"
+        );
+    }
+    let api = server.post_plan(&text).await;
+    let problem: Value = api.json().await.unwrap();
+    assert_eq!(
+        page.matches("<code class=\"field\">").count(),
+        problem["errors"].as_array().unwrap().len(),
+        "as many as the API's problem lists"
+    );
+    let kept = text
+        .replace('&', "&#38;")
+        .replace('"', "&#34;")
+        .replace('<', "&#60;")
+        .replace('>', "&#62;");
+    assert!(page.contains(&kept), "the text is kept");
+
+    // Not JSON: 400, the form again with the parser's message.
+    let page = html(
+        post(None, None, form_body("{\"task_groups\": ["))
+            .await
+            .unwrap(),
+        400,
+    )
+    .await;
+    assert!(page.contains("The text is not JSON"), "{page}");
+    assert!(page.contains("{&#34;task_groups&#34;: ["));
+
+    // Not a form: 415, a page.
+    let r = c
+        .post(server.url("/ui/plans"))
+        .header("content-type", "application/json")
+        .body(PAPER_5)
+        .send()
+        .await
+        .unwrap();
+    html(r, 415).await;
+    assert_eq!(plans().await, 1, "nothing else was stored");
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn bad_input_is_a_page_and_never_a_500() {
+    let server = TestServer::start(Options::default()).await;
+    let c = no_redirects();
+    for (path, status) in [
+        ("/ui/plans/no-such-plan", 404),
+        ("/ui/plans?status=bogus", 400),
+        ("/ui/plans?cursor=%21%21%21", 400),
+        ("/ui/plans?status=&cursor=", 200),
+        ("/ui/plans?status=failed", 200),
+        ("/ui/plans?cursor=AAAA", 200),
+        ("/ui/plans/new", 200),
+        ("/ui/plans/%3Cscript%3E", 404),
+    ] {
+        let page = html(c.get(server.url(path)).send().await.unwrap(), status).await;
+        assert!(!page.contains("<script"), "{path}");
+    }
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_unfinished_plan_refreshes_itself() {
+    let (gate, server, id) = one_plan_held_running(Backend::Sqlite).await;
+    let path = format!("/ui/plans/{id}");
+    let page = html(
+        server.client.get(server.url(&path)).send().await.unwrap(),
+        200,
+    )
+    .await;
+    assert!(page.contains("<meta http-equiv=\"refresh\" content=\"2\">"));
+    assert!(page.contains("<span id=\"status\" class=\"badge running\">running</span>"));
+    gate.open();
+    server.wait_final(&id).await;
+    let page = html(
+        server.client.get(server.url(&path)).send().await.unwrap(),
+        200,
+    )
+    .await;
+    assert!(!page.contains("http-equiv=\"refresh\""));
+    assert!(page.contains("badge succeeded"));
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn with_api_keys_the_pages_ask_for_the_key_as_the_basic_password() {
+    const KEY: &str = "planner-key-7c1d9e2b4a";
+    let dir = tempfile::tempdir().unwrap();
+    let keys = dir.path().join("api-keys");
+    std::fs::write(
+        &keys,
+        amr_planner::http::auth::hash_key(KEY).unwrap() + "\n",
+    )
+    .unwrap();
+    let server = TestServer::start(Options {
+        configure: Box::new(move |c| c.api_keys_file = Some(keys)),
+        ..Options::default()
+    })
+    .await;
+    let c = no_redirects();
+    for path in ["/ui", "/ui/plans", "/ui/plans/new", "/ui/style.css"] {
+        let r = c.get(server.url(path)).send().await.unwrap();
+        assert_eq!(r.status(), 401, "{path}");
+        assert_eq!(
+            r.headers()["www-authenticate"],
+            "Basic realm=\"amr-planner\", charset=\"UTF-8\"",
+            "{path}"
+        );
+        assert_page_headers(&r);
+        let r = c
+            .get(server.url(path))
+            .basic_auth("shift-lead", Some("wrong-key-0000000000"))
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(r.status(), 401, "{path}");
+    }
+    let page = html(
+        c.get(server.url("/ui/plans"))
+            .basic_auth("shift-lead", Some(KEY))
+            .send()
+            .await
+            .unwrap(),
+        200,
+    )
+    .await;
+    assert!(page.contains("<h1>Plans</h1>"));
+    // The form posts with the same credentials; the API still wants its bearer key.
+    let r = c
+        .post(server.url("/ui/plans"))
+        .basic_auth("", Some(KEY))
+        .header("content-type", "application/x-www-form-urlencoded")
+        .body(form_body(PAPER_5))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 303);
+    let r = c
+        .get(server.url("/plans"))
+        .basic_auth("", Some(KEY))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 401, "the API takes no Basic credentials");
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_failed_plan_says_why_and_a_cancelled_one_says_so() {
+    use amr_planner::model::budget::Observer;
+    use amr_planner::model::{PlanRequest, PlanResult, SolveError, SolveErrorCode};
+    let fail: amr_planner::worker::SolveFn = std::sync::Arc::new(
+        |_: &PlanRequest, _: Observer| -> Result<PlanResult, SolveError> {
+            Err(SolveError {
+                code: SolveErrorCode::Infeasible,
+                detail: "group <g3> cannot keep the reserve".into(),
+            })
+        },
+    );
+    let server = TestServer::start(Options {
+        solve: fail,
+        ..Options::default()
+    })
+    .await;
+    let id = server.accept(PAPER_5).await;
+    let plan = server.wait_final(&id).await;
+    assert_eq!(plan["status"], "failed");
+    let page = html(server.get(&format!("/ui/plans/{id}")).await, 200).await;
+    assert!(page.contains("badge failed"));
+    assert!(page.contains("No plan: <code>infeasible</code>"), "{page}");
+    assert!(page.contains("group &#60;g3&#62; cannot keep the reserve"));
+    assert!(!page.contains("id=\"chart\""), "no result, no chart");
+    assert!(!page.contains("http-equiv=\"refresh\""));
+    // soc.svg of a plan without a result is a 409 problem; the page links it anyway.
+    assert_eq!(
+        server.get(&format!("/plans/{id}/soc.svg")).await.status(),
+        409
+    );
+    server.stop().await;
+
+    let (gate, server) = gated_server(Backend::Sqlite).await;
+    let id = server.accept(PAPER_5).await;
+    let r = server.post_empty(&format!("/plans/{id}/cancel")).await;
+    assert_eq!(r.status(), 200);
+    gate.open();
+    let page = html(server.get(&format!("/ui/plans/{id}")).await, 200).await;
+    assert!(page.contains("badge cancelled"));
+    assert!(page.contains("was cancelled before it finished"));
+    let list = html(server.get("/ui/plans?status=cancelled").await, 200).await;
+    assert!(list.contains(&format!("/ui/plans/{id}")));
+    assert!(list.contains("<option value=\"cancelled\" selected>"));
+    let list = html(server.get("/ui/plans?status=succeeded").await, 200).await;
+    assert!(!list.contains(&format!("/ui/plans/{id}")));
+    assert!(list.contains("No succeeded plans yet."));
+    server.stop().await;
+}
