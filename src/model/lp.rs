@@ -98,6 +98,16 @@ pub(crate) fn highs_model(
     let mut model = problem
         .try_into_inner()
         .map_err(|e| solver_error(&e.to_string()))?;
+    configure(&mut model, time_limit_s, mip_rel_gap)?;
+    Ok((model, index))
+}
+
+/// The settings every solve uses (see [`highs_model`]), on a model built by hand.
+pub(crate) fn configure(
+    model: &mut highs::Model,
+    time_limit_s: f64,
+    mip_rel_gap: f64,
+) -> Result<(), SolveError> {
     let option_error = |e: highs::TrySetOptionError| solver_error(&format!("{e:?}"));
     model
         .try_set_option("output_flag", false)
@@ -120,7 +130,7 @@ pub(crate) fn highs_model(
     model
         .try_set_option("mip_heuristic_effort", 0.0)
         .map_err(option_error)?;
-    Ok((model, index))
+    Ok(())
 }
 
 /// HiGHS's time limit for what is left before `until`: at least 1 ms, since HiGHS reads

@@ -54,77 +54,7 @@ pub fn solve_within(
     let mut out = milp::solve_milp(req, &phys, opts, budget)?;
     if opts.polish && req.decisions == DecisionMode::PerGroup {
         budget.enter(SolvePhase::Polishing);
-        let polishing = std::time::Instant::now();
-        let soc_lo = milp::soc_lower_bounds(req, &phys);
-        let stop = polish::Stop {
-            at: budget.work_deadline(),
-            budget,
-        };
-        let milp_plan = out.decisions.clone();
-        // On a short plan, the MILP's plan polished on its own surrogate (per charge event,
-        // no moves) is one more candidate; then the exact (rainflow) polish from the better
-        // of the two. On the bench's longer plans (N = 20 … 500, both calendar forms) that
-        // candidate never won, and it cost a fifth of the solve (docs/performance.md).
-        let surrogate = if req.task_groups.len() <= polish::SHORT_PLAN {
-            polish::polish(
-                req,
-                &phys,
-                &soc_lo,
-                milp_plan.clone(),
-                stop,
-                polish::Moves::Off,
-                polish::Count::PerEvent,
-            )
-        } else {
-            polish::Polished::unchanged(milp_plan.clone())
-        };
-        let exact_of = |d: &[GroupDecision]| {
-            exact_objective(req, &phys, &simulate(req, &phys, out.initial_soc, d)).total_ah
-        };
-        let start = if exact_of(&surrogate.decisions) < exact_of(&milp_plan) {
-            surrogate.decisions.clone()
-        } else {
-            milp_plan.clone()
-        };
-        let moves = if opts.exact_moves {
-            polish::Moves::Escape
-        } else {
-            polish::Moves::Off
-        };
-        let polished = polish::polish(
-            req,
-            &phys,
-            &soc_lo,
-            start,
-            stop,
-            moves,
-            polish::Count::Rainflow,
-        );
-        out.polish_ms += polishing.elapsed().as_secs_f64() * 1e3;
-        out.polish_rounds += polished.rounds + surrogate.rounds;
-        out.polish_cut_short |= polished.cut_short || surrogate.cut_short;
-        // docs/model.md §5.3: never worse, on the exact objective, than the MILP's own
-        // plan, the polished warm start (the MILP's reference plan) or the baseline's rule
-        // driven from the robot's own start.
-        let candidates = [
-            Some(milp_plan),
-            Some(surrogate.decisions),
-            out.reference.take(),
-            baseline_rule_plan(req, &phys, &soc_lo),
-        ];
-        out.decisions = candidates
-            .into_iter()
-            .flatten()
-            .fold(polished.decisions, |best, other| {
-                let exact = |d: &[GroupDecision]| {
-                    exact_objective(req, &phys, &simulate(req, &phys, out.initial_soc, d)).total_ah
-                };
-                if exact(&other) < exact(&best) {
-                    other
-                } else {
-                    best
-                }
-            });
+        polish_per_group(req, &phys, opts, budget, &mut out);
     }
 
     budget.enter(SolvePhase::Estimating);
@@ -191,6 +121,87 @@ pub fn solve_within(
         savings,
         coefficients,
     })
+}
+
+/// Polishes the MILP's per-group plan on the exact objective (docs/model.md §5.3) and
+/// keeps, of it and the other candidates, the one the exact objective prefers.
+fn polish_per_group(
+    req: &PlanRequest,
+    phys: &Physics,
+    opts: &MilpOptions,
+    budget: &Budget,
+    out: &mut milp::MilpOutcome,
+) {
+    let polishing = std::time::Instant::now();
+    let soc_lo = milp::soc_lower_bounds(req, phys);
+    let stop = polish::Stop {
+        at: budget.work_deadline(),
+        budget,
+    };
+    let initial_soc = out.initial_soc;
+    let exact_of = |d: &[GroupDecision]| {
+        exact_objective(req, phys, &simulate(req, phys, initial_soc, d)).total_ah
+    };
+    let milp_plan = out.decisions.clone();
+    // On a short plan, the MILP's plan polished on its own surrogate (per charge event,
+    // no moves) is one more candidate; then the exact (rainflow) polish from the better
+    // of the two. On the bench's longer plans (N = 20 … 500, both calendar forms) that
+    // candidate never won, and it cost a fifth of the solve (docs/performance.md).
+    let surrogate = if req.task_groups.len() <= polish::SHORT_PLAN {
+        polish::polish(
+            req,
+            phys,
+            &soc_lo,
+            milp_plan.clone(),
+            stop,
+            polish::Moves::Off,
+            polish::Count::PerEvent,
+        )
+    } else {
+        polish::Polished::unchanged(milp_plan.clone())
+    };
+    let start = if exact_of(&surrogate.decisions) < exact_of(&milp_plan) {
+        surrogate.decisions.clone()
+    } else {
+        milp_plan.clone()
+    };
+    let moves = if opts.exact_moves {
+        polish::Moves::Escape
+    } else {
+        polish::Moves::Off
+    };
+    let polished = polish::polish(
+        req,
+        phys,
+        &soc_lo,
+        start,
+        stop,
+        moves,
+        polish::Count::Rainflow,
+    );
+    out.polish_ms += polishing.elapsed().as_secs_f64() * 1e3;
+    out.polish_rounds += polished.rounds + surrogate.rounds;
+    out.polish_cut_short |= polished.cut_short || surrogate.cut_short;
+    // docs/model.md §5.3: never worse, on the exact objective, than the MILP's own plan,
+    // the polished warm start (the MILP's reference plan) or the baseline's rule driven
+    // from the robot's own start. Each candidate is costed once; the first of equals wins.
+    let candidates = [
+        Some(polished.decisions),
+        Some(milp_plan),
+        Some(surrogate.decisions),
+        out.reference.take(),
+        baseline_rule_plan(req, phys, &soc_lo),
+    ];
+    let mut best: Option<(f64, Vec<GroupDecision>)> = None;
+    for plan in candidates.into_iter().flatten() {
+        let obj = exact_of(&plan);
+        if best.as_ref().is_none_or(|(b, _)| obj < *b) {
+            best = Some((obj, plan));
+        }
+    }
+    if let Some((_, plan)) = best {
+        out.decisions = plan;
+    }
 }
 
 /// The coefficients of the objective, in the units their names give; the charge
