@@ -152,8 +152,10 @@ impl TimesLp {
         let rows_per_group = 1 + self.cuts.len();
         let mut prev = v.initial_soc;
         for (i, g) in req.task_groups.iter().enumerate() {
-            let target = current[i].target_soc;
+            // As the simulation has it: a target below the SOC after the tasks is no
+            // charge, and the robot goes on from that SOC.
             let low = prev - phys.delta_soc[i];
+            let target = current[i].target_soc.max(low);
             let q = target - low;
             let col = |k: usize| i * COLS + k;
             self.col_lower[col(DRIVE)] = g.distance_m / v.speed_mps.max;
