@@ -9,7 +9,7 @@ RUN apt-get update \
  && apt-get install -y --no-install-recommends cmake make g++ clang libclang-dev \
  && rm -rf /var/lib/apt/lists/*
 WORKDIR /src
-COPY Cargo.toml Cargo.lock ./
+COPY Cargo.toml Cargo.lock build.rs ./
 COPY src src
 COPY migrations migrations
 COPY benches benches

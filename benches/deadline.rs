@@ -68,7 +68,7 @@ fn main() {
                     s.solve_ms,
                     s.polish_ms,
                     s.polish_rounds,
-                    s.stopped_by.as_str(),
+                    amr_planner::model::wire_name(&s.stopped_by).unwrap_or_default(),
                     s.status,
                     s.mip_gap,
                     r.objective.total_ah,

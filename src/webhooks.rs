@@ -14,6 +14,9 @@
 //!   redirects), and on anything but a 2xx retries after 5 s, 30 s, 2 min, 10 min, 1 h,
 //!   then hourly, for 24 h from the event; then the delivery is failed.
 
+// A client's bytes reach this layer: no index or slice that could panic on them.
+#![warn(clippy::indexing_slicing)]
+
 use std::path::Path;
 use std::sync::Arc;
 use std::time::Duration;
@@ -308,9 +311,9 @@ pub async fn delivery_loop(
             attempts.spawn(async move {
                 let outcome = attempt(&client, &config, &d).await;
                 match &outcome {
-                    DeliveryOutcome::Delivered => info!(plan_id = %d.plan_id, event = %d.event_id, "webhook delivered"),
+                    DeliveryOutcome::Delivered => info!(kind = %d.kind, subject_id = %d.subject_id, event = %d.event_id, "webhook delivered"),
                     DeliveryOutcome::RetryAt(_, e) | DeliveryOutcome::Failed(e) => {
-                        warn!(plan_id = %d.plan_id, event = %d.event_id, error = %e, "webhook attempt failed")
+                        warn!(kind = %d.kind, subject_id = %d.subject_id, event = %d.event_id, error = %e, "webhook attempt failed")
                     }
                 }
                 metrics::counter!("amr_planner_webhook_attempts_total",
@@ -321,7 +324,7 @@ pub async fn delivery_loop(
                     })
                 .increment(1);
                 // A lost write leaves the claim to expire: the event is sent again.
-                if let Err(e) = store.delivery_attempted(&d.plan_id, &outcome).await {
+                if let Err(e) = store.delivery_attempted(&d.event_id, &outcome).await {
                     warn!(error = %e, "recording a webhook attempt failed; it will be retried");
                 }
             });

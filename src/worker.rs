@@ -18,19 +18,14 @@ use tokio::task::JoinSet;
 use tracing::{error, info, info_span, warn, Instrument};
 
 use crate::model::budget::Watch;
-use crate::model::{self, Progress, SolveError, SolveErrorCode};
-pub use crate::store::SolveFn;
+use crate::model::{Progress, SolveError, SolveErrorCode};
+pub use crate::store::{engine, SolveFn};
 use crate::store::{Claimed, Outcome, Store, StoreError};
 
 /// Attempts a job gets (claims, counting those whose worker died) before its plan fails.
 pub const MAX_ATTEMPTS: u32 = 3;
 
-/// The engine's pure solve, as a [`SolveFn`] (the plan kind's, `store::PlanKind`).
-pub fn engine() -> SolveFn {
-    Arc::new(model::solve_observed)
-}
-
-/// The solves running in this process, by plan id: the latest progress of each, for
+/// The solves running in this process, by subject id (a plan's id): the latest progress of each, for
 /// `GET /plans/{id}`, and a flag that abandons it, for cancel and delete. It lives in
 /// memory: progress changes many times a second, and a write per report would cost
 /// more than the short solves it describes.
@@ -46,31 +41,31 @@ struct Running {
 }
 
 impl ProgressBoard {
-    /// The latest progress of `plan_id`'s solve, if it runs here.
-    pub fn get(&self, plan_id: &str) -> Option<Progress> {
-        self.lock().get(plan_id).and_then(|r| r.progress.clone())
+    /// The latest progress of `subject_id`'s solve, if it runs here.
+    pub fn get(&self, subject_id: &str) -> Option<Progress> {
+        self.lock().get(subject_id).and_then(|r| r.progress.clone())
     }
 
-    /// Stops `plan_id`'s solve, if it runs here: it was cancelled or deleted, and its
+    /// Stops `subject_id`'s solve, if it runs here: it was cancelled or deleted, and its
     /// result would be dropped. The solve ends within milliseconds (every phase checks
     /// the flag), which frees its worker for the next plan.
-    pub fn abandon(&self, plan_id: &str) {
-        if let Some(running) = self.lock().get(plan_id) {
+    pub fn abandon(&self, subject_id: &str) {
+        if let Some(running) = self.lock().get(subject_id) {
             running.abandoned.store(true, Ordering::SeqCst);
         }
     }
 
     /// Registers a solve that starts; returns its abandon flag.
-    fn start(&self, plan_id: &str) -> Arc<AtomicBool> {
+    fn start(&self, subject_id: &str) -> Arc<AtomicBool> {
         self.lock()
-            .entry(plan_id.to_string())
+            .entry(subject_id.to_string())
             .or_default()
             .abandoned
             .clone()
     }
 
-    fn set(&self, plan_id: &str, progress: &Progress) {
-        if let Some(running) = self.lock().get_mut(plan_id) {
+    fn set(&self, subject_id: &str, progress: &Progress) {
+        if let Some(running) = self.lock().get_mut(subject_id) {
             match &mut running.progress {
                 Some(p) => p.clone_from(progress),
                 None => running.progress = Some(progress.clone()),
@@ -78,8 +73,8 @@ impl ProgressBoard {
         }
     }
 
-    fn remove(&self, plan_id: &str) {
-        self.lock().remove(plan_id);
+    fn remove(&self, subject_id: &str) {
+        self.lock().remove(subject_id);
     }
 
     fn lock(&self) -> std::sync::MutexGuard<'_, HashMap<String, Running>> {
@@ -92,13 +87,13 @@ impl ProgressBoard {
 /// its flag is set (by cancel, delete or a lost lease).
 struct JobWatch {
     board: Arc<ProgressBoard>,
-    plan_id: String,
+    subject_id: String,
     abandoned: Arc<AtomicBool>,
 }
 
 impl Watch for JobWatch {
     fn report(&self, progress: &Progress) {
-        self.board.set(&self.plan_id, progress);
+        self.board.set(&self.subject_id, progress);
     }
 
     fn abandoned(&self) -> bool {
@@ -122,7 +117,7 @@ pub struct WorkerContext {
     pub alive: Arc<AtomicUsize>,
     /// Where running solves report their progress.
     pub progress: Arc<ProgressBoard>,
-    /// Told the id of every plan whose job ends: wakes the `Prefer: wait` readers.
+    /// Told the id of every subject (a plan's id) whose job ends: wakes the `Prefer: wait` readers.
     pub finished: broadcast::Sender<String>,
 }
 
@@ -140,13 +135,13 @@ pub enum Step {
     EmptyQueue,
     /// A job was solved and its outcome stored.
     Completed {
-        /// Its subject (for a plan's job, the plan).
-        plan_id: String,
+        /// Its subject (for a plan's job, the plan's id).
+        subject_id: String,
     },
     /// A job was solved but its lease was gone (cancelled or requeued): outcome dropped.
     Discarded {
-        /// Its subject (for a plan's job, the plan).
-        plan_id: String,
+        /// Its subject (for a plan's job, the plan's id).
+        subject_id: String,
     },
 }
 
@@ -289,7 +284,7 @@ async fn run_job(ctx: &WorkerContext, owner: &str, job: Claimed) -> Result<Step,
     let span = tracing::Span::current();
     let watch = JobWatch {
         board: ctx.progress.clone(),
-        plan_id: subject_id.clone(),
+        subject_id: subject_id.clone(),
         abandoned: ctx.progress.start(&subject_id),
     };
     let abandoned = watch.abandoned.clone();
@@ -297,7 +292,7 @@ async fn run_job(ctx: &WorkerContext, owner: &str, job: Claimed) -> Result<Step,
         let solved = span.in_scope(|| {
             std::panic::catch_unwind(AssertUnwindSafe(|| kind.solve(&request, &watch)))
         });
-        watch.board.remove(&watch.plan_id);
+        watch.board.remove(&watch.subject_id);
         solved
     });
     let mut heartbeat = tokio::time::interval(ctx.heartbeat_every());
@@ -343,9 +338,7 @@ async fn run_job(ctx: &WorkerContext, owner: &str, job: Claimed) -> Result<Step,
             // catch_unwind leaves only cancellation (runtime shutdown): the lease will
             // expire and the job will run again.
             warn!(error = %join, "solve task did not finish");
-            return Ok(Step::Discarded {
-                plan_id: subject_id,
-            });
+            return Ok(Step::Discarded { subject_id });
         }
     };
     let label = match &outcome {
@@ -366,18 +359,14 @@ async fn run_job(ctx: &WorkerContext, owner: &str, job: Claimed) -> Result<Step,
             "job done"
         );
         metrics::counter!("amr_planner_jobs_total", "outcome" => label).increment(1);
-        Ok(Step::Completed {
-            plan_id: subject_id,
-        })
+        Ok(Step::Completed { subject_id })
     } else {
         info!(
             outcome = label,
             "lease no longer held (cancelled or requeued): outcome discarded"
         );
         metrics::counter!("amr_planner_jobs_total", "outcome" => "discarded").increment(1);
-        Ok(Step::Discarded {
-            plan_id: subject_id,
-        })
+        Ok(Step::Discarded { subject_id })
     }
 }
 

@@ -17,7 +17,7 @@ use utoipa::openapi::{OpenApi, PathItem, RefOr};
 use super::error::ApiError;
 use super::plans::{Plan, PlanList};
 use crate::model::{parse_request, FieldError, PlanRequest};
-use crate::store::{Outage, PlanStatus, PlanSummary};
+use crate::store::{Outage, PlanStatus};
 
 /// The request example of `POST /plans`: the paper's case study.
 pub const REQUEST: &str = include_str!("../../examples/paper-5.json");
@@ -51,21 +51,12 @@ fn cancelled(plan: &Plan) -> Plan {
     }
 }
 
-fn summary(plan: &Plan) -> PlanSummary {
-    PlanSummary {
-        id: plan.id.clone(),
-        status: plan.status,
-        label: plan.label.clone(),
-        created_at: plan.created_at,
-        started_at: plan.started_at,
-        finished_at: plan.finished_at,
-    }
-}
-
 /// What the validator answers when the first group of the example drives −1 m.
 fn invalid_request() -> Value {
     let mut body: Value = serde_json::from_str(REQUEST).expect("the example is JSON");
-    body["task_groups"][0]["distance_m"] = Value::from(-1.0);
+    *body
+        .pointer_mut("/task_groups/0/distance_m")
+        .expect("the example has a first group") = Value::from(-1.0);
     let bytes = serde_json::to_vec(&body).expect("JSON serialises");
     let errors = parse_request(&bytes)
         .ok()
@@ -175,7 +166,7 @@ pub fn document(openapi: &mut OpenApi) {
     )
     .expect("the example plan has a chart");
     let page = PlanList {
-        plans: vec![summary(&plan)],
+        plans: vec![Plan::summary(&plan)],
         next_cursor: None,
     };
     let create = operation(openapi, "/plans", |i| &mut i.post);

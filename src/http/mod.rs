@@ -3,6 +3,9 @@
 //! same types with utoipa; and the pages for people under `/ui` ([`ui`]), which are
 //! not part of the OpenAPI document.
 
+// A client's bytes reach this layer: no index or slice that could panic on them.
+#![warn(clippy::indexing_slicing)]
+
 pub mod auth;
 pub mod error;
 pub mod examples;

@@ -55,6 +55,11 @@ pub fn router(api_keys: Option<Arc<ApiKeys>>) -> OpenApiRouter<AppState> {
 }
 
 /// A plan: its request, where it is, and its result or error.
+// Its first six fields are a `PlanSummary`'s, written out and not flattened: the schema
+// is the public contract, and `#[serde(flatten)]` would make utoipa describe it as an
+// `allOf` of two schemas, which generated clients model differently. The store's
+// record embeds the summary; `Plan::summary` and `From<PlanRecord>` are the one place
+// that maps the two.
 #[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
 pub struct Plan {
     /// Opaque id.
@@ -82,15 +87,30 @@ pub struct Plan {
     pub notify: Option<NotifyState>,
 }
 
+impl Plan {
+    /// What the list shows of the plan.
+    pub fn summary(&self) -> PlanSummary {
+        PlanSummary {
+            id: self.id.clone(),
+            status: self.status,
+            label: self.label.clone(),
+            created_at: self.created_at,
+            started_at: self.started_at,
+            finished_at: self.finished_at,
+        }
+    }
+}
+
 impl From<PlanRecord> for Plan {
     fn from(r: PlanRecord) -> Self {
+        let s = r.summary;
         Plan {
-            id: r.id,
-            status: r.status,
-            label: r.label,
-            created_at: r.created_at,
-            started_at: r.started_at,
-            finished_at: r.finished_at,
+            id: s.id,
+            status: s.status,
+            label: s.label,
+            created_at: s.created_at,
+            started_at: s.started_at,
+            finished_at: s.finished_at,
             request: r.request,
             result: r.result,
             error: r.error.as_ref().map(Problem::from_solve_error),
@@ -161,7 +181,7 @@ async fn create_plan(
 ) -> Result<Response> {
     let idempotency_key = idempotency_key(&headers)?;
     let record = submit(&state, body.request, idempotency_key, body.sha256).await?;
-    let location = HeaderValue::try_from(format!("/plans/{}", record.id))
+    let location = HeaderValue::try_from(format!("/plans/{}", record.summary.id))
         .map_err(|e| ApiError::Internal(e.to_string()))?;
     Ok((
         StatusCode::ACCEPTED,
@@ -210,7 +230,7 @@ pub(super) async fn submit(
             })
         }
     };
-    tracing::Span::current().record("plan_id", record.id.as_str());
+    tracing::Span::current().record("plan_id", record.summary.id.as_str());
     Ok(record)
 }
 
@@ -396,7 +416,7 @@ async fn get_plan(
     // is not missed.
     let mut finished = state.finished.subscribe();
     let mut record = find(&state, &id).await?;
-    if let Some(n) = wait.filter(|_| !record.status.is_final()) {
+    if let Some(n) = wait.filter(|_| !record.summary.status.is_final()) {
         let until = tokio::time::Instant::now() + std::time::Duration::from_secs(n);
         loop {
             match tokio::time::timeout_at(until, finished.recv()).await {
@@ -406,11 +426,11 @@ async fn get_plan(
                 Ok(Err(RecvError::Closed)) | Err(_) => break,
             }
             record = find(&state, &id).await?;
-            if record.status.is_final() {
+            if record.summary.status.is_final() {
                 break;
             }
         }
-        if !record.status.is_final() {
+        if !record.summary.status.is_final() {
             record = find(&state, &id).await?;
         }
     }
@@ -485,7 +505,7 @@ async fn cancel_plan(State(state): State<AppState>, Path(id): Path<String>) -> R
         }
         Cancel::AlreadyFinished(record) => Err(ApiError::Conflict(format!(
             "plan {id} is {} and cannot be cancelled",
-            record.status.as_str()
+            record.summary.status.as_str()
         ))),
         Cancel::NotFound => Err(ApiError::NotFound(format!("no plan has id {id}"))),
     }
@@ -555,10 +575,14 @@ async fn soc_chart(State(state): State<AppState>, Path(id): Path<String>) -> Res
     let Some(result) = &record.result else {
         return Err(ApiError::Conflict(format!(
             "plan {id} is {}: only a succeeded plan has a chart",
-            record.status.as_str()
+            record.summary.status.as_str()
         )));
     };
-    let title = record.label.as_deref().unwrap_or(&record.id);
+    let title = record
+        .summary
+        .label
+        .as_deref()
+        .unwrap_or(&record.summary.id);
     let svg = crate::svg::soc_chart(result, record.request.vehicle.reserve_soc, title)
         .map_err(ApiError::Internal)?;
     // The drawing embeds the plan's label (escaped); the policy makes sure that nothing

@@ -95,6 +95,21 @@ pub trait JobKind: Send + Sync + 'static {
         subject_id: &'a str,
         now: DateTime<Utc>,
     ) -> StepFuture<'a>;
+
+    /// Retention: deletes in `tx` up to `batch` of the kind's final subjects that
+    /// finished before `before`, except those whose event is still being delivered, and
+    /// returns their ids; the store deletes their jobs and events in the same
+    /// transaction. Lock the jobs' rows before the subjects' (`queue.rs`), with SKIP
+    /// LOCKED on PostgreSQL. The default keeps every subject until it is deleted.
+    fn swept<'a>(
+        &'a self,
+        tx: &'a mut Tx,
+        before: DateTime<Utc>,
+        batch: u32,
+    ) -> StepFuture<'a, Vec<String>> {
+        let _ = (tx, before, batch);
+        Box::pin(async { Ok(Vec::new()) })
+    }
 }
 
 /// The kinds a store serves, by name. A job of a kind this process does not know
@@ -113,6 +128,11 @@ impl Kinds {
     /// The kind called `name`.
     pub(super) fn get(&self, name: &str) -> Option<&Arc<dyn JobKind>> {
         self.0.iter().find(|k| k.name() == name)
+    }
+
+    /// Every kind.
+    pub(super) fn all(&self) -> &[Arc<dyn JobKind>] {
+        &self.0
     }
 
     /// Every kind's name.

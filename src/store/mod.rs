@@ -45,7 +45,7 @@ use crate::model::PlanRequest;
 
 pub use dialect::{Arg, Row, Tx};
 pub use kind::{Claimed, JobKind, Outcome, Payload, StepFuture};
-pub use plan_kind::{PlanKind, SolveFn};
+pub use plan_kind::{engine, PlanKind, SolveFn};
 pub use records::{
     Cancel, ClaimedJob, Delivery, DeliveryOutcome, DeliveryStatus, Enqueued, JobOutcome, ListQuery,
     ListedPlan, NewPlan, NotifyState, Page, PlanRecord, PlanStatus, PlanSummary, Recovered,
@@ -378,10 +378,15 @@ impl Store {
         queue::requeue_expired(&self.db, &self.kinds, max_attempts).await
     }
 
-    /// Deletes up to `batch` finished plans (succeeded, failed, cancelled) that finished
-    /// before `before`, as DELETE does; returns their ids.
+    /// Deletes up to `batch` final subjects of each kind (plans: succeeded, failed,
+    /// cancelled) that finished before `before`, with their jobs and events, as DELETE
+    /// does; returns their ids.
     pub async fn sweep(&self, before: DateTime<Utc>, batch: u32) -> Result<Vec<String>> {
-        plans::sweep(&self.db, before, batch).await
+        let mut all = Vec::new();
+        for kind in self.kinds.all() {
+            all.extend(queue::sweep(&self.db, kind.as_ref(), before, batch).await?);
+        }
+        Ok(all)
     }
 
     /// Forgets the Idempotency-Keys of plans created before `before`; returns how many.
@@ -400,9 +405,13 @@ impl Store {
         outbox::due_deliveries(&self.db, limit, lease).await
     }
 
-    /// Records the outcome of an attempt of `plan_id`'s delivery.
-    pub async fn delivery_attempted(&self, plan_id: &str, outcome: &DeliveryOutcome) -> Result<()> {
-        outbox::delivery_attempted(&self.db, plan_id, outcome).await
+    /// Records the outcome of an attempt of the delivery of event `event_id`.
+    pub async fn delivery_attempted(
+        &self,
+        event_id: &str,
+        outcome: &DeliveryOutcome,
+    ) -> Result<()> {
+        outbox::delivery_attempted(&self.db, event_id, outcome).await
     }
 
     /// How many plans are in each status.

@@ -1,5 +1,5 @@
 //! The webhook outbox, written once for both backends: an event row is written in the
-//! transaction that makes its plan final, and the delivery loop (`src/webhooks.rs`)
+//! transaction that makes its subject (of any kind) final, and the delivery loop (`src/webhooks.rs`)
 //! claims due events with a lease and records each attempt.
 
 use std::time::Duration;
@@ -8,51 +8,67 @@ use chrono::{DateTime, Utc};
 
 use super::dialect::{args, Db, Tx};
 use super::kind::JobKind;
-use super::rows::{self, StoredRow};
+use super::queue;
+use super::rows;
 use super::{now, time_text, Delivery, DeliveryOutcome, NotifyState, PlanStatus, Result};
 
-/// Writes the webhook event of a plan that just became final, in the transaction that
-/// made it so, named as its `kind` names it: nothing when the request has no `notify`.
+/// Writes the webhook event of a subject that just became final, in the transaction that
+/// made it so, named as its `kind` names it and sent to `url` (the subject's `notify`
+/// target; nothing when it has none).
 pub(super) async fn write(
     tx: &mut Tx,
     kind: &dyn JobKind,
-    plan_id: &str,
+    subject_id: &str,
+    url: Option<String>,
     status: PlanStatus,
     finished_at: DateTime<Utc>,
     summary: serde_json::Value,
 ) -> Result<()> {
-    let target = tx
-        .fetch_optional("SELECT notify_url FROM plans WHERE id = ?", args![plan_id])
-        .await?;
-    let Some(url) = target
-        .map(|row| row.opt_text("notify_url"))
-        .transpose()?
-        .flatten()
-    else {
+    let Some(url) = url else {
         return Ok(());
     };
-    let body = rows::event_body(kind, plan_id, status, &time_text(finished_at), summary);
+    let body = rows::event_body(kind, subject_id, status, &time_text(finished_at), summary);
     let now_ms = Utc::now().timestamp_millis();
     tx.execute(
-        "INSERT INTO deliveries (plan_id, event_id, url, body, status, attempts, created_ms, \
-                                 next_attempt_ms) \
-         VALUES (?, ?, ?, ?, 'pending', 0, ?, ?) ON CONFLICT (plan_id) DO NOTHING",
-        args![plan_id, &rows::event_id(), &url, &body, now_ms, now_ms],
+        "INSERT INTO deliveries (kind, subject_id, event_id, url, body, status, attempts, \
+                                 created_ms, next_attempt_ms) \
+         VALUES (?, ?, ?, ?, ?, 'pending', 0, ?, ?) ON CONFLICT (kind, subject_id) DO NOTHING",
+        args![
+            kind.name(),
+            subject_id,
+            &rows::event_id(),
+            &url,
+            &body,
+            now_ms,
+            now_ms
+        ],
     )
     .await?;
     Ok(())
 }
 
-/// The delivery state of the event of `plan_id`, whose request notifies `url`.
-pub(super) async fn notify_state(tx: &mut Tx, plan_id: &str, url: String) -> Result<NotifyState> {
+/// The delivery state of the event of `kind`'s subject `subject_id`, whose request
+/// notifies `url`.
+pub(super) async fn notify_state(
+    tx: &mut Tx,
+    kind: &str,
+    subject_id: &str,
+    url: String,
+) -> Result<NotifyState> {
     let row = tx
         .fetch_optional(
             "SELECT status, attempts, last_error, delivered_at FROM deliveries \
-             WHERE plan_id = ?",
-            args![plan_id],
+             WHERE kind = ? AND subject_id = ?",
+            args![kind, subject_id],
         )
         .await?;
     rows::notify_state(url, row.as_ref())
+}
+
+/// Removes the events of `kind`'s subjects `subject_ids`, which the kind is deleting in
+/// `tx` (the outbox has no foreign key to any kind's table).
+pub(super) async fn remove(tx: &mut Tx, kind: &str, subject_ids: &[&str]) -> Result<()> {
+    queue::remove_rows(tx, "deliveries", kind, subject_ids).await
 }
 
 /// Claims up to `limit` pending deliveries that are due, for `lease`. On PostgreSQL,
@@ -73,8 +89,8 @@ pub(super) async fn due_deliveries(db: &Db, limit: u32, lease: Duration) -> Resu
         return Ok(Vec::new());
     }
     let sql = format!(
-        "UPDATE deliveries SET next_attempt_ms = ? WHERE plan_id IN \
-         (SELECT plan_id FROM deliveries WHERE status = 'pending' AND next_attempt_ms <= ? \
+        "UPDATE deliveries SET next_attempt_ms = ? WHERE event_id IN \
+         (SELECT event_id FROM deliveries WHERE status = 'pending' AND next_attempt_ms <= ? \
           ORDER BY next_attempt_ms LIMIT ? {}) \
          RETURNING {}",
         db.lock("FOR UPDATE SKIP LOCKED"),
@@ -87,10 +103,10 @@ pub(super) async fn due_deliveries(db: &Db, limit: u32, lease: Duration) -> Resu
     claimed.iter().map(rows::delivery).collect()
 }
 
-/// Records the outcome of an attempt of `plan_id`'s delivery.
+/// Records the outcome of an attempt of the delivery of event `event_id`.
 pub(super) async fn delivery_attempted(
     db: &Db,
-    plan_id: &str,
+    event_id: &str,
     outcome: &DeliveryOutcome,
 ) -> Result<()> {
     let (status, next_ms, error, delivered_at) = match outcome {
@@ -102,8 +118,8 @@ pub(super) async fn delivery_attempted(
         "UPDATE deliveries SET status = ?, attempts = attempts + 1, \
              next_attempt_ms = COALESCE(?, next_attempt_ms), \
              last_error = COALESCE(?, last_error), delivered_at = ? \
-         WHERE plan_id = ? AND status = 'pending'",
-        args![status, next_ms, error, delivered_at, plan_id],
+         WHERE event_id = ? AND status = 'pending'",
+        args![status, next_ms, error, delivered_at, event_id],
     )
     .await?;
     Ok(())

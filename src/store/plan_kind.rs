@@ -18,6 +18,11 @@ use crate::model::{self, PlanRequest, PlanResult, SolveError, SolveErrorCode};
 pub type SolveFn =
     Arc<dyn Fn(&PlanRequest, Observer) -> Result<PlanResult, SolveError> + Send + Sync>;
 
+/// The engine's pure solve, as a [`SolveFn`]: [`model::solve_observed`].
+pub fn engine() -> SolveFn {
+    Arc::new(model::solve_observed)
+}
+
 /// Plans as a kind of job (`jobs.kind = 'plan'`), solved by a [`SolveFn`].
 pub struct PlanKind {
     solve: SolveFn,
@@ -34,7 +39,7 @@ impl PlanKind {
 
     /// Plans solved by the engine, [`model::solve_observed`].
     pub fn engine() -> PlanKind {
-        PlanKind::new(Arc::new(model::solve_observed))
+        PlanKind::new(engine())
     }
 }
 
@@ -124,5 +129,14 @@ impl JobKind for PlanKind {
         now: DateTime<Utc>,
     ) -> StepFuture<'a> {
         Box::pin(plans::cancelled(tx, self, subject_id, now))
+    }
+
+    fn swept<'a>(
+        &'a self,
+        tx: &'a mut Tx,
+        before: DateTime<Utc>,
+        batch: u32,
+    ) -> StepFuture<'a, Vec<String>> {
+        Box::pin(plans::swept(tx, before, batch))
     }
 }

@@ -13,7 +13,7 @@ use super::queue::{self, Enqueue};
 use super::rows::{self, StoredRow, PLAN_COLUMNS};
 use super::{
     now, outbox, results, Enqueued, ListQuery, ListedPlan, NewPlan, Page, PlanRecord, PlanStatus,
-    Result, StatusCounts, StoreError,
+    PlanSummary, Result, StatusCounts, StoreError,
 };
 use crate::model::{PlanRequest, PlanResult, SolveError};
 
@@ -65,12 +65,14 @@ pub(super) async fn enqueue(
     // and the client is told what it queued.
     Ok(Enqueued::Created(PlanRecord {
         notify: rows::fresh_notify(&plan.request),
-        id,
-        status: PlanStatus::Queued,
-        label: plan.request.label.clone(),
-        created_at,
-        started_at: None,
-        finished_at: None,
+        summary: PlanSummary {
+            id,
+            status: PlanStatus::Queued,
+            label: plan.request.label.clone(),
+            created_at,
+            started_at: None,
+            finished_at: None,
+        },
         request: plan.request,
         result: None,
         error: None,
@@ -147,11 +149,11 @@ pub(super) async fn get(db: &Db, id: &str) -> Result<Option<PlanRecord>> {
         return Ok(None);
     };
     let mut record = rows::plan_record(&row)?;
-    if record.status == PlanStatus::Succeeded {
+    if record.summary.status == PlanStatus::Succeeded {
         record.result = Some(results::read(&mut tx, id).await?);
     }
     if let Some(url) = record.request.notify.as_ref().map(|n| n.url.clone()) {
-        record.notify = Some(outbox::notify_state(&mut tx, id, url).await?);
+        record.notify = Some(outbox::notify_state(&mut tx, PlanKind::NAME, id, url).await?);
     }
     tx.commit().await?;
     Ok(Some(record))
@@ -181,8 +183,8 @@ async fn list_rows(db: &Db, select: &str, query: &ListQuery) -> Result<Vec<Row>>
         .await
 }
 
-/// Removes the plan with its job and, by `ON DELETE CASCADE`, its result, schedule,
-/// estimates and delivery. A worker still solving it loses its lease with the job row,
+/// Removes the plan with its job, its event and, by `ON DELETE CASCADE`, its result,
+/// schedule and estimates. A worker still solving it loses its lease with the job row,
 /// so its fenced write finds nothing to update and the outcome is dropped.
 pub(super) async fn delete(db: &Db, id: &str) -> Result<bool> {
     let mut tx = db.begin_write().await?;
@@ -192,6 +194,7 @@ pub(super) async fn delete(db: &Db, id: &str) -> Result<bool> {
         .execute("DELETE FROM plans WHERE id = ?", args![id])
         .await?;
     queue::remove(&mut tx, PlanKind::NAME, &[id]).await?;
+    outbox::remove(&mut tx, PlanKind::NAME, &[id]).await?;
     if deleted > 0 {
         tx.notify(Channel::Finished, id).await?;
     }
@@ -199,33 +202,25 @@ pub(super) async fn delete(db: &Db, id: &str) -> Result<bool> {
     Ok(deleted > 0)
 }
 
-/// Deletes up to `batch` finished plans that finished before `before`, oldest first,
-/// with everything stored with them (as DELETE does), except those whose event is
-/// still being delivered; returns their ids. On PostgreSQL, SKIP LOCKED: replicas
-/// sweeping at once take different plans, and a plan a request is cancelling or
-/// deleting right now is left for the next sweep.
-pub(super) async fn sweep(db: &Db, before: DateTime<Utc>, batch: u32) -> Result<Vec<String>> {
-    let mut tx = db.begin_write().await?;
+/// Deletes in `tx` up to `batch` finished plans that finished before `before`, oldest
+/// first, with their results (as DELETE does), except those whose event is still being
+/// delivered; returns their ids (the store deletes their jobs and events). On
+/// PostgreSQL, SKIP LOCKED: replicas sweeping at once take different plans, and a plan
+/// a request is cancelling or deleting right now is left for the next sweep.
+pub(super) async fn swept(tx: &mut Tx, before: DateTime<Utc>, batch: u32) -> Result<Vec<String>> {
     let sql = format!(
         "DELETE FROM plans WHERE id IN ( \
              SELECT p.id FROM plans p JOIN jobs j ON j.kind = 'plan' AND j.subject_id = p.id \
              WHERE p.status IN ('succeeded', 'failed', 'cancelled') AND p.finished_at < ? \
                AND NOT EXISTS (SELECT 1 FROM deliveries d \
-                               WHERE d.plan_id = p.id AND d.status = 'pending') \
+                               WHERE d.kind = 'plan' AND d.subject_id = p.id \
+                                 AND d.status = 'pending') \
              ORDER BY p.finished_at LIMIT ? {}) \
          RETURNING id",
         tx.lock("FOR UPDATE OF j, p SKIP LOCKED")
     );
     let swept = tx.fetch_all(&sql, args![before, i64::from(batch)]).await?;
-    let ids = swept
-        .iter()
-        .map(|row| row.text("id"))
-        .collect::<Result<Vec<_>>>()?;
-    let swept: Vec<&str> = ids.iter().map(String::as_str).collect();
-    queue::remove(&mut tx, PlanKind::NAME, &swept).await?;
-    tx.notify_all(Channel::Finished, &ids).await?;
-    tx.commit().await?;
-    Ok(ids)
+    swept.iter().map(|row| row.text("id")).collect()
 }
 
 /// Forgets the Idempotency-Keys of plans created before `before`; returns how many.
@@ -288,7 +283,8 @@ pub(super) async fn succeeded(
     .await?;
     results::insert(tx, id, result).await?;
     let summary = rows::success_summary(result);
-    outbox::write(tx, kind, id, PlanStatus::Succeeded, now, summary).await
+    let url = notify_url(tx, id).await?;
+    outbox::write(tx, kind, id, url, PlanStatus::Succeeded, now, summary).await
 }
 
 /// The plan of a job that failed for good fails with `err`, and its event is in the
@@ -308,10 +304,12 @@ pub(super) async fn failed(
         args![now, code.as_str(), &err.detail, id],
     )
     .await?;
+    let url = notify_url(tx, id).await?;
     outbox::write(
         tx,
         kind,
         id,
+        url,
         PlanStatus::Failed,
         now,
         serde_json::Value::Null,
@@ -331,13 +329,26 @@ pub(super) async fn cancelled(
         args![now, id],
     )
     .await?;
+    let url = notify_url(tx, id).await?;
     outbox::write(
         tx,
         kind,
         id,
+        url,
         PlanStatus::Cancelled,
         now,
         serde_json::Value::Null,
     )
     .await
+}
+
+/// The `notify` target of plan `id`, if its request has one.
+async fn notify_url(tx: &mut Tx, id: &str) -> Result<Option<String>> {
+    let row = tx
+        .fetch_optional("SELECT notify_url FROM plans WHERE id = ?", args![id])
+        .await?;
+    Ok(row
+        .map(|row| row.opt_text("notify_url"))
+        .transpose()?
+        .flatten())
 }

@@ -38,8 +38,9 @@ impl PlanStatus {
     /// The name used in JSON, in the database and in metric labels: serde's, so that
     /// the one `rename_all` above names it everywhere.
     pub fn as_str(self) -> &'static str {
-        static NAMES: LazyLock<[String; 5]> =
-            LazyLock::new(|| PlanStatus::ALL.map(|s| serde_name(&s)));
+        static NAMES: LazyLock<[String; 5]> = LazyLock::new(|| {
+            PlanStatus::ALL.map(|s| crate::model::wire_name(&s).unwrap_or_default())
+        });
         // The discriminant is the position in `ALL`, which lists the variants in order.
         NAMES.get(self as usize).map_or("", String::as_str)
     }
@@ -91,17 +92,9 @@ impl DeliveryStatus {
                 DeliveryStatus::Delivered,
                 DeliveryStatus::Failed,
             ]
-            .map(|s| serde_name(&s))
+            .map(|s| crate::model::wire_name(&s).unwrap_or_default())
         });
         NAMES.get(self as usize).map_or("", String::as_str)
-    }
-}
-
-/// The name serde gives a unit variant (its `rename_all`).
-fn serde_name<T: Serialize>(value: &T) -> String {
-    match serde_json::to_value(value) {
-        Ok(serde_json::Value::String(name)) => name,
-        _ => String::new(),
     }
 }
 
@@ -123,8 +116,10 @@ pub struct NotifyState {
 /// An event due for delivery, claimed by the delivery loop.
 #[derive(Debug, Clone)]
 pub struct Delivery {
-    /// The plan the event is about.
-    pub plan_id: String,
+    /// The kind of the subject the event is about (`plan`).
+    pub kind: String,
+    /// The subject the event is about (a plan's id).
+    pub subject_id: String,
     /// `webhook-id`.
     pub event_id: String,
     /// The target.
@@ -151,18 +146,8 @@ pub enum DeliveryOutcome {
 /// A stored plan, with its result or error once it has one.
 #[derive(Debug, Clone)]
 pub struct PlanRecord {
-    /// Opaque id (UUID v7 text).
-    pub id: String,
-    /// Where the plan is in its life cycle.
-    pub status: PlanStatus,
-    /// The request's label, copied out for listings.
-    pub label: Option<String>,
-    /// When the plan was accepted.
-    pub created_at: DateTime<Utc>,
-    /// When its latest attempt was claimed by a worker.
-    pub started_at: Option<DateTime<Utc>>,
-    /// When it succeeded, failed or was cancelled.
-    pub finished_at: Option<DateTime<Utc>>,
+    /// Its id, status, label and times: what the list shows of it.
+    pub summary: PlanSummary,
     /// The normalised request.
     pub request: PlanRequest,
     /// The result, when `status` is succeeded.

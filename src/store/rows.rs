@@ -32,7 +32,8 @@ pub(super) const LIST_FIGURES: &str = "SELECT p.id, p.status, p.label, p.created
      FROM plans p LEFT JOIN plan_results r ON r.plan_id = p.id";
 
 /// Columns of `deliveries` that [`delivery`] reads.
-pub(super) const DELIVERY_COLUMNS: &str = "plan_id, event_id, url, body, attempts, created_ms";
+pub(super) const DELIVERY_COLUMNS: &str =
+    "kind, subject_id, event_id, url, body, attempts, created_ms";
 
 /// A row of either backend, read by column name. Times are the one column type the
 /// backends keep differently: RFC 3339 text on SQLite, `TIMESTAMPTZ` on PostgreSQL.
@@ -102,12 +103,7 @@ pub(super) fn plan_record(row: &impl StoredRow) -> Result<PlanRecord> {
         None => None,
     };
     Ok(PlanRecord {
-        id: s.id,
-        status: s.status,
-        label: s.label,
-        created_at: s.created_at,
-        started_at: s.started_at,
-        finished_at: s.finished_at,
+        summary: s,
         request: parse_request(&row.text("request_json")?)?,
         result: None,
         error,
@@ -178,7 +174,8 @@ pub(super) fn listed(row: &impl StoredRow) -> Result<ListedPlan> {
 /// A claimed delivery, from [`DELIVERY_COLUMNS`].
 pub(super) fn delivery(row: &impl StoredRow) -> Result<Delivery> {
     Ok(Delivery {
-        plan_id: row.text("plan_id")?,
+        kind: row.text("kind")?,
+        subject_id: row.text("subject_id")?,
         event_id: row.text("event_id")?,
         url: row.text("url")?,
         body: row.text("body")?,
@@ -391,13 +388,8 @@ pub(super) fn parse_request(json: &str) -> Result<PlanRequest> {
 /// The name a unit variant is stored as: the one serde gives it (its `rename_all`),
 /// which is also its JSON name, so the database, the API and the docs agree.
 pub(super) fn name_of<T: Serialize>(value: &T) -> Result<String> {
-    match serde_json::to_value(value) {
-        Ok(serde_json::Value::String(name)) => Ok(name),
-        _ => Err(StoreError::Corrupt(format!(
-            "{} has no name",
-            std::any::type_name::<T>()
-        ))),
-    }
+    crate::model::wire_name(value)
+        .ok_or_else(|| StoreError::Corrupt(format!("{} has no name", std::any::type_name::<T>())))
 }
 
 /// The unit variant stored as `name` ([`name_of`]); `what` names the column for the

@@ -229,16 +229,22 @@ async fn a_second_kind_runs_from_queue_to_result(backend: Backend) {
     );
 
     let ctx = context(&store);
-    for subject in [&plan.id, &hello, &empty] {
+    for subject in [&plan.summary.id, &hello, &empty] {
         assert_eq!(
             worker::run_once(&ctx, "kinds-w0").await.unwrap(),
             Step::Completed {
-                plan_id: subject.clone()
+                subject_id: subject.clone()
             }
         );
     }
     assert_eq!(
-        store.get(&plan.id).await.unwrap().unwrap().status,
+        store
+            .get(&plan.summary.id)
+            .await
+            .unwrap()
+            .unwrap()
+            .summary
+            .status,
         PlanStatus::Succeeded
     );
     let echo = |id: &str, column: &str| format!("SELECT {column} FROM echoes WHERE id = '{id}'");
@@ -284,7 +290,7 @@ async fn a_second_kind_runs_from_queue_to_result(backend: Backend) {
     assert_eq!(
         worker::run_once(&ctx, "kinds-w0").await.unwrap(),
         Step::Completed {
-            plan_id: again.clone()
+            subject_id: again.clone()
         }
     );
     assert_eq!(

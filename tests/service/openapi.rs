@@ -163,3 +163,79 @@ fn every_operation_has_an_example() {
     let body = &doc["paths"]["/plans"]["post"]["requestBody"]["content"]["application/json"];
     assert_eq!(body["example"]["task_groups"].as_array().unwrap().len(), 5);
 }
+
+/// The numbers in `text` after `after` (the first of them, or both of a `[a, b]`).
+fn numbers_after(text: &str, after: &str) -> Vec<f64> {
+    let Some((_, rest)) = text.split_once(after) else {
+        return Vec::new();
+    };
+    let rest = rest.trim_start();
+    let token = if rest.starts_with('[') {
+        rest.split_inclusive(']').next()
+    } else {
+        rest.split(|c: char| c.is_whitespace() || c == '|').next()
+    };
+    token
+        .unwrap_or_default()
+        .split(|c: char| !(c.is_ascii_digit() || c == '.' || c == '-'))
+        .filter_map(|t| t.trim_end_matches('.').parse().ok())
+        .collect()
+}
+
+/// The vehicle's defaults are `Vehicle::default()`'s everywhere a reader meets them: in
+/// deserialisation, in the schema's `default`, in each field's description and in the
+/// table of docs/model.md §1 (issue 21, "defaults written once").
+#[test]
+fn vehicle_defaults_are_written_once() {
+    use amr_planner::model::Vehicle;
+    let defaults = serde_json::to_value(Vehicle::default()).unwrap();
+    let parsed: Vehicle = serde_json::from_str("{}").unwrap();
+    assert_eq!(parsed, Vehicle::default(), "serde's defaults");
+    let doc: serde_json::Value = serde_json::from_str(&amr_planner::http::openapi_json()).unwrap();
+    let properties = doc["components"]["schemas"]["Vehicle"]["properties"]
+        .as_object()
+        .unwrap();
+    let model_md =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/model.md"))
+            .unwrap();
+    let fields = defaults.as_object().unwrap();
+    assert_eq!(fields.len(), properties.len());
+    for (field, value) in fields {
+        let expected: Vec<f64> = match value {
+            serde_json::Value::Number(n) => vec![n.as_f64().unwrap()],
+            serde_json::Value::Object(range) => ["min", "max"]
+                .iter()
+                .map(|k| range[*k].as_f64().unwrap())
+                .collect(),
+            // final_soc: none, it follows initial_soc.
+            _ => Vec::new(),
+        };
+        let property = &properties[field];
+        if value.is_number() {
+            assert_eq!(
+                &property["default"], value,
+                "the schema's default of {field}"
+            );
+        }
+        let description = property["description"].as_str().unwrap();
+        let row = model_md
+            .lines()
+            .find(|l| l.contains(&format!("| `vehicle.{field}` |")))
+            .unwrap_or_else(|| panic!("docs/model.md §1 has no row for vehicle.{field}"));
+        if expected.is_empty() {
+            assert!(description.contains("equal to `initial_soc`"), "{field}");
+            assert!(row.contains("= S_0"), "{field}: {row}");
+            continue;
+        }
+        assert_eq!(
+            numbers_after(description, "Default"),
+            expected,
+            "the description of {field}: {description}"
+        );
+        assert_eq!(
+            numbers_after(row, &format!("`vehicle.{field}` |")),
+            expected,
+            "docs/model.md §1 on {field}: {row}"
+        );
+    }
+}

@@ -36,7 +36,7 @@ async fn enqueue(store: &Store) -> String {
         body_sha256: "0".repeat(64),
     };
     match store.enqueue(plan, 100).await.unwrap() {
-        Enqueued::Created(record) => record.id,
+        Enqueued::Created(record) => record.summary.id,
         other => panic!("expected a new plan, got {other:?}"),
     }
 }
@@ -62,7 +62,7 @@ async fn a_requeued_job_keeps_one_result(backend: Backend) {
     let recovered = store.requeue_expired(MAX_ATTEMPTS).await.unwrap();
     assert_eq!((recovered.requeued, recovered.failed), (1, 0));
     assert_eq!(
-        store.get(&id).await.unwrap().unwrap().status,
+        store.get(&id).await.unwrap().unwrap().summary.status,
         PlanStatus::Queued
     );
     let second = store.claim("worker-b", LONG).await.unwrap().unwrap();
@@ -83,7 +83,7 @@ async fn a_requeued_job_keeps_one_result(backend: Backend) {
         .unwrap());
 
     let plan = store.get(&id).await.unwrap().unwrap();
-    assert_eq!(plan.status, PlanStatus::Succeeded);
+    assert_eq!(plan.summary.status, PlanStatus::Succeeded);
     assert_eq!(plan.attempts, 2);
     assert_eq!(
         plan.result.as_ref(),
@@ -108,7 +108,7 @@ async fn a_job_whose_worker_dies_three_times_fails(backend: Backend) {
         assert_eq!((recovered.requeued, recovered.failed), expected);
     }
     let plan = store.get(&id).await.unwrap().unwrap();
-    assert_eq!(plan.status, PlanStatus::Failed);
+    assert_eq!(plan.summary.status, PlanStatus::Failed);
     let error = plan.error.unwrap();
     assert_eq!(error.code, model::SolveErrorCode::SolverError);
     assert!(error.detail.contains("interrupted"), "{}", error.detail);
@@ -132,7 +132,7 @@ async fn run_once_drains_the_queue_in_order(backend: Backend) {
         assert_eq!(
             step,
             Step::Completed {
-                plan_id: id.clone()
+                subject_id: id.clone()
             }
         );
     }
@@ -142,7 +142,7 @@ async fn run_once_drains_the_queue_in_order(backend: Backend) {
     );
     for id in &ids {
         let plan = store.get(id).await.unwrap().unwrap();
-        assert_eq!(plan.status, PlanStatus::Succeeded);
+        assert_eq!(plan.summary.status, PlanStatus::Succeeded);
         assert_eq!(plan.attempts, 1);
         assert_eq!(
             plan.request,
@@ -220,8 +220,11 @@ async fn a_plan_of_2500_groups_reads_back_whole(backend: Backend) {
     let job = store.claim("w", LONG).await.unwrap().unwrap();
     let result = model::solve(&job.request).unwrap();
     let outcome = JobOutcome::Succeeded(Box::new(result.clone()));
-    assert!(store.finish(&record.id, "w", &outcome).await.unwrap());
-    let stored = store.get(&record.id).await.unwrap().unwrap();
+    assert!(store
+        .finish(&record.summary.id, "w", &outcome)
+        .await
+        .unwrap());
+    let stored = store.get(&record.summary.id).await.unwrap().unwrap();
     assert_eq!(stored.request, request);
     assert_eq!(stored.result.as_ref(), Some(&result));
     assert_eq!(result.schedule.len(), 2500);
@@ -273,7 +276,7 @@ async fn a_sweep_of_10000_plans_gives_the_space_back(backend: Backend) {
     assert_eq!(swept, n);
     let after = sqlite_bytes().await;
     assert_eq!(
-        store.get(&kept).await.unwrap().unwrap().status,
+        store.get(&kept).await.unwrap().unwrap().summary.status,
         PlanStatus::Queued
     );
     for table in ["plan_results", "schedule_entries", "estimates"] {

@@ -373,7 +373,7 @@ async fn create(State(state): State<AppState>, request: Request) -> Response {
     };
     let sha256 = hex::encode(Sha256::digest(text.as_bytes()));
     match plans::submit(&state, request, None, sha256).await {
-        Ok(record) => Redirect::to(&format!("/ui/plans/{}", record.id)).into_response(),
+        Ok(record) => Redirect::to(&format!("/ui/plans/{}", record.summary.id)).into_response(),
         Err(ApiError::Validation(errors)) => {
             form_again(StatusCode::UNPROCESSABLE_ENTITY, None, errors)
         }

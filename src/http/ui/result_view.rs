@@ -372,7 +372,7 @@ fn solver_facts(result: &PlanResult) -> Vec<Fact> {
     let s = &result.solver;
     vec![
         fact("status", words(s.status)),
-        fact("stopped by", s.stopped_by.as_str().replace('_', " ")),
+        fact("stopped by", words(s.stopped_by)),
         fact("MILP objective (Ah)", sig(s.objective_ah, 6)),
         fact("best bound (Ah)", sig(s.best_bound_ah, 6)),
         fact("MIP gap", rel_error(s.mip_gap)),

@@ -62,17 +62,11 @@ pub fn rel_error(x: f64) -> String {
     }
 }
 
-/// The name an enum has in JSON: `time_limit`, `infeasible`.
-fn name(value: impl serde::Serialize) -> String {
-    match serde_json::to_value(value) {
-        Ok(serde_json::Value::String(name)) => name,
-        _ => String::new(),
-    }
-}
-
-/// That name as words: `time limit`.
+/// The name an enum has in JSON as words: `time limit`.
 pub(super) fn words(value: impl serde::Serialize) -> String {
-    name(value).replace('_', " ")
+    crate::model::wire_name(&value)
+        .unwrap_or_default()
+        .replace('_', " ")
 }
 
 /// An RFC 3339 time as a person reads it, in UTC.
@@ -337,7 +331,9 @@ impl PlanPage {
             progress,
             error: plan.error.as_ref().map(|p| {
                 (
-                    p.code.map(name).unwrap_or_default(),
+                    p.code
+                        .and_then(|c| crate::model::wire_name(&c))
+                        .unwrap_or_default(),
                     p.detail.clone().unwrap_or_default(),
                 )
             }),
@@ -421,7 +417,10 @@ mod tests {
         assert_eq!(duration_s(3.21), "3.21 s");
         assert_eq!(duration_s(179.6), "3 min 0 s");
         assert_eq!(words(crate::model::SolverStatus::TimeLimit), "time limit");
-        assert_eq!(name(crate::model::SolveErrorCode::Infeasible), "infeasible");
+        assert_eq!(
+            crate::model::wire_name(&crate::model::SolveErrorCode::Infeasible).as_deref(),
+            Some("infeasible")
+        );
     }
 
     #[test]
@@ -442,7 +441,10 @@ mod tests {
         assert_eq!(stat("c-rate"), "0.50 C");
         assert_eq!(stat("speed"), "1.61 m/s");
         assert_eq!(result.schedule.len(), 5);
-        assert_eq!(result.schedule[0].len(), SCHEDULE_HEADERS.len());
+        assert_eq!(
+            result.schedule.first().map(Vec::len),
+            Some(SCHEDULE_HEADERS.len())
+        );
         let html = page.render().unwrap();
         assert!(html.contains("<svg"), "the chart is inline");
         assert!(

@@ -13,3 +13,13 @@ pub use progress::*;
 pub(crate) use request::map_only;
 pub use request::*;
 pub use result::*;
+
+/// The name serde gives a unit variant in JSON (its `rename_all`: `time_limit`), which
+/// is also its name in the database and on the pages; `None` for a value that is not
+/// a unit variant.
+pub fn wire_name<T: serde::Serialize>(value: &T) -> Option<String> {
+    match serde_json::to_value(value) {
+        Ok(serde_json::Value::String(name)) => Some(name),
+        _ => None,
+    }
+}

@@ -45,21 +45,24 @@ pub struct Range {
 
 /// The robot and its battery (docs/model.md §1).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-// Defaults are given field by field (the same values as `Vehicle::default()`): a
-// container `#[serde(default)]` would make utoipa give the ranges an object-valued
-// `default`, and openapi-python-client cannot make a model of such a property.
+// Defaults are given field by field, each the function of `vehicle_default` that reads
+// `Vehicle::default()`, for serde and for the schema alike: a container
+// `#[serde(default)]` would make utoipa give the ranges an object-valued `default`, and
+// openapi-python-client cannot make a model of such a property. The test
+// `vehicle_defaults_are_written_once` (tests/service/openapi.rs) holds the doc comments
+// and docs/model.md §1 to the same values.
 #[serde(deny_unknown_fields)]
 pub struct Vehicle {
     /// Nominal capacity C_nom in Ah. Default 100 (paper, Table I).
-    #[schema(exclusive_minimum = 0.0, default = 100.0)]
+    #[schema(exclusive_minimum = 0.0, default = vehicle_default::capacity_ah)]
     #[serde(default = "vehicle_default::capacity_ah")]
     pub capacity_ah: f64,
     /// Nominal pack voltage V_nom in V, used to turn energy into SOC. Default 48 (assumed).
-    #[schema(exclusive_minimum = 0.0, default = 48.0)]
+    #[schema(exclusive_minimum = 0.0, default = vehicle_default::nominal_voltage_v)]
     #[serde(default = "vehicle_default::nominal_voltage_v")]
     pub nominal_voltage_v: f64,
     /// Energy use e in kWh per km driven, independent of speed. Default 0.1 (paper, Table I).
-    #[schema(exclusive_minimum = 0.0, default = 0.1)]
+    #[schema(exclusive_minimum = 0.0, default = vehicle_default::energy_kwh_per_km)]
     #[serde(default = "vehicle_default::energy_kwh_per_km")]
     pub energy_kwh_per_km: f64,
     /// Allowed driving speed [v^L, v^U] in m/s. Default [0.5, 2.0] (paper, Table I).
@@ -71,15 +74,15 @@ pub struct Vehicle {
     #[serde(deserialize_with = "map_only::object")]
     pub c_rate: Range,
     /// Reserve S_min: the SOC (fraction) never goes below it. Default 0.2.
-    #[schema(minimum = 0.0, maximum = 1.0, default = 0.2)]
+    #[schema(minimum = 0.0, maximum = 1.0, default = vehicle_default::reserve_soc)]
     #[serde(default = "vehicle_default::reserve_soc")]
     pub reserve_soc: f64,
     /// S_max: the SOC (fraction) never goes above it. Default 1.0.
-    #[schema(minimum = 0.0, maximum = 1.0, default = 1.0)]
+    #[schema(minimum = 0.0, maximum = 1.0, default = vehicle_default::max_soc)]
     #[serde(default = "vehicle_default::max_soc")]
     pub max_soc: f64,
     /// S_0: SOC (fraction) at the start of the plan, per-group mode only. Default 0.8.
-    #[schema(minimum = 0.0, maximum = 1.0, default = 0.8)]
+    #[schema(minimum = 0.0, maximum = 1.0, default = vehicle_default::initial_soc)]
     #[serde(default = "vehicle_default::initial_soc")]
     pub initial_soc: f64,
     /// S_end: lowest SOC (fraction) at the end of the plan, per-group mode only.
@@ -88,11 +91,11 @@ pub struct Vehicle {
     #[serde(default = "vehicle_default::final_soc")]
     pub final_soc: Option<f64>,
     /// Q_0: capacity already lost in Ah; state of health is 1 − Q_0/C_nom. Default 0.
-    #[schema(minimum = 0.0, default = 0.0)]
+    #[schema(minimum = 0.0, default = vehicle_default::capacity_fade_ah)]
     #[serde(default = "vehicle_default::capacity_fade_ah")]
     pub capacity_fade_ah: f64,
     /// Battery temperature in °C, held constant over the plan. Default 25.
-    #[schema(minimum = -40.0, maximum = 80.0, default = 25.0)]
+    #[schema(minimum = -40.0, maximum = 80.0, default = vehicle_default::temperature_c)]
     #[serde(default = "vehicle_default::temperature_c")]
     pub temperature_c: f64,
 }
@@ -388,7 +391,7 @@ pub struct DegradationParams {
     #[serde(deserialize_with = "map_only::object")]
     pub calendar: CalendarParams,
     /// End of life as total capacity fade, a fraction of C_nom in (0, 1]. Default 0.2.
-    #[schema(exclusive_minimum = 0.0, maximum = 1.0, default = 0.2)]
+    #[schema(exclusive_minimum = 0.0, maximum = 1.0, default = end_of_life_fade_default)]
     #[serde(default = "end_of_life_fade_default")]
     pub end_of_life_fade: f64,
 }

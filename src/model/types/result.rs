@@ -31,30 +31,6 @@ pub enum StoppedBy {
     DeadlineInPolish,
 }
 
-impl StoppedBy {
-    /// The name used in JSON and in the database.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            StoppedBy::Optimal => "optimal",
-            StoppedBy::TimeLimit => "time_limit",
-            StoppedBy::Gap => "gap",
-            StoppedBy::DeadlineInPolish => "deadline_in_polish",
-        }
-    }
-
-    /// The value [`StoppedBy::as_str`] names.
-    pub fn parse(name: &str) -> Option<StoppedBy> {
-        [
-            StoppedBy::Optimal,
-            StoppedBy::TimeLimit,
-            StoppedBy::Gap,
-            StoppedBy::DeadlineInPolish,
-        ]
-        .into_iter()
-        .find(|s| s.as_str() == name)
-    }
-}
-
 /// Solver statistics of one solve.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct SolverStats {

@@ -1,0 +1,10 @@
+-- The webhook outbox serves every kind of job (issue 21): an event is keyed by its subject's kind and
+-- id, as jobs are, without the foreign key to `plans` (subjects of different kinds live in different
+-- tables). A kind removes its subject's event when it deletes or sweeps the subject (store/outbox.rs
+-- `remove`), as it removes its job. Existing events keep every column, under kind 'plan'.
+ALTER TABLE deliveries DROP CONSTRAINT deliveries_plan_id_fkey;
+ALTER TABLE deliveries DROP CONSTRAINT deliveries_pkey;
+ALTER TABLE deliveries RENAME COLUMN plan_id TO subject_id;
+ALTER TABLE deliveries ADD COLUMN kind TEXT NOT NULL DEFAULT 'plan';
+ALTER TABLE deliveries ALTER COLUMN kind DROP DEFAULT;
+ALTER TABLE deliveries ADD PRIMARY KEY (kind, subject_id);
