@@ -56,8 +56,10 @@ if ! grep -qx "schemathesis==$SCHEMATHESIS_VERSION" <<<"$installed" ||
         "openapi-python-client==$OPENAPI_PYTHON_CLIENT_VERSION"
 fi
 
-# The release binary of this tree (a no-op after `make test` has built it).
-cargo build --release --locked --bin amr-planner
+# The release binary of this tree, built as `make test` builds it (a no-op after it): a
+# plain `cargo build` resolves the build tools' features without the dev-dependencies
+# and rebuilt HiGHS and most dependencies (Makefile, `build`), which cost CI minutes.
+cargo test --release --locked --no-run
 
 TMP=$(mktemp -d)
 SERVER_PID=

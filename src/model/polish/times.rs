@@ -135,19 +135,7 @@ impl TimesLp {
         let (c_lo, c_hi) = (v.c_rate.min, v.c_rate.max);
         let whole = req.objective.calendar_aging == CalendarForm::WholeHorizon;
         let fixed = simulate(req, phys, v.initial_soc, current);
-        let charged: f64 = fixed
-            .schedule
-            .iter()
-            .filter(|e| e.c_rate.is_some())
-            .map(|e| e.soc_after_charge - e.soc_after_tasks)
-            .sum();
-        // C_rf/Q: the cycles' cost at 1 C per unit charged (docs/model.md §3.1: F̄ weighs
-        // each charge's C-rate factor by its q).
-        let per_unit = if charged > 0.0 {
-            cycles_fade_at_1c_ah(phys, &fixed.schedule, &mut self.scratch) / charged
-        } else {
-            0.0
-        };
+        let per_unit = cycles_per_unit(phys, &fixed, &mut self.scratch);
         let n = current.len();
         let rows_per_group = 1 + self.cuts.len();
         let mut prev = v.initial_soc;
@@ -308,17 +296,7 @@ impl TimesLp {
         }
         let v = &req.vehicle;
         let whole = req.objective.calendar_aging == CalendarForm::WholeHorizon;
-        let charged: f64 = sim
-            .schedule
-            .iter()
-            .filter(|e| e.c_rate.is_some())
-            .map(|e| e.soc_after_charge - e.soc_after_tasks)
-            .sum();
-        let per_unit = if charged > 0.0 {
-            cycles_fade_at_1c_ah(phys, &sim.schedule, &mut self.scratch) / charged
-        } else {
-            0.0
-        };
+        let per_unit = cycles_per_unit(phys, sim, &mut self.scratch);
         // The coefficients (α, γ, τ, d) of each group, and the time cost at sim's times.
         let coefficients = |i: usize| {
             let e = &sim.schedule[i];
@@ -374,6 +352,23 @@ impl TimesLp {
         }
         let bound = objective - time_cost + least;
         bound.is_finite().then_some(bound)
+    }
+}
+
+/// C_rf/Q of `sim`'s SOC path: its rainflow cycles' cost at 1 C per unit of SOC charged
+/// (docs/model.md §3.1: F̄ weighs each charge's C-rate factor by its q), 0 without a
+/// charge.
+fn cycles_per_unit(phys: &Physics, sim: &Simulation, scratch: &mut CycleScratch) -> f64 {
+    let charged: f64 = sim
+        .schedule
+        .iter()
+        .filter(|e| e.c_rate.is_some())
+        .map(|e| e.soc_after_charge - e.soc_after_tasks)
+        .sum();
+    if charged > 0.0 {
+        cycles_fade_at_1c_ah(phys, &sim.schedule, scratch) / charged
+    } else {
+        0.0
     }
 }
 
