@@ -6,7 +6,8 @@
 //! SIGKILLed, a small plan queued behind it (key `queued-before`), and a plan
 //! cancelled; `fixtures/before-job-kinds.*.json` are the old server's answers to
 //! `GET /plans/{id}` for the solved and the cancelled plan. The new code migrates a
-//! copy, answers the same, and goes on with the queued and the running plan.
+//! copy, answers the same, and goes on with the queued and the running plan; an event
+//! of the outbox from before migration 0006 keeps its state.
 
 use crate::common::{count, init_log, Client, Db};
 use amr_planner::config::Config;
@@ -24,19 +25,30 @@ const RUNNING_ID: &str = "01a28785-5a1d-73d3-beb6-ad8374023c52";
 const QUEUED_ID: &str = "01a28785-5abd-75a1-b1cf-4d6d44449a09";
 const CANCELLED_ID: &str = "01a28785-5acf-7720-97ca-0bbf7231c4df";
 
+/// A copy of the fixture in `dir`; returns its URL.
+fn copy_of_the_fixture(dir: &tempfile::TempDir) -> String {
+    let file = dir.path().join("old.db");
+    std::fs::write(&file, FIXTURE).unwrap();
+    format!("sqlite://{}", file.display())
+}
+
+/// The service on the database at `url` (migrated at start), on a free port.
+async fn serve(url: &str) -> (Service, Client) {
+    let mut config = Config::from_env();
+    config.bind = "127.0.0.1:0".parse().unwrap();
+    config.database_url = url.to_string();
+    config.workers = std::num::NonZeroUsize::new(2);
+    let service = Service::start(&config, worker::engine()).await.unwrap();
+    let http = Client::new(format!("http://{}", service.addr()));
+    (service, http)
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_database_from_before_job_kinds_serves_its_plans() {
     init_log();
     let dir = tempfile::tempdir().unwrap();
-    let file = dir.path().join("old.db");
-    std::fs::write(&file, FIXTURE).unwrap();
-    let url = format!("sqlite://{}", file.display());
-    let mut config = Config::from_env();
-    config.bind = "127.0.0.1:0".parse().unwrap();
-    config.database_url = url.clone();
-    config.workers = std::num::NonZeroUsize::new(2);
-    let service = Service::start(&config, worker::engine()).await.unwrap();
-    let http = Client::new(format!("http://{}", service.addr()));
+    let url = copy_of_the_fixture(&dir);
+    let (service, http) = serve(&url).await;
 
     // Finished plans read back as the old server answered, field for field.
     for (id, before) in [(SUCCEEDED_ID, SUCCEEDED), (CANCELLED_ID, CANCELLED)] {
@@ -102,5 +114,61 @@ async fn a_database_from_before_job_kinds_serves_its_plans() {
         .await,
         1
     );
+    service.shutdown().await.unwrap();
+}
+
+/// A webhook event written before the outbox had kinds (migration 0006 keys it by kind
+/// and subject, without the foreign key to `plans`) keeps its delivery state, and goes
+/// with its plan when the plan is deleted.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_event_from_before_the_outbox_had_kinds_keeps_its_state() {
+    init_log();
+    let dir = tempfile::tempdir().unwrap();
+    let url = copy_of_the_fixture(&dir);
+    const TARGET: &str = "https://wms.example/hooks";
+    {
+        // The cancelled plan notifies TARGET, and its event was delivered at the second
+        // attempt: rows as the binary before 0006 wrote them.
+        let old = sqlx::SqlitePool::connect(&url).await.unwrap();
+        sqlx::query(
+            "UPDATE plans SET notify_url = ?1, \
+             request_json = json_set(request_json, '$.notify', json_object('url', ?1)) \
+             WHERE id = ?2",
+        )
+        .bind(TARGET)
+        .bind(CANCELLED_ID)
+        .execute(&old)
+        .await
+        .unwrap();
+        sqlx::query(
+            "INSERT INTO deliveries (plan_id, event_id, url, body, status, attempts, \
+             created_ms, next_attempt_ms, last_error, delivered_at) \
+             VALUES (?1, 'event-before', ?2, '{}', 'delivered', 2, 0, 0, 'HTTP 500', \
+                     '2026-12-01T00:00:00Z')",
+        )
+        .bind(CANCELLED_ID)
+        .bind(TARGET)
+        .execute(&old)
+        .await
+        .unwrap();
+        old.close().await;
+    }
+    let (service, http) = serve(&url).await;
+    let plan = http.get_plan(CANCELLED_ID).await;
+    assert_eq!(
+        plan["notify"],
+        serde_json::json!({"url": TARGET, "status": "delivered", "attempts": 2,
+                           "last_error": "HTTP 500", "delivered_at": "2026-12-01T00:00:00Z"}),
+        "{plan}"
+    );
+    let db = Db::connect(&url).await;
+    let event = format!(
+        "SELECT COUNT(*) FROM deliveries WHERE kind = 'plan' AND subject_id = '{CANCELLED_ID}' \
+         AND event_id = 'event-before'"
+    );
+    assert_eq!(count(&db, &event).await, 1);
+    let r = http.delete(&format!("/plans/{CANCELLED_ID}")).await;
+    assert_eq!(r.status(), 204);
+    assert_eq!(count(&db, "SELECT COUNT(*) FROM deliveries").await, 0);
     service.shutdown().await.unwrap();
 }
