@@ -1,7 +1,7 @@
 -- The webhook outbox serves every kind of job (issue 21): an event is keyed by its subject's kind and
 -- id, as jobs are, without the foreign key to `plans` (subjects of different kinds live in different
--- tables). A kind removes its subject's event when it deletes or sweeps the subject (store/outbox.rs
--- `remove`), as it removes its job. Existing events keep every column, under kind 'plan'.
+-- tables). A subject's event is deleted with its job when the subject is deleted or swept
+-- (store/queue.rs `remove`). Existing events keep every column, under kind 'plan'.
 ALTER TABLE deliveries DROP CONSTRAINT deliveries_plan_id_fkey;
 ALTER TABLE deliveries DROP CONSTRAINT deliveries_pkey;
 ALTER TABLE deliveries RENAME COLUMN plan_id TO subject_id;

@@ -1,6 +1,7 @@
 //! The webhook outbox, written once for both backends: an event row is written in the
-//! transaction that makes its subject (of any kind) final, and the delivery loop (`src/webhooks.rs`)
-//! claims due events with a lease and records each attempt.
+//! transaction that makes its subject (of any kind) final, and the delivery loop
+//! (`src/webhooks.rs`) claims due events with a lease and records each attempt. A
+//! subject's event goes with it when it is deleted or swept (`queue::remove`).
 
 use std::time::Duration;
 
@@ -8,7 +9,6 @@ use chrono::{DateTime, Utc};
 
 use super::dialect::{args, Db, Tx};
 use super::kind::JobKind;
-use super::queue;
 use super::rows;
 use super::{now, time_text, Delivery, DeliveryOutcome, NotifyState, PlanStatus, Result};
 
@@ -63,12 +63,6 @@ pub(super) async fn notify_state(
         )
         .await?;
     rows::notify_state(url, row.as_ref())
-}
-
-/// Removes the events of `kind`'s subjects `subject_ids`, which the kind is deleting in
-/// `tx` (the outbox has no foreign key to any kind's table).
-pub(super) async fn remove(tx: &mut Tx, kind: &str, subject_ids: &[&str]) -> Result<()> {
-    queue::remove_rows(tx, "deliveries", kind, subject_ids).await
 }
 
 /// Claims up to `limit` pending deliveries that are due, for `lease`. On PostgreSQL,

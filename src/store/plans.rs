@@ -194,7 +194,6 @@ pub(super) async fn delete(db: &Db, id: &str) -> Result<bool> {
         .execute("DELETE FROM plans WHERE id = ?", args![id])
         .await?;
     queue::remove(&mut tx, PlanKind::NAME, &[id]).await?;
-    outbox::remove(&mut tx, PlanKind::NAME, &[id]).await?;
     if deleted > 0 {
         tx.notify(Channel::Finished, id).await?;
     }

@@ -20,7 +20,6 @@ use chrono::Utc;
 
 use super::dialect::{args, Arg, Channel, Db, Tx};
 use super::kind::{Claimed, JobKind, Kinds, Outcome, Payload};
-use super::outbox;
 use super::rows::{self, StoredRow};
 use super::{deadline_ms, now, Recovered, Result, StoreError};
 
@@ -304,7 +303,7 @@ pub(super) async fn lock_jobs(tx: &mut Tx, kind: &str, subject_ids: &[&str]) -> 
 }
 
 /// One retention sweep of `kind` ([`JobKind::swept`]): its swept subjects' jobs and events
-/// go with them, and their `Prefer: wait` readers are woken. Returns their ids.
+/// go with them ([`remove`]), and their `Prefer: wait` readers are woken. Returns their ids.
 pub(super) async fn sweep(
     db: &Db,
     kind: &dyn JobKind,
@@ -315,27 +314,23 @@ pub(super) async fn sweep(
     let ids = kind.swept(&mut tx, before, batch).await?;
     let swept: Vec<&str> = ids.iter().map(String::as_str).collect();
     remove(&mut tx, kind.name(), &swept).await?;
-    outbox::remove(&mut tx, kind.name(), &swept).await?;
     tx.notify_all(Channel::Finished, &ids).await?;
     tx.commit().await?;
     Ok(ids)
 }
 
-/// Deletes the jobs of `kind`'s subjects `subject_ids` (their subjects are being
-/// deleted in `tx`). A worker still solving one loses its lease with the row, so its
-/// fenced write finds nothing to update and the outcome is dropped.
+/// Deletes the jobs and the webhook events of `kind`'s subjects `subject_ids` (their
+/// subjects are being deleted in `tx`; neither table has a foreign key to a kind's
+/// table). A worker still solving one loses its lease with the row, so its fenced write
+/// finds nothing to update and the outcome is dropped.
 pub(super) async fn remove(tx: &mut Tx, kind: &str, subject_ids: &[&str]) -> Result<()> {
-    remove_rows(tx, "jobs", kind, subject_ids).await
+    remove_rows(tx, "jobs", kind, subject_ids).await?;
+    remove_rows(tx, "deliveries", kind, subject_ids).await
 }
 
 /// Deletes the rows of `table` (`jobs`, `deliveries`: keyed by `kind, subject_id`) of
 /// `kind`'s subjects `subject_ids`, 500 an `IN (…)`.
-pub(super) async fn remove_rows(
-    tx: &mut Tx,
-    table: &str,
-    kind: &str,
-    subject_ids: &[&str],
-) -> Result<()> {
+async fn remove_rows(tx: &mut Tx, table: &str, kind: &str, subject_ids: &[&str]) -> Result<()> {
     for chunk in subject_ids.chunks(500) {
         let sql = format!(
             "DELETE FROM {table} WHERE kind = ? AND subject_id IN ({})",
