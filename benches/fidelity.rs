@@ -10,6 +10,10 @@
 //!   field at its default (S_0 = 0.8, the baseline's 0.8 too);
 //! - **baseline-feasible**: N = 4–20, `initial_soc` = `final_soc` = 0.8, so the
 //!   baseline is itself a feasible per-group plan and no plan should cost more.
+//!
+//! A second table sets the two charge timings side by side (`after_tasks`, `just_in_time`;
+//! docs/model.md §2.1) with the default formulation: fade and projected life of plan and
+//! baseline (the baseline keeps the paper's timeline in both).
 
 mod common;
 
@@ -17,7 +21,7 @@ use std::time::Instant;
 
 use amr_planner::model::degradation::Physics;
 use amr_planner::model::simulate::event_cycle_fade_ah;
-use amr_planner::model::{solve_with, ChargeForm, MilpOptions, PlanRequest};
+use amr_planner::model::{solve_with, ChargeForm, ChargeTiming, MilpOptions, PlanRequest};
 use serde_json::json;
 
 fn requests(family: &str, count: u64, calendar: &str) -> Vec<PlanRequest> {
@@ -123,6 +127,65 @@ fn main() {
                 let mean = above.iter().sum::<f64>() / above.len() as f64;
                 let max = above.iter().cloned().fold(0.0, f64::max);
                 println!("{head} {mean:.3} % / {max:.3} % |{tail}");
+            }
+        }
+    }
+    timings_table(count);
+}
+
+/// Plan against baseline under each charge timing, on the same requests: mean fade and
+/// projected life of both, the mean savings, how many plans project more fade or a
+/// shorter life than the baseline, and (just in time) how many have a higher exact
+/// objective than the after-tasks plan of the same request.
+fn timings_table(count: u64) {
+    println!("\n| family | calendar | timing | plans | plan fade (mAh) | baseline fade (mAh) | fade saved | plan life (days) | baseline life (days) | life gained (days) | more fade | shorter life | objective above after_tasks |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for family in ["random", "baseline-feasible"] {
+        for calendar in ["whole_horizon", "idle_only"] {
+            let reqs = requests(family, count, calendar);
+            let mut after_objectives: Vec<f64> = Vec::new();
+            for (name, timing) in [
+                ("after_tasks", ChargeTiming::AfterTasks),
+                ("just_in_time", ChargeTiming::JustInTime),
+            ] {
+                let (mut fade, mut base_fade, mut saved) = (0.0, 0.0, 0.0);
+                let (mut life, mut base_life, mut gained) = (0.0, 0.0, 0.0);
+                let (mut more_fade, mut shorter, mut above) = (0, 0, 0);
+                for (i, req) in reqs.iter().enumerate() {
+                    let mut req = req.clone();
+                    req.objective.charge_timing = timing;
+                    let r =
+                        solve_with(&req, &MilpOptions::default()).expect("bench instance solves");
+                    fade += r.estimate.total_fade_ah;
+                    base_fade += r.baseline.estimate.total_fade_ah;
+                    saved += r.savings.fade_pct;
+                    life += r.estimate.projected_life_days;
+                    base_life += r.baseline.estimate.projected_life_days;
+                    gained += r.savings.life_days;
+                    more_fade += usize::from(r.savings.fade_pct < 0.0);
+                    shorter += usize::from(r.savings.life_days < 0.0);
+                    match timing {
+                        ChargeTiming::AfterTasks => after_objectives.push(r.objective.total_ah),
+                        ChargeTiming::JustInTime => {
+                            above += usize::from(r.objective.total_ah > after_objectives[i]);
+                        }
+                    }
+                }
+                let k = reqs.len() as f64;
+                let above = match timing {
+                    ChargeTiming::AfterTasks => "—".to_string(),
+                    ChargeTiming::JustInTime => above.to_string(),
+                };
+                println!(
+                    "| {family} | {calendar} | {name} | {} | {:.3} | {:.3} | {:.1} % | {:.0} | {:.0} | {:.0} | {more_fade} | {shorter} | {above} |",
+                    reqs.len(),
+                    1e3 * fade / k,
+                    1e3 * base_fade / k,
+                    saved / k,
+                    life / k,
+                    base_life / k,
+                    gained / k
+                );
             }
         }
     }

@@ -1,14 +1,16 @@
 //! Build + solve time of one request (MILP, polishing, simulation, estimate) for N task
-//! groups, in both decision modes and both calendar forms, on seeded random instances
+//! groups, in both decision modes, both calendar forms and both charge timings
+//! (`after_tasks`, and `just_in_time` as the series `…-jit`), on seeded random instances
 //! shaped like `examples/paper-5.json` (distances 3–19 km, windows 2–4 h, the defaults
 //! of docs/model.md §1, the default grid of each calendar form).
 //!
 //! `cargo bench --bench solve` runs criterion (10 samples each), then prints a Markdown
 //! table for docs/performance.md: the median and p90 over criterion's samples, the
 //! model's size and the status and gap of one solve, and per series the exponent b of a
-//! least-squares fit time ≈ a·N^b. `cargo bench --bench solve -- per_group` runs one
-//! mode (criterion's filter: a substring of `solve-MODE-CALENDAR/N`, or its end
-//! with a trailing `$`, e.g. `idle_only/10$`); the table lists what ran.
+//! least-squares fit time ≈ a·N^b, and the ratio of each just-in-time median to its
+//! after-tasks one. `cargo bench --bench solve -- per_group` runs one mode (criterion's
+//! filter: a substring of `solve-MODE-CALENDAR[-jit]/N`, or its end with a trailing `$`,
+//! e.g. `idle_only/10$`); the tables list what ran.
 
 mod common;
 
@@ -29,16 +31,25 @@ fn time_limit_s(n: usize) -> f64 {
     }
 }
 
-fn instance(n: usize, mode: &str, calendar: &str) -> PlanRequest {
+fn instance(n: usize, mode: &str, calendar: &str, timing: &str) -> PlanRequest {
     common::request(
         n,
         42 + n as u64,
         json!({
             "decisions": mode,
-            "objective": {"calendar_aging": calendar},
+            "objective": {"calendar_aging": calendar, "charge_timing": timing},
             "solver": {"time_limit_s": time_limit_s(n)}
         }),
     )
+}
+
+/// The series name of a charge timing: the after-tasks series keep their names.
+fn timing_suffix(timing: &str) -> &'static str {
+    if timing == "just_in_time" {
+        "-jit"
+    } else {
+        ""
+    }
 }
 
 /// Per-iteration times in ms of criterion's samples of one benchmark, from its
@@ -82,6 +93,7 @@ fn growth_exponent(points: &[(usize, f64)]) -> f64 {
 struct Row {
     mode: &'static str,
     calendar: &'static str,
+    timing: &'static str,
     n: usize,
     result: PlanResult,
 }
@@ -101,56 +113,68 @@ fn main() {
     let mut rows = Vec::new();
     for mode in ["paper", "per_group"] {
         for calendar in ["whole_horizon", "idle_only"] {
-            let name = format!("solve-{mode}-{calendar}");
-            let mut group = c.benchmark_group(&name);
-            for n in SIZES {
-                let id = format!("{name}/{n}");
-                let selected = match filter.as_deref() {
-                    None => true,
-                    // The one regex form criterion's filter is used with here: an exact end.
-                    Some(f) => match f.strip_suffix('$') {
-                        Some(end) => id.ends_with(end),
-                        None => id.contains(f),
-                    },
-                };
-                if !selected {
-                    continue;
+            for timing in ["after_tasks", "just_in_time"] {
+                let name = format!("solve-{mode}-{calendar}{}", timing_suffix(timing));
+                let mut group = c.benchmark_group(&name);
+                for n in SIZES {
+                    let id = format!("{name}/{n}");
+                    let selected = match filter.as_deref() {
+                        None => true,
+                        // The one regex form criterion's filter is used with here: an exact end.
+                        Some(f) => match f.strip_suffix('$') {
+                            Some(end) => id.ends_with(end),
+                            None => id.contains(f),
+                        },
+                    };
+                    if !selected {
+                        continue;
+                    }
+                    let req = instance(n, mode, calendar, timing);
+                    let t = Instant::now();
+                    let result = solve(&req).expect("bench instance solves");
+                    let once_ms = t.elapsed().as_secs_f64() * 1e3;
+                    // Ten samples of at least one solve each, whatever a solve takes.
+                    group
+                        .measurement_time(Duration::from_secs_f64((12.0 * once_ms / 1e3).max(2.0)));
+                    group.bench_with_input(BenchmarkId::from_parameter(n), &req, |b, req| {
+                        b.iter(|| solve(req).expect("bench instance solves"))
+                    });
+                    rows.push(Row {
+                        mode,
+                        calendar,
+                        timing,
+                        n,
+                        result,
+                    });
                 }
-                let req = instance(n, mode, calendar);
-                let t = Instant::now();
-                let result = solve(&req).expect("bench instance solves");
-                let once_ms = t.elapsed().as_secs_f64() * 1e3;
-                // Ten samples of at least one solve each, whatever a solve takes.
-                group.measurement_time(Duration::from_secs_f64((12.0 * once_ms / 1e3).max(2.0)));
-                group.bench_with_input(BenchmarkId::from_parameter(n), &req, |b, req| {
-                    b.iter(|| solve(req).expect("bench instance solves"))
-                });
-                rows.push(Row {
-                    mode,
-                    calendar,
-                    n,
-                    result,
-                });
+                group.finish();
             }
-            group.finish();
         }
     }
     c.final_summary();
 
-    println!("\n| mode | calendar | N | median | p90 | columns | binaries | rows | status | MIP gap | exact objective (Ah) |");
-    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("\n| mode | calendar | timing | N | median | p90 | columns | binaries | rows | status | MIP gap | exact objective (Ah) |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     let mut fits: Vec<(String, Vec<(usize, f64)>)> = Vec::new();
+    let mut medians = Vec::new();
     for r in &rows {
         let dir = out
-            .join(format!("solve-{}-{}", r.mode, r.calendar))
+            .join(format!(
+                "solve-{}-{}{}",
+                r.mode,
+                r.calendar,
+                timing_suffix(r.timing)
+            ))
             .join(r.n.to_string());
         let ms = sample_ms(&dir).expect("criterion wrote the samples");
         let (median, p90) = (quantile(&ms, 0.5), quantile(&ms, 0.9));
+        medians.push(median);
         let s = &r.result.solver;
         println!(
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {:?} | {:.1e} | {:.6} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {:?} | {:.1e} | {:.6} |",
             r.mode,
             r.calendar,
+            r.timing,
             r.n,
             human(median),
             human(p90),
@@ -161,10 +185,32 @@ fn main() {
             s.mip_gap,
             r.result.objective.total_ah
         );
-        let key = format!("{} / {}", r.mode, r.calendar);
+        let key = format!("{} / {} / {}", r.mode, r.calendar, r.timing);
         match fits.iter_mut().find(|f| f.0 == key) {
             Some(f) => f.1.push((r.n, median)),
             None => fits.push((key, vec![(r.n, median)])),
+        }
+    }
+    println!("\n| mode | calendar | N | after_tasks median | just_in_time median | just_in_time / after_tasks | just_in_time exact objective / after_tasks |");
+    println!("|---|---|---|---|---|---|---|");
+    for (r, jit_median) in rows.iter().zip(&medians) {
+        if r.timing != "just_in_time" {
+            continue;
+        }
+        let twin = rows.iter().zip(&medians).find(|(a, _)| {
+            a.timing == "after_tasks" && a.mode == r.mode && a.calendar == r.calendar && a.n == r.n
+        });
+        if let Some((a, after_median)) = twin {
+            println!(
+                "| {} | {} | {} | {} | {} | {:.2} | {:.4} |",
+                r.mode,
+                r.calendar,
+                r.n,
+                human(*after_median),
+                human(*jit_median),
+                jit_median / after_median,
+                r.result.objective.total_ah / a.result.objective.total_ah
+            );
         }
     }
     println!("\n| series | fit of the median, time ≈ a·N^b: b over N = 50…1000 | b over all N |");

@@ -13,7 +13,8 @@
 //!     `rectangle`, `charge`, `calendar`, and `search`, which runs HiGHS;
 //!   - [`model::polish`], per-group polishing: the loop in `polish/mod.rs`, the SOC
 //!     and chain dynamic programmes (`chain`), the moves over pairs of targets
-//!     (`moves`) and the times LP with its refit bound (`times`).
+//!     (`moves`), the times LP with its refit bound (`times`), and paper mode's C-rate
+//!     between the MILP's tangent cuts (`paper`).
 //!
 //!   The solves are named for what they do: [`model::solve`] is the pure function
 //!   everything calls, [`model::solve_observed`] the same reporting progress,

@@ -48,17 +48,19 @@ const TITLE_CHARS: usize = 90;
 /// The corners of a schedule's SOC curve, as (hours since plan start, SOC).
 ///
 /// Each group drives from `start_s` (SOC falls linearly to `soc_after_tasks`), then
-/// charges (SOC rises linearly to `soc_after_charge`), then idles until the next
-/// group starts (docs/model.md §2).
+/// charges (SOC rises linearly to `soc_after_charge`) and idles until the next group
+/// starts, in the order the row says: the idle comes first just in time
+/// (docs/model.md §2, §2.1).
 pub fn soc_points(schedule: &[ScheduleEntry]) -> Vec<(f64, f64)> {
     let mut points = Vec::with_capacity(schedule.len() * 4);
     for e in schedule {
-        let driven = e.start_s + e.drive_s;
-        let charged = driven + e.charge_s;
+        let segments = e.segments();
         points.push((e.start_s, e.soc_start));
-        points.push((driven, e.soc_after_tasks));
-        points.push((charged, e.soc_after_charge));
-        points.push((charged + e.idle_s, e.soc_after_charge));
+        points.extend(
+            segments
+                .iter()
+                .map(|seg| (seg.start_s + seg.duration_s, seg.soc_to)),
+        );
     }
     points.into_iter().map(|(t, s)| (t / 3600.0, s)).collect()
 }
@@ -345,9 +347,9 @@ impl Chart<'_> {
     fn charges(&self) -> Vec<(f64, f64, f64)> {
         (self.result.schedule.iter())
             .filter(|e| e.charge_s > 0.0)
-            .map(|e| {
-                let from = (e.start_s + e.drive_s) / 3600.0;
-                (from, from + e.charge_s / 3600.0, e.c_rate.unwrap_or(0.0))
+            .filter_map(|e| {
+                let from = e.charge_start_s? / 3600.0;
+                Some((from, from + e.charge_s / 3600.0, e.c_rate.unwrap_or(0.0)))
             })
             .collect()
     }
@@ -439,6 +441,7 @@ mod tests {
             delay_s: 0.0,
             drive_s: 3600.0,
             charge_s: 1800.0,
+            charge_start_s: Some(3600.0),
             idle_s: 1800.0,
             speed_mps: 1.0,
             c_rate: Some(0.5),
@@ -447,8 +450,17 @@ mod tests {
             soc_after_charge: 0.8,
         };
         assert_eq!(
-            soc_points(&[e]),
+            soc_points(std::slice::from_ref(&e)),
             vec![(0.0, 0.8), (1.0, 0.6), (1.5, 0.8), (2.0, 0.8)]
+        );
+        // Just in time: idle at 0.6 for half an hour, then charge to end at 2 h.
+        let jit = ScheduleEntry {
+            charge_start_s: Some(5400.0),
+            ..e
+        };
+        assert_eq!(
+            soc_points(&[jit]),
+            vec![(0.0, 0.8), (1.0, 0.6), (1.5, 0.6), (2.0, 0.8)]
         );
     }
 

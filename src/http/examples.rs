@@ -4,7 +4,10 @@
 //! Every example comes from real code rather than being typed in: the request is
 //! `examples/paper-5.json`, the paper's case study; the succeeded plan is
 //! `examples/plan-paper-5.json`, which `tests/service/openapi.rs` checks against a
-//! fresh solve of that request (and rewrites with `UPDATE_EXAMPLES=1`). The queued,
+//! fresh solve of that request (and rewrites with `UPDATE_EXAMPLES=1`). The same case
+//! study charging just in time (`examples/paper-5-just-in-time.json` and its plan,
+//! checked the same way) is the second named example of `POST /plans` and of
+//! `GET /plans/{id}`. The queued,
 //! cancelled and listed forms are derived from that plan, the chart is rendered by
 //! `crate::svg`, the 422 problem is what the validator says of a bad request, and every
 //! other error response shows the problem its route answers with (`error_for`).
@@ -24,9 +27,41 @@ pub const REQUEST: &str = include_str!("../../examples/paper-5.json");
 /// The plan `GET /plans/{id}` returns once that request has succeeded.
 pub const PLAN: &str = include_str!("../../examples/plan-paper-5.json");
 
+/// The request example that charges just in time (docs/model.md §2.1).
+pub const REQUEST_JUST_IN_TIME: &str = include_str!("../../examples/paper-5-just-in-time.json");
+/// The plan `GET /plans/{id}` returns once that request has succeeded.
+pub const PLAN_JUST_IN_TIME: &str = include_str!("../../examples/plan-paper-5-just-in-time.json");
+
 /// The succeeded plan of the example.
 pub fn plan() -> Plan {
     serde_json::from_str(PLAN).expect("examples/plan-paper-5.json is a plan")
+}
+
+/// The succeeded plan of the just-in-time example.
+pub fn plan_just_in_time() -> Plan {
+    serde_json::from_str(PLAN_JUST_IN_TIME)
+        .expect("examples/plan-paper-5-just-in-time.json is a plan")
+}
+
+/// Sets named examples, `(name, summary, value)`, on every media type of a request body's
+/// or a response's content, in place of a single example.
+fn named<'a>(
+    content: impl Iterator<Item = &'a mut utoipa::openapi::Content>,
+    examples: &[(&str, &str, Value)],
+) {
+    for media in content {
+        media.example = None;
+        media.examples = examples
+            .iter()
+            .map(|(name, summary, value)| {
+                let example = utoipa::openapi::example::ExampleBuilder::new()
+                    .summary(*summary)
+                    .value(Some(value.clone()))
+                    .build();
+                (name.to_string(), RefOr::T(example))
+            })
+            .collect();
+    }
 }
 
 /// The example plan as `POST /plans` answers it: queued, with nothing run yet.
@@ -169,11 +204,19 @@ pub fn document(openapi: &mut OpenApi) {
         plans: vec![Plan::summary(&plan)],
         next_cursor: None,
     };
+    let request_jit: Value =
+        serde_json::from_str(REQUEST_JUST_IN_TIME).expect("the example is JSON");
+    const AFTER: &str = "The paper's case study, charging right after each group's tasks";
+    const JIT: &str = "The same case study, charging just in time";
     let create = operation(openapi, "/plans", |i| &mut i.post);
     if let Some(body) = create.request_body.as_mut() {
-        for content in body.content.values_mut() {
-            content.example = Some(request.clone());
-        }
+        named(
+            body.content.values_mut(),
+            &[
+                ("after_tasks", AFTER, request.clone()),
+                ("just_in_time", JIT, request_jit),
+            ],
+        );
     }
     response(create, "202", json(&queued(&plan)));
     response(create, "422", invalid_request());
@@ -182,11 +225,16 @@ pub fn document(openapi: &mut OpenApi) {
         "200",
         json(&page),
     );
-    response(
-        operation(openapi, "/plans/{id}", |i| &mut i.get),
-        "200",
-        json(&plan),
-    );
+    let read = operation(openapi, "/plans/{id}", |i| &mut i.get);
+    if let Some(RefOr::T(ok)) = read.responses.responses.get_mut("200") {
+        named(
+            ok.content.values_mut(),
+            &[
+                ("after_tasks", AFTER, json(&plan)),
+                ("just_in_time", JIT, json(&plan_just_in_time())),
+            ],
+        );
+    }
     response(
         operation(openapi, "/plans/{id}/cancel", |i| &mut i.post),
         "200",

@@ -197,14 +197,15 @@ impl Physics {
     }
 }
 
-/// ∫SOC dt over a simulated schedule: drive and charge are linear segments, idle is flat.
+/// ∫SOC dt over a simulated schedule: drive and charge are linear segments, idle is flat,
+/// at S̄_i or, just in time, at L_i (docs/model.md §2.1).
 pub fn soc_integral(schedule: &[ScheduleEntry]) -> f64 {
     schedule
         .iter()
         .map(|e| {
             e.drive_s * (e.soc_start + e.soc_after_tasks) / 2.0
                 + e.charge_s * (e.soc_after_tasks + e.soc_after_charge) / 2.0
-                + e.idle_s * e.soc_after_charge
+                + e.idle_s * e.idle_soc()
         })
         .sum()
 }

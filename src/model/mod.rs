@@ -20,7 +20,7 @@ pub use validate::{parse_request, FieldError, ParseError};
 
 use budget::{Budget, Observer};
 use degradation::Physics;
-use simulate::{estimate, exact_objective, simulate, GroupDecision};
+use simulate::{estimate, exact_objective, simulate, simulate_timed, GroupDecision};
 
 /// Solves a normalised request (see [`PlanRequest::normalized`]) with the default
 /// formulation, within `solver.time_limit_s`.
@@ -55,6 +55,24 @@ pub fn solve_within(
     if opts.polish && req.decisions == DecisionMode::PerGroup {
         budget.enter(SolvePhase::Polishing);
         polish_per_group(req, &phys, opts, budget, &mut out);
+    }
+
+    if opts.polish && req.decisions == DecisionMode::Paper && !budget.passed(budget.work_deadline())
+    {
+        // The C-rate between the charge term's tangent cuts, on the exact objective
+        // (polish.rs); the MILP's charge times follow it, so that the reported
+        // reformulation errors stay those of the reported decisions.
+        let v = &req.vehicle;
+        let cuts = lp::tangent_points(v.c_rate.min, v.c_rate.max, opts.tangent_points);
+        let first = out.decisions[0];
+        if let Some(c) = polish::refine_paper_c_rate(req, &phys, out.initial_soc, first, &cuts) {
+            for d in &mut out.decisions {
+                d.c_rate = c;
+            }
+            for (t, ds) in out.charge_s.iter_mut().zip(&phys.delta_soc) {
+                *t = 3600.0 * ds / c;
+            }
+        }
     }
 
     budget.enter(SolvePhase::Estimating);
@@ -265,11 +283,15 @@ fn baseline_rule_plan(
     within.then_some(plan)
 }
 
-/// The paper's rule-based benchmark (docs/model.md §6): S̄ = 0.8, v = v^U, c = c^U, S_0 = S̄.
+/// The paper's rule-based benchmark (docs/model.md §6): S̄ = 0.8, v = v^U, c = c^U, S_0 = S̄,
+/// charging right after the tasks.
 pub fn baseline(req: &PlanRequest, phys: &Physics) -> BaselineResult {
     let (d, adjusted) = baseline_rule(req, phys);
     let target = d.target_soc;
-    let sim = simulate(req, phys, target, &vec![d; req.task_groups.len()]);
+    // The baseline keeps the paper's timeline whatever the plan's charge timing
+    // (docs/model.md §2.1).
+    let decisions = vec![d; req.task_groups.len()];
+    let sim = simulate_timed(req, phys, target, &decisions, ChargeTiming::AfterTasks);
     BaselineResult {
         target_soc: target,
         speed_mps: d.speed_mps,

@@ -3,7 +3,9 @@
 
 use super::degradation::{soc_integral, Physics};
 use super::rainflow;
-use super::types::{CalendarForm, Estimate, ObjectiveBreakdown, PlanRequest, ScheduleEntry};
+use super::types::{
+    CalendarForm, ChargeTiming, Estimate, ObjectiveBreakdown, PlanRequest, ScheduleEntry,
+};
 
 /// Below this SOC a charge is treated as no charge at all (numerical noise of the MILP).
 pub const NO_CHARGE_SOC: f64 = 1e-9;
@@ -38,19 +40,34 @@ impl Simulation {
 }
 
 /// Simulates docs/model.md §2 exactly from the decisions, with the true max{} recursions
-/// (paper eqs. 9–10). `initial_soc` is S̄_0.
+/// (paper eqs. 9–10), charging when the request's `objective.charge_timing` says
+/// (docs/model.md §2.1). `initial_soc` is S̄_0.
 pub fn simulate(
     req: &PlanRequest,
     phys: &Physics,
     initial_soc: f64,
     decisions: &[GroupDecision],
 ) -> Simulation {
+    let timing = req.objective.charge_timing;
+    simulate_timed(req, phys, initial_soc, decisions, timing)
+}
+
+/// [`simulate`] with the charges placed by `timing` (the baseline keeps the paper's
+/// `after_tasks`). The timing moves only the charge within its group's window: every
+/// duration, delay and SOC level is the same (docs/model.md §2.1).
+pub fn simulate_timed(
+    req: &PlanRequest,
+    phys: &Physics,
+    initial_soc: f64,
+    decisions: &[GroupDecision],
+    timing: ChargeTiming,
+) -> Simulation {
     let mut sim = Simulation {
         schedule: Vec::with_capacity(decisions.len()),
         overrun_s: 0.0,
         duration_s: 0.0,
     };
-    simulate_into(req, phys, initial_soc, decisions, true, &mut sim);
+    fill(req, phys, initial_soc, decisions, timing, true, &mut sim);
     sim
 }
 
@@ -62,6 +79,20 @@ pub fn simulate_into(
     phys: &Physics,
     initial_soc: f64,
     decisions: &[GroupDecision],
+    named: bool,
+    sim: &mut Simulation,
+) {
+    let timing = req.objective.charge_timing;
+    fill(req, phys, initial_soc, decisions, timing, named, sim);
+}
+
+/// The simulation itself, each charge placed by `timing`.
+fn fill(
+    req: &PlanRequest,
+    phys: &Physics,
+    initial_soc: f64,
+    decisions: &[GroupDecision],
+    timing: ChargeTiming,
     named: bool,
     sim: &mut Simulation,
 ) {
@@ -81,6 +112,15 @@ pub fn simulate_into(
         };
         let busy = delay + drive + charge;
         let idle = (g.window_s - busy).max(0.0);
+        // Just in time, the idle comes first and the charge ends at the next release; a
+        // charge that does not fit (no idle) starts right after the drive either way.
+        let charge_start = release
+            + delay
+            + drive
+            + match timing {
+                ChargeTiming::AfterTasks => 0.0,
+                ChargeTiming::JustInTime => idle,
+            };
         let id = match (&g.id, named) {
             (Some(id), true) => id.clone(),
             (None, true) => format!("g{}", i + 1),
@@ -93,6 +133,7 @@ pub fn simulate_into(
             delay_s: delay,
             drive_s: drive,
             charge_s: charge,
+            charge_start_s: c_rate.map(|_| charge_start),
             idle_s: idle,
             speed_mps: dec.speed_mps,
             c_rate,
@@ -222,7 +263,7 @@ pub fn exact_objective_with(
         CalendarForm::IdleOnly => sim
             .schedule
             .iter()
-            .map(|e| (phys.a_s + phys.b_s * e.soc_after_charge) * e.idle_s)
+            .map(|e| (phys.a_s + phys.b_s * e.idle_soc()) * e.idle_s)
             .sum(),
     };
     let delay_ah = phys.delay_ah_per_s * sim.total_delay_s();

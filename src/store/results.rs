@@ -7,7 +7,7 @@ use super::rows;
 use super::{Result, StoreError};
 use crate::model::{Estimate, ObjectiveBreakdown, PlanResult, ScheduleEntry};
 
-/// Schedule rows per INSERT statement: 15 parameters each stays well under both
+/// Schedule rows per INSERT statement: 16 parameters each stays well under both
 /// SQLite's limit of 32 766 bound parameters and PostgreSQL's of 65 535.
 const SCHEDULE_ROWS_PER_INSERT: usize = 1_000;
 
@@ -96,7 +96,7 @@ async fn insert_schedule(
     series: &str,
     schedule: &[ScheduleEntry],
 ) -> Result<()> {
-    const COLUMNS: usize = 15;
+    const COLUMNS: usize = 16;
     for (chunk_index, chunk) in schedule.chunks(SCHEDULE_ROWS_PER_INSERT).enumerate() {
         let first = chunk_index * SCHEDULE_ROWS_PER_INSERT;
         let mut bound: Vec<Arg<'_>> = Vec::with_capacity(chunk.len() * COLUMNS);
@@ -118,12 +118,13 @@ async fn insert_schedule(
                 e.soc_start,
                 e.soc_after_tasks,
                 e.soc_after_charge,
+                e.charge_start_s,
             ]);
         }
         let sql = format!(
             "INSERT INTO schedule_entries (plan_id, series, position, group_id, release_s, \
                  start_s, delay_s, drive_s, charge_s, idle_s, speed_mps, c_rate, soc_start, \
-                 soc_after_tasks, soc_after_charge) VALUES {}",
+                 soc_after_tasks, soc_after_charge, charge_start_s) VALUES {}",
             values(chunk.len(), COLUMNS)
         );
         tx.execute(&sql, &bound).await?;

@@ -271,6 +271,7 @@ pub(super) fn assemble_result<R: StoredRow>(
             delay_s: e.real("delay_s")?,
             drive_s: e.real("drive_s")?,
             charge_s: e.real("charge_s")?,
+            charge_start_s: e.opt_real("charge_start_s")?,
             idle_s: e.real("idle_s")?,
             speed_mps: e.real("speed_mps")?,
             c_rate: e.opt_real("c_rate")?,

@@ -22,7 +22,10 @@
 //!   also be no better than the LP at its own S̄ (a lower bound for any plan with that S̄).
 //!
 //! The plan's exact objective must be ≥ the brute force (up to numerical tolerance) and within
-//! 1 % of it in paper mode and 2 % in per-group mode, for both calendar forms. The evaluator's
+//! 1 % of it in paper mode and 2 % in per-group mode, for both calendar forms and both charge
+//! timings (`objective.charge_timing`, docs/model.md §2.1: the just-in-time families are the
+//! after-tasks instances with each idle at L_i). A just-in-time plan must also be no higher than
+//! the same request's after-tasks plan (within the same "below the brute force" tolerance). The evaluator's
 //! physics is derived here from docs/model.md's formulas and defaults, and is checked against the
 //! engine's coefficients and against the engine's `simulate` + `exact_objective`.
 //!
@@ -36,7 +39,7 @@ use std::time::Instant;
 use amr_planner::model::degradation::Physics;
 use amr_planner::model::simulate::{exact_objective, simulate, GroupDecision};
 use amr_planner::model::{
-    solve, solve_with, ChargeForm, MilpOptions, PlanRequest, PlanResult, SolverStatus,
+    solve, solve_with, ChargeForm, ChargeTiming, MilpOptions, PlanRequest, PlanResult, SolverStatus,
 };
 use good_lp::solvers::highs::highs;
 use good_lp::{variable, Expression, ProblemVariables, Solution, SolverModel, Variable};
@@ -114,6 +117,8 @@ struct Instance {
     req: PlanRequest,
     per_group: bool,
     whole_horizon: bool,
+    /// `objective.charge_timing` is `just_in_time`: each idle is at L_i (docs/model.md §2.1).
+    jit: bool,
     /// d_i in m and ξ_i in s.
     distance_m: Vec<f64>,
     window_s: Vec<f64>,
@@ -275,6 +280,7 @@ fn build(p: Params) -> Instance {
         req,
         per_group: p.per_group,
         whole_horizon: p.whole_horizon,
+        jit: false,
         distance_m: p.distance_m,
         window_s: p.window_s,
         delta_soc,
@@ -285,6 +291,44 @@ fn build(p: Params) -> Instance {
         b_s: CAPACITY_AH * K_A * arrhenius(E_A, t_k) * fade,
         beta: B_C / (GAS_CONSTANT * t_k),
         delay_per_s: p.delay_weight_ah_per_h.unwrap_or(0.1) / 3600.0,
+    }
+}
+
+/// The same instance with `objective.charge_timing` = `just_in_time` (docs/model.md §2.1)
+/// when `jit`, else the instance as it is.
+fn timed(mut inst: Instance, jit: bool) -> Instance {
+    if jit {
+        inst.req.objective.charge_timing = ChargeTiming::JustInTime;
+        inst.name = format!("{} just_in_time", inst.name);
+        inst.jit = true;
+    }
+    inst
+}
+
+/// A just-in-time plan is never above the same request's `after_tasks` plan: for the same
+/// decisions it never costs more (L_i ≤ S̄_i, docs/model.md §2.1), so a plan as good as the
+/// after_tasks one exists. `plan_exact` is the JIT plan's exact objective; the after_tasks
+/// plan is solved with `opts`. The tolerance is the brute force's own (`below_rel`, `abs`).
+fn check_not_above_after_tasks(
+    inst: &Instance,
+    plan_exact: f64,
+    opts: &MilpOptions,
+    (below_rel, abs): (f64, f64),
+    failures: &mut Vec<String>,
+) {
+    let mut req = inst.req.clone();
+    req.objective.charge_timing = ChargeTiming::AfterTasks;
+    match solve_with(&req, opts) {
+        Ok(after) => {
+            let bar = after.objective.total_ah * (1.0 + below_rel) + abs;
+            if plan_exact > bar {
+                failures.push(format!(
+                    "{}: just-in-time plan {plan_exact:.12e} is above the after_tasks plan {:.12e}",
+                    inst.name, after.objective.total_ah
+                ));
+            }
+        }
+        Err(e) => failures.push(format!("{}: after_tasks solve failed: {e}", inst.name)),
     }
 }
 
@@ -429,8 +473,10 @@ fn evaluate(inst: &Instance, s0: f64, decs: &[Dec]) -> Eval {
         let busy = late + drive + charge_s;
         let idle = (inst.window_s[i] - busy).max(0.0);
         late = (busy - inst.window_s[i]).max(0.0);
-        soc_integral += drive * (prev + low) / 2.0 + charge_s * (low + d.soc) / 2.0 + idle * d.soc;
-        idle_calendar += (inst.a_s + inst.b_s * d.soc) * idle;
+        let idle_soc = if inst.jit { low } else { d.soc };
+        soc_integral +=
+            drive * (prev + low) / 2.0 + charge_s * (low + d.soc) / 2.0 + idle * idle_soc;
+        idle_calendar += (inst.a_s + inst.b_s * idle_soc) * idle;
         delay_sum += late;
         prev = d.soc;
     }
@@ -594,6 +640,12 @@ fn golden(a0: f64, b0: f64, tol: f64, f: impl Fn(f64) -> f64) -> (f64, f64) {
 /// the objective is convex in (p, r) in both calendar forms, and so is its minimum over p as a
 /// function of r. Nested golden-section searches (r outside, p inside) therefore find the
 /// minimum; the test asserts that they do not do worse than the grid.
+///
+/// Just in time (docs/model.md §2.1) the idle after group i is at S̄ − ΔS_i, so Σ_i ΔS_i·t_wi
+/// enters with weights that differ by group and no longer telescopes: with delays the
+/// objective need not be convex. There the grid's discrete local minima (the best 8) are
+/// refined too, each by the same nested searches within one grid step around it, and the
+/// result is the best of the global search, the local ones and the grid.
 fn paper_search(inst: &Instance, soc: f64) -> (f64, Dec, f64) {
     let n = inst.n();
     let value = |v: f64, c: f64| {
@@ -607,40 +659,78 @@ fn paper_search(inst: &Instance, soc: f64) -> (f64, Dec, f64) {
         e.total
     };
     const G: usize = 81;
+    let axis = |lo: f64, hi: f64, k: usize| {
+        if k + 1 == G {
+            hi
+        } else {
+            lo + (hi - lo) * k as f64 / (G - 1) as f64
+        }
+    };
     let mut grid_best = (f64::INFINITY, SPEED.1, C_RATE.1);
-    for a in 0..G {
-        for b in 0..G {
-            let v = if a + 1 == G {
-                SPEED.1
-            } else {
-                SPEED.0 + (SPEED.1 - SPEED.0) * a as f64 / (G - 1) as f64
-            };
-            let c = if b + 1 == G {
-                C_RATE.1
-            } else {
-                C_RATE.0 + (C_RATE.1 - C_RATE.0) * b as f64 / (G - 1) as f64
-            };
+    let mut grid = vec![[0.0; G]; G];
+    for (a, row) in grid.iter_mut().enumerate() {
+        for (b, cell) in row.iter_mut().enumerate() {
+            let (v, c) = (axis(SPEED.0, SPEED.1, a), axis(C_RATE.0, C_RATE.1, b));
             let f = value(v, c);
+            *cell = f;
             if f < grid_best.0 {
                 grid_best = (f, v, c);
             }
         }
     }
-    let (p_lo, p_hi) = (1.0 / SPEED.1, 1.0 / SPEED.0);
-    let (r_lo, r_hi) = (1.0 / C_RATE.1, 1.0 / C_RATE.0);
-    let best_pace = |r: f64| {
-        golden(p_lo, p_hi, 1e-13 * (p_hi - p_lo), |p| {
-            value(1.0 / p, 1.0 / r)
-        })
+    // Nested golden-section searches over the box [p_lo, p_hi] × [r_lo, r_hi] of paces.
+    let search = |(p_lo, p_hi): (f64, f64), (r_lo, r_hi): (f64, f64)| {
+        let best_pace = |r: f64| {
+            golden(p_lo, p_hi, 1e-13 * (p_hi - p_lo), |p| {
+                value(1.0 / p, 1.0 / r)
+            })
+        };
+        let (f, r) = golden(r_lo, r_hi, 1e-13 * (r_hi - r_lo), |r| best_pace(r).0);
+        let (_, p) = best_pace(r);
+        (f, 1.0 / p, 1.0 / r)
     };
-    let (f, r) = golden(r_lo, r_hi, 1e-13 * (r_hi - r_lo), |r| best_pace(r).0);
-    let (_, p) = best_pace(r);
+    let mut best = search(
+        (1.0 / SPEED.1, 1.0 / SPEED.0),
+        (1.0 / C_RATE.1, 1.0 / C_RATE.0),
+    );
+    if inst.jit {
+        let mut minima: Vec<(f64, usize, usize)> = Vec::new();
+        for a in 0..G {
+            for b in 0..G {
+                let neighbours = (a.saturating_sub(1)..=(a + 1).min(G - 1))
+                    .flat_map(|x| (b.saturating_sub(1)..=(b + 1).min(G - 1)).map(move |y| (x, y)));
+                if neighbours
+                    .into_iter()
+                    .all(|(x, y)| grid[x][y] >= grid[a][b])
+                {
+                    minima.push((grid[a][b], a, b));
+                }
+            }
+        }
+        minima.sort_by(|x, y| x.0.total_cmp(&y.0));
+        for &(_, a, b) in minima.iter().take(8) {
+            let span = |lo: f64, hi: f64, k: usize| {
+                let (x, y) = (
+                    axis(lo, hi, k.saturating_sub(1)),
+                    axis(lo, hi, (k + 1).min(G - 1)),
+                );
+                (1.0 / y, 1.0 / x)
+            };
+            let local = search(span(SPEED.0, SPEED.1, a), span(C_RATE.0, C_RATE.1, b));
+            if local.0 < best.0 {
+                best = local;
+            }
+        }
+        if grid_best.0 < best.0 {
+            best = grid_best;
+        }
+    }
     let refined = Dec {
         soc,
-        speed: 1.0 / p,
-        c_rate: 1.0 / r,
+        speed: best.1,
+        c_rate: best.2,
     };
-    (f, refined, grid_best.0)
+    (best.0, refined, grid_best.0)
 }
 
 /// plan/BF, with objectives below 1e-10 Ah counted as 1e-10 Ah (an instance can cost nothing:
@@ -709,13 +799,14 @@ fn paper_five(whole_horizon: bool) -> Instance {
     })
 }
 
-fn run_paper(family: u64, whole_horizon: bool, count: u64) {
+fn run_paper(family: u64, whole_horizon: bool, jit: bool, count: u64) {
     let started = Instant::now();
     let mut failures = Vec::new();
     let mut worst = Worst::default();
     let mut min_ratio = f64::INFINITY;
     let cases = std::iter::once(paper_five(whole_horizon))
-        .chain((0..count).map(|idx| random_instance(family, idx, false, whole_horizon)));
+        .chain((0..count).map(|idx| random_instance(family, idx, false, whole_horizon)))
+        .map(|inst| timed(inst, jit));
     let count = count + 1;
     for inst in cases {
         let t = Instant::now();
@@ -785,10 +876,21 @@ fn run_paper(family: u64, whole_horizon: bool, count: u64) {
                 inst.name
             ));
         }
+        if jit {
+            let tol = (PAPER_BELOW_REL, EVAL_ABS);
+            check_not_above_after_tasks(
+                &inst,
+                plan_exact,
+                &MilpOptions::default(),
+                tol,
+                &mut failures,
+            );
+        }
     }
     println!(
-        "paper mode, {}: {count} instances, plan/BF in [{min_ratio:.6}, {:.6}] (worst: {}), {:.1} s",
+        "paper mode, {}{}: {count} instances, plan/BF in [{min_ratio:.6}, {:.6}] (worst: {}), {:.1} s",
         if whole_horizon { "whole_horizon" } else { "idle_only" },
+        if jit { ", just_in_time" } else { "" },
         worst.ratio,
         worst.name,
         started.elapsed().as_secs_f64()
@@ -798,12 +900,22 @@ fn run_paper(family: u64, whole_horizon: bool, count: u64) {
 
 #[test]
 fn paper_mode_matches_exhaustive_search_whole_horizon() {
-    run_paper(1, true, instances());
+    run_paper(1, true, false, instances());
 }
 
 #[test]
 fn paper_mode_matches_exhaustive_search_idle_only() {
-    run_paper(2, false, instances());
+    run_paper(2, false, false, instances());
+}
+
+#[test]
+fn paper_mode_matches_exhaustive_search_whole_horizon_just_in_time() {
+    run_paper(1, true, true, instances());
+}
+
+#[test]
+fn paper_mode_matches_exhaustive_search_idle_only_just_in_time() {
+    run_paper(2, false, true, instances());
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -930,12 +1042,13 @@ fn solve_lp(
         }
         objective += inst.delay_per_s * late[i];
         let low = prev - inst.delta_soc[i];
+        let idle_soc = if inst.jit { low } else { soc[i] };
         // ∫SOC dt of group i: linear drive and charge segments, flat idle.
         soc_integral += ((prev + low) / 2.0) * drive[i]
             + ((low + soc[i]) / 2.0) * charge_expr(i)
-            + soc[i] * idle[i];
+            + idle_soc * idle[i];
         if !inst.whole_horizon {
-            objective += (inst.a_s + inst.b_s * soc[i]) * idle[i];
+            objective += (inst.a_s + inst.b_s * idle_soc) * idle[i];
         }
         prev = soc[i];
     }
@@ -991,12 +1104,13 @@ fn solve_lp(
     let mut prev = inst.s0;
     for i in 0..n {
         let low = prev - inst.delta_soc[i];
+        let idle_soc = if inst.jit { low } else { soc[i] };
         let tc = charge[i].map_or(0.0, |v| sol.value(v));
         integral += (prev + low) / 2.0 * sol.value(drive[i])
             + (low + soc[i]) / 2.0 * tc
-            + soc[i] * sol.value(idle[i]);
+            + idle_soc * sol.value(idle[i]);
         if !inst.whole_horizon {
-            value += (inst.a_s + inst.b_s * soc[i]) * sol.value(idle[i]);
+            value += (inst.a_s + inst.b_s * idle_soc) * sol.value(idle[i]);
         }
         prev = soc[i];
     }
@@ -1234,7 +1348,12 @@ fn per_group_search(oracle: &mut LpOracle) -> LpPoint {
         .expect("at least one start")
 }
 
-fn run_per_group(family: u64, whole_horizon: bool, cases: impl IntoIterator<Item = u64>) {
+fn run_per_group(
+    family: u64,
+    whole_horizon: bool,
+    jit: bool,
+    cases: impl IntoIterator<Item = u64>,
+) {
     let started = Instant::now();
     let mut failures = Vec::new();
     let mut worst = Worst::default();
@@ -1243,7 +1362,14 @@ fn run_per_group(family: u64, whole_horizon: bool, cases: impl IntoIterator<Item
     let mut count = 0;
     for idx in cases {
         count += 1;
-        let inst = random_instance(family, idx, true, whole_horizon);
+        let inst = timed(random_instance(family, idx, true, whole_horizon), jit);
+        if let Some(dir) = std::env::var_os("DBG_DUMP") {
+            std::fs::write(
+                std::path::Path::new(&dir).join(format!("{}.json", inst.name)),
+                serde_json::to_string_pretty(&inst.req).unwrap(),
+            )
+            .unwrap();
+        }
         let t = Instant::now();
         let plan = match solve_with(&inst.req, &charge_options()) {
             Ok(p) => p,
@@ -1315,10 +1441,15 @@ fn run_per_group(family: u64, whole_horizon: bool, cases: impl IntoIterator<Item
                 inst.name
             )),
         }
+        if jit {
+            let tol = (PER_GROUP_BELOW_REL, PER_GROUP_BELOW_ABS);
+            check_not_above_after_tasks(&inst, plan_exact, &charge_options(), tol, &mut failures);
+        }
     }
     println!(
-        "per-group mode, {}: {count} instances, plan/BF in [{min_ratio:.6}, {:.6}] (worst: {}), {total_lps} LPs, {:.1} s",
+        "per-group mode, {}{}: {count} instances, plan/BF in [{min_ratio:.6}, {:.6}] (worst: {}), {total_lps} LPs, {:.1} s",
         if whole_horizon { "whole_horizon" } else { "idle_only" },
+        if jit { ", just_in_time" } else { "" },
         worst.ratio,
         worst.name,
         started.elapsed().as_secs_f64()
@@ -1328,12 +1459,22 @@ fn run_per_group(family: u64, whole_horizon: bool, cases: impl IntoIterator<Item
 
 #[test]
 fn per_group_mode_matches_fixed_soc_lps_whole_horizon() {
-    run_per_group(3, true, 0..instances());
+    run_per_group(3, true, false, 0..instances());
 }
 
 #[test]
 fn per_group_mode_matches_fixed_soc_lps_idle_only() {
-    run_per_group(4, false, 0..instances());
+    run_per_group(4, false, false, 0..instances());
+}
+
+#[test]
+fn per_group_mode_matches_fixed_soc_lps_whole_horizon_just_in_time() {
+    run_per_group(3, true, true, 0..instances());
+}
+
+#[test]
+fn per_group_mode_matches_fixed_soc_lps_idle_only_just_in_time() {
+    run_per_group(4, false, true, 0..instances());
 }
 
 /// Regression: three idle_only instances found by this brute force with
@@ -1354,7 +1495,7 @@ fn per_group_mode_matches_fixed_soc_lps_idle_only() {
 /// time interval (`MilpOptions::zero_edge`), and all three meet the 2 % bar (ratio 1.0000).
 #[test]
 fn per_group_idle_only_zero_idle_rectangle_bias() {
-    run_per_group(4, false, [28, 55, 92]);
+    run_per_group(4, false, false, [28, 55, 92]);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -1366,14 +1507,18 @@ fn per_group_idle_only_zero_idle_rectangle_bias() {
 fn evaluator_matches_engine_on_random_decisions() {
     let mut rng = ChaCha8Rng::seed_from_u64(99);
     let mut checked = 0;
-    for (family, per_group, whole) in [
-        (1, false, true),
-        (2, false, false),
-        (3, true, true),
-        (4, true, false),
+    for (family, per_group, whole, jit) in [
+        (1, false, true, false),
+        (2, false, false, false),
+        (3, true, true, false),
+        (4, true, false, false),
+        (1, false, true, true),
+        (2, false, false, true),
+        (3, true, true, true),
+        (4, true, false, true),
     ] {
         for idx in 0..12 {
-            let inst = random_instance(family, idx, per_group, whole);
+            let inst = timed(random_instance(family, idx, per_group, whole), jit);
             let n = inst.n();
             for _ in 0..50 {
                 let (s0, decs) = if per_group {
@@ -1413,7 +1558,7 @@ fn evaluator_matches_engine_on_random_decisions() {
             }
         }
     }
-    assert_eq!(checked, 4 * 12 * 50);
+    assert_eq!(checked, 8 * 12 * 50);
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -199,6 +199,7 @@ fn example_schedule(c1: f64, c2: f64) -> Vec<amr_planner::model::ScheduleEntry> 
         delay_s: 0.0,
         drive_s: 1.0,
         charge_s: 3600.0 * (high - low) / c,
+        charge_start_s: Some(1.0),
         idle_s: 0.0,
         speed_mps: 1.0,
         c_rate: Some(c),

@@ -2,7 +2,7 @@
 //! and the published figures of the degradation models.
 
 use amr_planner::model::degradation::Physics;
-use amr_planner::model::{solve, CalendarForm, PlanRequest, PlanResult};
+use amr_planner::model::{solve, CalendarForm, ChargeTiming, PlanRequest, PlanResult};
 use serde_json::json;
 
 fn paper5(calendar: &str) -> PlanRequest {
@@ -90,6 +90,124 @@ fn paper5_exact_objectives_and_fade_match_the_reference_values() {
             "{calendar}: baseline fade {}",
             r.baseline.estimate.total_fade_ah
         );
+    }
+}
+
+/// paper-5 with `objective.charge_timing` = `just_in_time`.
+fn paper5_just_in_time(calendar: &str) -> PlanRequest {
+    let mut req = paper5(calendar);
+    req.objective.charge_timing = ChargeTiming::JustInTime;
+    req
+}
+
+/// The C-rate that minimises paper-5's just-in-time `whole_horizon` objective at v = 2 m/s,
+/// derived by hand (docs/model.md §16): with every group on time, a charge of t_ci =
+/// 3600·ΔS_i/c seconds takes that time from the idle at L_i, which adds
+/// b_s·ΔS_i·t_ci/2 to ∫SOC dt, so J(c) = const + 1800·b_s·Σ ΔS_i²/c + A·e^{β(c−1)} with
+/// A = Σ K_i·ΔS_i. J is convex in c; its root of J'(c) by bisection.
+fn paper5_jit_c_rate(r: &PlanResult) -> f64 {
+    let b_s = r.coefficients.calendar_ah_per_soc_h / 3600.0;
+    let beta = r.coefficients.c_rate_stress_per_c;
+    let ds: Vec<f64> = [9000.0, 14000.0, 18720.0, 11000.0, 7000.0]
+        .iter()
+        .map(|d| d * 0.1 / (100.0 * 48.0))
+        .collect();
+    let a: f64 = ds
+        .iter()
+        .map(|d| {
+            let (mu, sigma) = (0.59 - d / 2.0, d / 2.0);
+            let bracket =
+                -4.092e-4 * sigma * (-2.167 * mu).exp() + 1.408e-5 * (6.130 * sigma).exp();
+            100.0 * bracket * d
+        })
+        .sum();
+    let sq: f64 = ds.iter().map(|d| d * d).sum();
+    let slope = |c: f64| -1800.0 * b_s * sq / (c * c) + a * beta * (beta * (c - 1.0)).exp();
+    let (mut lo, mut hi) = (0.5, 2.0);
+    assert!(slope(lo) < 0.0 && slope(hi) > 0.0);
+    for _ in 0..100 {
+        let mid = 0.5 * (lo + hi);
+        if slope(mid) < 0.0 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+/// docs/model.md §8, just in time: under `whole_horizon` the optimum drives at v^U and
+/// charges at c ≈ 0.729 (idling at the low SOC is now cheaper than driving slowly); under
+/// `idle_only` the decisions stay. The baseline keeps the paper's timeline, and so its
+/// figures; every charge ends at the next release.
+#[test]
+fn paper5_just_in_time_matches_the_reference_values() {
+    let near = |x: f64, y: f64| (x - y).abs() <= 5e-7;
+    let whole = solve(&paper5_just_in_time("whole_horizon")).unwrap();
+    let c_star = paper5_jit_c_rate(&whole);
+    assert!((c_star - 0.729).abs() < 5e-4, "derived c {c_star}");
+    let d = &whole.decisions;
+    assert!((d.target_soc.unwrap() - 0.59).abs() < 1e-9, "{d:?}");
+    assert!((d.speed_mps.unwrap() - 2.0).abs() < 1e-9, "{d:?}");
+    assert!(
+        (d.c_rate.unwrap() - c_star).abs() < 1e-3,
+        "{d:?} vs {c_star}"
+    );
+    let o = &whole.objective;
+    assert!(near(o.total_ah, 0.009321), "{o:?}");
+    assert!(near(o.charge_ah, 0.001443), "{o:?}");
+    assert!(near(o.calendar_ah, 0.007878), "{o:?}");
+    assert!(
+        near(whole.estimate.total_fade_ah, 0.009311),
+        "{:?}",
+        whole.estimate
+    );
+    assert!(near(whole.baseline.objective.total_ah, 0.014103));
+    assert!(near(whole.baseline.estimate.total_fade_ah, 0.014084));
+
+    let idle = solve(&paper5_just_in_time("idle_only")).unwrap();
+    let d = &idle.decisions;
+    let v_tight = 18_720.0 / (14_400.0 - 3600.0 * 0.39 / 0.5);
+    assert!((d.target_soc.unwrap() - 0.59).abs() < 1e-9, "{d:?}");
+    assert!(
+        (d.speed_mps.unwrap() - v_tight).abs() < 1e-4 * v_tight,
+        "{d:?}"
+    );
+    assert!((d.c_rate.unwrap() - 0.5).abs() < 1e-6, "{d:?}");
+    assert!(
+        near(idle.objective.total_ah, 0.002899),
+        "{:?}",
+        idle.objective
+    );
+    assert!(
+        near(idle.estimate.total_fade_ah, 0.009517),
+        "{:?}",
+        idle.estimate
+    );
+    assert!(near(idle.baseline.objective.total_ah, 0.008232));
+
+    // The life projection weighs calendar aging less as the battery ages (α): under
+    // whole_horizon it is 4 705 days just in time against 4 721 after the tasks, though one
+    // horizon's fade is lower (docs/model.md §8, §16).
+    let after = solve(&paper5("whole_horizon")).unwrap();
+    assert_eq!(whole.estimate.projected_life_days.round(), 4705.0);
+    assert_eq!(after.estimate.projected_life_days.round(), 4721.0);
+    assert!(whole.estimate.total_fade_ah < after.estimate.total_fade_ah);
+
+    for r in [&whole, &idle] {
+        for (e, g) in r.schedule.iter().zip(&paper5("whole_horizon").task_groups) {
+            let start = e.charge_start_s.expect("every paper-5 group charges");
+            if e.idle_s > 0.0 {
+                // The charge ends at the next release.
+                let end = e.release_s + g.window_s;
+                assert!((start + e.charge_s - end).abs() < 1e-6, "{e:?}");
+            } else {
+                assert!((start - (e.start_s + e.drive_s)).abs() < 1e-6, "{e:?}");
+            }
+        }
+        for e in &r.baseline.schedule {
+            assert_eq!(e.charge_start_s, Some(e.start_s + e.drive_s), "{e:?}");
+        }
     }
 }
 

@@ -304,6 +304,8 @@ fn unknown_and_mistyped_fields_name_their_path() {
     assert_eq!(fields, ["task_groups[1].distance_m"]);
     let fields = rejected_fields(&set(base(), "decisions", json!("greedy")));
     assert_eq!(fields, ["decisions"]);
+    let fields = rejected_fields(&set(base(), "objective.charge_timing", json!("later")));
+    assert_eq!(fields, ["objective.charge_timing"]);
     let body = br#"{"task_groups": [{"distance_m": 1}]"#;
     assert!(matches!(parse_request(body), Err(ParseError::Syntax(_))));
 }
@@ -327,6 +329,7 @@ fn defaults_are_filled_in_the_normalised_request() {
     );
     assert_eq!(out["degradation"]["calendar"]["alpha"], json!(30.0));
     assert_eq!(out["objective"]["calendar_aging"], json!("whole_horizon"));
+    assert_eq!(out["objective"]["charge_timing"], json!("after_tasks"));
 }
 
 #[test]

@@ -71,21 +71,23 @@ fn assert_same(example: &serde_json::Value, fresh: &serde_json::Value, path: &st
     }
 }
 
-/// The plan example of the OpenAPI document (`examples/plan-paper-5.json`) is what
-/// solving the request example gives today. `UPDATE_EXAMPLES=1` rewrites it from a
-/// fresh solve, with a fixed id and times that add up to the solve's own timings.
-#[test]
-fn the_plan_example_is_a_solve_of_the_request_example() {
-    use amr_planner::http::examples;
+/// A plan example of the OpenAPI document is what solving its request example gives
+/// today. `UPDATE_EXAMPLES=1` rewrites it from a fresh solve, with a fixed id and times
+/// that add up to the solve's own timings. Returns the example's result.
+fn check_plan_example(
+    request_text: &str,
+    example: fn() -> amr_planner::http::plans::Plan,
+    file: &str,
+) -> amr_planner::model::PlanResult {
     use amr_planner::http::plans::Plan;
     use amr_planner::store::PlanStatus;
 
-    let request = amr_planner::model::parse_request(examples::REQUEST.as_bytes())
+    let request = amr_planner::model::parse_request(request_text.as_bytes())
         .unwrap()
         .normalized()
         .unwrap();
     let result = amr_planner::model::solve(&request).unwrap();
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/plan-paper-5.json");
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(file);
     if std::env::var_os("UPDATE_EXAMPLES").is_some() {
         let created: chrono::DateTime<chrono::Utc> = "2026-12-16T09:00:00.000412Z".parse().unwrap();
         let started = created + chrono::Duration::microseconds(493);
@@ -107,7 +109,7 @@ fn the_plan_example_is_a_solve_of_the_request_example() {
         text.push('\n');
         std::fs::write(&path, text).unwrap();
     }
-    let example = examples::plan();
+    let example = example();
     assert_eq!(example.status, PlanStatus::Succeeded);
     assert_eq!(example.label, request.label);
     assert_same(
@@ -120,10 +122,43 @@ fn the_plan_example_is_a_solve_of_the_request_example() {
         &serde_json::to_value(&result).unwrap(),
         "result",
     );
+    example.result.unwrap()
+}
+
+/// The plan example of the OpenAPI document (`examples/plan-paper-5.json`) is what
+/// solving the request example gives today.
+#[test]
+fn the_plan_example_is_a_solve_of_the_request_example() {
+    use amr_planner::http::examples;
+    let result = check_plan_example(
+        examples::REQUEST,
+        examples::plan,
+        "examples/plan-paper-5.json",
+    );
     // The example is the paper's case study: S̄ = 0.59 (checked against the paper in
     // tests/engine_reference.rs).
-    let target = example.result.unwrap().decisions.target_soc.unwrap();
+    let target = result.decisions.target_soc.unwrap();
     assert!((target - 0.59).abs() < 1e-9, "{target}");
+}
+
+/// The just-in-time example (`examples/plan-paper-5-just-in-time.json`) is what solving
+/// its request gives today: paper-5 charging just in time (docs/model.md §2.1, §8).
+#[test]
+fn the_just_in_time_plan_example_is_a_solve_of_its_request() {
+    use amr_planner::http::examples;
+    let result = check_plan_example(
+        examples::REQUEST_JUST_IN_TIME,
+        examples::plan_just_in_time,
+        "examples/plan-paper-5-just-in-time.json",
+    );
+    // docs/model.md §8: v = 2 m/s, the charge of a group with idle ends at the next release.
+    assert!((result.decisions.speed_mps.unwrap() - 2.0).abs() < 1e-9);
+    let g1 = &result.schedule[0];
+    assert!(g1.idle_s > 0.0);
+    assert!(
+        (g1.charge_start_s.unwrap() + g1.charge_s - 10_800.0).abs() < 1e-6,
+        "{g1:?}"
+    );
 }
 
 /// Every response of every operation carries an example, and `POST /plans` one of its
@@ -143,7 +178,14 @@ fn every_operation_has_an_example() {
                     "{method} {path} {status} has no content"
                 );
                 for (media, content) in contents {
-                    let example = content.get("example");
+                    // One example, or named ones (the first stands for them here).
+                    let example = content.get("example").or_else(|| {
+                        content
+                            .get("examples")
+                            .and_then(|e| e.as_object())
+                            .and_then(|e| e.values().next())
+                            .map(|e| &e["value"])
+                    });
                     assert!(
                         example.is_some(),
                         "{method} {path} {status} {media} has no example"
@@ -161,7 +203,15 @@ fn every_operation_has_an_example() {
     }
     assert_eq!(operations, 9);
     let body = &doc["paths"]["/plans"]["post"]["requestBody"]["content"]["application/json"];
-    assert_eq!(body["example"]["task_groups"].as_array().unwrap().len(), 5);
+    let examples = body["examples"].as_object().unwrap();
+    assert_eq!(examples.len(), 2);
+    for (name, example) in examples {
+        assert_eq!(
+            example["value"]["task_groups"].as_array().unwrap().len(),
+            5,
+            "{name}"
+        );
+    }
 }
 
 /// The numbers in `text` after `after` (the first of them, or both of a `[a, b]`).

@@ -25,6 +25,33 @@ const RUNNING_ID: &str = "01a28785-5a1d-73d3-beb6-ad8374023c52";
 const QUEUED_ID: &str = "01a28785-5abd-75a1-b1cf-4d6d44449a09";
 const CANCELLED_ID: &str = "01a28785-5acf-7720-97ca-0bbf7231c4df";
 
+/// `plan` without the fields that charge timing added (docs/model.md §2.1), each checked
+/// first against what a plan from before it did: the request's `charge_timing` is
+/// `after_tasks`, and each schedule row's `charge_start_s` is the end of its drive (null
+/// when the row charges nothing).
+fn without_charge_timing(mut plan: Value) -> Value {
+    let objective = plan["request"]["objective"].as_object_mut().unwrap();
+    let timing = objective.remove("charge_timing");
+    assert_eq!(timing, Some(Value::from("after_tasks")));
+    if plan["result"].is_null() {
+        return plan;
+    }
+    for series in ["/result/schedule", "/result/baseline/schedule"] {
+        for row in plan.pointer_mut(series).unwrap().as_array_mut().unwrap() {
+            let row = row.as_object_mut().unwrap();
+            let start = row.remove("charge_start_s").unwrap();
+            if row["c_rate"].is_null() {
+                assert!(start.is_null(), "{row:?}");
+            } else {
+                let end_of_drive =
+                    row["start_s"].as_f64().unwrap() + row["drive_s"].as_f64().unwrap();
+                assert_eq!(start.as_f64(), Some(end_of_drive), "{row:?}");
+            }
+        }
+    }
+    plan
+}
+
 /// A copy of the fixture in `dir`; returns its URL.
 fn copy_of_the_fixture(dir: &tempfile::TempDir) -> String {
     let file = dir.path().join("old.db");
@@ -50,10 +77,12 @@ async fn a_database_from_before_job_kinds_serves_its_plans() {
     let url = copy_of_the_fixture(&dir);
     let (service, http) = serve(&url).await;
 
-    // Finished plans read back as the old server answered, field for field.
+    // Finished plans read back as the old server answered, field for field, but for
+    // the fields added since (charge timing), which say what the old plans did.
     for (id, before) in [(SUCCEEDED_ID, SUCCEEDED), (CANCELLED_ID, CANCELLED)] {
         let before: Value = serde_json::from_str(before).unwrap();
-        assert_eq!(http.get_plan(id).await, before, "plan {id}");
+        let now = without_charge_timing(http.get_plan(id).await);
+        assert_eq!(now, before, "plan {id}");
     }
     let r = http.get(&format!("/plans/{SUCCEEDED_ID}/soc.svg")).await;
     assert_eq!(r.status(), 200);

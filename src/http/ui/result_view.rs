@@ -52,13 +52,14 @@ pub(super) fn fact(name: &'static str, value: String) -> Fact {
 }
 
 /// The headers of the schedule table: every column of `schedule`, with its unit.
-pub const SCHEDULE_HEADERS: [&str; 12] = [
+pub const SCHEDULE_HEADERS: [&str; 13] = [
     "group",
     "release (s)",
     "start (s)",
     "delay (s)",
     "drive (s)",
     "charge (s)",
+    "charge start (s)",
     "idle (s)",
     "speed (m/s)",
     "C-rate (1/h)",
@@ -76,6 +77,7 @@ fn schedule_row(e: &ScheduleEntry) -> Vec<String> {
         grouped(e.delay_s),
         grouped(e.drive_s),
         grouped(e.charge_s),
+        e.charge_start_s.map_or_else(|| "—".into(), grouped),
         grouped(e.idle_s),
         format!("{:.3}", e.speed_mps),
         e.c_rate.map_or_else(|| "—".into(), |c| format!("{c:.2}")),

@@ -265,7 +265,7 @@ pub struct PlanPage {
     /// The webhook delivery, when the request has `notify`.
     pub notify: Vec<Fact>,
     /// The columns of the schedule tables.
-    pub headers: [&'static str; 12],
+    pub headers: [&'static str; 13],
 }
 
 impl PlanPage {

@@ -4,7 +4,7 @@
 use super::Stop;
 use crate::model::degradation::Physics;
 use crate::model::simulate::{simulate, GroupDecision, Simulation, NO_CHARGE_SOC};
-use crate::model::types::{CalendarForm, PlanRequest};
+use crate::model::types::{CalendarForm, ChargeTiming, PlanRequest};
 
 /// Points of the coarse SOC grid of each group, [lo_i, S_max] both included.
 const COARSE_POINTS: usize = 25;
@@ -171,6 +171,8 @@ struct Arcs<'a> {
     factor_lo: f64,
     factor_hi: f64,
     whole: bool,
+    /// Just in time: the idle is at the low SOC (docs/model.md §2.1).
+    jit: bool,
     last: bool,
 }
 
@@ -200,6 +202,7 @@ impl<'a> Arcs<'a> {
             factor_lo: phys.c_rate_factor(c_lo),
             factor_hi: phys.c_rate_factor(c_hi),
             whole: req.objective.calendar_aging == CalendarForm::WholeHorizon,
+            jit: req.objective.charge_timing == ChargeTiming::JustInTime,
             last: i + 1 == current.len(),
         }
     }
@@ -262,11 +265,18 @@ impl<'a> Arcs<'a> {
             ),
             (longest, fill(longest)),
         ];
+        // Just in time an idle second is at the low SOC, so the slowest C-rate that fits
+        // is no longer always best: keep the current one on offer too.
+        let current_rate = self.jit.then(|| {
+            // max/min, not clamp: q may be −1e-12 (no charge), t_fast > t_slow.
+            let keep = (3600.0 * q / self.current.c_rate).max(t_fast).min(t_slow);
+            (self.drive_now, keep)
+        });
         let mut total = f64::INFINITY;
         let mut c_rate = self.current.c_rate;
         let mut speed = self.current.speed_mps;
         let charges = q > NO_CHARGE_SOC;
-        for (drive, charge_s) in candidates {
+        for (drive, charge_s) in candidates.into_iter().chain(current_rate) {
             let charge_s = if charges { charge_s } else { 0.0 };
             let c = if charges {
                 (3600.0 * q / charge_s).clamp(self.c_lo, self.c_hi)
@@ -287,11 +297,12 @@ impl<'a> Arcs<'a> {
             };
             let late = (drive + charge_s - window).max(0.0);
             let idle = (window - drive - charge_s).max(0.0);
+            let idle_soc = if self.jit { low } else { s };
             let calendar = if self.whole {
-                phys.b_s * (drive * (p + low) / 2.0 + charge_s * (low + s) / 2.0 + idle * s)
+                phys.b_s * (drive * (p + low) / 2.0 + charge_s * (low + s) / 2.0 + idle * idle_soc)
                     + if self.last { phys.a_s * late } else { 0.0 }
             } else {
-                (phys.a_s + phys.b_s * s) * idle
+                (phys.a_s + phys.b_s * idle_soc) * idle
             };
             let here = cost + fade + calendar + phys.delay_ah_per_s * late;
             if here < total {

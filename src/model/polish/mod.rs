@@ -32,6 +32,7 @@
 
 mod chain;
 mod moves;
+mod paper;
 mod times;
 
 use std::time::Instant;
@@ -44,6 +45,7 @@ use super::simulate::{
 };
 use super::types::PlanRequest;
 pub use moves::SHORT_PLAN;
+pub use paper::refine_paper_c_rate;
 use times::TimesLp;
 
 /// Most rounds of (SOC DP or exact moves, times LP).

@@ -20,7 +20,7 @@ use crate::model::lp::{configure, psi, seconds_until, tangent_points};
 use crate::model::simulate::{
     cycles_fade_at_1c_ah, simulate, CycleScratch, GroupDecision, Simulation, NO_CHARGE_SOC,
 };
-use crate::model::types::{CalendarForm, PlanRequest};
+use crate::model::types::{CalendarForm, ChargeTiming, PlanRequest};
 
 /// Tangent planes of the C-rate perspective in the times LP.
 const CUTS: usize = 32;
@@ -43,6 +43,11 @@ pub(super) struct TimesLp {
     /// Per tangent point c_k: ψ'(c_k), the cut's q coefficient, and (ψ(c_k) − c_k ψ'(c_k))/3600,
     /// its t_c coefficient.
     cuts: Vec<(f64, f64)>,
+    /// Each group's t_c coefficient of its moving cut, the tangent at the current plan's
+    /// C-rate (the cuts at the fixed c_k put an interior optimum where two of them meet;
+    /// with a cut where the plan is, each re-solve of a polished plan closes in on it,
+    /// Kelley's cutting planes).
+    moving: Vec<f64>,
     /// The numbers of the next solve, laid out as HiGHS's columns and rows.
     cost: Vec<f64>,
     col_lower: Vec<f64>,
@@ -69,9 +74,9 @@ impl TimesLp {
             })
             .collect::<Vec<_>>();
         let n = req.task_groups.len();
-        let rows_per_group = 1 + cuts.len();
+        let rows_per_group = 2 + cuts.len();
         // Group i's rows: the chain L_i − t_w,i − L_{i−1} − t_i − t_c,i = −w_i, then the cuts
-        // (their right-hand sides change with q_i).
+        // (their right-hand sides change with q_i), the moving cut last.
         let mut row_lower = vec![f64::NEG_INFINITY; n * rows_per_group];
         let mut row_upper = vec![f64::INFINITY; n * rows_per_group];
         for (i, g) in req.task_groups.iter().enumerate() {
@@ -81,6 +86,7 @@ impl TimesLp {
         Self {
             model: None,
             cuts,
+            moving: vec![0.0; n],
             cost: vec![0.0; n * COLS],
             col_lower: vec![0.0; n * COLS],
             col_upper: vec![f64::INFINITY; n * COLS],
@@ -118,7 +124,7 @@ impl TimesLp {
             && solved.primal_solution_status() == HighsSolutionStatus::Feasible;
         let plan = optimal.then(|| {
             let solution = solved.get_solution();
-            let rows_per_group = 1 + self.cuts.len();
+            let rows_per_group = self.rows_per_group();
             self.duals.clear();
             self.duals.extend(
                 (0..current.len()).map(|i| solution.dual_rows()[i * rows_per_group] / SCALE),
@@ -134,10 +140,11 @@ impl TimesLp {
         let v = &req.vehicle;
         let (c_lo, c_hi) = (v.c_rate.min, v.c_rate.max);
         let whole = req.objective.calendar_aging == CalendarForm::WholeHorizon;
+        let jit = req.objective.charge_timing == ChargeTiming::JustInTime;
         let fixed = simulate(req, phys, v.initial_soc, current);
         let per_unit = cycles_per_unit(phys, &fixed, &mut self.scratch);
         let n = current.len();
-        let rows_per_group = 1 + self.cuts.len();
+        let rows_per_group = self.rows_per_group();
         let mut prev = v.initial_soc;
         for (i, g) in req.task_groups.iter().enumerate() {
             // As the simulation has it: a target below the SOC after the tasks is no
@@ -162,16 +169,22 @@ impl TimesLp {
             for (k, &(dq, _)) in self.cuts.iter().enumerate() {
                 self.row_upper[i * rows_per_group + 1 + k] = -dq * q_cut;
             }
+            let here = current[i].c_rate.clamp(c_lo, c_hi);
+            let (f, df) = psi(phys.beta, here);
+            self.moving[i] = (f - here * df) / 3600.0;
+            self.row_upper[(i + 1) * rows_per_group - 1] = -df * q_cut;
+            // The idle is at the target, or just in time at the low SOC (docs/model.md §2.1).
+            let idle_soc = if jit { low } else { target };
             let (drive, charge, idle) = if whole {
                 // ∫SOC over the group: drive from prev to low, charge from low to target,
-                // idle at target.
+                // idle.
                 (
                     phys.b_s * (prev - phys.delta_soc[i] / 2.0),
                     phys.b_s * (low + target) / 2.0,
-                    phys.b_s * target,
+                    phys.b_s * idle_soc,
                 )
             } else {
-                (0.0, 0.0, phys.a_s + phys.b_s * target)
+                (0.0, 0.0, phys.a_s + phys.b_s * idle_soc)
             };
             let last = whole && i + 1 == n;
             self.cost[col(DRIVE)] = SCALE * drive;
@@ -202,10 +215,10 @@ impl TimesLp {
             if i > 0 {
                 chain.push((cols[(i - 1) * COLS + LATE], -1.0));
             }
-            let rows_per_group = 1 + self.cuts.len();
-            let chain_row = i * rows_per_group;
+            let chain_row = i * self.rows_per_group();
             lp.add_row(self.row_lower[chain_row]..=self.row_upper[chain_row], chain);
-            for (k, &(_, dt)) in self.cuts.iter().enumerate() {
+            let cuts = self.cuts.iter().map(|&(_, dt)| dt).chain([self.moving[i]]);
+            for (k, dt) in cuts.enumerate() {
                 let upper = self.row_upper[chain_row + 1 + k];
                 lp.add_row(..=upper, [(col(CHARGE), dt), (col(ETA), -1.0)]);
             }
@@ -244,7 +257,25 @@ impl TimesLp {
                     self.row_upper.as_ptr(),
                 ) != highs_sys::kHighsStatusError
         };
-        ok.then_some(())
+        let rows_per_group = self.rows_per_group();
+        let moved = self.moving.iter().enumerate().all(|(i, &dt)| {
+            let (Ok(row), Ok(col)) = (
+                highs_sys::HighsInt::try_from((i + 1) * rows_per_group - 1),
+                highs_sys::HighsInt::try_from(i * COLS + CHARGE),
+            ) else {
+                return false;
+            };
+            // SAFETY: as above; `row` and `col` are within the model's rows and columns.
+            unsafe {
+                highs_sys::Highs_changeCoeff(ptr, row, col, dt) != highs_sys::kHighsStatusError
+            }
+        });
+        (ok && moved).then_some(())
+    }
+
+    /// Rows of a group: the chain row, the fixed cuts and the moving cut.
+    fn rows_per_group(&self) -> usize {
+        2 + self.cuts.len()
     }
 
     /// The plan of a solution: `current`'s targets, the speeds of the drive times and the
@@ -296,21 +327,23 @@ impl TimesLp {
         }
         let v = &req.vehicle;
         let whole = req.objective.calendar_aging == CalendarForm::WholeHorizon;
+        let jit = req.objective.charge_timing == ChargeTiming::JustInTime;
         let per_unit = cycles_per_unit(phys, sim, &mut self.scratch);
         // The coefficients (α, γ, τ, d) of each group, and the time cost at sim's times.
         let coefficients = |i: usize| {
             let e = &sim.schedule[i];
             let (prev, low, high) = (e.soc_start, e.soc_after_tasks, e.soc_after_charge);
             let d = phys.delay_ah_per_s + if whole && i + 1 == n { phys.a_s } else { 0.0 };
+            let idle_soc = if jit { low } else { high };
             if whole {
                 (
                     phys.b_s * (prev + low) / 2.0,
                     phys.b_s * (low + high) / 2.0,
-                    phys.b_s * high,
+                    phys.b_s * idle_soc,
                     d,
                 )
             } else {
-                (0.0, 0.0, phys.a_s + phys.b_s * high, d)
+                (0.0, 0.0, phys.a_s + phys.b_s * idle_soc, d)
             }
         };
         let mut time_cost = 0.0;

@@ -31,6 +31,20 @@ pub enum CalendarForm {
     IdleOnly,
 }
 
+/// When a group charges (docs/model.md §2.1).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum ChargeTiming {
+    /// Drive, charge at once, then idle at the target SOC until the next release: the
+    /// paper's timeline (the default).
+    #[default]
+    AfterTasks,
+    /// Drive, idle at the low SOC, then charge so that the charge ends at the next
+    /// release (for the last group, at the end of the horizon): calendar aging grows
+    /// with the SOC, so the robot ages less for the same decisions.
+    JustInTime,
+}
+
 /// A closed interval `[min, max]`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
@@ -185,6 +199,9 @@ pub struct ObjectiveSettings {
     /// λ: Ah of capacity fade one hour of task delay is worth. Default 0.1.
     #[schema(minimum = 0.0)]
     pub delay_weight_ah_per_h: f64,
+    /// When each group charges. Default `after_tasks`.
+    #[schema(schema_with = charge_timing_schema)]
+    pub charge_timing: ChargeTiming,
 }
 
 /// The schema of `objective.calendar_aging`: the enum inline, with its default. Left to
@@ -201,11 +218,30 @@ fn calendar_aging_schema() -> utoipa::openapi::Object {
     schema
 }
 
+/// The schema of `objective.charge_timing`, inline with its default (see
+/// [`calendar_aging_schema`]).
+fn charge_timing_schema() -> utoipa::openapi::Object {
+    use utoipa::openapi::{RefOr, Schema};
+    use utoipa::PartialSchema;
+    let RefOr::T(Schema::Object(mut schema)) = ChargeTiming::schema() else {
+        unreachable!("a unit-variant enum is an object schema")
+    };
+    schema.description = Some(
+        "When each group charges: `after_tasks` (at once, the paper's timeline) or \
+         `just_in_time` (idle at the low SOC, charge so that the charge ends at the next \
+         release). Default `after_tasks`."
+            .into(),
+    );
+    schema.default = serde_json::to_value(ChargeTiming::default()).ok();
+    schema
+}
+
 impl Default for ObjectiveSettings {
     fn default() -> Self {
         Self {
             calendar_aging: CalendarForm::WholeHorizon,
             delay_weight_ah_per_h: 0.1,
+            charge_timing: ChargeTiming::AfterTasks,
         }
     }
 }

@@ -90,6 +90,11 @@ pub struct ScheduleEntry {
     pub drive_s: f64,
     /// t_ci: charging time in s.
     pub charge_s: f64,
+    /// When the charge starts, in s from the plan start: right after the drive
+    /// (`after_tasks`, or a charge that does not fit before the next release), or so
+    /// that it ends at the next release (`just_in_time`). Null when the group charges
+    /// nothing.
+    pub charge_start_s: Option<f64>,
     /// t_wi: idle time until the next release, in s.
     pub idle_s: f64,
     /// v_i: driving speed in m/s.
@@ -102,6 +107,74 @@ pub struct ScheduleEntry {
     pub soc_after_tasks: f64,
     /// S̄_i: SOC (fraction) after charging.
     pub soc_after_charge: f64,
+}
+
+/// A stretch of a schedule row over which the SOC is linear in time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SocSegment {
+    /// Start, in s from the plan start.
+    pub start_s: f64,
+    /// Duration in s.
+    pub duration_s: f64,
+    /// SOC at the start.
+    pub soc_from: f64,
+    /// SOC at the end.
+    pub soc_to: f64,
+}
+
+impl ScheduleEntry {
+    /// Whether the group idles before it charges (`just_in_time`, docs/model.md §2.1):
+    /// its charge starts after the drive by more than half the idle (by the whole idle,
+    /// up to rounding). With no idle or no charge the order changes nothing.
+    pub fn idles_before_charging(&self) -> bool {
+        self.charge_start_s
+            .is_some_and(|c| c - (self.start_s + self.drive_s) > 0.5 * self.idle_s)
+    }
+
+    /// The SOC while the group idles: L_i when it idles before charging, S̄_i otherwise.
+    pub fn idle_soc(&self) -> f64 {
+        if self.idles_before_charging() {
+            self.soc_after_tasks
+        } else {
+            self.soc_after_charge
+        }
+    }
+
+    /// The row's drive, charge and idle, in the order they happen (docs/model.md §2, §2.1).
+    pub fn segments(&self) -> [SocSegment; 3] {
+        let driven = self.start_s + self.drive_s;
+        let drive = SocSegment {
+            start_s: self.start_s,
+            duration_s: self.drive_s,
+            soc_from: self.soc_start,
+            soc_to: self.soc_after_tasks,
+        };
+        let charge = |start_s| SocSegment {
+            start_s,
+            duration_s: self.charge_s,
+            soc_from: self.soc_after_tasks,
+            soc_to: self.soc_after_charge,
+        };
+        let idle = |start_s, soc| SocSegment {
+            start_s,
+            duration_s: self.idle_s,
+            soc_from: soc,
+            soc_to: soc,
+        };
+        if self.idles_before_charging() {
+            [
+                drive,
+                idle(driven, self.soc_after_tasks),
+                charge(driven + self.idle_s),
+            ]
+        } else {
+            [
+                drive,
+                charge(driven),
+                idle(driven + self.charge_s, self.soc_after_charge),
+            ]
+        }
+    }
 }
 
 /// The MILP objective (docs/model.md §4) evaluated exactly on a simulated schedule, in Ah.

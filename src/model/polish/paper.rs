@@ -1,0 +1,69 @@
+//! Paper mode's C-rate refinement on the exact objective: the MILP holds the charge term's
+//! e^{β(1/r − 1)} by tangent cuts, so its one C-rate sits where two cuts meet.
+
+use super::MIN_GAIN;
+use crate::model::degradation::Physics;
+use crate::model::simulate::{exact_objective, simulate, GroupDecision};
+use crate::model::types::PlanRequest;
+
+/// Paper mode: the MILP's charge term holds e^{β(1/r − 1)} by tangent cuts, so its C-rate
+/// sits where two cuts meet, up to half a cut spacing from the exact optimum (paper-5 just
+/// in time: 0.75 against 0.729, docs/model.md §16). This step searches the C-rate between
+/// the neighbouring tangent points with the target SOC and the speed fixed, by golden
+/// section on the exact objective in the charge pace r = 1/c, and returns the best C-rate
+/// found, or `None` when none beats `decision`'s.
+pub fn refine_paper_c_rate(
+    req: &PlanRequest,
+    phys: &Physics,
+    initial_soc: f64,
+    decision: GroupDecision,
+    tangent_points: &[f64],
+) -> Option<f64> {
+    let n = req.task_groups.len();
+    let cost = |c: f64| {
+        let d = GroupDecision {
+            c_rate: c,
+            ..decision
+        };
+        let sim = simulate(req, phys, initial_soc, &vec![d; n]);
+        exact_objective(req, phys, &sim).total_ah
+    };
+    let (c_lo, c_hi) = (req.vehicle.c_rate.min, req.vehicle.c_rate.max);
+    let c = decision.c_rate;
+    let below = tangent_points
+        .iter()
+        .copied()
+        .filter(|&k| k < c)
+        .fold(c_lo, f64::max);
+    let above = tangent_points
+        .iter()
+        .copied()
+        .filter(|&k| k > c)
+        .fold(c_hi, f64::min);
+    if above - below <= 0.0 {
+        return None;
+    }
+    // Golden section in r over [1/above, 1/below].
+    let g = (5f64.sqrt() - 1.0) / 2.0;
+    let (mut a, mut b) = (1.0 / above, 1.0 / below);
+    let (mut x1, mut x2) = (b - g * (b - a), a + g * (b - a));
+    let (mut f1, mut f2) = (cost(1.0 / x1), cost(1.0 / x2));
+    for _ in 0..60 {
+        if b - a <= 1e-9 * b {
+            break;
+        }
+        if f1 <= f2 {
+            b = x2;
+            (x2, f2) = (x1, f1);
+            x1 = b - g * (b - a);
+            f1 = cost(1.0 / x1);
+        } else {
+            a = x1;
+            (x1, f1) = (x2, f2);
+            x2 = a + g * (b - a);
+            f2 = cost(1.0 / x2);
+        }
+    }
+    let (f, r) = if f1 <= f2 { (f1, x1) } else { (f2, x2) };
+    (f < cost(c) - MIN_GAIN * f.abs()).then_some((1.0 / r).clamp(c_lo, c_hi))
+}
