@@ -267,7 +267,7 @@ pub fn polish(
                 if bound.is_some_and(|b| b >= threshold) {
                     continue;
                 }
-                if let Some(refit) = times.solve(req, phys, &candidate, stop) {
+                if let Some(refit) = times.refit(req, phys, &candidate, stop) {
                     let obj = exact.cost(&refit);
                     if obj < best_obj - MIN_GAIN * best_obj.abs() {
                         best = refit;

@@ -11,7 +11,8 @@ use crate::model::types::PlanRequest;
 /// in time: 0.75 against 0.729, docs/model.md §16). This step searches the C-rate between
 /// the neighbouring tangent points with the target SOC and the speed fixed, by golden
 /// section on the exact objective in the charge pace r = 1/c, and returns the best C-rate
-/// found, or `None` when none beats `decision`'s.
+/// found, or `None` when none beats `decision`'s (or `decision`'s is at a tangent point,
+/// where it is the optimum already).
 pub fn refine_paper_c_rate(
     req: &PlanRequest,
     phys: &Physics,
@@ -30,6 +31,15 @@ pub fn refine_paper_c_rate(
     };
     let (c_lo, c_hi) = (req.vehicle.c_rate.min, req.vehicle.c_rate.max);
     let c = decision.c_rate;
+    // At a tangent point the cuts are exact, and they bound the convex term from below
+    // everywhere: the C-rate is already the optimum (after the tasks it is at c^L, as a
+    // rule).
+    if tangent_points
+        .iter()
+        .any(|&k| (k - c).abs() <= 1e-9 * k.abs().max(1.0))
+    {
+        return None;
+    }
     let below = tangent_points
         .iter()
         .copied()

@@ -43,11 +43,15 @@ pub(super) struct TimesLp {
     /// Per tangent point c_k: ψ'(c_k), the cut's q coefficient, and (ψ(c_k) − c_k ψ'(c_k))/3600,
     /// its t_c coefficient.
     cuts: Vec<(f64, f64)>,
-    /// Each group's t_c coefficient of its moving cut, the tangent at the current plan's
-    /// C-rate (the cuts at the fixed c_k put an interior optimum where two of them meet;
-    /// with a cut where the plan is, each re-solve of a polished plan closes in on it,
-    /// Kelley's cutting planes).
+    /// Just in time under `whole_horizon`, the C-rate of each group's moving cut, the
+    /// tangent at the polished plan's C-rate: the cuts at the fixed c_k put an interior
+    /// optimum where two of them meet, and with a cut where the plan is, each times step
+    /// closes in on it (Kelley's cutting planes). Empty otherwise: after the tasks, or
+    /// just in time under `idle_only`, the best charge of an idling group is the longest
+    /// that fits, a fixed cut's end.
     moving: Vec<f64>,
+    /// Whether `moving` changed since the model last had it.
+    moved: bool,
     /// The numbers of the next solve, laid out as HiGHS's columns and rows.
     cost: Vec<f64>,
     col_lower: Vec<f64>,
@@ -68,13 +72,17 @@ impl TimesLp {
         let v = &req.vehicle;
         let cuts = tangent_points(v.c_rate.min, v.c_rate.max, CUTS)
             .into_iter()
-            .map(|c| {
-                let (f, df) = psi(phys.beta, c);
-                (df, (f - c * df) / 3600.0)
-            })
+            .map(|c| (psi(phys.beta, c).1, cut_dt(phys.beta, c)))
             .collect::<Vec<_>>();
         let n = req.task_groups.len();
-        let rows_per_group = 2 + cuts.len();
+        let interior = req.objective.charge_timing == ChargeTiming::JustInTime
+            && req.objective.calendar_aging == CalendarForm::WholeHorizon;
+        let moving = if interior {
+            vec![v.c_rate.min; n]
+        } else {
+            Vec::new()
+        };
+        let rows_per_group = 1 + cuts.len() + usize::from(!moving.is_empty());
         // Group i's rows: the chain L_i − t_w,i − L_{i−1} − t_i − t_c,i = −w_i, then the cuts
         // (their right-hand sides change with q_i), the moving cut last.
         let mut row_lower = vec![f64::NEG_INFINITY; n * rows_per_group];
@@ -86,7 +94,8 @@ impl TimesLp {
         Self {
             model: None,
             cuts,
-            moving: vec![0.0; n],
+            moving,
+            moved: false,
             cost: vec![0.0; n * COLS],
             col_lower: vec![0.0; n * COLS],
             col_upper: vec![f64::INFINITY; n * COLS],
@@ -99,7 +108,8 @@ impl TimesLp {
     }
 
     /// `current`'s target SOCs at their best drive, charge, idle and delay times, or
-    /// `None` when HiGHS does not end optimal (or `stop` passes first).
+    /// `None` when HiGHS does not end optimal (or `stop` passes first): the times step
+    /// of the plan polishing has, with the moving cuts at its C-rates.
     pub(super) fn solve(
         &mut self,
         req: &PlanRequest,
@@ -107,15 +117,50 @@ impl TimesLp {
         current: &[GroupDecision],
         stop: Stop,
     ) -> Option<Vec<GroupDecision>> {
+        self.solve_moving(req, phys, current, stop, true)
+    }
+
+    /// [`TimesLp::solve`] for a candidate's refit: the moving cuts stay where the last
+    /// times step put them (a tangent anywhere is a valid cut), so that HiGHS's
+    /// factorisation survives the many refits of one round.
+    pub(super) fn refit(
+        &mut self,
+        req: &PlanRequest,
+        phys: &Physics,
+        current: &[GroupDecision],
+        stop: Stop,
+    ) -> Option<Vec<GroupDecision>> {
+        self.solve_moving(req, phys, current, stop, false)
+    }
+
+    fn solve_moving(
+        &mut self,
+        req: &PlanRequest,
+        phys: &Physics,
+        current: &[GroupDecision],
+        stop: Stop,
+        move_cuts: bool,
+    ) -> Option<Vec<GroupDecision>> {
         if current.is_empty() {
             return None;
         }
-        self.set_numbers(req, phys, current);
+        self.set_numbers(req, phys, current, move_cuts);
+        self.solve_once(req, phys, current, stop)
+    }
+
+    /// One solve of the LP with the numbers set.
+    fn solve_once(
+        &mut self,
+        req: &PlanRequest,
+        phys: &Physics,
+        current: &[GroupDecision],
+        stop: Stop,
+    ) -> Option<Vec<GroupDecision>> {
         let mut model = match self.model.take() {
             Some(model) => model,
-            None => self.build()?,
+            None => self.build(phys.beta)?,
         };
-        self.load(&mut model)?;
+        self.load(&mut model, phys.beta)?;
         model
             .try_set_option("time_limit", seconds_until(stop.at))
             .ok()?;
@@ -136,7 +181,13 @@ impl TimesLp {
     }
 
     /// The costs and bounds of `current` (docs/model.md §5.3).
-    fn set_numbers(&mut self, req: &PlanRequest, phys: &Physics, current: &[GroupDecision]) {
+    fn set_numbers(
+        &mut self,
+        req: &PlanRequest,
+        phys: &Physics,
+        current: &[GroupDecision],
+        move_cuts: bool,
+    ) {
         let v = &req.vehicle;
         let (c_lo, c_hi) = (v.c_rate.min, v.c_rate.max);
         let whole = req.objective.calendar_aging == CalendarForm::WholeHorizon;
@@ -169,10 +220,15 @@ impl TimesLp {
             for (k, &(dq, _)) in self.cuts.iter().enumerate() {
                 self.row_upper[i * rows_per_group + 1 + k] = -dq * q_cut;
             }
-            let here = current[i].c_rate.clamp(c_lo, c_hi);
-            let (f, df) = psi(phys.beta, here);
-            self.moving[i] = (f - here * df) / 3600.0;
-            self.row_upper[(i + 1) * rows_per_group - 1] = -df * q_cut;
+            if let Some(at) = self.moving.get_mut(i) {
+                let here = current[i].c_rate.clamp(c_lo, c_hi);
+                if move_cuts && here != *at {
+                    *at = here;
+                    self.moved = true;
+                }
+                let (_, df) = psi(phys.beta, *at);
+                self.row_upper[(i + 1) * rows_per_group - 1] = -df * q_cut;
+            }
             // The idle is at the target, or just in time at the low SOC (docs/model.md §2.1).
             let idle_soc = if jit { low } else { target };
             let (drive, charge, idle) = if whole {
@@ -198,7 +254,8 @@ impl TimesLp {
     }
 
     /// The LP's shape, with the current numbers and the settings of every solve.
-    fn build(&self) -> Option<highs::Model> {
+    fn build(&mut self, beta: f64) -> Option<highs::Model> {
+        self.moved = false;
         let mut lp = RowProblem::default();
         let cols: Vec<highs::Col> = (0..self.cost.len())
             .map(|j| lp.add_column(self.cost[j], self.col_lower[j]..=self.col_upper[j]))
@@ -217,7 +274,8 @@ impl TimesLp {
             }
             let chain_row = i * self.rows_per_group();
             lp.add_row(self.row_lower[chain_row]..=self.row_upper[chain_row], chain);
-            let cuts = self.cuts.iter().map(|&(_, dt)| dt).chain([self.moving[i]]);
+            let moving = self.moving.get(i).map(|&c| cut_dt(beta, c));
+            let cuts = (self.cuts.iter().map(|&(_, dt)| dt)).chain(moving);
             for (k, dt) in cuts.enumerate() {
                 let upper = self.row_upper[chain_row + 1 + k];
                 lp.add_row(..=upper, [(col(CHARGE), dt), (col(ETA), -1.0)]);
@@ -232,7 +290,7 @@ impl TimesLp {
     }
 
     /// Hands the current numbers to `model`, which keeps its basis.
-    fn load(&self, model: &mut highs::Model) -> Option<()> {
+    fn load(&mut self, model: &mut highs::Model, beta: f64) -> Option<()> {
         let (cols, rows) = (self.cost.len(), self.row_upper.len());
         let ptr = model.as_mut_ptr();
         let last_col = highs_sys::HighsInt::try_from(cols).ok()? - 1;
@@ -258,7 +316,11 @@ impl TimesLp {
                 ) != highs_sys::kHighsStatusError
         };
         let rows_per_group = self.rows_per_group();
-        let moved = self.moving.iter().enumerate().all(|(i, &dt)| {
+        if !std::mem::take(&mut self.moved) {
+            return ok.then_some(());
+        }
+        let moved = self.moving.iter().enumerate().all(|(i, &c)| {
+            let dt = cut_dt(beta, c);
             let (Ok(row), Ok(col)) = (
                 highs_sys::HighsInt::try_from((i + 1) * rows_per_group - 1),
                 highs_sys::HighsInt::try_from(i * COLS + CHARGE),
@@ -273,9 +335,9 @@ impl TimesLp {
         (ok && moved).then_some(())
     }
 
-    /// Rows of a group: the chain row, the fixed cuts and the moving cut.
+    /// Rows of a group: the chain row, the fixed cuts and the moving cut (just in time).
     fn rows_per_group(&self) -> usize {
-        2 + self.cuts.len()
+        1 + self.cuts.len() + usize::from(!self.moving.is_empty())
     }
 
     /// The plan of a solution: `current`'s targets, the speeds of the drive times and the
@@ -386,6 +448,12 @@ impl TimesLp {
         let bound = objective - time_cost + least;
         bound.is_finite().then_some(bound)
     }
+}
+
+/// The t_c coefficient of the perspective's tangent cut at C-rate `c`, (ψ(c) − c ψ'(c))/3600.
+fn cut_dt(beta: f64, c: f64) -> f64 {
+    let (f, df) = psi(beta, c);
+    (f - c * df) / 3600.0
 }
 
 /// C_rf/Q of `sim`'s SOC path: its rainflow cycles' cost at 1 C per unit of SOC charged
