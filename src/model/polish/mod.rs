@@ -50,6 +50,8 @@ use times::TimesLp;
 
 /// Most rounds of (SOC DP or exact moves, times LP).
 const MAX_ROUNDS: usize = 8;
+/// Most times solves of the closing Kelley passes.
+const KELLEY_PASSES: usize = 4;
 /// A round that gains less than this (relative) ends the polishing.
 const MIN_GAIN: f64 = 1e-9;
 
@@ -267,7 +269,7 @@ pub fn polish(
                 if bound.is_some_and(|b| b >= threshold) {
                     continue;
                 }
-                if let Some(refit) = times.refit(req, phys, &candidate, stop) {
+                if let Some(refit) = times.solve(req, phys, &candidate, stop) {
                     let obj = exact.cost(&refit);
                     if obj < best_obj - MIN_GAIN * best_obj.abs() {
                         best = refit;
@@ -287,6 +289,31 @@ pub fn polish(
         // long one (its O(N²) evaluations).
         escaped |= escape && req.task_groups.len() > SHORT_PLAN;
         escape = !escape && !gained;
+    }
+    // Kelley's passes at the end (just in time under `whole_horizon`, times.rs): each
+    // times solve puts the moving cuts where the last one ended, the best kept. The loop
+    // above moves them only to the best plan, where a rejected solution leaves them.
+    if times.moves_cuts() {
+        let mut point = best.clone();
+        for _ in 0..KELLEY_PASSES {
+            if stop.reached() {
+                out.cut_short = true;
+                break;
+            }
+            let Some(next) = times.solve(req, phys, &point, stop) else {
+                break;
+            };
+            if next == point {
+                break;
+            }
+            let obj = exact.cost(&next);
+            if obj < best_obj - MIN_GAIN * best_obj.abs() {
+                best.clone_from(&next);
+                best_obj = obj;
+                out.improved += 1;
+            }
+            point = next;
+        }
     }
     out.decisions = best;
     out

@@ -44,11 +44,11 @@ pub(super) struct TimesLp {
     /// its t_c coefficient.
     cuts: Vec<(f64, f64)>,
     /// Just in time under `whole_horizon`, the C-rate of each group's moving cut, the
-    /// tangent at the polished plan's C-rate: the cuts at the fixed c_k put an interior
-    /// optimum where two of them meet, and with a cut where the plan is, each times step
-    /// closes in on it (Kelley's cutting planes). Empty otherwise: after the tasks, or
-    /// just in time under `idle_only`, the best charge of an idling group is the longest
-    /// that fits, a fixed cut's end.
+    /// tangent at the C-rate of the plan solved: the cuts at the fixed c_k put an
+    /// interior optimum where two of them meet, and with a cut where the plan is, each
+    /// re-solve of a polished plan closes in on it (Kelley's cutting planes). Empty
+    /// otherwise: after the tasks, or just in time under `idle_only`, the best charge of
+    /// an idling group is the longest that fits, a fixed cut's end.
     moving: Vec<f64>,
     /// Whether `moving` changed since the model last had it.
     moved: bool,
@@ -108,8 +108,8 @@ impl TimesLp {
     }
 
     /// `current`'s target SOCs at their best drive, charge, idle and delay times, or
-    /// `None` when HiGHS does not end optimal (or `stop` passes first): the times step
-    /// of the plan polishing has, with the moving cuts at its C-rates.
+    /// `None` when HiGHS does not end optimal (or `stop` passes first). The moving cuts
+    /// go to `current`'s C-rates.
     pub(super) fn solve(
         &mut self,
         req: &PlanRequest,
@@ -117,34 +117,10 @@ impl TimesLp {
         current: &[GroupDecision],
         stop: Stop,
     ) -> Option<Vec<GroupDecision>> {
-        self.solve_moving(req, phys, current, stop, true)
-    }
-
-    /// [`TimesLp::solve`] for a candidate's refit: the moving cuts stay where the last
-    /// times step put them (a tangent anywhere is a valid cut), so that HiGHS's
-    /// factorisation survives the many refits of one round.
-    pub(super) fn refit(
-        &mut self,
-        req: &PlanRequest,
-        phys: &Physics,
-        current: &[GroupDecision],
-        stop: Stop,
-    ) -> Option<Vec<GroupDecision>> {
-        self.solve_moving(req, phys, current, stop, false)
-    }
-
-    fn solve_moving(
-        &mut self,
-        req: &PlanRequest,
-        phys: &Physics,
-        current: &[GroupDecision],
-        stop: Stop,
-        move_cuts: bool,
-    ) -> Option<Vec<GroupDecision>> {
         if current.is_empty() {
             return None;
         }
-        self.set_numbers(req, phys, current, move_cuts);
+        self.set_numbers(req, phys, current);
         self.solve_once(req, phys, current, stop)
     }
 
@@ -181,13 +157,7 @@ impl TimesLp {
     }
 
     /// The costs and bounds of `current` (docs/model.md §5.3).
-    fn set_numbers(
-        &mut self,
-        req: &PlanRequest,
-        phys: &Physics,
-        current: &[GroupDecision],
-        move_cuts: bool,
-    ) {
+    fn set_numbers(&mut self, req: &PlanRequest, phys: &Physics, current: &[GroupDecision]) {
         let v = &req.vehicle;
         let (c_lo, c_hi) = (v.c_rate.min, v.c_rate.max);
         let whole = req.objective.calendar_aging == CalendarForm::WholeHorizon;
@@ -222,7 +192,7 @@ impl TimesLp {
             }
             if let Some(at) = self.moving.get_mut(i) {
                 let here = current[i].c_rate.clamp(c_lo, c_hi);
-                if move_cuts && here != *at {
+                if here != *at {
                     *at = here;
                     self.moved = true;
                 }
@@ -333,6 +303,11 @@ impl TimesLp {
             }
         });
         (ok && moved).then_some(())
+    }
+
+    /// Whether the LP has moving cuts (just in time under `whole_horizon`).
+    pub(super) fn moves_cuts(&self) -> bool {
+        !self.moving.is_empty()
     }
 
     /// Rows of a group: the chain row, the fixed cuts and the moving cut (just in time).
