@@ -121,17 +121,6 @@ impl TimesLp {
             return None;
         }
         self.set_numbers(req, phys, current);
-        self.solve_once(req, phys, current, stop)
-    }
-
-    /// One solve of the LP with the numbers set.
-    fn solve_once(
-        &mut self,
-        req: &PlanRequest,
-        phys: &Physics,
-        current: &[GroupDecision],
-        stop: Stop,
-    ) -> Option<Vec<GroupDecision>> {
         let mut model = match self.model.take() {
             Some(model) => model,
             None => self.build(phys.beta)?,
