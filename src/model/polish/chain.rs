@@ -171,8 +171,8 @@ struct Arcs<'a> {
     factor_lo: f64,
     factor_hi: f64,
     whole: bool,
-    /// Just in time: the idle is at the low SOC (docs/model.md §2.1).
-    jit: bool,
+    /// When the group charges, and so the SOC it idles at (docs/model.md §2.1).
+    timing: ChargeTiming,
     last: bool,
 }
 
@@ -202,7 +202,7 @@ impl<'a> Arcs<'a> {
             factor_lo: phys.c_rate_factor(c_lo),
             factor_hi: phys.c_rate_factor(c_hi),
             whole: req.objective.calendar_aging == CalendarForm::WholeHorizon,
-            jit: req.objective.charge_timing == ChargeTiming::JustInTime,
+            timing: req.objective.charge_timing,
             last: i + 1 == current.len(),
         }
     }
@@ -267,7 +267,7 @@ impl<'a> Arcs<'a> {
         ];
         // Just in time an idle second is at the low SOC, so the slowest C-rate that fits
         // is no longer always best: keep the current one on offer too.
-        let current_rate = self.jit.then(|| {
+        let current_rate = (self.timing == ChargeTiming::JustInTime).then(|| {
             // max/min, not clamp: q may be −1e-12 (no charge), t_fast > t_slow.
             let keep = (3600.0 * q / self.current.c_rate).max(t_fast).min(t_slow);
             (self.drive_now, keep)
@@ -297,7 +297,7 @@ impl<'a> Arcs<'a> {
             };
             let late = (drive + charge_s - window).max(0.0);
             let idle = (window - drive - charge_s).max(0.0);
-            let idle_soc = if self.jit { low } else { s };
+            let idle_soc = self.timing.idle_soc(low, s);
             let calendar = if self.whole {
                 phys.b_s * (drive * (p + low) / 2.0 + charge_s * (low + s) / 2.0 + idle * idle_soc)
                     + if self.last { phys.a_s * late } else { 0.0 }

@@ -150,7 +150,7 @@ impl TimesLp {
         let v = &req.vehicle;
         let (c_lo, c_hi) = (v.c_rate.min, v.c_rate.max);
         let whole = req.objective.calendar_aging == CalendarForm::WholeHorizon;
-        let jit = req.objective.charge_timing == ChargeTiming::JustInTime;
+        let timing = req.objective.charge_timing;
         let fixed = simulate(req, phys, v.initial_soc, current);
         let per_unit = cycles_per_unit(phys, &fixed, &mut self.scratch);
         let n = current.len();
@@ -189,7 +189,7 @@ impl TimesLp {
                 self.row_upper[(i + 1) * rows_per_group - 1] = -df * q_cut;
             }
             // The idle is at the target, or just in time at the low SOC (docs/model.md §2.1).
-            let idle_soc = if jit { low } else { target };
+            let idle_soc = timing.idle_soc(low, target);
             let (drive, charge, idle) = if whole {
                 // ∫SOC over the group: drive from prev to low, charge from low to target,
                 // idle.
@@ -353,14 +353,14 @@ impl TimesLp {
         }
         let v = &req.vehicle;
         let whole = req.objective.calendar_aging == CalendarForm::WholeHorizon;
-        let jit = req.objective.charge_timing == ChargeTiming::JustInTime;
+        let timing = req.objective.charge_timing;
         let per_unit = cycles_per_unit(phys, sim, &mut self.scratch);
         // The coefficients (α, γ, τ, d) of each group, and the time cost at sim's times.
         let coefficients = |i: usize| {
             let e = &sim.schedule[i];
             let (prev, low, high) = (e.soc_start, e.soc_after_tasks, e.soc_after_charge);
             let d = phys.delay_ah_per_s + if whole && i + 1 == n { phys.a_s } else { 0.0 };
-            let idle_soc = if jit { low } else { high };
+            let idle_soc = timing.idle_soc(low, high);
             if whole {
                 (
                     phys.b_s * (prev + low) / 2.0,

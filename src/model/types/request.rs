@@ -236,6 +236,17 @@ fn charge_timing_schema() -> utoipa::openapi::Object {
     schema
 }
 
+impl ChargeTiming {
+    /// The SOC a group idles at, given the SOC after its tasks (L_i) and after its
+    /// charge (S̄_i): S̄_i after the tasks, L_i just in time (docs/model.md §2.1).
+    pub fn idle_soc(self, after_tasks: f64, after_charge: f64) -> f64 {
+        match self {
+            ChargeTiming::AfterTasks => after_charge,
+            ChargeTiming::JustInTime => after_tasks,
+        }
+    }
+}
+
 impl Default for ObjectiveSettings {
     fn default() -> Self {
         Self {
