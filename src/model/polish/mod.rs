@@ -20,7 +20,8 @@
 //! - **times** (exact): with the target SOCs fixed, the SOC path and so its rainflow
 //!   cycles are fixed, and the charge term is (C_rf/Q)·Σ_i q_i·e^{β(c_i−1)} with C_rf the
 //!   cycles' cost at 1 C and Q = Σ q_i: an LP in the drive, charge, idle and delay times
-//!   (exact up to the tangent planes of the C-rate perspective).
+//!   (exact up to the tangent planes of the C-rate perspective), then the charge times
+//!   on the exact objective (charge_times.rs).
 //!
 //! A candidate is kept only when its simulated exact objective is lower, so polishing
 //! never returns a plan worse than the one it was given.
@@ -31,6 +32,7 @@
 //! yields what it had found, and the best plan so far is returned.
 
 mod chain;
+mod charge_times;
 mod moves;
 mod paper;
 mod times;
@@ -50,8 +52,6 @@ use times::TimesLp;
 
 /// Most rounds of (SOC DP or exact moves, times LP).
 const MAX_ROUNDS: usize = 8;
-/// Most times solves of the closing Kelley passes.
-const KELLEY_PASSES: usize = 4;
 /// A round that gains less than this (relative) ends the polishing.
 const MIN_GAIN: f64 = 1e-9;
 
@@ -289,31 +289,6 @@ pub fn polish(
         // long one (its O(N²) evaluations).
         escaped |= escape && req.task_groups.len() > SHORT_PLAN;
         escape = !escape && !gained;
-    }
-    // Kelley's passes at the end (just in time under `whole_horizon`, times.rs): each
-    // times solve puts the moving cuts where the last one ended, the best kept. The loop
-    // above moves them only to the best plan, where a rejected solution leaves them.
-    if times.moves_cuts() {
-        let mut point = best.clone();
-        for _ in 0..KELLEY_PASSES {
-            if stop.reached() {
-                out.cut_short = true;
-                break;
-            }
-            let Some(next) = times.solve(req, phys, &point, stop) else {
-                break;
-            };
-            if next == point {
-                break;
-            }
-            let obj = exact.cost(&next);
-            if obj < best_obj - MIN_GAIN * best_obj.abs() {
-                best.clone_from(&next);
-                best_obj = obj;
-                out.improved += 1;
-            }
-            point = next;
-        }
     }
     out.decisions = best;
     out

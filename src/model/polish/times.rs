@@ -3,7 +3,8 @@
 //!
 //! The SOC path is fixed, so its rainflow cycles are, and every charge costs the cycles'
 //! cost per unit charged, C_rf/Q, at 1 C: the charge term is (C_rf/Q)·Σ_i q_i·e^{β(c_i−1)},
-//! exact up to the tangent planes of the C-rate perspective.
+//! exact up to the tangent planes of the C-rate perspective; the charge-time step
+//! (charge_times.rs) then makes each charge time exact on its own.
 //!
 //! Polishing solves this LP for many plans of one request (every refit of a rejected
 //! candidate), and the plans differ only in their numbers: the LP's shape (five columns
@@ -14,13 +15,14 @@
 
 use highs::{HighsModelStatus, HighsSolutionStatus, RowProblem, Sense};
 
+use super::charge_times::exact_charge_times;
 use super::Stop;
 use crate::model::degradation::Physics;
 use crate::model::lp::{configure, psi, seconds_until, tangent_points};
 use crate::model::simulate::{
     cycles_fade_at_1c_ah, simulate, CycleScratch, GroupDecision, Simulation, NO_CHARGE_SOC,
 };
-use crate::model::types::{CalendarForm, ChargeTiming, PlanRequest};
+use crate::model::types::{CalendarForm, PlanRequest};
 
 /// Tangent planes of the C-rate perspective in the times LP.
 const CUTS: usize = 32;
@@ -43,15 +45,6 @@ pub(super) struct TimesLp {
     /// Per tangent point c_k: ψ'(c_k), the cut's q coefficient, and (ψ(c_k) − c_k ψ'(c_k))/3600,
     /// its t_c coefficient.
     cuts: Vec<(f64, f64)>,
-    /// Just in time under `whole_horizon`, the C-rate of each group's moving cut, the
-    /// tangent at the C-rate of the plan solved: the cuts at the fixed c_k put an
-    /// interior optimum where two of them meet, and with a cut where the plan is, each
-    /// re-solve of a polished plan closes in on it (Kelley's cutting planes). Empty
-    /// otherwise: after the tasks, or just in time under `idle_only`, the best charge of
-    /// an idling group is the longest that fits, a fixed cut's end.
-    moving: Vec<f64>,
-    /// Whether `moving` changed since the model last had it.
-    moved: bool,
     /// The numbers of the next solve, laid out as HiGHS's columns and rows.
     cost: Vec<f64>,
     col_lower: Vec<f64>,
@@ -63,6 +56,8 @@ pub(super) struct TimesLp {
     /// The chain rows' duals of the last optimal solve, in Ah per second of a group's
     /// busy time (empty before the first), for [`TimesLp::refit_bound`].
     duals: Vec<f64>,
+    /// C_rf/Q of the last plan's SOC path ([`cycles_per_unit`]).
+    per_unit: f64,
     scratch: CycleScratch,
 }
 
@@ -75,16 +70,9 @@ impl TimesLp {
             .map(|c| (psi(phys.beta, c).1, cut_dt(phys.beta, c)))
             .collect::<Vec<_>>();
         let n = req.task_groups.len();
-        let interior = req.objective.charge_timing == ChargeTiming::JustInTime
-            && req.objective.calendar_aging == CalendarForm::WholeHorizon;
-        let moving = if interior {
-            vec![v.c_rate.min; n]
-        } else {
-            Vec::new()
-        };
-        let rows_per_group = 1 + cuts.len() + usize::from(!moving.is_empty());
+        let rows_per_group = 1 + cuts.len();
         // Group i's rows: the chain L_i − t_w,i − L_{i−1} − t_i − t_c,i = −w_i, then the cuts
-        // (their right-hand sides change with q_i), the moving cut last.
+        // (their right-hand sides change with q_i).
         let mut row_lower = vec![f64::NEG_INFINITY; n * rows_per_group];
         let mut row_upper = vec![f64::INFINITY; n * rows_per_group];
         for (i, g) in req.task_groups.iter().enumerate() {
@@ -94,8 +82,6 @@ impl TimesLp {
         Self {
             model: None,
             cuts,
-            moving,
-            moved: false,
             cost: vec![0.0; n * COLS],
             col_lower: vec![0.0; n * COLS],
             col_upper: vec![f64::INFINITY; n * COLS],
@@ -103,13 +89,14 @@ impl TimesLp {
             row_upper,
             charges: vec![None; n],
             duals: Vec::new(),
+            per_unit: 0.0,
             scratch: CycleScratch::default(),
         }
     }
 
     /// `current`'s target SOCs at their best drive, charge, idle and delay times, or
-    /// `None` when HiGHS does not end optimal (or `stop` passes first). The moving cuts
-    /// go to `current`'s C-rates.
+    /// `None` when HiGHS does not end optimal (or `stop` passes first). The LP's charge
+    /// times are then made exact one by one ([`exact_charge_times`]).
     pub(super) fn solve(
         &mut self,
         req: &PlanRequest,
@@ -123,9 +110,9 @@ impl TimesLp {
         self.set_numbers(req, phys, current);
         let mut model = match self.model.take() {
             Some(model) => model,
-            None => self.build(phys.beta)?,
+            None => self.build()?,
         };
-        self.load(&mut model, phys.beta)?;
+        self.load(&mut model)?;
         model
             .try_set_option("time_limit", seconds_until(stop.at))
             .ok()?;
@@ -139,7 +126,9 @@ impl TimesLp {
             self.duals.extend(
                 (0..current.len()).map(|i| solution.dual_rows()[i * rows_per_group] / SCALE),
             );
-            self.read(req, current, solution.columns())
+            let mut plan = self.read(req, current, solution.columns());
+            exact_charge_times(req, phys, self.per_unit, &mut plan);
+            plan
         });
         self.model = Some(solved.into());
         plan
@@ -149,19 +138,14 @@ impl TimesLp {
     fn set_numbers(&mut self, req: &PlanRequest, phys: &Physics, current: &[GroupDecision]) {
         let v = &req.vehicle;
         let (c_lo, c_hi) = (v.c_rate.min, v.c_rate.max);
-        let whole = req.objective.calendar_aging == CalendarForm::WholeHorizon;
-        let timing = req.objective.charge_timing;
         let fixed = simulate(req, phys, v.initial_soc, current);
         let per_unit = cycles_per_unit(phys, &fixed, &mut self.scratch);
-        let n = current.len();
+        self.per_unit = per_unit;
         let rows_per_group = self.rows_per_group();
-        let mut prev = v.initial_soc;
-        for (i, g) in req.task_groups.iter().enumerate() {
+        for (i, (g, e)) in req.task_groups.iter().zip(&fixed.schedule).enumerate() {
             // As the simulation has it: a target below the SOC after the tasks is no
             // charge, and the robot goes on from that SOC.
-            let low = prev - phys.delta_soc[i];
-            let target = current[i].target_soc.max(low);
-            let q = target - low;
+            let q = e.soc_after_charge - e.soc_after_tasks;
             let col = |k: usize| i * COLS + k;
             self.col_lower[col(DRIVE)] = g.distance_m / v.speed_mps.max;
             self.col_upper[col(DRIVE)] = g.distance_m / v.speed_mps.min;
@@ -179,42 +163,17 @@ impl TimesLp {
             for (k, &(dq, _)) in self.cuts.iter().enumerate() {
                 self.row_upper[i * rows_per_group + 1 + k] = -dq * q_cut;
             }
-            if let Some(at) = self.moving.get_mut(i) {
-                let here = current[i].c_rate.clamp(c_lo, c_hi);
-                if here != *at {
-                    *at = here;
-                    self.moved = true;
-                }
-                let (_, df) = psi(phys.beta, *at);
-                self.row_upper[(i + 1) * rows_per_group - 1] = -df * q_cut;
-            }
-            // The idle is at the target, or just in time at the low SOC (docs/model.md §2.1).
-            let idle_soc = timing.idle_soc(low, target);
-            let (drive, charge, idle) = if whole {
-                // ∫SOC over the group: drive from prev to low, charge from low to target,
-                // idle.
-                (
-                    phys.b_s * (prev - phys.delta_soc[i] / 2.0),
-                    phys.b_s * (low + target) / 2.0,
-                    phys.b_s * idle_soc,
-                )
-            } else {
-                (0.0, 0.0, phys.a_s + phys.b_s * idle_soc)
-            };
-            let last = whole && i + 1 == n;
-            self.cost[col(DRIVE)] = SCALE * drive;
-            self.cost[col(CHARGE)] = SCALE * charge;
-            self.cost[col(IDLE)] = SCALE * idle;
-            self.cost[col(LATE)] =
-                SCALE * (phys.delay_ah_per_s + if last { phys.a_s } else { 0.0 });
+            let k = TimeCosts::of(req, phys, &fixed, i);
+            self.cost[col(DRIVE)] = SCALE * k.drive;
+            self.cost[col(CHARGE)] = SCALE * k.charge;
+            self.cost[col(IDLE)] = SCALE * k.idle;
+            self.cost[col(LATE)] = SCALE * k.late;
             self.cost[col(ETA)] = SCALE * if charges { per_unit } else { 0.0 };
-            prev = target;
         }
     }
 
     /// The LP's shape, with the current numbers and the settings of every solve.
-    fn build(&mut self, beta: f64) -> Option<highs::Model> {
-        self.moved = false;
+    fn build(&mut self) -> Option<highs::Model> {
         let mut lp = RowProblem::default();
         let cols: Vec<highs::Col> = (0..self.cost.len())
             .map(|j| lp.add_column(self.cost[j], self.col_lower[j]..=self.col_upper[j]))
@@ -233,9 +192,7 @@ impl TimesLp {
             }
             let chain_row = i * self.rows_per_group();
             lp.add_row(self.row_lower[chain_row]..=self.row_upper[chain_row], chain);
-            let moving = self.moving.get(i).map(|&c| cut_dt(beta, c));
-            let cuts = (self.cuts.iter().map(|&(_, dt)| dt)).chain(moving);
-            for (k, dt) in cuts.enumerate() {
+            for (k, &(_, dt)) in self.cuts.iter().enumerate() {
                 let upper = self.row_upper[chain_row + 1 + k];
                 lp.add_row(..=upper, [(col(CHARGE), dt), (col(ETA), -1.0)]);
             }
@@ -249,7 +206,7 @@ impl TimesLp {
     }
 
     /// Hands the current numbers to `model`, which keeps its basis.
-    fn load(&mut self, model: &mut highs::Model, beta: f64) -> Option<()> {
+    fn load(&mut self, model: &mut highs::Model) -> Option<()> {
         let (cols, rows) = (self.cost.len(), self.row_upper.len());
         let ptr = model.as_mut_ptr();
         let last_col = highs_sys::HighsInt::try_from(cols).ok()? - 1;
@@ -274,34 +231,12 @@ impl TimesLp {
                     self.row_upper.as_ptr(),
                 ) != highs_sys::kHighsStatusError
         };
-        let rows_per_group = self.rows_per_group();
-        if !std::mem::take(&mut self.moved) {
-            return ok.then_some(());
-        }
-        let moved = self.moving.iter().enumerate().all(|(i, &c)| {
-            let dt = cut_dt(beta, c);
-            let (Ok(row), Ok(col)) = (
-                highs_sys::HighsInt::try_from((i + 1) * rows_per_group - 1),
-                highs_sys::HighsInt::try_from(i * COLS + CHARGE),
-            ) else {
-                return false;
-            };
-            // SAFETY: as above; `row` and `col` are within the model's rows and columns.
-            unsafe {
-                highs_sys::Highs_changeCoeff(ptr, row, col, dt) != highs_sys::kHighsStatusError
-            }
-        });
-        (ok && moved).then_some(())
+        ok.then_some(())
     }
 
-    /// Whether the LP has moving cuts (just in time under `whole_horizon`).
-    pub(super) fn moves_cuts(&self) -> bool {
-        !self.moving.is_empty()
-    }
-
-    /// Rows of a group: the chain row, the fixed cuts and the moving cut (just in time).
+    /// Rows of a group: the chain row and the cuts.
     fn rows_per_group(&self) -> usize {
-        1 + self.cuts.len() + usize::from(!self.moving.is_empty())
+        1 + self.cuts.len()
     }
 
     /// The plan of a solution: `current`'s targets, the speeds of the drive times and the
@@ -337,9 +272,10 @@ impl TimesLp {
     /// LP, with F exact. So objective − time cost(sim's times) is the constant, and the
     /// Lagrangian of the chain rows at any multipliers y bounds the least time cost from
     /// below (weak duality): Σ_i min over the boxes of the terms with coefficients shifted by
-    /// y_i, − Σ_i y_i w_i. y is the last solve's duals, moved into the set where the
-    /// unbounded columns' coefficients stay ≥ 0 (τ_i + y_i ≥ 0, d_i − y_i + y_{i+1} ≥ 0),
-    /// so the bound holds whatever they are; they only make it tight.
+    /// y_i, − Σ_i y_i w_i, the idle in [0, w_i] and the lateness in [0, the busy time
+    /// before it]. The bound holds whatever y is; y is the last solve's duals, moved
+    /// into the set where the idle's and the lateness's coefficients stay ≥ 0
+    /// (τ_i + y_i ≥ 0, d_i − y_i + y_{i+1} ≥ 0), which only makes it tight.
     pub(super) fn refit_bound(
         &mut self,
         req: &PlanRequest,
@@ -352,25 +288,11 @@ impl TimesLp {
             return None;
         }
         let v = &req.vehicle;
-        let whole = req.objective.calendar_aging == CalendarForm::WholeHorizon;
-        let timing = req.objective.charge_timing;
         let per_unit = cycles_per_unit(phys, sim, &mut self.scratch);
         // The coefficients (α, γ, τ, d) of each group, and the time cost at sim's times.
         let coefficients = |i: usize| {
-            let e = &sim.schedule[i];
-            let (prev, low, high) = (e.soc_start, e.soc_after_tasks, e.soc_after_charge);
-            let d = phys.delay_ah_per_s + if whole && i + 1 == n { phys.a_s } else { 0.0 };
-            let idle_soc = timing.idle_soc(low, high);
-            if whole {
-                (
-                    phys.b_s * (prev + low) / 2.0,
-                    phys.b_s * (low + high) / 2.0,
-                    phys.b_s * idle_soc,
-                    d,
-                )
-            } else {
-                (0.0, 0.0, phys.a_s + phys.b_s * idle_soc, d)
-            }
+            let k = TimeCosts::of(req, phys, sim, i);
+            (k.drive, k.charge, k.idle, k.late)
         };
         let mut time_cost = 0.0;
         for (i, e) in sim.schedule.iter().enumerate() {
@@ -385,29 +307,36 @@ impl TimesLp {
                 time_cost += per_unit * q * phys.c_rate_factor(c);
             }
         }
-        // y, moved into the dual-feasible set from the last group back.
+        // y, moved towards the set where the idle's and the lateness's coefficients stay
+        // ≥ 0, from the last group back (where rounding leaves that set empty, at its
+        // lower end: the boxes below price what is left).
         let mut y = vec![0.0; n + 1];
         for i in (0..n).rev() {
             let (_, _, tau, d) = coefficients(i);
             let (lo, hi) = (-tau, d + y[i + 1]);
-            if lo > hi {
-                return None;
-            }
-            y[i] = self.duals[i].clamp(lo, hi);
+            y[i] = self.duals[i].clamp(lo, hi.max(lo));
         }
         let mut least = 0.0;
+        // L_i ≤ Σ_{j ≤ i} of the slowest drive and charge: no group is later than all the
+        // busy time before it.
+        let mut late_max = 0.0;
         for (i, (e, g)) in sim.schedule.iter().zip(&req.task_groups).enumerate() {
-            let (alpha, gamma, _, _) = coefficients(i);
+            let (alpha, gamma, tau, d) = coefficients(i);
             let (t_lo, t_hi) = (
                 g.distance_m / v.speed_mps.max,
                 g.distance_m / v.speed_mps.min,
             );
             least += ((alpha + y[i]) * t_lo).min((alpha + y[i]) * t_hi) - y[i] * g.window_s;
+            late_max += t_hi;
             if e.c_rate.is_some() {
                 let q = e.soc_after_charge - e.soc_after_tasks;
                 let box_ = (3600.0 * q / v.c_rate.max, 3600.0 * q / v.c_rate.min);
                 least += convex_min_below(phys, gamma + y[i], per_unit * q, q, box_);
+                late_max += box_.1;
             }
+            // The idle's box [0, w_i] and the lateness's [0, L_i's most].
+            least += (tau + y[i]).min(0.0) * g.window_s;
+            least += (d - y[i] + y[i + 1]).min(0.0) * late_max;
         }
         let bound = objective - time_cost + least;
         bound.is_finite().then_some(bound)
@@ -418,6 +347,45 @@ impl TimesLp {
 fn cut_dt(beta: f64, c: f64) -> f64 {
     let (f, df) = psi(beta, c);
     (f - c * df) / 3600.0
+}
+
+/// What a second of each of group i's times costs in the exact objective with the targets
+/// of `sim` fixed (docs/model.md §5.3), in Ah/s: ∫SOC over the drive (from S̄_{i−1} to
+/// L_i), the charge (L_i to S̄_i) and the idle (at S̄_i, or just in time at L_i, §2.1)
+/// under `whole_horizon`, the idle's rate a_s + b_s·SOC under `idle_only`, and the
+/// lateness handed to the next group (the last group's overrun lengthens the horizon too).
+#[derive(Debug, Clone, Copy)]
+pub(super) struct TimeCosts {
+    pub(super) drive: f64,
+    pub(super) charge: f64,
+    pub(super) idle: f64,
+    pub(super) late: f64,
+}
+
+impl TimeCosts {
+    pub(super) fn of(req: &PlanRequest, phys: &Physics, sim: &Simulation, i: usize) -> Self {
+        let e = &sim.schedule[i];
+        let (prev, low, high) = (e.soc_start, e.soc_after_tasks, e.soc_after_charge);
+        let whole = req.objective.calendar_aging == CalendarForm::WholeHorizon;
+        let last = whole && i + 1 == sim.schedule.len();
+        let late = phys.delay_ah_per_s + if last { phys.a_s } else { 0.0 };
+        let idle_soc = req.objective.charge_timing.idle_soc(low, high);
+        if whole {
+            Self {
+                drive: phys.b_s * (prev + low) / 2.0,
+                charge: phys.b_s * (low + high) / 2.0,
+                idle: phys.b_s * idle_soc,
+                late,
+            }
+        } else {
+            Self {
+                drive: 0.0,
+                charge: 0.0,
+                idle: phys.a_s + phys.b_s * idle_soc,
+                late,
+            }
+        }
+    }
 }
 
 /// C_rf/Q of `sim`'s SOC path: its rainflow cycles' cost at 1 C per unit of SOC charged
