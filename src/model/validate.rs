@@ -293,7 +293,9 @@ impl Checker {
         // Per-group models grow with groups × grid cells, about 4 kB per group·cell
         // (docs/model.md §10, "Time limit"); the cap bounds a worker's memory near 1 GB.
         // Paper mode fixes S̄, has no products, and needs no cap.
-        let (ns, nt) = r.linearization.grid(r.objective.calendar_aging);
+        let (ns, nt) = r
+            .linearization
+            .grid(r.objective.calendar_aging, r.objective.charge_timing);
         let size = n as u64 * u64::from(ns) * u64::from(nt);
         if r.decisions == DecisionMode::PerGroup && self.errors.is_empty() && size > MAX_GROUP_CELLS
         {
@@ -380,7 +382,9 @@ impl PlanRequest {
             return Err(c.errors);
         }
         self.vehicle.final_soc = Some(self.vehicle.final_soc.unwrap_or(self.vehicle.initial_soc));
-        let (ns, nt) = self.linearization.grid(self.objective.calendar_aging);
+        let (ns, nt) = self
+            .linearization
+            .grid(self.objective.calendar_aging, self.objective.charge_timing);
         self.linearization.soc_intervals = Some(ns);
         self.linearization.time_intervals = Some(nt);
         for (i, g) in self.task_groups.iter_mut().enumerate() {

@@ -1594,20 +1594,32 @@ fn quantile(v: &[f64], q: f64) -> f64 {
 /// plan's exact objective against the brute-force optimum, and the solve time, on the
 /// per-group families of this file (`AMR_BF_INSTANCES` each). Prints a Markdown table.
 /// Every grid's plan must be feasible and no better than the brute force.
+/// `AMR_BF_TIMING=just_in_time` plans the charges just in time; `AMR_BF_GRIDS=2x2,2x4`
+/// measures only those grids.
 ///
 /// `AMR_BF_INSTANCES=100 cargo test --release --test engine bruteforce -- --ignored
 /// grid_accuracy_table --nocapture`
 #[test]
 #[ignore = "a measurement of 16 grids (minutes); run it by name"]
 fn grid_accuracy_table() {
-    let grids: Vec<(u32, u32)> = (1..=4).flat_map(|s| [1, 2, 4, 8].map(|t| (s, t))).collect();
+    let grids: Vec<(u32, u32)> = match std::env::var("AMR_BF_GRIDS") {
+        Ok(list) => list
+            .split(',')
+            .map(|g| {
+                let (s, t) = g.split_once('x').expect("AMR_BF_GRIDS is NsxNt,…");
+                (s.parse().expect("Ns"), t.parse().expect("Nt"))
+            })
+            .collect(),
+        Err(_) => (1..=4).flat_map(|s| [1, 2, 4, 8].map(|t| (s, t))).collect(),
+    };
+    let jit = std::env::var("AMR_BF_TIMING").as_deref() == Ok("just_in_time");
     let mut failures = Vec::new();
     println!("| calendar | Ns×Nt | binaries (mean) | product error mean / max | MILP objective error mean / max | exact/BF − 1 mean / max | ms median / p90 / max | not optimal |");
     println!("|---|---|---|---|---|---|---|---|");
     for (family, whole_horizon) in [(3, true), (4, false)] {
         let mut rows: Vec<GridRow> = grids.iter().map(|_| GridRow::default()).collect();
         for idx in 0..instances() {
-            let inst = random_instance(family, idx, true, whole_horizon);
+            let inst = timed(random_instance(family, idx, true, whole_horizon), jit);
             let mut oracle = LpOracle::new(&inst);
             let bf = per_group_search(&mut oracle);
             for (&(ns, nt), row) in grids.iter().zip(rows.iter_mut()) {

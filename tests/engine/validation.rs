@@ -333,7 +333,7 @@ fn defaults_are_filled_in_the_normalised_request() {
 }
 
 #[test]
-fn the_default_grid_depends_on_the_calendar_form_and_a_given_count_is_kept() {
+fn the_default_grid_depends_on_the_calendar_form_and_timing_and_a_given_count_is_kept() {
     let grid = |fields: serde_json::Value| {
         let mut v = json!({"task_groups": [{"distance_m": 1000, "window_s": 600}]});
         for (k, x) in fields.as_object().unwrap() {
@@ -352,6 +352,15 @@ fn the_default_grid_depends_on_the_calendar_form_and_a_given_count_is_kept() {
     assert_eq!(
         grid(json!({"objective": {"calendar_aging": "idle_only"}})),
         (2, 4)
+    );
+    assert_eq!(
+        grid(json!({"objective": {"calendar_aging": "idle_only",
+                                  "charge_timing": "just_in_time"}})),
+        (2, 2)
+    );
+    assert_eq!(
+        grid(json!({"objective": {"charge_timing": "just_in_time"}})),
+        (1, 1)
     );
     assert_eq!(
         grid(json!({"objective": {"calendar_aging": "idle_only"},

@@ -181,7 +181,9 @@ pub fn solve_milp(
     let b = variables::bounds(req, phys, opts.dominance_bounds);
     let (start_soc, mut start_decisions) = variables::warm_start(req, phys, &b);
     let (s_min, s_max) = (v.reserve_soc, v.max_soc);
-    let cells = req.linearization.grid(req.objective.calendar_aging);
+    let cells = req
+        .linearization
+        .grid(req.objective.calendar_aging, req.objective.charge_timing);
     // Complementarity of delay and idle is automatic unless delay is cheap (docs/model.md §4).
     let need_binaries = phys.delay_ah_per_s <= phys.b_s * (s_max - s_min);
     let per_group = req.decisions == DecisionMode::PerGroup;

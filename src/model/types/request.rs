@@ -280,12 +280,13 @@ impl Default for BaselineSettings {
 #[serde(deny_unknown_fields)]
 pub struct Linearization {
     /// Ns: intervals of the SOC axis, 1..=16. Default 1 with `whole_horizon` calendar
-    /// aging and 2 with `idle_only` (the paper used 2; docs/performance.md says why).
+    /// aging and 2 with `idle_only` (the paper used 2; docs/model.md §10 says why).
     #[schema(minimum = 1, maximum = 16)]
     #[serde(default, deserialize_with = "integral_u32")]
     pub soc_intervals: Option<u32>,
     /// Nt: intervals of the time axis, 1..=16. Default 1 with `whole_horizon` calendar
-    /// aging and 4 with `idle_only` (the paper used 4; docs/performance.md says why).
+    /// aging, and with `idle_only` 4 (the paper's) after the tasks and 2 just in time
+    /// (docs/model.md §10 says why).
     #[schema(minimum = 1, maximum = 16)]
     #[serde(default, deserialize_with = "integral_u32")]
     pub time_intervals: Option<u32>,
@@ -295,17 +296,20 @@ impl Linearization {
     /// The default (Ns, Nt) for a calendar form. With polishing (docs/model.md), the
     /// grid only picks the basin the exact LPs improve: under `whole_horizon` the 1 × 1
     /// grid (no binaries) reaches the same plans as the paper's 2 × 4, an order of
-    /// magnitude faster; `idle_only` needs the SOC × idle-time grid to find them.
-    pub fn default_grid(calendar: CalendarForm) -> (u32, u32) {
-        match calendar {
-            CalendarForm::WholeHorizon => (1, 1),
-            CalendarForm::IdleOnly => (2, 4),
+    /// magnitude faster; `idle_only` needs the SOC × idle-time grid to find them, and
+    /// just in time 2 × 2 finds the same plans as 2 × 4, faster.
+    pub fn default_grid(calendar: CalendarForm, timing: ChargeTiming) -> (u32, u32) {
+        match (calendar, timing) {
+            (CalendarForm::WholeHorizon, _) => (1, 1),
+            (CalendarForm::IdleOnly, ChargeTiming::AfterTasks) => (2, 4),
+            (CalendarForm::IdleOnly, ChargeTiming::JustInTime) => (2, 2),
         }
     }
 
-    /// The (Ns, Nt) the MILP uses: the request's counts, else the calendar form's defaults.
-    pub fn grid(&self, calendar: CalendarForm) -> (u32, u32) {
-        let (ns, nt) = Self::default_grid(calendar);
+    /// The (Ns, Nt) the MILP uses: the request's counts, else the defaults of its
+    /// calendar form and charge timing.
+    pub fn grid(&self, calendar: CalendarForm, timing: ChargeTiming) -> (u32, u32) {
+        let (ns, nt) = Self::default_grid(calendar, timing);
         (
             self.soc_intervals.unwrap_or(ns),
             self.time_intervals.unwrap_or(nt),
