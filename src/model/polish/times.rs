@@ -56,8 +56,6 @@ pub(super) struct TimesLp {
     /// The chain rows' duals of the last optimal solve, in Ah per second of a group's
     /// busy time (empty before the first), for [`TimesLp::refit_bound`].
     duals: Vec<f64>,
-    /// C_rf/Q of the last plan's SOC path ([`cycles_per_unit`]).
-    per_unit: f64,
     scratch: CycleScratch,
 }
 
@@ -89,7 +87,6 @@ impl TimesLp {
             row_upper,
             charges: vec![None; n],
             duals: Vec::new(),
-            per_unit: 0.0,
             scratch: CycleScratch::default(),
         }
     }
@@ -107,7 +104,7 @@ impl TimesLp {
         if current.is_empty() {
             return None;
         }
-        self.set_numbers(req, phys, current);
+        let per_unit = self.set_numbers(req, phys, current);
         let mut model = match self.model.take() {
             Some(model) => model,
             None => self.build()?,
@@ -127,20 +124,20 @@ impl TimesLp {
                 (0..current.len()).map(|i| solution.dual_rows()[i * rows_per_group] / SCALE),
             );
             let mut plan = self.read(req, current, solution.columns());
-            exact_charge_times(req, phys, self.per_unit, &mut plan);
+            exact_charge_times(req, phys, per_unit, &mut plan);
             plan
         });
         self.model = Some(solved.into());
         plan
     }
 
-    /// The costs and bounds of `current` (docs/model.md §5.3).
-    fn set_numbers(&mut self, req: &PlanRequest, phys: &Physics, current: &[GroupDecision]) {
+    /// The costs and bounds of `current` (docs/model.md §5.3); returns C_rf/Q of its SOC
+    /// path ([`cycles_per_unit`]).
+    fn set_numbers(&mut self, req: &PlanRequest, phys: &Physics, current: &[GroupDecision]) -> f64 {
         let v = &req.vehicle;
         let (c_lo, c_hi) = (v.c_rate.min, v.c_rate.max);
         let fixed = simulate(req, phys, v.initial_soc, current);
         let per_unit = cycles_per_unit(phys, &fixed, &mut self.scratch);
-        self.per_unit = per_unit;
         let rows_per_group = self.rows_per_group();
         for (i, (g, e)) in req.task_groups.iter().zip(&fixed.schedule).enumerate() {
             // As the simulation has it: a target below the SOC after the tasks is no
@@ -170,10 +167,11 @@ impl TimesLp {
             self.cost[col(LATE)] = SCALE * k.late;
             self.cost[col(ETA)] = SCALE * if charges { per_unit } else { 0.0 };
         }
+        per_unit
     }
 
     /// The LP's shape, with the current numbers and the settings of every solve.
-    fn build(&mut self) -> Option<highs::Model> {
+    fn build(&self) -> Option<highs::Model> {
         let mut lp = RowProblem::default();
         let cols: Vec<highs::Col> = (0..self.cost.len())
             .map(|j| lp.add_column(self.cost[j], self.col_lower[j]..=self.col_upper[j]))
@@ -206,7 +204,7 @@ impl TimesLp {
     }
 
     /// Hands the current numbers to `model`, which keeps its basis.
-    fn load(&mut self, model: &mut highs::Model) -> Option<()> {
+    fn load(&self, model: &mut highs::Model) -> Option<()> {
         let (cols, rows) = (self.cost.len(), self.row_upper.len());
         let ptr = model.as_mut_ptr();
         let last_col = highs_sys::HighsInt::try_from(cols).ok()? - 1;
@@ -290,18 +288,15 @@ impl TimesLp {
         let v = &req.vehicle;
         let per_unit = cycles_per_unit(phys, sim, &mut self.scratch);
         // The coefficients (α, γ, τ, d) of each group, and the time cost at sim's times.
-        let coefficients = |i: usize| {
-            let k = TimeCosts::of(req, phys, sim, i);
-            (k.drive, k.charge, k.idle, k.late)
-        };
+        let costs: Vec<TimeCosts> = (0..n).map(|i| TimeCosts::of(req, phys, sim, i)).collect();
         let mut time_cost = 0.0;
-        for (i, e) in sim.schedule.iter().enumerate() {
-            let (alpha, gamma, tau, d) = coefficients(i);
+        for (i, (e, k)) in sim.schedule.iter().zip(&costs).enumerate() {
             let late = sim
                 .schedule
                 .get(i + 1)
                 .map_or(sim.overrun_s, |next| next.delay_s);
-            time_cost += alpha * e.drive_s + gamma * e.charge_s + tau * e.idle_s + d * late;
+            time_cost +=
+                k.drive * e.drive_s + k.charge * e.charge_s + k.idle * e.idle_s + k.late * late;
             if let Some(c) = e.c_rate {
                 let q = e.soc_after_charge - e.soc_after_tasks;
                 time_cost += per_unit * q * phys.c_rate_factor(c);
@@ -312,8 +307,7 @@ impl TimesLp {
         // lower end: the boxes below price what is left).
         let mut y = vec![0.0; n + 1];
         for i in (0..n).rev() {
-            let (_, _, tau, d) = coefficients(i);
-            let (lo, hi) = (-tau, d + y[i + 1]);
+            let (lo, hi) = (-costs[i].idle, costs[i].late + y[i + 1]);
             y[i] = self.duals[i].clamp(lo, hi.max(lo));
         }
         let mut least = 0.0;
@@ -321,22 +315,22 @@ impl TimesLp {
         // busy time before it.
         let mut late_max = 0.0;
         for (i, (e, g)) in sim.schedule.iter().zip(&req.task_groups).enumerate() {
-            let (alpha, gamma, tau, d) = coefficients(i);
+            let k = &costs[i];
             let (t_lo, t_hi) = (
                 g.distance_m / v.speed_mps.max,
                 g.distance_m / v.speed_mps.min,
             );
-            least += ((alpha + y[i]) * t_lo).min((alpha + y[i]) * t_hi) - y[i] * g.window_s;
+            least += ((k.drive + y[i]) * t_lo).min((k.drive + y[i]) * t_hi) - y[i] * g.window_s;
             late_max += t_hi;
             if e.c_rate.is_some() {
                 let q = e.soc_after_charge - e.soc_after_tasks;
                 let box_ = (3600.0 * q / v.c_rate.max, 3600.0 * q / v.c_rate.min);
-                least += convex_min_below(phys, gamma + y[i], per_unit * q, q, box_);
+                least += convex_min_below(phys, k.charge + y[i], per_unit * q, q, box_);
                 late_max += box_.1;
             }
             // The idle's box [0, w_i] and the lateness's [0, L_i's most].
-            least += (tau + y[i]).min(0.0) * g.window_s;
-            least += (d - y[i] + y[i + 1]).min(0.0) * late_max;
+            least += (k.idle + y[i]).min(0.0) * g.window_s;
+            least += (k.late - y[i] + y[i + 1]).min(0.0) * late_max;
         }
         let bound = objective - time_cost + least;
         bound.is_finite().then_some(bound)
