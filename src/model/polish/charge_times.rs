@@ -23,13 +23,12 @@
 //!
 //! A move is kept only when it costs less, so the step never returns a worse plan.
 
+use super::golden_section;
 use super::times::TimeCosts;
 use crate::model::degradation::Physics;
 use crate::model::simulate::{simulate, GroupDecision};
 use crate::model::types::PlanRequest;
 
-/// Golden-section steps: they narrow the bracket by 0.618⁶⁰ ≈ 3·10⁻¹³ of its width.
-const GOLDEN_STEPS: usize = 60;
 /// Most sweeps of the single and exchange moves.
 const SWEEPS: usize = 4;
 
@@ -97,25 +96,11 @@ impl Timeline {
     }
 }
 
-/// The least of a convex `f` over `[a, b]`, ends included: (argument, value).
+/// The least of a convex `f` over `[lo, hi]`, ends included: (argument, value).
 fn golden(f: impl Fn(f64) -> f64, (lo, hi): (f64, f64)) -> (f64, f64) {
-    let r = (5f64.sqrt() - 1.0) / 2.0;
-    let (mut a, mut b) = (lo, hi);
-    let (mut x1, mut x2) = (b - r * (b - a), a + r * (b - a));
-    let (mut f1, mut f2) = (f(x1), f(x2));
-    for _ in 0..GOLDEN_STEPS {
-        if f1 <= f2 {
-            (b, x2, f2) = (x2, x1, f1);
-            x1 = b - r * (b - a);
-            f1 = f(x1);
-        } else {
-            (a, x1, f1) = (x1, x2, f2);
-            x2 = a + r * (b - a);
-            f2 = f(x2);
-        }
-    }
+    let inner = golden_section(&f, (lo, hi), None);
     // The ends, where the optimum is as a rule (the slowest charge that fits).
-    [(x1, f1), (x2, f2), (lo, f(lo)), (hi, f(hi))]
+    [inner, (lo, f(lo)), (hi, f(hi))]
         .into_iter()
         .fold((lo, f64::INFINITY), |m, p| if p.1 < m.1 { p } else { m })
 }

@@ -55,6 +55,45 @@ const MAX_ROUNDS: usize = 8;
 /// A round that gains less than this (relative) ends the polishing.
 const MIN_GAIN: f64 = 1e-9;
 
+/// Most steps of [`golden_section`]: they narrow the bracket by 0.618⁶⁰ ≈ 3·10⁻¹³ of its
+/// width.
+const GOLDEN_STEPS: usize = 60;
+
+/// Golden-section search for the least of a convex `f` on `[lo, hi]`: [`GOLDEN_STEPS`]
+/// steps, fewer once the bracket is within `rel_tol` (if any) of its upper end. Returns
+/// the better of its last two points, (argument, value); the ends are not evaluated.
+fn golden_section(
+    f: impl Fn(f64) -> f64,
+    (lo, hi): (f64, f64),
+    rel_tol: Option<f64>,
+) -> (f64, f64) {
+    let g = (5f64.sqrt() - 1.0) / 2.0;
+    let (mut a, mut b) = (lo, hi);
+    let (mut x1, mut x2) = (b - g * (b - a), a + g * (b - a));
+    let (mut f1, mut f2) = (f(x1), f(x2));
+    for _ in 0..GOLDEN_STEPS {
+        if rel_tol.is_some_and(|tol| b - a <= tol * b) {
+            break;
+        }
+        if f1 <= f2 {
+            b = x2;
+            (x2, f2) = (x1, f1);
+            x1 = b - g * (b - a);
+            f1 = f(x1);
+        } else {
+            a = x1;
+            (x1, f1) = (x2, f2);
+            x2 = a + g * (b - a);
+            f2 = f(x2);
+        }
+    }
+    if f1 <= f2 {
+        (x1, f1)
+    } else {
+        (x2, f2)
+    }
+}
+
 /// The exact objective of decisions from the request's initial SOC, with one reusable
 /// simulation so that the search loops allocate nothing per row.
 struct Exact<'a> {

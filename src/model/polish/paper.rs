@@ -1,7 +1,7 @@
 //! Paper mode's C-rate refinement on the exact objective: the MILP holds the charge term's
 //! e^{β(1/r − 1)} by tangent cuts, so its one C-rate sits where two cuts meet.
 
-use super::MIN_GAIN;
+use super::{golden_section, MIN_GAIN};
 use crate::model::degradation::Physics;
 use crate::model::simulate::{exact_objective, simulate, GroupDecision};
 use crate::model::types::PlanRequest;
@@ -54,26 +54,6 @@ pub fn refine_paper_c_rate(
         return None;
     }
     // Golden section in r over [1/above, 1/below].
-    let g = (5f64.sqrt() - 1.0) / 2.0;
-    let (mut a, mut b) = (1.0 / above, 1.0 / below);
-    let (mut x1, mut x2) = (b - g * (b - a), a + g * (b - a));
-    let (mut f1, mut f2) = (cost(1.0 / x1), cost(1.0 / x2));
-    for _ in 0..60 {
-        if b - a <= 1e-9 * b {
-            break;
-        }
-        if f1 <= f2 {
-            b = x2;
-            (x2, f2) = (x1, f1);
-            x1 = b - g * (b - a);
-            f1 = cost(1.0 / x1);
-        } else {
-            a = x1;
-            (x1, f1) = (x2, f2);
-            x2 = a + g * (b - a);
-            f2 = cost(1.0 / x2);
-        }
-    }
-    let (f, r) = if f1 <= f2 { (f1, x1) } else { (f2, x2) };
+    let (r, f) = golden_section(|r| cost(1.0 / r), (1.0 / above, 1.0 / below), Some(1e-9));
     (f < cost(c) - MIN_GAIN * f.abs()).then_some((1.0 / r).clamp(c_lo, c_hi))
 }
