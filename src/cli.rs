@@ -1,5 +1,5 @@
-//! The command line: `amr-planner solve FILE.json` (or `-` for stdin) and
-//! `amr-planner hash-key`.
+//! The command line: `amr-planner solve FILE.json` and `amr-planner fleet-solve
+//! FILE.json` (or `-` for stdin), and `amr-planner hash-key`.
 
 use std::io::Read;
 
@@ -14,16 +14,9 @@ pub const EXIT_NO_PLAN: i32 = 3;
 /// Reads a request from `path` (`-` is stdin), solves it and prints the result on
 /// stdout. Returns the process exit code.
 pub fn solve_file(path: &str) -> i32 {
-    let mut body = Vec::new();
-    let read = if path == "-" {
-        std::io::stdin().read_to_end(&mut body).map(|_| ())
-    } else {
-        std::fs::read(path).map(|b| body = b)
-    };
-    if let Err(e) = read {
-        eprintln!("cannot read {path}: {e}");
+    let Some(body) = read_body(path) else {
         return 1;
-    }
+    };
     let problem = match model::parse_request(&body) {
         Ok(req) => match req.normalized() {
             Ok(req) => {
@@ -48,6 +41,49 @@ pub fn solve_file(path: &str) -> i32 {
     };
     print_problem(&problem.problem());
     EXIT_INVALID
+}
+
+/// Reads a fleet request from `path` (`-` is stdin), solves it and prints the fleet
+/// result on stdout, with the exit codes of [`solve_file`] (a valid fleet request always
+/// has a plan, docs/fleet.md §5). Returns the process exit code.
+pub fn fleet_solve_file(path: &str) -> i32 {
+    let Some(body) = read_body(path) else {
+        return 1;
+    };
+    let problem = match model::validate::parse_body::<model::fleet::FleetRequest>(&body) {
+        Ok(req) => match req.normalized() {
+            Ok(req) => {
+                let result = model::fleet::solve_fleet(&req);
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&result).expect("results serialise")
+                );
+                return 0;
+            }
+            Err(errors) => ApiError::Validation(errors),
+        },
+        Err(ParseError::Syntax(d)) => ApiError::MalformedJson(d),
+        Err(ParseError::Invalid(errors)) => ApiError::Validation(errors),
+    };
+    print_problem(&problem.problem());
+    EXIT_INVALID
+}
+
+/// The bytes of `path` (`-` is stdin), or `None` after saying why they cannot be read.
+fn read_body(path: &str) -> Option<Vec<u8>> {
+    let mut body = Vec::new();
+    let read = if path == "-" {
+        std::io::stdin().read_to_end(&mut body).map(|_| ())
+    } else {
+        std::fs::read(path).map(|b| body = b)
+    };
+    match read {
+        Ok(()) => Some(body),
+        Err(e) => {
+            eprintln!("cannot read {path}: {e}");
+            None
+        }
+    }
 }
 
 /// Reads one API key from stdin (a trailing newline is dropped) and prints the line

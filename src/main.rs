@@ -28,6 +28,11 @@ enum Command {
         /// Path of the request, or - for stdin.
         file: String,
     },
+    /// Solve one fleet request (a JSON file, or - for stdin) and print the result as JSON.
+    FleetSolve {
+        /// Path of the request, or - for stdin.
+        file: String,
+    },
     /// Print the OpenAPI document of the service.
     Openapi,
     /// Read an API key from stdin and print its line for `--api-keys-file` (its SHA-256).
@@ -38,6 +43,7 @@ fn main() {
     let cli = Cli::parse();
     let code = match cli.command {
         Some(Command::Solve { file }) => amr_planner::cli::solve_file(&file),
+        Some(Command::FleetSolve { file }) => amr_planner::cli::fleet_solve_file(&file),
         Some(Command::Openapi) => {
             print!("{}", amr_planner::http::openapi_json());
             0

@@ -6,6 +6,7 @@
 
 pub mod budget;
 pub mod degradation;
+pub mod fleet;
 pub(crate) mod lp;
 pub mod milp;
 pub mod polish;

@@ -6,7 +6,7 @@
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
-use super::types::{map_only, DecisionMode, PlanRequest, Range};
+use super::types::{map_only, DecisionMode, DegradationParams, PlanRequest, Range, Vehicle};
 
 /// Most task groups one request may hold (docs/model.md §7).
 pub const MAX_TASK_GROUPS: usize = 10_000;
@@ -31,7 +31,7 @@ pub struct FieldError {
 }
 
 impl FieldError {
-    fn new(field: impl Into<String>, message: impl Into<String>) -> Self {
+    pub(crate) fn new(field: impl Into<String>, message: impl Into<String>) -> Self {
         Self {
             field: field.into(),
             message: message.into(),
@@ -51,9 +51,15 @@ pub enum ParseError {
 
 /// Parses a JSON body into a request, with the field path of a schema error.
 pub fn parse_request(body: &[u8]) -> Result<PlanRequest, ParseError> {
+    parse_body(body)
+}
+
+/// Parses a JSON object body into any request type (a plan's or a fleet's), with the
+/// field path of a schema error.
+pub fn parse_body<T: serde::de::DeserializeOwned>(body: &[u8]) -> Result<T, ParseError> {
     let mut de = serde_json::Deserializer::from_slice(body);
-    let parsed: Result<PlanRequest, _> =
-        serde_path_to_error::deserialize(&mut de).map(|o: map_only::Object<PlanRequest>| o.0);
+    let parsed: Result<T, _> =
+        serde_path_to_error::deserialize(&mut de).map(|o: map_only::Object<T>| o.0);
     let req = match parsed {
         Ok(r) => r,
         Err(err) => {
@@ -90,15 +96,21 @@ fn strip_position(msg: &str) -> String {
 
 /// Energy per metre in SOC: k_v = e / (C_nom · V_nom), with e in kWh/km = Wh/m (docs/model.md §1).
 pub fn soc_per_metre(req: &PlanRequest) -> f64 {
-    req.vehicle.energy_kwh_per_km / (req.vehicle.capacity_ah * req.vehicle.nominal_voltage_v)
+    soc_per_metre_of(&req.vehicle)
 }
 
-struct Checker {
-    errors: Vec<FieldError>,
+/// [`soc_per_metre`] of a vehicle (a fleet's robot).
+pub fn soc_per_metre_of(v: &Vehicle) -> f64 {
+    v.energy_kwh_per_km / (v.capacity_ah * v.nominal_voltage_v)
+}
+
+/// Collects every violated rule of a request (shared with the fleet request's checks).
+pub(crate) struct Checker {
+    pub(crate) errors: Vec<FieldError>,
 }
 
 impl Checker {
-    fn finite(&mut self, field: &str, v: f64) -> bool {
+    pub(crate) fn finite(&mut self, field: &str, v: f64) -> bool {
         if v.is_finite() {
             true
         } else {
@@ -108,21 +120,21 @@ impl Checker {
         }
     }
 
-    fn positive(&mut self, field: &str, v: f64) {
+    pub(crate) fn positive(&mut self, field: &str, v: f64) {
         if self.finite(field, v) && v <= 0.0 {
             self.errors
                 .push(FieldError::new(field, format!("must be > 0, got {v}")));
         }
     }
 
-    fn non_negative(&mut self, field: &str, v: f64) {
+    pub(crate) fn non_negative(&mut self, field: &str, v: f64) {
         if self.finite(field, v) && v < 0.0 {
             self.errors
                 .push(FieldError::new(field, format!("must be ≥ 0, got {v}")));
         }
     }
 
-    fn within(&mut self, field: &str, v: f64, lo: f64, hi: f64) {
+    pub(crate) fn within(&mut self, field: &str, v: f64, lo: f64, hi: f64) {
         if self.finite(field, v) && !(lo..=hi).contains(&v) {
             self.errors.push(FieldError::new(
                 field,
@@ -150,7 +162,7 @@ impl Checker {
 /// One checker per section of the request, in the order the errors are reported.
 impl Checker {
     /// The label: at most `MAX_LABEL_CHARS` characters.
-    fn label(&mut self, r: &PlanRequest) {
+    pub(crate) fn label(&mut self, r: &PlanRequest) {
         if let Some(label) = &r.label {
             if label.chars().count() > MAX_LABEL_CHARS {
                 self.errors.push(FieldError::new(
@@ -164,38 +176,42 @@ impl Checker {
     /// The vehicle: positive sizes and ranges, SOCs in [0, 1], the reserve below the
     /// top, the fade below the capacity, a temperature the models cover.
     fn vehicle(&mut self, r: &PlanRequest) {
-        let v = &r.vehicle;
-        self.positive("vehicle.capacity_ah", v.capacity_ah);
-        self.positive("vehicle.nominal_voltage_v", v.nominal_voltage_v);
-        self.positive("vehicle.energy_kwh_per_km", v.energy_kwh_per_km);
-        self.positive_range("vehicle.speed_mps", v.speed_mps);
-        self.positive_range("vehicle.c_rate", v.c_rate);
-        self.within("vehicle.reserve_soc", v.reserve_soc, 0.0, 1.0);
-        self.within("vehicle.max_soc", v.max_soc, 0.0, 1.0);
-        self.within("vehicle.initial_soc", v.initial_soc, 0.0, 1.0);
+        self.vehicle_at("vehicle", &r.vehicle);
+    }
+
+    /// [`Self::vehicle`] for a vehicle at `at` (`robots[2].vehicle` in a fleet).
+    pub(crate) fn vehicle_at(&mut self, at: &str, v: &Vehicle) {
+        self.positive(&format!("{at}.capacity_ah"), v.capacity_ah);
+        self.positive(&format!("{at}.nominal_voltage_v"), v.nominal_voltage_v);
+        self.positive(&format!("{at}.energy_kwh_per_km"), v.energy_kwh_per_km);
+        self.positive_range(&format!("{at}.speed_mps"), v.speed_mps);
+        self.positive_range(&format!("{at}.c_rate"), v.c_rate);
+        self.within(&format!("{at}.reserve_soc"), v.reserve_soc, 0.0, 1.0);
+        self.within(&format!("{at}.max_soc"), v.max_soc, 0.0, 1.0);
+        self.within(&format!("{at}.initial_soc"), v.initial_soc, 0.0, 1.0);
         if let Some(f) = v.final_soc {
-            self.within("vehicle.final_soc", f, 0.0, 1.0);
+            self.within(&format!("{at}.final_soc"), f, 0.0, 1.0);
         }
         if v.reserve_soc.is_finite() && v.max_soc.is_finite() && v.reserve_soc >= v.max_soc {
             self.errors.push(FieldError::new(
-                "vehicle.reserve_soc",
+                format!("{at}.reserve_soc"),
                 format!(
                     "reserve_soc {} must be below max_soc {}",
                     v.reserve_soc, v.max_soc
                 ),
             ));
         }
-        self.non_negative("vehicle.capacity_fade_ah", v.capacity_fade_ah);
+        self.non_negative(&format!("{at}.capacity_fade_ah"), v.capacity_fade_ah);
         if v.capacity_fade_ah.is_finite()
             && v.capacity_ah.is_finite()
             && v.capacity_fade_ah >= v.capacity_ah
         {
             self.errors.push(FieldError::new(
-                "vehicle.capacity_fade_ah",
+                format!("{at}.capacity_fade_ah"),
                 "must be below capacity_ah",
             ));
         }
-        self.within("vehicle.temperature_c", v.temperature_c, -40.0, 80.0);
+        self.within(&format!("{at}.temperature_c"), v.temperature_c, -40.0, 80.0);
     }
 
     /// The objective, baseline, linearization and solver settings.
@@ -239,7 +255,11 @@ impl Checker {
     /// The degradation parameters: finite, and non-negative where a sign would make
     /// the model wrong.
     fn degradation(&mut self, r: &PlanRequest) {
-        let d = &r.degradation;
+        self.degradation_of(&r.degradation);
+    }
+
+    /// [`Self::degradation`] of a parameter set (a fleet's, shared by its robots).
+    pub(crate) fn degradation_of(&mut self, d: &DegradationParams) {
         for (name, x) in [
             ("degradation.cycle.k1", d.cycle.k1),
             ("degradation.cycle.k2", d.cycle.k2),

@@ -10,6 +10,10 @@ mod aging;
 mod bruteforce;
 mod deadline;
 mod fidelity;
+mod fleet;
+/// The independent feasibility checker of fleet plans (docs/fleet.md §2).
+mod fleet_check;
+mod fleet_rules;
 mod outcomes;
 /// An independent rainflow count (four-point rule) that the fidelity and brute-force tests
 /// check the engine's count against.

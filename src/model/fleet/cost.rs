@@ -1,0 +1,272 @@
+//! The exact cost of a fleet plan (docs/fleet.md §3): each robot costed by the
+//! one-robot model on its own segments, and the fleet's objective over them.
+
+use super::request::FleetRequest;
+use super::result::{
+    ChargerSession, ChargerUse, FleetEstimate, FleetObjectiveBreakdown, FleetSavings,
+    FleetSchedule, GroupAssignment, RobotCoefficients, RobotPlan, Segment, SegmentKind,
+};
+use super::robots::RobotCtx;
+use super::timeline::Seg;
+use crate::model::rainflow;
+use crate::model::types::{CalendarForm, Estimate, ObjectiveBreakdown};
+
+/// One robot's exact cost.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobotCost {
+    /// Its objective terms; `delay_ah` counts its groups' delays and its overrun.
+    pub objective: ObjectiveBreakdown,
+    /// Its estimate over [0, H_k].
+    pub estimate: Estimate,
+}
+
+impl RobotCost {
+    /// ΔQ_k = charge + calendar terms, in Ah.
+    pub fn fade_ah(&self) -> f64 {
+        self.objective.charge_ah + self.objective.calendar_ah
+    }
+}
+
+/// The exact cost of one robot's segments (docs/fleet.md §3).
+pub fn robot_cost(req: &FleetRequest, ctx: &RobotCtx, segs: &[Seg]) -> RobotCost {
+    let phys = &ctx.phys;
+    let mut path = Vec::with_capacity(segs.len() + 1);
+    path.push(ctx.initial_soc());
+    let (mut integral, mut idle_cal, mut delay) = (0.0, 0.0, 0.0);
+    let (mut weighted, mut charged) = (0.0, 0.0);
+    for s in segs {
+        let dur = s.end - s.start;
+        integral += dur * 0.5 * (s.soc0 + s.soc1);
+        match s.kind {
+            SegmentKind::Idle => idle_cal += (phys.a_s + phys.b_s * s.soc0) * dur,
+            SegmentKind::Drive => {
+                path.push(s.soc1);
+                delay += s.start - req.task_groups[s.what].release_s;
+            }
+            SegmentKind::Charge => {
+                path.push(s.soc1);
+                let q = s.soc1 - s.soc0;
+                weighted += q * phys.c_rate_factor(s.rate);
+                charged += q;
+            }
+        }
+    }
+    let h_k = segs.last().map_or(req.horizon_s, |s| s.end);
+    let overrun = (h_k - req.horizon_s).max(0.0);
+    let mut at_1c = 0.0;
+    rainflow::closed_cycles_with(&path, &mut rainflow::Scratch::default(), |c| {
+        at_1c += phys.cycle_fade_ah(&c)
+    });
+    let f_bar = if charged > 0.0 {
+        weighted / charged
+    } else {
+        1.0
+    };
+    let charge_ah = at_1c * f_bar;
+    let calendar_ah = match req.objective.calendar_aging {
+        CalendarForm::WholeHorizon => phys.a_s * h_k + phys.b_s * integral,
+        CalendarForm::IdleOnly => idle_cal,
+    };
+    let delay_ah = phys.delay_ah_per_s * (delay + overrun);
+    let calendar_fade_ah = phys.calendar_fade_ah(phys.u0, integral, h_k);
+    let total_fade_ah = charge_ah + calendar_fade_ah;
+    RobotCost {
+        objective: ObjectiveBreakdown {
+            charge_ah,
+            calendar_ah,
+            delay_ah,
+            total_ah: charge_ah + calendar_ah + delay_ah,
+        },
+        estimate: Estimate {
+            cycle_fade_ah: charge_ah,
+            calendar_fade_ah,
+            total_fade_ah,
+            total_fade_pct: 100.0 * total_fade_ah / phys.c_nom,
+            total_delay_s: delay + overrun,
+            projected_life_days: phys.projected_life_days(h_k, integral, charge_ah),
+        },
+    }
+}
+
+/// The fleet's objective of robots' costs (docs/fleet.md §3), with the balance term
+/// μ·C̄·[max_k (Q_0,k + ΔQ_k)/C_k − max_k Q_0,k/C_k].
+pub fn fleet_objective(ctxs: &[RobotCtx], mu: f64, costs: &[RobotCost]) -> FleetObjectiveBreakdown {
+    let sum = |f: fn(&RobotCost) -> f64| costs.iter().map(f).sum::<f64>();
+    let charge_ah = sum(|c| c.objective.charge_ah);
+    let calendar_ah = sum(|c| c.objective.calendar_ah);
+    let delay_ah = sum(|c| c.objective.delay_ah);
+    let balance_ah = if mu > 0.0 {
+        let mean_c = ctxs.iter().map(|c| c.phys.c_nom).sum::<f64>() / ctxs.len() as f64;
+        let worst = |extra: &dyn Fn(usize) -> f64| {
+            ctxs.iter()
+                .enumerate()
+                .map(|(k, c)| (c.phys.q0_ah + extra(k)) / c.phys.c_nom)
+                .fold(f64::NEG_INFINITY, f64::max)
+        };
+        mu * mean_c * (worst(&|k| costs[k].fade_ah()) - worst(&|_| 0.0))
+    } else {
+        0.0
+    };
+    FleetObjectiveBreakdown {
+        charge_ah,
+        calendar_ah,
+        delay_ah,
+        balance_ah,
+        total_ah: charge_ah + calendar_ah + delay_ah + balance_ah,
+    }
+}
+
+/// A laid-out fleet plan, costed: each robot's segments and cost.
+#[derive(Debug, Clone)]
+pub struct Costed {
+    /// Each robot's segments.
+    pub lines: Vec<Vec<Seg>>,
+    /// Each robot's cost.
+    pub costs: Vec<RobotCost>,
+    /// The fleet's objective.
+    pub objective: FleetObjectiveBreakdown,
+}
+
+impl Costed {
+    /// Costs laid-out lines.
+    pub fn new(req: &FleetRequest, ctxs: &[RobotCtx], lines: Vec<Vec<Seg>>) -> Self {
+        let costs: Vec<RobotCost> = lines
+            .iter()
+            .zip(ctxs)
+            .map(|(l, c)| robot_cost(req, c, l))
+            .collect();
+        let objective = fleet_objective(ctxs, req.objective.balance_weight, &costs);
+        Self {
+            lines,
+            costs,
+            objective,
+        }
+    }
+
+    /// The fleet's total objective, in Ah.
+    pub fn total_ah(&self) -> f64 {
+        self.objective.total_ah
+    }
+
+    /// The result's view of it; `charger_name` names the charger of each charge (the
+    /// request's ids, or the private chargers of a charger-unaware plan).
+    pub fn schedule(&self, req: &FleetRequest, ctxs: &[RobotCtx]) -> FleetSchedule {
+        let robots = self.robot_plans(req, ctxs);
+        let mut groups: Vec<Option<GroupAssignment>> = vec![None; req.task_groups.len()];
+        let mut chargers: Vec<ChargerUse> = req
+            .chargers
+            .iter()
+            .map(|c| ChargerUse {
+                id: c.id.clone(),
+                sessions: Vec::new(),
+            })
+            .collect();
+        for (k, line) in self.lines.iter().enumerate() {
+            for s in line {
+                match s.kind {
+                    SegmentKind::Drive => {
+                        groups[s.what] = Some(GroupAssignment {
+                            id: group_id(req, s.what),
+                            robot: ctxs[k].id.clone(),
+                            start_s: s.start,
+                            delay_s: s.start - req.task_groups[s.what].release_s,
+                        })
+                    }
+                    SegmentKind::Charge => chargers[s.what].sessions.push(ChargerSession {
+                        robot: ctxs[k].id.clone(),
+                        start_s: s.start,
+                        end_s: s.end,
+                    }),
+                    SegmentKind::Idle => {}
+                }
+            }
+        }
+        for c in &mut chargers {
+            c.sessions.sort_by(|a, b| a.start_s.total_cmp(&b.start_s));
+        }
+        let fades: Vec<f64> = self
+            .costs
+            .iter()
+            .map(|c| c.estimate.total_fade_ah)
+            .collect();
+        FleetSchedule {
+            objective: self.objective,
+            estimate: FleetEstimate {
+                total_fade_ah: fades.iter().sum(),
+                max_fade_ah: fades.iter().cloned().fold(0.0, f64::max),
+                total_delay_s: self.costs.iter().map(|c| c.estimate.total_delay_s).sum(),
+                shortest_life_days: self
+                    .costs
+                    .iter()
+                    .map(|c| c.estimate.projected_life_days)
+                    .fold(f64::INFINITY, f64::min),
+            },
+            groups: groups.into_iter().flatten().collect(),
+            robots,
+            chargers,
+        }
+    }
+
+    /// Each robot's plan, as the result shows it.
+    pub fn robot_plans(&self, req: &FleetRequest, ctxs: &[RobotCtx]) -> Vec<RobotPlan> {
+        self.lines
+            .iter()
+            .zip(&self.costs)
+            .zip(ctxs)
+            .map(|((line, cost), ctx)| RobotPlan {
+                id: ctx.id.clone(),
+                groups: line
+                    .iter()
+                    .filter(|s| s.kind == SegmentKind::Drive)
+                    .map(|s| group_id(req, s.what))
+                    .collect(),
+                segments: line.iter().map(|s| segment(req, s)).collect(),
+                objective: cost.objective.clone(),
+                estimate: cost.estimate.clone(),
+                coefficients: RobotCoefficients {
+                    calendar_ah_per_h: ctx.phys.a_s * 3600.0,
+                    calendar_ah_per_soc_h: ctx.phys.b_s * 3600.0,
+                    c_rate_stress_per_c: ctx.phys.beta,
+                },
+            })
+            .collect()
+    }
+}
+
+fn group_id(req: &FleetRequest, g: usize) -> String {
+    req.task_groups[g].id.clone().unwrap_or_default()
+}
+
+fn segment(req: &FleetRequest, s: &Seg) -> Segment {
+    let (group, speed_mps, charger, c_rate) = match s.kind {
+        SegmentKind::Idle => (None, None, None, None),
+        SegmentKind::Drive => (Some(group_id(req, s.what)), Some(s.rate), None, None),
+        SegmentKind::Charge => (
+            None,
+            None,
+            Some(req.chargers[s.what].id.clone()),
+            Some(s.rate),
+        ),
+    };
+    Segment {
+        kind: s.kind,
+        start_s: s.start,
+        end_s: s.end,
+        soc_start: s.soc0,
+        soc_end: s.soc1,
+        group,
+        speed_mps,
+        charger,
+        c_rate,
+    }
+}
+
+/// What `plan` saves against `other`.
+pub fn savings(plan: &FleetSchedule, other: &FleetSchedule) -> FleetSavings {
+    let pct = |b: f64, p: f64| if b != 0.0 { 100.0 * (b - p) / b } else { 0.0 };
+    FleetSavings {
+        objective_pct: pct(other.objective.total_ah, plan.objective.total_ah),
+        fade_pct: pct(other.estimate.total_fade_ah, plan.estimate.total_fade_ah),
+        shortest_life_days: plan.estimate.shortest_life_days - other.estimate.shortest_life_days,
+    }
+}

@@ -1,0 +1,69 @@
+//! The lean per-robot plan: the fast stand-in for a robot's one-robot plan that the
+//! assignment search costs its moves with (docs/fleet.md, "Method"). It drives at v^U
+//! and charges just in time, just enough for the next group (the last group: for
+//! S_end,k), as slowly as the time to the next release allows.
+
+use super::request::FleetRequest;
+use super::robots::RobotCtx;
+use super::timeline::Item;
+
+/// The lean plan of a robot's groups (in serving order) as time-line items.
+pub fn lean_items(req: &FleetRequest, ctx: &RobotCtx, groups: &[usize]) -> Vec<Item> {
+    if groups.is_empty() {
+        return super::robots::idle_robot_items(req, ctx);
+    }
+    let v = &ctx.template.vehicle;
+    let speed = v.speed_mps.max;
+    let mut items = Vec::with_capacity(2 * groups.len() + 1);
+    let mut t = ctx.available_from_s;
+    let mut soc = ctx.initial_soc();
+    // A charge from `soc` to `to` that ends by `by` where the C-rate range allows it.
+    let charge = |items: &mut Vec<Item>, t: &mut f64, soc: &mut f64, to: f64, by: f64| {
+        let q = to - *soc;
+        if q <= 0.0 {
+            return;
+        }
+        let span = by - *t;
+        let c = if span > 0.0 {
+            (3600.0 * q / span).clamp(v.c_rate.min, ctx.c_max)
+        } else {
+            ctx.c_max
+        };
+        let d = 3600.0 * q / c;
+        let start = (by - d).max(*t);
+        items.push(Item::Charge {
+            to_soc: to,
+            c_rate: c,
+            planned_start_s: start,
+        });
+        *t = start + d;
+        *soc = to;
+    };
+    let first = groups[0];
+    let release_of = |g: usize| req.task_groups[g].release_s.max(ctx.available_from_s);
+    if soc - ctx.ds[first] < v.reserve_soc {
+        charge(
+            &mut items,
+            &mut t,
+            &mut soc,
+            v.reserve_soc + ctx.ds[first],
+            release_of(first),
+        );
+    }
+    for (i, &g) in groups.iter().enumerate() {
+        let start = release_of(g).max(t);
+        items.push(Item::Drive {
+            group: g,
+            speed_mps: speed,
+            planned_start_s: start,
+        });
+        t = start + req.task_groups[g].distance_m / speed;
+        soc -= ctx.ds[g];
+        let (to, by) = match groups.get(i + 1) {
+            Some(&next) => (v.reserve_soc + ctx.ds[next], release_of(next)),
+            None => (ctx.final_soc(), req.horizon_s),
+        };
+        charge(&mut items, &mut t, &mut soc, to, by);
+    }
+    items
+}

@@ -1,0 +1,117 @@
+//! Fleet plans (docs/fleet.md): several robots with their own batteries, shared
+//! chargers, one plan. A pure function, as [`crate::model::solve`] is: a normalised
+//! fleet request in, a fleet result out.
+//!
+//! - `request.rs`, `result.rs`: the types of `POST /fleet-plans` and its result;
+//! - `validate.rs`: docs/fleet.md §5, with field paths;
+//! - `robots.rs`: each robot's physics, and its one-robot just-in-time plan of a set of
+//!   groups by the existing engine;
+//! - `timeline.rs`: items booked onto the chargers, and the segments that result;
+//! - `cost.rs`: the exact cost of §3;
+//! - `rules.rs`: the dispatcher and threshold comparisons of §4;
+//! - `lean.rs`, `search.rs`: the assignment search.
+
+pub mod cost;
+pub mod lean;
+pub mod request;
+pub mod result;
+pub mod robots;
+pub mod rules;
+pub mod search;
+pub mod timeline;
+pub mod validate;
+
+pub use request::*;
+pub use result::*;
+
+use crate::model::budget::{Budget, Observer};
+use crate::model::types::{SolvePhase, SolverStatus, StoppedBy};
+use cost::{savings, Costed};
+use robots::RobotCtx;
+use timeline::{lay_out, Booking};
+
+/// Solves a normalised fleet request (see [`FleetRequest::normalized`]) within
+/// `solver.time_limit_s`.
+pub fn solve_fleet(req: &FleetRequest) -> FleetResult {
+    let budget = Budget::unobserved(req.solver.time_limit_s, req.task_groups.len());
+    solve_fleet_within(req, &budget)
+}
+
+/// [`solve_fleet`], telling `observer` where the solve is as it goes.
+pub fn solve_fleet_observed(req: &FleetRequest, observer: Observer) -> FleetResult {
+    let budget = Budget::new(req.solver.time_limit_s, req.task_groups.len(), observer);
+    solve_fleet_within(req, &budget)
+}
+
+/// Solves a normalised fleet request within `budget`. Every request that passed
+/// validation has a plan (docs/fleet.md §5): at worst a comparison's.
+pub fn solve_fleet_within(req: &FleetRequest, budget: &Budget) -> FleetResult {
+    budget.enter(SolvePhase::Building);
+    let ctxs = RobotCtx::all(req);
+    let dispatcher = Costed::new(req, &ctxs, rules::dispatcher(req, &ctxs));
+    let threshold = Costed::new(req, &ctxs, rules::threshold(req, &ctxs));
+    budget.enter(SolvePhase::Solving);
+    let assigned = search::assign(req, &ctxs, budget);
+    let fastest = search::fastest_charger(req);
+    let private = lay_out(req, &ctxs, &assigned.items, Booking::Private { fastest }).0;
+    let planned = Costed::new(req, &ctxs, private);
+    let unaware = Costed::new(
+        req,
+        &ctxs,
+        lay_out(req, &ctxs, &assigned.items, Booking::Append).0,
+    );
+    budget.enter(SolvePhase::Polishing);
+    let fitted = Costed::new(
+        req,
+        &ctxs,
+        lay_out(req, &ctxs, &assigned.items, Booking::FitLatest).0,
+    );
+    budget.enter(SolvePhase::Estimating);
+    // Never worse than a comparison: each is a feasible plan, the first of equals wins.
+    let plan = [&fitted, &unaware, &dispatcher, &threshold]
+        .into_iter()
+        .fold(&fitted, |best, c| {
+            if c.total_ah() < best.total_ah() {
+                c
+            } else {
+                best
+            }
+        });
+    let plan_view = plan.schedule(req, &ctxs);
+    let comparisons = Comparisons {
+        dispatcher: dispatcher.schedule(req, &ctxs),
+        charger_unaware: ChargerUnaware {
+            schedule: unaware.schedule(req, &ctxs),
+            planned_robots: planned.robot_plans(req, &ctxs),
+        },
+        threshold: threshold.schedule(req, &ctxs),
+    };
+    let savings = FleetSavingsSet {
+        dispatcher: savings(&plan_view, &comparisons.dispatcher),
+        charger_unaware: savings(&plan_view, &comparisons.charger_unaware.schedule),
+        threshold: savings(&plan_view, &comparisons.threshold),
+    };
+    let cut_short = assigned.cut_short;
+    FleetResult {
+        solver: FleetSolverStats {
+            status: if cut_short {
+                SolverStatus::TimeLimit
+            } else {
+                SolverStatus::Optimal
+            },
+            objective_ah: plan.total_ah(),
+            best_bound_ah: None,
+            total_ms: budget.started().elapsed().as_secs_f64() * 1e3,
+            stopped_by: if cut_short {
+                StoppedBy::TimeLimit
+            } else {
+                StoppedBy::Optimal
+            },
+            method: assigned.method.to_string(),
+            robot_solves: assigned.robot_solves,
+        },
+        plan: plan_view,
+        comparisons,
+        savings,
+    }
+}

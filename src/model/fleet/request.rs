@@ -1,0 +1,154 @@
+//! The fleet request (docs/fleet.md, `POST /fleet-plans`): robots with their own
+//! vehicles, shared chargers, task groups with releases, and the fleet's objective.
+//! Every struct rejects unknown fields, as the plan request does.
+
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+
+use crate::model::types::{
+    map_only, CalendarForm, DegradationParams, NotifySettings, SolverSettings, Vehicle,
+};
+
+/// A batch of task groups for a fleet of robots that share chargers.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct FleetRequest {
+    /// Free text for people, stored with the fleet plan. Default none.
+    #[serde(default)]
+    #[schema(max_length = 200)]
+    pub label: Option<String>,
+    /// H: the plan covers [0, H] seconds; every release is before it. Required.
+    #[schema(exclusive_minimum = 0.0)]
+    pub horizon_s: f64,
+    /// The robots, 1 to 1 000 of them. Required.
+    #[serde(deserialize_with = "map_only::objects")]
+    pub robots: Vec<FleetRobot>,
+    /// The chargers at the depot, at least one. Required.
+    #[serde(deserialize_with = "map_only::objects")]
+    pub chargers: Vec<Charger>,
+    /// The task groups, in any order. Required.
+    #[serde(deserialize_with = "map_only::objects")]
+    pub task_groups: Vec<FleetGroup>,
+    /// Objective settings.
+    #[serde(default)]
+    #[serde(deserialize_with = "map_only::object")]
+    pub objective: FleetObjective,
+    /// The rules of the comparisons.
+    #[serde(default)]
+    #[serde(deserialize_with = "map_only::object")]
+    pub baseline: FleetBaseline,
+    /// Degradation-model parameters, the same for every robot.
+    #[serde(default)]
+    #[serde(deserialize_with = "map_only::object")]
+    pub degradation: DegradationParams,
+    /// Solver limits: `time_limit_s` bounds the whole fleet solve.
+    #[serde(default)]
+    #[serde(deserialize_with = "map_only::object")]
+    pub solver: SolverSettings,
+    /// Where to send the fleet plan's final event (docs/api.md "Webhooks"). Default none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub notify: Option<NotifySettings>,
+}
+
+/// One robot of the fleet.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct FleetRobot {
+    /// Unique id, 1 to 64 characters. Required.
+    #[schema(min_length = 1, max_length = 64)]
+    pub id: String,
+    /// The robot and its battery: every field and default of a plan's `vehicle`;
+    /// `initial_soc` is S_0,k and `final_soc` S_end,k.
+    #[serde(default)]
+    #[serde(deserialize_with = "map_only::object")]
+    pub vehicle: Vehicle,
+    /// Before this time (s) the robot is elsewhere: it idles at its initial SOC and
+    /// neither drives nor charges. In [0, horizon_s). Default 0.
+    #[serde(default)]
+    #[schema(minimum = 0.0)]
+    pub available_from_s: f64,
+}
+
+/// A charger at the depot: it charges one robot at a time.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Charger {
+    /// Unique id, 1 to 64 characters. Required.
+    #[schema(min_length = 1, max_length = 64)]
+    pub id: String,
+    /// The fastest C-rate it charges at (1/h). A robot whose lowest C-rate is above it
+    /// cannot use it. Default none: as fast as the robot allows.
+    #[serde(default)]
+    #[schema(exclusive_minimum = 0.0)]
+    pub max_c_rate: Option<f64>,
+}
+
+/// A task group: one round trip from the depot and back.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct FleetGroup {
+    /// Unique id, 1 to 64 characters. Default `g1`, `g2`, … by position.
+    #[serde(default)]
+    #[schema(min_length = 1, max_length = 64)]
+    pub id: Option<String>,
+    /// d_g: the distance of the whole round trip, in m. Required.
+    #[schema(exclusive_minimum = 0.0)]
+    pub distance_m: f64,
+    /// r_g: the earliest start, in s from the plan's start, in [0, horizon_s). Required.
+    #[schema(minimum = 0.0)]
+    pub release_s: f64,
+    /// The robots allowed to serve it, by id. Default: every robot.
+    #[serde(default)]
+    pub robots: Option<Vec<String>>,
+}
+
+/// The fleet's objective (docs/fleet.md §3).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(default, deny_unknown_fields)]
+#[schema(default)]
+pub struct FleetObjective {
+    /// Form of the calendar-aging term, as for plans. Default `whole_horizon`.
+    pub calendar_aging: CalendarForm,
+    /// λ: Ah of capacity fade one hour of task delay (or of a robot's overrun past the
+    /// horizon) is worth. Default 0.1.
+    #[schema(minimum = 0.0)]
+    pub delay_weight_ah_per_h: f64,
+    /// μ: the weight of the rise of the fleet's worst relative fade, times the fleet's
+    /// mean capacity (dimensionless). Default 0.
+    #[schema(minimum = 0.0)]
+    pub balance_weight: f64,
+}
+
+impl Default for FleetObjective {
+    fn default() -> Self {
+        Self {
+            calendar_aging: CalendarForm::WholeHorizon,
+            delay_weight_ah_per_h: 0.1,
+            balance_weight: 0.0,
+        }
+    }
+}
+
+/// The rules of the comparisons (docs/fleet.md §4).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(default, deny_unknown_fields)]
+#[schema(default)]
+pub struct FleetBaseline {
+    /// The dispatcher charges back to this SOC after every drive (raised where a
+    /// robot's longest group needs more). Default 0.8.
+    #[schema(minimum = 0.0, maximum = 1.0)]
+    pub target_soc: f64,
+    /// The threshold manager charges to this SOC when a group would take a robot below
+    /// its reserve. Default: each robot's `max_soc`.
+    #[schema(minimum = 0.0, maximum = 1.0)]
+    pub recharge_soc: Option<f64>,
+}
+
+impl Default for FleetBaseline {
+    fn default() -> Self {
+        Self {
+            target_soc: 0.8,
+            recharge_soc: None,
+        }
+    }
+}

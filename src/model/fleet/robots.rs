@@ -1,0 +1,242 @@
+//! Each robot's view of a fleet request: its one-robot physics, which groups it may
+//! serve and what they cost it in SOC, the chargers it may use and how fast; and the
+//! one-robot just-in-time plan of a set of groups (docs/fleet.md, "Method").
+
+use super::request::FleetRequest;
+use super::timeline::Item;
+use crate::model::budget::Budget;
+use crate::model::degradation::Physics;
+use crate::model::types::{
+    BaselineSettings, ChargeTiming, DecisionMode, Linearization, ObjectiveSettings, PlanRequest,
+    TaskGroup,
+};
+use crate::model::validate::soc_per_metre_of;
+use crate::model::MilpOptions;
+
+/// Shortest window a one-robot sub-plan gets between two of its groups, in s: groups
+/// released at the same moment are given releases this far apart (the plan built from
+/// the sub-plan keeps the true releases, and is costed on them).
+const MIN_WINDOW_S: f64 = 1e-3;
+/// Distance of the stand-in group that lets a one-robot sub-plan charge before its
+/// first drive, in m (ΔS of order 1e-11; it is not part of the plan built from it).
+const LEAD_IN_DISTANCE_M: f64 = 1e-6;
+
+/// One robot as the fleet engine sees it.
+#[derive(Debug, Clone)]
+pub struct RobotCtx {
+    /// Its id.
+    pub id: String,
+    /// A one-robot, per-group, just-in-time request with its vehicle, the fleet's
+    /// objective and degradation, and no groups: the template of its sub-plans.
+    pub template: PlanRequest,
+    /// Its physics (the group-independent fields).
+    pub phys: Physics,
+    /// ΔS_g,k of every group of the fleet.
+    pub ds: Vec<f64>,
+    /// Whether it may serve each group.
+    pub allowed: Vec<bool>,
+    /// c̄_kj of each charger it may use, `None` for one it may not.
+    pub charger_rate: Vec<Option<f64>>,
+    /// The fastest C-rate of any charger it may use.
+    pub c_max: f64,
+    /// Before this it neither drives nor charges.
+    pub available_from_s: f64,
+}
+
+impl RobotCtx {
+    /// Every robot of a normalised fleet request.
+    pub fn all(req: &FleetRequest) -> Vec<RobotCtx> {
+        req.robots
+            .iter()
+            .map(|r| {
+                let v = &r.vehicle;
+                let k_v = soc_per_metre_of(v);
+                let charger_rate: Vec<Option<f64>> = req
+                    .chargers
+                    .iter()
+                    .map(|ch| match ch.max_c_rate {
+                        Some(m) if m < v.c_rate.min => None,
+                        Some(m) => Some(m.min(v.c_rate.max)),
+                        None => Some(v.c_rate.max),
+                    })
+                    .collect();
+                let c_max = charger_rate.iter().flatten().cloned().fold(0.0, f64::max);
+                let mut vehicle = v.clone();
+                vehicle.c_rate.max = c_max;
+                let (ns, nt) = Linearization::default_grid(
+                    req.objective.calendar_aging,
+                    ChargeTiming::JustInTime,
+                );
+                let template = PlanRequest {
+                    label: None,
+                    decisions: DecisionMode::PerGroup,
+                    vehicle,
+                    task_groups: Vec::new(),
+                    objective: ObjectiveSettings {
+                        calendar_aging: req.objective.calendar_aging,
+                        delay_weight_ah_per_h: req.objective.delay_weight_ah_per_h,
+                        charge_timing: ChargeTiming::JustInTime,
+                    },
+                    baseline: BaselineSettings {
+                        target_soc: req.baseline.target_soc,
+                    },
+                    linearization: Linearization {
+                        soc_intervals: Some(ns),
+                        time_intervals: Some(nt),
+                    },
+                    solver: req.solver.clone(),
+                    degradation: req.degradation.clone(),
+                    notify: None,
+                };
+                let phys = Physics::new(&template);
+                let allowed = req
+                    .task_groups
+                    .iter()
+                    .map(|g| {
+                        let listed = g.robots.as_ref().is_none_or(|l| l.contains(&r.id));
+                        listed && k_v * g.distance_m <= v.max_soc - v.reserve_soc
+                    })
+                    .collect();
+                RobotCtx {
+                    id: r.id.clone(),
+                    template,
+                    phys,
+                    ds: req.task_groups.iter().map(|g| k_v * g.distance_m).collect(),
+                    allowed,
+                    charger_rate,
+                    c_max,
+                    available_from_s: r.available_from_s,
+                }
+            })
+            .collect()
+    }
+
+    /// S_0,k.
+    pub fn initial_soc(&self) -> f64 {
+        self.template.vehicle.initial_soc
+    }
+
+    /// S_end,k.
+    pub fn final_soc(&self) -> f64 {
+        self.template
+            .vehicle
+            .final_soc
+            .unwrap_or(self.initial_soc())
+    }
+
+    /// The robot's groups in the order it serves them: by release, then by index.
+    pub fn order(req: &FleetRequest, groups: &mut [usize]) {
+        groups.sort_by(|&a, &b| {
+            let (ra, rb) = (req.task_groups[a].release_s, req.task_groups[b].release_s);
+            ra.total_cmp(&rb).then(a.cmp(&b))
+        });
+    }
+}
+
+/// The one-robot sub-request of a robot's groups (in serving order), and the time its
+/// first window starts at; with `lead_in`, a stand-in first group of no distance lets
+/// the sub-plan charge before the first drive.
+fn sub_request(
+    req: &FleetRequest,
+    ctx: &RobotCtx,
+    groups: &[usize],
+    lead_in: bool,
+) -> (PlanRequest, f64) {
+    let first = groups
+        .first()
+        .map_or(req.horizon_s, |&g| req.task_groups[g].release_s);
+    let origin = if lead_in {
+        ctx.available_from_s
+    } else {
+        first.max(ctx.available_from_s)
+    };
+    let mut releases = Vec::with_capacity(groups.len() + 1);
+    if lead_in {
+        releases.push(origin);
+    }
+    for &g in groups {
+        let r = req.task_groups[g].release_s.max(origin);
+        let r = releases
+            .last()
+            .map_or(r, |&prev: &f64| r.max(prev + MIN_WINDOW_S));
+        releases.push(r);
+    }
+    let mut sub = ctx.template.clone();
+    let distances = lead_in
+        .then_some(LEAD_IN_DISTANCE_M)
+        .into_iter()
+        .chain(groups.iter().map(|&g| req.task_groups[g].distance_m));
+    for (i, d) in distances.enumerate() {
+        let end = releases.get(i + 1).copied().unwrap_or(req.horizon_s);
+        sub.task_groups.push(TaskGroup {
+            id: None,
+            distance_m: d,
+            window_s: (end - releases[i]).max(MIN_WINDOW_S),
+        });
+    }
+    (sub, origin)
+}
+
+/// Whether the robot must charge before its first group to drive it.
+pub fn needs_lead_in(ctx: &RobotCtx, groups: &[usize]) -> bool {
+    groups
+        .first()
+        .is_some_and(|&g| ctx.initial_soc() - ctx.ds[g] < ctx.template.vehicle.reserve_soc - 1e-12)
+}
+
+/// The robot's one-robot just-in-time plan of `groups` (in serving order) as items
+/// for the time line: the existing engine's per-group plan (docs/model.md §2.1), with
+/// its release times mapped back to the fleet's clock. `None` when the engine finds no
+/// plan in time.
+pub fn solve_robot(
+    req: &FleetRequest,
+    ctx: &RobotCtx,
+    groups: &[usize],
+    budget: &Budget,
+) -> Option<Vec<Item>> {
+    if groups.is_empty() {
+        return Some(idle_robot_items(req, ctx));
+    }
+    let lead_in = needs_lead_in(ctx, groups);
+    let (sub, origin) = sub_request(req, ctx, groups, lead_in);
+    let plan = crate::model::solve_within(&sub, &MilpOptions::default(), budget).ok()?;
+    let mut items = Vec::with_capacity(2 * groups.len() + 1);
+    let offset = usize::from(lead_in);
+    for (i, e) in plan.schedule.iter().enumerate() {
+        if i >= offset {
+            items.push(Item::Drive {
+                group: groups[i - offset],
+                speed_mps: e.speed_mps,
+                planned_start_s: origin + e.start_s,
+            });
+        }
+        if let (Some(c), Some(start)) = (e.c_rate, e.charge_start_s) {
+            // The engine's C-rates are within [c^L, c_max] up to its rounding; the
+            // chargers are booked on the rate itself.
+            let c = c.clamp(ctx.template.vehicle.c_rate.min, ctx.c_max);
+            items.push(Item::Charge {
+                to_soc: e.soc_after_charge,
+                c_rate: c,
+                planned_start_s: origin + start,
+            });
+        }
+    }
+    Some(items)
+}
+
+/// The items of a robot with no groups: it idles, and charges to S_end,k first where
+/// it starts below it (as slowly as the horizon allows, ending at H).
+pub fn idle_robot_items(req: &FleetRequest, ctx: &RobotCtx) -> Vec<Item> {
+    let q = ctx.final_soc() - ctx.initial_soc();
+    if q <= 0.0 {
+        return Vec::new();
+    }
+    let span = req.horizon_s - ctx.available_from_s;
+    let c = (3600.0 * q / span).clamp(ctx.template.vehicle.c_rate.min, ctx.c_max);
+    let duration = 3600.0 * q / c;
+    vec![Item::Charge {
+        to_soc: ctx.final_soc(),
+        c_rate: c,
+        planned_start_s: (req.horizon_s - duration).max(ctx.available_from_s),
+    }]
+}

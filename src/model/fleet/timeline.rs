@@ -1,0 +1,339 @@
+//! Fleet time lines: the items a robot means to do, booked onto the chargers
+//! (docs/fleet.md, "Charger booking"), and the segments that result.
+
+use std::cmp::Reverse;
+use std::collections::BinaryHeap;
+
+use super::request::FleetRequest;
+use super::result::SegmentKind;
+use super::robots::RobotCtx;
+
+/// Two times closer than this are the same moment (s); bookings that touch do not overlap.
+pub const TIME_EPS_S: f64 = 1e-9;
+
+/// One thing a robot means to do, in its serving order.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Item {
+    /// Drive a group at a speed, not before its release nor `planned_start_s`.
+    Drive {
+        /// The group's index.
+        group: usize,
+        /// m/s.
+        speed_mps: f64,
+        /// When the robot means to start it.
+        planned_start_s: f64,
+    },
+    /// Charge up to an SOC at a C-rate.
+    Charge {
+        /// S̄, the SOC at the end.
+        to_soc: f64,
+        /// 1/h.
+        c_rate: f64,
+        /// When the robot means to start it.
+        planned_start_s: f64,
+    },
+}
+
+impl Item {
+    fn planned_start_s(&self) -> f64 {
+        match *self {
+            Item::Drive {
+                planned_start_s, ..
+            }
+            | Item::Charge {
+                planned_start_s, ..
+            } => planned_start_s,
+        }
+    }
+}
+
+/// One segment of a robot's time line, with indices for its group and charger.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Seg {
+    /// Idle, drive or charge.
+    pub kind: SegmentKind,
+    /// Start in s.
+    pub start: f64,
+    /// End in s.
+    pub end: f64,
+    /// SOC at the start.
+    pub soc0: f64,
+    /// SOC at the end.
+    pub soc1: f64,
+    /// The group (drive) or charger (charge) index; 0 for idle.
+    pub what: usize,
+    /// Speed (drive) or C-rate (charge); 0 for idle.
+    pub rate: f64,
+}
+
+/// How a charge gets its charger.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Booking {
+    /// Every robot has a charger of its own, of the fastest kind (charger 0 of
+    /// `fastest` stands for it): each charge starts as planned.
+    Private {
+        /// The index of the fastest charger.
+        fastest: usize,
+    },
+    /// docs/fleet.md §4.2: the charger whose last booked end is soonest, among those
+    /// that charge at the C-rate; the charge starts at the latest of its planned start,
+    /// the robot being ready and that end.
+    Append,
+    /// The plan's booking: the latest start at or before the planned one (after the
+    /// robot is ready) at which a charger that charges at the C-rate is free for the
+    /// whole charge, in any gap; else the earliest start after it.
+    FitLatest,
+}
+
+/// Chargers' bookings, each list sorted by start.
+#[derive(Debug, Clone, Default)]
+pub struct Chargers {
+    /// (start, end, robot) of each charger's sessions.
+    pub sessions: Vec<Vec<(f64, f64, usize)>>,
+}
+
+impl Chargers {
+    fn new(n: usize) -> Self {
+        Self {
+            sessions: vec![Vec::new(); n],
+        }
+    }
+
+    fn free(&self, j: usize, s: f64, e: f64) -> bool {
+        self.sessions[j]
+            .iter()
+            .all(|&(a, b, _)| b <= s + TIME_EPS_S || a >= e - TIME_EPS_S)
+    }
+
+    fn last_end(&self, j: usize) -> f64 {
+        self.sessions[j].iter().map(|s| s.1).fold(0.0, f64::max)
+    }
+
+    fn book(&mut self, j: usize, s: f64, e: f64, robot: usize) {
+        let list = &mut self.sessions[j];
+        let at = list.partition_point(|x| x.0 < s);
+        list.insert(at, (s, e, robot));
+    }
+
+    /// The latest start in [lo, hi] at which charger j is free for `d`.
+    fn latest_fit(&self, j: usize, lo: f64, hi: f64, d: f64) -> Option<f64> {
+        let candidates = std::iter::once(hi).chain(
+            self.sessions[j]
+                .iter()
+                .map(|&(a, _, _)| a - d)
+                .filter(|&s| s >= lo && s <= hi),
+        );
+        candidates
+            .filter(|&s| self.free(j, s, s + d))
+            .max_by(f64::total_cmp)
+    }
+
+    /// The earliest start at or after `lo` at which charger j is free for `d`.
+    fn earliest_fit(&self, j: usize, lo: f64, d: f64) -> f64 {
+        std::iter::once(lo)
+            .chain(
+                self.sessions[j]
+                    .iter()
+                    .map(|&(_, b, _)| b)
+                    .filter(|&s| s >= lo),
+            )
+            .filter(|&s| self.free(j, s, s + d))
+            .fold(f64::INFINITY, f64::min)
+    }
+}
+
+/// Whether charger j charges robot `ctx` at `c` (its c̄_kj, with rounding room).
+fn charges_at(ctx: &RobotCtx, j: usize, c: f64) -> bool {
+    ctx.charger_rate[j].is_some_and(|m| c <= m)
+}
+
+/// Picks the charger and start of one charge.
+fn place(
+    chargers: &Chargers,
+    ctx: &RobotCtx,
+    booking: Booking,
+    ready: f64,
+    planned: f64,
+    c: f64,
+    d: f64,
+) -> (usize, f64) {
+    let usable = (0..chargers.sessions.len()).filter(|&j| charges_at(ctx, j, c));
+    match booking {
+        Booking::Private { fastest } => (fastest, planned.max(ready)),
+        Booking::Append => {
+            let (j, end) = usable.map(|j| (j, chargers.last_end(j))).fold(
+                (usize::MAX, f64::INFINITY),
+                |best, x| {
+                    if x.1 < best.1 {
+                        x
+                    } else {
+                        best
+                    }
+                },
+            );
+            (j, planned.max(ready).max(end))
+        }
+        Booking::FitLatest => {
+            let hi = planned.max(ready);
+            let mut best: Option<(usize, f64)> = None;
+            for j in usable.clone() {
+                if let Some(s) = chargers.latest_fit(j, ready, hi, d) {
+                    if best.is_none_or(|(_, b)| s > b) {
+                        best = Some((j, s));
+                    }
+                }
+            }
+            best.unwrap_or_else(|| {
+                usable.map(|j| (j, chargers.earliest_fit(j, hi, d))).fold(
+                    (usize::MAX, f64::INFINITY),
+                    |best, x| {
+                        if x.1 < best.1 {
+                            x
+                        } else {
+                            best
+                        }
+                    },
+                )
+            })
+        }
+    }
+}
+
+/// Where one robot is while its line is built: its next item, the end of its line,
+/// its SOC there, and the segments so far.
+pub(crate) struct Cursor {
+    pub(crate) next: usize,
+    pub(crate) t: f64,
+    pub(crate) soc: f64,
+    pub(crate) segs: Vec<Seg>,
+}
+
+impl Cursor {
+    /// A robot at time 0 with the SOC `soc` and nothing done.
+    pub(crate) fn start(soc: f64) -> Self {
+        Self {
+            next: 0,
+            t: 0.0,
+            soc,
+            segs: Vec::new(),
+        }
+    }
+
+    /// Appends a segment from the line's end to `end`, ending at `soc1` (an idle that
+    /// would not last is left out).
+    pub(crate) fn push(&mut self, kind: SegmentKind, end: f64, soc1: f64, what: usize, rate: f64) {
+        if kind == SegmentKind::Idle && end <= self.t {
+            return;
+        }
+        self.segs.push(Seg {
+            kind,
+            start: self.t,
+            end,
+            soc0: self.soc,
+            soc1,
+            what,
+            rate,
+        });
+        self.t = end;
+        self.soc = soc1;
+    }
+}
+
+/// Lays every robot's items out on the chargers by `booking`: charges are taken in
+/// the order of their planned start (ties: the robot listed first); each drive starts
+/// at the latest of its planned start, its release and the robot being ready. Each
+/// robot's line runs from 0 to at least the horizon.
+pub fn lay_out(
+    req: &FleetRequest,
+    ctxs: &[RobotCtx],
+    items: &[Vec<Item>],
+    booking: Booking,
+) -> (Vec<Vec<Seg>>, Chargers) {
+    let mut chargers = Chargers::new(req.chargers.len());
+    let mut cursors: Vec<Cursor> = ctxs
+        .iter()
+        .map(|c| Cursor::start(c.initial_soc()))
+        .collect();
+    let mut heap = BinaryHeap::new();
+    for k in 0..ctxs.len() {
+        if let Some(p) = advance(req, &ctxs[k], &items[k], &mut cursors[k]) {
+            heap.push(Reverse((Key(p), k)));
+        }
+    }
+    while let Some(Reverse((Key(planned), k))) = heap.pop() {
+        let ctx = &ctxs[k];
+        let cur = &mut cursors[k];
+        let Item::Charge { to_soc, c_rate, .. } = items[k][cur.next] else {
+            unreachable!("the heap holds charges only")
+        };
+        let ready = cur.t.max(ctx.available_from_s);
+        let d = 3600.0 * (to_soc - cur.soc) / c_rate;
+        let (j, s) = place(&chargers, ctx, booking, ready, planned, c_rate, d);
+        cur.push(SegmentKind::Idle, s, cur.soc, 0, 0.0);
+        cur.push(SegmentKind::Charge, s + d, to_soc, j, c_rate);
+        if !matches!(booking, Booking::Private { .. }) {
+            chargers.book(j, s, s + d, k);
+        }
+        cur.next += 1;
+        if let Some(p) = advance(req, ctx, &items[k], cur) {
+            heap.push(Reverse((Key(p), k)));
+        }
+    }
+    let lines = cursors
+        .into_iter()
+        .map(|mut cur| {
+            cur.push(SegmentKind::Idle, req.horizon_s, cur.soc, 0, 0.0);
+            cur.segs
+        })
+        .collect();
+    (lines, chargers)
+}
+
+/// Lays out a robot's drives up to its next charge, whose planned start it returns.
+fn advance(req: &FleetRequest, ctx: &RobotCtx, items: &[Item], cur: &mut Cursor) -> Option<f64> {
+    while let Some(item) = items.get(cur.next) {
+        match *item {
+            Item::Charge { .. } => return Some(item.planned_start_s()),
+            Item::Drive {
+                group,
+                speed_mps,
+                planned_start_s,
+            } => {
+                let g = &req.task_groups[group];
+                let start = planned_start_s
+                    .max(g.release_s)
+                    .max(ctx.available_from_s)
+                    .max(cur.t);
+                cur.push(SegmentKind::Idle, start, cur.soc, 0, 0.0);
+                let end = start + g.distance_m / speed_mps;
+                cur.push(
+                    SegmentKind::Drive,
+                    end,
+                    cur.soc - ctx.ds[group],
+                    group,
+                    speed_mps,
+                );
+                cur.next += 1;
+            }
+        }
+    }
+    None
+}
+
+/// A time ordered totally (no NaN reaches a time line).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Key(f64);
+
+impl Eq for Key {}
+
+impl PartialOrd for Key {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl Ord for Key {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        self.0.total_cmp(&other.0)
+    }
+}
