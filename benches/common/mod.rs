@@ -3,6 +3,8 @@
 
 #![allow(dead_code)]
 
+pub mod fleet;
+
 use amr_planner::model::PlanRequest;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

@@ -11,6 +11,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde_json::{json, Value};
 
+use crate::common::fleet::random_fleet;
 use crate::fleet_check::check_result;
 
 /// Parses and normalises a fleet request.
@@ -29,72 +30,6 @@ pub fn solve_checked(v: &Value) -> (FleetResult, Value) {
         panic!("infeasible fleet plan: {errors:#?}\nrequest: {v}");
     }
     (result, out)
-}
-
-/// A seeded random fleet: 2–10 robots, 6–60 groups, 1–4 chargers, mixed state of
-/// health and charge, some groups restricted to some robots.
-pub fn random_fleet(seed: u64) -> Value {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let k = rng.random_range(2..=10);
-    let n = rng.random_range(6..=60);
-    let c = rng.random_range(1..=4);
-    let horizon = 28_800.0;
-    let robots: Vec<Value> = (0..k)
-        .map(|i| {
-            let mut vehicle = json!({
-                "initial_soc": rng.random_range(0.35..0.95),
-                "capacity_fade_ah": rng.random_range(0.0..20.0),
-            });
-            if rng.random_bool(0.3) {
-                vehicle["c_rate"] = json!({"min": 0.5, "max": 1.0});
-            }
-            if rng.random_bool(0.3) {
-                vehicle["final_soc"] = json!(rng.random_range(0.3..0.8));
-            }
-            let avail = if rng.random_bool(0.2) {
-                rng.random_range(0.0..7200.0)
-            } else {
-                0.0
-            };
-            json!({"id": format!("amr-{i:02}"), "vehicle": vehicle, "available_from_s": avail})
-        })
-        .collect();
-    let chargers: Vec<Value> = (0..c)
-        .map(|j| {
-            if rng.random_bool(0.4) {
-                json!({"id": format!("dock-{j}"), "max_c_rate": 1.0})
-            } else {
-                json!({"id": format!("dock-{j}")})
-            }
-        })
-        .collect();
-    let groups: Vec<Value> = (0..n)
-        .map(|g| {
-            let mut group = json!({
-                "id": format!("g{g:02}"),
-                "distance_m": rng.random_range(2000.0..15000.0),
-                "release_s": (rng.random_range(0.0..0.9 * horizon) / 60.0f64).floor() * 60.0,
-            });
-            if rng.random_bool(0.2) {
-                let a = rng.random_range(0..k);
-                let b = rng.random_range(0..k);
-                group["robots"] = json!([format!("amr-{a:02}"), format!("amr-{b:02}")]);
-            }
-            group
-        })
-        .collect();
-    json!({
-        "horizon_s": horizon,
-        "robots": robots,
-        "chargers": chargers,
-        "task_groups": groups,
-        "objective": {
-            "calendar_aging": if rng.random_bool(0.7) { "whole_horizon" } else { "idle_only" },
-            "delay_weight_ah_per_h": 0.1,
-            "balance_weight": if rng.random_bool(0.5) { 0.0 } else { 1.0 },
-        },
-        "solver": {"time_limit_s": 20},
-    })
 }
 
 /// The calendar and delay terms of a robot, re-costed from its reported coefficients

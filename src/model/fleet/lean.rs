@@ -1,14 +1,30 @@
-//! The lean per-robot plan: the fast stand-in for a robot's one-robot plan that the
-//! assignment search costs its moves with (docs/fleet.md, "Method"). It drives at v^U
-//! and charges just in time, just enough for the next group (the last group: for
-//! S_end,k), as slowly as the time to the next release allows.
+//! The lean per-robot plans: the fast stand-ins for a robot's one-robot plan that the
+//! assignment searches cost their moves with (docs/fleet.md, "Method"). They drive at
+//! v^U and charge just in time, as slowly as the time to the next release allows: just
+//! enough for the next group, or (fewer, deeper charges, fewer bookings) only when the
+//! next group needs it and then for as many groups as fit below S_max; after the last
+//! group, up to S_end,k.
 
 use super::request::FleetRequest;
 use super::robots::RobotCtx;
 use super::timeline::Item;
 
+/// How much a lean plan charges at a time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Charging {
+    /// Before every group, just enough for it.
+    NextGroup,
+    /// Only before a group the robot cannot drive, then for as many groups as fit.
+    AsManyAsFit,
+}
+
 /// The lean plan of a robot's groups (in serving order) as time-line items.
-pub fn lean_items(req: &FleetRequest, ctx: &RobotCtx, groups: &[usize]) -> Vec<Item> {
+pub fn lean_items(
+    req: &FleetRequest,
+    ctx: &RobotCtx,
+    groups: &[usize],
+    charging: Charging,
+) -> Vec<Item> {
     if groups.is_empty() {
         return super::robots::idle_robot_items(req, ctx);
     }
@@ -60,7 +76,21 @@ pub fn lean_items(req: &FleetRequest, ctx: &RobotCtx, groups: &[usize]) -> Vec<I
         t = start + req.task_groups[g].distance_m / speed;
         soc -= ctx.ds[g];
         let (to, by) = match groups.get(i + 1) {
-            Some(&next) => (v.reserve_soc + ctx.ds[next], release_of(next)),
+            Some(&next)
+                if charging == Charging::NextGroup || soc - ctx.ds[next] < v.reserve_soc =>
+            {
+                let mut to = v.reserve_soc + ctx.ds[next];
+                if charging == Charging::AsManyAsFit {
+                    for &later in &groups[i + 2..] {
+                        if to + ctx.ds[later] > v.max_soc {
+                            break;
+                        }
+                        to += ctx.ds[later];
+                    }
+                }
+                (to, release_of(next))
+            }
+            Some(_) => continue,
             None => (ctx.final_soc(), req.horizon_s),
         };
         charge(&mut items, &mut t, &mut soc, to, by);

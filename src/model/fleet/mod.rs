@@ -9,9 +9,11 @@
 //! - `timeline.rs`: items booked onto the chargers, and the segments that result;
 //! - `cost.rs`: the exact cost of §3;
 //! - `rules.rs`: the dispatcher and threshold comparisons of §4;
-//! - `lean.rs`, `search.rs`: the assignment search.
+//! - `lean.rs`, `search.rs`: the assignment search with a charger per robot;
+//! - `improve.rs`: the search on the real chargers.
 
 pub mod cost;
+pub mod improve;
 pub mod lean;
 pub mod request;
 pub mod result;
@@ -61,16 +63,18 @@ pub fn solve_fleet_within(req: &FleetRequest, budget: &Budget) -> FleetResult {
         lay_out(req, &ctxs, &assigned.items, Booking::Append).0,
     );
     budget.enter(SolvePhase::Polishing);
-    let fitted = Costed::new(
+    let (improved, cut_by_search) = improve_on_chargers(
         req,
         &ctxs,
-        lay_out(req, &ctxs, &assigned.items, Booking::FitLatest).0,
+        budget,
+        &assigned,
+        [&unaware, &dispatcher, &threshold],
     );
     budget.enter(SolvePhase::Estimating);
     // Never worse than a comparison: each is a feasible plan, the first of equals wins.
-    let plan = [&fitted, &unaware, &dispatcher, &threshold]
+    let plan = [&unaware, &dispatcher, &threshold]
         .into_iter()
-        .fold(&fitted, |best, c| {
+        .fold(&improved, |best, c| {
             if c.total_ah() < best.total_ah() {
                 c
             } else {
@@ -91,7 +95,7 @@ pub fn solve_fleet_within(req: &FleetRequest, budget: &Budget) -> FleetResult {
         charger_unaware: savings(&plan_view, &comparisons.charger_unaware.schedule),
         threshold: savings(&plan_view, &comparisons.threshold),
     };
-    let cut_short = assigned.cut_short;
+    let cut_short = assigned.cut_short || cut_by_search;
     FleetResult {
         solver: FleetSolverStats {
             status: if cut_short {
@@ -114,4 +118,51 @@ pub fn solve_fleet_within(req: &FleetRequest, budget: &Budget) -> FleetResult {
         comparisons,
         savings,
     }
+}
+
+/// Step 3 of the method (docs/fleet.md): the best of the charger-free plan laid out
+/// latest-fit and the comparisons, relocations on the real chargers, then each robot's
+/// engine plan of its final groups tried in its place. Returns the plan and whether
+/// the deadline cut the search.
+fn improve_on_chargers(
+    req: &FleetRequest,
+    ctxs: &[RobotCtx],
+    budget: &Budget,
+    assigned: &search::Assigned,
+    others: [&Costed; 3],
+) -> (Costed, bool) {
+    use improve::Candidate;
+    let mut start = Candidate::of(req, ctxs, assigned.items.clone());
+    for other in others {
+        let c = Candidate::from_lines(req, ctxs, &other.lines);
+        if c.costed.total_ah() < start.costed.total_ah() {
+            start = c;
+        }
+    }
+    let (relocated, cut) = improve::relocate(req, ctxs, start, budget, budget.share_from_now(0.7));
+    let groups = improve::assignment(&relocated);
+    let alternatives: Vec<Vec<Vec<timeline::Item>>> = groups
+        .iter()
+        .enumerate()
+        .map(|(k, list)| {
+            let left = budget
+                .work_deadline()
+                .saturating_duration_since(std::time::Instant::now());
+            let until = std::time::Instant::now() + left / (ctxs.len() - k) as u32;
+            let sub = Budget::until(
+                std::time::Instant::now(),
+                Some(until),
+                list.len(),
+                &search::silent,
+            );
+            let engine = if list.is_empty() || budget.passed(budget.work_deadline()) {
+                None
+            } else {
+                robots::solve_robot(req, &ctxs[k], list, &sub)
+            };
+            engine.into_iter().collect()
+        })
+        .collect();
+    let best = improve::swap_in(req, ctxs, relocated, &alternatives);
+    (best.costed, cut)
 }

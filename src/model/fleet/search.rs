@@ -7,7 +7,7 @@ use std::collections::HashMap;
 use std::time::Instant;
 
 use super::cost::{fleet_objective, robot_cost, RobotCost};
-use super::lean::lean_items;
+use super::lean::{lean_items, Charging};
 use super::request::FleetRequest;
 use super::robots::{solve_robot, RobotCtx};
 use super::timeline::{lay_out, Booking, Item};
@@ -20,7 +20,7 @@ pub const EXHAUSTIVE_ASSIGNMENTS: f64 = 4096.0;
 pub const EXHAUSTIVE_SOLVES: f64 = 256.0;
 
 /// A robot's sub-solve reports to nobody: the fleet solve reports for it.
-fn silent(_: &Progress) {}
+pub(crate) fn silent(_: &Progress) {}
 
 /// The outcome of the charger-free search: each robot's groups and items.
 #[derive(Debug, Clone)]
@@ -80,7 +80,7 @@ impl Solver<'_> {
         cost_items(
             self.req,
             ctx,
-            lean_items(self.req, ctx, groups),
+            lean_items(self.req, ctx, groups, Charging::NextGroup),
             self.fastest,
         )
     }

@@ -1,0 +1,119 @@
+//! Fleet plans (docs/fleet.md): the quality table over the 50 seeded random fleets of
+//! the tests (savings against each comparison, and the method each took), and the
+//! speed targets: the wall time and peak memory of whole `amr-planner fleet-solve` runs.
+//!
+//! `cargo bench --bench fleet` prints Markdown for docs/fleet.md and
+//! docs/performance.md; `--quick` runs 10 fleets and the small size only.
+
+mod common;
+
+use amr_planner::model::fleet::{solve_fleet, FleetRequest};
+use amr_planner::model::validate::parse_body;
+use serde_json::Value;
+use std::time::Instant;
+
+fn fleet(v: &Value) -> FleetRequest {
+    parse_body::<FleetRequest>(v.to_string().as_bytes())
+        .expect("parses")
+        .normalized()
+        .expect("valid")
+}
+
+fn quality(count: u64) {
+    let names = ["dispatcher", "charger_unaware", "threshold"];
+    let mut saved: Vec<Vec<f64>> = vec![Vec::new(); 3];
+    let mut fallbacks = [0usize; 3];
+    let mut methods = std::collections::BTreeMap::new();
+    let mut ms = Vec::new();
+    for seed in 0..count {
+        let req = fleet(&common::fleet::random_fleet(seed));
+        let r = solve_fleet(&req);
+        ms.push(r.solver.total_ms);
+        *methods.entry(r.solver.method.clone()).or_insert(0) += 1;
+        let c = &r.comparisons;
+        let theirs = [
+            c.dispatcher.objective.total_ah,
+            c.charger_unaware.schedule.objective.total_ah,
+            c.threshold.objective.total_ah,
+        ];
+        for (i, t) in theirs.iter().enumerate() {
+            saved[i].push(100.0 * (t - r.plan.objective.total_ah) / t);
+            if r.plan.objective.total_ah == *t {
+                fallbacks[i] += 1;
+            }
+        }
+    }
+    println!("| against | mean saving | worst saving | best saving | plans equal to it |");
+    println!("|---|---|---|---|---|");
+    for (i, name) in names.iter().enumerate() {
+        let s = &saved[i];
+        let mean = s.iter().sum::<f64>() / s.len() as f64;
+        let worst = s.iter().cloned().fold(f64::INFINITY, f64::min);
+        let best = s.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+        println!(
+            "| `{name}` | {mean:.1} % | {worst:.1} % | {best:.1} % | {} of {count} |",
+            fallbacks[i]
+        );
+    }
+    ms.sort_by(f64::total_cmp);
+    println!(
+        "\nmethods: {methods:?}; solve time median {:.0} ms, largest {:.0} ms",
+        ms[ms.len() / 2],
+        ms[ms.len() - 1]
+    );
+}
+
+/// Wall time and the child's peak RSS of one `fleet-solve` run.
+fn timed_cli(req: &Value) -> (f64, f64, Value) {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("fleet.json");
+    std::fs::write(&path, req.to_string()).unwrap();
+    let bin = env!("CARGO_BIN_EXE_amr-planner");
+    let started = Instant::now();
+    let out = std::process::Command::new(bin)
+        .args(["fleet-solve", path.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let wall = started.elapsed().as_secs_f64();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    // SAFETY: getrusage writes into the zeroed struct it is given.
+    unsafe { libc::getrusage(libc::RUSAGE_CHILDREN, &mut usage) };
+    let peak_mb = usage.ru_maxrss as f64 / 1024.0;
+    (wall, peak_mb, serde_json::from_slice(&out.stdout).unwrap())
+}
+
+fn main() {
+    let quick = std::env::args().any(|a| a == "--quick");
+    quality(if quick { 10 } else { 50 });
+    let sizes: &[(usize, usize, usize, f64)] = if quick {
+        &[(10, 100, 3, 2.0)]
+    } else {
+        &[(10, 100, 3, 2.0), (50, 1000, 10, 30.0)]
+    };
+    println!("\n| K | N | C | wall time | target | peak RSS | method | stopped by | saving vs best comparison |");
+    println!("|---|---|---|---|---|---|---|---|---|");
+    for &(k, n, c, target) in sizes {
+        let req = common::fleet::sized_fleet(k, n, c, 1);
+        let (wall, peak, out) = timed_cli(&req);
+        let plan = out["objective"]["total_ah"].as_f64().unwrap();
+        let best = ["dispatcher", "charger_unaware", "threshold"]
+            .iter()
+            .map(|n| {
+                out["comparisons"][n]["objective"]["total_ah"]
+                    .as_f64()
+                    .unwrap()
+            })
+            .fold(f64::INFINITY, f64::min);
+        println!(
+            "| {k} | {n} | {c} | {wall:.2} s | {target} s | {peak:.0} MB | {} | {} | {:.1} % |",
+            out["solver"]["method"].as_str().unwrap(),
+            out["solver"]["stopped_by"].as_str().unwrap(),
+            100.0 * (best - plan) / best
+        );
+    }
+}
