@@ -1,4 +1,4 @@
-//! An independent feasibility checker for fleet plans (FLEET.md §2, API.md "Fleet plans").
+//! An independent feasibility checker for fleet plans (docs/fleet.md §2, docs/api.md "Fleet plans").
 //! It reads only the request and the plan as JSON and knows nothing of the engine: every rule
 //! is re-derived from the model, with the request's defaults applied here.
 
@@ -136,7 +136,7 @@ fn parse_seg(v: &Value) -> Result<Seg, String> {
 
 /// Checks that `plan` (a fleet plan, or one comparison, as JSON: its `groups`, `robots` and
 /// `chargers`) is a feasible fleet plan of `request` (the fleet request JSON, possibly with
-/// defaults omitted) in the sense of FLEET.md §2. On failure, every violation found, each a
+/// defaults omitted) in the sense of docs/fleet.md §2. On failure, every violation found, each a
 /// readable sentence naming the robot, segment, group or charger at fault.
 pub fn check(request: &Value, plan: &Value) -> Result<(), Vec<String>> {
     let req = parse_request(request).map_err(|m| vec![m])?;

@@ -65,6 +65,10 @@ async fn serve(url: &str) -> (Service, Client) {
     config.bind = "127.0.0.1:0".parse().unwrap();
     config.database_url = url.to_string();
     config.workers = std::num::NonZeroUsize::new(2);
+    // No retention sweep: the fixture's plans were made on 2026-12-18, and the sweep
+    // would forget their Idempotency-Keys 24 h later and delete the plans 30 days later,
+    // by the clock and not by the upgrade this test is about.
+    config.retain_finished_for = amr_planner::retention::Retention(None);
     let service = Service::start(&config, worker::engine()).await.unwrap();
     let http = Client::new(format!("http://{}", service.addr()));
     (service, http)

@@ -300,10 +300,14 @@ fn advance(req: &FleetRequest, ctx: &RobotCtx, items: &[Item], cur: &mut Cursor)
                 planned_start_s,
             } => {
                 let g = &req.task_groups[group];
-                let start = planned_start_s
-                    .max(g.release_s)
-                    .max(ctx.available_from_s)
-                    .max(cur.t);
+                let earliest = g.release_s.max(ctx.available_from_s).max(cur.t);
+                // A planned start a rounding error after the earliest is the earliest:
+                // the sub-plans' clocks are offsets, and a delay of 1e-12 s is noise.
+                let start = if planned_start_s - earliest <= TIME_EPS_S * earliest.max(1.0) {
+                    earliest
+                } else {
+                    planned_start_s
+                };
                 cur.push(SegmentKind::Idle, start, cur.soc, 0, 0.0);
                 let end = start + g.distance_m / speed_mps;
                 cur.push(
