@@ -16,6 +16,12 @@ express. Negative cases go out exactly as generated. The rules are those of
   per-group mode `initial_soc − ΔS_1 >= reserve_soc` and `final_soc` in
   `[reserve_soc, max_soc]`. A positive body that breaks one is repaired the
   least way that satisfies it.
+- Cross-field rules of a fleet request (docs/fleet.md §5): unique robot, charger
+  and group ids, each robot's vehicle as a plan's with `initial_soc` and
+  `final_soc` in `[reserve_soc, max_soc]`, `available_from_s` and every release in
+  `[0, horizon_s)`, a group's `robots` naming known robots, each group drivable by
+  an allowed robot, each robot able to use a charger, and groups × robots within
+  the cap. Repaired the same way.
 - `notify.url` must name a target the server allows, which no schema can say:
   scripts/reliability.sh allows `http://127.0.0.1:9`, and a positive body's
   `notify.url` is pointed there.
@@ -108,6 +114,80 @@ def _repair_plan(body):
             v["final_soc"] = max_soc
 
 
+def _unique(items, width=64):
+    seen = set()
+    for i, item in enumerate(items):
+        gid = item.get("id")
+        if not isinstance(gid, str):
+            continue
+        n = 0
+        while gid in seen:
+            suffix = f"~{i}.{n}"
+            gid, n = item["id"][: width - len(suffix)] + suffix, n + 1
+        item["id"] = gid
+        seen.add(gid)
+
+
+def _repair_vehicle(v):
+    for name in ("speed_mps", "c_rate"):
+        r = v.get(name)
+        if isinstance(r, dict) and r["min"] > r["max"]:
+            r["min"], r["max"] = r["max"], r["min"]
+    if _get(v, "reserve_soc") >= _get(v, "max_soc"):
+        v["reserve_soc"], v["max_soc"] = 0.2, 1.0
+    if _get(v, "capacity_fade_ah") >= _get(v, "capacity_ah"):
+        v["capacity_fade_ah"] = 0.0
+    k_v = _k_v(v)
+    if not (0.0 <= k_v < float("inf")) or k_v * 1.0 > _get(v, "max_soc") - _get(v, "reserve_soc"):
+        for name in ("capacity_ah", "nominal_voltage_v", "energy_kwh_per_km", "capacity_fade_ah"):
+            v[name] = _VEHICLE[name]
+    reserve, max_soc = _get(v, "reserve_soc"), _get(v, "max_soc")
+    if not (reserve <= _get(v, "initial_soc") <= max_soc):
+        v["initial_soc"] = max_soc
+    end = v.get("final_soc")
+    if end is not None and not (reserve <= end <= max_soc):
+        v["final_soc"] = max_soc
+
+
+def _repair_fleet(body):
+    if not isinstance(body, dict):
+        return
+    robots, chargers, groups = body.get("robots"), body.get("chargers"), body.get("task_groups")
+    if not (isinstance(robots, list) and isinstance(chargers, list) and isinstance(groups, list)):
+        return
+    if isinstance(body.get("notify"), dict):
+        body["notify"]["url"] = WEBHOOK_TARGET
+    horizon = body.get("horizon_s", 1.0)
+    del robots[max(1, 100_000 // max(1, len(groups))):]
+    for i, g in enumerate(groups):
+        g.setdefault("id", f"g{i + 1}")
+    _unique(robots)
+    _unique(chargers)
+    _unique(groups)
+    ids = [r.get("id") for r in robots]
+    for r in robots:
+        v = r.setdefault("vehicle", {})
+        _repair_vehicle(v)
+        if not (0.0 <= r.get("available_from_s", 0.0) < horizon):
+            r["available_from_s"] = 0.0
+        c_min = v.get("c_rate", {}).get("min", 0.5)
+        if all(c.get("max_c_rate") is not None and c["max_c_rate"] < c_min for c in chargers):
+            chargers[0]["max_c_rate"] = None
+    for g in groups:
+        if not (0.0 <= g.get("release_s", 0.0) < horizon):
+            g["release_s"] = 0.0
+        allowed = g.get("robots")
+        if allowed is not None:
+            allowed[:] = [k for k in allowed if k in ids] or [ids[0]]
+        names = allowed if allowed is not None else ids
+        reach = max(
+            (_get(v, "max_soc") - _get(v, "reserve_soc")) / k if (k := _k_v(v)) > 0 else float("inf")
+            for v in (r["vehicle"] for r in robots if r.get("id") in names)
+        )
+        if g["distance_m"] > reach:
+            g["distance_m"] = 0.5 * reach
+
+
 @schemathesis.hook
 def map_case(context, case):
     if case.meta is None or case.meta.generation.mode != GenerationMode.POSITIVE:
@@ -115,4 +195,6 @@ def map_case(context, case):
     _fresh_key(case.headers)
     if case.operation.method.upper() == "POST" and case.operation.path == "/plans":
         _repair_plan(case.body)
+    if case.operation.method.upper() == "POST" and case.operation.path == "/fleet-plans":
+        _repair_fleet(case.body)
     return case

@@ -186,8 +186,8 @@ pub async fn require_api_key(
 pub fn document(openapi: &mut OpenApi) {
     let mut scheme = Http::new(HttpAuthScheme::Bearer);
     scheme.description = Some(
-        "An API key, required on every /plans route when the server runs with \
-         --api-keys-file; without it, no authentication."
+        "An API key, required on every /plans and /fleet-plans route when the server \
+         runs with --api-keys-file; without it, no authentication."
             .into(),
     );
     openapi
@@ -205,11 +205,11 @@ pub fn document(openapi: &mut OpenApi) {
         )
         .header("WWW-Authenticate", challenge)
         .build();
-    let plans = openapi
-        .paths
-        .paths
-        .iter_mut()
-        .filter(|(path, _)| *path == "/plans" || path.starts_with("/plans/"));
+    let plans = openapi.paths.paths.iter_mut().filter(|(path, _)| {
+        ["/plans", "/fleet-plans"]
+            .iter()
+            .any(|root| *path == root || path.starts_with(&format!("{root}/")))
+    });
     for (_, item) in plans {
         let operations = [
             &mut item.get,

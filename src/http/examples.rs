@@ -18,6 +18,7 @@ use utoipa::openapi::path::Operation;
 use utoipa::openapi::{OpenApi, PathItem, RefOr};
 
 use super::error::ApiError;
+use super::fleet_plans::{FleetPlan, FleetPlanList};
 use super::plans::{Plan, PlanList};
 use crate::model::{parse_request, FieldError, PlanRequest};
 use crate::store::{Outage, PlanStatus};
@@ -31,6 +32,16 @@ pub const PLAN: &str = include_str!("../../examples/plan-paper-5.json");
 pub const REQUEST_JUST_IN_TIME: &str = include_str!("../../examples/paper-5-just-in-time.json");
 /// The plan `GET /plans/{id}` returns once that request has succeeded.
 pub const PLAN_JUST_IN_TIME: &str = include_str!("../../examples/plan-paper-5-just-in-time.json");
+
+/// The request example of `POST /fleet-plans`: a night shift of 4 robots and 2 docks.
+pub const FLEET_REQUEST: &str = include_str!("../../examples/fleet-night-shift.json");
+/// The fleet plan `GET /fleet-plans/{id}` returns once that request has succeeded.
+pub const FLEET_PLAN: &str = include_str!("../../examples/fleet-plan-night-shift.json");
+
+/// The succeeded fleet plan of the example.
+pub fn fleet_plan() -> FleetPlan {
+    serde_json::from_str(FLEET_PLAN).expect("examples/fleet-plan-night-shift.json is a fleet plan")
+}
 
 /// The succeeded plan of the example.
 pub fn plan() -> Plan {
@@ -133,7 +144,13 @@ fn error_for(path: &str, method: &str, status: &str, id: &str) -> Option<ApiErro
         ("400", "post") => ApiError::MalformedJson("expected value at line 1 column 1".into()),
         ("400", _) => ApiError::BadRequest("cursor is not base64url text".into()),
         ("401", _) => ApiError::Unauthorized { invalid_key: false },
+        ("404", _) if path.starts_with("/fleet-plans") => {
+            ApiError::NotFound(format!("no fleet plan has id {id}"))
+        }
         ("404", _) => ApiError::NotFound(format!("no plan has id {id}")),
+        ("409", "post") if path.starts_with("/fleet-plans") => ApiError::Conflict(format!(
+            "fleet plan {id} is succeeded and cannot be cancelled"
+        )),
         ("409", "post") => {
             ApiError::Conflict(format!("plan {id} is succeeded and cannot be cancelled"))
         }
@@ -144,11 +161,13 @@ fn error_for(path: &str, method: &str, status: &str, id: &str) -> Option<ApiErro
             limit_bytes: crate::config::DEFAULT_MAX_BODY_BYTES,
         },
         ("415", _) => ApiError::UnsupportedMediaType,
-        ("422", "get") if path == "/plans" => ApiError::Validation(vec![FieldError {
-            field: "limit".into(),
-            message: format!("must be in [1, {}], got 0", super::plans::MAX_PAGE),
-        }]),
-        ("503", "post") if path == "/plans" => ApiError::QueueFull {
+        ("422", "get") if path == "/plans" || path == "/fleet-plans" => {
+            ApiError::Validation(vec![FieldError {
+                field: "limit".into(),
+                message: format!("must be in [1, {}], got 0", super::plans::MAX_PAGE),
+            }])
+        }
+        ("503", "post") if path == "/plans" || path == "/fleet-plans" => ApiError::QueueFull {
             retry_after_s: super::plans::QUEUE_FULL_RETRY_AFTER_S,
         },
         ("503", _) if path == "/readyz" => ApiError::Http {
@@ -263,5 +282,70 @@ pub fn document(openapi: &mut OpenApi) {
              # TYPE amr_planner_plans gauge\namr_planner_plans{status=\"succeeded\"} 1\n",
         ),
     );
+    fleet_examples(openapi);
     errors(openapi, &plan.id);
+}
+
+/// The examples of `/fleet-plans`: the night shift, queued, succeeded, listed and
+/// cancelled, and what the validator says of a fleet with no robots.
+fn fleet_examples(openapi: &mut OpenApi) {
+    let plan = fleet_plan();
+    let request: Value = serde_json::from_str(FLEET_REQUEST).expect("the example is JSON");
+    let create = operation(openapi, "/fleet-plans", |i| &mut i.post);
+    if let Some(body) = create.request_body.as_mut() {
+        for media in body.content.values_mut() {
+            media.example = Some(request.clone());
+        }
+    }
+    let queued = FleetPlan {
+        status: PlanStatus::Queued,
+        started_at: None,
+        finished_at: None,
+        result: None,
+        ..plan.clone()
+    };
+    response(create, "202", json(&queued));
+    let mut bad = request;
+    if let Some(robots) = bad.get_mut("robots") {
+        *robots = Value::Array(Vec::new());
+    }
+    let errors = serde_json::to_vec(&bad)
+        .ok()
+        .and_then(|b| {
+            crate::model::validate::parse_body::<crate::model::fleet::FleetRequest>(&b).ok()
+        })
+        .and_then(|r| r.normalized().err())
+        .expect("a fleet with no robots is invalid");
+    response(create, "422", json(&ApiError::Validation(errors).problem()));
+    let page = FleetPlanList {
+        fleet_plans: vec![crate::store::PlanSummary {
+            id: plan.id.clone(),
+            status: plan.status,
+            label: plan.label.clone(),
+            created_at: plan.created_at,
+            started_at: plan.started_at,
+            finished_at: plan.finished_at,
+        }],
+        next_cursor: None,
+    };
+    response(
+        operation(openapi, "/fleet-plans", |i| &mut i.get),
+        "200",
+        json(&page),
+    );
+    response(
+        operation(openapi, "/fleet-plans/{id}", |i| &mut i.get),
+        "200",
+        json(&plan),
+    );
+    let cancelled = FleetPlan {
+        status: PlanStatus::Cancelled,
+        result: None,
+        ..plan.clone()
+    };
+    response(
+        operation(openapi, "/fleet-plans/{id}/cancel", |i| &mut i.post),
+        "200",
+        json(&cancelled),
+    );
 }

@@ -10,6 +10,7 @@ use sha2::{Digest, Sha256};
 
 use super::error::ApiError;
 use super::AppState;
+use crate::model::fleet::FleetRequest;
 use crate::model::{self, ParseError, PlanRequest};
 
 /// A plan request body: checked to be JSON, parsed, validated and normalised
@@ -26,22 +27,53 @@ impl FromRequest<AppState> for PlanBody {
     type Rejection = ApiError;
 
     async fn from_request(req: Request, state: &AppState) -> Result<Self, Self::Rejection> {
-        if !is_json(req.headers().get(header::CONTENT_TYPE)) {
-            return Err(ApiError::UnsupportedMediaType);
-        }
-        let bytes = Bytes::from_request(req, state).await.map_err(|rejection| {
-            match rejection.status().as_u16() {
-                413 => ApiError::PayloadTooLarge {
-                    limit_bytes: state.limits.max_body_bytes,
-                },
-                _ => ApiError::BadRequest(rejection.body_text()),
-            }
-        })?;
+        let bytes = json_bytes(req, state).await?;
         Ok(PlanBody {
             request: parse_plan_request(&bytes)?,
             sha256: hex::encode(Sha256::digest(&bytes)),
         })
     }
+}
+
+/// A fleet request body (docs/fleet.md §5), as [`PlanBody`] is a plan's.
+#[derive(Debug, Clone)]
+pub struct FleetBody {
+    /// The normalised request, every default filled in.
+    pub request: FleetRequest,
+    /// Hex SHA-256 of the body bytes.
+    pub sha256: String,
+}
+
+impl FromRequest<AppState> for FleetBody {
+    type Rejection = ApiError;
+
+    async fn from_request(req: Request, state: &AppState) -> Result<Self, Self::Rejection> {
+        let bytes = json_bytes(req, state).await?;
+        let request = model::validate::parse_body::<FleetRequest>(&bytes).map_err(|e| match e {
+            ParseError::Syntax(detail) => ApiError::MalformedJson(detail),
+            ParseError::Invalid(errors) => ApiError::Validation(errors),
+        })?;
+        Ok(FleetBody {
+            request: request.normalized().map_err(ApiError::Validation)?,
+            sha256: hex::encode(Sha256::digest(&bytes)),
+        })
+    }
+}
+
+/// The bytes of a JSON body within the body limit: 415 when it is not JSON, 413 over
+/// the limit.
+async fn json_bytes(req: Request, state: &AppState) -> Result<Bytes, ApiError> {
+    if !is_json(req.headers().get(header::CONTENT_TYPE)) {
+        return Err(ApiError::UnsupportedMediaType);
+    }
+    Bytes::from_request(req, state)
+        .await
+        .map_err(|rejection| match rejection.status().as_u16() {
+            413 => ApiError::PayloadTooLarge {
+                limit_bytes: state.limits.max_body_bytes,
+            },
+            _ => ApiError::BadRequest(rejection.body_text()),
+        })
 }
 
 /// Parses, validates and normalises a plan request's JSON text (docs/model.md §7):

@@ -10,9 +10,11 @@ pub mod auth;
 pub mod error;
 pub mod examples;
 pub mod extract;
+pub mod fleet_plans;
 pub mod ops;
 pub mod plans;
 pub mod ui;
+mod wait;
 
 use std::sync::atomic::AtomicUsize;
 use std::sync::Arc;
@@ -88,6 +90,7 @@ pub struct AppState {
     servers((url = "/", description = "The server that serves this document")),
     tags(
         (name = "plans", description = "Plan requests, their solve jobs and results"),
+        (name = "fleet plans", description = "Fleet plan requests (several robots, shared chargers), their solve jobs and results"),
         (name = "operations", description = "Health, readiness and metrics"),
     ),
     components(schemas(error::Problem))
@@ -98,7 +101,8 @@ struct ApiDoc;
 /// their OpenAPI document, which is the same with keys and without.
 fn api_parts(api_keys: Option<Arc<ApiKeys>>) -> (Router<AppState>, utoipa::openapi::OpenApi) {
     let (router, mut openapi) = OpenApiRouter::with_openapi(ApiDoc::openapi())
-        .merge(plans::router(api_keys))
+        .merge(plans::router(api_keys.clone()))
+        .merge(fleet_plans::router(api_keys))
         .merge(ops::router())
         .split_for_parts();
     auth::document(&mut openapi);

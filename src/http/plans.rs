@@ -13,7 +13,6 @@ use base64::engine::DecodePaddingMode;
 use base64::Engine;
 use chrono::{DateTime, Utc};
 use serde::{Deserialize, Serialize};
-use tokio::sync::broadcast::error::RecvError;
 use utoipa::{IntoParams, ToSchema};
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
@@ -21,6 +20,8 @@ use utoipa_axum::routes;
 use super::auth::{self, ApiKeys};
 use super::error::{ApiError, Problem, Result};
 use super::extract::{PlanBody, QueryParams};
+pub use super::wait::MAX_WAIT_S;
+use super::wait::{read_waiting, wait_for, waited};
 use super::AppState;
 use crate::model::{FieldError, PlanRequest, PlanResult, Progress};
 use crate::store::{
@@ -234,7 +235,7 @@ pub(super) async fn submit(
     Ok(record)
 }
 
-fn idempotency_key(headers: &HeaderMap) -> Result<Option<String>> {
+pub(super) fn idempotency_key(headers: &HeaderMap) -> Result<Option<String>> {
     let Some(value) = headers.get("idempotency-key") else {
         return Ok(None);
     };
@@ -408,73 +409,20 @@ async fn get_plan(
     headers: HeaderMap,
 ) -> Result<Response> {
     let prefers = headers.contains_key("prefer");
-    let wait = wait_preference(&headers).map(|n| {
-        let ceiling = state.limits.request_timeout.as_secs().saturating_sub(1);
-        n.min(MAX_WAIT_S).min(ceiling)
-    });
-    // Subscribe before the first read, so that an end between the read and the wait
-    // is not missed.
-    let mut finished = state.finished.subscribe();
-    let mut record = find(&state, &id).await?;
-    if let Some(n) = wait.filter(|_| !record.summary.status.is_final()) {
-        let until = tokio::time::Instant::now() + std::time::Duration::from_secs(n);
-        loop {
-            match tokio::time::timeout_at(until, finished.recv()).await {
-                Ok(Ok(done)) if done != id => continue,
-                // Our plan, or missed events: read it again.
-                Ok(Ok(_)) | Ok(Err(RecvError::Lagged(_))) => {}
-                Ok(Err(RecvError::Closed)) | Err(_) => break,
-            }
-            record = find(&state, &id).await?;
-            if record.summary.status.is_final() {
-                break;
-            }
-        }
-        if !record.summary.status.is_final() {
-            record = find(&state, &id).await?;
-        }
-    }
+    let wait = wait_for(&state, &headers);
+    let record = read_waiting(
+        &state,
+        &id,
+        wait,
+        || find(&state, &id),
+        |r| r.summary.status,
+    )
+    .await?;
     let mut plan = Plan::from(record);
     if plan.status == PlanStatus::Running {
         plan.progress = state.progress.get(&id);
     }
-    let mut response = Json(plan).into_response();
-    if let Some(n) = wait {
-        if let Ok(value) = HeaderValue::try_from(format!("wait={n}")) {
-            response.headers_mut().insert("preference-applied", value);
-        }
-    }
-    if prefers {
-        response
-            .headers_mut()
-            .insert(header::VARY, HeaderValue::from_static("Prefer"));
-    }
-    Ok(response)
-}
-
-/// Longest `Prefer: wait`, in s.
-pub const MAX_WAIT_S: u64 = 60;
-
-/// The `wait` preference of the request's `Prefer` headers (RFC 7240: comma-separated
-/// preferences, each `token[=value]` with `;` parameters), in whole seconds. A
-/// malformed one is no preference.
-fn wait_preference(headers: &HeaderMap) -> Option<u64> {
-    headers
-        .get_all("prefer")
-        .iter()
-        .filter_map(|v| v.to_str().ok())
-        .flat_map(|v| v.split(','))
-        .find_map(|preference| {
-            let main = preference.split(';').next()?.trim();
-            let (token, value) = main.split_once('=')?;
-            if !token.trim().eq_ignore_ascii_case("wait") {
-                return None;
-            }
-            let value = value.trim().trim_matches('"');
-            (!value.is_empty() && value.bytes().all(|b| b.is_ascii_digit()))
-                .then(|| value.parse::<u64>().ok())
-                .flatten()
-        })
+    Ok(waited(Json(plan).into_response(), wait, prefers))
 }
 
 /// Cancel a queued or running plan, and keep its record.
@@ -513,7 +461,7 @@ async fn cancel_plan(State(state): State<AppState>, Path(id): Path<String>) -> R
 
 /// A plan was cancelled or deleted: its solve, if it runs here, is abandoned, and its
 /// `Prefer: wait` readers are woken.
-fn ended(state: &AppState, id: String) {
+pub(super) fn ended(state: &AppState, id: String) {
     state.progress.abandon(&id);
     let _ = state.finished.send(id);
 }

@@ -12,6 +12,7 @@
 //! - `kind.rs`: kinds of job ([`JobKind`]): what a job's subject does at each step of
 //!   its job, how its request is solved, what its event and link are called;
 //! - `plan_kind.rs`: plans, the first kind ([`PlanKind`]);
+//! - `fleet_kind.rs`, `fleets.rs`: fleet plans, the second ([`FleetKind`]);
 //! - `plans.rs`: the plans, and what a plan's row does at each step of its job;
 //! - `results.rs`: a result's rows; `outbox.rs`: the webhook outbox;
 //! - `rows.rs`: rows read back into types; `records.rs`: the plain data types.
@@ -25,6 +26,8 @@
 //! that was requeued after a crash never ends with two results.
 
 mod dialect;
+mod fleet_kind;
+mod fleets;
 mod kind;
 mod outbox;
 mod plan_kind;
@@ -44,6 +47,8 @@ use chrono::{DateTime, Utc};
 use crate::model::PlanRequest;
 
 pub use dialect::{Arg, Row, Tx};
+pub use fleet_kind::{fleet_engine, FleetKind, FleetSolveFn};
+pub use fleets::{FleetPlanRecord, NewFleetPlan};
 pub use kind::{Claimed, JobKind, Outcome, Payload, StepFuture};
 pub use plan_kind::{engine, PlanKind, SolveFn};
 pub use records::{
@@ -186,7 +191,9 @@ impl Store {
 
     /// Plans, solved by the engine.
     fn default_kinds() -> kind::Kinds {
-        kind::Kinds::default().with(Arc::new(PlanKind::engine()))
+        kind::Kinds::default()
+            .with(Arc::new(PlanKind::engine()))
+            .with(Arc::new(FleetKind::engine()))
     }
 
     /// This store serving `kind` too, in place of any kind of the same name (plans
@@ -198,10 +205,15 @@ impl Store {
 
     /// The plan kind this store serves.
     fn plan_kind(&self) -> Result<Arc<dyn JobKind>> {
+        self.kind(PlanKind::NAME)
+    }
+
+    /// The kind called `name`.
+    fn kind(&self, name: &str) -> Result<Arc<dyn JobKind>> {
         self.kinds
-            .get(PlanKind::NAME)
+            .get(name)
             .cloned()
-            .ok_or_else(|| StoreError::Corrupt("no plan kind".into()))
+            .ok_or_else(|| StoreError::Corrupt(format!("no {name} kind")))
     }
 
     /// The backend's name, for logs: `sqlite` or `postgres`.
@@ -391,7 +403,48 @@ impl Store {
 
     /// Forgets the Idempotency-Keys of plans created before `before`; returns how many.
     pub async fn forget_keys(&self, before: DateTime<Utc>) -> Result<u64> {
-        plans::forget_keys(&self.db, before).await
+        let plans = plans::forget_keys(&self.db, "plans", before).await?;
+        Ok(plans + plans::forget_keys(&self.db, fleets::TABLE, before).await?)
+    }
+
+    /// Stores a fleet plan with its queued job (as [`Store::enqueue`] a plan).
+    pub async fn enqueue_fleet(
+        &self,
+        plan: NewFleetPlan,
+        capacity: u64,
+    ) -> Result<Enqueued<FleetPlanRecord>> {
+        fleets::enqueue(&self.db, &*self.kind(FleetKind::NAME)?, plan, capacity).await
+    }
+
+    /// The fleet plan with this id.
+    pub async fn get_fleet(&self, id: &str) -> Result<Option<FleetPlanRecord>> {
+        fleets::get(&self.db, id).await
+    }
+
+    /// A page of fleet plans, newest first.
+    pub async fn list_fleets(&self, query: &ListQuery) -> Result<Page> {
+        fleets::list(&self.db, query).await
+    }
+
+    /// Cancels a queued or running fleet plan (as [`Store::cancel`] a plan).
+    pub async fn cancel_fleet(&self, id: &str) -> Result<Cancel<FleetPlanRecord>> {
+        let found = queue::cancel(&self.db, &*self.kind(FleetKind::NAME)?, id).await?;
+        if found == queue::Cancelled::NotFound {
+            return Ok(Cancel::NotFound);
+        }
+        let record = fleets::get(&self.db, id)
+            .await?
+            .ok_or_else(|| StoreError::Corrupt(format!("fleet plan {id} vanished")))?;
+        Ok(if found == queue::Cancelled::Now {
+            Cancel::Cancelled(record)
+        } else {
+            Cancel::AlreadyFinished(record)
+        })
+    }
+
+    /// Deletes a fleet plan with its job and event; false when there was none.
+    pub async fn delete_fleet(&self, id: &str) -> Result<bool> {
+        plans::delete_in(&self.db, FleetKind::NAME, fleets::TABLE, id).await
     }
 
     /// Returns the space deleted rows took to the file system, where the backend can.

@@ -94,7 +94,7 @@ impl JobKind for PlanKind {
     }
 
     fn requeued<'a>(&'a self, tx: &'a mut Tx, subject_id: &'a str) -> StepFuture<'a> {
-        Box::pin(plans::requeued(tx, subject_id))
+        Box::pin(plans::requeued(tx, "plans", subject_id))
     }
 
     fn succeeded<'a>(
@@ -119,7 +119,7 @@ impl JobKind for PlanKind {
         err: &'a SolveError,
         now: DateTime<Utc>,
     ) -> StepFuture<'a> {
-        Box::pin(plans::failed(tx, self, subject_id, err, now))
+        Box::pin(plans::failed(tx, self, "plans", subject_id, err, now))
     }
 
     fn cancelled<'a>(
@@ -128,7 +128,7 @@ impl JobKind for PlanKind {
         subject_id: &'a str,
         now: DateTime<Utc>,
     ) -> StepFuture<'a> {
-        Box::pin(plans::cancelled(tx, self, subject_id, now))
+        Box::pin(plans::cancelled(tx, self, "plans", subject_id, now))
     }
 
     fn swept<'a>(
@@ -137,6 +137,6 @@ impl JobKind for PlanKind {
         before: DateTime<Utc>,
         batch: u32,
     ) -> StepFuture<'a, Vec<String>> {
-        Box::pin(plans::swept(tx, before, batch))
+        Box::pin(plans::swept(tx, PlanKind::NAME, "plans", before, batch))
     }
 }

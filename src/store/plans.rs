@@ -114,12 +114,18 @@ pub(super) async fn stored(tx: &mut Tx, id: &str, new: &StoredPlan) -> Result<bo
 
 /// The id and body hash of the plan an Idempotency-Key made, if any.
 async fn keyed(tx: &mut Tx, key: &str) -> Result<Option<(String, String)>> {
-    let seen = tx
-        .fetch_optional(
-            "SELECT id, body_sha256 FROM plans WHERE idempotency_key = ?",
-            args![key],
-        )
-        .await?;
+    keyed_in(tx, "plans", key).await
+}
+
+/// The id and body hash of the subject in `table` (`plans`, `fleet_plans`) an
+/// Idempotency-Key made, if any.
+pub(super) async fn keyed_in(
+    tx: &mut Tx,
+    table: &str,
+    key: &str,
+) -> Result<Option<(String, String)>> {
+    let sql = format!("SELECT id, body_sha256 FROM {table} WHERE idempotency_key = ?");
+    let seen = tx.fetch_optional(&sql, args![key]).await?;
     seen.map(|row| Ok((row.text("id")?, row.text("body_sha256")?)))
         .transpose()
 }
@@ -171,8 +177,9 @@ pub(super) async fn list_figures(db: &Db, query: &ListQuery) -> Result<Page<List
     rows::page(found, query.limit, rows::listed, |p| &p.summary.id)
 }
 
-/// Up to `limit + 1` rows of `select` (`rows::LIST_*`), newest first.
-async fn list_rows(db: &Db, select: &str, query: &ListQuery) -> Result<Vec<Row>> {
+/// Up to `limit + 1` rows of `select` (`rows::LIST_*`, or a fleet plans' select, its
+/// table as `p`), newest first.
+pub(super) async fn list_rows(db: &Db, select: &str, query: &ListQuery) -> Result<Vec<Row>> {
     let sql = format!(
         "{select} WHERE (CAST(?1 AS TEXT) IS NULL OR p.status = ?1) \
            AND (CAST(?2 AS TEXT) IS NULL OR p.id < ?2) ORDER BY p.id DESC LIMIT ?3"
@@ -187,13 +194,17 @@ async fn list_rows(db: &Db, select: &str, query: &ListQuery) -> Result<Vec<Row>>
 /// schedule and estimates. A worker still solving it loses its lease with the job row,
 /// so its fenced write finds nothing to update and the outcome is dropped.
 pub(super) async fn delete(db: &Db, id: &str) -> Result<bool> {
+    delete_in(db, PlanKind::NAME, "plans", id).await
+}
+
+/// [`delete`] of a subject of kind `kind` in `table`.
+pub(super) async fn delete_in(db: &Db, kind: &str, table: &str, id: &str) -> Result<bool> {
     let mut tx = db.begin_write().await?;
     // The job first (module docs of `queue.rs`).
-    queue::lock_jobs(&mut tx, PlanKind::NAME, &[id]).await?;
-    let deleted = tx
-        .execute("DELETE FROM plans WHERE id = ?", args![id])
-        .await?;
-    queue::remove(&mut tx, PlanKind::NAME, &[id]).await?;
+    queue::lock_jobs(&mut tx, kind, &[id]).await?;
+    let sql = format!("DELETE FROM {table} WHERE id = ?");
+    let deleted = tx.execute(&sql, args![id]).await?;
+    queue::remove(&mut tx, kind, &[id]).await?;
     if deleted > 0 {
         tx.notify(Channel::Finished, id).await?;
     }
@@ -206,13 +217,19 @@ pub(super) async fn delete(db: &Db, id: &str) -> Result<bool> {
 /// delivered; returns their ids (the store deletes their jobs and events). On
 /// PostgreSQL, SKIP LOCKED: replicas sweeping at once take different plans, and a plan
 /// a request is cancelling or deleting right now is left for the next sweep.
-pub(super) async fn swept(tx: &mut Tx, before: DateTime<Utc>, batch: u32) -> Result<Vec<String>> {
+pub(super) async fn swept(
+    tx: &mut Tx,
+    kind: &str,
+    table: &str,
+    before: DateTime<Utc>,
+    batch: u32,
+) -> Result<Vec<String>> {
     let sql = format!(
-        "DELETE FROM plans WHERE id IN ( \
-             SELECT p.id FROM plans p JOIN jobs j ON j.kind = 'plan' AND j.subject_id = p.id \
+        "DELETE FROM {table} WHERE id IN ( \
+             SELECT p.id FROM {table} p JOIN jobs j ON j.kind = '{kind}' AND j.subject_id = p.id \
              WHERE p.status IN ('succeeded', 'failed', 'cancelled') AND p.finished_at < ? \
                AND NOT EXISTS (SELECT 1 FROM deliveries d \
-                               WHERE d.kind = 'plan' AND d.subject_id = p.id \
+                               WHERE d.kind = '{kind}' AND d.subject_id = p.id \
                                  AND d.status = 'pending') \
              ORDER BY p.finished_at LIMIT ? {}) \
          RETURNING id",
@@ -223,13 +240,12 @@ pub(super) async fn swept(tx: &mut Tx, before: DateTime<Utc>, batch: u32) -> Res
 }
 
 /// Forgets the Idempotency-Keys of plans created before `before`; returns how many.
-pub(super) async fn forget_keys(db: &Db, before: DateTime<Utc>) -> Result<u64> {
-    db.execute(
-        "UPDATE plans SET idempotency_key = NULL \
-         WHERE idempotency_key IS NOT NULL AND created_at < ?",
-        args![before],
-    )
-    .await
+pub(super) async fn forget_keys(db: &Db, table: &str, before: DateTime<Utc>) -> Result<u64> {
+    let sql = format!(
+        "UPDATE {table} SET idempotency_key = NULL \
+         WHERE idempotency_key IS NOT NULL AND created_at < ?"
+    );
+    db.execute(&sql, args![before]).await
 }
 
 /// How many plans are in each status.
@@ -245,23 +261,29 @@ pub(super) async fn status_counts(db: &Db) -> Result<StatusCounts> {
 
 /// The plan of a job a worker just claimed is running; returns its request.
 pub(super) async fn claimed(tx: &mut Tx, id: &str, now: DateTime<Utc>) -> Result<PlanRequest> {
-    let row = tx
-        .fetch_one(
-            "UPDATE plans SET status = 'running', started_at = ? WHERE id = ? \
-             RETURNING request_json",
-            args![now, id],
-        )
-        .await?;
-    rows::parse_request(&row.text("request_json")?)
+    rows::parse_request(&claimed_in(tx, "plans", id, now).await?)
+}
+
+/// The subject in `table` of a job a worker just claimed is running; returns its
+/// request's JSON.
+pub(super) async fn claimed_in(
+    tx: &mut Tx,
+    table: &str,
+    id: &str,
+    now: DateTime<Utc>,
+) -> Result<String> {
+    let sql = format!(
+        "UPDATE {table} SET status = 'running', started_at = ? WHERE id = ? \
+         RETURNING request_json"
+    );
+    let row = tx.fetch_one(&sql, args![now, id]).await?;
+    row.text("request_json")
 }
 
 /// The plan of a job queued again (a retry, an expired lease) is queued.
-pub(super) async fn requeued(tx: &mut Tx, id: &str) -> Result<()> {
-    tx.execute(
-        "UPDATE plans SET status = 'queued' WHERE id = ? AND status = 'running'",
-        args![id],
-    )
-    .await?;
+pub(super) async fn requeued(tx: &mut Tx, table: &str, id: &str) -> Result<()> {
+    let sql = format!("UPDATE {table} SET status = 'queued' WHERE id = ? AND status = 'running'");
+    tx.execute(&sql, args![id]).await?;
     Ok(())
 }
 
@@ -282,7 +304,7 @@ pub(super) async fn succeeded(
     .await?;
     results::insert(tx, id, result).await?;
     let summary = rows::success_summary(result);
-    let url = notify_url(tx, id).await?;
+    let url = notify_url(tx, "plans", id).await?;
     outbox::write(tx, kind, id, url, PlanStatus::Succeeded, now, summary).await
 }
 
@@ -291,19 +313,20 @@ pub(super) async fn succeeded(
 pub(super) async fn failed(
     tx: &mut Tx,
     kind: &dyn JobKind,
+    table: &str,
     id: &str,
     err: &SolveError,
     now: DateTime<Utc>,
 ) -> Result<()> {
     let code = rows::name_of(&err.code)?;
-    tx.execute(
-        "UPDATE plans SET status = 'failed', finished_at = ?, error_code = ?, \
+    let sql = format!(
+        "UPDATE {table} SET status = 'failed', finished_at = ?, error_code = ?, \
                           error_detail = ? \
-         WHERE id = ? AND status IN ('queued', 'running')",
-        args![now, code.as_str(), &err.detail, id],
-    )
-    .await?;
-    let url = notify_url(tx, id).await?;
+         WHERE id = ? AND status IN ('queued', 'running')"
+    );
+    tx.execute(&sql, args![now, code.as_str(), &err.detail, id])
+        .await?;
+    let url = notify_url(tx, table, id).await?;
     outbox::write(
         tx,
         kind,
@@ -320,15 +343,13 @@ pub(super) async fn failed(
 pub(super) async fn cancelled(
     tx: &mut Tx,
     kind: &dyn JobKind,
+    table: &str,
     id: &str,
     now: DateTime<Utc>,
 ) -> Result<()> {
-    tx.execute(
-        "UPDATE plans SET status = 'cancelled', finished_at = ? WHERE id = ?",
-        args![now, id],
-    )
-    .await?;
-    let url = notify_url(tx, id).await?;
+    let sql = format!("UPDATE {table} SET status = 'cancelled', finished_at = ? WHERE id = ?");
+    tx.execute(&sql, args![now, id]).await?;
+    let url = notify_url(tx, table, id).await?;
     outbox::write(
         tx,
         kind,
@@ -341,11 +362,10 @@ pub(super) async fn cancelled(
     .await
 }
 
-/// The `notify` target of plan `id`, if its request has one.
-async fn notify_url(tx: &mut Tx, id: &str) -> Result<Option<String>> {
-    let row = tx
-        .fetch_optional("SELECT notify_url FROM plans WHERE id = ?", args![id])
-        .await?;
+/// The `notify` target of subject `id` in `table`, if its request has one.
+pub(super) async fn notify_url(tx: &mut Tx, table: &str, id: &str) -> Result<Option<String>> {
+    let sql = format!("SELECT notify_url FROM {table} WHERE id = ?");
+    let row = tx.fetch_optional(&sql, args![id]).await?;
     Ok(row
         .map(|row| row.opt_text("notify_url"))
         .transpose()?

@@ -217,11 +217,11 @@ pub struct ListedPlan {
 
 /// What [`Store::enqueue`](super::Store::enqueue) did.
 #[derive(Debug, Clone)]
-pub enum Enqueued {
+pub enum Enqueued<R = PlanRecord> {
     /// A new plan and its job were stored.
-    Created(PlanRecord),
+    Created(R),
     /// The Idempotency-Key was seen before with the same body: the plan it made.
-    Replayed(PlanRecord),
+    Replayed(R),
     /// The Idempotency-Key was seen before with another body; nothing was stored.
     KeyReused,
     /// The queue holds `capacity` plans already; nothing was stored.
@@ -230,11 +230,11 @@ pub enum Enqueued {
 
 /// What [`Store::cancel`](super::Store::cancel) did.
 #[derive(Debug, Clone)]
-pub enum Cancel {
+pub enum Cancel<R = PlanRecord> {
     /// The plan was queued or running and is now cancelled.
-    Cancelled(PlanRecord),
+    Cancelled(R),
     /// The plan had finished already and was left alone.
-    AlreadyFinished(PlanRecord),
+    AlreadyFinished(R),
     /// No plan has that id.
     NotFound,
 }

@@ -11,10 +11,18 @@ mod api;
 mod auth;
 mod crash;
 mod faults;
+/// The independent feasibility checker of fleet plans (the engine suite's).
+#[path = "../engine/fleet_check.rs"]
+mod fleet_check;
+mod fleets;
 mod kinds;
 mod limits;
 mod openapi;
 mod replicas;
+/// The seeded fleets of the benchmarks.
+#[allow(dead_code)]
+#[path = "../../benches/common/fleet.rs"]
+mod seeded_fleets;
 mod store;
 mod upgrade;
 mod webhooks;

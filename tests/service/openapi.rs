@@ -125,6 +125,57 @@ fn check_plan_example(
     example.result.unwrap()
 }
 
+/// The fleet plan example (`examples/fleet-plan-night-shift.json`) is what solving the
+/// fleet request example gives today. `UPDATE_EXAMPLES=1` rewrites it.
+#[test]
+fn the_fleet_plan_example_is_a_solve_of_its_request() {
+    use amr_planner::http::examples;
+    use amr_planner::http::fleet_plans::FleetPlan;
+    use amr_planner::model::fleet::{solve_fleet, FleetRequest};
+    use amr_planner::store::PlanStatus;
+    let request = amr_planner::model::validate::parse_body::<FleetRequest>(
+        examples::FLEET_REQUEST.as_bytes(),
+    )
+    .unwrap()
+    .normalized()
+    .unwrap();
+    let result = solve_fleet(&request);
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/fleet-plan-night-shift.json");
+    if std::env::var_os("UPDATE_EXAMPLES").is_some() {
+        let created: chrono::DateTime<chrono::Utc> = "2026-12-16T09:00:00.000412Z".parse().unwrap();
+        let started = created + chrono::Duration::microseconds(493);
+        let took_us = result.solver.total_ms * 1e3;
+        let plan = FleetPlan {
+            id: "0193e7a2-5c40-7d1e-9b6a-3f2c8e4d1b19".into(),
+            status: PlanStatus::Succeeded,
+            label: request.label.clone(),
+            created_at: created,
+            started_at: Some(started),
+            finished_at: Some(started + chrono::Duration::microseconds(took_us as i64)),
+            request: request.clone(),
+            result: Some(result.clone()),
+            error: None,
+            progress: None,
+            notify: None,
+        };
+        let mut text = serde_json::to_string_pretty(&plan).unwrap();
+        text.push('\n');
+        std::fs::write(&path, text).unwrap();
+    }
+    let example = examples::fleet_plan();
+    assert_eq!(example.status, PlanStatus::Succeeded);
+    assert_same(
+        &serde_json::to_value(&example.request).unwrap(),
+        &serde_json::to_value(&request).unwrap(),
+        "request",
+    );
+    assert_same(
+        &serde_json::to_value(example.result.as_ref().unwrap()).unwrap(),
+        &serde_json::to_value(&result).unwrap(),
+        "result",
+    );
+}
+
 /// The plan example of the OpenAPI document (`examples/plan-paper-5.json`) is what
 /// solving the request example gives today.
 #[test]
@@ -201,7 +252,7 @@ fn every_operation_has_an_example() {
             }
         }
     }
-    assert_eq!(operations, 9);
+    assert_eq!(operations, 14);
     let body = &doc["paths"]["/plans"]["post"]["requestBody"]["content"]["application/json"];
     let examples = body["examples"].as_object().unwrap();
     assert_eq!(examples.len(), 2);

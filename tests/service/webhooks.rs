@@ -336,7 +336,64 @@ async fn a_receiver_down_across_a_kill_and_a_restart_still_gets_every_event(back
     receiver.task.abort();
 }
 
+/// A fleet plan with `notify` sends `fleet_plan.succeeded`, signed, with its link and
+/// summary (docs/api.md "Fleet plans").
+async fn a_fleet_plan_sends_its_own_event(backend: Backend) {
+    let key = STANDARD.decode(KEY_B64).unwrap();
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let port = listener.local_addr().unwrap().port();
+    let receiver = Receiver::start(listener, 0).await;
+    let secrets = tempfile::tempdir().unwrap();
+    let secret_path = secret_file(secrets.path());
+    let server = TestServer::start(Options {
+        backend,
+        workers: 1,
+        configure: Box::new(move |c| {
+            c.webhook_allow_hosts = vec![format!("http://127.0.0.1:{port}")];
+            c.webhook_secret_file = Some(secret_path);
+        }),
+        ..Options::default()
+    })
+    .await;
+    let url = format!("http://127.0.0.1:{port}/hooks");
+    let body = with_notify(include_str!("../../examples/fleet-night-shift.json"), &url);
+    let r = reqwest::Client::new()
+        .post(server.http.url("/fleet-plans"))
+        .header("content-type", "application/json")
+        .body(body)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 202);
+    let id = r.json::<Value>().await.unwrap()["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let got = receiver.wait_for(1).await;
+    assert!(got[0].verifies(&key));
+    let event = got[0].event();
+    assert_eq!(event["type"], "fleet_plan.succeeded");
+    assert_eq!(event["fleet_plan_id"], id.as_str());
+    assert_eq!(event["links"]["fleet_plan"], format!("/fleet-plans/{id}"));
+    let plan: Value = server
+        .http
+        .get(&format!("/fleet-plans/{id}"))
+        .await
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(
+        event["summary"]["objective_ah"],
+        plan["result"]["objective"]["total_ah"]
+    );
+    assert_eq!(event["summary"]["savings"], plan["result"]["savings"]);
+    server.stop().await;
+    receiver.task.abort();
+}
+
 on_both_backends! {
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    a_fleet_plan_sends_its_own_event,
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     events_are_signed_and_a_failed_attempt_is_retried_with_the_same_id,
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

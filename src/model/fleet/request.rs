@@ -17,16 +17,21 @@ pub struct FleetRequest {
     #[serde(default)]
     #[schema(max_length = 200)]
     pub label: Option<String>,
-    /// H: the plan covers [0, H] seconds; every release is before it. Required.
-    #[schema(exclusive_minimum = 0.0)]
+    /// H: the plan covers [0, H] seconds, at most 10 000 000; every release is before
+    /// it. Required.
+    #[schema(exclusive_minimum = 0.0, maximum = 10000000.0)]
     pub horizon_s: f64,
     /// The robots, 1 to 1 000 of them. Required.
+    #[schema(min_items = 1, max_items = 1000)]
     #[serde(deserialize_with = "map_only::objects")]
     pub robots: Vec<FleetRobot>,
-    /// The chargers at the depot, at least one. Required.
+    /// The chargers at the depot, 1 to 1 000 of them. Required.
+    #[schema(min_items = 1, max_items = 1000)]
     #[serde(deserialize_with = "map_only::objects")]
     pub chargers: Vec<Charger>,
-    /// The task groups, in any order. Required.
+    /// The task groups, in any order, 1 to 10 000 of them (and groups × robots at most
+    /// 100 000). Required.
+    #[schema(min_items = 1, max_items = 10000)]
     #[serde(deserialize_with = "map_only::objects")]
     pub task_groups: Vec<FleetGroup>,
     /// Objective settings.
@@ -97,8 +102,9 @@ pub struct FleetGroup {
     /// r_g: the earliest start, in s from the plan's start, in [0, horizon_s). Required.
     #[schema(minimum = 0.0)]
     pub release_s: f64,
-    /// The robots allowed to serve it, by id. Default: every robot.
+    /// The robots allowed to serve it, by id, at least one. Default: every robot.
     #[serde(default)]
+    #[schema(min_items = 1)]
     pub robots: Option<Vec<String>>,
 }
 
@@ -108,6 +114,7 @@ pub struct FleetGroup {
 #[schema(default)]
 pub struct FleetObjective {
     /// Form of the calendar-aging term, as for plans. Default `whole_horizon`.
+    #[schema(schema_with = crate::model::types::calendar_aging_schema)]
     pub calendar_aging: CalendarForm,
     /// λ: Ah of capacity fade one hour of task delay (or of a robot's overrun past the
     /// horizon) is worth. Default 0.1.

@@ -42,7 +42,9 @@ impl<'a> Fleet<'a> {
         for (j, rate) in ctx.charger_rate.iter().enumerate() {
             let Some(c) = *rate else { continue };
             let start = ready.max(self.charger_end[j]);
-            if start < best.1 {
+            // The first usable charger stands even at an infinite start (times beyond
+            // f64, which the result then reports as a failure).
+            if start < best.1 || best.0 == usize::MAX {
                 best = (j, start, start + 3600.0 * (to - soc) / c);
             }
         }

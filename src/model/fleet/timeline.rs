@@ -147,6 +147,16 @@ fn charges_at(ctx: &RobotCtx, j: usize, c: f64) -> bool {
     ctx.charger_rate[j].is_some_and(|m| c <= m)
 }
 
+/// The (charger, time) of the soonest time, the first listed of equals; the first
+/// charger even when every time is infinite. Every robot has a usable charger
+/// (validation), and a charge's C-rate is one of them.
+fn soonest(mut chargers: impl Iterator<Item = (usize, f64)>) -> (usize, f64) {
+    let first = chargers
+        .next()
+        .unwrap_or_else(|| unreachable!("a charge's C-rate has a charger"));
+    chargers.fold(first, |best, x| if x.1 < best.1 { x } else { best })
+}
+
 /// Picks the charger and start of one charge.
 fn place(
     chargers: &Chargers,
@@ -161,16 +171,7 @@ fn place(
     match booking {
         Booking::Private { fastest } => (fastest, planned.max(ready)),
         Booking::Append => {
-            let (j, end) = usable.map(|j| (j, chargers.last_end(j))).fold(
-                (usize::MAX, f64::INFINITY),
-                |best, x| {
-                    if x.1 < best.1 {
-                        x
-                    } else {
-                        best
-                    }
-                },
-            );
+            let (j, end) = soonest(usable.map(|j| (j, chargers.last_end(j))));
             (j, planned.max(ready).max(end))
         }
         Booking::FitLatest => {
@@ -183,18 +184,7 @@ fn place(
                     }
                 }
             }
-            best.unwrap_or_else(|| {
-                usable.map(|j| (j, chargers.earliest_fit(j, hi, d))).fold(
-                    (usize::MAX, f64::INFINITY),
-                    |best, x| {
-                        if x.1 < best.1 {
-                            x
-                        } else {
-                            best
-                        }
-                    },
-                )
-            })
+            best.unwrap_or_else(|| soonest(usable.map(|j| (j, chargers.earliest_fit(j, hi, d)))))
         }
     }
 }

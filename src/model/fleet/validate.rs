@@ -13,6 +13,9 @@ pub const MAX_ROBOTS: usize = 1_000;
 pub const MAX_CHARGERS: usize = 1_000;
 /// Most task groups in one fleet request.
 pub const MAX_FLEET_GROUPS: usize = 10_000;
+/// Longest horizon, in s: 10 000 000 s, about 116 days (a fleet plan is for a shift
+/// or a few days; longer ones only reach numbers too large to hold).
+pub const MAX_HORIZON_S: f64 = 1e7;
 /// Most task groups × robots: the engine keeps a few numbers per (group, robot) pair
 /// and its searches scan them; 100 000 pairs (N = 2 000 on K = 50, say) bound a
 /// worker's memory to a few MB for them (docs/fleet.md, "Limits").
@@ -72,6 +75,12 @@ impl FleetRequest {
             }
         }
         c.positive("horizon_s", self.horizon_s);
+        if self.horizon_s > MAX_HORIZON_S {
+            c.errors.push(FieldError::new(
+                "horizon_s",
+                format!("must be at most {MAX_HORIZON_S} s, got {}", self.horizon_s),
+            ));
+        }
         let o = &self.objective;
         c.non_negative("objective.delay_weight_ah_per_h", o.delay_weight_ah_per_h);
         c.non_negative("objective.balance_weight", o.balance_weight);

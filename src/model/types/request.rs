@@ -207,7 +207,7 @@ pub struct ObjectiveSettings {
 /// The schema of `objective.calendar_aging`: the enum inline, with its default. Left to
 /// itself, utoipa wraps a `$ref` that has a default in a `oneOf` of one schema, which
 /// linters reject.
-fn calendar_aging_schema() -> utoipa::openapi::Object {
+pub(crate) fn calendar_aging_schema() -> utoipa::openapi::Object {
     use utoipa::openapi::{RefOr, Schema};
     use utoipa::PartialSchema;
     let RefOr::T(Schema::Object(mut schema)) = CalendarForm::schema() else {
