@@ -60,6 +60,7 @@
 
 pub mod cli;
 pub mod config;
+pub mod gantt;
 pub mod http;
 pub mod model;
 pub mod retention;

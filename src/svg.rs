@@ -102,14 +102,14 @@ pub fn stagger(
 }
 
 /// A C-rate as a label: `0.5 C`, `1.25 C`.
-fn c_rate_label(c: f64) -> String {
+pub(crate) fn c_rate_label(c: f64) -> String {
     let text = format!("{c:.2}");
     let text = text.trim_end_matches('0').trim_end_matches('.');
     format!("{text} C")
 }
 
 /// `text` cut to `max` characters with an ellipsis.
-fn truncate(text: &str, max: usize) -> String {
+pub(crate) fn truncate(text: &str, max: usize) -> String {
     if text.chars().count() <= max {
         return text.to_string();
     }
@@ -119,7 +119,7 @@ fn truncate(text: &str, max: usize) -> String {
 }
 
 /// Escapes text for SVG/XML content and attribute values.
-fn xml_escape(text: &str) -> String {
+pub(crate) fn xml_escape(text: &str) -> String {
     let mut out = String::with_capacity(text.len());
     for c in text.chars() {
         match c {

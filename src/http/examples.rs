@@ -348,4 +348,14 @@ fn fleet_examples(openapi: &mut OpenApi) {
         "200",
         json(&cancelled),
     );
+    let result = plan
+        .result
+        .as_ref()
+        .expect("the example fleet plan succeeded");
+    let title = plan.label.as_deref().unwrap_or(&plan.id);
+    response(
+        operation(openapi, "/fleet-plans/{id}/gantt.svg", |i| &mut i.get),
+        "200",
+        Value::from(crate::gantt::gantt(&plan.request, result, title)),
+    );
 }

@@ -1,6 +1,7 @@
 //! The `/fleet-plans` resource (docs/api.md "Fleet plans", docs/fleet.md): create
 //! (queue), read (or wait for), list, cancel and delete, with the life of `/plans` (the
-//! same queue, workers, Idempotency-Key, retention, `Prefer: wait` and webhooks).
+//! same queue, workers, Idempotency-Key, retention, `Prefer: wait` and webhooks), and
+//! the Gantt chart.
 
 use std::sync::Arc;
 
@@ -35,7 +36,8 @@ pub fn router(api_keys: Option<Arc<ApiKeys>>) -> OpenApiRouter<AppState> {
     let router = OpenApiRouter::new()
         .routes(routes!(create_fleet_plan, list_fleet_plans))
         .routes(routes!(get_fleet_plan, delete_fleet_plan))
-        .routes(routes!(cancel_fleet_plan));
+        .routes(routes!(cancel_fleet_plan))
+        .routes(routes!(gantt_chart));
     match api_keys {
         Some(keys) => router.route_layer(axum::middleware::from_fn_with_state(
             keys,
@@ -348,4 +350,55 @@ async fn delete_fleet_plan(
     ended(&state, id);
     metrics::counter!("amr_planner_fleet_plans_deleted_total").increment(1);
     Ok(StatusCode::NO_CONTENT)
+}
+
+/// The fleet plan as a Gantt chart, as SVG.
+///
+/// A row per robot (drives with their group, charges with their C-rate, idle time, the
+/// SOC as a line, each release as a tick and each delay as a red bar) and a row per
+/// charger (its sessions, with the robot), against time in hours; titled with the
+/// label (or the id).
+#[utoipa::path(
+    get,
+    path = "/fleet-plans/{id}/gantt.svg",
+    tag = "fleet plans",
+    params(("id" = String, Path, description = "Fleet plan id")),
+    responses(
+        (status = 200, description = "The chart", body = String, content_type = "image/svg+xml",
+         headers(
+             ("Content-Security-Policy" = String,
+              description = "`default-src 'none'; style-src 'unsafe-inline'`: nothing in the drawing runs or loads"),
+             ("X-Content-Type-Options" = String, description = "`nosniff`"),
+         )),
+        (status = 404, description = "No such fleet plan", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "The fleet plan has no result (yet)", body = Problem,
+         content_type = "application/problem+json"),
+        (status = 503, description = "The database is unavailable", body = Problem,
+         content_type = "application/problem+json",
+         headers(("Retry-After" = u64, description = "Seconds to wait"))),
+    )
+)]
+async fn gantt_chart(State(state): State<AppState>, Path(id): Path<String>) -> Result<Response> {
+    let record = find(&state, &id).await?;
+    let Some(result) = &record.result else {
+        return Err(ApiError::Conflict(format!(
+            "fleet plan {id} is {}: only a succeeded fleet plan has a chart",
+            record.summary.status.as_str()
+        )));
+    };
+    let title = record
+        .summary
+        .label
+        .as_deref()
+        .unwrap_or(&record.summary.id);
+    let svg = crate::gantt::gantt(&record.request, result, title);
+    Ok((
+        [
+            (header::CONTENT_TYPE, "image/svg+xml"),
+            (header::CONTENT_SECURITY_POLICY, super::plans::SVG_CSP),
+            (header::X_CONTENT_TYPE_OPTIONS, "nosniff"),
+        ],
+        svg,
+    )
+        .into_response())
 }

@@ -59,6 +59,21 @@ async fn a_fleet_plan_is_queued_solved_and_read_back(backend: Backend) {
     assert_eq!(done["result"]["objective"], engine["objective"]);
     assert_eq!(done["result"]["robots"], engine["robots"]);
 
+    // Its Gantt chart: a row per robot and per charger, nothing that runs.
+    let r = server.http.get(&format!("/fleet-plans/{id}/gantt.svg")).await;
+    assert_eq!(r.status(), 200);
+    assert_eq!(r.headers()["content-type"], "image/svg+xml");
+    assert!(r.headers()["content-security-policy"]
+        .to_str()
+        .unwrap()
+        .starts_with("default-src 'none'"));
+    let svg = r.text().await.unwrap();
+    assert!(svg.starts_with("<svg") && !svg.contains("<script"));
+    for robot in ["amr-01", "amr-02", "amr-03", "amr-04", "dock-1", "dock-2"] {
+        assert!(svg.contains(&format!(">{robot}</text>")), "{robot}");
+    }
+    assert_problem(server.http.get("/fleet-plans/nope/gantt.svg").await, 404).await;
+
     // A plan and a fleet plan never share an id, nor a list.
     assert_eq!(server.http.get(&format!("/plans/{id}")).await.status(), 404);
     let plan_id = server.http.accept(crate::common::PAPER_5).await;
@@ -136,6 +151,7 @@ async fn a_running_fleet_plan_is_cancelled_then_deleted(backend: Backend) {
     assert_eq!(cancelled["status"], "cancelled");
     let r = server.http.post_empty(&format!("{path}/cancel")).await;
     assert_problem(r, 409).await;
+    assert_problem(server.http.get(&format!("{path}/gantt.svg")).await, 409).await;
     assert_eq!(server.http.delete(&path).await.status(), 204);
     assert_problem(server.http.get(&path).await, 404).await;
     assert_problem(server.http.delete(&path).await, 404).await;
