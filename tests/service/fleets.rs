@@ -60,7 +60,10 @@ async fn a_fleet_plan_is_queued_solved_and_read_back(backend: Backend) {
     assert_eq!(done["result"]["robots"], engine["robots"]);
 
     // Its Gantt chart: a row per robot and per charger, nothing that runs.
-    let r = server.http.get(&format!("/fleet-plans/{id}/gantt.svg")).await;
+    let r = server
+        .http
+        .get(&format!("/fleet-plans/{id}/gantt.svg"))
+        .await;
     assert_eq!(r.status(), 200);
     assert_eq!(r.headers()["content-type"], "image/svg+xml");
     assert!(r.headers()["content-security-policy"]

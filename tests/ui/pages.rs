@@ -391,3 +391,80 @@ async fn a_failed_plan_says_why_and_a_cancelled_one_says_so() {
     assert!(list.contains("No succeeded plans yet."));
     server.stop().await;
 }
+
+/// The fleet plan page (docs/ui.md): the Gantt chart inline, the comparisons and the
+/// robots in tables, the label escaped; the list page links it; an unknown id is a 404
+/// page.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_fleet_plan_page_shows_its_gantt_chart_comparisons_and_robots() {
+    let server = TestServer::start(Options::default()).await;
+    let mut request: Value =
+        serde_json::from_str(include_str!("../../examples/fleet-night-shift.json")).unwrap();
+    request["label"] = json!(HOSTILE_LABEL);
+    let r = reqwest::Client::new()
+        .post(server.url("/fleet-plans"))
+        .header("content-type", "application/json")
+        .body(request.to_string())
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 202);
+    let id = r.json::<Value>().await.unwrap()["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let done: Value = reqwest::Client::new()
+        .get(server.url(&format!("/fleet-plans/{id}")))
+        .header("prefer", "wait=20")
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(done["status"], "succeeded");
+
+    let page = html(server.get(&format!("/ui/fleet-plans/{id}")).await, 200).await;
+    assert!(
+        !page.contains("<script>document.title"),
+        "the label is escaped"
+    );
+    assert!(page.contains("&lt;script&gt;"));
+    assert!(page.contains("<figure class=\"chart\" id=\"gantt\">"));
+    assert_eq!(
+        page.matches("class=\"soc\"").count(),
+        4,
+        "a SOC line per robot"
+    );
+    let comparisons = page.split("id=\"comparisons\"").nth(1).unwrap();
+    let comparisons = comparisons.split("</table>").next().unwrap();
+    for name in ["plan", "dispatcher", "charger_unaware", "threshold"] {
+        assert!(
+            comparisons.contains(&format!("<code>{name}</code>")),
+            "{name}"
+        );
+    }
+    let saving = done["result"]["savings"]["dispatcher"]["objective_pct"]
+        .as_f64()
+        .unwrap();
+    assert!(
+        comparisons.contains(&format!("{saving:.1} %")),
+        "{comparisons}"
+    );
+    let robots = page.split("id=\"robots\"").nth(1).unwrap();
+    assert_eq!(
+        robots
+            .split("</table>")
+            .next()
+            .unwrap()
+            .matches("<tr>")
+            .count(),
+        5
+    );
+
+    let list = html(server.get("/ui/plans").await, 200).await;
+    assert!(list.contains(&format!("href=\"/ui/fleet-plans/{id}\"")));
+    let missing = html(server.get("/ui/fleet-plans/nope").await, 404).await;
+    assert!(missing.contains("no fleet plan"), "{missing}");
+    server.stop().await;
+}

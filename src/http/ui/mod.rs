@@ -17,6 +17,7 @@
 //! The pages are not in the OpenAPI document: it describes the machine interface,
 //! and these are its view for people (docs/api.md, "Pages for people").
 
+mod fleet_view;
 mod result_view;
 pub mod view;
 
@@ -64,6 +65,7 @@ pub fn router(api_keys: Option<Arc<ApiKeys>>) -> Router<AppState> {
         .route("/ui/plans", get(list).post(create))
         .route("/ui/plans/new", get(new_form))
         .route("/ui/plans/{id}", get(show))
+        .route("/ui/fleet-plans/{id}", get(show_fleet))
         .route("/ui/style.css", get(stylesheet))
         .route("/ui/{*rest}", get(no_such_page));
     let router = match api_keys {
@@ -283,7 +285,35 @@ async fn list(
         }
         href
     });
-    page(StatusCode::OK, &ListPage::new(rows, status, next, paged))
+    let mut list = ListPage::new(rows, status, next, paged);
+    if !paged {
+        let query = ListQuery {
+            status,
+            limit: LIST_PAGE,
+            before_id: None,
+        };
+        match state.store.list_fleets(&query).await {
+            Ok(p) => list.fleets = p.plans.iter().map(fleet_view::FleetListRow::new).collect(),
+            Err(e) => return api_error_page(e.into()),
+        }
+    }
+    page(StatusCode::OK, &list)
+}
+
+/// `GET /ui/fleet-plans/{id}`: the fleet plan page.
+async fn show_fleet(State(state): State<AppState>, Path(id): Path<String>) -> Response {
+    let record = match state.store.get_fleet(&id).await {
+        Ok(Some(record)) => record,
+        Ok(None) => {
+            return error_page(
+                StatusCode::NOT_FOUND,
+                "There is no fleet plan with this id. It may have been deleted, or swept after its retention time.",
+            )
+        }
+        Err(e) => return api_error_page(e.into()),
+    };
+    let plan = crate::http::fleet_plans::FleetPlan::from(record);
+    page(StatusCode::OK, &fleet_view::FleetPage::new(&plan))
 }
 
 /// `GET /ui/plans/{id}`: the plan page.

@@ -70,7 +70,7 @@ pub(super) fn words(value: impl serde::Serialize) -> String {
 }
 
 /// An RFC 3339 time as a person reads it, in UTC.
-fn time(t: Option<chrono::DateTime<chrono::Utc>>) -> String {
+pub(super) fn time(t: Option<chrono::DateTime<chrono::Utc>>) -> String {
     t.map_or_else(
         || "—".into(),
         |t| t.format("%Y-%m-%d %H:%M:%S UTC").to_string(),
@@ -106,7 +106,7 @@ pub struct Status {
 }
 
 impl Status {
-    fn of(status: PlanStatus) -> Status {
+    pub(super) fn of(status: PlanStatus) -> Status {
         let class = match status {
             PlanStatus::Queued => "badge queued",
             PlanStatus::Running => "badge running",
@@ -198,6 +198,8 @@ pub struct ListPage {
     pub next: Option<String>,
     /// True past the first page (a link back to it is shown).
     pub paged: bool,
+    /// The newest fleet plans (first page only), with the same filter.
+    pub fleets: Vec<super::fleet_view::FleetListRow>,
 }
 
 impl ListPage {
@@ -224,6 +226,7 @@ impl ListPage {
             filtered: status.map(PlanStatus::as_str),
             next,
             paged,
+            fleets: Vec::new(),
         }
     }
 }
