@@ -15,11 +15,11 @@ use utoipa::ToSchema;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
-use super::auth::{self, ApiKeys};
+use super::auth::ApiKeys;
 use super::error::{ApiError, Problem, Result};
 use super::extract::{FleetBody, QueryParams};
 use super::plans::{
-    decode_cursor, encode_cursor, ended, idempotency_key, ListParams, DEFAULT_PAGE, MAX_PAGE,
+    behind_keys, ended, idempotency_key, list_query, next_page, ListParams,
     QUEUE_FULL_RETRY_AFTER_S,
 };
 use super::wait::{read_waiting, wait_for, waited};
@@ -27,8 +27,7 @@ use super::AppState;
 use crate::model::fleet::{FleetRequest, FleetResult};
 use crate::model::{FieldError, Progress};
 use crate::store::{
-    Cancel, Enqueued, FleetPlanRecord, ListQuery, NewFleetPlan, NotifyState, PlanStatus,
-    PlanSummary,
+    Cancel, Enqueued, FleetPlanRecord, NewFleetPlan, NotifyState, PlanStatus, PlanSummary,
 };
 
 /// The routes of this resource, behind the API-key check when `api_keys` is set.
@@ -38,13 +37,7 @@ pub fn router(api_keys: Option<Arc<ApiKeys>>) -> OpenApiRouter<AppState> {
         .routes(routes!(get_fleet_plan, delete_fleet_plan))
         .routes(routes!(cancel_fleet_plan))
         .routes(routes!(gantt_chart));
-    match api_keys {
-        Some(keys) => router.route_layer(axum::middleware::from_fn_with_state(
-            keys,
-            auth::require_api_key,
-        )),
-        None => router,
-    }
+    behind_keys(router, api_keys)
 }
 
 /// A fleet plan: its request, where it is, and its result or error.
@@ -201,33 +194,8 @@ async fn list_fleet_plans(
     State(state): State<AppState>,
     QueryParams(params): QueryParams<ListParams>,
 ) -> Result<Response> {
-    let limit = params.limit.unwrap_or(DEFAULT_PAGE);
-    if !(1..=MAX_PAGE).contains(&limit) {
-        return Err(ApiError::Validation(vec![FieldError {
-            field: "limit".into(),
-            message: format!("must be in [1, {MAX_PAGE}], got {limit}"),
-        }]));
-    }
-    let before_id = params.cursor.as_deref().map(decode_cursor).transpose()?;
-    let query = ListQuery {
-        status: params.status,
-        limit,
-        before_id,
-    };
-    let page = state.store.list_fleets(&query).await?;
-    let next_cursor = page.next_before_id.as_deref().map(encode_cursor);
-    let mut headers = HeaderMap::new();
-    if let Some(cursor) = &next_cursor {
-        let mut link = format!("</fleet-plans?limit={limit}&cursor={cursor}");
-        if let Some(status) = params.status {
-            link.push_str("&status=");
-            link.push_str(status.as_str());
-        }
-        link.push_str(">; rel=\"next\"");
-        if let Ok(value) = HeaderValue::try_from(link) {
-            headers.insert(header::LINK, value);
-        }
-    }
+    let page = state.store.list_fleets(&list_query(&params)?).await?;
+    let (headers, next_cursor) = next_page("/fleet-plans", &params, &page);
     let list = FleetPlanList {
         fleet_plans: page.plans,
         next_cursor,

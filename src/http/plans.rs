@@ -46,6 +46,14 @@ pub fn router(api_keys: Option<Arc<ApiKeys>>) -> OpenApiRouter<AppState> {
         .routes(routes!(get_plan, delete_plan))
         .routes(routes!(cancel_plan))
         .routes(routes!(soc_chart));
+    behind_keys(router, api_keys)
+}
+
+/// `router` behind the API-key check when `api_keys` is set.
+pub(super) fn behind_keys(
+    router: OpenApiRouter<AppState>,
+    api_keys: Option<Arc<ApiKeys>>,
+) -> OpenApiRouter<AppState> {
     match api_keys {
         Some(keys) => router.route_layer(axum::middleware::from_fn_with_state(
             keys,
@@ -279,6 +287,22 @@ async fn list_plans(
     State(state): State<AppState>,
     QueryParams(params): QueryParams<ListParams>,
 ) -> Result<Response> {
+    let query = list_query(&params)?;
+    let page = state.store.list(&query).await?;
+    let (headers, next_cursor) = next_page("/plans", &params, &page);
+    Ok((
+        headers,
+        Json(PlanList {
+            plans: page.plans,
+            next_cursor,
+        }),
+    )
+        .into_response())
+}
+
+/// The store query of a list request: 422 for a `limit` out of range, 400 for a
+/// malformed cursor.
+pub(super) fn list_query(params: &ListParams) -> Result<ListQuery> {
     let limit = params.limit.unwrap_or(DEFAULT_PAGE);
     if !(1..=MAX_PAGE).contains(&limit) {
         return Err(ApiError::Validation(vec![FieldError {
@@ -286,19 +310,24 @@ async fn list_plans(
             message: format!("must be in [1, {MAX_PAGE}], got {limit}"),
         }]));
     }
-    let before_id = params.cursor.as_deref().map(decode_cursor).transpose()?;
-    let page = state
-        .store
-        .list(&ListQuery {
-            status: params.status,
-            limit,
-            before_id,
-        })
-        .await?;
+    Ok(ListQuery {
+        status: params.status,
+        limit,
+        before_id: params.cursor.as_deref().map(decode_cursor).transpose()?,
+    })
+}
+
+/// The `Link: rel="next"` header of a page of the list at `root`, and its cursor.
+pub(super) fn next_page(
+    root: &str,
+    params: &ListParams,
+    page: &crate::store::Page,
+) -> (HeaderMap, Option<String>) {
+    let limit = params.limit.unwrap_or(DEFAULT_PAGE);
     let next_cursor = page.next_before_id.as_deref().map(encode_cursor);
     let mut headers = HeaderMap::new();
     if let Some(cursor) = &next_cursor {
-        let mut link = format!("</plans?limit={limit}&cursor={cursor}");
+        let mut link = format!("<{root}?limit={limit}&cursor={cursor}");
         if let Some(status) = params.status {
             link.push_str("&status=");
             link.push_str(status.as_str());
@@ -308,14 +337,7 @@ async fn list_plans(
             headers.insert(header::LINK, value);
         }
     }
-    Ok((
-        headers,
-        Json(PlanList {
-            plans: page.plans,
-            next_cursor,
-        }),
-    )
-        .into_response())
+    (headers, next_cursor)
 }
 
 /// Cursors are opaque to clients: the last id of the page, base64url-encoded.

@@ -615,3 +615,77 @@ async fn a_person_reads_plans_and_requests_one_in_chromium() {
     browser.close().await;
     server.stop().await;
 }
+
+/// A person opens a fleet plan from the list in Chromium: the Gantt chart is drawn with
+/// a row per robot and per charger inside the page's width, and the comparisons table
+/// reads as the API's savings.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_person_reads_a_fleet_plan_in_chromium() {
+    let server = TestServer::start(Options::default()).await;
+    let base = server.base.clone();
+    let r = reqwest::Client::new()
+        .post(format!("{base}/fleet-plans"))
+        .header("content-type", "application/json")
+        .body(include_str!("../../examples/fleet-night-shift.json"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 202);
+    let id = r.json::<Value>().await.unwrap()["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let done: Value = reqwest::Client::new()
+        .get(format!("{base}/fleet-plans/{id}"))
+        .header("prefer", "wait=20")
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(done["status"], "succeeded");
+    let browser = Browser::start().await;
+    browser.goto(&format!("{base}/ui/plans")).await;
+    let fleets = browser.texts("table#fleets tbody th a").await;
+    assert_eq!(fleets.len(), 1, "{fleets:?}");
+    browser
+        .client()
+        .find(Locator::Css("table#fleets tbody th a"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    browser
+        .wait_path(|p| p == format!("/ui/fleet-plans/{id}"))
+        .await;
+    assert_eq!(browser.text("#status").await, "succeeded");
+    // Every row label of the chart, robots then chargers, as the browser lays them out.
+    let rows = browser
+        .js(
+            "return [...document.querySelectorAll('#gantt svg text[text-anchor=end]')]\
+             .filter(t => t.textContent !== 'time (h)').map(t => t.textContent);",
+        )
+        .await;
+    assert_eq!(
+        rows,
+        json!(["amr-01", "amr-02", "amr-03", "amr-04", "dock-1", "dock-2"])
+    );
+    let fits = browser
+        .js("const svg = document.querySelector('#gantt svg');\
+             const box = svg.getBoundingClientRect();\
+             return box.width > 600 && box.right <= document.documentElement.clientWidth + 1;")
+        .await;
+    assert_eq!(fits, json!(true), "the chart is drawn within the page");
+    let cells = browser
+        .texts("#comparisons tbody tr td.num:last-child")
+        .await;
+    let saving = done["result"]["savings"]["threshold"]["objective_pct"]
+        .as_f64()
+        .unwrap();
+    assert_eq!(cells.last().unwrap(), &format!("{saving:.1} %"));
+    browser.screenshot("fleet-plan").await;
+    browser.close().await;
+    server.stop().await;
+}
