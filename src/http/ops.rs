@@ -122,7 +122,8 @@ async fn readyz(State(state): State<AppState>) -> Result<&'static str> {
     Ok("ready")
 }
 
-/// Prometheus metrics: queue depth, plans by status, solve-time and request-latency histograms.
+/// Prometheus metrics: queue depth (plans and fleet plans), plans and fleet plans by status,
+/// solve-time and request-latency histograms.
 #[utoipa::path(get, path = "/metrics", tag = "operations",
     responses(
         (status = 200, description = "Prometheus text exposition", body = String,
@@ -134,12 +135,22 @@ async fn readyz(State(state): State<AppState>) -> Result<&'static str> {
     ))]
 async fn metrics(State(state): State<AppState>) -> Result<Response> {
     let counts = state.store.status_counts().await?;
+    let fleets = state.store.fleet_status_counts().await?;
+    let mut queued = 0;
     for (status, n) in &counts.counts {
         metrics::gauge!("amr_planner_plans", "status" => status.as_str()).set(*n as f64);
         if *status == crate::store::PlanStatus::Queued {
-            metrics::gauge!("amr_planner_queue_depth").set(*n as f64);
+            queued += n;
         }
     }
+    for (status, n) in &fleets.counts {
+        metrics::gauge!("amr_planner_fleet_plans", "status" => status.as_str()).set(*n as f64);
+        if *status == crate::store::PlanStatus::Queued {
+            queued += n;
+        }
+    }
+    // Every queued job, of either kind.
+    metrics::gauge!("amr_planner_queue_depth").set(queued as f64);
     metrics::gauge!("amr_planner_workers_alive")
         .set(state.workers_alive.load(Ordering::SeqCst) as f64);
     Ok((

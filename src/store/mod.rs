@@ -469,7 +469,12 @@ impl Store {
 
     /// How many plans are in each status.
     pub async fn status_counts(&self) -> Result<StatusCounts> {
-        plans::status_counts(&self.db).await
+        plans::status_counts(&self.db, "plans").await
+    }
+
+    /// How many fleet plans are in each status.
+    pub async fn fleet_status_counts(&self) -> Result<StatusCounts> {
+        plans::status_counts(&self.db, fleets::TABLE).await
     }
 }
 

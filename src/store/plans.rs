@@ -248,14 +248,10 @@ pub(super) async fn forget_keys(db: &Db, table: &str, before: DateTime<Utc>) -> 
     db.execute(&sql, args![before]).await
 }
 
-/// How many plans are in each status.
-pub(super) async fn status_counts(db: &Db) -> Result<StatusCounts> {
-    let found = db
-        .fetch_all(
-            "SELECT status, COUNT(*) AS n FROM plans GROUP BY status",
-            &[],
-        )
-        .await?;
+/// How many subjects of `table` (`plans`, `fleet_plans`) are in each status.
+pub(super) async fn status_counts(db: &Db, table: &str) -> Result<StatusCounts> {
+    let sql = format!("SELECT status, COUNT(*) AS n FROM {table} GROUP BY status");
+    let found = db.fetch_all(&sql, &[]).await?;
     rows::status_counts(&found)
 }
 

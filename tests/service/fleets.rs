@@ -77,6 +77,13 @@ async fn a_fleet_plan_is_queued_solved_and_read_back(backend: Backend) {
     }
     assert_problem(server.http.get("/fleet-plans/nope/gantt.svg").await, 404).await;
 
+    // The metrics count it apart from plans.
+    let metrics = server.http.get("/metrics").await.text().await.unwrap();
+    assert!(
+        metrics.contains("amr_planner_fleet_plans{status=\"succeeded\"} 1"),
+        "{metrics}"
+    );
+
     // A plan and a fleet plan never share an id, nor a list.
     assert_eq!(server.http.get(&format!("/plans/{id}")).await.status(), 404);
     let plan_id = server.http.accept(crate::common::PAPER_5).await;
