@@ -19,16 +19,14 @@ use super::auth::ApiKeys;
 use super::error::{ApiError, Problem, Result};
 use super::extract::{FleetBody, QueryParams};
 use super::plans::{
-    behind_keys, ended, idempotency_key, list_query, next_page, ListParams,
-    QUEUE_FULL_RETRY_AFTER_S,
+    admit, behind_keys, ended, idempotency_key, list_query, next_page, stored, svg_response,
+    ListParams,
 };
 use super::wait::{read_waiting, wait_for, waited};
 use super::AppState;
 use crate::model::fleet::{FleetRequest, FleetResult};
-use crate::model::{FieldError, Progress};
-use crate::store::{
-    Cancel, Enqueued, FleetPlanRecord, NewFleetPlan, NotifyState, PlanStatus, PlanSummary,
-};
+use crate::model::Progress;
+use crate::store::{Cancel, FleetPlanRecord, NewFleetPlan, NotifyState, PlanStatus, PlanSummary};
 
 /// The routes of this resource, behind the API-key check when `api_keys` is set.
 pub fn router(api_keys: Option<Arc<ApiKeys>>) -> OpenApiRouter<AppState> {
@@ -131,35 +129,14 @@ async fn create_fleet_plan(
 ) -> Result<Response> {
     let key = idempotency_key(&headers)?;
     let mut request = body.request;
-    if let Some(notify) = &request.notify {
-        state.webhooks.check(&notify.url).map_err(|message| {
-            ApiError::Validation(vec![FieldError {
-                field: "notify.url".into(),
-                message,
-            }])
-        })?;
-    }
-    let solver = &mut request.solver;
-    solver.time_limit_s = solver.time_limit_s.min(state.limits.max_solve_time_s);
+    admit(&state, request.notify.as_ref(), &mut request.solver)?;
     let new = NewFleetPlan {
         request,
         idempotency_key: key,
         body_sha256: body.sha256,
     };
-    let record = match state.store.enqueue_fleet(new, state.queue_capacity).await? {
-        Enqueued::Created(record) => {
-            state.wake.notify_one();
-            metrics::counter!("amr_planner_fleet_plans_accepted_total").increment(1);
-            record
-        }
-        Enqueued::Replayed(record) => record,
-        Enqueued::KeyReused => return Err(ApiError::IdempotencyKeyReused),
-        Enqueued::QueueFull => {
-            return Err(ApiError::QueueFull {
-                retry_after_s: QUEUE_FULL_RETRY_AFTER_S,
-            })
-        }
-    };
+    let enqueued = state.store.enqueue_fleet(new, state.queue_capacity).await?;
+    let record = stored(&state, enqueued, "amr_planner_fleet_plans_accepted_total")?;
     tracing::Span::current().record("plan_id", record.summary.id.as_str());
     let location = HeaderValue::try_from(format!("/fleet-plans/{}", record.summary.id))
         .map_err(|e| ApiError::Internal(e.to_string()))?;
@@ -359,14 +336,9 @@ async fn gantt_chart(State(state): State<AppState>, Path(id): Path<String>) -> R
         .label
         .as_deref()
         .unwrap_or(&record.summary.id);
-    let svg = crate::gantt::gantt(&record.request, result, title);
-    Ok((
-        [
-            (header::CONTENT_TYPE, "image/svg+xml"),
-            (header::CONTENT_SECURITY_POLICY, super::plans::SVG_CSP),
-            (header::X_CONTENT_TYPE_OPTIONS, "nosniff"),
-        ],
-        svg,
-    )
-        .into_response())
+    Ok(svg_response(crate::gantt::gantt(
+        &record.request,
+        result,
+        title,
+    )))
 }

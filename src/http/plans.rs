@@ -23,7 +23,7 @@ use super::extract::{PlanBody, QueryParams};
 pub use super::wait::MAX_WAIT_S;
 use super::wait::{read_waiting, wait_for, waited};
 use super::AppState;
-use crate::model::{FieldError, PlanRequest, PlanResult, Progress};
+use crate::model::{FieldError, NotifySettings, PlanRequest, PlanResult, Progress, SolverSettings};
 use crate::store::{
     Cancel, Enqueued, ListQuery, NewPlan, NotifyState, PlanRecord, PlanStatus, PlanSummary,
 };
@@ -210,7 +210,26 @@ pub(super) async fn submit(
     idempotency_key: Option<String>,
     body_sha256: String,
 ) -> Result<PlanRecord> {
-    if let Some(notify) = &request.notify {
+    admit(state, request.notify.as_ref(), &mut request.solver)?;
+    let new = NewPlan {
+        request,
+        idempotency_key,
+        body_sha256,
+    };
+    let enqueued = state.store.enqueue(new, state.queue_capacity).await?;
+    let record = stored(state, enqueued, "amr_planner_plans_accepted_total")?;
+    tracing::Span::current().record("plan_id", record.summary.id.as_str());
+    Ok(record)
+}
+
+/// What a valid request of either kind goes through before it is stored: its webhook
+/// target must be allowed, and its solver time limit is lowered to the server's.
+pub(super) fn admit(
+    state: &AppState,
+    notify: Option<&NotifySettings>,
+    solver: &mut SolverSettings,
+) -> Result<()> {
+    if let Some(notify) = notify {
         state.webhooks.check(&notify.url).map_err(|message| {
             ApiError::Validation(vec![FieldError {
                 field: "notify.url".into(),
@@ -218,29 +237,43 @@ pub(super) async fn submit(
             }])
         })?;
     }
-    let solver = &mut request.solver;
     solver.time_limit_s = solver.time_limit_s.min(state.limits.max_solve_time_s);
-    let new = NewPlan {
-        request,
-        idempotency_key,
-        body_sha256,
-    };
-    let record = match state.store.enqueue(new, state.queue_capacity).await? {
+    Ok(())
+}
+
+/// The record an enqueue stored (a worker is woken and `accepted` counted) or replayed,
+/// or the error of a reused key or a full queue.
+pub(super) fn stored<R>(
+    state: &AppState,
+    enqueued: Enqueued<R>,
+    accepted: &'static str,
+) -> Result<R> {
+    match enqueued {
         Enqueued::Created(record) => {
             state.wake.notify_one();
-            metrics::counter!("amr_planner_plans_accepted_total").increment(1);
-            record
+            metrics::counter!(accepted).increment(1);
+            Ok(record)
         }
-        Enqueued::Replayed(record) => record,
-        Enqueued::KeyReused => return Err(ApiError::IdempotencyKeyReused),
-        Enqueued::QueueFull => {
-            return Err(ApiError::QueueFull {
-                retry_after_s: QUEUE_FULL_RETRY_AFTER_S,
-            })
-        }
-    };
-    tracing::Span::current().record("plan_id", record.summary.id.as_str());
-    Ok(record)
+        Enqueued::Replayed(record) => Ok(record),
+        Enqueued::KeyReused => Err(ApiError::IdempotencyKeyReused),
+        Enqueued::QueueFull => Err(ApiError::QueueFull {
+            retry_after_s: QUEUE_FULL_RETRY_AFTER_S,
+        }),
+    }
+}
+
+/// An SVG drawing as a response: nothing in it may run or load anything, even if an
+/// escaped label in it were not.
+pub(super) fn svg_response(svg: String) -> Response {
+    (
+        [
+            (header::CONTENT_TYPE, "image/svg+xml"),
+            (header::CONTENT_SECURITY_POLICY, SVG_CSP),
+            (header::X_CONTENT_TYPE_OPTIONS, "nosniff"),
+        ],
+        svg,
+    )
+        .into_response()
 }
 
 pub(super) fn idempotency_key(headers: &HeaderMap) -> Result<Option<String>> {
@@ -555,15 +588,5 @@ async fn soc_chart(State(state): State<AppState>, Path(id): Path<String>) -> Res
         .unwrap_or(&record.summary.id);
     let svg = crate::svg::soc_chart(result, record.request.vehicle.reserve_soc, title)
         .map_err(ApiError::Internal)?;
-    // The drawing embeds the plan's label (escaped); the policy makes sure that nothing
-    // in it could run or load anything even if it were not.
-    Ok((
-        [
-            (header::CONTENT_TYPE, "image/svg+xml"),
-            (header::CONTENT_SECURITY_POLICY, SVG_CSP),
-            (header::X_CONTENT_TYPE_OPTIONS, "nosniff"),
-        ],
-        svg,
-    )
-        .into_response())
+    Ok(svg_response(svg))
 }

@@ -59,16 +59,6 @@ fn json<T: Serialize>(value: &T, what: &str) -> Result<String> {
     serde_json::to_string(value).map_err(|e| StoreError::Corrupt(format!("{what}: {e}")))
 }
 
-fn fresh_notify(request: &FleetRequest) -> Option<NotifyState> {
-    request.notify.as_ref().map(|n| NotifyState {
-        url: n.url.clone(),
-        status: super::DeliveryStatus::Pending,
-        attempts: 0,
-        last_error: None,
-        delivered_at: None,
-    })
-}
-
 /// Stores a fleet plan and its queued job in one transaction, unless the queue already
 /// holds `capacity` jobs or the Idempotency-Key says otherwise.
 pub(super) async fn enqueue(
@@ -111,7 +101,7 @@ pub(super) async fn enqueue(
         .map_err(|_| StoreError::Corrupt("the stored fleet plan changed type".into()))?
         .plan;
     Ok(Enqueued::Created(FleetPlanRecord {
-        notify: fresh_notify(&plan.request),
+        notify: rows::fresh_notify(plan.request.notify.as_ref()),
         summary: PlanSummary {
             id,
             status: PlanStatus::Queued,
@@ -185,13 +175,7 @@ pub(super) async fn get(db: &Db, id: &str) -> Result<Option<FleetPlanRecord>> {
         .opt_text("result_json")?
         .map(|j| serde_json::from_str(&j).map_err(|e| corrupt("stored fleet result", e)))
         .transpose()?;
-    let error = match row.opt_text("error_code")? {
-        Some(code) => Some(SolveError {
-            code: rows::from_name(&code, "error code")?,
-            detail: row.opt_text("error_detail")?.unwrap_or_default(),
-        }),
-        None => None,
-    };
+    let error = rows::solve_error(&row)?;
     let notify = match request.notify.as_ref().map(|n| n.url.clone()) {
         Some(url) => Some(outbox::notify_state(&mut tx, FleetKind::NAME, id, url).await?),
         None => None,

@@ -64,7 +64,7 @@ pub(super) async fn enqueue(
     // The plan as stored, not re-read: a worker may claim it the moment it commits,
     // and the client is told what it queued.
     Ok(Enqueued::Created(PlanRecord {
-        notify: rows::fresh_notify(&plan.request),
+        notify: rows::fresh_notify(plan.request.notify.as_ref()),
         summary: PlanSummary {
             id,
             status: PlanStatus::Queued,

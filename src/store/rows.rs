@@ -11,8 +11,9 @@ use super::{
     Result, StatusCounts, StoreError,
 };
 use crate::model::{
-    Approximation, BaselineResult, Coefficients, Decisions, Estimate, ObjectiveBreakdown,
-    PlanRequest, PlanResult, Savings, ScheduleEntry, SolveError, SolveErrorCode, SolverStats,
+    Approximation, BaselineResult, Coefficients, Decisions, Estimate, NotifySettings,
+    ObjectiveBreakdown, PlanRequest, PlanResult, Savings, ScheduleEntry, SolveError,
+    SolveErrorCode, SolverStats,
 };
 
 /// Columns of `plans` (as `p`) and `jobs` (as `j`) that [`plan_record`] reads.
@@ -94,22 +95,25 @@ pub(super) use stored_row_accessors;
 
 /// A plan from [`PLAN_COLUMNS`], without its result and notify state.
 pub(super) fn plan_record(row: &impl StoredRow) -> Result<PlanRecord> {
-    let s = summary(row)?;
-    let error = match row.opt_text("error_code")? {
-        Some(code) => Some(SolveError {
-            code: from_name(&code, "error code")?,
-            detail: row.opt_text("error_detail")?.unwrap_or_default(),
-        }),
-        None => None,
-    };
     Ok(PlanRecord {
-        summary: s,
+        summary: summary(row)?,
         request: parse_request(&row.text("request_json")?)?,
         result: None,
-        error,
+        error: solve_error(row)?,
         attempts: u32::try_from(row.int("attempts")?).unwrap_or(u32::MAX),
         notify: None,
     })
+}
+
+/// The error a failed subject's row keeps (`error_code`, `error_detail`), if any.
+pub(super) fn solve_error(row: &impl StoredRow) -> Result<Option<SolveError>> {
+    match row.opt_text("error_code")? {
+        Some(code) => Ok(Some(SolveError {
+            code: from_name(&code, "error code")?,
+            detail: row.opt_text("error_detail")?.unwrap_or_default(),
+        })),
+        None => Ok(None),
+    }
 }
 
 /// A plan as the list shows it, from [`LIST_SUMMARIES`].
@@ -208,8 +212,8 @@ pub(super) fn notify_state(url: String, row: Option<&impl StoredRow>) -> Result<
 }
 
 /// The notify state of a plan just accepted: its event is still to come.
-pub(super) fn fresh_notify(request: &PlanRequest) -> Option<NotifyState> {
-    request.notify.as_ref().map(|n| NotifyState {
+pub(super) fn fresh_notify(notify: Option<&NotifySettings>) -> Option<NotifyState> {
+    notify.map(|n| NotifyState {
         url: n.url.clone(),
         status: DeliveryStatus::Pending,
         attempts: 0,
