@@ -69,6 +69,62 @@ pub fn fleet_solve_file(path: &str) -> i32 {
     EXIT_INVALID
 }
 
+/// What `amr-planner cell-life` reads.
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CellLifeInput {
+    model: model::CellModel,
+    #[serde(default = "room_temperature")]
+    temperature_c: f64,
+    schedule: Vec<model::ScheduleEntry>,
+    years: f64,
+    capacity: f64,
+}
+
+fn room_temperature() -> f64 {
+    25.0
+}
+
+/// Reads a fitted model, a schedule and a stop (`years`, `capacity`) from `path` (`-` is
+/// stdin), runs a new cell of that model on the schedule's repeated profile with the
+/// service's tabulated rates until the first window that ends past the years or below
+/// the capacity (BLAST-Lite's stopping rule), and prints `{"q", "years", "windows"}`.
+/// Returns the process exit code.
+pub fn cell_life_file(path: &str) -> i32 {
+    use model::cells::{profile, sim};
+    let Some(body) = read_body(path) else {
+        return 1;
+    };
+    let input: CellLifeInput = match serde_json::from_slice(&body) {
+        Ok(i) => i,
+        Err(e) => {
+            eprintln!("cannot read the input: {e}");
+            return EXIT_INVALID;
+        }
+    };
+    let Some(fit) = input.model.fit() else {
+        eprintln!("`model` must be a fitted cell, not paper");
+        return EXIT_INVALID;
+    };
+    let Some(block) = profile::Block::of(&profile::Path::of(&input.schedule)) else {
+        eprintln!("the schedule has no duration");
+        return EXIT_INVALID;
+    };
+    let mut cell = sim::Cell::new(fit, &block, input.temperature_c);
+    let stop = sim::Stop {
+        days: input.years * sim::DAYS_PER_YEAR,
+        capacity: input.capacity,
+    };
+    let out = cell.run(sim::State::default(), stop, false);
+    let body = serde_json::json!({
+        "q": out.state.capacity(fit),
+        "years": out.state.days / sim::DAYS_PER_YEAR,
+        "windows": out.windows,
+    });
+    println!("{body}");
+    0
+}
+
 /// The bytes of `path` (`-` is stdin), or `None` after saying why they cannot be read.
 fn read_body(path: &str) -> Option<Vec<u8>> {
     let mut body = Vec::new();

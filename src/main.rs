@@ -33,6 +33,13 @@ enum Command {
         /// Path of the request, or - for stdin.
         file: String,
     },
+    /// Run a fitted cell model (docs/model.md §3.4) on a schedule's repeated SOC profile
+    /// until a time or a capacity, as BLAST-Lite's `simulate_battery_life` stops, and print
+    /// the capacity and the years at the stop as JSON (scripts/cells-compare.sh).
+    CellLife {
+        /// Path of `{"model", "temperature_c", "schedule", "years", "capacity"}`, or -.
+        file: String,
+    },
     /// Print the OpenAPI document of the service.
     Openapi,
     /// Read an API key from stdin and print its line for `--api-keys-file` (its SHA-256).
@@ -44,6 +51,7 @@ fn main() {
     let code = match cli.command {
         Some(Command::Solve { file }) => amr_planner::cli::solve_file(&file),
         Some(Command::FleetSolve { file }) => amr_planner::cli::fleet_solve_file(&file),
+        Some(Command::CellLife { file }) => amr_planner::cli::cell_life_file(&file),
         Some(Command::Openapi) => {
             print!("{}", amr_planner::http::openapi_json());
             0

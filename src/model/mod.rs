@@ -5,6 +5,7 @@
 //! a normalised request in, a result (or a reasoned failure) out.
 
 pub mod budget;
+pub mod cells;
 pub mod degradation;
 pub mod fleet;
 pub(crate) mod lp;

@@ -20,6 +20,38 @@ pub enum DecisionMode {
     PerGroup,
 }
 
+/// Which degradation model judges the plan (docs/model.md §3.4): the paper's physics
+/// (§3.1–3.3, the default) or one of NREL BLAST-Lite's fits to measured cells.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize, ToSchema)]
+pub enum CellModel {
+    /// The paper's physics: Lam & Bauer cycling by rainflow, calendar aging in the form
+    /// of Grolleau et al. with the `cycle` and `calendar` parameters.
+    #[default]
+    #[serde(rename = "paper")]
+    Paper,
+    /// Large prismatic LFP/graphite, 250 Ah (Gasper et al. 2023): the usual AMR chemistry.
+    #[serde(rename = "lfp_gr_250ah")]
+    LfpGr250ah,
+    /// NMC811/graphite-Si, LG MJ1 (EVERLASTING 2020; 3.5 Ah nominal).
+    #[serde(rename = "nmc811_grsi_lgmj1")]
+    Nmc811GrsiLgmj1,
+    /// NMC/LTO, 10 Ah (Bank et al. 2020): the fast-charging chemistry of many AGVs.
+    #[serde(rename = "nmc_lto_10ah")]
+    NmcLto10ah,
+}
+
+impl CellModel {
+    /// The name in `degradation.model`.
+    pub fn name(self) -> &'static str {
+        match self {
+            CellModel::Paper => "paper",
+            CellModel::LfpGr250ah => "lfp_gr_250ah",
+            CellModel::Nmc811GrsiLgmj1 => "nmc811_grsi_lgmj1",
+            CellModel::NmcLto10ah => "nmc_lto_10ah",
+        }
+    }
+}
+
 /// How calendar aging enters the MILP objective (docs/model.md §4).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ToSchema)]
 #[serde(rename_all = "snake_case")]
@@ -433,6 +465,11 @@ impl Default for CalendarParams {
 // carry their defaults in their own fields.
 #[serde(deny_unknown_fields)]
 pub struct DegradationParams {
+    /// The model that judges and optimises the plan (docs/model.md §3.4): `paper` (the
+    /// default: the `cycle` and `calendar` parameters below) or a fitted cell, which
+    /// ignores them. Every result reports the life under each model (`life_by_model`).
+    #[serde(default)]
+    pub model: CellModel,
     /// Cycling model.
     #[serde(default)]
     #[serde(deserialize_with = "map_only::object")]
@@ -454,6 +491,7 @@ fn end_of_life_fade_default() -> f64 {
 impl Default for DegradationParams {
     fn default() -> Self {
         Self {
+            model: CellModel::Paper,
             cycle: CycleParams::default(),
             calendar: CalendarParams::default(),
             end_of_life_fade: 0.2,

@@ -1,0 +1,347 @@
+//! The one power-law machinery of the fitted cells (docs/model.md §3.4): a block's
+//! windows, their stressors at the capacity of the moment, and the states advanced one
+//! window at a time, as BLAST-Lite 1.1.1's `simulate_battery_life` does.
+
+use super::fits::{Clock, Fit};
+use super::profile::Block;
+use super::windows::breakpoints;
+
+/// Days per year of a fitted model's clock (BLAST-Lite's).
+pub const DAYS_PER_YEAR: f64 = 365.0;
+/// Grid of the capacities at which a window's rates are tabulated: 1/64.
+const GRID: f64 = 64.0;
+/// Capacities on the grid run from 1 − OFFSET/GRID (a gain) down to 0.
+const OFFSET: i64 = 64;
+
+/// What one window does at a capacity: its duration in days, its equivalent full cycles
+/// and the rate of each of the fit's terms.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WindowStress {
+    /// Duration in days.
+    pub days: f64,
+    /// Equivalent full cycles, Σ|ΔSOC|/2 · q.
+    pub efc: f64,
+    /// The rate of each term (at most three).
+    pub rates: [f64; 3],
+}
+
+/// The power-law states of a cell, one per term of its fit.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct State {
+    /// q_j of each term.
+    pub y: [f64; 3],
+    /// Days simulated (the sum of the windows' durations).
+    pub days: f64,
+    /// Equivalent full cycles simulated.
+    pub efc: f64,
+}
+
+impl State {
+    /// The relative capacity q = 1 − Σ sign_j · q_j.
+    pub fn capacity(&self, fit: &Fit) -> f64 {
+        1.0 - fit
+            .terms
+            .iter()
+            .zip(&self.y)
+            .map(|(t, y)| t.sign * y)
+            .sum::<f64>()
+    }
+
+    /// The capacity lost on the cycling clock (q_EFC) and on the calendar clock (net of a
+    /// gain), as fractions of the nominal capacity.
+    pub fn split(&self, fit: &Fit) -> (f64, f64) {
+        let mut cycling = 0.0;
+        let mut calendar = 0.0;
+        for (t, y) in fit.terms.iter().zip(&self.y) {
+            match t.clock {
+                Clock::Efc => cycling += t.sign * y,
+                Clock::Days => calendar += t.sign * y,
+            }
+        }
+        (cycling, calendar)
+    }
+}
+
+/// BLAST-Lite's `_update_power_state`: the change of y = k·x^p over a step dx,
+/// forward from the state's equivalent x; from a new state, y = k·dx^p.
+pub fn power_step(y0: f64, dx: f64, k: f64, p: f64) -> f64 {
+    if dx == 0.0 {
+        return 0.0;
+    }
+    if y0 == 0.0 {
+        k * dx.powf(p)
+    } else {
+        k * p * (y0 / k).powf((p - 1.0) / p) * dx
+    }
+}
+
+/// A fitted cell fed one block, with its windows found and their rates tabulated on a
+/// grid of capacities as they are needed.
+#[derive(Debug, Clone)]
+pub struct Cell<'a> {
+    fit: &'a Fit,
+    block: &'a Block,
+    t_x: f64,
+    /// [first, last] sample of each window.
+    windows: Vec<(usize, usize)>,
+    /// Per window, the stress at each grid capacity computed so far.
+    table: Vec<Vec<Option<WindowStress>>>,
+}
+
+/// When a run stops: after the first window that ends past `days` or below `capacity`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stop {
+    /// Days of the model's clock.
+    pub days: f64,
+    /// Relative capacity.
+    pub capacity: f64,
+}
+
+/// Where a run stopped.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Outcome {
+    /// The state after the last window.
+    pub state: State,
+    /// The state where the capacity crossed `Stop::capacity`, linear within that window,
+    /// if it did.
+    pub crossed: Option<State>,
+    /// Windows simulated.
+    pub windows: u64,
+}
+
+impl<'a> Cell<'a> {
+    /// The cell `fit` at `temperature_c`, fed `block`.
+    pub fn new(fit: &'a Fit, block: &'a Block, temperature_c: f64) -> Self {
+        let ends = breakpoints(&block.t, &block.soc);
+        let mut windows = Vec::with_capacity(ends.len());
+        let mut first = 0usize;
+        for end in ends {
+            windows.push((first, end));
+            first = end + 1;
+        }
+        let table = vec![Vec::new(); windows.len()];
+        Cell {
+            fit,
+            block,
+            t_x: (temperature_c + super::KELVIN_OFFSET) / fit.t_norm,
+            windows,
+            table,
+        }
+    }
+
+    /// The fit.
+    pub fn fit(&self) -> &Fit {
+        self.fit
+    }
+
+    /// The block.
+    pub fn block(&self) -> &Block {
+        self.block
+    }
+
+    /// Number of windows in a block.
+    pub fn window_count(&self) -> usize {
+        self.windows.len()
+    }
+
+    /// The stress of window `w` at capacity `q`, exactly as BLAST-Lite computes it: the
+    /// window's SOC rescaled by 1/q from its first sample (throughput conserved, clipped
+    /// to [0, 1]), its EFC and C-rate scaled back by q, its DOD, and the time averages of
+    /// the rates over its samples.
+    pub fn exact_stress(&self, w: usize, q: f64) -> WindowStress {
+        let (a, b) = self.windows[w];
+        let t = &self.block.t[a..=b];
+        let raw = &self.block.soc[a..=b];
+        let n = raw.len();
+        let days = (t[n - 1] - t[0]) / 86_400.0;
+        if n < 2 {
+            return WindowStress {
+                days,
+                efc: 0.0,
+                rates: [0.0; 3],
+            };
+        }
+        let scale = 1.0 / q;
+        let mut soc = Vec::with_capacity(n);
+        let mut acc = raw[0];
+        soc.push(acc);
+        for j in 1..n {
+            acc += (raw[j] - raw[j - 1]) * scale;
+            soc.push(acc);
+        }
+        if soc.iter().any(|s| !(0.0..=1.0).contains(s)) {
+            for s in &mut soc {
+                *s = s.clamp(0.0, 1.0);
+            }
+        }
+        let (mut lo, mut hi, mut moved) = (f64::INFINITY, f64::NEG_INFINITY, 0.0);
+        for (j, s) in soc.iter().enumerate() {
+            lo = lo.min(*s);
+            hi = hi.max(*s);
+            if j > 0 {
+                moved += (s - soc[j - 1]).abs();
+            }
+        }
+        // C-rate: |dSOC/dt| in 1/h per step, below 0.01 counted as rest, the trapezoid
+        // over the steps' end times divided by the window's duration.
+        let rate_of = |j: usize| {
+            let r = (soc[j] - soc[j - 1]).abs() / ((t[j] - t[j - 1]) / 3600.0);
+            if r < 1e-2 {
+                0.0
+            } else {
+                r
+            }
+        };
+        let mut area = 0.0;
+        for j in 2..n {
+            area += 0.5 * (rate_of(j - 1) + rate_of(j)) * (t[j] - t[j - 1]) / 86_400.0;
+        }
+        let c_rate = if days > 0.0 { area / days * q } else { 0.0 };
+        let dod = hi - lo;
+        let span = t[n - 1] - t[0];
+        let mut rates = [0.0; 3];
+        for (k, term) in self.fit.terms.iter().enumerate() {
+            let rate = &term.rate;
+            let factor = rate.window_factor(dod, c_rate, self.t_x);
+            let mean = if matches!(rate.stress, super::fits::Stress::None) || span <= 0.0 {
+                1.0
+            } else {
+                let mut prev = rate.stress_at(soc[0], self.t_x);
+                let mut integral = 0.0;
+                for j in 1..n {
+                    let cur = rate.stress_at(soc[j], self.t_x);
+                    integral += 0.5 * (prev + cur) * (t[j] - t[j - 1]);
+                    prev = cur;
+                }
+                integral / span
+            };
+            rates[k] = factor * mean;
+        }
+        WindowStress {
+            days,
+            efc: moved / 2.0 * q,
+            rates,
+        }
+    }
+
+    /// The stress of window `w` at capacity `q`, linear between the capacities of a
+    /// 1/64 grid at which it is computed exactly (once each).
+    pub fn stress(&mut self, w: usize, q: f64) -> WindowStress {
+        let x = (1.0 - q) * GRID;
+        let g = x.floor();
+        let index = g as i64 + OFFSET;
+        if !(0..(2 * OFFSET)).contains(&index) || !x.is_finite() {
+            return self.exact_stress(w, q);
+        }
+        let at = |cell: &mut Self, i: i64| -> WindowStress {
+            let slot = i as usize;
+            if cell.table[w].len() <= slot {
+                cell.table[w].resize(slot + 1, None);
+            }
+            if let Some(s) = cell.table[w][slot] {
+                return s;
+            }
+            let s = cell.exact_stress(w, 1.0 - (i - OFFSET) as f64 / GRID);
+            cell.table[w][slot] = Some(s);
+            s
+        };
+        let upper = at(self, index);
+        let lower = at(self, index + 1);
+        let f = x - g;
+        let mix = |a: f64, b: f64| a + (b - a) * f;
+        WindowStress {
+            days: upper.days,
+            efc: mix(upper.efc, lower.efc),
+            rates: [
+                mix(upper.rates[0], lower.rates[0]),
+                mix(upper.rates[1], lower.rates[1]),
+                mix(upper.rates[2], lower.rates[2]),
+            ],
+        }
+    }
+
+    /// Advances `state` by one window with stress `s`.
+    pub fn advance(&self, state: &mut State, s: &WindowStress) {
+        for (k, term) in self.fit.terms.iter().enumerate() {
+            let dx = match term.clock {
+                Clock::Days => s.days,
+                Clock::Efc => s.efc,
+            };
+            state.y[k] += power_step(state.y[k], dx, s.rates[k], term.p);
+        }
+        state.days += s.days;
+        state.efc += s.efc;
+    }
+
+    /// Runs blocks from `state` until `stop` (BLAST-Lite's stopping rule, checked after
+    /// every window), with tabulated (`exact` false) or exact rates.
+    pub fn run(&mut self, from: State, stop: Stop, exact: bool) -> Outcome {
+        let mut state = from;
+        let mut crossed = None;
+        let mut windows = 0u64;
+        let block_days = self.block.t.last().copied().unwrap_or(0.0) / 86_400.0;
+        if self.windows.is_empty() || !(block_days > 0.0) {
+            return Outcome {
+                state,
+                crossed,
+                windows,
+            };
+        }
+        loop {
+            for w in 0..self.windows.len() {
+                let q = state.capacity(self.fit);
+                let s = if exact {
+                    self.exact_stress(w, q)
+                } else {
+                    self.stress(w, q)
+                };
+                let before = state;
+                self.advance(&mut state, &s);
+                windows += 1;
+                let q_after = state.capacity(self.fit);
+                if q_after < stop.capacity || !q_after.is_finite() {
+                    crossed = Some(interpolate(self.fit, &before, &state, stop.capacity));
+                    return Outcome {
+                        state,
+                        crossed,
+                        windows,
+                    };
+                }
+                if state.days > stop.days {
+                    return Outcome {
+                        state,
+                        crossed,
+                        windows,
+                    };
+                }
+            }
+        }
+    }
+
+    /// One block from `from` with exact rates: the state after it.
+    pub fn one_block(&self, from: State) -> State {
+        let mut state = from;
+        for w in 0..self.windows.len() {
+            let s = self.exact_stress(w, state.capacity(self.fit));
+            self.advance(&mut state, &s);
+        }
+        state
+    }
+}
+
+/// The state between `a` and `b` (one window apart) where the capacity is `target`.
+fn interpolate(fit: &Fit, a: &State, b: &State, target: f64) -> State {
+    let (qa, qb) = (a.capacity(fit), b.capacity(fit));
+    let f = if qa > qb && qb.is_finite() {
+        ((qa - target) / (qa - qb)).clamp(0.0, 1.0)
+    } else {
+        1.0
+    };
+    let mut s = *a;
+    for k in 0..3 {
+        s.y[k] = a.y[k] + (b.y[k] - a.y[k]) * f;
+    }
+    s.days = a.days + (b.days - a.days) * f;
+    s.efc = a.efc + (b.efc - a.efc) * f;
+    s
+}
