@@ -21,7 +21,9 @@ use std::time::Instant;
 
 use amr_planner::model::degradation::Physics;
 use amr_planner::model::simulate::event_cycle_fade_ah;
-use amr_planner::model::{solve_with, ChargeForm, ChargeTiming, MilpOptions, PlanRequest};
+use amr_planner::model::{
+    solve_with, CellModel, ChargeForm, ChargeTiming, MilpOptions, PlanRequest,
+};
 use serde_json::json;
 
 fn requests(family: &str, count: u64, calendar: &str) -> Vec<PlanRequest> {
@@ -131,6 +133,7 @@ fn main() {
         }
     }
     timings_table(count);
+    models_table(count);
 }
 
 /// Plan against baseline under each charge timing, on the same requests: mean fade and
@@ -185,6 +188,78 @@ fn timings_table(count: u64) {
                     life / k,
                     base_life / k,
                     gained / k
+                );
+            }
+        }
+    }
+}
+
+/// Plans optimised for each built-in model (`degradation.model`, docs/model.md §3.4) on
+/// the same requests, under both charge timings (`whole_horizon`): under the chosen
+/// model, how many plans that are not later than their baseline fade more or live
+/// shorter than it, the mean fade saved and life gained; and the life the plan optimised
+/// for `paper` gains under that model (its `life_by_model`), for comparison. With
+/// `FIDELITY_PLANS_DIR` set, each plan and baseline schedule is written there for
+/// blast-lite to judge (`scripts/cells/compare.py --judge DIR`).
+fn models_table(count: u64) {
+    println!("\n| family | timing | model | plans | not later than the baseline | of those: more fade | of those: shorter life | fade saved (mean) | life gained (mean) | life gained by the plan for `paper` (mean) | mean ms |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    let dir = std::env::var_os("FIDELITY_PLANS_DIR").map(std::path::PathBuf::from);
+    for family in ["random", "baseline-feasible"] {
+        for (timing_name, timing) in [
+            ("after_tasks", ChargeTiming::AfterTasks),
+            ("just_in_time", ChargeTiming::JustInTime),
+        ] {
+            let reqs: Vec<PlanRequest> = requests(family, count, "whole_horizon")
+                .into_iter()
+                .map(|mut r| {
+                    r.objective.charge_timing = timing;
+                    r
+                })
+                .collect();
+            let paper_plans: Vec<_> = reqs
+                .iter()
+                .map(|r| solve_with(r, &MilpOptions::default()).expect("bench instance solves"))
+                .collect();
+            for (m, model) in CellModel::ALL.iter().enumerate() {
+                let (mut not_later, mut more_fade, mut shorter) = (0, 0, 0);
+                let (mut saved, mut gained, mut paper_gained, mut ms) = (0.0, 0.0, 0.0, 0.0);
+                for (i, req) in reqs.iter().enumerate() {
+                    let mut req = req.clone();
+                    req.degradation.model = *model;
+                    let t = Instant::now();
+                    let r =
+                        solve_with(&req, &MilpOptions::default()).expect("bench instance solves");
+                    ms += t.elapsed().as_secs_f64() * 1e3;
+                    let (p, b) = (&r.estimate, &r.baseline.estimate);
+                    if p.total_delay_s <= b.total_delay_s + 1e-9 {
+                        not_later += 1;
+                        more_fade += usize::from(p.total_fade_ah > b.total_fade_ah);
+                        shorter += usize::from(p.projected_life_days < b.projected_life_days);
+                    }
+                    saved += r.savings.fade_pct;
+                    gained += r.life_by_model[m].life_pct;
+                    paper_gained += paper_plans[i].life_by_model[m].life_pct;
+                    if let Some(dir) = &dir {
+                        let body = json!({"family": family, "timing": timing_name,
+                            "model": model.name(), "index": i,
+                            "temperature_c": req.vehicle.temperature_c,
+                            "plan": r.schedule, "baseline": r.baseline.schedule,
+                            "plan_delay_s": p.total_delay_s, "baseline_delay_s": b.total_delay_s});
+                        let name = format!("{family}-{timing_name}-{}-{i}.json", model.name());
+                        std::fs::create_dir_all(dir).expect("plans folder");
+                        std::fs::write(dir.join(name), body.to_string()).expect("plan written");
+                    }
+                }
+                let k = reqs.len() as f64;
+                println!(
+                    "| {family} | {timing_name} | {} | {} | {not_later} | {more_fade} | {shorter} | {:.1} % | {:.1} % | {:.1} % | {:.1} |",
+                    model.name(),
+                    reqs.len(),
+                    saved / k,
+                    gained / k,
+                    paper_gained / k,
+                    ms / k
                 );
             }
         }

@@ -12,6 +12,7 @@ pub(crate) mod lp;
 pub mod milp;
 pub mod polish;
 pub mod rainflow;
+pub mod scoring;
 pub mod simulate;
 pub mod types;
 pub mod validate;
@@ -22,7 +23,8 @@ pub use validate::{parse_request, FieldError, ParseError};
 
 use budget::{Budget, Observer};
 use degradation::Physics;
-use simulate::{estimate, exact_objective, simulate, simulate_timed, GroupDecision};
+use scoring::Scoring;
+use simulate::{simulate, simulate_timed, GroupDecision, Simulation};
 
 /// Solves a normalised request (see [`PlanRequest::normalized`]) with the default
 /// formulation, within `solver.time_limit_s`.
@@ -52,11 +54,23 @@ pub fn solve_within(
     budget: &Budget,
 ) -> Result<PlanResult, SolveError> {
     budget.enter(SolvePhase::Building);
-    let phys = Physics::new(req);
+    // The baseline first: it is the robot's past duty for a used battery under a fitted
+    // cell, and the reference duty of that cell's linear costs (docs/model.md §3.4).
+    let (base_decision, adjusted) = baseline_rule(req, &Physics::new(req));
+    let base_sim = simulate_timed(
+        req,
+        &Physics::new(req),
+        base_decision.target_soc,
+        &vec![base_decision; req.task_groups.len()],
+        ChargeTiming::AfterTasks,
+    );
+    let scoring = Scoring::new(req, &base_sim.schedule);
+    let phys = scoring.phys.clone();
+    let baseline = baseline_result(req, &scoring, base_decision, adjusted, &base_sim);
     let mut out = milp::solve_milp(req, &phys, opts, budget)?;
     if opts.polish && req.decisions == DecisionMode::PerGroup {
         budget.enter(SolvePhase::Polishing);
-        polish_per_group(req, &phys, opts, budget, &mut out);
+        polish_per_group(req, &scoring, (opts, budget), &baseline, &mut out);
     }
 
     if opts.polish && req.decisions == DecisionMode::Paper && !budget.passed(budget.work_deadline())
@@ -76,11 +90,25 @@ pub fn solve_within(
             }
         }
     }
+    if req.decisions == DecisionMode::Paper && scoring.judge.is_some() {
+        // A fitted cell judges the MILP's plan against the baseline's decisions.
+        let plans = [
+            (out.initial_soc, out.decisions.clone()),
+            (
+                base_decision.target_soc,
+                vec![base_decision; req.task_groups.len()],
+            ),
+        ];
+        if let Some((s0, d)) = guarded_best(req, &scoring, &baseline, plans) {
+            out.initial_soc = s0;
+            out.decisions = d;
+        }
+    }
 
     budget.enter(SolvePhase::Estimating);
     // docs/model.md §5: simulate exactly, recompute the objective, measure the approximations.
     let sim = simulate(req, &phys, out.initial_soc, &out.decisions);
-    let objective = exact_objective(req, &phys, &sim);
+    let objective = scoring.objective(req, &sim);
     let mut drive_err: f64 = 0.0;
     let mut charge_err: f64 = 0.0;
     for (i, e) in sim.schedule.iter().enumerate() {
@@ -100,8 +128,18 @@ pub fn solve_within(
         objective_rel_error: relative(out.stats.objective_ah, objective.total_ah),
         charge_rel_error: out.charge_rel_error,
     };
-    let plan_estimate = estimate(&phys, &sim);
-    let baseline = baseline(req, &phys);
+    let plan_estimate = scoring.estimate(&sim, &objective);
+    let life_by_model = if opts.life_by_model {
+        scoring::life_by_model(
+            req,
+            &scoring,
+            (&plan_estimate, &baseline.estimate),
+            &sim,
+            &base_sim,
+        )
+    } else {
+        Vec::new()
+    };
     let savings = Savings {
         objective_pct: percent_saved(baseline.objective.total_ah, objective.total_ah),
         fade_pct: percent_saved(baseline.estimate.total_fade_ah, plan_estimate.total_fade_ah),
@@ -140,6 +178,7 @@ pub fn solve_within(
         baseline,
         savings,
         coefficients,
+        life_by_model,
     })
 }
 
@@ -147,11 +186,12 @@ pub fn solve_within(
 /// keeps, of it and the other candidates, the one the exact objective prefers.
 fn polish_per_group(
     req: &PlanRequest,
-    phys: &Physics,
-    opts: &MilpOptions,
-    budget: &Budget,
+    scoring: &Scoring,
+    (opts, budget): (&MilpOptions, &Budget),
+    baseline: &BaselineResult,
     out: &mut milp::MilpOutcome,
 ) {
+    let phys = &scoring.phys;
     let polishing = std::time::Instant::now();
     let soc_lo = milp::soc_lower_bounds(req, phys);
     let stop = polish::Stop {
@@ -160,7 +200,9 @@ fn polish_per_group(
     };
     let initial_soc = out.initial_soc;
     let exact_of = |d: &[GroupDecision]| {
-        exact_objective(req, phys, &simulate(req, phys, initial_soc, d)).total_ah
+        scoring
+            .objective(req, &simulate(req, phys, initial_soc, d))
+            .total_ah
     };
     let milp_plan = out.decisions.clone();
     // On a short plan, the MILP's plan polished on its own surrogate (per charge event,
@@ -212,16 +254,55 @@ fn polish_per_group(
         out.reference.take(),
         baseline_rule_plan(req, phys, &soc_lo),
     ];
-    let mut best: Option<(f64, Vec<GroupDecision>)> = None;
-    for plan in candidates.into_iter().flatten() {
-        let obj = exact_of(&plan);
-        if best.as_ref().is_none_or(|(b, _)| obj < *b) {
-            best = Some((obj, plan));
-        }
-    }
-    if let Some((_, plan)) = best {
+    let plans = candidates
+        .into_iter()
+        .flatten()
+        .map(|plan| (initial_soc, plan));
+    if let Some((_, plan)) = guarded_best(req, scoring, baseline, plans) {
         out.decisions = plan;
     }
+}
+
+/// Of `plans` (a start SOC and decisions each), the one with the lowest exact objective
+/// under the chosen model (the first of equals). Under a fitted cell, a plan that is not
+/// later than the baseline must also fade no more and live no shorter than it (docs/model.md
+/// §3.4, step 2): the cheapest such plan wins, and the cheapest of all only when none is.
+fn guarded_best(
+    req: &PlanRequest,
+    scoring: &Scoring,
+    baseline: &BaselineResult,
+    plans: impl IntoIterator<Item = (f64, Vec<GroupDecision>)>,
+) -> Option<(f64, Vec<GroupDecision>)> {
+    let phys = &scoring.phys;
+    let mut costed: Vec<(
+        f64,
+        Simulation,
+        ObjectiveBreakdown,
+        (f64, Vec<GroupDecision>),
+    )> = plans
+        .into_iter()
+        .map(|(s0, d)| {
+            let sim = simulate(req, phys, s0, &d);
+            let obj = scoring.objective(req, &sim);
+            (obj.total_ah, sim, obj, (s0, d))
+        })
+        .collect();
+    // A stable sort keeps the first of equals first.
+    costed.sort_by(|a, b| a.0.total_cmp(&b.0));
+    if scoring.judge.is_none() {
+        return costed.into_iter().next().map(|c| c.3);
+    }
+    let base = &baseline.estimate;
+    let index = costed.iter().position(|(_, sim, obj, _)| {
+        if sim.total_delay_s() > base.total_delay_s + 1e-9 {
+            return true;
+        }
+        let est = scoring.estimate(sim, obj);
+        est.total_fade_ah <= base.total_fade_ah
+            && est.projected_life_days >= base.projected_life_days
+    });
+    let pick = index.unwrap_or(0);
+    costed.into_iter().nth(pick).map(|c| c.3)
 }
 
 /// The coefficients of the objective, in the units their names give; the charge
@@ -286,22 +367,24 @@ fn baseline_rule_plan(
 }
 
 /// The paper's rule-based benchmark (docs/model.md §6): S̄ = 0.8, v = v^U, c = c^U, S_0 = S̄,
-/// charging right after the tasks.
-pub fn baseline(req: &PlanRequest, phys: &Physics) -> BaselineResult {
-    let (d, adjusted) = baseline_rule(req, phys);
-    let target = d.target_soc;
-    // The baseline keeps the paper's timeline whatever the plan's charge timing
-    // (docs/model.md §2.1).
-    let decisions = vec![d; req.task_groups.len()];
-    let sim = simulate_timed(req, phys, target, &decisions, ChargeTiming::AfterTasks);
+/// charging right after the tasks (whatever the plan's charge timing, §2.1), evaluated
+/// under the chosen model from its simulated schedule `sim`.
+fn baseline_result(
+    req: &PlanRequest,
+    scoring: &Scoring,
+    d: GroupDecision,
+    adjusted: bool,
+    sim: &Simulation,
+) -> BaselineResult {
+    let objective = scoring.objective(req, sim);
     BaselineResult {
-        target_soc: target,
+        target_soc: d.target_soc,
         speed_mps: d.speed_mps,
         c_rate: d.c_rate,
         adjusted,
-        objective: exact_objective(req, phys, &sim),
-        estimate: estimate(phys, &sim),
-        schedule: sim.schedule,
+        estimate: scoring.estimate(sim, &objective),
+        objective,
+        schedule: sim.schedule.clone(),
     }
 }
 

@@ -16,6 +16,8 @@ pub(super) async fn insert(tx: &mut Tx, plan_id: &str, r: &PlanResult) -> Result
     let s = &r.solver;
     let charge_json = serde_json::to_string(&r.coefficients.charge_ah_per_soc)
         .map_err(|e| StoreError::Corrupt(format!("charge coefficients: {e}")))?;
+    let life_json = serde_json::to_string(&r.life_by_model)
+        .map_err(|e| StoreError::Corrupt(format!("life_by_model: {e}")))?;
     let solver_status = rows::name_of(&s.status)?;
     let stopped_by = rows::name_of(&s.stopped_by)?;
     let columns: Vec<Arg<'_>> = args![
@@ -53,6 +55,7 @@ pub(super) async fn insert(tx: &mut Tx, plan_id: &str, r: &PlanResult) -> Result
         s.polish_ms,
         count(s.polish_rounds),
         stopped_by.as_str(),
+        life_json.as_str(),
     ]
     .to_vec();
     let sql = format!(
@@ -63,7 +66,7 @@ pub(super) async fn insert(tx: &mut Tx, plan_id: &str, r: &PlanResult) -> Result
              baseline_speed_mps, baseline_c_rate, baseline_adjusted, savings_objective_pct, \
              savings_fade_pct, savings_life_days, calendar_ah_per_h, calendar_ah_per_soc_h, \
              charge_ah_per_soc_json, c_rate_stress_per_c, delay_ah_per_h, total_ms, \
-             polish_ms, polish_rounds, stopped_by) VALUES {}",
+             polish_ms, polish_rounds, stopped_by, life_by_model_json) VALUES {}",
         values(1, columns.len())
     );
     tx.execute(&sql, &columns).await?;

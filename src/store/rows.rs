@@ -371,6 +371,11 @@ pub(super) fn assemble_result<R: StoredRow>(
             c_rate_stress_per_c: r.real("c_rate_stress_per_c")?,
             delay_ah_per_h: r.real("delay_ah_per_h")?,
         },
+        life_by_model: match r.opt_text("life_by_model_json")? {
+            Some(json) => serde_json::from_str(&json)
+                .map_err(|e| StoreError::Corrupt(format!("life_by_model: {e}")))?,
+            None => Vec::new(),
+        },
     })
 }
 

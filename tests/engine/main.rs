@@ -8,6 +8,8 @@ mod common;
 
 mod aging;
 mod bruteforce;
+/// The published cell models (docs/model.md §3.4).
+mod cells;
 mod deadline;
 mod fidelity;
 mod fleet;

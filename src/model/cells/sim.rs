@@ -320,9 +320,20 @@ impl<'a> Cell<'a> {
 
     /// One block from `from` with exact rates: the state after it.
     pub fn one_block(&self, from: State) -> State {
+        self.one_block_scaled(from, [1.0; 3], 1.0)
+    }
+
+    /// [`Self::one_block`] with each term's rate times `rate_scale[j]` and every window's
+    /// equivalent full cycles times `efc_scale`: how the block's fade moves with them
+    /// (the MILP's linear costs, `scoring::linearised`).
+    pub fn one_block_scaled(&self, from: State, rate_scale: [f64; 3], efc_scale: f64) -> State {
         let mut state = from;
         for w in 0..self.windows.len() {
-            let s = self.exact_stress(w, state.capacity(self.fit));
+            let mut s = self.exact_stress(w, state.capacity(self.fit));
+            for (r, k) in s.rates.iter_mut().zip(rate_scale) {
+                *r *= k;
+            }
+            s.efc *= efc_scale;
             self.advance(&mut state, &s);
         }
         state

@@ -199,7 +199,11 @@ pub fn solve_robot(
     }
     let lead_in = needs_lead_in(ctx, groups);
     let (sub, origin) = sub_request(req, ctx, groups, lead_in);
-    let plan = crate::model::solve_within(&sub, &MilpOptions::default(), budget).ok()?;
+    let opts = MilpOptions {
+        life_by_model: false,
+        ..MilpOptions::default()
+    };
+    let plan = crate::model::solve_within(&sub, &opts, budget).ok()?;
     let mut items = Vec::with_capacity(2 * groups.len() + 1);
     let offset = usize::from(lead_in);
     for (i, e) in plan.schedule.iter().enumerate() {

@@ -103,6 +103,15 @@ impl FleetRequest {
             ));
         }
         c.degradation_of(&self.degradation);
+        if self.degradation.model != crate::model::CellModel::Paper {
+            c.errors.push(FieldError::new(
+                "degradation.model",
+                format!(
+                    "fleet plans use the paper's physics; `{}` is for plans of one robot (POST /plans)",
+                    self.degradation.model.name()
+                ),
+            ));
+        }
     }
 
     fn in_horizon(&self, c: &mut Checker, field: &str, t: f64) {

@@ -77,6 +77,10 @@ pub struct MilpOptions {
     /// are 0 in most groups of most plans, and the MILP would otherwise "save" on a
     /// product that is really 0 by moving S̄ to a cell's lower edge.
     pub zero_edge: bool,
+    /// Project the plan's and the baseline's life under every built-in model
+    /// (`life_by_model`, docs/model.md §3.4); off for a fleet's robots, whose sub-plans
+    /// are parts, not results.
+    pub life_by_model: bool,
 }
 
 impl Default for MilpOptions {
@@ -92,6 +96,7 @@ impl Default for MilpOptions {
             exact_moves: true,
             highs_log: false,
             zero_edge: true,
+            life_by_model: true,
         }
     }
 }

@@ -281,6 +281,31 @@ pub struct Coefficients {
     pub delay_ah_per_h: f64,
 }
 
+/// The projected life of the plan and the baseline under one built-in degradation
+/// model (docs/model.md §3.4), so that a person sees how much the answer depends on it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct ModelLife {
+    /// The model.
+    pub model: super::CellModel,
+    /// The plan's projected life in days (capped at 30 years).
+    pub plan_life_days: f64,
+    /// The baseline's projected life in days (capped at 30 years).
+    pub baseline_life_days: f64,
+    /// plan_life_days − baseline_life_days.
+    pub life_days: f64,
+    /// (plan − baseline)/baseline life, in %.
+    pub life_pct: f64,
+    /// Where the plan leaves the range the model was fitted in (temperature, DOD, SOC,
+    /// charging and driving C-rates), one phrase each; empty inside it and for `paper`.
+    pub plan_outside_tested_range: Vec<String>,
+    /// The same for the baseline.
+    pub baseline_outside_tested_range: Vec<String>,
+    /// Set when the robot's `capacity_fade_ah` is more than the model fades the battery
+    /// in 30 years of the baseline's duty: both lives are then counted from the state at
+    /// 30 years.
+    pub note: Option<String>,
+}
+
 /// Result of a successful solve (docs/api.md).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct PlanResult {
@@ -302,6 +327,10 @@ pub struct PlanResult {
     pub savings: Savings,
     /// Coefficients the MILP used.
     pub coefficients: Coefficients,
+    /// Plan and baseline life under `paper` and each fitted cell (docs/model.md §3.4);
+    /// empty in results stored before the models existed.
+    #[serde(default)]
+    pub life_by_model: Vec<ModelLife>,
 }
 
 /// Why a solve produced no plan.

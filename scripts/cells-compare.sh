@@ -1,0 +1,61 @@
+#!/usr/bin/env bash
+# Compares our Rust re-implementation of three NREL BLAST-Lite cell models
+# (`amr-planner cell-life`: lfp_gr_250ah, nmc811_grsi_lgmj1, nmc_lto_10ah) with the real
+# blast-lite package on the SOC profiles of seeded plans and their baselines:
+# scripts/cells/compare.py (its docstring has the thresholds and why). Exits non-zero when
+# any capacity differs by more than 0.001 or any life by more than 2 %.
+# blast-lite lives in a venv under target/; the release binary is the one `make test`
+# builds (built here, the same way, only when missing).
+# Env: CELLS_PYTHON (the interpreter for the venv), CELLS_WORKERS (default 2),
+# CARGO_TARGET_DIR (where the binary is built).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+ROOT=$PWD
+
+BLAST_LITE_VERSION=1.1.1
+WORKERS=${CELLS_WORKERS:-2}
+VENV=$ROOT/target/cells-venv
+BIN=${CARGO_TARGET_DIR:-$ROOT/target}/release/amr-planner
+start=$(date +%s)
+
+log() { printf '== cells-compare: %s\n' "$*"; }
+
+# blast-lite 1.1.1 needs Python >= 3.9, <= 3.13 and numpy < 2, which has no wheels for
+# 3.13: the venv uses the first interpreter from 3.9 to 3.12 (CELLS_PYTHON to choose).
+FITS='import sys; sys.exit(not ((3, 9) <= sys.version_info[:2] <= (3, 12)))'
+if ! "$VENV/bin/python" -c "$FITS" 2>/dev/null; then
+    python=${CELLS_PYTHON:-}
+    if [[ -z $python ]]; then
+        for candidate in python3.12 python3.11 python3.10 python3 \
+            $(ls -d "${PYENV_ROOT:-$HOME/.pyenv}"/versions/3.*/bin/python3 2>/dev/null | sort -rV); do
+            if "$candidate" -c "$FITS" 2>/dev/null; then
+                python=$candidate
+                break
+            fi
+        done
+    fi
+    if [[ -z $python ]]; then
+        log "no Python 3.9-3.12 found; trying python3"
+        python=python3
+    fi
+    rm -rf "$VENV"
+    log "venv with $("$python" --version)"
+    "$python" -m venv "$VENV"
+fi
+installed=$("$VENV/bin/pip" freeze 2>/dev/null || true)
+if ! grep -qix "blast-lite==$BLAST_LITE_VERSION" <<<"$installed"; then
+    log "installing blast-lite $BLAST_LITE_VERSION (with numpy, scipy, pandas)"
+    "$VENV/bin/pip" install -q "blast-lite==$BLAST_LITE_VERSION"
+fi
+
+# The release binary of this tree, as `make test` builds it: only when it is missing (a
+# plain `cargo build` would rebuild HiGHS and most dependencies, see reliability.sh).
+if [[ ! -x $BIN ]]; then
+    log "no $BIN: building it (cargo test --release --locked --no-run)"
+    cargo test --release --locked --no-run
+fi
+
+status=0
+"$VENV/bin/python" "$ROOT/scripts/cells/compare.py" "$BIN" --workers "$WORKERS" || status=$?
+log "done in $(($(date +%s) - start)) s, status $status"
+exit $status

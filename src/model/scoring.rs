@@ -1,0 +1,247 @@
+//! What judges a plan (docs/model.md §3.4): the paper's physics, or a fitted cell from
+//! the robot's state. [`Scoring`] gives the exact objective and the estimate of a
+//! simulated schedule under the chosen model, the MILP's linear costs taken from that
+//! model's rates ([`linearised`]), and every model's life of plan and baseline
+//! ([`life_by_model`]).
+
+use super::cells::profile::{Block, Path};
+use super::cells::sim::Cell;
+use super::cells::{fits::Clock, outside_tested_range, Judge};
+use super::degradation::Physics;
+use super::simulate::{estimate, exact_objective, Simulation};
+use super::types::{
+    CellModel, Estimate, ModelLife, ObjectiveBreakdown, PlanRequest, ScheduleEntry,
+};
+
+/// The chosen model of a request, with the MILP's physics.
+#[derive(Debug, Clone)]
+pub struct Scoring {
+    /// The physics the MILP and polishing work with: the paper's, or the linear costs of
+    /// the fitted cell at the robot's state.
+    pub phys: Physics,
+    /// The fitted cell, when one is chosen.
+    pub judge: Option<Judge>,
+}
+
+impl Scoring {
+    /// The scoring of `req`; `baseline` is the baseline's simulated schedule (the robot's
+    /// past duty for a used battery, and the reference of the linear costs).
+    pub fn new(req: &PlanRequest, baseline: &[ScheduleEntry]) -> Self {
+        let mut phys = Physics::new(req);
+        let judge = req.degradation.model.fit().map(|fit| {
+            let v = &req.vehicle;
+            Judge::new(
+                fit,
+                v.temperature_c,
+                v.capacity_fade_ah / v.capacity_ah,
+                req.degradation.end_of_life_fade,
+                baseline,
+            )
+        });
+        if let Some(j) = &judge {
+            linearised(req, j, baseline, &mut phys);
+        }
+        Scoring { phys, judge }
+    }
+
+    /// The exact objective of `sim` under the chosen model: the paper's (docs/model.md
+    /// §5), or the fitted cell's fade over one horizon plus the delay term.
+    pub fn objective(&self, req: &PlanRequest, sim: &Simulation) -> ObjectiveBreakdown {
+        match &self.judge {
+            None => exact_objective(req, &self.phys, sim),
+            Some(j) => {
+                let fade = j.horizon_fade(&sim.schedule);
+                let c_nom = self.phys.c_nom;
+                let delay_ah = self.phys.delay_ah_per_s * sim.total_delay_s();
+                ObjectiveBreakdown {
+                    charge_ah: fade.cycling * c_nom,
+                    calendar_ah: fade.calendar * c_nom,
+                    delay_ah,
+                    total_ah: (fade.cycling + fade.calendar) * c_nom + delay_ah,
+                }
+            }
+        }
+    }
+
+    /// The estimate of `sim` under the chosen model, given its exact objective (whose
+    /// fade terms it shares under a fitted cell).
+    pub fn estimate(&self, sim: &Simulation, objective: &ObjectiveBreakdown) -> Estimate {
+        match &self.judge {
+            None => estimate(&self.phys, sim),
+            Some(j) => {
+                let total = objective.charge_ah + objective.calendar_ah;
+                Estimate {
+                    cycle_fade_ah: objective.charge_ah,
+                    calendar_fade_ah: objective.calendar_ah,
+                    total_fade_ah: total,
+                    total_fade_pct: 100.0 * total / self.phys.c_nom,
+                    total_delay_s: sim.total_delay_s(),
+                    projected_life_days: j.life_days(&sim.schedule),
+                }
+            }
+        }
+    }
+}
+
+/// Fills the MILP's linear costs in `phys` from the fitted cell of `judge` at the robot's
+/// state (docs/model.md §3.4, step 2), on the baseline's block as the reference duty,
+/// run exactly as the estimate runs it:
+///
+/// - calendar: scaling calendar term j's rate by λ moves the block's fade by F_j'(λ) at
+///   λ = 1 (a central difference); a second at SOC s adds k_j(s) to the term's integral
+///   K_j = ∫k_j dt over the block, so it costs Σ_j ±F_j'·k_j(s)/K_j; a_s + b_s·s is that
+///   cost's least-squares line over [S_min, S_max], times C_nom;
+/// - cycling: scaling every window's equivalent full cycles by μ moves the block's cycling
+///   fade by G'(μ); over a closed horizon each unit of SOC charged is one EFC, so the
+///   charge coefficient is C_nom·G'(1)/E (E the block's EFC), the same for every swing
+///   (k1 = k4 = 0), and the C-rate stress β is 0 (a fitted cell's C-rate is the window's
+///   mean |dSOC/dt|, which the charging rate hardly moves).
+pub fn linearised(
+    req: &PlanRequest,
+    judge: &Judge,
+    baseline: &[ScheduleEntry],
+    phys: &mut Physics,
+) {
+    let Some(block) = Block::of(&Path::of(baseline)) else {
+        return;
+    };
+    let fit = judge.fit;
+    let cell = Cell::new(fit, &block, judge.temperature_c);
+    let q = judge.state.capacity(fit);
+    let mut efc = 0.0;
+    let mut integral = [0.0; 3];
+    for w in 0..cell.window_count() {
+        let s = cell.exact_stress(w, q);
+        efc += s.efc;
+        for (k, r) in s.rates.iter().enumerate() {
+            integral[k] += r * s.days * 86_400.0;
+        }
+    }
+    const H: f64 = 1e-4;
+    let split = |rate_scale: [f64; 3], efc_scale: f64| {
+        cell.one_block_scaled(judge.state, rate_scale, efc_scale)
+            .split(fit)
+    };
+    let t_x = (judge.temperature_c + super::degradation::KELVIN_OFFSET) / fit.t_norm;
+    // (∂F/∂λ_j / K_j, the term's rate) of each calendar term.
+    let mut calendar: Vec<(f64, &super::cells::fits::Rate)> = Vec::new();
+    for (k, term) in fit.terms.iter().enumerate() {
+        if term.clock != Clock::Days || !(integral[k] > 0.0) {
+            continue;
+        }
+        let mut up = [1.0; 3];
+        let mut down = [1.0; 3];
+        up[k] += H;
+        down[k] -= H;
+        let slope = (split(up, 1.0).1 - split(down, 1.0).1) / (2.0 * H);
+        calendar.push((slope / integral[k], &term.rate));
+    }
+    let cycling = if efc > 0.0 {
+        (split([1.0; 3], 1.0 + H).0 - split([1.0; 3], 1.0 - H).0) / (2.0 * H) / efc
+    } else {
+        0.0
+    };
+    let window = |rate: &super::cells::fits::Rate| rate.window_factor(0.0, 0.0, t_x);
+    let cost = |s: f64| -> f64 {
+        calendar
+            .iter()
+            .map(|(c, rate)| c * window(rate) * rate.stress_at(s, t_x))
+            .sum()
+    };
+    const POINTS: usize = 41;
+    let v = &req.vehicle;
+    let (lo, hi) = (v.reserve_soc, v.max_soc);
+    let xs: Vec<f64> = (0..POINTS)
+        .map(|i| lo + (hi - lo) * i as f64 / (POINTS - 1) as f64)
+        .collect();
+    let ys: Vec<f64> = xs.iter().map(|&s| cost(s)).collect();
+    let mx = xs.iter().sum::<f64>() / POINTS as f64;
+    let my = ys.iter().sum::<f64>() / POINTS as f64;
+    let sxx: f64 = xs.iter().map(|x| (x - mx) * (x - mx)).sum();
+    let sxy: f64 = xs.iter().zip(&ys).map(|(x, y)| (x - mx) * (y - my)).sum();
+    let b = if sxx > 0.0 { sxy / sxx } else { 0.0 };
+    let a = my - b * mx;
+    phys.a_s = phys.c_nom * a;
+    phys.b_s = phys.c_nom * b;
+    phys.k = [0.0, 0.0, cycling, 0.0];
+    phys.cycle_arrhenius = 1.0;
+    phys.beta = 0.0;
+}
+
+/// The life of plan and baseline under every built-in model (docs/model.md §3.4, step
+/// 3); the chosen model's are the estimates' own.
+pub fn life_by_model(
+    req: &PlanRequest,
+    scoring: &Scoring,
+    chosen: (&Estimate, &Estimate),
+    plan: &Simulation,
+    baseline: &Simulation,
+) -> Vec<ModelLife> {
+    let v = &req.vehicle;
+    CellModel::ALL
+        .iter()
+        .map(|&model| {
+            let (plan_days, base_days, note) = if model == req.degradation.model {
+                let note = scoring.judge.as_ref().and_then(short_note);
+                (
+                    chosen.0.projected_life_days,
+                    chosen.1.projected_life_days,
+                    note,
+                )
+            } else {
+                match model.fit() {
+                    None => {
+                        let phys = Physics::new(req);
+                        (
+                            estimate(&phys, plan).projected_life_days,
+                            estimate(&phys, baseline).projected_life_days,
+                            None,
+                        )
+                    }
+                    Some(fit) => {
+                        let j = Judge::new(
+                            fit,
+                            v.temperature_c,
+                            v.capacity_fade_ah / v.capacity_ah,
+                            req.degradation.end_of_life_fade,
+                            &baseline.schedule,
+                        );
+                        (
+                            j.life_days(&plan.schedule),
+                            j.life_days(&baseline.schedule),
+                            short_note(&j),
+                        )
+                    }
+                }
+            };
+            let tested = |schedule: &[ScheduleEntry]| match model.fit() {
+                Some(fit) => outside_tested_range(fit, v.temperature_c, schedule),
+                None => Vec::new(),
+            };
+            ModelLife {
+                model,
+                plan_life_days: plan_days,
+                baseline_life_days: base_days,
+                life_days: plan_days - base_days,
+                life_pct: if base_days > 0.0 {
+                    100.0 * (plan_days - base_days) / base_days
+                } else {
+                    0.0
+                },
+                plan_outside_tested_range: tested(&plan.schedule),
+                baseline_outside_tested_range: tested(&baseline.schedule),
+                note,
+            }
+        })
+        .collect()
+}
+
+/// The note of a judge whose state falls short of the robot's fade.
+pub fn short_note(j: &Judge) -> Option<String> {
+    j.state_short.then(|| {
+        format!(
+            "{} does not fade the battery to its capacity_fade_ah in 30 years of the baseline's duty; both lives count from the state at 30 years",
+            j.fit.name
+        )
+    })
+}
