@@ -29,13 +29,21 @@ const CANCELLED_ID: &str = "01a28785-5acf-7720-97ca-0bbf7231c4df";
 /// first against what a plan from before it did: the request's `charge_timing` is
 /// `after_tasks`, and each schedule row's `charge_start_s` is the end of its drive (null
 /// when the row charges nothing).
+///
+/// The same for the published cell models (docs/model.md §3.4): the request's
+/// `degradation.model` is `paper`, and the result's `life_by_model` is empty (an old
+/// plan was never projected under the fitted cells).
 fn without_charge_timing(mut plan: Value) -> Value {
     let objective = plan["request"]["objective"].as_object_mut().unwrap();
     let timing = objective.remove("charge_timing");
     assert_eq!(timing, Some(Value::from("after_tasks")));
+    let degradation = plan["request"]["degradation"].as_object_mut().unwrap();
+    assert_eq!(degradation.remove("model"), Some(Value::from("paper")));
     if plan["result"].is_null() {
         return plan;
     }
+    let result = plan["result"].as_object_mut().unwrap();
+    assert_eq!(result.remove("life_by_model"), Some(Value::Array(Vec::new())));
     for series in ["/result/schedule", "/result/baseline/schedule"] {
         for row in plan.pointer_mut(series).unwrap().as_array_mut().unwrap() {
             let row = row.as_object_mut().unwrap();
