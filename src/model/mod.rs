@@ -56,10 +56,11 @@ pub fn solve_within(
     budget.enter(SolvePhase::Building);
     // The baseline first: it is the robot's past duty for a used battery under a fitted
     // cell, and the reference duty of that cell's linear costs (docs/model.md §3.4).
-    let (base_decision, adjusted) = baseline_rule(req, &Physics::new(req));
+    let paper = Physics::new(req);
+    let (base_decision, adjusted) = baseline_rule(req, &paper);
     let base_sim = simulate_timed(
         req,
-        &Physics::new(req),
+        &paper,
         base_decision.target_soc,
         &vec![base_decision; req.task_groups.len()],
         ChargeTiming::AfterTasks,
@@ -73,36 +74,14 @@ pub fn solve_within(
         polish_per_group(req, &scoring, (opts, budget), &baseline, &mut out);
     }
 
-    if opts.polish && req.decisions == DecisionMode::Paper && !budget.passed(budget.work_deadline())
-    {
-        // The C-rate between the charge term's tangent cuts, on the exact objective
-        // (polish.rs); the MILP's charge times follow it, so that the reported
-        // reformulation errors stay those of the reported decisions.
-        let v = &req.vehicle;
-        let cuts = lp::tangent_points(v.c_rate.min, v.c_rate.max, opts.tangent_points);
-        let first = out.decisions[0];
-        if let Some(c) = polish::refine_paper_c_rate(req, &phys, out.initial_soc, first, &cuts) {
-            for d in &mut out.decisions {
-                d.c_rate = c;
-            }
-            for (t, ds) in out.charge_s.iter_mut().zip(&phys.delta_soc) {
-                *t = 3600.0 * ds / c;
-            }
-        }
-    }
-    if req.decisions == DecisionMode::Paper && scoring.judge.is_some() {
-        // A fitted cell judges the MILP's plan against the baseline's decisions.
-        let plans = [
-            (out.initial_soc, out.decisions.clone()),
-            (
-                base_decision.target_soc,
-                vec![base_decision; req.task_groups.len()],
-            ),
-        ];
-        if let Some((s0, d)) = guarded_best(req, &scoring, &baseline, plans) {
-            out.initial_soc = s0;
-            out.decisions = d;
-        }
+    if req.decisions == DecisionMode::Paper {
+        polish_paper(
+            req,
+            &scoring,
+            (opts, budget),
+            (base_decision, &baseline),
+            &mut out,
+        );
     }
 
     budget.enter(SolvePhase::Estimating);
@@ -180,6 +159,49 @@ pub fn solve_within(
         coefficients,
         life_by_model,
     })
+}
+
+/// Paper mode after the MILP: the C-rate refined between the charge term's tangent cuts,
+/// and under a fitted cell the guard against the baseline's decisions (docs/model.md §3.4).
+fn polish_paper(
+    req: &PlanRequest,
+    scoring: &Scoring,
+    (opts, budget): (&MilpOptions, &Budget),
+    (base_decision, baseline): (GroupDecision, &BaselineResult),
+    out: &mut milp::MilpOutcome,
+) {
+    if opts.polish && !budget.passed(budget.work_deadline()) {
+        // The C-rate between the charge term's tangent cuts, on the exact objective
+        // (polish.rs); the MILP's charge times follow it, so that the reported
+        // reformulation errors stay those of the reported decisions.
+        let v = &req.vehicle;
+        let cuts = lp::tangent_points(v.c_rate.min, v.c_rate.max, opts.tangent_points);
+        let first = out.decisions[0];
+        if let Some(c) =
+            polish::refine_paper_c_rate(req, &scoring.phys, out.initial_soc, first, &cuts)
+        {
+            for d in &mut out.decisions {
+                d.c_rate = c;
+            }
+            for (t, ds) in out.charge_s.iter_mut().zip(&scoring.phys.delta_soc) {
+                *t = 3600.0 * ds / c;
+            }
+        }
+    }
+    if scoring.judge.is_some() {
+        // A fitted cell judges the MILP's plan against the baseline's decisions.
+        let plans = [
+            (out.initial_soc, out.decisions.clone()),
+            (
+                base_decision.target_soc,
+                vec![base_decision; req.task_groups.len()],
+            ),
+        ];
+        if let Some((s0, d)) = guarded_best(req, scoring, baseline, plans) {
+            out.initial_soc = s0;
+            out.decisions = d;
+        }
+    }
 }
 
 /// Polishes the MILP's per-group plan on the exact objective (docs/model.md §5.3) and
@@ -274,12 +296,13 @@ fn guarded_best(
     plans: impl IntoIterator<Item = (f64, Vec<GroupDecision>)>,
 ) -> Option<(f64, Vec<GroupDecision>)> {
     let phys = &scoring.phys;
-    let mut costed: Vec<(
+    type Costed = (
         f64,
         Simulation,
         ObjectiveBreakdown,
         (f64, Vec<GroupDecision>),
-    )> = plans
+    );
+    let mut costed: Vec<Costed> = plans
         .into_iter()
         .map(|(s0, d)| {
             let sim = simulate(req, phys, s0, &d);

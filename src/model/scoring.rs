@@ -126,7 +126,7 @@ pub fn linearised(
     // (∂F/∂λ_j / K_j, the term's rate) of each calendar term.
     let mut calendar: Vec<(f64, &super::cells::fits::Rate)> = Vec::new();
     for (k, term) in fit.terms.iter().enumerate() {
-        if term.clock != Clock::Days || !(integral[k] > 0.0) {
+        if term.clock != Clock::Days || integral[k].is_nan() || integral[k] <= 0.0 {
             continue;
         }
         let mut up = [1.0; 3];

@@ -263,3 +263,31 @@ fn a_fitted_cell_refuses_idle_only() {
         .unwrap_err();
     assert!(errors.iter().any(|e| e.field == "objective.calendar_aging"));
 }
+
+/// The LTO cell's calendar loss falls with time (p = −0.553). After a short first window a
+/// forward step can overshoot below 0, where BLAST-Lite's next step is NaN; the step then
+/// follows the curve k·(x + dx)^p, so every figure stays finite (docs/model.md §3.4). On the
+/// bench's baseline-feasible requests just in time (where one plan's fade was NaN before).
+#[test]
+fn the_falling_lto_law_never_overshoots() {
+    use amr_planner::model::cells::sim::power_step;
+    let (k, p) = (2.0e-5_f64, -0.553_f64);
+    let y0 = k * 0.1f64.powf(p);
+    let y1 = y0 + power_step(y0, 1.0, k, p);
+    assert!((y1 - k * 1.1f64.powf(p)).abs() < 1e-15, "{y1}");
+    for i in 0..10u64 {
+        let n = 4 + (i % 17) as usize;
+        let mut body = json!({"decisions": "per_group",
+            "vehicle": {"initial_soc": 0.8, "final_soc": 0.8},
+            "objective": {"charge_timing": "just_in_time"},
+            "degradation": {"model": "nmc_lto_10ah"}});
+        body["task_groups"] = json!(crate::common::task_groups(n, 19_000 + i));
+        let r = solve(&request(body)).unwrap();
+        for e in [&r.estimate, &r.baseline.estimate] {
+            assert!(
+                e.total_fade_ah.is_finite() && e.projected_life_days.is_finite(),
+                "request {i}: {e:?}"
+            );
+        }
+    }
+}

@@ -43,7 +43,10 @@ fn without_charge_timing(mut plan: Value) -> Value {
         return plan;
     }
     let result = plan["result"].as_object_mut().unwrap();
-    assert_eq!(result.remove("life_by_model"), Some(Value::Array(Vec::new())));
+    assert_eq!(
+        result.remove("life_by_model"),
+        Some(Value::Array(Vec::new()))
+    );
     for series in ["/result/schedule", "/result/baseline/schedule"] {
         for row in plan.pointer_mut(series).unwrap().as_array_mut().unwrap() {
             let row = row.as_object_mut().unwrap();

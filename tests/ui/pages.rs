@@ -468,3 +468,146 @@ async fn the_fleet_plan_page_shows_its_gantt_chart_comparisons_and_robots() {
     assert!(missing.contains("no fleet plan"), "{missing}");
     server.stop().await;
 }
+
+/// A whole number as the pages group it, with narrow no-break spaces (`5 990`).
+fn thousands(x: f64) -> String {
+    let digits = format!("{}", x.round().abs() as u64);
+    let mut out = String::new();
+    for (i, c) in digits.chars().enumerate() {
+        if i > 0 && (digits.len() - i) % 3 == 0 {
+            out.push('\u{202F}');
+        }
+        out.push(c);
+    }
+    if x.round() < 0.0 {
+        format!("−{out}")
+    } else {
+        out
+    }
+}
+
+/// `text` as askama escapes it in an `.html` template.
+fn escaped(text: &str) -> String {
+    text.replace('&', "&#38;")
+        .replace('"', "&#34;")
+        .replace('\'', "&#39;")
+        .replace('<', "&#60;")
+        .replace('>', "&#62;")
+}
+
+/// The plan page's table of lives by degradation model (docs/ui.md): a row per built-in
+/// model in the order of `life_by_model`, the request's model marked, each life in
+/// years and days as the JSON has it, and the tested-range phrases shown as text under a
+/// flag. A result stored without `life_by_model` (an old plan) has no table.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_plan_page_shows_the_life_under_every_degradation_model() {
+    use amr_planner::model::budget::Observer;
+    use amr_planner::model::{PlanRequest, PlanResult, SolveError};
+    let server = TestServer::start(Options::default()).await;
+    let mut request: Value = serde_json::from_str(PAPER_5).unwrap();
+    request["degradation"] = json!({"model": "lfp_gr_250ah"});
+    let id = server.accept(&request.to_string()).await;
+    let plan = server.wait_final(&id).await;
+    assert_eq!(plan["status"], "succeeded", "{plan}");
+    let lives = plan["result"]["life_by_model"].as_array().unwrap();
+    let mut names: Vec<&str> = lives.iter().map(|l| l["model"].as_str().unwrap()).collect();
+    names.sort_unstable();
+    assert_eq!(
+        names,
+        ["lfp_gr_250ah", "nmc811_grsi_lgmj1", "nmc_lto_10ah", "paper"]
+    );
+
+    let page = html(server.get(&format!("/ui/plans/{id}")).await, 200).await;
+    let table = page
+        .split("<table class=\"life\" id=\"life-by-model\">")
+        .nth(1)
+        .expect("the table of lives by model")
+        .split("</table>")
+        .next()
+        .unwrap();
+    let rows: Vec<&str> = table.split("<tr class=\"model").skip(1).collect();
+    assert_eq!(rows.len(), lives.len(), "a row per model: {table}");
+    let mut flagged = 0;
+    for (life, row) in lives.iter().zip(&rows) {
+        let name = life["model"].as_str().unwrap();
+        assert!(
+            row.contains(&format!("<code>{name}</code>")),
+            "{name}: {row}"
+        );
+        assert_eq!(
+            row.contains("(chosen)"),
+            name == "lfp_gr_250ah",
+            "only the request's model is marked: {row}"
+        );
+        for side in ["plan", "baseline"] {
+            let cell = row
+                .split(&format!("<td class=\"fig {side}\">"))
+                .nth(1)
+                .unwrap_or_else(|| panic!("{name}: no {side} cell: {row}"))
+                .split("</td>")
+                .next()
+                .unwrap();
+            let days = life[format!("{side}_life_days")].as_f64().unwrap();
+            for figure in [
+                format!("{:.1} years", days / 365.25),
+                format!("{} days", thousands(days)),
+            ] {
+                assert!(cell.contains(&figure), "{name} {side}: {figure} in {cell}");
+            }
+            let phrases = life[format!("{side}_outside_tested_range")]
+                .as_array()
+                .unwrap();
+            assert_eq!(
+                cell.contains("⚠ outside tested range"),
+                !phrases.is_empty(),
+                "{name} {side}: {cell}"
+            );
+            for phrase in phrases {
+                let li = format!("<li>{}</li>", escaped(phrase.as_str().unwrap()));
+                assert!(cell.contains(&li), "{name} {side}: {li} in {cell}");
+                flagged += 1;
+            }
+        }
+        if let Some(note) = life["note"].as_str() {
+            assert!(row.contains(&escaped(note)), "{name}: the note in {row}");
+        }
+    }
+    let lfp = lives.iter().find(|l| l["model"] == "lfp_gr_250ah").unwrap();
+    assert!(
+        !lfp["plan_outside_tested_range"]
+            .as_array()
+            .unwrap()
+            .is_empty(),
+        "paper-5's plan leaves the LFP cell's tested range: {lfp}"
+    );
+    assert!(flagged > 0);
+    server.stop().await;
+
+    // A result without `life_by_model`, as stored before the models existed.
+    let old: amr_planner::worker::SolveFn = std::sync::Arc::new(
+        |request: &PlanRequest, observer: Observer| -> Result<PlanResult, SolveError> {
+            let mut result = amr_planner::model::solve_observed(request, observer)?;
+            result.life_by_model.clear();
+            Ok(result)
+        },
+    );
+    let server = TestServer::start(Options {
+        solve: old,
+        ..Options::default()
+    })
+    .await;
+    let id = server.accept(PAPER_5).await;
+    let plan = server.wait_final(&id).await;
+    assert_eq!(plan["status"], "succeeded", "{plan}");
+    assert_eq!(plan["result"]["life_by_model"], json!([]));
+    let page = html(server.get(&format!("/ui/plans/{id}")).await, 200).await;
+    assert!(
+        page.contains("id=\"compare\""),
+        "the rest of the page is there"
+    );
+    assert!(
+        !page.contains("id=\"life-by-model\""),
+        "no table without lives"
+    );
+    server.stop().await;
+}

@@ -4,7 +4,8 @@
 
 use super::view::{grouped, rel_error, sig, signed, words};
 use crate::http::plans::Plan;
-use crate::model::{PlanResult, ScheduleEntry};
+use crate::model::degradation::MAX_LIFE_DAYS;
+use crate::model::{CellModel, ModelLife, PlanResult, ScheduleEntry};
 
 /// A figure of the summary: a name, a value, and a line under it.
 #[derive(Debug, Clone)]
@@ -87,6 +88,77 @@ fn schedule_row(e: &ScheduleEntry) -> Vec<String> {
     ]
 }
 
+/// A projected life in the table of lives by model: the figure, and where the duty
+/// behind it leaves the range the model was tested in.
+#[derive(Debug, Clone)]
+pub struct LifeFigure {
+    /// `plan` or `baseline`, the CSS class of its cell.
+    pub side: &'static str,
+    /// Years of 365.25 days, one decimal (`16.4`; `≥ 30.0` at the cap).
+    pub years: String,
+    /// Whole days (`5 990`).
+    pub days: String,
+    /// The phrases of `*_outside_tested_range`; empty inside the range.
+    pub outside: Vec<String>,
+}
+
+impl LifeFigure {
+    fn of(side: &'static str, days: f64, outside: &[String]) -> LifeFigure {
+        let cap = if days >= MAX_LIFE_DAYS { "≥ " } else { "" };
+        LifeFigure {
+            side,
+            years: format!("{cap}{:.1}", days / 365.25),
+            days: grouped(days),
+            outside: outside.to_vec(),
+        }
+    }
+}
+
+/// A row of the table of lives by degradation model (`life_by_model`).
+#[derive(Debug, Clone)]
+pub struct LifeRow {
+    /// The model's name in `degradation.model`.
+    pub model: &'static str,
+    /// True for the model the request chose (the one that judged the plan).
+    pub chosen: bool,
+    /// The plan's projected life.
+    pub plan: LifeFigure,
+    /// The baseline's projected life.
+    pub baseline: LifeFigure,
+    /// Plan against baseline, in % (`+36.6 %`).
+    pub difference_pct: String,
+    /// Plan against baseline, in days (`+2 189 d`).
+    pub difference_days: String,
+    /// CSS class: `good` for a longer life, empty otherwise.
+    pub tone: &'static str,
+    /// The model's note, if any.
+    pub note: Option<String>,
+}
+
+impl LifeRow {
+    fn of(life: &ModelLife, chosen: CellModel) -> LifeRow {
+        LifeRow {
+            model: life.model.name(),
+            chosen: life.model == chosen,
+            plan: LifeFigure::of("plan", life.plan_life_days, &life.plan_outside_tested_range),
+            baseline: LifeFigure::of(
+                "baseline",
+                life.baseline_life_days,
+                &life.baseline_outside_tested_range,
+            ),
+            difference_pct: format!("{} %", signed(life.life_pct, sig(life.life_pct, 3))),
+            difference_days: format!("{} d", signed(life.life_days, grouped(life.life_days))),
+            tone: if life.life_days > 0.0 { "good" } else { "" },
+            note: life.note.clone(),
+        }
+    }
+
+    /// The plan's and the baseline's life, in the order of the table's columns.
+    pub fn figures(&self) -> [&LifeFigure; 2] {
+        [&self.plan, &self.baseline]
+    }
+}
+
 /// What a succeeded plan shows.
 #[derive(Debug, Clone)]
 pub struct ResultView {
@@ -96,6 +168,9 @@ pub struct ResultView {
     pub stats: Vec<Stat>,
     /// Plan against baseline.
     pub compare: Vec<CompareRow>,
+    /// Plan and baseline life under each built-in model; empty for plans stored
+    /// before the models existed.
+    pub life_by_model: Vec<LifeRow>,
     /// The SOC chart (SVG markup drawn by `crate::svg`, every text in it escaped).
     pub chart: String,
     /// The plan's schedule.
@@ -177,6 +252,11 @@ impl ResultView {
             verdict: verdict(result),
             stats: stats(result, &shown),
             compare: compare(result, &shown),
+            life_by_model: result
+                .life_by_model
+                .iter()
+                .map(|life| LifeRow::of(life, plan.request.degradation.model))
+                .collect(),
             chart,
             schedule: result.schedule.iter().map(schedule_row).collect(),
             baseline_schedule: base.schedule.iter().map(schedule_row).collect(),

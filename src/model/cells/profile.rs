@@ -83,7 +83,7 @@ impl Block {
     /// The block of a path (None when the path has no duration).
     pub fn of(path: &Path) -> Option<Self> {
         let h = path.horizon_s();
-        if !(h > 0.0) {
+        if h.is_nan() || h <= 0.0 {
             return None;
         }
         let repeats = (BLOCK_MIN_S / h).ceil().max(1.0);

@@ -64,15 +64,24 @@ impl State {
 
 /// BLAST-Lite's `_update_power_state`: the change of y = k·x^p over a step dx,
 /// forward from the state's equivalent x; from a new state, y = k·dx^p.
+///
+/// One departure: for a falling law (p < 0, the LTO cell's calendar loss) a forward step
+/// longer than |x/p| would carry y below 0, where BLAST-Lite's next step is NaN; such a
+/// step follows the curve instead, y = k·(x + dx)^p (docs/model.md §3.4).
 pub fn power_step(y0: f64, dx: f64, k: f64, p: f64) -> f64 {
     if dx == 0.0 {
         return 0.0;
     }
     if y0 == 0.0 {
-        k * dx.powf(p)
-    } else {
-        k * p * (y0 / k).powf((p - 1.0) / p) * dx
+        return k * dx.powf(p);
     }
+    let forward = k * p * (y0 / k).powf((p - 1.0) / p) * dx;
+    let next = y0 + forward;
+    if p < 0.0 && (next.is_nan() || next <= 0.0) {
+        let x = (y0 / k).powf(1.0 / p);
+        return k * (x + dx).powf(p) - y0;
+    }
+    forward
 }
 
 /// A fitted cell fed one block, with its windows found and their rates tabulated on a
@@ -280,7 +289,7 @@ impl<'a> Cell<'a> {
         let mut crossed = None;
         let mut windows = 0u64;
         let block_days = self.block.t.last().copied().unwrap_or(0.0) / 86_400.0;
-        if self.windows.is_empty() || !(block_days > 0.0) {
+        if self.windows.is_empty() || block_days.is_nan() || block_days <= 0.0 {
             return Outcome {
                 state,
                 crossed,
