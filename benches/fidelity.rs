@@ -5,7 +5,8 @@
 //! whole solve, for each charge-term formulation (`ChargeForm`), and for the default one
 //! without polishing's exact moves.
 //!
-//! `cargo bench --bench fidelity` (add `-- --instances 100` for more). Two families:
+//! `cargo bench --bench fidelity` (add `-- --instances 100` for more, `-- --models-only` for
+//! the last table alone). Two families:
 //! - **random**: N = 3–10 groups shaped like paper-5 (3–19 km, 2–4 h), every other
 //!   field at its default (S_0 = 0.8, the baseline's 0.8 too);
 //! - **baseline-feasible**: N = 4–20, `initial_soc` = `final_soc` = 0.8, so the
@@ -56,6 +57,10 @@ fn main() {
         .and_then(|i| args.get(i + 1))
         .and_then(|s| s.parse().ok())
         .unwrap_or(30);
+    if args.iter().any(|a| a == "--models-only") {
+        models_table(count);
+        return;
+    }
     println!("| family | calendar | form | plans | more fade | shorter life | objective above baseline | mean fade saved | objective above the best form: mean / max | rainflow / per-event cycling: median / max | mean charge_rel_error | max charge_rel_error | mean ms | max ms |");
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for family in ["random", "baseline-feasible"] {

@@ -7,6 +7,7 @@
 pub mod budget;
 pub mod cells;
 pub mod degradation;
+pub mod descent;
 pub mod fleet;
 pub(crate) mod lp;
 pub mod milp;
@@ -86,7 +87,7 @@ pub fn solve_within(
 
     budget.enter(SolvePhase::Estimating);
     // docs/model.md §5: simulate exactly, recompute the objective, measure the approximations.
-    let sim = simulate(req, &phys, out.initial_soc, &out.decisions);
+    let sim = simulate_timed(req, &phys, out.initial_soc, &out.decisions, out.timing);
     let objective = scoring.objective(req, &sim);
     let mut drive_err: f64 = 0.0;
     let mut charge_err: f64 = 0.0;
@@ -197,9 +198,11 @@ fn polish_paper(
                 vec![base_decision; req.task_groups.len()],
             ),
         ];
-        if let Some((s0, d)) = guarded_best(req, scoring, baseline, plans) {
+        let polishing = opts.polish.then_some(budget);
+        if let Some((s0, d, timing)) = guarded_best(req, (scoring, polishing), baseline, plans) {
             out.initial_soc = s0;
             out.decisions = d;
+            out.timing = timing;
         }
     }
 }
@@ -280,34 +283,63 @@ fn polish_per_group(
         .into_iter()
         .flatten()
         .map(|plan| (initial_soc, plan));
-    if let Some((_, plan)) = guarded_best(req, scoring, baseline, plans) {
+    if let Some((_, plan, timing)) = guarded_best(req, (scoring, Some(budget)), baseline, plans) {
         out.decisions = plan;
+        out.timing = timing;
     }
 }
 
-/// Of `plans` (a start SOC and decisions each), the one with the lowest exact objective
-/// under the chosen model (the first of equals). Under a fitted cell, a plan that is not
-/// later than the baseline must also fade no more and live no shorter than it (docs/model.md
-/// §3.4, step 2): the cheapest such plan wins, and the cheapest of all only when none is.
+/// A candidate plan: its start SOC, its decisions and when it charges.
+type Candidate = (f64, Vec<GroupDecision>, ChargeTiming);
+
+/// Of `plans`, the one with the lowest exact objective under the chosen model (the first
+/// of equals). Under a fitted cell, a plan that is not later than the baseline must also
+/// fade no more and live no shorter than it (docs/model.md §3.4, step 3): the cheapest
+/// such plan wins, one that charges as the request asks before one that does not; the
+/// cheapest of all only when none is. Just in time, each plan is also tried charging
+/// right after the tasks, as the baseline does, so that one of them can match it. With
+/// `polishing` (the budget), a fitted cell's exact fade is first descended from the
+/// cheapest plan (`descent.rs`), and that plan joins the candidates.
 fn guarded_best(
     req: &PlanRequest,
-    scoring: &Scoring,
+    (scoring, polishing): (&Scoring, Option<&Budget>),
     baseline: &BaselineResult,
     plans: impl IntoIterator<Item = (f64, Vec<GroupDecision>)>,
-) -> Option<(f64, Vec<GroupDecision>)> {
+) -> Option<Candidate> {
     let phys = &scoring.phys;
-    type Costed = (
-        f64,
-        Simulation,
-        ObjectiveBreakdown,
-        (f64, Vec<GroupDecision>),
-    );
-    let mut costed: Vec<Costed> = plans
+    let asked = req.objective.charge_timing;
+    let mut candidates: Vec<Candidate> = plans.into_iter().map(|(s0, d)| (s0, d, asked)).collect();
+    if let (Some(budget), Some(_)) = (polishing, &scoring.judge) {
+        // Polishing on the cell's exact fade, from the cheapest candidate under it.
+        let cheapest = candidates
+            .iter()
+            .map(|(s0, d, t)| {
+                let sim = simulate_timed(req, phys, *s0, d, *t);
+                scoring.objective(req, &sim).total_ah
+            })
+            .enumerate()
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(i, _)| i);
+        if let Some(i) = cheapest {
+            let soc_lo = milp::soc_lower_bounds(req, phys);
+            let start = candidates[i].clone();
+            candidates.insert(0, descent::descend(req, scoring, &soc_lo, budget, start));
+        }
+    }
+    if scoring.judge.is_some() && asked == ChargeTiming::JustInTime {
+        let after: Vec<Candidate> = candidates
+            .iter()
+            .map(|(s0, d, _)| (*s0, d.clone(), ChargeTiming::AfterTasks))
+            .collect();
+        candidates.extend(after);
+    }
+    type Costed = (f64, Simulation, ObjectiveBreakdown, Candidate);
+    let mut costed: Vec<Costed> = candidates
         .into_iter()
-        .map(|(s0, d)| {
-            let sim = simulate(req, phys, s0, &d);
+        .map(|(s0, d, timing)| {
+            let sim = simulate_timed(req, phys, s0, &d, timing);
             let obj = scoring.objective(req, &sim);
-            (obj.total_ah, sim, obj, (s0, d))
+            (obj.total_ah, sim, obj, (s0, d, timing))
         })
         .collect();
     // A stable sort keeps the first of equals first.
@@ -316,15 +348,21 @@ fn guarded_best(
         return costed.into_iter().next().map(|c| c.3);
     }
     let base = &baseline.estimate;
-    let index = costed.iter().position(|(_, sim, obj, _)| {
-        if sim.total_delay_s() > base.total_delay_s + 1e-9 {
-            return true;
-        }
-        let est = scoring.estimate(sim, obj);
-        est.total_fade_ah <= base.total_fade_ah
-            && est.projected_life_days >= base.projected_life_days
-    });
-    let pick = index.unwrap_or(0);
+    let admissible: Vec<bool> = costed
+        .iter()
+        .map(|(_, sim, obj, _)| {
+            if sim.total_delay_s() > base.total_delay_s + 1e-9 {
+                return true;
+            }
+            let est = scoring.estimate(sim, obj);
+            est.total_fade_ah <= base.total_fade_ah
+                && est.projected_life_days >= base.projected_life_days
+        })
+        .collect();
+    let as_asked = (0..costed.len()).find(|&i| admissible[i] && costed[i].3 .2 == asked);
+    let pick = as_asked
+        .or_else(|| admissible.iter().position(|&a| a))
+        .unwrap_or(0);
     costed.into_iter().nth(pick).map(|c| c.3)
 }
 

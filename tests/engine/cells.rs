@@ -190,15 +190,21 @@ fn a_used_battery_continues_from_the_baselines_duty() {
 }
 
 /// Under each fitted model, on the fidelity bench's requests (per-group, N = 3–10 shaped
-/// like paper-5, and the same in paper mode), no plan that is not later than its baseline
-/// fades more or lives shorter than it (docs/model.md §3.4, step 2).
+/// like paper-5, and the same in paper mode; both charge timings), no plan that is not
+/// later than its baseline fades more or lives shorter than it (docs/model.md §3.4).
 #[test]
 fn a_fitted_plan_is_never_worse_than_its_baseline() {
     for model in FITTED {
         for i in 0..6u64 {
-            for decisions in ["per_group", "paper"] {
+            for (decisions, timing) in [
+                ("per_group", "after_tasks"),
+                ("paper", "after_tasks"),
+                ("per_group", "just_in_time"),
+                ("paper", "just_in_time"),
+            ] {
                 let n = 3 + (i % 8) as usize;
                 let mut body = json!({"decisions": decisions,
+                                      "objective": {"charge_timing": timing},
                                       "degradation": {"model": model.name()}});
                 body["task_groups"] = json!(crate::common::task_groups(n, 9_000 + i));
                 let r = solve(&request(body)).unwrap();
@@ -209,7 +215,7 @@ fn a_fitted_plan_is_never_worse_than_its_baseline() {
                 assert!(
                     p.total_fade_ah <= b.total_fade_ah
                         && p.projected_life_days >= b.projected_life_days,
-                    "{} {decisions} {i}: fade {} vs {}, life {} vs {}",
+                    "{} {decisions} {timing} {i}: fade {} vs {}, life {} vs {}",
                     model.name(),
                     p.total_fade_ah,
                     b.total_fade_ah,

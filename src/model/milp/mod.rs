@@ -127,6 +127,10 @@ pub struct MilpOutcome {
     pub polish_rounds: usize,
     /// Whether the deadline cut that polishing short.
     pub polish_cut_short: bool,
+    /// When the plan charges: the request's `charge_timing`, or, under a fitted cell when
+    /// no plan charging just in time is as good as the baseline, right after the tasks
+    /// (docs/model.md §3.4, step 3).
+    pub timing: crate::model::ChargeTiming,
 }
 
 /// The warm start polished within [`WARM_POLISH_SHARE`] of the budget (per-group

@@ -137,6 +137,7 @@ pub(super) fn run_highs(
         polish_ms: 0.0,
         polish_rounds: 0,
         polish_cut_short: false,
+        timing: req.objective.charge_timing,
     })
 }
 
