@@ -84,6 +84,7 @@ async fn paper5_is_queued_solved_listed_and_charted(backend: Backend) {
         "savings",
         "coefficients",
         "approximation",
+        "life_by_model",
     ] {
         assert_numbers_match(&got[part], &engine[part], part);
     }
@@ -872,7 +873,58 @@ async fn malformed_cursors_are_a_400_and_never_a_500() {
     server.stop().await;
 }
 
+/// A plan judged and optimised by a fitted cell (docs/model.md §3.4) is stored and read
+/// back as the engine made it, `life_by_model` and the cell's linear costs included; a
+/// fitted cell with `idle_only` is a 422 at `objective.calendar_aging`.
+async fn a_fitted_cell_plan_is_stored_whole(backend: Backend) {
+    let server = TestServer::start(Options::on(backend)).await;
+    let mut body: Value = serde_json::from_str(PAPER_5).unwrap();
+    body["decisions"] = json!("per_group");
+    body["degradation"] = json!({"model": "nmc811_grsi_lgmj1"});
+    let r = server.post_plan(&body.to_string()).await;
+    assert_eq!(r.status(), 202);
+    let accepted: Value = r.json().await.unwrap();
+    let plan = server.wait_final(accepted["id"].as_str().unwrap()).await;
+    assert_eq!(plan["status"], "succeeded", "{plan}");
+    assert_eq!(plan["request"]["degradation"]["model"], "nmc811_grsi_lgmj1");
+    let request: PlanRequest = serde_json::from_value(plan["request"].clone()).unwrap();
+    let engine = serde_json::to_value(model::solve(&request).unwrap()).unwrap();
+    let got = &plan["result"];
+    for part in [
+        "estimate",
+        "baseline",
+        "coefficients",
+        "life_by_model",
+        "schedule",
+    ] {
+        assert_numbers_match(&got[part], &engine[part], part);
+    }
+    let models: Vec<&str> = got["life_by_model"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|l| l["model"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        models,
+        ["paper", "lfp_gr_250ah", "nmc811_grsi_lgmj1", "nmc_lto_10ah"]
+    );
+    assert_eq!(
+        got["life_by_model"][2]["plan_life_days"],
+        got["estimate"]["projected_life_days"]
+    );
+    body["objective"] = json!({"calendar_aging": "idle_only"});
+    let problem = assert_problem(server.post_plan(&body.to_string()).await, 422).await;
+    assert_eq!(
+        problem["errors"][0]["field"], "objective.calendar_aging",
+        "{problem}"
+    );
+    server.stop().await;
+}
+
 on_both_backends! {
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    a_fitted_cell_plan_is_stored_whole,
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     paper5_is_queued_solved_listed_and_charted,
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
