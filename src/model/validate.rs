@@ -313,17 +313,6 @@ impl Checker {
         // Per-group models grow with groups × grid cells, about 4 kB per group·cell
         // (docs/model.md §10, "Time limit"); the cap bounds a worker's memory near 1 GB.
         // Paper mode fixes S̄, has no products, and needs no cap.
-        if r.degradation.model != super::CellModel::Paper
-            && r.objective.calendar_aging == super::CalendarForm::IdleOnly
-        {
-            self.errors.push(FieldError::new(
-                "objective.calendar_aging",
-                format!(
-                    "`idle_only` is the paper's accounting; a fitted cell (`{}`) ages all the time: use `whole_horizon`",
-                    r.degradation.model.name()
-                ),
-            ));
-        }
         let (ns, nt) = r
             .linearization
             .grid(r.objective.calendar_aging, r.objective.charge_timing);

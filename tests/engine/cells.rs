@@ -65,7 +65,7 @@ fn a_parked_cell_follows_the_published_calendar_law() {
     }
     let path = Path::of(&parked(0.5));
     let block = Block::of(&path).unwrap();
-    assert_eq!(block.repeats, 1);
+    assert_eq!(block.repeats, 1.0);
     let fit = CellModel::Nmc811GrsiLgmj1.fit().unwrap();
     let mut cell = Cell::new(fit, &block, 25.0);
     assert_eq!(cell.window_count(), 1);
@@ -256,18 +256,41 @@ fn the_linear_costs_are_the_fitted_rates() {
     );
 }
 
-/// `idle_only` is the paper's accounting; with a fitted cell it is refused by name.
+/// `idle_only` shapes only the MILP's linear calendar term; under a fitted cell the
+/// objective's calendar term is still the cell's, which ages all the time: it equals the
+/// estimate's calendar fade, and the guard holds.
 #[test]
-fn a_fitted_cell_refuses_idle_only() {
+fn idle_only_shapes_only_the_milp_under_a_fitted_cell() {
     let mut body: Value =
         serde_json::from_str(include_str!("../../examples/paper-5.json")).unwrap();
     body["degradation"] = json!({"model": "nmc_lto_10ah"});
     body["objective"] = json!({"calendar_aging": "idle_only"});
-    let errors = serde_json::from_value::<PlanRequest>(body)
-        .unwrap()
-        .normalized()
-        .unwrap_err();
-    assert!(errors.iter().any(|e| e.field == "objective.calendar_aging"));
+    let r = solve(&request(body)).unwrap();
+    assert_eq!(r.objective.calendar_ah, r.estimate.calendar_fade_ah);
+    assert!(r.estimate.total_fade_ah <= r.baseline.estimate.total_fade_ah);
+    assert!(r.estimate.projected_life_days >= r.baseline.estimate.projected_life_days);
+}
+
+/// A horizon of months is sampled coarser than every 60 s (at most 100 001 samples), and
+/// one of 10^17 s still gives finite figures (schemathesis sent such a plan).
+#[test]
+fn long_horizons_are_sampled_within_bounds() {
+    let mut row = parked(0.5)[0].clone();
+    row.idle_s = 4.0e17;
+    let block = Block::of(&Path::of(&[row])).unwrap();
+    assert_eq!(block.t.len(), 100_001);
+    assert_eq!(block.repeats, 1.0);
+    let fit = CellModel::LfpGr250ah.fit().unwrap();
+    let judge = Judge::new(fit, 25.0, 0.0, 0.2, &[]);
+    let schedule = [block_row(4.0e17)];
+    assert!(judge.life_days(&schedule).is_finite());
+    assert!(judge.horizon_fade(&schedule).calendar.is_finite());
+}
+
+fn block_row(idle_s: f64) -> ScheduleEntry {
+    let mut row = parked(0.5)[0].clone();
+    row.idle_s = idle_s;
+    row
 }
 
 /// The LTO cell's calendar loss falls with time (p = −0.553). After a short first window a

@@ -192,15 +192,8 @@ fn bad_fleet_input_names_its_field() {
     assert_error(v, "robots[0].available_from_s", "[0, horizon_s)");
     let mut v = base();
     v["degradation"] = json!({"model": "lfp_gr_250ah"});
-    // Fleet plans use the paper's physics (docs/model.md §3.4): a fitted cell is refused by name.
-    assert_error(
-        v,
-        "degradation.model",
-        "fleet plans use the paper's physics",
-    );
-    let mut v = base();
-    v["degradation"] = json!({"model": "no_such_cell"});
-    assert_error(v, "degradation.model", "unknown variant");
+    // Fleet plans use the paper's physics (docs/model.md §3.4): `model` is no field of theirs.
+    assert_error(v, "degradation.model", "unknown field");
     let mut v = base();
     let many: Vec<Value> = (0..400).map(|i| json!({"id": format!("r{i}")})).collect();
     let groups: Vec<Value> = (0..300).map(|i| g(&format!("g{i}"), json!(null))).collect();

@@ -874,8 +874,8 @@ async fn malformed_cursors_are_a_400_and_never_a_500() {
 }
 
 /// A plan judged and optimised by a fitted cell (docs/model.md §3.4) is stored and read
-/// back as the engine made it, `life_by_model` and the cell's linear costs included; a
-/// fitted cell with `idle_only` is a 422 at `objective.calendar_aging`.
+/// back as the engine made it, `life_by_model` and the cell's linear costs included; an
+/// unknown model is a 422 at `degradation.model`.
 async fn a_fitted_cell_plan_is_stored_whole(backend: Backend) {
     let server = TestServer::start(Options::on(backend)).await;
     let mut body: Value = serde_json::from_str(PAPER_5).unwrap();
@@ -913,10 +913,11 @@ async fn a_fitted_cell_plan_is_stored_whole(backend: Backend) {
         got["life_by_model"][2]["plan_life_days"],
         got["estimate"]["projected_life_days"]
     );
-    body["objective"] = json!({"calendar_aging": "idle_only"});
+    // A model that is not built in is a 422 that names the field.
+    body["degradation"] = json!({"model": "nmc_nope"});
     let problem = assert_problem(server.post_plan(&body.to_string()).await, 422).await;
     assert_eq!(
-        problem["errors"][0]["field"], "objective.calendar_aging",
+        problem["errors"][0]["field"], "degradation.model",
         "{problem}"
     );
     server.stop().await;

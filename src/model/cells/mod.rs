@@ -110,7 +110,7 @@ impl Judge {
         let after = cell.one_block(self.state);
         let (c0, k0) = self.state.split(self.fit);
         let (c1, k1) = after.split(self.fit);
-        let n = f64::from(block.repeats);
+        let n = block.repeats;
         HorizonFade {
             cycling: (c1 - c0) / n,
             calendar: (k1 - k0) / n,

@@ -5,6 +5,9 @@ use crate::model::types::ScheduleEntry;
 
 /// Sample spacing in s.
 pub const SAMPLE_S: f64 = 60.0;
+/// Most samples in a block (69 days at 60 s): a longer horizon is sampled at
+/// span / MAX_SAMPLES instead (docs/model.md §3.4), so that a plan of months stays cheap.
+pub const MAX_SAMPLES: usize = 100_000;
 /// The block is at least a day.
 pub const BLOCK_MIN_S: f64 = 86_400.0;
 
@@ -59,9 +62,14 @@ impl Path {
         if x >= self.t[n - 1] {
             return self.soc[n - 1];
         }
-        // The last knot at or before x.
-        let j = self.t.partition_point(|&t| t <= x) - 1;
-        let slope = (self.soc[j + 1] - self.soc[j]) / (self.t[j + 1] - self.t[j]);
+        // The last knot at or before x (knots are finite and increasing: `Block::of`).
+        let j = self.t.partition_point(|&t| t <= x).clamp(1, n - 1) - 1;
+        let dt = self.t[j + 1] - self.t[j];
+        if dt <= 0.0 {
+            // A segment too short to move the clock.
+            return self.soc[j + 1];
+        }
+        let slope = (self.soc[j + 1] - self.soc[j]) / dt;
         slope * (x - self.t[j]) + self.soc[j]
     }
 }
@@ -74,7 +82,7 @@ pub struct Block {
     /// SOC at each sample.
     pub soc: Vec<f64>,
     /// How many horizons the block holds.
-    pub repeats: u32,
+    pub repeats: f64,
     /// The horizon's length in s.
     pub horizon_s: f64,
 }
@@ -83,19 +91,24 @@ impl Block {
     /// The block of a path (None when the path has no duration).
     pub fn of(path: &Path) -> Option<Self> {
         let h = path.horizon_s();
-        if h.is_nan() || h <= 0.0 {
+        if !h.is_finite() || h <= 0.0 || path.t.iter().chain(&path.soc).any(|x| !x.is_finite()) {
             return None;
         }
         let repeats = (BLOCK_MIN_S / h).ceil().max(1.0);
         let span = h * repeats;
-        // As numpy's `arange(0, span + 1e-9, 60)`.
-        let count = ((span + 1e-9) / SAMPLE_S).ceil() as usize;
-        let t: Vec<f64> = (0..count).map(|k| k as f64 * SAMPLE_S).collect();
+        // As numpy's `arange(0, span + 1e-9, 60)`, or coarser past MAX_SAMPLES.
+        let exact = ((span + 1e-9) / SAMPLE_S).ceil();
+        let (count, step) = if exact <= MAX_SAMPLES as f64 {
+            (exact as usize, SAMPLE_S)
+        } else {
+            (MAX_SAMPLES + 1, span / MAX_SAMPLES as f64)
+        };
+        let t: Vec<f64> = (0..count).map(|k| k as f64 * step).collect();
         let soc = t.iter().map(|&time| path.at(time % h)).collect();
         Some(Block {
             t,
             soc,
-            repeats: repeats as u32,
+            repeats,
             horizon_s: h,
         })
     }

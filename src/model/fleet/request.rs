@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
 use crate::model::types::{
-    map_only, CalendarForm, DegradationParams, NotifySettings, SolverSettings, Vehicle,
+    map_only, CalendarForm, FleetDegradation, NotifySettings, SolverSettings, Vehicle,
 };
 
 /// A batch of task groups for a fleet of robots that share chargers.
@@ -45,7 +45,7 @@ pub struct FleetRequest {
     /// Degradation-model parameters, the same for every robot.
     #[serde(default)]
     #[serde(deserialize_with = "map_only::object")]
-    pub degradation: DegradationParams,
+    pub degradation: FleetDegradation,
     /// Solver limits: `time_limit_s` bounds the whole fleet solve.
     #[serde(default)]
     #[serde(deserialize_with = "map_only::object")]

@@ -85,7 +85,7 @@ impl RobotCtx {
                         time_intervals: Some(nt),
                     },
                     solver: req.solver.clone(),
-                    degradation: req.degradation.clone(),
+                    degradation: req.degradation.params(),
                     notify: None,
                 };
                 let phys = Physics::new(&template);

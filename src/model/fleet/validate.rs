@@ -102,16 +102,7 @@ impl FleetRequest {
                 format!("must be in [0, 1), got {gap}"),
             ));
         }
-        c.degradation_of(&self.degradation);
-        if self.degradation.model != crate::model::CellModel::Paper {
-            c.errors.push(FieldError::new(
-                "degradation.model",
-                format!(
-                    "fleet plans use the paper's physics; `{}` is for plans of one robot (POST /plans)",
-                    self.degradation.model.name()
-                ),
-            ));
-        }
+        c.degradation_of(&self.degradation.params());
     }
 
     fn in_horizon(&self, c: &mut Checker, field: &str, t: f64) {
