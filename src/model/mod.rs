@@ -289,12 +289,18 @@ fn polish_per_group(
     }
 }
 
+/// The guard's horizon for capacity under a fitted cell: a year, so that a plan that fades
+/// less over its first horizon but more over the first year (the LTO cell's falling loss
+/// law) does not pass for better (docs/model.md §3.4, step 3).
+const GUARD_DAYS: f64 = 365.0;
+
 /// A candidate plan: its start SOC, its decisions and when it charges.
 type Candidate = (f64, Vec<GroupDecision>, ChargeTiming);
 
 /// Of `plans`, the one with the lowest exact objective under the chosen model (the first
 /// of equals). Under a fitted cell, a plan that is not later than the baseline must also
-/// fade no more and live no shorter than it (docs/model.md §3.4, step 3): the cheapest
+/// fade no more over its horizon, keep no less capacity after a year, and live no shorter
+/// than the baseline (docs/model.md §3.4, step 3): the cheapest
 /// such plan wins, one that charges as the request asks before one that does not; the
 /// cheapest of all only when none is. Just in time, each plan is also tried charging
 /// right after the tasks, as the baseline does, so that one of them can match it. With
@@ -348,6 +354,13 @@ fn guarded_best(
         return costed.into_iter().next().map(|c| c.3);
     }
     let base = &baseline.estimate;
+    let year = |schedule: &[ScheduleEntry]| {
+        scoring
+            .judge
+            .as_ref()
+            .map_or(1.0, |j| j.capacity_after(schedule, GUARD_DAYS))
+    };
+    let base_year = year(&baseline.schedule);
     let admissible: Vec<bool> = costed
         .iter()
         .map(|(_, sim, obj, _)| {
@@ -357,6 +370,7 @@ fn guarded_best(
             let est = scoring.estimate(sim, obj);
             est.total_fade_ah <= base.total_fade_ah
                 && est.projected_life_days >= base.projected_life_days
+                && year(&sim.schedule) >= base_year
         })
         .collect();
     let as_asked = (0..costed.len()).find(|&i| admissible[i] && costed[i].3 .2 == asked);

@@ -191,7 +191,8 @@ fn a_used_battery_continues_from_the_baselines_duty() {
 
 /// Under each fitted model, on the fidelity bench's requests (per-group, N = 3–10 shaped
 /// like paper-5, and the same in paper mode; both charge timings), no plan that is not
-/// later than its baseline fades more or lives shorter than it (docs/model.md §3.4).
+/// later than its baseline fades more (over its horizon, or over a year) or lives shorter
+/// than it (docs/model.md §3.4).
 #[test]
 fn a_fitted_plan_is_never_worse_than_its_baseline() {
     for model in FITTED {
@@ -212,6 +213,16 @@ fn a_fitted_plan_is_never_worse_than_its_baseline() {
                 if p.total_delay_s > b.total_delay_s + 1e-9 {
                     continue;
                 }
+                let judge = Judge::new(model.fit().unwrap(), 25.0, 0.0, 0.2, &[]);
+                let (q_plan, q_base) = (
+                    judge.capacity_after(&r.schedule, 365.0),
+                    judge.capacity_after(&r.baseline.schedule, 365.0),
+                );
+                assert!(
+                    q_plan >= q_base,
+                    "{} {decisions} {timing} {i}: a year {q_plan} vs {q_base}",
+                    model.name()
+                );
                 assert!(
                     p.total_fade_ah <= b.total_fade_ah
                         && p.projected_life_days >= b.projected_life_days,

@@ -137,6 +137,23 @@ impl Judge {
         }
     }
 
+    /// The capacity after the first window that ends past `days` of `schedule`'s repeated
+    /// horizon from the battery's state (BLAST-Lite's `threshold_time`), or at end of life
+    /// if that comes first: how much the cell has faded within, say, a year, past the
+    /// power laws' first steps.
+    pub fn capacity_after(&self, schedule: &[ScheduleEntry], days: f64) -> f64 {
+        let now = self.state.capacity(self.fit);
+        let Some(block) = Block::of(&Path::of(schedule)) else {
+            return now;
+        };
+        let mut cell = Cell::new(self.fit, &block, self.temperature_c);
+        let stop = Stop {
+            days,
+            capacity: f64::NEG_INFINITY,
+        };
+        cell.run(self.state, stop, false).state.capacity(self.fit)
+    }
+
     /// Where `schedule` leaves the range the fit was measured in, one phrase each:
     /// temperature, the horizon's depth of discharge, its SOC, the charging and the
     /// driving C-rates.
