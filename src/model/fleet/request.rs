@@ -6,7 +6,8 @@ use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
 use crate::model::types::{
-    map_only, CalendarForm, FleetDegradation, NotifySettings, SolverSettings, Vehicle,
+    map_only, CalendarForm, CalendarParams, CellModel, CycleParams, DegradationParams,
+    NotifySettings, SolverSettings, Vehicle,
 };
 
 /// A batch of task groups for a fleet of robots that share chargers.
@@ -156,6 +157,53 @@ impl Default for FleetBaseline {
         Self {
             target_soc: 0.8,
             recharge_soc: None,
+        }
+    }
+}
+
+/// The degradation parameters of a fleet plan (docs/fleet.md): the paper's physics of
+/// docs/model.md §3.1–3.3 for every robot; a fitted cell model is for plans of one robot
+/// (`DegradationParams.model`), and `model` here is an unknown field.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct FleetDegradation {
+    /// Cycling model.
+    #[serde(default)]
+    #[serde(deserialize_with = "map_only::object")]
+    pub cycle: CycleParams,
+    /// Calendar model.
+    #[serde(default)]
+    #[serde(deserialize_with = "map_only::object")]
+    pub calendar: CalendarParams,
+    /// End of life as total capacity fade, a fraction of C_nom in (0, 1]. Default 0.2.
+    #[schema(
+        exclusive_minimum = 0.0,
+        maximum = 1.0,
+        default = crate::model::types::end_of_life_fade_default
+    )]
+    #[serde(default = "crate::model::types::end_of_life_fade_default")]
+    pub end_of_life_fade: f64,
+}
+
+impl Default for FleetDegradation {
+    fn default() -> Self {
+        let d = DegradationParams::default();
+        Self {
+            cycle: d.cycle,
+            calendar: d.calendar,
+            end_of_life_fade: d.end_of_life_fade,
+        }
+    }
+}
+
+impl FleetDegradation {
+    /// The same parameters for a robot's plan: the paper's physics.
+    pub fn params(&self) -> DegradationParams {
+        DegradationParams {
+            model: CellModel::Paper,
+            cycle: self.cycle.clone(),
+            calendar: self.calendar.clone(),
+            end_of_life_fade: self.end_of_life_fade,
         }
     }
 }

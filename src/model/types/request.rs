@@ -484,50 +484,7 @@ pub struct DegradationParams {
     pub end_of_life_fade: f64,
 }
 
-/// The degradation parameters of a fleet plan (docs/fleet.md): the paper's physics of
-/// docs/model.md §3.1–3.3 for every robot; a fitted cell model is for plans of one robot
-/// (`DegradationParams.model`), and `model` here is an unknown field.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-#[serde(deny_unknown_fields)]
-pub struct FleetDegradation {
-    /// Cycling model.
-    #[serde(default)]
-    #[serde(deserialize_with = "map_only::object")]
-    pub cycle: CycleParams,
-    /// Calendar model.
-    #[serde(default)]
-    #[serde(deserialize_with = "map_only::object")]
-    pub calendar: CalendarParams,
-    /// End of life as total capacity fade, a fraction of C_nom in (0, 1]. Default 0.2.
-    #[schema(exclusive_minimum = 0.0, maximum = 1.0, default = end_of_life_fade_default)]
-    #[serde(default = "end_of_life_fade_default")]
-    pub end_of_life_fade: f64,
-}
-
-impl Default for FleetDegradation {
-    fn default() -> Self {
-        let d = DegradationParams::default();
-        Self {
-            cycle: d.cycle,
-            calendar: d.calendar,
-            end_of_life_fade: d.end_of_life_fade,
-        }
-    }
-}
-
-impl FleetDegradation {
-    /// The same parameters for a robot's plan: the paper's physics.
-    pub fn params(&self) -> DegradationParams {
-        DegradationParams {
-            model: CellModel::Paper,
-            cycle: self.cycle.clone(),
-            calendar: self.calendar.clone(),
-            end_of_life_fade: self.end_of_life_fade,
-        }
-    }
-}
-
-fn end_of_life_fade_default() -> f64 {
+pub(crate) fn end_of_life_fade_default() -> f64 {
     DegradationParams::default().end_of_life_fade
 }
 
