@@ -23,25 +23,10 @@ log() { printf '== cells-compare: %s\n' "$*"; }
 # blast-lite 1.1.1 needs Python >= 3.9, <= 3.13 and numpy < 2, which has no wheels for
 # 3.13: the venv uses the first interpreter from 3.9 to 3.12 (CELLS_PYTHON to choose).
 FITS='import sys; sys.exit(not ((3, 9) <= sys.version_info[:2] <= (3, 12)))'
-if ! "$VENV/bin/python" -c "$FITS" 2>/dev/null; then
-    python=${CELLS_PYTHON:-}
-    if [[ -z $python ]]; then
-        for candidate in python3.12 python3.11 python3.10 python3 \
-            $(ls -d "${PYENV_ROOT:-$HOME/.pyenv}"/versions/3.*/bin/python3 2>/dev/null | sort -rV); do
-            if "$candidate" -c "$FITS" 2>/dev/null; then
-                python=$candidate
-                break
-            fi
-        done
-    fi
-    if [[ -z $python ]]; then
-        log "no Python 3.9-3.12 found; trying python3"
-        python=python3
-    fi
-    rm -rf "$VENV"
-    log "venv with $("$python" --version)"
-    "$python" -m venv "$VENV"
-fi
+# shellcheck source=scripts/venv.sh
+source "$ROOT/scripts/venv.sh"
+ensure_venv "$VENV" "$FITS" "${CELLS_PYTHON:-}" "python3.12 python3.11 python3.10 python3" \
+    "no Python 3.9-3.12 found; trying python3"
 installed=$("$VENV/bin/pip" freeze 2>/dev/null || true)
 if ! grep -qix "blast-lite==$BLAST_LITE_VERSION" <<<"$installed"; then
     log "installing blast-lite $BLAST_LITE_VERSION (with numpy, scipy, pandas)"

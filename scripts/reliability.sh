@@ -29,25 +29,10 @@ log() { printf '== reliability: %s\n' "$*"; }
 # gh-106905 ("AST constructor recursion depth mismatch"), which Hypothesis trips now and
 # then; the venv uses the first interpreter without it (RELIABILITY_PYTHON to choose).
 FIXED='import sys; v = sys.version_info[:3]; sys.exit(not (v >= (3, 12, 2) or (3, 11, 8) <= v < (3, 12)))'
-if ! "$VENV/bin/python" -c "$FIXED" 2>/dev/null; then
-    python=${RELIABILITY_PYTHON:-}
-    if [[ -z $python ]]; then
-        for candidate in python3.13 python3.12 python3 \
-            $(ls -d "${PYENV_ROOT:-$HOME/.pyenv}"/versions/3.*/bin/python3 2>/dev/null | sort -rV); do
-            if "$candidate" -c "$FIXED" 2>/dev/null; then
-                python=$candidate
-                break
-            fi
-        done
-    fi
-    if [[ -z $python ]]; then
-        log "no Python >= 3.11.8 / 3.12.2 found; python3 may hit CPython gh-106905"
-        python=python3
-    fi
-    rm -rf "$VENV"
-    log "venv with $("$python" --version)"
-    "$python" -m venv "$VENV"
-fi
+# shellcheck source=scripts/venv.sh
+source "$ROOT/scripts/venv.sh"
+ensure_venv "$VENV" "$FIXED" "${RELIABILITY_PYTHON:-}" "python3.13 python3.12 python3" \
+    "no Python >= 3.11.8 / 3.12.2 found; python3 may hit CPython gh-106905"
 installed=$("$VENV/bin/pip" freeze 2>/dev/null || true)
 if ! grep -qx "schemathesis==$SCHEMATHESIS_VERSION" <<<"$installed" ||
     ! grep -qx "openapi-python-client==$OPENAPI_PYTHON_CLIENT_VERSION" <<<"$installed"; then
