@@ -11,6 +11,14 @@ use super::types::{ChargeTiming, DecisionMode, PlanRequest};
 /// Passes over every coordinate at most.
 const PASSES: usize = 4;
 
+/// The decision a move changes.
+#[derive(Debug, Clone, Copy)]
+enum Field {
+    Target,
+    Speed,
+    CRate,
+}
+
 /// The descent from `start` (start SOC, decisions, timing), within the budget's work
 /// deadline; `soc_lo` is each group's least target (`milp::soc_lower_bounds`).
 pub fn descend(
@@ -28,72 +36,60 @@ pub fn descend(
         scoring.objective(req, &sim).total_ah
     };
     let mut best = cost(s0, &plan);
-    let span = |r: (f64, f64)| r.1 - r.0;
-    let steps = [
-        (0, [0.04, 0.01]),
-        (
-            1,
-            [
-                0.1 * span((v.speed_mps.min, v.speed_mps.max)),
-                0.02 * span((v.speed_mps.min, v.speed_mps.max)),
-            ],
-        ),
-        (
-            2,
-            [
-                0.1 * span((v.c_rate.min, v.c_rate.max)),
-                0.02 * span((v.c_rate.min, v.c_rate.max)),
-            ],
-        ),
-    ];
+    // Every move, in the order they are tried: each coordinate by a big then a small
+    // step, down then up.
+    let speed = v.speed_mps.max - v.speed_mps.min;
+    let c_rate = v.c_rate.max - v.c_rate.min;
+    let mut moves = Vec::new();
+    for (field, sizes) in [
+        (Field::Target, [0.04, 0.01]),
+        (Field::Speed, [0.1 * speed, 0.02 * speed]),
+        (Field::CRate, [0.1 * c_rate, 0.02 * c_rate]),
+    ] {
+        for size in sizes {
+            moves.extend([(field, -size), (field, size)]);
+        }
+    }
     let groups = if paper { 1 } else { plan.len() };
     for _ in 0..PASSES {
         let mut improved = false;
         for i in 0..groups {
-            for (field, sizes) in steps {
-                for size in sizes {
-                    for sign in [-1.0, 1.0] {
-                        if budget.passed(budget.work_deadline()) {
-                            return (s0, plan, timing);
+            // In paper mode a move changes every group's one decision.
+            let targets = if paper { 0..plan.len() } else { i..i + 1 };
+            for &(field, step) in &moves {
+                if budget.passed(budget.work_deadline()) {
+                    return (s0, plan, timing);
+                }
+                let mut trial = plan.clone();
+                let mut ok = true;
+                for j in targets.clone() {
+                    let d = &mut trial[j];
+                    match field {
+                        Field::Target => {
+                            d.target_soc += step;
+                            ok &= d.target_soc >= soc_lo[j] - 1e-12
+                                && d.target_soc <= v.max_soc + 1e-12;
                         }
-                        let mut trial = plan.clone();
-                        let targets: Vec<usize> = if paper {
-                            (0..plan.len()).collect()
-                        } else {
-                            vec![i]
-                        };
-                        let mut ok = true;
-                        for &j in &targets {
-                            let d = &mut trial[j];
-                            match field {
-                                0 => {
-                                    d.target_soc += sign * size;
-                                    ok &= d.target_soc >= soc_lo[j] - 1e-12
-                                        && d.target_soc <= v.max_soc + 1e-12;
-                                }
-                                1 => {
-                                    d.speed_mps = (d.speed_mps + sign * size)
-                                        .clamp(v.speed_mps.min, v.speed_mps.max);
-                                }
-                                _ => {
-                                    d.c_rate =
-                                        (d.c_rate + sign * size).clamp(v.c_rate.min, v.c_rate.max);
-                                }
-                            }
+                        Field::Speed => {
+                            d.speed_mps =
+                                (d.speed_mps + step).clamp(v.speed_mps.min, v.speed_mps.max);
                         }
-                        if !ok || trial == plan {
-                            continue;
-                        }
-                        // In paper mode the robot starts charged to the plan's target.
-                        let trial_s0 = if paper { trial[0].target_soc } else { s0 };
-                        let c = cost(trial_s0, &trial);
-                        if c < best {
-                            best = c;
-                            plan = trial;
-                            s0 = trial_s0;
-                            improved = true;
+                        Field::CRate => {
+                            d.c_rate = (d.c_rate + step).clamp(v.c_rate.min, v.c_rate.max);
                         }
                     }
+                }
+                if !ok || trial == plan {
+                    continue;
+                }
+                // In paper mode the robot starts charged to the plan's target.
+                let trial_s0 = if paper { trial[0].target_soc } else { s0 };
+                let c = cost(trial_s0, &trial);
+                if c < best {
+                    best = c;
+                    plan = trial;
+                    s0 = trial_s0;
+                    improved = true;
                 }
             }
         }

@@ -314,40 +314,33 @@ fn guarded_best(
 ) -> Option<Candidate> {
     let phys = &scoring.phys;
     let asked = req.objective.charge_timing;
-    let mut candidates: Vec<Candidate> = plans.into_iter().map(|(s0, d)| (s0, d, asked)).collect();
+    type Costed = (f64, Simulation, ObjectiveBreakdown, Candidate);
+    let cost = |c: Candidate| -> Costed {
+        let sim = simulate_timed(req, phys, c.0, &c.1, c.2);
+        let obj = scoring.objective(req, &sim);
+        (obj.total_ah, sim, obj, c)
+    };
+    let mut costed: Vec<Costed> = plans
+        .into_iter()
+        .map(|(s0, d)| cost((s0, d, asked)))
+        .collect();
     if let (Some(budget), Some(_)) = (polishing, &scoring.judge) {
-        // Polishing on the cell's exact fade, from the cheapest candidate under it.
-        let cheapest = candidates
-            .iter()
-            .map(|(s0, d, t)| {
-                let sim = simulate_timed(req, phys, *s0, d, *t);
-                scoring.objective(req, &sim).total_ah
-            })
-            .enumerate()
-            .min_by(|a, b| a.1.total_cmp(&b.1))
-            .map(|(i, _)| i);
-        if let Some(i) = cheapest {
+        // Polishing on the cell's exact fade, from the cheapest candidate under it (the
+        // first of equals).
+        if let Some(cheapest) = costed.iter().min_by(|a, b| a.0.total_cmp(&b.0)) {
             let soc_lo = milp::soc_lower_bounds(req, phys);
-            let start = candidates[i].clone();
-            candidates.insert(0, descent::descend(req, scoring, &soc_lo, budget, start));
+            let start = cheapest.3.clone();
+            let descended = cost(descent::descend(req, scoring, &soc_lo, budget, start));
+            costed.insert(0, descended);
         }
     }
     if scoring.judge.is_some() && asked == ChargeTiming::JustInTime {
-        let after: Vec<Candidate> = candidates
+        let after: Vec<Costed> = costed
             .iter()
-            .map(|(s0, d, _)| (*s0, d.clone(), ChargeTiming::AfterTasks))
+            .map(|(_, _, _, (s0, d, _))| cost((*s0, d.clone(), ChargeTiming::AfterTasks)))
             .collect();
-        candidates.extend(after);
+        costed.extend(after);
     }
-    type Costed = (f64, Simulation, ObjectiveBreakdown, Candidate);
-    let mut costed: Vec<Costed> = candidates
-        .into_iter()
-        .map(|(s0, d, timing)| {
-            let sim = simulate_timed(req, phys, s0, &d, timing);
-            let obj = scoring.objective(req, &sim);
-            (obj.total_ah, sim, obj, (s0, d, timing))
-        })
-        .collect();
     // A stable sort keeps the first of equals first.
     costed.sort_by(|a, b| a.0.total_cmp(&b.0));
     if scoring.judge.is_none() {
@@ -361,9 +354,11 @@ fn guarded_best(
             .map_or(1.0, |j| j.capacity_after(schedule, GUARD_DAYS))
     };
     let base_year = year(&baseline.schedule);
-    let admissible: Vec<bool> = costed
-        .iter()
-        .map(|(_, sim, obj, _)| {
+    // Each candidate's life and year are projected only when the scan reaches it.
+    let mut known: Vec<Option<bool>> = vec![None; costed.len()];
+    let mut admissible = |i: usize| {
+        *known[i].get_or_insert_with(|| {
+            let (_, sim, obj, _) = &costed[i];
             if sim.total_delay_s() > base.total_delay_s + 1e-9 {
                 return true;
             }
@@ -372,10 +367,11 @@ fn guarded_best(
                 && est.projected_life_days >= base.projected_life_days
                 && year(&sim.schedule) >= base_year
         })
-        .collect();
-    let as_asked = (0..costed.len()).find(|&i| admissible[i] && costed[i].3 .2 == asked);
-    let pick = as_asked
-        .or_else(|| admissible.iter().position(|&a| a))
+    };
+    let n = costed.len();
+    let pick = (0..n)
+        .find(|&i| costed[i].3 .2 == asked && admissible(i))
+        .or_else(|| (0..n).find(|&i| admissible(i)))
         .unwrap_or(0);
     costed.into_iter().nth(pick).map(|c| c.3)
 }

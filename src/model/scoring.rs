@@ -122,7 +122,7 @@ pub fn linearised(
         cell.one_block_scaled(judge.state, rate_scale, efc_scale)
             .split(fit)
     };
-    let t_x = (judge.temperature_c + super::degradation::KELVIN_OFFSET) / fit.t_norm;
+    let t_x = cell.t_x();
     // (∂F/∂λ_j / K_j, the term's rate) of each calendar term.
     let mut calendar: Vec<(f64, &super::cells::fits::Rate)> = Vec::new();
     for (k, term) in fit.terms.iter().enumerate() {

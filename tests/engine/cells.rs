@@ -286,14 +286,12 @@ fn idle_only_shapes_only_the_milp_under_a_fitted_cell() {
 /// one of 10^17 s still gives finite figures (schemathesis sent such a plan).
 #[test]
 fn long_horizons_are_sampled_within_bounds() {
-    let mut row = parked(0.5)[0].clone();
-    row.idle_s = 4.0e17;
-    let block = Block::of(&Path::of(&[row])).unwrap();
+    let schedule = [block_row(4.0e17)];
+    let block = Block::of(&Path::of(&schedule)).unwrap();
     assert_eq!(block.t.len(), 100_001);
     assert_eq!(block.repeats, 1.0);
     let fit = CellModel::LfpGr250ah.fit().unwrap();
     let judge = Judge::new(fit, 25.0, 0.0, 0.2, &[]);
-    let schedule = [block_row(4.0e17)];
     assert!(judge.life_days(&schedule).is_finite());
     assert!(judge.horizon_fade(&schedule).calendar.is_finite());
 }

@@ -82,13 +82,13 @@ impl Judge {
             end_capacity: 1.0 - end_of_life_fade,
         };
         if fade > 0.0 {
-            if let Some(block) = Block::of(&Path::of(baseline)) {
-                let mut cell = Cell::new(fit, &block, temperature_c);
-                let stop = Stop {
-                    days: MAX_LIFE_DAYS,
-                    capacity: 1.0 - fade,
-                };
-                let out = cell.run(State::default(), stop, false);
+            let stop = Stop {
+                days: MAX_LIFE_DAYS,
+                capacity: 1.0 - fade,
+            };
+            if let Some(out) = with_cell(fit, temperature_c, baseline, |cell| {
+                cell.run(State::default(), stop, false)
+            }) {
                 judge.state_short = out.crossed.is_none();
                 let mut state = out.crossed.unwrap_or(out.state);
                 // The clocks restart: the life left is counted from now.
@@ -103,18 +103,16 @@ impl Judge {
     /// One horizon's fade of `schedule` from the battery's state: a block's, exactly,
     /// divided by the horizons in it.
     pub fn horizon_fade(&self, schedule: &[ScheduleEntry]) -> HorizonFade {
-        let Some(block) = Block::of(&Path::of(schedule)) else {
-            return HorizonFade::default();
-        };
-        let cell = Cell::new(self.fit, &block, self.temperature_c);
-        let after = cell.one_block(self.state);
         let (c0, k0) = self.state.split(self.fit);
-        let (c1, k1) = after.split(self.fit);
-        let n = block.repeats;
-        HorizonFade {
-            cycling: (c1 - c0) / n,
-            calendar: (k1 - k0) / n,
-        }
+        self.on(schedule, |cell| {
+            let (c1, k1) = cell.one_block(self.state).split(self.fit);
+            let n = cell.block().repeats;
+            HorizonFade {
+                cycling: (c1 - c0) / n,
+                calendar: (k1 - k0) / n,
+            }
+        })
+        .unwrap_or_default()
     }
 
     /// Days until the capacity falls below end of life when `schedule`'s horizon repeats
@@ -123,35 +121,32 @@ impl Judge {
         if self.state.capacity(self.fit) < self.end_capacity {
             return 0.0;
         }
-        let Some(block) = Block::of(&Path::of(schedule)) else {
-            return MAX_LIFE_DAYS;
-        };
-        let mut cell = Cell::new(self.fit, &block, self.temperature_c);
         let stop = Stop {
             days: MAX_LIFE_DAYS,
             capacity: self.end_capacity,
         };
-        match cell.run(self.state, stop, false).crossed {
-            Some(s) => s.days.min(MAX_LIFE_DAYS),
-            None => MAX_LIFE_DAYS,
-        }
+        self.on(schedule, |cell| cell.run(self.state, stop, false).crossed)
+            .flatten()
+            .map_or(MAX_LIFE_DAYS, |s| s.days.min(MAX_LIFE_DAYS))
     }
 
     /// The capacity after the first window that ends past `days` of `schedule`'s repeated
-    /// horizon from the battery's state (BLAST-Lite's `threshold_time`), or at end of life
-    /// if that comes first: how much the cell has faded within, say, a year, past the
-    /// power laws' first steps.
+    /// horizon from the battery's state (BLAST-Lite's `threshold_time`; it runs on past end
+    /// of life): how much the cell has faded within, say, a year, past the power laws'
+    /// first steps.
     pub fn capacity_after(&self, schedule: &[ScheduleEntry], days: f64) -> f64 {
-        let now = self.state.capacity(self.fit);
-        let Some(block) = Block::of(&Path::of(schedule)) else {
-            return now;
-        };
-        let mut cell = Cell::new(self.fit, &block, self.temperature_c);
         let stop = Stop {
             days,
             capacity: f64::NEG_INFINITY,
         };
-        cell.run(self.state, stop, false).state.capacity(self.fit)
+        self.on(schedule, |cell| cell.run(self.state, stop, false).state)
+            .unwrap_or(self.state)
+            .capacity(self.fit)
+    }
+
+    /// `f` of this judge's cell fed `schedule`'s block ([`with_cell`]).
+    fn on<R>(&self, schedule: &[ScheduleEntry], f: impl FnOnce(&mut Cell) -> R) -> Option<R> {
+        with_cell(self.fit, self.temperature_c, schedule, f)
     }
 
     /// Where `schedule` leaves the range the fit was measured in, one phrase each:
@@ -160,6 +155,19 @@ impl Judge {
     pub fn outside_tested_range(&self, schedule: &[ScheduleEntry]) -> Vec<String> {
         outside_tested_range(self.fit, self.temperature_c, schedule)
     }
+}
+
+/// `f` of the cell `fit` at `temperature_c` fed `schedule`'s block; None when the
+/// schedule has no duration (or non-finite times) to make a block of.
+pub fn with_cell<R>(
+    fit: &Fit,
+    temperature_c: f64,
+    schedule: &[ScheduleEntry],
+    f: impl FnOnce(&mut Cell) -> R,
+) -> Option<R> {
+    let block = Block::of(&Path::of(schedule))?;
+    let mut cell = Cell::new(fit, &block, temperature_c);
+    Some(f(&mut cell))
 }
 
 /// See [`Judge::outside_tested_range`].

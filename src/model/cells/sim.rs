@@ -143,6 +143,11 @@ impl<'a> Cell<'a> {
         self.fit
     }
 
+    /// The temperature its rates see, T_x = T / t_norm in K.
+    pub fn t_x(&self) -> f64 {
+        self.t_x
+    }
+
     /// The block.
     pub fn block(&self) -> &Block {
         self.block
