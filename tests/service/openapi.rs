@@ -71,6 +71,24 @@ fn assert_same(example: &serde_json::Value, fresh: &serde_json::Value, path: &st
     }
 }
 
+type Time = chrono::DateTime<chrono::Utc>;
+
+/// An example's fixed creation time, and start and finish times that add up to a solve of
+/// `total_ms`.
+fn example_times(total_ms: f64) -> (Time, Time, Time) {
+    let created: Time = "2026-12-16T09:00:00.000412Z".parse().unwrap();
+    let started = created + chrono::Duration::microseconds(493);
+    let finished = started + chrono::Duration::microseconds((total_ms * 1e3) as i64);
+    (created, started, finished)
+}
+
+/// Writes an example file as the API would answer it, pretty, with a final newline.
+fn write_example(path: &Path, value: &impl serde::Serialize) {
+    let mut text = serde_json::to_string_pretty(value).unwrap();
+    text.push('\n');
+    std::fs::write(path, text).unwrap();
+}
+
 /// A plan example of the OpenAPI document is what solving its request example gives
 /// today. `UPDATE_EXAMPLES=1` rewrites it from a fresh solve, with a fixed id and times
 /// that add up to the solve's own timings. Returns the example's result.
@@ -89,25 +107,21 @@ fn check_plan_example(
     let result = amr_planner::model::solve(&request).unwrap();
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(file);
     if std::env::var_os("UPDATE_EXAMPLES").is_some() {
-        let created: chrono::DateTime<chrono::Utc> = "2026-12-16T09:00:00.000412Z".parse().unwrap();
-        let started = created + chrono::Duration::microseconds(493);
-        let took_us = result.solver.total_ms * 1e3;
+        let (created, started, finished) = example_times(result.solver.total_ms);
         let plan = Plan {
             id: "0193e7a2-5c40-7d1e-9b6a-3f2c8e4d1a07".into(),
             status: PlanStatus::Succeeded,
             label: request.label.clone(),
             created_at: created,
             started_at: Some(started),
-            finished_at: Some(started + chrono::Duration::microseconds(took_us as i64)),
+            finished_at: Some(finished),
             request: request.clone(),
             result: Some(result.clone()),
             error: None,
             progress: None,
             notify: None,
         };
-        let mut text = serde_json::to_string_pretty(&plan).unwrap();
-        text.push('\n');
-        std::fs::write(&path, text).unwrap();
+        write_example(&path, &plan);
     }
     let example = example();
     assert_eq!(example.status, PlanStatus::Succeeded);
@@ -142,25 +156,21 @@ fn the_fleet_plan_example_is_a_solve_of_its_request() {
     let result = solve_fleet(&request);
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/fleet-plan-night-shift.json");
     if std::env::var_os("UPDATE_EXAMPLES").is_some() {
-        let created: chrono::DateTime<chrono::Utc> = "2026-12-16T09:00:00.000412Z".parse().unwrap();
-        let started = created + chrono::Duration::microseconds(493);
-        let took_us = result.solver.total_ms * 1e3;
+        let (created, started, finished) = example_times(result.solver.total_ms);
         let plan = FleetPlan {
             id: "0193e7a2-5c40-7d1e-9b6a-3f2c8e4d1b19".into(),
             status: PlanStatus::Succeeded,
             label: request.label.clone(),
             created_at: created,
             started_at: Some(started),
-            finished_at: Some(started + chrono::Duration::microseconds(took_us as i64)),
+            finished_at: Some(finished),
             request: request.clone(),
             result: Some(result.clone()),
             error: None,
             progress: None,
             notify: None,
         };
-        let mut text = serde_json::to_string_pretty(&plan).unwrap();
-        text.push('\n');
-        std::fs::write(&path, text).unwrap();
+        write_example(&path, &plan);
     }
     let example = examples::fleet_plan();
     assert_eq!(example.status, PlanStatus::Succeeded);
