@@ -7,20 +7,42 @@
 use super::cells::profile::{Block, Path};
 use super::cells::sim::Cell;
 use super::cells::{fits::Clock, outside_tested_range, Judge};
-use super::degradation::Physics;
-use super::simulate::{estimate, exact_objective, Simulation};
+use super::aim::{HorizonFade, LifeAim};
+use super::degradation::{soc_integral, Physics};
+use super::simulate::{cycle_fade_ah, estimate, exact_objective, Simulation};
 use super::types::{
-    CellModel, Estimate, ModelLife, ObjectiveBreakdown, PlanRequest, ScheduleEntry,
+    Aim, CellModel, Estimate, ModelLife, ObjectiveBreakdown, PlanRequest, ScheduleEntry,
 };
 
-/// The chosen model of a request, with the MILP's physics.
+/// The chosen model of a request, with the MILP's physics and the aim.
 #[derive(Debug, Clone)]
 pub struct Scoring {
-    /// The physics the MILP and polishing work with: the paper's, or the linear costs of
-    /// the fitted cell at the robot's state.
+    /// The chosen model's physics at the robot's state: the paper's, or the linear costs
+    /// of the fitted cell at the robot's state. The horizon aim's MILP works with it.
     pub phys: Physics,
     /// The fitted cell, when one is chosen.
     pub judge: Option<Judge>,
+    /// What the plan minimises.
+    pub aim: Aim,
+    /// The life aim under the paper's physics (also n of a fitted cell's J: its D).
+    pub life: LifeAim,
+    /// Under a fitted cell and `aim: life`, the cell's linear costs at the end of life of
+    /// the baseline's duty (docs/model.md §3.4, step 2): the surrogate's shape.
+    end_of_life_phys: Option<Physics>,
+}
+
+/// A schedule scored once: the objective under the aim, the horizon's (§4–5) objective
+/// and estimate, and n, the horizons to end of life of the schedule repeated (uncapped).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scored {
+    /// The objective under the aim: J of docs/model.md §3.5 under `life`.
+    pub objective: ObjectiveBreakdown,
+    /// One horizon's objective at the robot's state (the aim `horizon`'s).
+    pub horizon: ObjectiveBreakdown,
+    /// One horizon's fade and the projected life (capped at 30 years).
+    pub estimate: Estimate,
+    /// n: horizons to end of life, not capped (infinite when nothing fades).
+    pub horizons: f64,
 }
 
 impl Scoring {
@@ -28,6 +50,7 @@ impl Scoring {
     /// past duty for a used battery, and the reference of the linear costs).
     pub fn new(req: &PlanRequest, baseline: &[ScheduleEntry]) -> Self {
         let mut phys = Physics::new(req);
+        let life = LifeAim::new(&phys);
         let judge = req.degradation.model.fit().map(|fit| {
             let v = &req.vehicle;
             Judge::new(
@@ -38,15 +61,37 @@ impl Scoring {
                 baseline,
             )
         });
+        let aim = req.objective.aim;
+        let mut end_of_life_phys = None;
         if let Some(j) = &judge {
+            if aim == Aim::Life {
+                let mut at_end = phys.clone();
+                linearised(req, &j.at_end_of_life(baseline), baseline, &mut at_end);
+                end_of_life_phys = Some(at_end);
+            }
             linearised(req, j, baseline, &mut phys);
         }
-        Scoring { phys, judge }
+        Scoring {
+            phys,
+            judge,
+            aim,
+            life,
+            end_of_life_phys,
+        }
     }
 
-    /// The exact objective of `sim` under the chosen model: the paper's (docs/model.md
-    /// §5), or the fitted cell's fade over one horizon plus the delay term.
+    /// The exact objective of `sim` under the aim: J (docs/model.md §3.5) under `life`,
+    /// one horizon's (§5) under `horizon`.
     pub fn objective(&self, req: &PlanRequest, sim: &Simulation) -> ObjectiveBreakdown {
+        match self.aim {
+            Aim::Horizon => self.horizon_objective(req, sim),
+            Aim::Life => self.life_objective(sim).0,
+        }
+    }
+
+    /// One horizon's exact objective under the chosen model: the paper's (docs/model.md
+    /// §5), or the fitted cell's fade over one horizon plus the delay term.
+    pub fn horizon_objective(&self, req: &PlanRequest, sim: &Simulation) -> ObjectiveBreakdown {
         match &self.judge {
             None => exact_objective(req, &self.phys, sim),
             Some(j) => {
@@ -63,16 +108,73 @@ impl Scoring {
         }
     }
 
-    /// The estimate of `sim` under the chosen model, given its exact objective (whose
+    /// J of `sim` and n (docs/model.md §3.5). Under a fitted cell n is its life divided
+    /// by the horizon, and D/n is split into its parts as the cell's fade over one
+    /// horizon from the robot's state splits.
+    fn life_objective(&self, sim: &Simulation) -> (ObjectiveBreakdown, f64) {
+        let delay_ah = self.phys.delay_ah_per_s * sim.total_delay_s();
+        match &self.judge {
+            None => self.life.breakdown(linear_fade(&self.phys, sim), delay_ah),
+            Some(j) => {
+                let days = j.life_days_uncapped(&sim.schedule);
+                let n = days * 86_400.0 / sim.duration_s;
+                let fade = if n > 0.0 {
+                    self.life.remaining_ah / n
+                } else {
+                    f64::INFINITY
+                };
+                let split = j.horizon_fade(&sim.schedule);
+                let total = split.cycling + split.calendar;
+                let cycling = if total > 0.0 && fade.is_finite() {
+                    fade * split.cycling / total
+                } else {
+                    fade
+                };
+                let breakdown = ObjectiveBreakdown {
+                    charge_ah: cycling,
+                    calendar_ah: fade - cycling,
+                    delay_ah,
+                    total_ah: fade + delay_ah,
+                };
+                (breakdown, n)
+            }
+        }
+    }
+
+    /// n of `sim`: the horizons to end of life of its schedule repeated, not capped.
+    pub fn horizons(&self, sim: &Simulation) -> f64 {
+        match &self.judge {
+            None => self.life.horizons(linear_fade(&self.phys, sim)),
+            Some(j) => j.life_days_uncapped(&sim.schedule) * 86_400.0 / sim.duration_s,
+        }
+    }
+
+    /// Everything of `sim` a result reports ([`Scored`]).
+    pub fn score(&self, req: &PlanRequest, sim: &Simulation) -> Scored {
+        let horizon = self.horizon_objective(req, sim);
+        let (objective, horizons) = match self.aim {
+            Aim::Horizon => (horizon.clone(), self.horizons(sim)),
+            Aim::Life => self.life_objective(sim),
+        };
+        let estimate = self.estimate(sim, &horizon);
+        Scored {
+            objective,
+            horizon,
+            estimate,
+            horizons,
+        }
+    }
+
+    /// The estimate of `sim` under the chosen model, given its horizon objective (whose
     /// fade terms it shares under a fitted cell).
-    pub fn estimate(&self, sim: &Simulation, objective: &ObjectiveBreakdown) -> Estimate {
+    pub fn estimate(&self, sim: &Simulation, horizon: &ObjectiveBreakdown) -> Estimate {
         match &self.judge {
             None => estimate(&self.phys, sim),
             Some(j) => {
-                let total = objective.charge_ah + objective.calendar_ah;
+                let total = horizon.charge_ah + horizon.calendar_ah;
                 Estimate {
-                    cycle_fade_ah: objective.charge_ah,
-                    calendar_fade_ah: objective.calendar_ah,
+                    cycle_fade_ah: horizon.charge_ah,
+                    calendar_fade_ah: horizon.calendar_ah,
                     total_fade_ah: total,
                     total_fade_pct: 100.0 * total / self.phys.c_nom,
                     total_delay_s: sim.total_delay_s(),
@@ -80,6 +182,42 @@ impl Scoring {
                 }
             }
         }
+    }
+
+    /// The physics the MILP and polishing's LP and DP steps work with, linear at the
+    /// reference plan `sim` (docs/model.md §3.5): the chosen model's at the robot's state
+    /// under `horizon`; under `life`, J's linear surrogate at `sim` repeated (the paper's
+    /// calendar costs × ρ·w and cycling × ρ; a fitted cell's linear costs at the end of
+    /// life of the baseline's duty, × ρ so that they price `sim` at its J).
+    pub fn surrogate(&self, sim: &Simulation) -> Physics {
+        if self.aim == Aim::Horizon {
+            return self.phys.clone();
+        }
+        let Some(at_end) = &self.end_of_life_phys else {
+            return self.life.surrogate(&self.phys, linear_fade(&self.phys, sim));
+        };
+        let h = linear_fade(at_end, sim);
+        let n = self.horizons(sim);
+        let linear = h.cycle_ah + h.calendar_ah;
+        let rho = if n.is_finite() && n > 0.0 && linear > 0.0 {
+            self.life.remaining_ah / n / linear
+        } else {
+            1.0
+        };
+        let mut out = at_end.clone();
+        out.cycle_arrhenius *= rho;
+        out.a_s *= rho;
+        out.b_s *= rho;
+        out
+    }
+}
+
+/// One horizon of `sim` under `phys`'s linear calendar costs and its cycle count: Y (the
+/// rainflow count, docs/model.md §3.1) and a_s·H_tot + b_s·∫SOC dt (the whole horizon).
+pub fn linear_fade(phys: &Physics, sim: &Simulation) -> HorizonFade {
+    HorizonFade {
+        cycle_ah: cycle_fade_ah(phys, &sim.schedule),
+        calendar_ah: phys.a_s * sim.duration_s + phys.b_s * soc_integral(&sim.schedule),
     }
 }
 

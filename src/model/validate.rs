@@ -256,6 +256,26 @@ impl Checker {
     /// the model wrong.
     fn degradation(&mut self, r: &PlanRequest) {
         self.degradation_of(&r.degradation);
+        self.life_left("vehicle", &r.vehicle, r.degradation.end_of_life_fade);
+    }
+
+    /// A battery at or past its end of life (`capacity_fade_ah` ≥ `end_of_life_fade` ·
+    /// `capacity_ah`) has no life left to plan (docs/model.md §3.5): an error at
+    /// `{at}.capacity_fade_ah`.
+    pub(crate) fn life_left(&mut self, at: &str, v: &Vehicle, end_of_life_fade: f64) {
+        let eol_ah = end_of_life_fade * v.capacity_ah;
+        let (fade, finite) = (v.capacity_fade_ah, eol_ah.is_finite());
+        if finite && fade.is_finite() && fade >= eol_ah && fade < v.capacity_ah {
+            self.errors.push(FieldError::new(
+                format!("{at}.capacity_fade_ah"),
+                format!(
+                    "{fade} Ah is at or past the end of life ({eol_ah} Ah: \
+                     degradation.end_of_life_fade {end_of_life_fade} of capacity_ah {}): \
+                     the battery has no life left to plan",
+                    v.capacity_ah
+                ),
+            ));
+        }
     }
 
     /// [`Self::degradation`] of a parameter set (a fleet's, shared by its robots).

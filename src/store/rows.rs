@@ -317,6 +317,10 @@ pub(super) fn assemble_result<R: StoredRow>(
     let missing = || StoreError::Corrupt(format!("plan {plan_id} lacks an estimate row"));
     let (estimate, objective) = plan_est.ok_or_else(missing)?;
     let (baseline_estimate, baseline_objective) = baseline_est.ok_or_else(missing)?;
+    let life_pct = Savings::life_pct_of(
+        estimate.projected_life_days,
+        baseline_estimate.projected_life_days,
+    );
     let charge_json = r.text("charge_ah_per_soc_json")?;
     Ok(PlanResult {
         solver: SolverStats {
@@ -362,6 +366,7 @@ pub(super) fn assemble_result<R: StoredRow>(
             objective_pct: r.real("savings_objective_pct")?,
             fade_pct: r.real("savings_fade_pct")?,
             life_days: r.real("savings_life_days")?,
+            life_pct,
         },
         coefficients: Coefficients {
             calendar_ah_per_h: r.real("calendar_ah_per_h")?,

@@ -6,6 +6,8 @@
 #[path = "../../benches/common/mod.rs"]
 mod common;
 
+/// The life aim and the baseline guard (docs/model.md §3.5).
+mod aim;
 mod aging;
 mod bruteforce;
 /// The published cell models (docs/model.md §3.4).

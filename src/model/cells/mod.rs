@@ -6,6 +6,7 @@
 //! battery, one horizon's fade from it, the life left, and whether a schedule stays in
 //! the range the fit was measured in.
 
+mod end_of_life;
 pub mod fits;
 pub mod profile;
 pub mod sim;

@@ -8,22 +8,27 @@ use super::result::{
 };
 use super::robots::RobotCtx;
 use super::timeline::Seg;
+use crate::model::aim::{HorizonFade, LifeAim};
 use crate::model::rainflow;
-use crate::model::types::{CalendarForm, Estimate, ObjectiveBreakdown};
+use crate::model::types::{Aim, CalendarForm, Estimate, ObjectiveBreakdown};
 
 /// One robot's exact cost.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RobotCost {
-    /// Its objective terms; `delay_ah` counts its groups' delays and its overrun.
+    /// Its objective terms under the aim (docs/fleet.md §3: J_k's parts under `life`);
+    /// `delay_ah` counts its groups' delays and its overrun.
     pub objective: ObjectiveBreakdown,
     /// Its estimate over [0, H_k].
     pub estimate: Estimate,
+    /// ΔQ_k = the horizon's charge + calendar terms, in Ah (the balance term's, under
+    /// either aim).
+    pub horizon_fade_ah: f64,
 }
 
 impl RobotCost {
-    /// ΔQ_k = charge + calendar terms, in Ah.
+    /// ΔQ_k = the horizon's charge + calendar terms, in Ah.
     pub fn fade_ah(&self) -> f64 {
-        self.objective.charge_ah + self.objective.calendar_ah
+        self.horizon_fade_ah
     }
 }
 
@@ -70,13 +75,26 @@ pub fn robot_cost(req: &FleetRequest, ctx: &RobotCtx, segs: &[Seg]) -> RobotCost
     let delay_ah = phys.delay_ah_per_s * (delay + overrun);
     let calendar_fade_ah = phys.calendar_fade_ah(phys.u0, integral, h_k);
     let total_fade_ah = charge_ah + calendar_fade_ah;
-    RobotCost {
-        objective: ObjectiveBreakdown {
+    let objective = match req.objective.aim {
+        Aim::Horizon => ObjectiveBreakdown {
             charge_ah,
             calendar_ah,
             delay_ah,
             total_ah: charge_ah + calendar_ah + delay_ah,
         },
+        // J_k: the repeats of [0, H_k] to the robot's end of life, its calendar aging
+        // over the whole of it (docs/model.md §3.5).
+        Aim::Life => {
+            let h = HorizonFade {
+                cycle_ah: charge_ah,
+                calendar_ah: phys.a_s * h_k + phys.b_s * integral,
+            };
+            LifeAim::new(phys).breakdown(h, delay_ah).0
+        }
+    };
+    RobotCost {
+        objective,
+        horizon_fade_ah: charge_ah + calendar_ah,
         estimate: Estimate {
             cycle_fade_ah: charge_ah,
             calendar_fade_ah,

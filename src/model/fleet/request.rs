@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
 use crate::model::types::{
-    map_only, CalendarForm, CalendarParams, CellModel, CycleParams, DegradationParams,
+    map_only, Aim, CalendarForm, CalendarParams, CellModel, CycleParams, DegradationParams,
     NotifySettings, SolverSettings, Vehicle,
 };
 
@@ -125,6 +125,10 @@ pub struct FleetObjective {
     /// mean capacity (dimensionless). Default 0.
     #[schema(minimum = 0.0)]
     pub balance_weight: f64,
+    /// What each robot's fade term is (docs/fleet.md §3): `life` (the default), its
+    /// life-equivalent fade (F_EOL,k − Q_0,k)/n_k, or `horizon`, its fade over the horizon.
+    #[schema(schema_with = crate::model::types::aim_schema)]
+    pub aim: Aim,
 }
 
 impl Default for FleetObjective {
@@ -133,6 +137,7 @@ impl Default for FleetObjective {
             calendar_aging: CalendarForm::WholeHorizon,
             delay_weight_ah_per_h: 0.1,
             balance_weight: 0.0,
+            aim: Aim::Life,
         }
     }
 }

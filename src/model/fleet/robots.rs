@@ -76,6 +76,11 @@ impl RobotCtx {
                         calendar_aging: req.objective.calendar_aging,
                         delay_weight_ah_per_h: req.objective.delay_weight_ah_per_h,
                         charge_timing: ChargeTiming::JustInTime,
+                        // A robot's part of a fleet plan is costed by the fleet's terms
+                        // under the fleet's aim (docs/fleet.md §3), with no guard: the
+                        // comparisons are the fleet's.
+                        aim: req.objective.aim,
+                        baseline_guard: false,
                     },
                     baseline: BaselineSettings {
                         target_soc: req.baseline.target_soc,

@@ -134,6 +134,7 @@ impl FleetRequest {
             let at = format!("robots[{i}].vehicle");
             let before = c.errors.len();
             c.vehicle_at(&at, &r.vehicle);
+            c.life_left(&at, &r.vehicle, self.degradation.end_of_life_fade);
             self.in_horizon(
                 c,
                 &format!("robots[{i}].available_from_s"),

@@ -31,7 +31,7 @@ pub use variables::{infeasibility, lateness_is_dominated, soc_lower_bounds};
 use super::budget::{Budget, HIGHS_SHARE, WARM_POLISH_SHARE};
 use super::degradation::Physics;
 use super::lp::tangent_points;
-use super::polish::{polish, Count, Moves, Stop};
+use super::polish::{polish, Count, How, Judging, Moves, Stop};
 use super::simulate::{simulate, GroupDecision};
 use super::types::{DecisionMode, PlanRequest, SolveError, SolveErrorCode, SolverStats};
 use builder::Builder;
@@ -158,8 +158,11 @@ fn polished_warm_start(
         // it is polished on that surrogate, without the exact moves (kept for the plan
         // the MILP returns). Polished on the rainflow count instead, it made HiGHS's
         // branch and bound slower (paper-5 per-group 2 × 4: 167 → 252 ms).
-        Moves::Off,
-        Count::PerEvent,
+        How {
+            moves: Moves::Off,
+            count: Count::PerEvent,
+            judging: Judging::Working,
+        },
     );
     let took = (
         polishing.elapsed().as_secs_f64() * 1e3,

@@ -39,6 +39,7 @@ mod times;
 
 use std::time::Instant;
 
+use super::aim::{HorizonFade, LifeAim};
 use super::budget::Budget;
 use super::degradation::Physics;
 use super::simulate::{
@@ -104,17 +105,41 @@ struct Exact<'a> {
     /// Count the cycling per charge event (the MILP's surrogate, [`Count::PerEvent`])
     /// instead of by rainflow.
     per_event: bool,
+    /// What a candidate is judged by.
+    judging: Judging<'a>,
+}
+
+/// What polishing judges a candidate by: the exact objective under the physics its steps
+/// work with, or J of the life aim (docs/model.md §3.5) while its steps work with J's
+/// linear surrogate.
+#[derive(Debug, Clone, Copy)]
+pub enum Judging<'a> {
+    /// The exact objective of the steps' own physics.
+    Working,
+    /// J under the paper's physics `phys` (with the whole horizon's calendar term).
+    Life {
+        /// The paper's physics at the robot's state.
+        phys: &'a Physics,
+        /// The life aim.
+        aim: &'a LifeAim,
+    },
 }
 
 impl<'a> Exact<'a> {
     fn new(req: &'a PlanRequest, phys: &'a Physics) -> Self {
-        Self::counting(req, phys, Count::Rainflow)
+        Self::counting(req, phys, Count::Rainflow, Judging::Working)
     }
 
-    fn counting(req: &'a PlanRequest, phys: &'a Physics, count: Count) -> Self {
+    fn counting(
+        req: &'a PlanRequest,
+        phys: &'a Physics,
+        count: Count,
+        judging: Judging<'a>,
+    ) -> Self {
         Self {
             req,
             phys,
+            judging,
             per_event: count == Count::PerEvent,
             scratch: CycleScratch::default(),
             sim: Simulation {
@@ -135,6 +160,14 @@ impl<'a> Exact<'a> {
             false,
             &mut self.sim,
         );
+        if let Judging::Life { phys, aim } = self.judging {
+            let o = exact_objective_with(req, phys, &self.sim, &mut self.scratch);
+            let h = HorizonFade {
+                cycle_ah: o.charge_ah,
+                calendar_ah: o.calendar_ah,
+            };
+            return aim.breakdown(h, o.delay_ah).0.total_ah;
+        }
         let objective = exact_objective_with(req, phys, &self.sim, &mut self.scratch);
         if self.per_event {
             objective.total_ah - objective.charge_ah + event_cycle_fade_ah(phys, &self.sim.schedule)
@@ -197,6 +230,18 @@ pub enum Moves {
     Escape,
 }
 
+/// How [`polish`] polishes.
+#[derive(Debug, Clone, Copy)]
+pub struct How<'a> {
+    /// Whether and when the exact moves run.
+    pub moves: Moves,
+    /// Which cycle count the steps minimise.
+    pub count: Count,
+    /// What a candidate is kept by (under [`Judging::Life`], the request must price the
+    /// whole horizon's calendar aging).
+    pub judging: Judging<'a>,
+}
+
 /// When polishing must stop: a point in time, or earlier if the solve is abandoned.
 #[derive(Clone, Copy)]
 pub struct Stop<'b, 'o> {
@@ -240,17 +285,22 @@ impl Polished {
 /// Improves per-group decisions: rounds of the chain steps (SOCs, times) until one gains
 /// nothing, then one round of the exact moves (moves, times) and, if it gained, the chain
 /// steps again, until a round gains nothing, [`MAX_ROUNDS`] have run, or `stop` passes.
-/// `moves` says whether the moves run, and whether before the chain steps ([`Moves`]).
+/// `how` says whether the moves run, which count the steps minimise and what a candidate
+/// is kept by ([`How`]).
 pub fn polish(
     req: &PlanRequest,
     phys: &Physics,
     soc_lo: &[f64],
     decisions: Vec<GroupDecision>,
     stop: Stop,
-    moves: Moves,
-    count: Count,
+    how: How,
 ) -> Polished {
-    let mut exact = Exact::counting(req, phys, count);
+    let How {
+        moves,
+        count,
+        judging,
+    } = how;
+    let mut exact = Exact::counting(req, phys, count, judging);
     let mut times = TimesLp::new(req, phys);
     let mut best = decisions;
     let mut best_obj = exact.cost(&best);
@@ -301,9 +351,14 @@ pub fn polish(
                 // lower bound on what they cost at any times says they cannot (N = 5: 104
                 // of 112 refits of the bench plan; the bound is of the rainflow count).
                 let threshold = best_obj - MIN_GAIN * best_obj.abs();
-                let bound = match count {
-                    Count::Rainflow => times.refit_bound(req, phys, &exact.sim, obj),
-                    Count::PerEvent => None,
+                // (The bound is of the steps' own objective: under the life aim, whose
+                // J lies below its linear surrogate, it bounds nothing, and every
+                // candidate is refitted.)
+                let bound = match (count, judging) {
+                    (Count::Rainflow, Judging::Working) => {
+                        times.refit_bound(req, phys, &exact.sim, obj)
+                    }
+                    _ => None,
                 };
                 if bound.is_some_and(|b| b >= threshold) {
                     continue;

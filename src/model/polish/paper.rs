@@ -2,32 +2,27 @@
 //! e^{β(1/r − 1)} by tangent cuts, so its one C-rate sits where two cuts meet.
 
 use super::{golden_section, MIN_GAIN};
-use crate::model::degradation::Physics;
-use crate::model::simulate::{exact_objective, simulate, GroupDecision};
+use crate::model::simulate::GroupDecision;
 use crate::model::types::PlanRequest;
 
 /// Paper mode: the MILP's charge term holds e^{β(1/r − 1)} by tangent cuts, so its C-rate
 /// sits where two cuts meet, up to half a cut spacing from the exact optimum (paper-5 just
 /// in time: 0.75 against 0.729, docs/model.md §16). This step searches the C-rate between
 /// the neighbouring tangent points with the target SOC and the speed fixed, by golden
-/// section on the exact objective in the charge pace r = 1/c, and returns the best C-rate
-/// found, or `None` when none beats `decision`'s (or `decision`'s is at a tangent point,
-/// where it is the optimum already).
+/// section on the exact objective `exact` of the plan's one decision in the charge pace
+/// r = 1/c, and returns the best C-rate found, or `None` when none beats `decision`'s (or
+/// `decision`'s is at a tangent point, where it is the optimum already).
 pub fn refine_paper_c_rate(
     req: &PlanRequest,
-    phys: &Physics,
-    initial_soc: f64,
+    exact: impl Fn(GroupDecision) -> f64,
     decision: GroupDecision,
     tangent_points: &[f64],
 ) -> Option<f64> {
-    let n = req.task_groups.len();
     let cost = |c: f64| {
-        let d = GroupDecision {
+        exact(GroupDecision {
             c_rate: c,
             ..decision
-        };
-        let sim = simulate(req, phys, initial_soc, &vec![d; n]);
-        exact_objective(req, phys, &sim).total_ah
+        })
     };
     let (c_lo, c_hi) = (req.vehicle.c_rate.min, req.vehicle.c_rate.max);
     let c = decision.c_rate;

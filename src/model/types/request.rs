@@ -77,6 +77,18 @@ pub enum ChargeTiming {
     JustInTime,
 }
 
+/// What the plan minimises (docs/model.md §3.5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Aim {
+    /// The life-equivalent objective J = (F_EOL − Q_0)/n + λ·delay_h, n the horizons to
+    /// end of life of the plan repeated from the robot's state (the default).
+    #[default]
+    Life,
+    /// One horizon's objective at the robot's state: the paper's (docs/model.md §4).
+    Horizon,
+}
+
 /// A closed interval `[min, max]`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
@@ -234,6 +246,13 @@ pub struct ObjectiveSettings {
     /// When each group charges. Default `after_tasks`.
     #[schema(schema_with = charge_timing_schema)]
     pub charge_timing: ChargeTiming,
+    /// What the plan minimises: `life` (the default) or `horizon`.
+    #[schema(schema_with = aim_schema)]
+    pub aim: Aim,
+    /// Never a plan with fewer horizons to end of life or more total delay (+ 1 s) than
+    /// the baseline, under either aim and every model (docs/model.md §3.5). Default true.
+    #[schema(default = true)]
+    pub baseline_guard: bool,
 }
 
 /// The schema of `objective.calendar_aging`: the enum inline, with its default. Left to
@@ -268,6 +287,23 @@ fn charge_timing_schema() -> utoipa::openapi::Object {
     schema
 }
 
+/// The schema of `objective.aim`, inline with its default (see [`calendar_aging_schema`]).
+pub(crate) fn aim_schema() -> utoipa::openapi::Object {
+    use utoipa::openapi::{RefOr, Schema};
+    use utoipa::PartialSchema;
+    let RefOr::T(Schema::Object(mut schema)) = Aim::schema() else {
+        unreachable!("a unit-variant enum is an object schema")
+    };
+    schema.description = Some(
+        "What the plan minimises: `life` (the life-equivalent objective J = (F_EOL − Q_0)/n \
+         + λ·delay_h, n the horizons to end of life of the plan repeated) or `horizon` \
+         (one horizon's objective at the robot's state, the paper's). Default `life`."
+            .into(),
+    );
+    schema.default = serde_json::to_value(Aim::default()).ok();
+    schema
+}
+
 impl ChargeTiming {
     /// The SOC a group idles at, given the SOC after its tasks (L_i) and after its
     /// charge (S̄_i): S̄_i after the tasks, L_i just in time (docs/model.md §2.1).
@@ -285,6 +321,8 @@ impl Default for ObjectiveSettings {
             calendar_aging: CalendarForm::WholeHorizon,
             delay_weight_ah_per_h: 0.1,
             charge_timing: ChargeTiming::AfterTasks,
+            aim: Aim::Life,
+            baseline_guard: true,
         }
     }
 }

@@ -250,15 +250,32 @@ pub struct BaselineResult {
     pub estimate: Estimate,
 }
 
-/// What the plan saves against the baseline.
+/// What the plan saves against the baseline: under the aim, over this horizon and over
+/// the battery's life. A negative figure is a loss (a plan that fades a little more this
+/// horizon to live longer has a negative `fade_pct` and a positive `life_pct`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct Savings {
-    /// (baseline − plan)/baseline of the exact objective, in %.
+    /// (baseline − plan)/baseline of the exact objective under the aim, in %.
     pub objective_pct: f64,
-    /// (baseline − plan)/baseline of the estimated total fade, in %.
+    /// (baseline − plan)/baseline of this horizon's estimated total fade, in %.
     pub fade_pct: f64,
     /// Projected life of the plan minus that of the baseline, in days.
     pub life_days: f64,
+    /// (plan − baseline)/baseline of the projected life, in % (0 when the baseline's is 0).
+    #[serde(default)]
+    pub life_pct: f64,
+}
+
+impl Savings {
+    /// (plan − baseline)/baseline of projected lives in days, in %; 0 when the
+    /// baseline's is 0.
+    pub fn life_pct_of(plan_days: f64, baseline_days: f64) -> f64 {
+        if baseline_days > 0.0 {
+            100.0 * (plan_days - baseline_days) / baseline_days
+        } else {
+            0.0
+        }
+    }
 }
 
 /// The linear coefficients the MILP used, so that a client can check the plan.

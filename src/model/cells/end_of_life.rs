@@ -1,0 +1,50 @@
+//! A fitted cell at the end of its life (docs/model.md §3.4–3.5): the state where a
+//! duty repeated from the battery's state crosses end of life, whose marginal rates are
+//! the life aim's linear costs.
+
+use super::sim::Stop;
+use super::{with_cell, Judge};
+use crate::model::types::ScheduleEntry;
+
+/// How far past the reported 30 years the uncapped life runs on the model's clock.
+const FAR_DAYS: f64 = 1000.0 * 365.25;
+
+impl Judge {
+    /// This judge with its state moved to where `schedule`'s horizon, repeated from the
+    /// battery's state, crosses end of life (or to where the run gave up, a thousand
+    /// years on, when it does not): the clocks restart there.
+    pub fn at_end_of_life(&self, schedule: &[ScheduleEntry]) -> Judge {
+        let stop = Stop {
+            days: FAR_DAYS,
+            capacity: self.end_capacity,
+        };
+        let mut out = self.clone();
+        if let Some(o) = with_cell(self.fit, self.temperature_c, schedule, |cell| {
+            cell.run(self.state, stop, false)
+        }) {
+            let mut state = o.crossed.unwrap_or(o.state);
+            state.days = 0.0;
+            state.efc = 0.0;
+            out.state = state;
+        }
+        out
+    }
+
+    /// Days until the capacity falls below end of life when `schedule`'s horizon repeats
+    /// from the battery's state, on the model's clock, not capped at 30 years (infinite
+    /// when it does not within a thousand years).
+    pub fn life_days_uncapped(&self, schedule: &[ScheduleEntry]) -> f64 {
+        if self.state.capacity(self.fit) < self.end_capacity {
+            return 0.0;
+        }
+        let stop = Stop {
+            days: FAR_DAYS,
+            capacity: self.end_capacity,
+        };
+        with_cell(self.fit, self.temperature_c, schedule, |cell| {
+            cell.run(self.state, stop, false).crossed
+        })
+        .flatten()
+        .map_or(f64::INFINITY, |s| s.days)
+    }
+}
