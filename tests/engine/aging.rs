@@ -148,7 +148,25 @@ fn projected_life_is_capped_at_thirty_years_and_zero_at_end_of_life() {
     let req = request(json!({"degradation": {"end_of_life_fade": 1.0}}));
     let r = solve(&req).unwrap();
     assert_eq!(r.estimate.projected_life_days, 30.0 * 365.25);
-    let req = request(json!({"vehicle": {"capacity_fade_ah": 25.0}}));
-    let r = solve(&req).unwrap();
-    assert_eq!(r.estimate.projected_life_days, 0.0);
+    // A battery at end of life has no life left: 0 days from the projection, and a
+    // request for it is refused at its field (docs/model.md §3.5).
+    let mut worn = request(json!({}));
+    worn.vehicle.capacity_fade_ah = 20.0;
+    let phys = Physics::new(&worn);
+    assert_eq!(phys.projected_life_days(57_600.0, 30_000.0, 0.001), 0.0);
+    for fade in [20.0, 25.0] {
+        let mut v: serde_json::Value =
+            serde_json::from_str(include_str!("../../examples/paper-5.json")).unwrap();
+        v["vehicle"] = json!({"capacity_fade_ah": fade});
+        let errors = serde_json::from_value::<PlanRequest>(v)
+            .unwrap()
+            .normalized()
+            .unwrap_err();
+        assert!(
+            errors.iter().any(|e| e.field == "vehicle.capacity_fade_ah"),
+            "{fade} Ah: {errors:?}"
+        );
+    }
+    let just_short = request(json!({"vehicle": {"capacity_fade_ah": 19.99}}));
+    assert!(solve(&just_short).unwrap().estimate.projected_life_days > 0.0);
 }

@@ -250,8 +250,12 @@ fn build(p: Params) -> Instance {
     if let Some(se) = p.final_soc {
         vehicle["final_soc"] = json!(se);
     }
+    // The plain optimum of one horizon's objective, which the brute force searches for
+    // (docs/model.md §3.5: with the guard off).
     let mut objective = json!({
         "calendar_aging": if p.whole_horizon { "whole_horizon" } else { "idle_only" },
+        "aim": "horizon",
+        "baseline_guard": false,
     });
     if let Some(l) = p.delay_weight_ah_per_h {
         objective["delay_weight_ah_per_h"] = json!(l);

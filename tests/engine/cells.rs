@@ -190,9 +190,10 @@ fn a_used_battery_continues_from_the_baselines_duty() {
 }
 
 /// Under each fitted model, on the fidelity bench's requests (per-group, N = 3–10 shaped
-/// like paper-5, and the same in paper mode; both charge timings), no plan that is not
-/// later than its baseline fades more (over its horizon, or over a year) or lives shorter
-/// than it (docs/model.md §3.4).
+/// like paper-5, and the same in paper mode; both charge timings; both aims), the
+/// baseline guard holds (docs/model.md §3.5): no plan has fewer horizons to end of life
+/// than its baseline (the cell's life, not capped, over the horizon), lives shorter by
+/// the reported days, or is later than the baseline by more than 1 s.
 #[test]
 fn a_fitted_plan_is_never_worse_than_its_baseline() {
     for model in FITTED {
@@ -203,33 +204,41 @@ fn a_fitted_plan_is_never_worse_than_its_baseline() {
                 ("per_group", "just_in_time"),
                 ("paper", "just_in_time"),
             ] {
+                let aim = if i % 2 == 0 { "life" } else { "horizon" };
                 let n = 3 + (i % 8) as usize;
                 let mut body = json!({"decisions": decisions,
-                                      "objective": {"charge_timing": timing},
+                                      "objective": {"charge_timing": timing, "aim": aim},
                                       "degradation": {"model": model.name()}});
                 body["task_groups"] = json!(crate::common::task_groups(n, 9_000 + i));
-                let r = solve(&request(body)).unwrap();
+                let req = request(body);
+                let r = solve(&req).unwrap();
                 let (p, b) = (&r.estimate, &r.baseline.estimate);
-                if p.total_delay_s > b.total_delay_s + 1e-9 {
-                    continue;
-                }
+                let what = format!("{} {decisions} {timing} {aim} {i}", model.name());
+                assert!(
+                    p.total_delay_s <= b.total_delay_s + 1.0,
+                    "{what}: delay {} vs {}",
+                    p.total_delay_s,
+                    b.total_delay_s
+                );
                 let judge = Judge::new(model.fit().unwrap(), 25.0, 0.0, 0.2, &[]);
-                let (q_plan, q_base) = (
-                    judge.capacity_after(&r.schedule, 365.0),
-                    judge.capacity_after(&r.baseline.schedule, 365.0),
+                // n = life / H_tot, H_tot the windows plus the overrun.
+                let windows: f64 = req.task_groups.iter().map(|g| g.window_s).sum();
+                let horizons = |schedule: &[amr_planner::model::ScheduleEntry], delay: f64| {
+                    let rows: f64 = schedule.iter().map(|e| e.delay_s).sum();
+                    let h = windows + (delay - rows);
+                    judge.life_days_uncapped(schedule) * 86_400.0 / h
+                };
+                let (n_plan, n_base) = (
+                    horizons(&r.schedule, p.total_delay_s),
+                    horizons(&r.baseline.schedule, b.total_delay_s),
                 );
                 assert!(
-                    q_plan >= q_base,
-                    "{} {decisions} {timing} {i}: a year {q_plan} vs {q_base}",
-                    model.name()
+                    n_plan >= n_base * (1.0 - 1e-9),
+                    "{what}: horizons {n_plan} vs {n_base}"
                 );
                 assert!(
-                    p.total_fade_ah <= b.total_fade_ah
-                        && p.projected_life_days >= b.projected_life_days,
-                    "{} {decisions} {timing} {i}: fade {} vs {}, life {} vs {}",
-                    model.name(),
-                    p.total_fade_ah,
-                    b.total_fade_ah,
+                    p.projected_life_days >= b.projected_life_days * (1.0 - 1e-9),
+                    "{what}: life {} vs {}",
                     p.projected_life_days,
                     b.projected_life_days
                 );
@@ -275,10 +284,9 @@ fn idle_only_shapes_only_the_milp_under_a_fitted_cell() {
     let mut body: Value =
         serde_json::from_str(include_str!("../../examples/paper-5.json")).unwrap();
     body["degradation"] = json!({"model": "nmc_lto_10ah"});
-    body["objective"] = json!({"calendar_aging": "idle_only"});
+    body["objective"] = json!({"calendar_aging": "idle_only", "aim": "horizon"});
     let r = solve(&request(body)).unwrap();
     assert_eq!(r.objective.calendar_ah, r.estimate.calendar_fade_ah);
-    assert!(r.estimate.total_fade_ah <= r.baseline.estimate.total_fade_ah);
     assert!(r.estimate.projected_life_days >= r.baseline.estimate.projected_life_days);
 }
 

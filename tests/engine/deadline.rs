@@ -9,11 +9,12 @@ use std::time::Instant;
 
 use amr_planner::model::budget::Budget;
 use amr_planner::model::degradation::Physics;
-use amr_planner::model::simulate::{exact_objective, simulate};
+use amr_planner::model::simulate::simulate;
 use amr_planner::model::{
     solve_observed, solve_within, MilpOptions, PlanRequest, PlanResult, Progress, SolvePhase,
     StoppedBy,
 };
+use amr_planner::model::scoring::Scoring;
 use serde_json::json;
 
 fn per_group(n: usize, calendar: &str, limit_s: f64) -> PlanRequest {
@@ -46,7 +47,9 @@ fn assert_feasible(req: &PlanRequest, r: &PlanResult) {
             c_rate: e.c_rate.unwrap_or(v.c_rate.min),
         })
         .collect();
-    let exact = exact_objective(req, &phys, &simulate(req, &phys, start, &decisions));
+    // The exact objective under the request's aim (J under the default `life`).
+    let scoring = Scoring::new(req, &r.baseline.schedule);
+    let exact = scoring.objective(req, &simulate(req, &phys, start, &decisions));
     assert!(
         (exact.total_ah - r.objective.total_ah).abs() <= 1e-9 * exact.total_ah.abs(),
         "reported {} vs re-simulated {}",

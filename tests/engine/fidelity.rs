@@ -138,7 +138,9 @@ fn rule_plan(req: &PlanRequest, phys: &Physics) -> Vec<GroupDecision> {
 /// On 50 seeded per-group instances per calendar form (N = 4–20) that start and must end
 /// at the baseline's 0.8, the baseline is itself a feasible per-group plan, so no plan may
 /// cost more on the true objective. Nor may a plan cost more than the MILP's own plan
-/// before polishing, or than the rule-based warm start.
+/// before polishing, or than the rule-based warm start. (One horizon's objective, with the
+/// guard off: the guard may prefer a plan that costs more this horizon and lives longer,
+/// tests/engine/aim.rs.)
 #[test]
 fn per_group_plans_never_cost_more_than_the_baseline() {
     let mut failures = Vec::new();
@@ -150,7 +152,8 @@ fn per_group_plans_never_cost_more_than_the_baseline() {
                 "decisions": "per_group",
                 "vehicle": {"initial_soc": 0.8, "final_soc": 0.8},
                 "baseline": {"target_soc": 0.8},
-                "objective": {"calendar_aging": calendar},
+                "objective": {"calendar_aging": calendar, "aim": "horizon",
+                              "baseline_guard": false},
                 "task_groups": groups(n, 7_000 + seed),
             }));
             let r = solve(&req).expect("solves");

@@ -32,15 +32,48 @@ pub fn solve_checked(v: &Value) -> (FleetResult, Value) {
     (result, out)
 }
 
+/// Under `aim: life` (the default), a robot's J_k of docs/fleet.md §3 from its linear
+/// calendar fade `linear` (its coefficients at its state, over the whole of [0, H_k]) and
+/// its cycle fade `y`, by this file's own arithmetic: n_k by bisection on the fade after
+/// n repeats, and J_k's parts (Y, C_nom·(u_E − u_0)/n_k).
+fn life_parts(req: &Value, robot_index: usize, linear: f64, y: f64) -> (f64, f64) {
+    let v = &req["robots"][robot_index]["vehicle"];
+    let c_nom = v["capacity_ah"].as_f64().unwrap_or(100.0);
+    let q0 = v["capacity_fade_ah"].as_f64().unwrap_or(0.0);
+    let alpha = 30.0;
+    let f_eol = 0.2 * c_nom;
+    let u0 = 1.0 + q0 / c_nom;
+    let k = linear / (c_nom * u0.powf(-alpha));
+    let p = alpha + 1.0;
+    let u_after = |n: f64| (u0.powf(p) + n * p * k).powf(1.0 / p);
+    let fade_after = |n: f64| q0 + c_nom * (u_after(n) - u0) + n * y;
+    let (mut lo, mut hi) = (0.0, 1.0);
+    while fade_after(hi) < f_eol {
+        hi *= 2.0;
+    }
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if fade_after(mid) < f_eol {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    let n = 0.5 * (lo + hi);
+    (y, c_nom * (u_after(n) - u0) / n)
+}
+
 /// The calendar and delay terms of a robot, re-costed from its reported coefficients
-/// and segments (docs/fleet.md §3), independently of the engine's cost code.
+/// and segments (docs/fleet.md §3), independently of the engine's cost code; under the
+/// life aim, the calendar term is J_k's ([`life_parts`]).
 fn recost_calendar_and_delay(req: &Value, plan: &Value, robot: &Value) -> (f64, f64) {
     let a = robot["coefficients"]["calendar_ah_per_h"].as_f64().unwrap() / 3600.0;
     let b = robot["coefficients"]["calendar_ah_per_soc_h"]
         .as_f64()
         .unwrap()
         / 3600.0;
-    let whole = req["objective"]["calendar_aging"] != "idle_only";
+    let life = req["objective"]["aim"] != "horizon";
+    let whole = life || req["objective"]["calendar_aging"] != "idle_only";
     let segs = robot["segments"].as_array().unwrap();
     let mut calendar = 0.0;
     for s in segs {
@@ -62,6 +95,16 @@ fn recost_calendar_and_delay(req: &Value, plan: &Value, robot: &Value) -> (f64, 
     let lambda = req["objective"]["delay_weight_ah_per_h"]
         .as_f64()
         .unwrap_or(0.1);
+    if life {
+        let index = req["robots"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .position(|r| r["id"] == robot["id"])
+            .unwrap();
+        let y = robot["objective"]["charge_ah"].as_f64().unwrap();
+        calendar = life_parts(req, index, calendar, y).1;
+    }
     (calendar, lambda * (delays + (end - h).max(0.0)) / 3600.0)
 }
 
@@ -83,7 +126,11 @@ fn schedules(out: &Value) -> Vec<(&str, &Value)> {
 fn random_fleets_are_feasible_never_above_a_comparison_and_recost_exactly() {
     let mut worst: [f64; 3] = [f64::INFINITY; 3];
     for seed in 0..50 {
-        let req = random_fleet(seed);
+        let mut req = random_fleet(seed);
+        // Both aims, across both calendar forms (the calendar form alternates by seed).
+        if seed % 4 < 2 {
+            req["objective"]["aim"] = json!("horizon");
+        }
         let (result, out) = solve_checked(&req);
         let plan = result.plan.objective.total_ah;
         for (i, (name, other)) in schedules(&out).into_iter().skip(1).enumerate() {

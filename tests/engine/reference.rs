@@ -8,7 +8,7 @@ use serde_json::json;
 fn paper5(calendar: &str) -> PlanRequest {
     let mut v: serde_json::Value =
         serde_json::from_str(include_str!("../../examples/paper-5.json")).unwrap();
-    v["objective"] = json!({ "calendar_aging": calendar });
+    v["objective"] = json!({ "calendar_aging": calendar, "aim": "horizon" });
     let req: PlanRequest = serde_json::from_value(v).unwrap();
     req.normalized().unwrap()
 }
