@@ -10,6 +10,7 @@ use super::dialect::Tx;
 use super::fleets::{self, StoredFleetPlan, TABLE};
 use super::kind::{JobKind, Payload, StepFuture};
 use super::plans;
+use super::rows;
 use super::StoreError;
 use crate::model::budget::Observer;
 use crate::model::fleet::{self, FleetRequest, FleetResult};
@@ -82,8 +83,7 @@ impl JobKind for FleetKind {
     ) -> StepFuture<'a, Payload> {
         Box::pin(async move {
             let json = plans::claimed_in(tx, TABLE, subject_id, now).await?;
-            let request: FleetRequest = serde_json::from_str(&json)
-                .map_err(|e| StoreError::Corrupt(format!("stored fleet request: {e}")))?;
+            let request: FleetRequest = rows::parse_fleet_request(&json)?;
             Ok(Box::new(request) as Payload)
         })
     }

@@ -169,8 +169,7 @@ pub(super) async fn get(db: &Db, id: &str) -> Result<Option<FleetPlanRecord>> {
         return Ok(None);
     };
     let corrupt = |what: &str, e: serde_json::Error| StoreError::Corrupt(format!("{what}: {e}"));
-    let request: FleetRequest = serde_json::from_str(&row.text("request_json")?)
-        .map_err(|e| corrupt("stored fleet request", e))?;
+    let request: FleetRequest = rows::parse_fleet_request(&row.text("request_json")?)?;
     let result = row
         .opt_text("result_json")?
         .map(|j| serde_json::from_str(&j).map_err(|e| corrupt("stored fleet result", e)))

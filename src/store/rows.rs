@@ -397,7 +397,40 @@ pub(super) fn parse_status(s: &str) -> Result<PlanStatus> {
 
 /// Parses a stored request.
 pub(super) fn parse_request(json: &str) -> Result<PlanRequest> {
-    serde_json::from_str(json).map_err(|e| StoreError::Corrupt(format!("stored request: {e}")))
+    // Before the aim a plan minimised one horizon, and only a fitted cell had a guard
+    // (another rule than today's).
+    let before_aim = [("aim", "horizon".into()), ("baseline_guard", false.into())];
+    parse_stored(json, "stored request", &before_aim)
+}
+
+/// A stored request of any kind (`what` names it for the error). One stored before
+/// `objective.aim` existed was planned under the settings `before_aim` names (one
+/// horizon, docs/model.md §3.5): it reads back, and a queued one is solved, with them,
+/// not under today's defaults.
+pub(super) fn parse_stored<T: serde::de::DeserializeOwned>(
+    json: &str,
+    what: &str,
+    before_aim: &[(&str, serde_json::Value)],
+) -> Result<T> {
+    let corrupt = |e: serde_json::Error| StoreError::Corrupt(format!("{what}: {e}"));
+    let mut value: serde_json::Value = serde_json::from_str(json).map_err(corrupt)?;
+    if let Some(objective) = value
+        .get_mut("objective")
+        .and_then(serde_json::Value::as_object_mut)
+    {
+        if !objective.contains_key("aim") {
+            for (field, setting) in before_aim {
+                objective.insert((*field).into(), setting.clone());
+            }
+        }
+    }
+    serde_json::from_value(value).map_err(corrupt)
+}
+
+/// A stored fleet request ([`parse_stored`]): one stored before the aim costed each
+/// robot over the horizon.
+pub(super) fn parse_fleet_request(json: &str) -> Result<crate::model::fleet::FleetRequest> {
+    parse_stored(json, "stored fleet request", &[("aim", "horizon".into())])
 }
 
 /// The name a unit variant is stored as: the one serde gives it (its `rename_all`),

@@ -37,6 +37,9 @@ fn without_charge_timing(mut plan: Value) -> Value {
     let objective = plan["request"]["objective"].as_object_mut().unwrap();
     let timing = objective.remove("charge_timing");
     assert_eq!(timing, Some(Value::from("after_tasks")));
+    // Planned before the aim: for one horizon, with no guard (docs/model.md §3.5).
+    assert_eq!(objective.remove("aim"), Some(Value::from("horizon")));
+    assert_eq!(objective.remove("baseline_guard"), Some(Value::from(false)));
     let degradation = plan["request"]["degradation"].as_object_mut().unwrap();
     assert_eq!(degradation.remove("model"), Some(Value::from("paper")));
     if plan["result"].is_null() {
@@ -47,6 +50,17 @@ fn without_charge_timing(mut plan: Value) -> Value {
         result.remove("life_by_model"),
         Some(Value::Array(Vec::new()))
     );
+    // The life saved in %, derived from the two stored lives.
+    let days = |who: &str| plan["result"].pointer(who).and_then(Value::as_f64).unwrap();
+    let (p, b) = (
+        days("/estimate/projected_life_days"),
+        days("/baseline/estimate/projected_life_days"),
+    );
+    let life_pct = plan["result"]["savings"]
+        .as_object_mut()
+        .unwrap()
+        .remove("life_pct");
+    assert_eq!(life_pct.and_then(|v| v.as_f64()), Some(100.0 * (p - b) / b));
     for series in ["/result/schedule", "/result/baseline/schedule"] {
         for row in plan.pointer_mut(series).unwrap().as_array_mut().unwrap() {
             let row = row.as_object_mut().unwrap();
@@ -103,12 +117,15 @@ async fn a_database_from_before_job_kinds_serves_its_plans() {
     assert_eq!(r.status(), 200);
 
     // Its Idempotency-Keys still name their plans (the fixture's body was sent by
-    // `curl --data @examples/paper-5.json`, which drops the line breaks).
+    // `curl --data @examples/paper-5.json`, which drops the line breaks; the example had
+    // no `objective` line then).
+    let old_body = PAPER_5.replace("  \"objective\": {\"aim\": \"horizon\"},\n", "");
+    assert_ne!(old_body, PAPER_5);
     let r = reqwest::Client::new()
         .post(http.url("/plans"))
         .header("content-type", "application/json")
         .header("idempotency-key", "old-db-paper-5")
-        .body(PAPER_5.replace(['\n', '\r'], ""))
+        .body(old_body.replace(['\n', '\r'], ""))
         .send()
         .await
         .unwrap();

@@ -5,7 +5,7 @@
 use super::view::{grouped, rel_error, sig, signed, words};
 use crate::http::plans::Plan;
 use crate::model::degradation::MAX_LIFE_DAYS;
-use crate::model::{CellModel, ModelLife, PlanResult, ScheduleEntry};
+use crate::model::{Aim, CellModel, ModelLife, PlanResult, ScheduleEntry};
 
 /// A figure of the summary: a name, a value, and a line under it.
 #[derive(Debug, Clone)]
@@ -18,8 +18,20 @@ pub struct Stat {
     pub value: String,
     /// A short comparison or explanation.
     pub note: String,
-    /// CSS class: `good` for a saving, empty otherwise.
+    /// CSS class: `good` for a saving, `bad` for a loss, empty otherwise ([`tone`]).
     pub tone: &'static str,
+}
+
+/// The CSS class of a saving `x` (positive saves): `good`, `bad` for a loss (a loss is
+/// never drawn as a saving), empty for none.
+pub(super) fn tone(x: f64) -> &'static str {
+    if x > 0.0 {
+        "good"
+    } else if x < 0.0 {
+        "bad"
+    } else {
+        ""
+    }
 }
 
 /// A row of the plan-against-baseline table.
@@ -35,6 +47,8 @@ pub struct CompareRow {
     pub baseline: String,
     /// The saving, when the row has one.
     pub saving: String,
+    /// The saving's CSS class ([`tone`]).
+    pub tone: &'static str,
 }
 
 /// A name and a value of the solver statistics, the approximation errors or the
@@ -148,7 +162,7 @@ impl LifeRow {
             ),
             difference_pct: format!("{} %", signed(life.life_pct, sig(life.life_pct, 3))),
             difference_days: format!("{} d", signed(life.life_days, grouped(life.life_days))),
-            tone: if life.life_days > 0.0 { "good" } else { "" },
+            tone: tone(life.life_days),
             note: life.note.clone(),
         }
     }
@@ -164,6 +178,8 @@ impl LifeRow {
 pub struct ResultView {
     /// The verdict in one sentence.
     pub verdict: String,
+    /// The verdict's CSS class: `loss` when the plan shortens the projected life.
+    pub verdict_tone: &'static str,
     /// The headline figures.
     pub stats: Vec<Stat>,
     /// Plan against baseline.
@@ -250,8 +266,13 @@ impl ResultView {
         let base = &result.baseline;
         Ok(ResultView {
             verdict: verdict(result),
+            verdict_tone: if result.savings.life_days < 0.0 {
+                "loss"
+            } else {
+                ""
+            },
             stats: stats(result, &shown),
-            compare: compare(result, &shown),
+            compare: compare(result, &shown, plan.request.objective.aim),
             life_by_model: result
                 .life_by_model
                 .iter()
@@ -267,18 +288,36 @@ impl ResultView {
     }
 }
 
-/// The verdict in one sentence.
+/// The verdict in one sentence: this horizon's fade and the projected life, each said as
+/// a saving or as a cost, and plainly when the plan spends fade this horizon to live
+/// longer (docs/model.md §3.5).
 fn verdict(result: &PlanResult) -> String {
     let (base, est, saving) = (&result.baseline, &result.estimate, &result.savings);
-    format!(
-        "This plan {} {} % of the battery fade of the baseline, and the battery is projected to last {} days {} ({} against {} days).",
-        if saving.fade_pct >= 0.0 { "saves" } else { "costs" },
-        sig(saving.fade_pct.abs(), 3),
+    let fade = if saving.fade_pct >= 0.0 {
+        format!(
+            "saves {} % of the baseline's battery fade over this horizon",
+            sig(saving.fade_pct, 3)
+        )
+    } else {
+        format!(
+            "fades {} % more than the baseline over this horizon",
+            sig(saving.fade_pct.abs(), 3)
+        )
+    };
+    let life = format!(
+        "the battery is projected to last {} days ({} %) {} ({} against {} days)",
         grouped(saving.life_days.abs()),
+        sig(saving.life_pct.abs(), 3),
         if saving.life_days >= 0.0 { "longer" } else { "shorter" },
         grouped(est.projected_life_days),
         grouped(base.estimate.projected_life_days),
-    )
+    );
+    let why = match (saving.fade_pct < 0.0, saving.life_days > 0.0) {
+        (true, true) => ": it spends a little more this horizon to live longer",
+        (_, false) if saving.life_days < 0.0 => ": it shortens the battery's life",
+        _ => "",
+    };
+    format!("This plan {fade}, and {life}{why}.")
 }
 
 /// The headline figures.
@@ -286,7 +325,6 @@ fn stats(result: &PlanResult, shown: &Shown) -> Vec<Stat> {
     let (base, est, saving) = (&result.baseline, &result.estimate, &result.savings);
     let (target, speed, c_rate, per_group) =
         (&shown.target, &shown.speed, &shown.c_rate, shown.per_group);
-    let tone = |x: f64| if x > 0.0 { "good" } else { "" };
     let baseline_note = |text: String| {
         if per_group {
             format!("per group · baseline {text}")
@@ -328,16 +366,17 @@ fn stats(result: &PlanResult, shown: &Shown) -> Vec<Stat> {
             name: "Projected life",
             value: format!("{} days", grouped(est.projected_life_days)),
             note: format!(
-                "{} days against the baseline",
-                signed(saving.life_days, grouped(saving.life_days))
+                "{} days ({} %) against the baseline",
+                signed(saving.life_days, grouped(saving.life_days)),
+                signed(saving.life_pct, sig(saving.life_pct, 3))
             ),
             tone: tone(saving.life_days),
         },
     ]
 }
 
-/// Plan against baseline, row by row.
-fn compare(result: &PlanResult, shown: &Shown) -> Vec<CompareRow> {
+/// Plan against baseline, row by row; the objective's row names the aim's objective.
+fn compare(result: &PlanResult, shown: &Shown, aim: Aim) -> Vec<CompareRow> {
     let (base, est, saving) = (&result.baseline, &result.estimate, &result.savings);
     let (target, speed, c_rate, per_group) =
         (&shown.target, &shown.speed, &shown.c_rate, shown.per_group);
@@ -349,6 +388,15 @@ fn compare(result: &PlanResult, shown: &Shown) -> Vec<CompareRow> {
         plan,
         baseline,
         saving,
+        tone: "",
+    };
+    let saving_row = |name: &str, plan: String, baseline: String, x: f64, saving: String| CompareRow {
+        tone: tone(x),
+        ..row(name, false, plan, baseline, saving)
+    };
+    let objective = match aim {
+        Aim::Life => "Objective J, life-equivalent (Ah per horizon)",
+        Aim::Horizon => "Exact objective, this horizon (Ah)",
     };
     vec![
         row(
@@ -376,11 +424,11 @@ fn compare(result: &PlanResult, shown: &Shown) -> Vec<CompareRow> {
             format!("{:.2}", base.c_rate),
             String::new(),
         ),
-        row(
-            "Exact objective (Ah)",
-            false,
+        saving_row(
+            objective,
             ah(result.objective.total_ah),
             ah(base.objective.total_ah),
+            saving.objective_pct,
             format!("{} %", sig(saving.objective_pct, 3)),
         ),
         row(
@@ -404,11 +452,11 @@ fn compare(result: &PlanResult, shown: &Shown) -> Vec<CompareRow> {
             ah(base.objective.delay_ah),
             String::new(),
         ),
-        row(
-            "Estimated fade (Ah)",
-            false,
+        saving_row(
+            "Estimated fade, this horizon (Ah)",
             ah(est.total_fade_ah),
             ah(base.estimate.total_fade_ah),
+            saving.fade_pct,
             format!("{} %", sig(saving.fade_pct, 3)),
         ),
         row(
@@ -432,12 +480,16 @@ fn compare(result: &PlanResult, shown: &Shown) -> Vec<CompareRow> {
             sig(base.estimate.total_fade_pct, 4),
             String::new(),
         ),
-        row(
+        saving_row(
             "Projected life (days)",
-            false,
             grouped(est.projected_life_days),
             grouped(base.estimate.projected_life_days),
-            format!("{} d", signed(saving.life_days, grouped(saving.life_days))),
+            saving.life_days,
+            format!(
+                "{} d ({} %)",
+                signed(saving.life_days, grouped(saving.life_days)),
+                signed(saving.life_pct, sig(saving.life_pct, 3))
+            ),
         ),
         row(
             "Total delay (s)",
