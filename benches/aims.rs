@@ -40,7 +40,12 @@ fn duration(req: &PlanRequest, r_delay: f64, schedule: &[ScheduleEntry]) -> f64 
 
 /// n of a schedule (docs/model.md §3.5): by bisection on the paper's fade after n
 /// horizons, or a fitted cell's uncapped life over the horizon.
-fn horizons(req: &PlanRequest, judge: Option<&Judge>, schedule: &[ScheduleEntry], delay: f64) -> f64 {
+fn horizons(
+    req: &PlanRequest,
+    judge: Option<&Judge>,
+    schedule: &[ScheduleEntry],
+    delay: f64,
+) -> f64 {
     let h = duration(req, delay, schedule);
     if let Some(j) = judge {
         return j.life_days_uncapped(schedule) * 86_400.0 / h;
@@ -87,7 +92,9 @@ fn main() {
             .position(|a| a == name)
             .and_then(|i| args.get(i + 1))
     };
-    let count: u64 = arg("--instances").and_then(|s| s.parse().ok()).unwrap_or(30);
+    let count: u64 = arg("--instances")
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(30);
     let plans_dir = arg("--plans-dir").map(PathBuf::from);
     let from_dir = arg("--from-dir").map(PathBuf::from);
     let models: &[CellModel] = if args.iter().any(|a| a == "--models") {

@@ -40,7 +40,13 @@ pub fn start_soc(req: &PlanRequest, d: GroupDecision) -> f64 {
 /// simulation charges nothing where L_i is above S̄_b), right after the tasks.
 pub fn simulate(req: &PlanRequest, phys: &Physics, d: GroupDecision) -> Simulation {
     let plan = vec![d; req.task_groups.len()];
-    simulate_timed(req, phys, start_soc(req, d), &plan, ChargeTiming::AfterTasks)
+    simulate_timed(
+        req,
+        phys,
+        start_soc(req, d),
+        &plan,
+        ChargeTiming::AfterTasks,
+    )
 }
 
 /// The baseline's part of a result, from its simulation `sim` scored as `scored`.

@@ -4,10 +4,10 @@
 //! model's rates ([`linearised`]), and every model's life of plan and baseline
 //! ([`life_by_model`]).
 
+use super::aim::{HorizonFade, LifeAim};
 use super::cells::profile::{Block, Path};
 use super::cells::sim::Cell;
 use super::cells::{fits::Clock, outside_tested_range, Judge};
-use super::aim::{HorizonFade, LifeAim};
 use super::degradation::{soc_integral, Physics};
 use super::simulate::{cycle_fade_ah, estimate, exact_objective, Simulation};
 use super::types::{
@@ -194,7 +194,9 @@ impl Scoring {
             return self.phys.clone();
         }
         let Some(at_end) = &self.end_of_life_phys else {
-            return self.life.surrogate(&self.phys, linear_fade(&self.phys, sim));
+            return self
+                .life
+                .surrogate(&self.phys, linear_fade(&self.phys, sim));
         };
         let h = linear_fade(at_end, sim);
         let n = self.horizons(sim);

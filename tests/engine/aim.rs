@@ -73,7 +73,11 @@ fn cycle_fade(phys: &Physics, schedule: &[ScheduleEntry]) -> f64 {
 /// plus the overrun, K = k_A'·∫SOC dt + k_B'·H_tot, Y the rainflow count, n by bisection
 /// on the fade after n horizons, and J = (F_EOL − Q_0)/n + λ·delay_h. Returns (J, n,
 /// delay in s).
-fn life_objective(req: &PlanRequest, schedule: &[ScheduleEntry], total_delay_s: f64) -> (f64, f64, f64) {
+fn life_objective(
+    req: &PlanRequest,
+    schedule: &[ScheduleEntry],
+    total_delay_s: f64,
+) -> (f64, f64, f64) {
     let phys = Physics::new(req);
     let v = &req.vehicle;
     let d = &req.degradation;
@@ -120,11 +124,19 @@ fn near(x: f64, y: f64, tol: f64) -> bool {
 fn check_reported_j(req: &PlanRequest, r: &PlanResult) {
     let (j, _, _) = life_objective(req, &r.schedule, r.estimate.total_delay_s);
     let rel = (j - r.objective.total_ah).abs() / j;
-    assert!(rel <= 1e-9, "plan J {} vs recomputed {j}", r.objective.total_ah);
+    assert!(
+        rel <= 1e-9,
+        "plan J {} vs recomputed {j}",
+        r.objective.total_ah
+    );
     let b = &r.baseline;
     let (jb, _, _) = life_objective(req, &b.schedule, b.estimate.total_delay_s);
     let rel = (jb - b.objective.total_ah).abs() / jb;
-    assert!(rel <= 1e-9, "baseline J {} vs recomputed {jb}", b.objective.total_ah);
+    assert!(
+        rel <= 1e-9,
+        "baseline J {} vs recomputed {jb}",
+        b.objective.total_ah
+    );
 }
 
 /// docs/model.md §8, `aim: life` after the tasks: the decisions stay (0.59, 1.6149, 0.5),
@@ -138,15 +150,26 @@ fn paper5_after_the_tasks_under_the_life_aim_matches_the_reference() {
         let d = &r.decisions;
         let v_tight = 18_720.0 / (14_400.0 - 3600.0 * 0.39 / 0.5);
         assert!(near(d.target_soc.unwrap(), 0.59, 1e-3), "{calendar}: {d:?}");
-        assert!(near(d.speed_mps.unwrap(), v_tight, 1e-4 * v_tight), "{calendar}: {d:?}");
+        assert!(
+            near(d.speed_mps.unwrap(), v_tight, 1e-4 * v_tight),
+            "{calendar}: {d:?}"
+        );
         assert!(near(d.c_rate.unwrap(), 0.5, 1e-6), "{calendar}: {d:?}");
-        assert!(near(r.objective.total_ah, 0.002824, 5e-7), "{calendar}: {:?}", r.objective);
+        assert!(
+            near(r.objective.total_ah, 0.002824, 5e-7),
+            "{calendar}: {:?}",
+            r.objective
+        );
         assert!(
             near(r.baseline.objective.total_ah, 0.005266, 5e-7),
             "{calendar}: baseline {:?}",
             r.baseline.objective
         );
-        assert!(near(r.estimate.projected_life_days, 4721.0, 0.5), "{calendar}: {:?}", r.estimate);
+        assert!(
+            near(r.estimate.projected_life_days, 4721.0, 0.5),
+            "{calendar}: {:?}",
+            r.estimate
+        );
         assert!(
             near(r.baseline.estimate.projected_life_days, 2532.0, 0.5),
             "{calendar}: {:?}",
@@ -166,21 +189,35 @@ fn paper5_just_in_time_under_the_life_aim_matches_the_reference() {
     assert!(near(d.target_soc.unwrap(), 0.59, 1e-3), "{d:?}");
     assert!(near(d.speed_mps.unwrap(), 2.0, 1e-6), "{d:?}");
     assert!(near(d.c_rate.unwrap(), 0.5, 1e-6), "{d:?}");
-    assert!(near(r.objective.total_ah, 0.002768, 5e-7), "{:?}", r.objective);
-    assert!(near(r.estimate.projected_life_days, 4816.0, 0.5), "{:?}", r.estimate);
+    assert!(
+        near(r.objective.total_ah, 0.002768, 5e-7),
+        "{:?}",
+        r.objective
+    );
+    assert!(
+        near(r.estimate.projected_life_days, 4816.0, 0.5),
+        "{:?}",
+        r.estimate
+    );
     // The horizon objective of the same plan, by this file's arithmetic: the rainflow
     // count plus a_s·H + b_s·∫SOC dt (docs/model.md §4, whole_horizon), no delay.
     let phys = Physics::new(&req);
     let windows: f64 = req.task_groups.iter().map(|g| g.window_s).sum();
-    let horizon = cycle_fade(&phys, &r.schedule)
-        + phys.a_s * windows
-        + phys.b_s * soc_integral(&r.schedule);
+    let horizon =
+        cycle_fade(&phys, &r.schedule) + phys.a_s * windows + phys.b_s * soc_integral(&r.schedule);
     assert!(near(horizon, 0.009344, 5e-7), "horizon objective {horizon}");
     assert!(r.estimate.total_delay_s < 1e-6);
     check_reported_j(&req, &r);
     // The horizon aim's plan (c ≈ 0.729) lives 4 705 days (§8).
-    let h = solve(&paper5(json!({"aim": "horizon", "charge_timing": "just_in_time"}))).unwrap();
-    assert!(near(h.estimate.projected_life_days, 4705.0, 0.5), "{:?}", h.estimate);
+    let h = solve(&paper5(
+        json!({"aim": "horizon", "charge_timing": "just_in_time"}),
+    ))
+    .unwrap();
+    assert!(
+        near(h.estimate.projected_life_days, 4705.0, 0.5),
+        "{:?}",
+        h.estimate
+    );
 }
 
 /// The parts of J (docs/model.md §3.5): `charge_ah` is Y, the estimate's cycle fade, and
@@ -193,7 +230,11 @@ fn the_parts_of_j_are_the_cycle_fade_and_the_mean_calendar_fade() {
     assert!(near(r.objective.charge_ah, r.estimate.cycle_fade_ah, 1e-15));
     let (_, n, _) = life_objective(&req, &r.schedule, r.estimate.total_delay_s);
     let fade = r.objective.charge_ah + r.objective.calendar_ah;
-    assert!((fade - 20.0 / n).abs() <= 1e-9 * fade, "{fade} vs {}", 20.0 / n);
+    assert!(
+        (fade - 20.0 / n).abs() <= 1e-9 * fade,
+        "{fade} vs {}",
+        20.0 / n
+    );
     let h: f64 = req.task_groups.iter().map(|g| g.window_s).sum();
     let days = n * h / 86_400.0;
     assert!(
@@ -213,7 +254,11 @@ fn no_guarded_plan_lives_shorter_or_is_later_than_its_baseline() {
     for seed in 0..40u64 {
         let n = 3 + (seed % 8) as usize;
         let aim = if seed % 2 == 0 { "life" } else { "horizon" };
-        let timing = if seed % 4 < 2 { "after_tasks" } else { "just_in_time" };
+        let timing = if seed % 4 < 2 {
+            "after_tasks"
+        } else {
+            "just_in_time"
+        };
         let s0 = 0.5 + 0.1 * (seed % 5) as f64;
         let send = 0.5 + 0.1 * (seed % 4) as f64;
         let body = json!({"decisions": "per_group",
@@ -222,7 +267,10 @@ fn no_guarded_plan_lives_shorter_or_is_later_than_its_baseline() {
                "solver": {"time_limit_s": 20},
                "task_groups": common::task_groups(n, 1000 + seed)});
         // A robot that cannot drive its first group from its start is a 422: skipped.
-        let Ok(req) = serde_json::from_value::<PlanRequest>(body).unwrap().normalized() else {
+        let Ok(req) = serde_json::from_value::<PlanRequest>(body)
+            .unwrap()
+            .normalized()
+        else {
             continue;
         };
         let r = solve(&req).unwrap();
@@ -246,7 +294,11 @@ fn no_guarded_plan_lives_shorter_or_is_later_than_its_baseline() {
 /// of the search's best, and the search finds nothing cheaper by more than that.
 #[test]
 fn paper_mode_under_the_life_aim_matches_a_brute_force_on_j() {
-    for (seed, timing) in [(7u64, "after_tasks"), (8, "just_in_time"), (9, "just_in_time")] {
+    for (seed, timing) in [
+        (7u64, "after_tasks"),
+        (8, "just_in_time"),
+        (9, "just_in_time"),
+    ] {
         let req = common::request(
             4,
             seed,
@@ -277,7 +329,10 @@ fn paper_mode_under_the_life_aim_matches_a_brute_force_on_j() {
             }
         }
         let j = r.objective.total_ah;
-        assert!(j <= best * 1.001, "seed {seed} {timing}: plan J {j} vs brute force {best}");
+        assert!(
+            j <= best * 1.001,
+            "seed {seed} {timing}: plan J {j} vs brute force {best}"
+        );
         check_reported_j(&req, &r);
     }
 }

@@ -9,12 +9,12 @@ use std::time::Instant;
 
 use amr_planner::model::budget::Budget;
 use amr_planner::model::degradation::Physics;
+use amr_planner::model::scoring::Scoring;
 use amr_planner::model::simulate::simulate;
 use amr_planner::model::{
     solve_observed, solve_within, MilpOptions, PlanRequest, PlanResult, Progress, SolvePhase,
     StoppedBy,
 };
-use amr_planner::model::scoring::Scoring;
 use serde_json::json;
 
 fn per_group(n: usize, calendar: &str, limit_s: f64) -> PlanRequest {

@@ -6,9 +6,9 @@
 #[path = "../../benches/common/mod.rs"]
 mod common;
 
+mod aging;
 /// The life aim and the baseline guard (docs/model.md §3.5).
 mod aim;
-mod aging;
 mod bruteforce;
 /// The published cell models (docs/model.md §3.4).
 mod cells;

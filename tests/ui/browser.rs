@@ -435,9 +435,10 @@ async fn a_person_reads_plans_and_requests_one_in_chromium() {
         .js("return [...document.querySelectorAll('#compare tbody tr')].find(r => r.querySelector('th').textContent.startsWith('Projected life')).querySelector('td:nth-child(4)').textContent")
         .await;
     let gain = result["savings"]["life_days"].as_f64().unwrap().round();
+    let pct = result["savings"]["life_pct"].as_f64().unwrap();
     assert_eq!(
         life_row.as_str().unwrap().replace('\u{202F}', ""),
-        format!("+{gain} d")
+        format!("+{gain} d (+{pct:.1} %)")
     );
     // The chart, inline, titled with the label.
     let chart = browser

@@ -611,3 +611,47 @@ async fn the_plan_page_shows_the_life_under_every_degradation_model() {
     );
     server.stop().await;
 }
+
+/// A plan that shortens the battery's projected life (one horizon's objective with the
+/// guard off, on a per-group request where that loses 7 % of life while fading 24 % less)
+/// says so in words and in red, never as a saving; the same request under the default
+/// aim and guard has no loss (docs/model.md §3.5, docs/ui.md).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_plan_that_shortens_the_life_says_so_in_red() {
+    let server = TestServer::start(Options::default()).await;
+    let c = no_redirects();
+    let groups = json!([{"distance_m": 7853, "window_s": 12393}, {"distance_m": 10662, "window_s": 7849},
+                        {"distance_m": 3317, "window_s": 11156}, {"distance_m": 7630, "window_s": 14328},
+                        {"distance_m": 3942, "window_s": 10946}, {"distance_m": 8764, "window_s": 12814}]);
+    let horizon = json!({"decisions": "per_group", "task_groups": groups,
+                         "objective": {"aim": "horizon", "baseline_guard": false}});
+    let life = json!({"decisions": "per_group", "task_groups": groups});
+    for (request, loses) in [(horizon, true), (life, false)] {
+        let id = server.accept(&request.to_string()).await;
+        let plan = server.wait_final(&id).await;
+        assert_eq!(plan["status"], "succeeded", "{plan}");
+        let days = plan["result"]["savings"]["life_days"].as_f64().unwrap();
+        assert_eq!(days < 0.0, loses, "{}", plan["result"]["savings"]);
+        let page = html(
+            c.get(server.url(&format!("/ui/plans/{id}")))
+                .send()
+                .await
+                .unwrap(),
+            200,
+        )
+        .await;
+        let verdict = page
+            .split("id=\"verdict\">")
+            .nth(1)
+            .and_then(|rest| rest.split("</p>").next())
+            .unwrap();
+        assert_eq!(verdict.contains("shorter"), loses, "{verdict}");
+        assert_eq!(page.contains("class=\"verdict loss\""), loses);
+        assert_eq!(page.contains("<li class=\"stat bad\" id=\"life\">"), loses);
+        assert_eq!(page.contains("num saving bad"), loses);
+        if loses {
+            // The fade saved this horizon is still drawn as a saving.
+            assert!(page.contains("<li class=\"stat good\" id=\"fade-saving\">"));
+        }
+    }
+}

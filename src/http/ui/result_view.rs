@@ -308,7 +308,11 @@ fn verdict(result: &PlanResult) -> String {
         "the battery is projected to last {} days ({} %) {} ({} against {} days)",
         grouped(saving.life_days.abs()),
         sig(saving.life_pct.abs(), 3),
-        if saving.life_days >= 0.0 { "longer" } else { "shorter" },
+        if saving.life_days >= 0.0 {
+            "longer"
+        } else {
+            "shorter"
+        },
         grouped(est.projected_life_days),
         grouped(base.estimate.projected_life_days),
     );
@@ -390,10 +394,11 @@ fn compare(result: &PlanResult, shown: &Shown, aim: Aim) -> Vec<CompareRow> {
         saving,
         tone: "",
     };
-    let saving_row = |name: &str, plan: String, baseline: String, x: f64, saving: String| CompareRow {
-        tone: tone(x),
-        ..row(name, false, plan, baseline, saving)
-    };
+    let saving_row =
+        |name: &str, plan: String, baseline: String, x: f64, saving: String| CompareRow {
+            tone: tone(x),
+            ..row(name, false, plan, baseline, saving)
+        };
     let objective = match aim {
         Aim::Life => "Objective J, life-equivalent (Ah per horizon)",
         Aim::Horizon => "Exact objective, this horizon (Ah)",
