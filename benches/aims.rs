@@ -15,7 +15,7 @@
 
 mod common;
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use amr_planner::model::cells::Judge;
@@ -211,7 +211,7 @@ fn tally(req: &PlanRequest, r: &PlanResult, life: bool, row: &mut Row) {
 
 /// The request bodies DIR/req-K.json (as `scripts/lfp-judge.py gen` writes them), in K's
 /// order.
-fn read_dir_requests(dir: &PathBuf) -> Vec<Value> {
+fn read_dir_requests(dir: &Path) -> Vec<Value> {
     let mut out = Vec::new();
     for k in 0.. {
         let path = dir.join(format!("req-{k}.json"));

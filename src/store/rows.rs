@@ -257,6 +257,26 @@ pub(super) fn event_id() -> String {
     format!("evt_{}", uuid::Uuid::now_v7().simple())
 }
 
+/// The estimate and the objective of one `estimates` row.
+fn estimate_row<R: StoredRow>(e: &R) -> Result<(Estimate, ObjectiveBreakdown)> {
+    Ok((
+        Estimate {
+            cycle_fade_ah: e.real("cycle_fade_ah")?,
+            calendar_fade_ah: e.real("calendar_fade_ah")?,
+            total_fade_ah: e.real("total_fade_ah")?,
+            total_fade_pct: e.real("total_fade_pct")?,
+            total_delay_s: e.real("total_delay_s")?,
+            projected_life_days: e.real("projected_life_days")?,
+        },
+        ObjectiveBreakdown {
+            charge_ah: e.real("objective_charge_ah")?,
+            calendar_ah: e.real("objective_calendar_ah")?,
+            delay_ah: e.real("objective_delay_ah")?,
+            total_ah: e.real("objective_total_ah")?,
+        },
+    ))
+}
+
 /// Reassembles a result from its `plan_results` row, its `schedule_entries` rows
 /// (ordered by series, position) and its two `estimates` rows.
 pub(super) fn assemble_result<R: StoredRow>(
@@ -292,22 +312,7 @@ pub(super) fn assemble_result<R: StoredRow>(
     let mut plan_est = None;
     let mut baseline_est = None;
     for e in estimates {
-        let pair = (
-            Estimate {
-                cycle_fade_ah: e.real("cycle_fade_ah")?,
-                calendar_fade_ah: e.real("calendar_fade_ah")?,
-                total_fade_ah: e.real("total_fade_ah")?,
-                total_fade_pct: e.real("total_fade_pct")?,
-                total_delay_s: e.real("total_delay_s")?,
-                projected_life_days: e.real("projected_life_days")?,
-            },
-            ObjectiveBreakdown {
-                charge_ah: e.real("objective_charge_ah")?,
-                calendar_ah: e.real("objective_calendar_ah")?,
-                delay_ah: e.real("objective_delay_ah")?,
-                total_ah: e.real("objective_total_ah")?,
-            },
-        );
+        let pair = estimate_row(e)?;
         if e.text("series")? == "plan" {
             plan_est = Some(pair);
         } else {
@@ -317,7 +322,7 @@ pub(super) fn assemble_result<R: StoredRow>(
     let missing = || StoreError::Corrupt(format!("plan {plan_id} lacks an estimate row"));
     let (estimate, objective) = plan_est.ok_or_else(missing)?;
     let (baseline_estimate, baseline_objective) = baseline_est.ok_or_else(missing)?;
-    let life_pct = Savings::life_pct_of(
+    let lives = (
         estimate.projected_life_days,
         baseline_estimate.projected_life_days,
     );
@@ -366,7 +371,7 @@ pub(super) fn assemble_result<R: StoredRow>(
             objective_pct: r.real("savings_objective_pct")?,
             fade_pct: r.real("savings_fade_pct")?,
             life_days: r.real("savings_life_days")?,
-            life_pct,
+            life_pct: Savings::life_pct_of(lives.0, lives.1),
         },
         coefficients: Coefficients {
             calendar_ah_per_h: r.real("calendar_ah_per_h")?,

@@ -379,6 +379,26 @@ fn stats(result: &PlanResult, shown: &Shown) -> Vec<Stat> {
     ]
 }
 
+/// A row of the comparison table with no tone.
+fn row(name: &str, part: bool, plan: String, baseline: String, saving: String) -> CompareRow {
+    CompareRow {
+        name: name.to_string(),
+        part,
+        plan,
+        baseline,
+        saving,
+        tone: "",
+    }
+}
+
+/// A row of the comparison table whose saving `x` sets its tone ([`tone`]).
+fn saving_row(name: &str, plan: String, baseline: String, x: f64, saving: String) -> CompareRow {
+    CompareRow {
+        tone: tone(x),
+        ..row(name, false, plan, baseline, saving)
+    }
+}
+
 /// Plan against baseline, row by row; the objective's row names the aim's objective.
 fn compare(result: &PlanResult, shown: &Shown, aim: Aim) -> Vec<CompareRow> {
     let (base, est, saving) = (&result.baseline, &result.estimate, &result.savings);
@@ -386,19 +406,6 @@ fn compare(result: &PlanResult, shown: &Shown, aim: Aim) -> Vec<CompareRow> {
         (&shown.target, &shown.speed, &shown.c_rate, shown.per_group);
     let per_group_suffix = if per_group { " (per group)" } else { "" };
     let ah = |x: f64| sig(x, 4);
-    let row = |name: &str, part: bool, plan: String, baseline: String, saving: String| CompareRow {
-        name: name.to_string(),
-        part,
-        plan,
-        baseline,
-        saving,
-        tone: "",
-    };
-    let saving_row =
-        |name: &str, plan: String, baseline: String, x: f64, saving: String| CompareRow {
-            tone: tone(x),
-            ..row(name, false, plan, baseline, saving)
-        };
     let objective = match aim {
         Aim::Life => "Objective J, life-equivalent (Ah per horizon)",
         Aim::Horizon => "Exact objective, this horizon (Ah)",

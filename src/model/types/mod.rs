@@ -2,13 +2,16 @@
 //! default of docs/model.md §1 next to the field that holds it.
 //!
 //! - `request.rs`: the request, its sections and their defaults;
+//! - `objective.rs`: the objective settings (aim, calendar form, charge timing, guard);
 //! - `result.rs`: the result, and the error of a solve without a plan;
 //! - `progress.rs`: where a running solve is.
 
+mod objective;
 mod progress;
 mod request;
 mod result;
 
+pub use objective::*;
 pub use progress::*;
 pub(crate) use request::map_only;
 pub use request::*;
