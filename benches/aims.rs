@@ -51,25 +51,10 @@ fn horizons(
         return j.life_days_uncapped(schedule) * 86_400.0 / h;
     }
     let phys = Physics::new(req);
-    let inc = phys.calendar_increment(soc_integral(schedule), h);
+    let k = phys.k_a * soc_integral(schedule) + phys.k_b * h;
     let y = cycle_fade_ah(&phys, schedule);
-    let p = phys.alpha + 1.0;
-    let fade = |n: f64| {
-        phys.q0_ah + phys.c_nom * ((phys.u0.powf(p) + n * inc).powf(1.0 / p) - phys.u0) + n * y
-    };
-    let (mut lo, mut hi) = (0.0, 1.0);
-    while fade(hi) < phys.end_of_life_ah {
-        hi *= 2.0;
-    }
-    for _ in 0..200 {
-        let mid = 0.5 * (lo + hi);
-        if fade(mid) < phys.end_of_life_ah {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-    }
-    0.5 * (lo + hi)
+    let eol = phys.end_of_life_ah;
+    common::horizons_by_bisection(phys.q0_ah, phys.c_nom, phys.alpha, k, y, eol).0
 }
 
 #[derive(Default)]

@@ -7,7 +7,7 @@ use amr_planner::model::{solve, PlanRequest, PlanResult, ScheduleEntry};
 use serde_json::{json, Value};
 
 use crate::common;
-use crate::rainflow;
+use crate::fidelity::rainflow_fade as cycle_fade;
 
 fn request(body: Value) -> PlanRequest {
     serde_json::from_value::<PlanRequest>(body)
@@ -44,31 +44,6 @@ fn soc_integral(schedule: &[ScheduleEntry]) -> f64 {
         .sum()
 }
 
-/// The cycle fade Y of a schedule: this suite's four-point rainflow, each cycle at the
-/// engine's bracket (checked by hand in fidelity.rs), times F̄.
-fn cycle_fade(phys: &Physics, schedule: &[ScheduleEntry]) -> f64 {
-    let mut path = vec![schedule[0].soc_start];
-    let (mut charged, mut weighted) = (0.0, 0.0);
-    for e in schedule {
-        path.extend([e.soc_after_tasks, e.soc_after_charge]);
-        if let Some(c) = e.c_rate {
-            let q = e.soc_after_charge - e.soc_after_tasks;
-            charged += q;
-            weighted += q * (phys.beta * (c - 1.0)).exp();
-        }
-    }
-    let f_bar = if charged > 0.0 {
-        weighted / charged
-    } else {
-        1.0
-    };
-    let at_1c: f64 = rainflow::closed_rainflow(&path)
-        .iter()
-        .map(|&(lo, hi)| phys.swing_coefficient(lo, hi) * (hi - lo))
-        .sum();
-    at_1c * f_bar
-}
-
 /// J of a schedule (docs/model.md §3.5) by this file's own arithmetic: H_tot the windows
 /// plus the overrun, K = k_A'·∫SOC dt + k_B'·H_tot, Y the rainflow count, n by bisection
 /// on the fade after n horizons, and J = (F_EOL − Q_0)/n + λ·delay_h. Returns (J, n,
@@ -90,26 +65,10 @@ fn life_objective(
     let h_tot = windows + (total_delay_s - rows_delay);
     let k = k_a * soc_integral(schedule) + k_b * h_tot;
     let y = cycle_fade(&phys, schedule);
-    let (c_nom, alpha) = (v.capacity_ah, d.calendar.alpha);
-    let u0 = 1.0 + v.capacity_fade_ah / c_nom;
+    let c_nom = v.capacity_ah;
     let f_eol = d.end_of_life_fade * c_nom;
-    let fade_after = |n: f64| {
-        let u = (u0.powf(alpha + 1.0) + n * (alpha + 1.0) * k).powf(1.0 / (alpha + 1.0));
-        v.capacity_fade_ah + c_nom * (u - u0) + n * y
-    };
-    let (mut lo, mut hi) = (0.0, 1.0);
-    while fade_after(hi) < f_eol {
-        hi *= 2.0;
-    }
-    for _ in 0..200 {
-        let mid = 0.5 * (lo + hi);
-        if fade_after(mid) < f_eol {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-    }
-    let n = 0.5 * (lo + hi);
+    let q0 = v.capacity_fade_ah;
+    let (n, _) = common::horizons_by_bisection(q0, c_nom, d.calendar.alpha, k, y, f_eol);
     let lambda = req.objective.delay_weight_ah_per_h;
     let j = (f_eol - v.capacity_fade_ah) / n + lambda * total_delay_s / 3600.0;
     (j, n, total_delay_s)

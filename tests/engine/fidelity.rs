@@ -246,7 +246,7 @@ fn the_rainflow_example_of_the_model() {
 /// The cycling fade of a schedule by this file's own count: the four-point rainflow of
 /// `tests/engine/rainflow.rs` on the path S_0, L_1, S̄_1, …, each cycle at the engine's bracket
 /// (checked by hand above), times F̄ = Σ q_i·F(c_i)/Σ q_i with F(c) = e^{β(c−1)} written here.
-fn rainflow_fade(phys: &Physics, schedule: &[amr_planner::model::ScheduleEntry]) -> f64 {
+pub(crate) fn rainflow_fade(phys: &Physics, schedule: &[amr_planner::model::ScheduleEntry]) -> f64 {
     let mut path = vec![schedule[0].soc_start];
     let (mut charged, mut weighted) = (0.0, 0.0);
     for e in schedule {

@@ -44,23 +44,8 @@ fn life_parts(req: &Value, robot_index: usize, linear: f64, y: f64) -> (f64, f64
     let f_eol = 0.2 * c_nom;
     let u0 = 1.0 + q0 / c_nom;
     let k = linear / (c_nom * u0.powf(-alpha));
-    let p = alpha + 1.0;
-    let u_after = |n: f64| (u0.powf(p) + n * p * k).powf(1.0 / p);
-    let fade_after = |n: f64| q0 + c_nom * (u_after(n) - u0) + n * y;
-    let (mut lo, mut hi) = (0.0, 1.0);
-    while fade_after(hi) < f_eol {
-        hi *= 2.0;
-    }
-    for _ in 0..200 {
-        let mid = 0.5 * (lo + hi);
-        if fade_after(mid) < f_eol {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-    }
-    let n = 0.5 * (lo + hi);
-    (y, c_nom * (u_after(n) - u0) / n)
+    let (n, u_end) = crate::common::horizons_by_bisection(q0, c_nom, alpha, k, y, f_eol);
+    (y, c_nom * (u_end - u0) / n)
 }
 
 /// The calendar and delay terms of a robot, re-costed from its reported coefficients
