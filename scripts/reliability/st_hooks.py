@@ -11,7 +11,8 @@ express. Negative cases go out exactly as generated. The rules are those of
   gets a key of its own: the drawn key plus a unique suffix, within the spec's
   pattern and length.
 - Cross-field rules of a plan request: `min <= max` of each range,
-  `reserve_soc < max_soc`, `capacity_fade_ah < capacity_ah`, unique group ids,
+  `reserve_soc < max_soc`, `capacity_fade_ah < capacity_ah` and below the end of
+  life (`end_of_life_fade` · `capacity_ah`, docs/model.md §3.5), unique group ids,
   each group's ΔS = k_v·distance_m within `max_soc − reserve_soc`, and in
   per-group mode `initial_soc − ΔS_1 >= reserve_soc` and `final_soc` in
   `[reserve_soc, max_soc]`. A positive body that breaks one is repaired the
@@ -65,6 +66,18 @@ def _k_v(v):
 WEBHOOK_TARGET = "http://127.0.0.1:9/hooks"
 
 
+def _end_of_life_fade(body):
+    d = body.get("degradation")
+    eol = d.get("end_of_life_fade", 0.2) if isinstance(d, dict) else 0.2
+    return eol if isinstance(eol, (int, float)) else 0.2
+
+
+def _repair_life_left(v, eol):
+    # A battery at or past its end of life has no life left to plan: 422 by contract.
+    if _get(v, "capacity_fade_ah") >= eol * _get(v, "capacity_ah"):
+        v["capacity_fade_ah"] = 0.0
+
+
 def _repair_plan(body):
     if not isinstance(body, dict) or not isinstance(body.get("task_groups"), list):
         return
@@ -98,6 +111,7 @@ def _repair_plan(body):
         for name in ("capacity_ah", "nominal_voltage_v", "energy_kwh_per_km", "capacity_fade_ah"):
             v[name] = _VEHICLE[name]
         k_v = _k_v(v)
+    _repair_life_left(v, _end_of_life_fade(body))
     for g in groups:
         if k_v * g["distance_m"] > usable:
             g["distance_m"] = 0.5 * usable / k_v
@@ -128,7 +142,7 @@ def _unique(items, width=64):
         seen.add(gid)
 
 
-def _repair_vehicle(v):
+def _repair_vehicle(v, eol):
     for name in ("speed_mps", "c_rate"):
         r = v.get(name)
         if isinstance(r, dict) and r["min"] > r["max"]:
@@ -141,6 +155,7 @@ def _repair_vehicle(v):
     if not (0.0 <= k_v < float("inf")) or k_v * 1.0 > _get(v, "max_soc") - _get(v, "reserve_soc"):
         for name in ("capacity_ah", "nominal_voltage_v", "energy_kwh_per_km", "capacity_fade_ah"):
             v[name] = _VEHICLE[name]
+    _repair_life_left(v, eol)
     reserve, max_soc = _get(v, "reserve_soc"), _get(v, "max_soc")
     if not (reserve <= _get(v, "initial_soc") <= max_soc):
         v["initial_soc"] = max_soc
@@ -167,7 +182,7 @@ def _repair_fleet(body):
     ids = [r.get("id") for r in robots]
     for r in robots:
         v = r.setdefault("vehicle", {})
-        _repair_vehicle(v)
+        _repair_vehicle(v, _end_of_life_fade(body))
         if not (0.0 <= r.get("available_from_s", 0.0) < horizon):
             r["available_from_s"] = 0.0
         c_min = v.get("c_rate", {}).get("min", 0.5)
