@@ -104,6 +104,48 @@ pub fn soc_per_metre_of(v: &Vehicle) -> f64 {
     v.energy_kwh_per_km / (v.capacity_ah * v.nominal_voltage_v)
 }
 
+/// Whether a vehicle can drive `distance_m` on one charge: ΔS = k_v·d ≤ S_max − S_min,
+/// decided as S_min + ΔS ≤ S_max with ΔS as the engines compute it (k_v·d in f64), so
+/// that the SOC a group must start from, S_min + ΔS, is one the battery may hold: the
+/// lower bound the MILP puts on the SOC before the group, and the level the fleet's
+/// lean plans and comparisons charge to, never pass S_max. The one rule of plans'
+/// validation, fleets' validation and the fleet engine's `allowed` (docs/model.md §7,
+/// docs/fleet.md §1): a request that validates is one the engines can plan.
+pub fn drivable_on_one_charge(v: &Vehicle, distance_m: f64) -> bool {
+    v.reserve_soc + soc_per_metre_of(v) * distance_m <= v.max_soc
+}
+
+/// The longest distance [`drivable_on_one_charge`] allows, in m: (S_max − S_min)/k_v
+/// moved by the few ulps its rounding needs (38 399.999 999 999 99 m for the default
+/// vehicle, whose 38 400 m need ΔS = 0.800 000 000 000 000 2 > 0.8). 0 where the
+/// vehicle's fields leave no finite reach.
+pub fn reach_m(v: &Vehicle) -> f64 {
+    let mut d = (v.max_soc - v.reserve_soc) / soc_per_metre_of(v);
+    if !(d.is_finite() && d > 0.0) {
+        return 0.0;
+    }
+    // Rounding moves the answer by a few ulps at most; the loops are bounded anyway.
+    for _ in 0..64 {
+        if drivable_on_one_charge(v, d) {
+            break;
+        }
+        d = d.next_down();
+    }
+    for _ in 0..64 {
+        if !drivable_on_one_charge(v, d.next_up()) {
+            break;
+        }
+        d = d.next_up();
+    }
+    d
+}
+
+/// S_end: `final_soc`, by default `initial_soc` (docs/model.md §1); the one default of
+/// plans' and fleets' validation and of the fleet engine.
+pub fn final_soc_of(v: &Vehicle) -> f64 {
+    v.final_soc.unwrap_or(v.initial_soc)
+}
+
 /// Collects every violated rule of a request (shared with the fleet request's checks).
 pub(crate) struct Checker {
     pub(crate) errors: Vec<FieldError>,
@@ -212,6 +254,20 @@ impl Checker {
             ));
         }
         self.within(&format!("{at}.temperature_c"), v.temperature_c, -40.0, 80.0);
+    }
+
+    /// An SOC of the vehicle at `at` (`name` is `initial_soc` or `final_soc`) that
+    /// must lie in [S_min, S_max]: plans check S_end so, fleets S_0,k and S_end,k.
+    pub(crate) fn soc_in_band(&mut self, at: &str, name: &str, s: f64, v: &Vehicle) {
+        if s.is_finite() && !(v.reserve_soc..=v.max_soc).contains(&s) {
+            self.errors.push(FieldError::new(
+                format!("{at}.{name}"),
+                format!(
+                    "{name} {s} must be in [reserve_soc, max_soc] = [{}, {}]",
+                    v.reserve_soc, v.max_soc
+                ),
+            ));
+        }
     }
 
     /// The objective, baseline, linearization and solver settings.
@@ -326,7 +382,6 @@ impl Checker {
                 ),
             ));
         }
-        let usable = v.max_soc - v.reserve_soc;
         let k_v = soc_per_metre(r);
         let physics_ok = self.errors.is_empty();
         let mut seen = std::collections::HashSet::new();
@@ -346,13 +401,21 @@ impl Checker {
             }
             self.positive(&format!("task_groups[{i}].distance_m"), g.distance_m);
             self.positive(&format!("task_groups[{i}].window_s"), g.window_s);
-            let ds = k_v * g.distance_m;
-            if physics_ok && g.distance_m.is_finite() && g.distance_m > 0.0 && ds > usable {
+            if physics_ok
+                && g.distance_m.is_finite()
+                && g.distance_m > 0.0
+                && !drivable_on_one_charge(v, g.distance_m)
+            {
                 let name = g.id.clone().unwrap_or_else(|| format!("g{}", i + 1));
+                let ds = k_v * g.distance_m;
                 self.errors.push(FieldError::new(
                     format!("task_groups[{i}].distance_m"),
                     format!(
-                        "group {name} needs ΔS = {ds:.4} of SOC, more than max_soc − reserve_soc = {usable:.4}: it cannot be done on one charge"
+                        "group {name} needs ΔS = {ds:.4} of SOC, more than max_soc − reserve_soc = {:.4} allows (reserve_soc + ΔS = {} is above max_soc {}): it cannot be done on one charge; the vehicle drives at most {} m on one charge",
+                        v.max_soc - v.reserve_soc,
+                        v.reserve_soc + ds,
+                        v.max_soc,
+                        reach_m(v)
                     ),
                 ));
             }
@@ -372,16 +435,7 @@ impl Checker {
                     ));
                 }
             }
-            let end = v.final_soc.unwrap_or(v.initial_soc);
-            if end.is_finite() && !(v.reserve_soc..=v.max_soc).contains(&end) {
-                self.errors.push(FieldError::new(
-                    "vehicle.final_soc",
-                    format!(
-                        "final_soc {end} must be in [reserve_soc, max_soc] = [{}, {}]",
-                        v.reserve_soc, v.max_soc
-                    ),
-                ));
-            }
+            self.soc_in_band("vehicle", "final_soc", final_soc_of(v), v);
         }
     }
 }
@@ -401,7 +455,7 @@ impl PlanRequest {
         if !c.errors.is_empty() {
             return Err(c.errors);
         }
-        self.vehicle.final_soc = Some(self.vehicle.final_soc.unwrap_or(self.vehicle.initial_soc));
+        self.vehicle.final_soc = Some(final_soc_of(&self.vehicle));
         let (ns, nt) = self
             .linearization
             .grid(self.objective.calendar_aging, self.objective.charge_timing);

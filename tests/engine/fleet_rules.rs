@@ -174,7 +174,11 @@ fn bad_fleet_input_names_its_field() {
         "r9",
     );
     let long = json!([{"id": "far", "distance_m": 50000, "release_s": 0}]);
-    assert_error(two_robots(long), "task_groups[0].distance_m", "38400 m");
+    assert_error(
+        two_robots(long),
+        "task_groups[0].distance_m",
+        "38399.99999999999 m",
+    );
     let mut v = base();
     v["chargers"] = json!([{"id": "slow", "max_c_rate": 0.3}]);
     assert_error(v, "robots[0].vehicle.c_rate.min", "no charger");

@@ -11,6 +11,8 @@ mod bruteforce;
 /// The published cell models (docs/model.md §3.4).
 mod cells;
 mod deadline;
+/// Requests at the edges: the reach ± ulps, tiny windows, equal releases (issue 34).
+mod edges;
 mod fidelity;
 mod fleet;
 /// The independent feasibility checker of fleet plans (docs/fleet.md §2).

@@ -9,6 +9,7 @@ use crate::model::types::{
     map_only, CalendarForm, CalendarParams, CellModel, CycleParams, DegradationParams,
     NotifySettings, SolverSettings, Vehicle,
 };
+use crate::model::validate::drivable_on_one_charge;
 
 /// A batch of task groups for a fleet of robots that share chargers.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
@@ -204,6 +205,40 @@ impl FleetDegradation {
             cycle: self.cycle.clone(),
             calendar: self.calendar.clone(),
             end_of_life_fade: self.end_of_life_fade,
+        }
+    }
+}
+
+/// The rules of docs/fleet.md §1 that validation (§5) and the engine both apply: one
+/// function each, so that a request that validates is one the engine can plan.
+impl FleetGroup {
+    /// Whether the group lists robot `id` (a group with no `robots` lists every robot).
+    pub fn lists(&self, id: &str) -> bool {
+        self.robots
+            .as_ref()
+            .is_none_or(|l| l.iter().any(|r| r == id))
+    }
+}
+
+impl FleetRobot {
+    /// Whether the robot is *allowed* on group `g`: `g` lists it and it can drive `g` on
+    /// one charge ([`drivable_on_one_charge`]). Validation refuses a group no robot may
+    /// serve, and the engine assigns a group only to robots this allows.
+    pub fn may_serve(&self, g: &FleetGroup) -> bool {
+        g.lists(&self.id) && drivable_on_one_charge(&self.vehicle, g.distance_m)
+    }
+}
+
+impl Charger {
+    /// c̄_kj, the fastest C-rate this charger charges vehicle `v` at:
+    /// min(c^U, `max_c_rate`); `None` when `v` may not use it (its c^L is above
+    /// `max_c_rate`). Validation refuses a robot with no charger, and the engine books
+    /// a robot only on chargers this gives a rate for.
+    pub fn rate_for(&self, v: &Vehicle) -> Option<f64> {
+        match self.max_c_rate {
+            Some(m) if m < v.c_rate.min => None,
+            Some(m) => Some(m.min(v.c_rate.max)),
+            None => Some(v.c_rate.max),
         }
     }
 }

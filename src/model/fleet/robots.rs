@@ -10,7 +10,7 @@ use crate::model::types::{
     BaselineSettings, ChargeTiming, DecisionMode, Linearization, ObjectiveSettings, PlanRequest,
     TaskGroup,
 };
-use crate::model::validate::soc_per_metre_of;
+use crate::model::validate::{final_soc_of, soc_per_metre_of};
 use crate::model::MilpOptions;
 
 /// Shortest window a one-robot sub-plan gets between two of its groups, in s: groups
@@ -51,15 +51,8 @@ impl RobotCtx {
             .map(|r| {
                 let v = &r.vehicle;
                 let k_v = soc_per_metre_of(v);
-                let charger_rate: Vec<Option<f64>> = req
-                    .chargers
-                    .iter()
-                    .map(|ch| match ch.max_c_rate {
-                        Some(m) if m < v.c_rate.min => None,
-                        Some(m) => Some(m.min(v.c_rate.max)),
-                        None => Some(v.c_rate.max),
-                    })
-                    .collect();
+                let charger_rate: Vec<Option<f64>> =
+                    req.chargers.iter().map(|ch| ch.rate_for(v)).collect();
                 let c_max = charger_rate.iter().flatten().cloned().fold(0.0, f64::max);
                 let mut vehicle = v.clone();
                 vehicle.c_rate.max = c_max;
@@ -89,14 +82,7 @@ impl RobotCtx {
                     notify: None,
                 };
                 let phys = Physics::new(&template);
-                let allowed = req
-                    .task_groups
-                    .iter()
-                    .map(|g| {
-                        let listed = g.robots.as_ref().is_none_or(|l| l.contains(&r.id));
-                        listed && k_v * g.distance_m <= v.max_soc - v.reserve_soc
-                    })
-                    .collect();
+                let allowed = req.task_groups.iter().map(|g| r.may_serve(g)).collect();
                 RobotCtx {
                     id: r.id.clone(),
                     template,
@@ -118,10 +104,7 @@ impl RobotCtx {
 
     /// S_end,k.
     pub fn final_soc(&self) -> f64 {
-        self.template
-            .vehicle
-            .final_soc
-            .unwrap_or(self.initial_soc())
+        final_soc_of(&self.template.vehicle)
     }
 
     /// The robot's groups in the order it serves them: by release, then by index.

@@ -93,6 +93,8 @@ impl<'a> Fleet<'a> {
                 best = Some((k, s));
             }
         }
+        // Validation refuses a group no robot may serve by the rule `allowed` is made
+        // of (FleetRobot::may_serve), so a valid request leaves none without one.
         best.map(|b| b.0)
             .unwrap_or_else(|| unreachable!("validation leaves every group an allowed robot"))
     }

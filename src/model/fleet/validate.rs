@@ -1,10 +1,10 @@
 //! Validation of a fleet request (docs/fleet.md §5): every violation at once, each
 //! with its field path, and the normalised request with every default filled in.
 
-use std::collections::{HashMap, HashSet};
+use std::collections::HashSet;
 
 use super::request::FleetRequest;
-use crate::model::validate::{soc_per_metre_of, Checker, MAX_TIME_LIMIT_S};
+use crate::model::validate::{final_soc_of, reach_m, Checker, MAX_TIME_LIMIT_S};
 use crate::model::FieldError;
 
 /// Most robots in one fleet request (docs/fleet.md §5).
@@ -62,7 +62,7 @@ impl FleetRequest {
             return Err(c.errors);
         }
         for r in &mut self.robots {
-            r.vehicle.final_soc = Some(r.vehicle.final_soc.unwrap_or(r.vehicle.initial_soc));
+            r.vehicle.final_soc = Some(final_soc_of(&r.vehicle));
         }
         Ok(self)
     }
@@ -143,22 +143,9 @@ impl FleetRequest {
                 continue;
             }
             let v = &r.vehicle;
-            let end = v.final_soc.unwrap_or(v.initial_soc);
-            for (name, s) in [("initial_soc", v.initial_soc), ("final_soc", end)] {
-                if !(v.reserve_soc..=v.max_soc).contains(&s) {
-                    c.errors.push(FieldError::new(
-                        format!("{at}.{name}"),
-                        format!(
-                            "{name} {s} must be in [reserve_soc, max_soc] = [{}, {}]",
-                            v.reserve_soc, v.max_soc
-                        ),
-                    ));
-                }
-            }
-            let usable = self
-                .chargers
-                .iter()
-                .any(|ch| ch.max_c_rate.is_none_or(|m| m >= v.c_rate.min));
+            c.soc_in_band(&at, "initial_soc", v.initial_soc, v);
+            c.soc_in_band(&at, "final_soc", final_soc_of(v), v);
+            let usable = self.chargers.iter().any(|ch| ch.rate_for(v).is_some());
             if !self.chargers.is_empty() && !usable {
                 c.errors.push(FieldError::new(
                     format!("{at}.c_rate.min"),
@@ -218,16 +205,10 @@ impl FleetRequest {
                 .enumerate(),
         );
         let robots_ok = c.errors.is_empty();
-        let index: HashMap<&str, usize> = self
-            .robots
-            .iter()
-            .enumerate()
-            .map(|(k, r)| (r.id.as_str(), k))
-            .collect();
+        let ids: HashSet<&str> = self.robots.iter().map(|r| r.id.as_str()).collect();
         for (i, g) in self.task_groups.iter().enumerate() {
             c.positive(&format!("task_groups[{i}].distance_m"), g.distance_m);
             self.in_horizon(c, &format!("task_groups[{i}].release_s"), g.release_s);
-            let mut allowed = Vec::new();
             match &g.robots {
                 Some(list) if list.is_empty() => c.errors.push(FieldError::new(
                     format!("task_groups[{i}].robots"),
@@ -235,47 +216,44 @@ impl FleetRequest {
                 )),
                 Some(list) => {
                     for (j, id) in list.iter().enumerate() {
-                        match index.get(id.as_str()) {
-                            Some(&k) => allowed.push(k),
-                            None => c.errors.push(FieldError::new(
+                        if !ids.contains(id.as_str()) {
+                            c.errors.push(FieldError::new(
                                 format!("task_groups[{i}].robots[{j}]"),
                                 format!("no robot has the id {id:?}"),
-                            )),
+                            ));
                         }
                     }
                 }
-                None => allowed.extend(0..self.robots.len()),
+                None => {}
             }
-            if robots_ok && !allowed.is_empty() && g.distance_m.is_finite() && g.distance_m > 0.0 {
-                self.check_drivable(c, i, &allowed);
+            if robots_ok && g.distance_m.is_finite() && g.distance_m > 0.0 {
+                self.check_drivable(c, i);
             }
         }
     }
 
-    /// A group some allowed robot can drive on one charge, or an error naming the
-    /// group and the best allowed robot's limit.
-    fn check_drivable(&self, c: &mut Checker, i: usize, allowed: &[usize]) {
+    /// A group some robot may serve ([`super::FleetRobot::may_serve`], the engine's own
+    /// rule), or an error naming the group and the best listed robot's reach. A group
+    /// that lists no known robot has its error already.
+    fn check_drivable(&self, c: &mut Checker, i: usize) {
         let g = &self.task_groups[i];
-        let best = allowed
-            .iter()
-            .map(|&k| {
-                let v = &self.robots[k].vehicle;
-                let usable = v.max_soc - v.reserve_soc;
-                (k, usable / soc_per_metre_of(v))
-            })
+        let listed = || self.robots.iter().filter(|r| g.lists(&r.id));
+        if listed().any(|r| r.may_serve(g)) {
+            return;
+        }
+        let best = listed()
+            .map(|r| (r, reach_m(&r.vehicle)))
             .max_by(|a, b| a.1.total_cmp(&b.1));
-        if let Some((k, reach)) = best {
-            if g.distance_m > reach {
-                c.errors.push(FieldError::new(
-                    format!("task_groups[{i}].distance_m"),
-                    format!(
-                        "group {} ({} m) is longer than any allowed robot can drive on one charge: the best, {:?}, drives {reach:.0} m between max_soc and reserve_soc",
-                        g.id.as_deref().unwrap_or_default(),
-                        g.distance_m,
-                        self.robots[k].id
-                    ),
-                ));
-            }
+        if let Some((r, reach)) = best {
+            c.errors.push(FieldError::new(
+                format!("task_groups[{i}].distance_m"),
+                format!(
+                    "group {} ({} m) is longer than any allowed robot can drive on one charge: the best, {:?}, drives at most {reach} m between max_soc and reserve_soc",
+                    g.id.as_deref().unwrap_or_default(),
+                    g.distance_m,
+                    r.id
+                ),
+            ));
         }
     }
 }

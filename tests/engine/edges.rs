@@ -1,0 +1,222 @@
+//! Requests at the edges (issue 34): distances at a robot's reach ± a few ulps,
+//! zero-length and tiny windows, equal releases, a single charger and robot. Each one
+//! either validates and gets a plan that passes the independent checker, or is refused
+//! with a field path; none panics.
+
+use std::panic::{catch_unwind, AssertUnwindSafe};
+
+use amr_planner::model::fleet::{solve_fleet, FleetRequest};
+use amr_planner::model::validate::parse_body;
+use amr_planner::model::{solve, FieldError, PlanRequest, Vehicle};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde_json::{json, Value};
+
+use crate::fleet_check::check_result;
+
+/// `x` moved by `n` ulps (x > 0).
+fn ulps(x: f64, n: i64) -> f64 {
+    f64::from_bits((x.to_bits() as i64 + n) as u64)
+}
+
+/// The default vehicle's reach between max_soc and reserve_soc, from its fields:
+/// (S_max − S_min) / k_v with k_v = e / (C_nom · V_nom); 38 400 m.
+fn default_reach() -> f64 {
+    let v = Vehicle::default();
+    let k_v = v.energy_kwh_per_km / (v.capacity_ah * v.nominal_voltage_v);
+    (v.max_soc - v.reserve_soc) / k_v
+}
+
+/// What became of a request: a plan (checked), or the validation errors.
+enum Outcome {
+    Planned,
+    Refused(Vec<FieldError>),
+}
+
+/// Validates and solves a fleet request; a plan must pass the independent checker,
+/// and nothing may panic.
+fn fleet_outcome(v: &Value) -> Outcome {
+    let req = match parse_body::<FleetRequest>(v.to_string().as_bytes()) {
+        Ok(r) => r,
+        Err(e) => panic!("does not parse: {e:?}\nrequest: {v}"),
+    };
+    let req = match req.normalized() {
+        Ok(r) => r,
+        Err(errors) => {
+            for e in &errors {
+                assert!(!e.field.is_empty(), "an error without a field: {e:?}\n{v}");
+            }
+            return Outcome::Refused(errors);
+        }
+    };
+    let result = catch_unwind(AssertUnwindSafe(|| solve_fleet(&req)))
+        .unwrap_or_else(|_| panic!("fleet-solve panicked on a valid request: {v}"));
+    let out = serde_json::to_value(&result).unwrap();
+    if let Err(errors) = check_result(v, &out) {
+        panic!("infeasible fleet plan: {errors:#?}\nrequest: {v}");
+    }
+    Outcome::Planned
+}
+
+/// Validates and solves a plan request: a valid one has a plan.
+fn plan_outcome(v: &Value) -> Outcome {
+    let req: PlanRequest = serde_json::from_value(v.clone()).unwrap();
+    match req.normalized() {
+        Ok(req) => {
+            let r = solve(&req).unwrap_or_else(|e| panic!("no plan: {e:?}\nrequest: {v}"));
+            for e in &r.schedule {
+                assert!(e.soc_after_tasks >= req.vehicle.reserve_soc - 1e-9, "{e:?}");
+                assert!(e.soc_after_charge <= req.vehicle.max_soc + 1e-9, "{e:?}");
+            }
+            Outcome::Planned
+        }
+        Err(errors) => Outcome::Refused(errors),
+    }
+}
+
+/// Whether the outcome is a plan; a refusal must name the group's distance.
+fn planned(o: &Outcome, what: &str) -> bool {
+    match o {
+        Outcome::Planned => true,
+        Outcome::Refused(errors) => {
+            assert!(
+                errors
+                    .iter()
+                    .any(|e| e.field == "task_groups[0].distance_m"
+                        && e.message.contains("one charge")),
+                "{what}: refused, but not for the distance: {errors:?}"
+            );
+            false
+        }
+    }
+}
+
+#[test]
+fn a_group_at_the_reach_plus_or_minus_ulps_is_planned_or_refused_by_field_never_a_panic() {
+    let reach = default_reach();
+    assert_eq!(reach, 38_400.0);
+    for initial_soc in [0.8, 1.0] {
+        let mut verdicts = Vec::new();
+        for n in -4..=4 {
+            let d = ulps(reach, n);
+            let fleet = json!({
+                "horizon_s": 28_800,
+                "robots": [{"id": "amr", "vehicle": {"initial_soc": initial_soc}}],
+                "chargers": [{"id": "dock"}],
+                "task_groups": [{"id": "far", "distance_m": d, "release_s": 0}],
+            });
+            let fleet_ok = planned(&fleet_outcome(&fleet), &format!("fleet, {d} m"));
+            // The plan of the same group and vehicle decides by the same rule.
+            let plan = json!({
+                "decisions": "per_group",
+                "vehicle": {"initial_soc": 1.0},
+                "task_groups": [{"distance_m": d, "window_s": 28_800}],
+            });
+            let plan_ok = planned(&plan_outcome(&plan), &format!("plan, {d} m"));
+            assert_eq!(fleet_ok, plan_ok, "{d} m: fleet and plan disagree");
+            verdicts.push((d, fleet_ok));
+        }
+        // The boundary lies within the probes, and the accepted ones come first.
+        assert!(verdicts.first().unwrap().1, "{verdicts:?}");
+        assert!(!verdicts.last().unwrap().1, "{verdicts:?}");
+        let first_refused = verdicts.iter().position(|v| !v.1).unwrap();
+        assert!(
+            verdicts[first_refused..].iter().all(|v| !v.1),
+            "{verdicts:?}"
+        );
+    }
+}
+
+#[test]
+fn the_refusal_names_the_longest_distance_that_passes() {
+    let reach = default_reach();
+    let group = |d: f64| {
+        json!({
+            "horizon_s": 28_800,
+            "robots": [{"id": "amr"}],
+            "chargers": [{"id": "dock"}],
+            "task_groups": [{"id": "far", "distance_m": d, "release_s": 0}],
+        })
+    };
+    let Outcome::Refused(errors) = fleet_outcome(&group(reach)) else {
+        panic!("38 400 m needs ΔS = 0.8000000000000002 > 0.8: refused");
+    };
+    let longest = ulps(reach, -1);
+    assert!(
+        errors[0].message.contains(&format!("at most {longest} m")),
+        "{errors:?}"
+    );
+    assert!(matches!(fleet_outcome(&group(longest)), Outcome::Planned));
+}
+
+/// A fleet of one or two robots and one charger at the edges: tiny or zero-length
+/// windows, equal releases, releases and availability just before the horizon,
+/// distances at the reach ± ulps or next to nothing.
+fn edge_fleet(seed: u64) -> Value {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let reach = default_reach();
+    let horizon = [1e-6, 1.0, 3600.0, 28_800.0][rng.random_range(0..4)];
+    let just_before = f64::from_bits(f64::to_bits(horizon) - 1);
+    let k = rng.random_range(1..=2);
+    let robots: Vec<Value> = (0..k)
+        .map(|i| {
+            let initial = [0.2, 0.8, 1.0][rng.random_range(0..3)];
+            let mut vehicle = json!({"initial_soc": initial});
+            if rng.random_bool(0.3) {
+                vehicle["final_soc"] = json!(1.0);
+            }
+            let available = [0.0, 0.0, just_before][rng.random_range(0..3)];
+            json!({"id": format!("r{i}"), "vehicle": vehicle, "available_from_s": available})
+        })
+        .collect();
+    let charger = if rng.random_bool(0.3) {
+        json!({"id": "dock", "max_c_rate": 0.5})
+    } else {
+        json!({"id": "dock"})
+    };
+    let n = rng.random_range(1..=3);
+    let mut release = 0.0;
+    let groups: Vec<Value> = (0..n)
+        .map(|g| {
+            release = match rng.random_range(0..4) {
+                0 => release,
+                1 => just_before,
+                2 => 0.0,
+                _ => rng.random_range(0.0..horizon),
+            };
+            let d = match rng.random_range(0..4) {
+                0 => ulps(reach, rng.random_range(-3..=3)),
+                1 => 1e-9,
+                2 => 1.0,
+                _ => rng.random_range(1000.0..20_000.0),
+            };
+            let mut group = json!({"id": format!("g{g}"), "distance_m": d, "release_s": release});
+            if k == 2 && rng.random_bool(0.3) {
+                group["robots"] = json!(["r1"]);
+            }
+            group
+        })
+        .collect();
+    json!({"horizon_s": horizon, "robots": robots, "chargers": [charger], "task_groups": groups})
+}
+
+#[test]
+fn fleets_at_the_edges_get_a_plan_or_a_422_never_a_panic() {
+    let mut planned = 0;
+    for seed in 0..40 {
+        let req = edge_fleet(seed);
+        match fleet_outcome(&req) {
+            Outcome::Planned => planned += 1,
+            Outcome::Refused(errors) => {
+                // Only a distance past the reach is bad input here.
+                for e in &errors {
+                    assert!(
+                        e.field.ends_with(".distance_m") && e.message.contains("one charge"),
+                        "seed {seed}: {e:?}\n{req}"
+                    );
+                }
+            }
+        }
+    }
+    assert!(planned >= 30, "only {planned} of 40 planned");
+}
