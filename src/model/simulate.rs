@@ -103,12 +103,13 @@ fn fill(
     for (i, (g, dec)) in req.task_groups.iter().zip(decisions).enumerate() {
         let drive = g.distance_m / dec.speed_mps;
         let low = soc - phys.delta_soc[i];
-        let high = dec.target_soc.max(low);
-        let q = high - low;
-        let (charge, c_rate) = if q > NO_CHARGE_SOC {
-            (3600.0 * q / dec.c_rate, Some(dec.c_rate))
+        let q = dec.target_soc - low;
+        // A target at most NO_CHARGE_SOC above the low is no charge: the row reports
+        // soc_after_charge == soc_after_tasks exactly, and the next group starts there.
+        let (high, charge, c_rate) = if q > NO_CHARGE_SOC {
+            (dec.target_soc, 3600.0 * q / dec.c_rate, Some(dec.c_rate))
         } else {
-            (0.0, None)
+            (low, 0.0, None)
         };
         let busy = delay + drive + charge;
         let idle = (g.window_s - busy).max(0.0);

@@ -1,11 +1,14 @@
 //! Requests at the edges (issue 34): distances at a robot's reach ± a few ulps,
 //! zero-length and tiny windows, equal releases, a single charger and robot. Each one
 //! either validates and gets a plan that passes the independent checker, or is refused
-//! with a field path; none panics.
+//! with a field path; none panics. And a row that charges nothing reports
+//! `soc_after_charge == soc_after_tasks` exactly.
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
+use amr_planner::model::degradation::Physics;
 use amr_planner::model::fleet::{solve_fleet, FleetRequest};
+use amr_planner::model::simulate::{simulate, GroupDecision, NO_CHARGE_SOC};
 use amr_planner::model::validate::parse_body;
 use amr_planner::model::{solve, FieldError, PlanRequest, Vehicle};
 use rand::{Rng, SeedableRng};
@@ -67,6 +70,9 @@ fn plan_outcome(v: &Value) -> Outcome {
             for e in &r.schedule {
                 assert!(e.soc_after_tasks >= req.vehicle.reserve_soc - 1e-9, "{e:?}");
                 assert!(e.soc_after_charge <= req.vehicle.max_soc + 1e-9, "{e:?}");
+                if e.c_rate.is_none() {
+                    assert_eq!(e.soc_after_charge, e.soc_after_tasks, "{e:?}");
+                }
             }
             Outcome::Planned
         }
@@ -219,4 +225,46 @@ fn fleets_at_the_edges_get_a_plan_or_a_422_never_a_panic() {
         }
     }
     assert!(planned >= 30, "only {planned} of 40 planned");
+}
+
+#[test]
+fn a_row_that_charges_nothing_reports_the_same_soc_after_charging_as_after_its_tasks() {
+    let req: PlanRequest = serde_json::from_value(json!({
+        "decisions": "per_group",
+        "vehicle": {"initial_soc": 0.9},
+        "task_groups": [{"distance_m": 9_600, "window_s": 7_200},
+                        {"distance_m": 4_800, "window_s": 7_200},
+                        {"distance_m": 4_800, "window_s": 7_200}],
+    }))
+    .unwrap();
+    let req = req.normalized().unwrap();
+    let phys = Physics::new(&req);
+    let low = 0.9 - phys.delta_soc[0];
+    // Targets within NO_CHARGE_SOC above the low are no charge; the last one charges.
+    let decisions = [
+        low + 0.5 * NO_CHARGE_SOC,
+        low - phys.delta_soc[1] + 0.9 * NO_CHARGE_SOC,
+        0.9,
+    ]
+    .map(|target_soc| GroupDecision {
+        target_soc,
+        speed_mps: 2.0,
+        c_rate: 1.0,
+    });
+    let sim = simulate(&req, &phys, 0.9, &decisions);
+    for e in &sim.schedule[..2] {
+        assert_eq!(e.c_rate, None, "{e:?}");
+        assert_eq!(e.charge_s, 0.0, "{e:?}");
+        assert_eq!(e.soc_after_charge, e.soc_after_tasks, "{e:?}");
+    }
+    for pair in sim.schedule.windows(2) {
+        assert_eq!(pair[1].soc_start, pair[0].soc_after_charge);
+    }
+    let last = &sim.schedule[2];
+    assert_eq!(
+        last.soc_after_tasks,
+        low - phys.delta_soc[1] - phys.delta_soc[2]
+    );
+    assert_eq!(last.soc_after_charge, 0.9);
+    assert!(last.c_rate.is_some());
 }
