@@ -650,8 +650,13 @@ async fn a_plan_that_shortens_the_life_says_so_in_red() {
         assert_eq!(page.contains("<li class=\"stat bad\" id=\"life\">"), loses);
         assert_eq!(page.contains("num saving bad"), loses);
         if loses {
-            // The fade saved this horizon is still drawn as a saving.
+            // The fade saved this horizon is still drawn as a saving; the loss in days and
+            // in % carries a minus sign, not a hyphen.
             assert!(page.contains("<li class=\"stat good\" id=\"fade-saving\">"));
+            assert!(
+                page.contains(" days (−") && !page.contains("(-"),
+                "a hyphen for minus"
+            );
         }
     }
 }

@@ -45,6 +45,9 @@ pub fn grouped(x: f64) -> String {
 pub(super) fn signed(x: f64, text: String) -> String {
     if x > 0.0 && text != "0" {
         format!("+{text}")
+    } else if let Some(magnitude) = text.strip_prefix('-') {
+        // The minus sign of `grouped`, not a hyphen, whatever formatted the figure.
+        format!("−{magnitude}")
     } else {
         text
     }
