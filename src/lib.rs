@@ -9,6 +9,12 @@
 //!     [`model::rainflow`] (the cycle count), [`model::simulate`] (the exact timeline
 //!     and objective), `model::lp` (HiGHS plumbing), [`model::budget`] (the one
 //!     deadline and the progress reports);
+//!   - [`model::aim`] (the life-equivalent objective J and its linear surrogate),
+//!     [`model::scoring`] (the chosen model and aim: objective, estimate, n, the
+//!     surrogate), `model::baseline` (the rule-based baseline from the robot's state),
+//!     `model::finish` (polishing after the MILP) and `model::choose` (the baseline
+//!     guard's choice among candidates), [`model::descent`] (the exact descent);
+//!   - [`model::cells`], the published cell models, and [`model::fleet`], fleet plans;
 //!   - [`model::milp`], the MILP: `builder` (the shared collector), `variables`,
 //!     `rectangle`, `charge`, `calendar`, and `search`, which runs HiGHS;
 //!   - [`model::polish`], per-group polishing: the loop in `polish/mod.rs`, the SOC
