@@ -7,7 +7,7 @@
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
 use amr_planner::model::degradation::Physics;
-use amr_planner::model::fleet::{solve_fleet, FleetRequest};
+use amr_planner::model::fleet::{solve_fleet, FleetRequest, FleetResult};
 use amr_planner::model::simulate::{simulate, GroupDecision, NO_CHARGE_SOC};
 use amr_planner::model::validate::parse_body;
 use amr_planner::model::{solve, FieldError, PlanRequest, Vehicle};
@@ -58,7 +58,24 @@ fn fleet_outcome(v: &Value) -> Outcome {
     if let Err(errors) = check_result(v, &out) {
         panic!("infeasible fleet plan: {errors:#?}\nrequest: {v}");
     }
+    assert_no_charge_of_nothing(&result, v);
     Outcome::Planned
+}
+
+/// Every charge segment of the plan and its comparisons charges more than rounding.
+fn assert_no_charge_of_nothing(result: &FleetResult, v: &Value) {
+    let schedules = [
+        &result.plan,
+        &result.comparisons.dispatcher,
+        &result.comparisons.charger_unaware.schedule,
+        &result.comparisons.threshold,
+    ];
+    let robots = schedules.into_iter().flat_map(|p| &p.robots);
+    for s in robots.flat_map(|r| &r.segments) {
+        if s.c_rate.is_some() {
+            assert!(s.soc_end - s.soc_start > 1e-12, "{s:?}\nrequest: {v}");
+        }
+    }
 }
 
 /// Validates and solves a plan request: a valid one has a plan.
@@ -267,4 +284,33 @@ fn a_row_that_charges_nothing_reports_the_same_soc_after_charging_as_after_its_t
     );
     assert_eq!(last.soc_after_charge, 0.9);
     assert!(last.c_rate.is_some());
+}
+
+#[test]
+fn a_robot_that_reaches_the_reserve_exactly_drives_without_a_charge() {
+    // 12 000 m is ΔS 0.25, and 0.45 − 0.25 = 0.19999999999999996 in f64: the reserve
+    // and S_end, rounding aside. The threshold rule charges neither before the group nor
+    // after it (a charge of 4e-17 of SOC, 0 s long); no schedule holds a charge of
+    // nothing.
+    let req = json!({
+        "horizon_s": 14_400,
+        "robots": [{"id": "amr", "vehicle": {"initial_soc": 0.45, "final_soc": 0.2}}],
+        "chargers": [{"id": "dock"}],
+        "task_groups": [{"id": "g1", "distance_m": 12_000, "release_s": 0}],
+    });
+    let (result, _) = crate::fleet::solve_checked(&req);
+    let segs = &result.comparisons.threshold.robots[0].segments;
+    let kinds: Vec<String> = segs
+        .iter()
+        .map(|s| {
+            serde_json::to_value(s.kind)
+                .unwrap()
+                .as_str()
+                .unwrap()
+                .to_string()
+        })
+        .collect();
+    assert_eq!(kinds, ["drive", "idle"], "{segs:?}");
+    assert_eq!(segs[0].start_s, 0.0);
+    assert_no_charge_of_nothing(&result, &req);
 }

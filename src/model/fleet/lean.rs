@@ -6,7 +6,7 @@
 //! group, up to S_end,k.
 
 use super::request::FleetRequest;
-use super::robots::RobotCtx;
+use super::robots::{short_of, RobotCtx};
 use super::timeline::Item;
 
 /// How much a lean plan charges at a time.
@@ -35,10 +35,10 @@ pub fn lean_items(
     let mut soc = ctx.initial_soc();
     // A charge from `soc` to `to` that ends by `by` where the C-rate range allows it.
     let charge = |items: &mut Vec<Item>, t: &mut f64, soc: &mut f64, to: f64, by: f64| {
-        let q = to - *soc;
-        if q <= 0.0 {
+        if !short_of(*soc, to) {
             return;
         }
+        let q = to - *soc;
         let span = by - *t;
         let c = if span > 0.0 {
             (3600.0 * q / span).clamp(v.c_rate.min, ctx.c_max)
@@ -57,7 +57,7 @@ pub fn lean_items(
     };
     let first = groups[0];
     let release_of = |g: usize| req.task_groups[g].release_s.max(ctx.available_from_s);
-    if soc - ctx.ds[first] < v.reserve_soc {
+    if !ctx.can_drive_from(soc, first) {
         charge(
             &mut items,
             &mut t,
@@ -76,9 +76,7 @@ pub fn lean_items(
         t = start + req.task_groups[g].distance_m / speed;
         soc -= ctx.ds[g];
         let (to, by) = match groups.get(i + 1) {
-            Some(&next)
-                if charging == Charging::NextGroup || soc - ctx.ds[next] < v.reserve_soc =>
-            {
+            Some(&next) if charging == Charging::NextGroup || !ctx.can_drive_from(soc, next) => {
                 let mut to = v.reserve_soc + ctx.ds[next];
                 if charging == Charging::AsManyAsFit {
                     for &later in &groups[i + 2..] {

@@ -20,6 +20,16 @@ const MIN_WINDOW_S: f64 = 1e-3;
 /// Distance of the stand-in group that lets a one-robot sub-plan charge before its
 /// first drive, in m (ΔS of order 1e-11; it is not part of the plan built from it).
 const LEAD_IN_DISTANCE_M: f64 = 1e-6;
+/// SOC differences this small are rounding (f64 sums of SOC levels): see [`short_of`].
+pub const SOC_EPS: f64 = 1e-12;
+
+/// Whether `soc` is short of `level` by more than rounding ([`SOC_EPS`]): the one
+/// "below" of the engine's rules. A robot charges up to a level (S_b,k, S_end,k, what
+/// the next group needs) only when it is short of it, so that no charge of nothing
+/// (0.45 − 0.25 is 0.19999999999999996 in f64) enters a time line.
+pub fn short_of(soc: f64, level: f64) -> bool {
+    soc < level - SOC_EPS
+}
 
 /// One robot as the fleet engine sees it.
 #[derive(Debug, Clone)]
@@ -112,6 +122,13 @@ impl RobotCtx {
         final_soc_of(&self.template.vehicle)
     }
 
+    /// Whether the robot, at `soc`, can drive group g without charging first: it ends
+    /// not [`short_of`] S_min,k. The one test of the lean plans, the threshold rule and
+    /// the lead-in of the one-robot sub-plans.
+    pub fn can_drive_from(&self, soc: f64, g: usize) -> bool {
+        !short_of(soc - self.ds[g], self.template.vehicle.reserve_soc)
+    }
+
     /// The robot's groups in the order it serves them: by release, then by index.
     pub fn order(req: &FleetRequest, groups: &mut [usize]) {
         groups.sort_by(|&a, &b| {
@@ -169,7 +186,7 @@ fn sub_request(
 pub fn needs_lead_in(ctx: &RobotCtx, groups: &[usize]) -> bool {
     groups
         .first()
-        .is_some_and(|&g| ctx.initial_soc() - ctx.ds[g] < ctx.template.vehicle.reserve_soc - 1e-12)
+        .is_some_and(|&g| !ctx.can_drive_from(ctx.initial_soc(), g))
 }
 
 /// The robot's one-robot just-in-time plan of `groups` (in serving order) as items
@@ -219,10 +236,10 @@ pub fn solve_robot(
 /// The items of a robot with no groups: it idles, and charges to S_end,k first where
 /// it starts below it (as slowly as the horizon allows, ending at H).
 pub fn idle_robot_items(req: &FleetRequest, ctx: &RobotCtx) -> Vec<Item> {
-    let q = ctx.final_soc() - ctx.initial_soc();
-    if q <= 0.0 {
+    if !short_of(ctx.initial_soc(), ctx.final_soc()) {
         return Vec::new();
     }
+    let q = ctx.final_soc() - ctx.initial_soc();
     let span = req.horizon_s - ctx.available_from_s;
     let c = (3600.0 * q / span).clamp(ctx.template.vehicle.c_rate.min, ctx.c_max);
     let duration = 3600.0 * q / c;

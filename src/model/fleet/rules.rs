@@ -5,7 +5,7 @@
 
 use super::request::FleetRequest;
 use super::result::SegmentKind;
-use super::robots::RobotCtx;
+use super::robots::{short_of, RobotCtx};
 use super::timeline::{Cursor, Seg};
 
 /// The rules' shared state: every robot's line and every charger's last booked end.
@@ -147,7 +147,7 @@ pub fn dispatcher(req: &FleetRequest, ctxs: &[RobotCtx]) -> Vec<Vec<Seg>> {
         .collect();
     let mut fleet = Fleet::new(req, ctxs);
     for (k, &target) in targets.iter().enumerate() {
-        if fleet.lines[k].soc < target {
+        if short_of(fleet.lines[k].soc, target) {
             fleet.charge(k, target);
         }
     }
@@ -156,7 +156,7 @@ pub fn dispatcher(req: &FleetRequest, ctxs: &[RobotCtx]) -> Vec<Vec<Seg>> {
         let k = fleet.pick(g, |k| fleet.ready(k).max(release));
         fleet.drive(k, g);
         // A robot that started above S_b,k may still be above it.
-        if fleet.lines[k].soc < targets[k] {
+        if short_of(fleet.lines[k].soc, targets[k]) {
             fleet.charge(k, targets[k]);
         }
     }
@@ -174,9 +174,7 @@ pub fn threshold(req: &FleetRequest, ctxs: &[RobotCtx]) -> Vec<Vec<Seg>> {
         let wanted = req.baseline.recharge_soc.unwrap_or(v.max_soc);
         wanted.max(v.reserve_soc + ctxs[k].ds[g]).min(v.max_soc)
     };
-    let needs_charge = |f: &Fleet, k: usize, g: usize| {
-        f.lines[k].soc - ctxs[k].ds[g] < ctxs[k].template.vehicle.reserve_soc
-    };
+    let needs_charge = |f: &Fleet, k: usize, g: usize| !ctxs[k].can_drive_from(f.lines[k].soc, g);
     for g in release_order(req) {
         let release = req.task_groups[g].release_s;
         let start_of = |k: usize| {
@@ -196,7 +194,7 @@ pub fn threshold(req: &FleetRequest, ctxs: &[RobotCtx]) -> Vec<Vec<Seg>> {
         fleet.drive(k, g);
     }
     for (k, ctx) in ctxs.iter().enumerate() {
-        if fleet.lines[k].soc < ctx.final_soc() {
+        if short_of(fleet.lines[k].soc, ctx.final_soc()) {
             fleet.charge(k, ctx.final_soc());
         }
     }
