@@ -242,6 +242,23 @@ pub fn anode_potential(soc: f64) -> f64 {
         - 0.0175 * ((x - 0.5692) / 0.0875).tanh()
 }
 
+/// [`anode_potential`] and its slope dU_a/dSOC (V per unit of SOC), sharing their tanh.
+pub fn anode_potential_and_slope(soc: f64) -> (f64, f64) {
+    let x = 8.5e-3 + soc * (0.78 - 8.5e-3);
+    let e = (-305.5309 * x).exp();
+    let t1 = (-(x - 0.1958) / 0.1088).tanh();
+    let t2 = ((x - 1.0571) / 0.0854).tanh();
+    let t3 = ((x + 0.0117) / 0.0529).tanh();
+    let t4 = ((x - 0.5692) / 0.0875).tanh();
+    let u = 0.6379 + 0.5416 * e + 0.044 * t1 - 0.1978 * t2 - 0.6875 * t3 - 0.0175 * t4;
+    let du_dx = -305.5309 * 0.5416 * e
+        - 0.044 / 0.1088 * (1.0 - t1 * t1)
+        - 0.1978 / 0.0854 * (1.0 - t2 * t2)
+        - 0.6875 / 0.0529 * (1.0 - t3 * t3)
+        - 0.0175 / 0.0875 * (1.0 - t4 * t4);
+    (u, du_dx * (0.78 - 8.5e-3))
+}
+
 impl Rate {
     /// The factor that does not change within a window: the stressor polynomial times
     /// the temperature factor, at temperature `t_x` (already divided by t_norm).

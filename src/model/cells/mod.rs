@@ -6,10 +6,12 @@
 //! battery, one horizon's fade from it, the life left, and whether a schedule stays in
 //! the range the fit was measured in.
 
+pub mod anode;
 mod end_of_life;
 pub mod fits;
 pub mod profile;
 pub mod sim;
+pub mod stress;
 pub mod windows;
 
 pub use super::degradation::KELVIN_OFFSET;

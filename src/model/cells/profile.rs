@@ -52,6 +52,11 @@ impl Path {
 
     /// SOC at `x` in [0, horizon], linear between knots (as numpy's `interp`).
     pub fn at(&self, x: f64) -> f64 {
+        self.at_after(x, self.t.partition_point(|&t| t <= x))
+    }
+
+    /// [`Self::at`] given `known`, the number of knots at or before `x`.
+    fn at_after(&self, x: f64, known: usize) -> f64 {
         let n = self.t.len();
         if n == 0 {
             return 0.0;
@@ -63,7 +68,7 @@ impl Path {
             return self.soc[n - 1];
         }
         // The last knot at or before x (knots are finite and increasing: `Block::of`).
-        let j = self.t.partition_point(|&t| t <= x).clamp(1, n - 1) - 1;
+        let j = known.clamp(1, n - 1) - 1;
         let dt = self.t[j + 1] - self.t[j];
         if dt <= 0.0 {
             // A segment too short to move the clock.
@@ -104,7 +109,23 @@ impl Block {
             (MAX_SAMPLES + 1, span / MAX_SAMPLES as f64)
         };
         let t: Vec<f64> = (0..count).map(|k| k as f64 * step).collect();
-        let soc = t.iter().map(|&time| path.at(time % h)).collect();
+        // Path::at at each sample, its knot found by walking on from the last sample's (the
+        // samples' times within the horizon increase, but at each seam).
+        let (mut known, mut last) = (0usize, f64::NEG_INFINITY);
+        let soc = t
+            .iter()
+            .map(|&time| {
+                let x = time % h;
+                if x < last {
+                    known = 0;
+                }
+                while known < path.t.len() && path.t[known] <= x {
+                    known += 1;
+                }
+                last = x;
+                path.at_after(x, known)
+            })
+            .collect();
         Some(Block {
             t,
             soc,

@@ -4,6 +4,8 @@
 
 use super::fits::{Clock, Fit};
 use super::profile::Block;
+pub use super::stress::WindowStress;
+use super::stress::{sampled, Runs, Tables};
 use super::windows::breakpoints;
 
 /// Days per year of a fitted model's clock (BLAST-Lite's).
@@ -12,18 +14,6 @@ pub const DAYS_PER_YEAR: f64 = 365.0;
 const GRID: f64 = 64.0;
 /// Capacities on the grid run from 1 − OFFSET/GRID (a gain) down to 0.
 const OFFSET: i64 = 64;
-
-/// What one window does at a capacity: its duration in days, its equivalent full cycles
-/// and the rate of each of the fit's terms.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct WindowStress {
-    /// Duration in days.
-    pub days: f64,
-    /// Equivalent full cycles, Σ|ΔSOC|/2 · q.
-    pub efc: f64,
-    /// The rate of each term (at most three).
-    pub rates: [f64; 3],
-}
 
 /// The power-law states of a cell, one per term of its fit.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -93,6 +83,9 @@ pub struct Cell<'a> {
     t_x: f64,
     /// [first, last] sample of each window.
     windows: Vec<(usize, usize)>,
+    /// Each window's samples as runs.
+    runs: Vec<Runs>,
+    tables: Tables,
     /// Per window, the stress at each grid capacity computed so far.
     table: Vec<Vec<Option<WindowStress>>>,
 }
@@ -129,11 +122,18 @@ impl<'a> Cell<'a> {
             first = end + 1;
         }
         let table = vec![Vec::new(); windows.len()];
+        let runs: Vec<Runs> = windows
+            .iter()
+            .map(|&(a, b)| Runs::of(&block.t[a..=b], &block.soc[a..=b]))
+            .collect();
+        let t_x = (temperature_c + super::KELVIN_OFFSET) / fit.t_norm;
         Cell {
             fit,
             block,
-            t_x: (temperature_c + super::KELVIN_OFFSET) / fit.t_norm,
+            t_x,
             windows,
+            runs,
+            tables: Tables::of(fit, t_x),
             table,
         }
     }
@@ -161,81 +161,22 @@ impl<'a> Cell<'a> {
     /// The stress of window `w` at capacity `q`, exactly as BLAST-Lite computes it: the
     /// window's SOC rescaled by 1/q from its first sample (throughput conserved, clipped
     /// to [0, 1]), its EFC and C-rate scaled back by q, its DOD, and the time averages of
-    /// the rates over its samples.
+    /// the rates over its samples; summed run by run ([`Runs::stress`]), the same as
+    /// [`Self::sampled_stress`] to rounding.
     pub fn exact_stress(&self, w: usize, q: f64) -> WindowStress {
+        self.runs[w].stress(self.fit, self.t_x, &self.tables, q)
+    }
+
+    /// [`Self::exact_stress`] summed sample by sample, as BLAST-Lite does (the reference).
+    pub fn sampled_stress(&self, w: usize, q: f64) -> WindowStress {
         let (a, b) = self.windows[w];
-        let t = &self.block.t[a..=b];
-        let raw = &self.block.soc[a..=b];
-        let n = raw.len();
-        let days = (t[n - 1] - t[0]) / 86_400.0;
-        if n < 2 {
-            return WindowStress {
-                days,
-                efc: 0.0,
-                rates: [0.0; 3],
-            };
-        }
-        let scale = 1.0 / q;
-        let mut soc = Vec::with_capacity(n);
-        let mut acc = raw[0];
-        soc.push(acc);
-        for j in 1..n {
-            acc += (raw[j] - raw[j - 1]) * scale;
-            soc.push(acc);
-        }
-        if soc.iter().any(|s| !(0.0..=1.0).contains(s)) {
-            for s in &mut soc {
-                *s = s.clamp(0.0, 1.0);
-            }
-        }
-        let (mut lo, mut hi, mut moved) = (f64::INFINITY, f64::NEG_INFINITY, 0.0);
-        for (j, s) in soc.iter().enumerate() {
-            lo = lo.min(*s);
-            hi = hi.max(*s);
-            if j > 0 {
-                moved += (s - soc[j - 1]).abs();
-            }
-        }
-        // C-rate: |dSOC/dt| in 1/h per step, below 0.01 counted as rest, the trapezoid
-        // over the steps' end times divided by the window's duration.
-        let rate_of = |j: usize| {
-            let r = (soc[j] - soc[j - 1]).abs() / ((t[j] - t[j - 1]) / 3600.0);
-            if r < 1e-2 {
-                0.0
-            } else {
-                r
-            }
-        };
-        let mut area = 0.0;
-        for j in 2..n {
-            area += 0.5 * (rate_of(j - 1) + rate_of(j)) * (t[j] - t[j - 1]) / 86_400.0;
-        }
-        let c_rate = if days > 0.0 { area / days * q } else { 0.0 };
-        let dod = hi - lo;
-        let span = t[n - 1] - t[0];
-        let mut rates = [0.0; 3];
-        for (k, term) in self.fit.terms.iter().enumerate() {
-            let rate = &term.rate;
-            let factor = rate.window_factor(dod, c_rate, self.t_x);
-            let mean = if matches!(rate.stress, super::fits::Stress::None) || span <= 0.0 {
-                1.0
-            } else {
-                let mut prev = rate.stress_at(soc[0], self.t_x);
-                let mut integral = 0.0;
-                for j in 1..n {
-                    let cur = rate.stress_at(soc[j], self.t_x);
-                    integral += 0.5 * (prev + cur) * (t[j] - t[j - 1]);
-                    prev = cur;
-                }
-                integral / span
-            };
-            rates[k] = factor * mean;
-        }
-        WindowStress {
-            days,
-            efc: moved / 2.0 * q,
-            rates,
-        }
+        sampled(
+            self.fit,
+            self.t_x,
+            &self.block.t[a..=b],
+            &self.block.soc[a..=b],
+            q,
+        )
     }
 
     /// The stress of window `w` at capacity `q`, linear between the capacities of a
