@@ -86,9 +86,10 @@ fn room_temperature() -> f64 {
 }
 
 /// Reads a fitted model, a schedule and a stop (`years`, `capacity`) from `path` (`-` is
-/// stdin), runs a new cell of that model on the schedule's repeated profile with the
-/// service's tabulated rates until the first window that ends past the years or below
-/// the capacity (BLAST-Lite's stopping rule), and prints `{"q", "years", "windows"}`.
+/// stdin), runs a new cell of that model on the schedule's repeated profile as the
+/// service does (tabulated rates, many blocks at a time: `Cell::project`) until the first
+/// window that ends past the years or below the capacity (BLAST-Lite's stopping rule), and
+/// prints `{"q", "years", "windows"}`.
 /// Returns the process exit code.
 pub fn cell_life_file(path: &str) -> i32 {
     use model::cells::{profile, sim};
@@ -115,7 +116,7 @@ pub fn cell_life_file(path: &str) -> i32 {
         days: input.years * sim::DAYS_PER_YEAR,
         capacity: input.capacity,
     };
-    let out = cell.run(sim::State::default(), stop, false);
+    let out = cell.project(sim::State::default(), stop);
     let body = serde_json::json!({
         "q": out.state.capacity(fit),
         "years": out.state.days / sim::DAYS_PER_YEAR,

@@ -1,10 +1,14 @@
-//! The run-by-run stress sums of the fitted cells (docs/model.md §3.4) against BLAST-Lite's
-//! sample-by-sample ones, on the fidelity bench's requests.
+//! The fast projection of the fitted cells (`Cell::project`, docs/model.md §3.4) against
+//! the window-by-window run it replaces (`Cell::run`, the reference), and the run-by-run
+//! stress sums against BLAST-Lite's sample-by-sample ones, on the fidelity bench's
+//! requests.
 
 use amr_planner::model::cells::anode::AnodeTable;
 use amr_planner::model::cells::fits::{anode_potential, anode_potential_and_slope};
 use amr_planner::model::cells::profile::{Block, Path};
-use amr_planner::model::cells::sim::Cell;
+use amr_planner::model::cells::sim::{Cell, Outcome, State, Stop};
+use amr_planner::model::cells::{Judge, NEVER_DAYS};
+use amr_planner::model::degradation::MAX_LIFE_DAYS;
 use amr_planner::model::{solve, CellModel, PlanRequest, ScheduleEntry};
 use serde_json::json;
 
@@ -169,4 +173,127 @@ fn the_anode_table_follows_the_potential() {
         }
     }
     println!("anode table: {worst:.2e}, sums {sums:.2e}");
+}
+
+/// The outcomes of the projection and of the stepper (window by window, the reference)
+/// from `from` until `stop`.
+fn both(cell: &mut Cell, from: State, stop: Stop) -> [Outcome; 2] {
+    [cell.project(from, stop), cell.run(from, stop, false)]
+}
+
+/// The projection is the stepper's run, on the fidelity bench's 60 requests (plans and
+/// baselines) and paper-5's, for each cell (the LTO cell also at 45 °C, where its
+/// capacity hardly moves): from a new cell to end of life at 0.8 (capped at 30 years), to
+/// a year (the guard's), and to a loss of 5 % (a used battery's state). Each stops after
+/// the same window, crosses where the stepper does or not at all, within 1e-6 of its
+/// capacity and 2e-5 of its days (measured: 3.4e-7 and 8e-6).
+///
+/// The bounds: a chunk's Runge–Kutta step is within ~1e-9 of the blocks it replaces where
+/// the rates are smooth, the kinks of the rates' linear interpolation on their 1/64 grid
+/// cost up to ~1e-7 of a chunk's increment (a chunk moves the capacity at most 1/128),
+/// and the small terms of the forward step in the first chunks ~1e-6 of theirs: ~1e-7 of
+/// capacity in all, a hundredth of what the grid itself may cost (1e-5, `cells.rs`) and a
+/// ten-thousandth of blast-lite's tolerance (cells-compare.sh). The days at a crossing
+/// move by that capacity over the capacity's slope: 4e-7 of them at end of life, 8e-6
+/// where the LTO cell at 45 °C loses its 5 % over 25 years.
+#[test]
+fn the_projection_follows_the_stepper() {
+    let mut worst = [0.0f64; 2];
+    for (name, schedule) in schedules(30) {
+        let block = Block::of(&Path::of(&schedule)).unwrap();
+        for (model, temperature) in CELLS {
+            let fit = model.fit().unwrap();
+            let mut cell = Cell::new(fit, &block, temperature);
+            for (days, capacity) in [
+                (MAX_LIFE_DAYS, 0.8),
+                (365.0, f64::NEG_INFINITY),
+                (MAX_LIFE_DAYS, 0.95),
+            ] {
+                let [fast, slow] = both(&mut cell, State::default(), Stop { days, capacity });
+                let what = format!(
+                    "{name}, {} at {temperature} °C, to {days} d or {capacity}",
+                    fit.name
+                );
+                assert_eq!(fast.windows, slow.windows, "{what}: windows");
+                let dq = (fast.state.capacity(fit) - slow.state.capacity(fit)).abs();
+                assert!(dq <= 1e-6, "{what}: capacity off by {dq:.2e}");
+                worst[0] = worst[0].max(dq);
+                match (fast.crossed, slow.crossed) {
+                    (Some(a), Some(b)) => {
+                        let dd = (a.days / b.days - 1.0).abs();
+                        assert!(
+                            dd <= 2e-5,
+                            "{what}: crossed at {} against {}",
+                            a.days,
+                            b.days
+                        );
+                        worst[1] = worst[1].max(dd);
+                    }
+                    (None, None) => {}
+                    (a, b) => panic!("{what}: crossed {a:?} against {b:?}"),
+                }
+            }
+        }
+    }
+    println!(
+        "projection against the stepper: capacity {:.2e}, days {:.2e}",
+        worst[0], worst[1]
+    );
+}
+
+/// The reported life is the uncapped one capped at 30 years. The LTO cell outlives the cap
+/// on paper-5 (some 700 years at 25 °C): the uncapped life is the stepper's, run on to the
+/// crossing, within 2e-5. Parked, the LTO cell never reaches end of life (its gain
+/// outgrows its falling calendar loss, and nothing cycles): infinite, where the LFP cell's
+/// calendar loss ends its life.
+#[test]
+fn the_uncapped_life_goes_past_30_years() {
+    let mut paper: serde_json::Value =
+        serde_json::from_str(include_str!("../../examples/paper-5.json")).unwrap();
+    paper["objective"] = json!({});
+    let r = solve(&request(paper)).unwrap();
+    // A day parked at SOC 0.5: paper-5's first row, idle only.
+    let mut row = r.schedule[0].clone();
+    (row.drive_s, row.charge_s, row.idle_s) = (0.0, 0.0, 86_400.0);
+    (row.charge_start_s, row.c_rate) = (None, None);
+    (row.soc_start, row.soc_after_tasks, row.soc_after_charge) = (0.5, 0.5, 0.5);
+    let parked = vec![row];
+    let mut past = 0;
+    for (model, temperature) in CELLS.into_iter().chain([(CellModel::NmcLto10ah, 60.0)]) {
+        let fit = model.fit().unwrap();
+        let judge = Judge::new(fit, temperature, 0.0, 0.2, &[]);
+        for (schedule, is_parked) in [
+            (&r.schedule, false),
+            (&r.baseline.schedule, false),
+            (&parked, true),
+        ] {
+            let uncapped = judge.life_days_uncapped(schedule);
+            assert_eq!(judge.life_days(schedule), uncapped.min(MAX_LIFE_DAYS));
+            if model == CellModel::NmcLto10ah && is_parked {
+                assert_eq!(uncapped, f64::INFINITY, "{} at {temperature} °C", fit.name);
+                continue;
+            }
+            if temperature == 60.0 {
+                continue;
+            }
+            assert!(uncapped.is_finite(), "{} at {temperature} °C", fit.name);
+            past += usize::from(uncapped > MAX_LIFE_DAYS);
+            let block = Block::of(&Path::of(schedule)).unwrap();
+            let stop = Stop {
+                days: NEVER_DAYS,
+                capacity: 0.8,
+            };
+            let slow = Cell::new(fit, &block, temperature).run(State::default(), stop, false);
+            let days = slow.crossed.unwrap().days;
+            assert!(
+                (uncapped / days - 1.0).abs() <= 2e-5,
+                "{}: {uncapped} against {days}",
+                fit.name
+            );
+        }
+    }
+    assert!(
+        past >= 4,
+        "the LTO cell outlives the cap on paper-5 at 25 and 45 °C"
+    );
 }

@@ -12,7 +12,7 @@ mod aim;
 mod bruteforce;
 /// The published cell models (docs/model.md §3.4).
 mod cells;
-/// The fitted cells' stress sums run by run against BLAST-Lite's sample by sample.
+/// The fitted cells' fast projection against the window-by-window run.
 mod cells_fast;
 mod deadline;
 /// Requests at the edges: the reach ± ulps, tiny windows, equal releases (issue 34).

@@ -20,7 +20,7 @@ impl Judge {
         };
         let mut out = self.clone();
         if let Some(o) = with_cell(self.fit, self.temperature_c, schedule, |cell| {
-            cell.run(self.state, stop, false)
+            cell.project(self.state, stop)
         }) {
             let mut state = o.crossed.unwrap_or(o.state);
             state.days = 0.0;
@@ -31,8 +31,12 @@ impl Judge {
     }
 
     /// Days until the capacity falls below end of life when `schedule`'s horizon repeats
-    /// from the battery's state, on the model's clock, not capped at 30 years (infinite
-    /// when it does not within a thousand years).
+    /// from the battery's state, on the model's clock, linear within the window that
+    /// crosses it; not capped at 30 years (what the life aim divides by the horizon).
+    /// Infinite when the cell does not reach end of life: a schedule with no duration, one
+    /// on which no loss can grow (the LTO cell parked, its gain outgrowing its falling
+    /// calendar loss: [`Cell::never_fades`](super::sim::Cell::never_fades)), or one that has
+    /// not within a thousand years.
     pub fn life_days_uncapped(&self, schedule: &[ScheduleEntry]) -> f64 {
         if self.state.capacity(self.fit) < self.end_capacity {
             return 0.0;
@@ -42,7 +46,11 @@ impl Judge {
             capacity: self.end_capacity,
         };
         with_cell(self.fit, self.temperature_c, schedule, |cell| {
-            cell.run(self.state, stop, false).crossed
+            if cell.never_fades() {
+                None
+            } else {
+                cell.project(self.state, stop).crossed
+            }
         })
         .flatten()
         .map_or(f64::INFINITY, |s| s.days)

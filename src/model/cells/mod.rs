@@ -10,6 +10,7 @@ pub mod anode;
 mod end_of_life;
 pub mod fits;
 pub mod profile;
+pub mod project;
 pub mod sim;
 pub mod stress;
 pub mod windows;
@@ -19,6 +20,7 @@ use super::degradation::MAX_LIFE_DAYS;
 use super::types::{CellModel, ScheduleEntry};
 use fits::Fit;
 use profile::{Block, Path};
+pub use project::NEVER_DAYS;
 use sim::{Cell, State, Stop};
 
 impl CellModel {
@@ -90,7 +92,7 @@ impl Judge {
                 capacity: 1.0 - fade,
             };
             if let Some(out) = with_cell(fit, temperature_c, baseline, |cell| {
-                cell.run(State::default(), stop, false)
+                cell.project(State::default(), stop)
             }) {
                 judge.state_short = out.crossed.is_none();
                 let mut state = out.crossed.unwrap_or(out.state);
@@ -119,18 +121,10 @@ impl Judge {
     }
 
     /// Days until the capacity falls below end of life when `schedule`'s horizon repeats
-    /// from the battery's state, on the model's clock, capped at 30 years.
+    /// from the battery's state, on the model's clock, capped at 30 years: the
+    /// [`Self::life_days_uncapped`] that is reported.
     pub fn life_days(&self, schedule: &[ScheduleEntry]) -> f64 {
-        if self.state.capacity(self.fit) < self.end_capacity {
-            return 0.0;
-        }
-        let stop = Stop {
-            days: MAX_LIFE_DAYS,
-            capacity: self.end_capacity,
-        };
-        self.on(schedule, |cell| cell.run(self.state, stop, false).crossed)
-            .flatten()
-            .map_or(MAX_LIFE_DAYS, |s| s.days.min(MAX_LIFE_DAYS))
+        self.life_days_uncapped(schedule).min(MAX_LIFE_DAYS)
     }
 
     /// The capacity after the first window that ends past `days` of `schedule`'s repeated
@@ -142,7 +136,7 @@ impl Judge {
             days,
             capacity: f64::NEG_INFINITY,
         };
-        self.on(schedule, |cell| cell.run(self.state, stop, false).state)
+        self.on(schedule, |cell| cell.project(self.state, stop).state)
             .unwrap_or(self.state)
             .capacity(self.fit)
     }

@@ -85,6 +85,9 @@ pub struct Cell<'a> {
     windows: Vec<(usize, usize)>,
     /// Each window's samples as runs.
     runs: Vec<Runs>,
+    /// The simulated days from a block's start to the end of each of its windows (the
+    /// running sum of their durations; the last is the block's).
+    ends: Vec<f64>,
     tables: Tables,
     /// Per window, the stress at each grid capacity computed so far.
     table: Vec<Vec<Option<WindowStress>>>,
@@ -132,6 +135,13 @@ impl<'a> Cell<'a> {
             block,
             t_x,
             windows,
+            ends: runs
+                .iter()
+                .scan(0.0, |sum, r| {
+                    *sum += r.days();
+                    Some(*sum)
+                })
+                .collect(),
             runs,
             tables: Tables::of(fit, t_x),
             table,
@@ -139,7 +149,7 @@ impl<'a> Cell<'a> {
     }
 
     /// The fit.
-    pub fn fit(&self) -> &Fit {
+    pub fn fit(&self) -> &'a Fit {
         self.fit
     }
 
@@ -156,6 +166,11 @@ impl<'a> Cell<'a> {
     /// Number of windows in a block.
     pub fn window_count(&self) -> usize {
         self.windows.len()
+    }
+
+    /// The simulated days of one block: the sum of its windows' durations.
+    pub fn block_days(&self) -> f64 {
+        self.ends.last().copied().unwrap_or(0.0)
     }
 
     /// The stress of window `w` at capacity `q`, exactly as BLAST-Lite computes it: the
@@ -229,48 +244,68 @@ impl<'a> Cell<'a> {
     }
 
     /// Runs blocks from `state` until `stop` (BLAST-Lite's stopping rule, checked after
-    /// every window), with tabulated (`exact` false) or exact rates.
+    /// every window), with tabulated (`exact` false) or exact rates, window by window: the
+    /// reference of [`Self::project`]. The clock after a window is the block's start
+    /// (`from`'s days and whole blocks) and the window's end in its block, as the
+    /// projection counts it, so that both stop after the same window.
     pub fn run(&mut self, from: State, stop: Stop, exact: bool) -> Outcome {
-        let mut state = from;
-        let mut crossed = None;
-        let mut windows = 0u64;
-        let block_days = self.block.t.last().copied().unwrap_or(0.0) / 86_400.0;
-        if self.windows.is_empty() || block_days.is_nan() || block_days <= 0.0 {
-            return Outcome {
-                state,
-                crossed,
-                windows,
-            };
+        let mut out = Outcome {
+            state: from,
+            crossed: None,
+            windows: 0,
+        };
+        let per_block = self.block_days();
+        if self.windows.is_empty() || per_block.is_nan() || per_block <= 0.0 {
+            return out;
         }
-        loop {
-            for w in 0..self.windows.len() {
-                let q = state.capacity(self.fit);
-                let s = if exact {
-                    self.exact_stress(w, q)
-                } else {
-                    self.stress(w, q)
-                };
-                let before = state;
-                self.advance(&mut state, &s);
-                windows += 1;
-                let q_after = state.capacity(self.fit);
-                if q_after < stop.capacity || !q_after.is_finite() {
-                    crossed = Some(interpolate(self.fit, &before, &state, stop.capacity));
-                    return Outcome {
-                        state,
-                        crossed,
-                        windows,
-                    };
-                }
-                if state.days > stop.days {
-                    return Outcome {
-                        state,
-                        crossed,
-                        windows,
-                    };
-                }
+        let mut blocks = 0.0;
+        while !self.block_until(&mut out, from.days + blocks * per_block, stop, exact) {
+            blocks += 1.0;
+        }
+        out
+    }
+
+    /// One block from `out`'s state, which it started at `start` days, with the stopping
+    /// rule of [`Self::run`]: true when it stopped (`out.crossed` set when the capacity
+    /// crossed).
+    pub(super) fn block_until(
+        &mut self,
+        out: &mut Outcome,
+        start: f64,
+        stop: Stop,
+        exact: bool,
+    ) -> bool {
+        for w in 0..self.windows.len() {
+            let q = out.state.capacity(self.fit);
+            let s = if exact {
+                self.exact_stress(w, q)
+            } else {
+                self.stress(w, q)
+            };
+            let before = out.state;
+            self.advance(&mut out.state, &s);
+            out.state.days = start + self.ends[w];
+            out.windows += 1;
+            let q_after = out.state.capacity(self.fit);
+            if q_after < stop.capacity || !q_after.is_finite() {
+                out.crossed = Some(interpolate(self.fit, &before, &out.state, stop.capacity));
+                return true;
+            }
+            if out.state.days > stop.days {
+                return true;
             }
         }
+        false
+    }
+
+    /// One block from `from` with tabulated rates and no stop: the state after it.
+    pub(super) fn tabulated_block(&mut self, from: State) -> State {
+        let mut state = from;
+        for w in 0..self.windows.len() {
+            let s = self.stress(w, state.capacity(self.fit));
+            self.advance(&mut state, &s);
+        }
+        state
     }
 
     /// One block from `from` with exact rates: the state after it.
