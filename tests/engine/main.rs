@@ -12,6 +12,8 @@ mod aim;
 mod bruteforce;
 /// The published cell models (docs/model.md §3.4).
 mod cells;
+/// The fitted cells' fast projection against the window-by-window run.
+mod cells_fast;
 mod deadline;
 /// Requests at the edges: the reach ± ulps, tiny windows, equal releases (issue 34).
 mod edges;

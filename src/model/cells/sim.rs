@@ -4,6 +4,8 @@
 
 use super::fits::{Clock, Fit};
 use super::profile::Block;
+pub use super::stress::WindowStress;
+use super::stress::{sampled, Runs, Tables};
 use super::windows::breakpoints;
 
 /// Days per year of a fitted model's clock (BLAST-Lite's).
@@ -12,18 +14,6 @@ pub const DAYS_PER_YEAR: f64 = 365.0;
 const GRID: f64 = 64.0;
 /// Capacities on the grid run from 1 − OFFSET/GRID (a gain) down to 0.
 const OFFSET: i64 = 64;
-
-/// What one window does at a capacity: its duration in days, its equivalent full cycles
-/// and the rate of each of the fit's terms.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct WindowStress {
-    /// Duration in days.
-    pub days: f64,
-    /// Equivalent full cycles, Σ|ΔSOC|/2 · q.
-    pub efc: f64,
-    /// The rate of each term (at most three).
-    pub rates: [f64; 3],
-}
 
 /// The power-law states of a cell, one per term of its fit.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -93,6 +83,12 @@ pub struct Cell<'a> {
     t_x: f64,
     /// [first, last] sample of each window.
     windows: Vec<(usize, usize)>,
+    /// Each window's samples as runs.
+    runs: Vec<Runs>,
+    /// The simulated days from a block's start to the end of each of its windows (the
+    /// running sum of their durations; the last is the block's).
+    ends: Vec<f64>,
+    tables: Tables,
     /// Per window, the stress at each grid capacity computed so far.
     table: Vec<Vec<Option<WindowStress>>>,
 }
@@ -129,17 +125,31 @@ impl<'a> Cell<'a> {
             first = end + 1;
         }
         let table = vec![Vec::new(); windows.len()];
+        let runs: Vec<Runs> = windows
+            .iter()
+            .map(|&(a, b)| Runs::of(&block.t[a..=b], &block.soc[a..=b]))
+            .collect();
+        let t_x = (temperature_c + super::KELVIN_OFFSET) / fit.t_norm;
         Cell {
             fit,
             block,
-            t_x: (temperature_c + super::KELVIN_OFFSET) / fit.t_norm,
+            t_x,
             windows,
+            ends: runs
+                .iter()
+                .scan(0.0, |sum, r| {
+                    *sum += r.days();
+                    Some(*sum)
+                })
+                .collect(),
+            runs,
+            tables: Tables::of(fit, t_x),
             table,
         }
     }
 
     /// The fit.
-    pub fn fit(&self) -> &Fit {
+    pub fn fit(&self) -> &'a Fit {
         self.fit
     }
 
@@ -158,84 +168,30 @@ impl<'a> Cell<'a> {
         self.windows.len()
     }
 
+    /// The simulated days of one block: the sum of its windows' durations.
+    pub fn block_days(&self) -> f64 {
+        self.ends.last().copied().unwrap_or(0.0)
+    }
+
     /// The stress of window `w` at capacity `q`, exactly as BLAST-Lite computes it: the
     /// window's SOC rescaled by 1/q from its first sample (throughput conserved, clipped
     /// to [0, 1]), its EFC and C-rate scaled back by q, its DOD, and the time averages of
-    /// the rates over its samples.
+    /// the rates over its samples; summed run by run ([`Runs::stress`]), the same as
+    /// [`Self::sampled_stress`] to rounding.
     pub fn exact_stress(&self, w: usize, q: f64) -> WindowStress {
+        self.runs[w].stress(self.fit, self.t_x, &self.tables, q)
+    }
+
+    /// [`Self::exact_stress`] summed sample by sample, as BLAST-Lite does (the reference).
+    pub fn sampled_stress(&self, w: usize, q: f64) -> WindowStress {
         let (a, b) = self.windows[w];
-        let t = &self.block.t[a..=b];
-        let raw = &self.block.soc[a..=b];
-        let n = raw.len();
-        let days = (t[n - 1] - t[0]) / 86_400.0;
-        if n < 2 {
-            return WindowStress {
-                days,
-                efc: 0.0,
-                rates: [0.0; 3],
-            };
-        }
-        let scale = 1.0 / q;
-        let mut soc = Vec::with_capacity(n);
-        let mut acc = raw[0];
-        soc.push(acc);
-        for j in 1..n {
-            acc += (raw[j] - raw[j - 1]) * scale;
-            soc.push(acc);
-        }
-        if soc.iter().any(|s| !(0.0..=1.0).contains(s)) {
-            for s in &mut soc {
-                *s = s.clamp(0.0, 1.0);
-            }
-        }
-        let (mut lo, mut hi, mut moved) = (f64::INFINITY, f64::NEG_INFINITY, 0.0);
-        for (j, s) in soc.iter().enumerate() {
-            lo = lo.min(*s);
-            hi = hi.max(*s);
-            if j > 0 {
-                moved += (s - soc[j - 1]).abs();
-            }
-        }
-        // C-rate: |dSOC/dt| in 1/h per step, below 0.01 counted as rest, the trapezoid
-        // over the steps' end times divided by the window's duration.
-        let rate_of = |j: usize| {
-            let r = (soc[j] - soc[j - 1]).abs() / ((t[j] - t[j - 1]) / 3600.0);
-            if r < 1e-2 {
-                0.0
-            } else {
-                r
-            }
-        };
-        let mut area = 0.0;
-        for j in 2..n {
-            area += 0.5 * (rate_of(j - 1) + rate_of(j)) * (t[j] - t[j - 1]) / 86_400.0;
-        }
-        let c_rate = if days > 0.0 { area / days * q } else { 0.0 };
-        let dod = hi - lo;
-        let span = t[n - 1] - t[0];
-        let mut rates = [0.0; 3];
-        for (k, term) in self.fit.terms.iter().enumerate() {
-            let rate = &term.rate;
-            let factor = rate.window_factor(dod, c_rate, self.t_x);
-            let mean = if matches!(rate.stress, super::fits::Stress::None) || span <= 0.0 {
-                1.0
-            } else {
-                let mut prev = rate.stress_at(soc[0], self.t_x);
-                let mut integral = 0.0;
-                for j in 1..n {
-                    let cur = rate.stress_at(soc[j], self.t_x);
-                    integral += 0.5 * (prev + cur) * (t[j] - t[j - 1]);
-                    prev = cur;
-                }
-                integral / span
-            };
-            rates[k] = factor * mean;
-        }
-        WindowStress {
-            days,
-            efc: moved / 2.0 * q,
-            rates,
-        }
+        sampled(
+            self.fit,
+            self.t_x,
+            &self.block.t[a..=b],
+            &self.block.soc[a..=b],
+            q,
+        )
     }
 
     /// The stress of window `w` at capacity `q`, linear between the capacities of a
@@ -288,48 +244,68 @@ impl<'a> Cell<'a> {
     }
 
     /// Runs blocks from `state` until `stop` (BLAST-Lite's stopping rule, checked after
-    /// every window), with tabulated (`exact` false) or exact rates.
+    /// every window), with tabulated (`exact` false) or exact rates, window by window: the
+    /// reference of [`Self::project`]. The clock after a window is the block's start
+    /// (`from`'s days and whole blocks) and the window's end in its block, as the
+    /// projection counts it, so that both stop after the same window.
     pub fn run(&mut self, from: State, stop: Stop, exact: bool) -> Outcome {
-        let mut state = from;
-        let mut crossed = None;
-        let mut windows = 0u64;
-        let block_days = self.block.t.last().copied().unwrap_or(0.0) / 86_400.0;
-        if self.windows.is_empty() || block_days.is_nan() || block_days <= 0.0 {
-            return Outcome {
-                state,
-                crossed,
-                windows,
-            };
+        let mut out = Outcome {
+            state: from,
+            crossed: None,
+            windows: 0,
+        };
+        let per_block = self.block_days();
+        if self.windows.is_empty() || per_block.is_nan() || per_block <= 0.0 {
+            return out;
         }
-        loop {
-            for w in 0..self.windows.len() {
-                let q = state.capacity(self.fit);
-                let s = if exact {
-                    self.exact_stress(w, q)
-                } else {
-                    self.stress(w, q)
-                };
-                let before = state;
-                self.advance(&mut state, &s);
-                windows += 1;
-                let q_after = state.capacity(self.fit);
-                if q_after < stop.capacity || !q_after.is_finite() {
-                    crossed = Some(interpolate(self.fit, &before, &state, stop.capacity));
-                    return Outcome {
-                        state,
-                        crossed,
-                        windows,
-                    };
-                }
-                if state.days > stop.days {
-                    return Outcome {
-                        state,
-                        crossed,
-                        windows,
-                    };
-                }
+        let mut blocks = 0.0;
+        while !self.block_until(&mut out, from.days + blocks * per_block, stop, exact) {
+            blocks += 1.0;
+        }
+        out
+    }
+
+    /// One block from `out`'s state, which it started at `start` days, with the stopping
+    /// rule of [`Self::run`]: true when it stopped (`out.crossed` set when the capacity
+    /// crossed).
+    pub(super) fn block_until(
+        &mut self,
+        out: &mut Outcome,
+        start: f64,
+        stop: Stop,
+        exact: bool,
+    ) -> bool {
+        for w in 0..self.windows.len() {
+            let q = out.state.capacity(self.fit);
+            let s = if exact {
+                self.exact_stress(w, q)
+            } else {
+                self.stress(w, q)
+            };
+            let before = out.state;
+            self.advance(&mut out.state, &s);
+            out.state.days = start + self.ends[w];
+            out.windows += 1;
+            let q_after = out.state.capacity(self.fit);
+            if q_after < stop.capacity || !q_after.is_finite() {
+                out.crossed = Some(interpolate(self.fit, &before, &out.state, stop.capacity));
+                return true;
+            }
+            if out.state.days > stop.days {
+                return true;
             }
         }
+        false
+    }
+
+    /// One block from `from` with tabulated rates and no stop: the state after it.
+    pub(super) fn tabulated_block(&mut self, from: State) -> State {
+        let mut state = from;
+        for w in 0..self.windows.len() {
+            let s = self.stress(w, state.capacity(self.fit));
+            self.advance(&mut state, &s);
+        }
+        state
     }
 
     /// One block from `from` with exact rates: the state after it.
