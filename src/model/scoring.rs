@@ -116,14 +116,13 @@ impl Scoring {
         match &self.judge {
             None => self.life.breakdown(linear_fade(&self.phys, sim), delay_ah),
             Some(j) => {
-                let days = j.life_days_uncapped(&sim.schedule);
+                let (days, split) = j.life_and_horizon_fade(&sim.schedule);
                 let n = days * 86_400.0 / sim.duration_s;
                 let fade = if n > 0.0 {
                     self.life.remaining_ah / n
                 } else {
                     f64::INFINITY
                 };
-                let split = j.horizon_fade(&sim.schedule);
                 let total = split.cycling + split.calendar;
                 let cycling = if total > 0.0 && fade.is_finite() {
                     fade * split.cycling / total

@@ -2,8 +2,8 @@
 //! duty repeated from the battery's state crosses end of life, whose marginal rates are
 //! the life aim's linear costs.
 
-use super::sim::Stop;
-use super::{with_cell, Judge};
+use super::sim::{Cell, Stop};
+use super::{with_cell, HorizonFade, Judge};
 use crate::model::types::ScheduleEntry;
 
 /// How far past the reported 30 years the uncapped life runs on the model's clock.
@@ -41,18 +41,36 @@ impl Judge {
         if self.state.capacity(self.fit) < self.end_capacity {
             return 0.0;
         }
+        with_cell(self.fit, self.temperature_c, schedule, |cell| {
+            self.life_days_uncapped_of(cell)
+        })
+        .unwrap_or(f64::INFINITY)
+    }
+
+    /// [`Self::life_days_uncapped`] and [`Judge::horizon_fade`] of `schedule` from one
+    /// cell fed its block (the life aim's J and its parts: the block is built once).
+    pub fn life_and_horizon_fade(&self, schedule: &[ScheduleEntry]) -> (f64, HorizonFade) {
+        with_cell(self.fit, self.temperature_c, schedule, |cell| {
+            let split = self.horizon_fade_of(cell);
+            (self.life_days_uncapped_of(cell), split)
+        })
+        .unwrap_or_else(|| (self.life_days_uncapped(&[]), HorizonFade::default()))
+    }
+
+    /// [`Self::life_days_uncapped`] on a cell already fed the schedule's block.
+    fn life_days_uncapped_of(&self, cell: &mut Cell) -> f64 {
+        if self.state.capacity(self.fit) < self.end_capacity {
+            return 0.0;
+        }
         let stop = Stop {
             days: FAR_DAYS,
             capacity: self.end_capacity,
         };
-        with_cell(self.fit, self.temperature_c, schedule, |cell| {
-            if cell.never_fades() {
-                None
-            } else {
-                cell.project(self.state, stop).crossed
-            }
-        })
-        .flatten()
-        .map_or(f64::INFINITY, |s| s.days)
+        if cell.never_fades() {
+            return f64::INFINITY;
+        }
+        cell.project(self.state, stop)
+            .crossed
+            .map_or(f64::INFINITY, |s| s.days)
     }
 }

@@ -108,16 +108,19 @@ impl Judge {
     /// One horizon's fade of `schedule` from the battery's state: a block's, exactly,
     /// divided by the horizons in it.
     pub fn horizon_fade(&self, schedule: &[ScheduleEntry]) -> HorizonFade {
+        self.on(schedule, |cell| self.horizon_fade_of(cell))
+            .unwrap_or_default()
+    }
+
+    /// [`Self::horizon_fade`] on a cell already fed the schedule's block.
+    pub(crate) fn horizon_fade_of(&self, cell: &Cell) -> HorizonFade {
         let (c0, k0) = self.state.split(self.fit);
-        self.on(schedule, |cell| {
-            let (c1, k1) = cell.one_block(self.state).split(self.fit);
-            let n = cell.block().repeats;
-            HorizonFade {
-                cycling: (c1 - c0) / n,
-                calendar: (k1 - k0) / n,
-            }
-        })
-        .unwrap_or_default()
+        let (c1, k1) = cell.one_block(self.state).split(self.fit);
+        let n = cell.block().repeats;
+        HorizonFade {
+            cycling: (c1 - c0) / n,
+            calendar: (k1 - k0) / n,
+        }
     }
 
     /// Days until the capacity falls below end of life when `schedule`'s horizon repeats
