@@ -3,7 +3,8 @@
 # (`amr-planner cell-life`: lfp_gr_250ah, nmc811_grsi_lgmj1, nmc_lto_10ah) with the real
 # blast-lite package on the SOC profiles of seeded plans and their baselines:
 # scripts/cells/compare.py (its docstring has the thresholds and why). Exits non-zero when
-# any capacity differs by more than 0.001 or any life by more than 2 %.
+# any capacity differs by more than 0.001 or any life by more than 2 %; then
+# scripts/cells/fleet_compare.py does the same for the robots of a fleet under fitted cells.
 # blast-lite lives in a venv under target/; the release binary is the one `make test`
 # builds (built here, the same way, only when missing).
 # Env: CELLS_PYTHON (the interpreter for the venv), CELLS_WORKERS (default 2),
@@ -42,5 +43,7 @@ fi
 
 status=0
 "$VENV/bin/python" "$ROOT/scripts/cells/compare.py" "$BIN" --workers "$WORKERS" || status=$?
+# A fleet of robots under fitted cells (their own models), each robot's life against blast's.
+"$VENV/bin/python" "$ROOT/scripts/cells/fleet_compare.py" "$BIN" || status=$?
 log "done in $(($(date +%s) - start)) s, status $status"
 exit $status

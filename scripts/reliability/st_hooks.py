@@ -19,7 +19,8 @@ express. Negative cases go out exactly as generated. The rules are those of
   least way that satisfies it.
 - Cross-field rules of a fleet request (docs/fleet.md §5): unique robot, charger
   and group ids, each robot's vehicle as a plan's with `initial_soc` and
-  `final_soc` in `[reserve_soc, max_soc]`, `available_from_s` and every release in
+  `final_soc` in `[reserve_soc, max_soc]` and its fade below its own end of life (its
+  `degradation`'s, else the fleet's), `available_from_s` and every release in
   `[0, horizon_s)`, a group's `robots` naming known robots, each group drivable by
   an allowed robot, each robot able to use a charger, and groups × robots within
   the cap. Repaired the same way.
@@ -182,7 +183,9 @@ def _repair_fleet(body):
     ids = [r.get("id") for r in robots]
     for r in robots:
         v = r.setdefault("vehicle", {})
-        _repair_vehicle(v, _end_of_life_fade(body))
+        # A robot's own degradation, when it has one, sets its end of life.
+        own = r if isinstance(r.get("degradation"), dict) else body
+        _repair_vehicle(v, _end_of_life_fade(own))
         if not (0.0 <= r.get("available_from_s", 0.0) < horizon):
             r["available_from_s"] = 0.0
         c_min = v.get("c_rate", {}).get("min", 0.5)

@@ -7,11 +7,12 @@
 use super::aim::{HorizonFade, LifeAim};
 use super::cells::profile::{Block, Path};
 use super::cells::sim::Cell;
-use super::cells::{fits::Clock, outside_tested_range, Judge};
+use super::cells::{fits::Clock, outside_tested_range, HorizonFade as CellHorizonFade, Judge};
 use super::degradation::{soc_integral, Physics};
 use super::simulate::{cycle_fade_ah, estimate, exact_objective, Simulation};
 use super::types::{
-    Aim, CellModel, Estimate, ModelLife, ObjectiveBreakdown, PlanRequest, ScheduleEntry,
+    Aim, CellModel, DegradationParams, Estimate, ModelLife, ObjectiveBreakdown, PlanRequest,
+    ScheduleEntry, Vehicle,
 };
 
 /// The chosen model of a request, with the MILP's physics and the aim.
@@ -117,25 +118,7 @@ impl Scoring {
             None => self.life.breakdown(linear_fade(&self.phys, sim), delay_ah),
             Some(j) => {
                 let (days, split) = j.life_and_horizon_fade(&sim.schedule);
-                let n = days * 86_400.0 / sim.duration_s;
-                let fade = if n > 0.0 {
-                    self.life.remaining_ah / n
-                } else {
-                    f64::INFINITY
-                };
-                let total = split.cycling + split.calendar;
-                let cycling = if total > 0.0 && fade.is_finite() {
-                    fade * split.cycling / total
-                } else {
-                    fade
-                };
-                let breakdown = ObjectiveBreakdown {
-                    charge_ah: cycling,
-                    calendar_ah: fade - cycling,
-                    delay_ah,
-                    total_ah: fade + delay_ah,
-                };
-                (breakdown, n)
+                cell_life_objective(&self.life, days, sim.duration_s, &split, delay_ah)
             }
         }
     }
@@ -211,6 +194,37 @@ impl Scoring {
         out.b_s *= rho;
         out
     }
+}
+
+/// J and n under a fitted cell (docs/model.md §3.5): n = the cell's uncapped life
+/// `days` over the horizon `duration_s`, D/n split into its parts as the cell's fade over
+/// one horizon (`split`) splits between its cycling and calendar clocks.
+pub fn cell_life_objective(
+    life: &LifeAim,
+    days: f64,
+    duration_s: f64,
+    split: &CellHorizonFade,
+    delay_ah: f64,
+) -> (ObjectiveBreakdown, f64) {
+    let n = days * 86_400.0 / duration_s;
+    let fade = if n > 0.0 {
+        life.remaining_ah / n
+    } else {
+        f64::INFINITY
+    };
+    let total = split.cycling + split.calendar;
+    let cycling = if total > 0.0 && fade.is_finite() {
+        fade * split.cycling / total
+    } else {
+        fade
+    };
+    let breakdown = ObjectiveBreakdown {
+        charge_ah: cycling,
+        calendar_ah: fade - cycling,
+        delay_ah,
+        total_ah: fade + delay_ah,
+    };
+    (breakdown, n)
 }
 
 /// One horizon of `sim` under `phys`'s linear calendar costs and its cycle count: Y (the
@@ -316,40 +330,57 @@ pub fn life_by_model(
     plan: &Simulation,
     baseline: &Simulation,
 ) -> Vec<ModelLife> {
-    let v = &req.vehicle;
+    let note = scoring.judge.as_ref().and_then(short_note);
+    let paper = || {
+        let phys = Physics::new(req);
+        (
+            estimate(&phys, plan).projected_life_days,
+            estimate(&phys, baseline).projected_life_days,
+        )
+    };
+    lives_by_model(
+        &req.vehicle,
+        &req.degradation,
+        (
+            chosen.0.projected_life_days,
+            chosen.1.projected_life_days,
+            note,
+        ),
+        paper,
+        (&plan.schedule, &baseline.schedule),
+    )
+}
+
+/// [`life_by_model`] of any two schedules of one robot (`vehicle`, `degradation`): the
+/// chosen model's lives (plan, baseline, note) as given, the paper's from `paper`, each
+/// fitted cell's from its state after the baseline's duty.
+pub fn lives_by_model(
+    v: &Vehicle,
+    degradation: &DegradationParams,
+    chosen: (f64, f64, Option<String>),
+    paper: impl Fn() -> (f64, f64),
+    (plan, baseline): (&[ScheduleEntry], &[ScheduleEntry]),
+) -> Vec<ModelLife> {
     CellModel::ALL
         .iter()
         .map(|&model| {
-            let (plan_days, base_days, note) = if model == req.degradation.model {
-                let note = scoring.judge.as_ref().and_then(short_note);
-                (
-                    chosen.0.projected_life_days,
-                    chosen.1.projected_life_days,
-                    note,
-                )
+            let (plan_days, base_days, note) = if model == degradation.model {
+                chosen.clone()
             } else {
                 match model.fit() {
                     None => {
-                        let phys = Physics::new(req);
-                        (
-                            estimate(&phys, plan).projected_life_days,
-                            estimate(&phys, baseline).projected_life_days,
-                            None,
-                        )
+                        let (p, b) = paper();
+                        (p, b, None)
                     }
                     Some(fit) => {
                         let j = Judge::new(
                             fit,
                             v.temperature_c,
                             v.capacity_fade_ah / v.capacity_ah,
-                            req.degradation.end_of_life_fade,
-                            &baseline.schedule,
+                            degradation.end_of_life_fade,
+                            baseline,
                         );
-                        (
-                            j.life_days(&plan.schedule),
-                            j.life_days(&baseline.schedule),
-                            short_note(&j),
-                        )
+                        (j.life_days(plan), j.life_days(baseline), short_note(&j))
                     }
                 }
             };
@@ -367,8 +398,8 @@ pub fn life_by_model(
                 } else {
                     0.0
                 },
-                plan_outside_tested_range: tested(&plan.schedule),
-                baseline_outside_tested_range: tested(&baseline.schedule),
+                plan_outside_tested_range: tested(plan),
+                baseline_outside_tested_range: tested(baseline),
                 note,
             }
         })

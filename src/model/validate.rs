@@ -336,39 +336,50 @@ impl Checker {
 
     /// [`Self::degradation`] of a parameter set (a fleet's, shared by its robots).
     pub(crate) fn degradation_of(&mut self, d: &DegradationParams) {
+        self.degradation_at("degradation", d);
+    }
+
+    /// [`Self::degradation_of`] with the errors' paths under `at` (`robots[k].degradation`
+    /// for a fleet robot's own).
+    pub(crate) fn degradation_at(&mut self, at: &str, d: &DegradationParams) {
         for (name, x) in [
-            ("degradation.cycle.k1", d.cycle.k1),
-            ("degradation.cycle.k2", d.cycle.k2),
-            ("degradation.cycle.k3", d.cycle.k3),
-            ("degradation.cycle.k4", d.cycle.k4),
+            (format!("{at}.cycle.k1"), d.cycle.k1),
+            (format!("{at}.cycle.k2"), d.cycle.k2),
+            (format!("{at}.cycle.k3"), d.cycle.k3),
+            (format!("{at}.cycle.k4"), d.cycle.k4),
         ] {
-            self.any(name, x);
+            self.any(&name, x);
         }
         self.non_negative(
-            "degradation.cycle.activation_j_per_mol",
+            &format!("{at}.cycle.activation_j_per_mol"),
             d.cycle.activation_j_per_mol,
         );
         // A negative C-rate stress would make fast charging gentler, and the
         // charge term non-convex (docs/model.md §4, perspective cuts).
         self.non_negative(
-            "degradation.cycle.c_rate_j_per_mol",
+            &format!("{at}.cycle.c_rate_j_per_mol"),
             d.cycle.c_rate_j_per_mol,
         );
-        self.non_negative("degradation.calendar.k_a_per_s", d.calendar.k_a_per_s);
-        self.non_negative("degradation.calendar.k_b_per_s", d.calendar.k_b_per_s);
+        self.non_negative(&format!("{at}.calendar.k_a_per_s"), d.calendar.k_a_per_s);
+        self.non_negative(&format!("{at}.calendar.k_b_per_s"), d.calendar.k_b_per_s);
         self.non_negative(
-            "degradation.calendar.activation_a_j_per_mol",
+            &format!("{at}.calendar.activation_a_j_per_mol"),
             d.calendar.activation_a_j_per_mol,
         );
         self.non_negative(
-            "degradation.calendar.activation_b_j_per_mol",
+            &format!("{at}.calendar.activation_b_j_per_mol"),
             d.calendar.activation_b_j_per_mol,
         );
-        self.within("degradation.calendar.alpha", d.calendar.alpha, 0.0, 1000.0);
+        self.within(
+            &format!("{at}.calendar.alpha"),
+            d.calendar.alpha,
+            0.0,
+            1000.0,
+        );
         let eol = d.end_of_life_fade;
-        if self.finite("degradation.end_of_life_fade", eol) && !(eol > 0.0 && eol <= 1.0) {
+        if self.finite(&format!("{at}.end_of_life_fade"), eol) && !(eol > 0.0 && eol <= 1.0) {
             self.errors.push(FieldError::new(
-                "degradation.end_of_life_fade",
+                format!("{at}.end_of_life_fade"),
                 format!("must be in (0, 1], got {eol}"),
             ));
         }

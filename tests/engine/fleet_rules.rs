@@ -194,10 +194,29 @@ fn bad_fleet_input_names_its_field() {
     let mut v = base();
     v["robots"][0]["available_from_s"] = json!(-1);
     assert_error(v, "robots[0].available_from_s", "[0, horizon_s)");
+    // A robot's own degradation is checked as the fleet's is, at its own path, and its
+    // end of life is the one its battery is judged by.
     let mut v = base();
-    v["degradation"] = json!({"model": "lfp_gr_250ah"});
-    // Fleet plans use the paper's physics (docs/model.md §3.4): `model` is no field of theirs.
-    assert_error(v, "degradation.model", "unknown field");
+    v["robots"][1]["degradation"] = json!({"model": "lfp_gr_250ah", "end_of_life_fade": 1.5});
+    assert_error(v, "robots[1].degradation.end_of_life_fade", "(0, 1]");
+    let mut v = base();
+    v["robots"][1]["degradation"] = json!({"model": "lead_acid"});
+    assert_error(v, "robots[1].degradation.model", "unknown variant");
+    let mut v = base();
+    v["robots"][1]["degradation"] = json!({"cycle": {"c_rate_j_per_mol": -1}});
+    assert_error(
+        v,
+        "robots[1].degradation.cycle.c_rate_j_per_mol",
+        "must be ≥ 0",
+    );
+    let mut v = base();
+    v["robots"][0]["degradation"] = json!({"end_of_life_fade": 0.05});
+    v["robots"][0]["vehicle"]["capacity_fade_ah"] = json!(5.0);
+    assert_error(
+        v,
+        "robots[0].vehicle.capacity_fade_ah",
+        "degradation.end_of_life_fade 0.05",
+    );
     let mut v = base();
     let many: Vec<Value> = (0..400).map(|i| json!({"id": format!("r{i}")})).collect();
     let groups: Vec<Value> = (0..300).map(|i| g(&format!("g{i}"), json!(null))).collect();

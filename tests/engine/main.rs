@@ -19,6 +19,8 @@ mod deadline;
 mod edges;
 mod fidelity;
 mod fleet;
+/// Fleets under fitted cells, each robot under its own model (docs/fleet.md §3).
+mod fleet_cells;
 /// The independent feasibility checker of fleet plans (docs/fleet.md §2).
 mod fleet_check;
 mod fleet_rules;

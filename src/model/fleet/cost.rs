@@ -6,11 +6,14 @@ use super::result::{
     ChargerSession, ChargerUse, FleetEstimate, FleetObjectiveBreakdown, FleetSavings,
     FleetSchedule, GroupAssignment, RobotCoefficients, RobotPlan, Segment, SegmentKind,
 };
-use super::robots::RobotCtx;
+use super::robots::{schedule_of, RobotCtx};
 use super::timeline::Seg;
 use crate::model::aim::{HorizonFade, LifeAim};
+use crate::model::cells::Judge;
+use crate::model::degradation::MAX_LIFE_DAYS;
 use crate::model::rainflow;
-use crate::model::types::{Aim, CalendarForm, Estimate, ObjectiveBreakdown};
+use crate::model::scoring::{cell_life_objective, lives_by_model, short_note};
+use crate::model::types::{Aim, CalendarForm, Estimate, ModelLife, ObjectiveBreakdown};
 
 /// One robot's exact cost.
 #[derive(Debug, Clone, PartialEq)]
@@ -32,8 +35,58 @@ impl RobotCost {
     }
 }
 
-/// The exact cost of one robot's segments (docs/fleet.md §3).
+/// The exact cost of one robot's segments (docs/fleet.md §3), under the robot's model:
+/// the paper's physics, or its fitted cell (docs/model.md §3.4–3.5).
 pub fn robot_cost(req: &FleetRequest, ctx: &RobotCtx, segs: &[Seg]) -> RobotCost {
+    let paper = paper_cost(req, ctx, segs);
+    match &ctx.judge {
+        None => paper,
+        Some(j) => cell_cost(req, ctx, j, segs, paper.estimate.total_delay_s),
+    }
+}
+
+/// The cost of a robot's segments under its fitted cell `judge`: one horizon's fade
+/// [0, H_k] from the battery's state, exactly (the block of docs/model.md §3.4), and
+/// under `aim: life` J_k from the cell's uncapped life; `delay_s` its delay and overrun.
+fn cell_cost(
+    req: &FleetRequest,
+    ctx: &RobotCtx,
+    judge: &Judge,
+    segs: &[Seg],
+    delay_s: f64,
+) -> RobotCost {
+    let phys = &ctx.phys;
+    let schedule = schedule_of(ctx.initial_soc(), segs);
+    let h_k = segs.last().map_or(req.horizon_s, |s| s.end);
+    let (days, split) = judge.life_and_horizon_fade(&schedule);
+    let (cycle_ah, calendar_ah) = (split.cycling * phys.c_nom, split.calendar * phys.c_nom);
+    let delay_ah = phys.delay_ah_per_s * delay_s;
+    let objective = match req.objective.aim {
+        Aim::Horizon => ObjectiveBreakdown {
+            charge_ah: cycle_ah,
+            calendar_ah,
+            delay_ah,
+            total_ah: cycle_ah + calendar_ah + delay_ah,
+        },
+        Aim::Life => cell_life_objective(&LifeAim::new(phys), days, h_k, &split, delay_ah).0,
+    };
+    let total_fade_ah = cycle_ah + calendar_ah;
+    RobotCost {
+        objective,
+        horizon_fade_ah: total_fade_ah,
+        estimate: Estimate {
+            cycle_fade_ah: cycle_ah,
+            calendar_fade_ah: calendar_ah,
+            total_fade_ah,
+            total_fade_pct: 100.0 * total_fade_ah / phys.c_nom,
+            total_delay_s: delay_s,
+            projected_life_days: days.min(MAX_LIFE_DAYS),
+        },
+    }
+}
+
+/// The cost of a robot's segments under the paper's physics (docs/fleet.md §3).
+fn paper_cost(req: &FleetRequest, ctx: &RobotCtx, segs: &[Seg]) -> RobotCost {
     let phys = &ctx.phys;
     let mut path = Vec::with_capacity(segs.len() + 1);
     path.push(ctx.initial_soc());
@@ -246,6 +299,44 @@ impl Costed {
                     calendar_ah_per_soc_h: ctx.phys.b_s * 3600.0,
                     c_rate_stress_per_c: ctx.phys.beta,
                 },
+                model: ctx.template.degradation.model,
+                life_by_model: Vec::new(),
+            })
+            .collect()
+    }
+
+    /// Each robot's life under every built-in model, this plan's segments against its
+    /// segments in `baseline` (the dispatcher comparison): [`RobotPlan::life_by_model`].
+    pub fn lives_by_model(
+        &self,
+        req: &FleetRequest,
+        ctxs: &[RobotCtx],
+        baseline: &Costed,
+    ) -> Vec<Vec<ModelLife>> {
+        (0..ctxs.len())
+            .map(|k| {
+                let ctx = &ctxs[k];
+                let (plan, base) = (&self.lines[k], &baseline.lines[k]);
+                let chosen = (
+                    self.costs[k].estimate.projected_life_days,
+                    baseline.costs[k].estimate.projected_life_days,
+                    ctx.judge.as_ref().and_then(short_note),
+                );
+                let paper = || {
+                    let life =
+                        |segs: &[Seg]| paper_cost(req, ctx, segs).estimate.projected_life_days;
+                    (life(plan), life(base))
+                };
+                lives_by_model(
+                    &ctx.template.vehicle,
+                    &ctx.template.degradation,
+                    chosen,
+                    paper,
+                    (
+                        &schedule_of(ctx.initial_soc(), plan),
+                        &schedule_of(ctx.initial_soc(), base),
+                    ),
+                )
             })
             .collect()
     }

@@ -49,8 +49,10 @@ pub fn solve_fleet_observed(req: &FleetRequest, observer: Observer) -> FleetResu
 /// validation has a plan (docs/fleet.md §5): at worst a comparison's.
 pub fn solve_fleet_within(req: &FleetRequest, budget: &Budget) -> FleetResult {
     budget.enter(SolvePhase::Building);
-    let ctxs = RobotCtx::all(req);
-    let dispatcher = Costed::new(req, &ctxs, rules::dispatcher(req, &ctxs));
+    let mut ctxs = RobotCtx::all(req);
+    let dispatched = rules::dispatcher(req, &ctxs);
+    RobotCtx::attach_judges(req, &mut ctxs, &dispatched);
+    let dispatcher = Costed::new(req, &ctxs, dispatched);
     let threshold = Costed::new(req, &ctxs, rules::threshold(req, &ctxs));
     budget.enter(SolvePhase::Solving);
     let assigned = search::assign(req, &ctxs, budget);
@@ -81,7 +83,11 @@ pub fn solve_fleet_within(req: &FleetRequest, budget: &Budget) -> FleetResult {
                 best
             }
         });
-    let plan_view = plan.schedule(req, &ctxs);
+    let mut plan_view = plan.schedule(req, &ctxs);
+    let lives = plan.lives_by_model(req, &ctxs, &dispatcher);
+    for (robot, life) in plan_view.robots.iter_mut().zip(lives) {
+        robot.life_by_model = life;
+    }
     let comparisons = Comparisons {
         dispatcher: dispatcher.schedule(req, &ctxs),
         charger_unaware: ChargerUnaware {

@@ -6,8 +6,7 @@ use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
 use crate::model::types::{
-    map_only, Aim, CalendarForm, CalendarParams, CellModel, CycleParams, DegradationParams,
-    NotifySettings, SolverSettings, Vehicle,
+    map_only, Aim, CalendarForm, DegradationParams, NotifySettings, SolverSettings, Vehicle,
 };
 use crate::model::validate::drivable_on_one_charge;
 
@@ -44,10 +43,11 @@ pub struct FleetRequest {
     #[serde(default)]
     #[serde(deserialize_with = "map_only::object")]
     pub baseline: FleetBaseline,
-    /// Degradation-model parameters, the same for every robot.
+    /// Degradation model and parameters of every robot that has no `degradation` of its
+    /// own (docs/fleet.md §1): any `model` of a plan, `paper` by default.
     #[serde(default)]
     #[serde(deserialize_with = "map_only::object")]
-    pub degradation: FleetDegradation,
+    pub degradation: DegradationParams,
     /// Solver limits: `time_limit_s` bounds the whole fleet solve.
     #[serde(default)]
     #[serde(deserialize_with = "map_only::object")]
@@ -74,6 +74,12 @@ pub struct FleetRobot {
     #[serde(default)]
     #[schema(minimum = 0.0)]
     pub available_from_s: f64,
+    /// The robot's own degradation model and parameters, every field of the fleet's
+    /// `degradation` (a fleet may mix chemistries): the robot is costed, planned and
+    /// judged under it. Default none: the fleet's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(deserialize_with = "map_only::optional_object")]
+    pub degradation: Option<DegradationParams>,
 }
 
 /// A charger at the depot: it charges one robot at a time.
@@ -167,53 +173,6 @@ impl Default for FleetBaseline {
     }
 }
 
-/// The degradation parameters of a fleet plan (docs/fleet.md): the paper's physics of
-/// docs/model.md §3.1–3.3 for every robot; a fitted cell model is for plans of one robot
-/// (`DegradationParams.model`), and `model` here is an unknown field.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-#[serde(deny_unknown_fields)]
-pub struct FleetDegradation {
-    /// Cycling model.
-    #[serde(default)]
-    #[serde(deserialize_with = "map_only::object")]
-    pub cycle: CycleParams,
-    /// Calendar model.
-    #[serde(default)]
-    #[serde(deserialize_with = "map_only::object")]
-    pub calendar: CalendarParams,
-    /// End of life as total capacity fade, a fraction of C_nom in (0, 1]. Default 0.2.
-    #[schema(
-        exclusive_minimum = 0.0,
-        maximum = 1.0,
-        default = crate::model::types::end_of_life_fade_default
-    )]
-    #[serde(default = "crate::model::types::end_of_life_fade_default")]
-    pub end_of_life_fade: f64,
-}
-
-impl Default for FleetDegradation {
-    fn default() -> Self {
-        let d = DegradationParams::default();
-        Self {
-            cycle: d.cycle,
-            calendar: d.calendar,
-            end_of_life_fade: d.end_of_life_fade,
-        }
-    }
-}
-
-impl FleetDegradation {
-    /// The same parameters for a robot's plan: the paper's physics.
-    pub fn params(&self) -> DegradationParams {
-        DegradationParams {
-            model: CellModel::Paper,
-            cycle: self.cycle.clone(),
-            calendar: self.calendar.clone(),
-            end_of_life_fade: self.end_of_life_fade,
-        }
-    }
-}
-
 /// The rules of docs/fleet.md §1 that validation (§5) and the engine both apply: one
 /// function each, so that a request that validates is one the engine can plan.
 impl FleetGroup {
@@ -222,6 +181,16 @@ impl FleetGroup {
         self.robots
             .as_ref()
             .is_none_or(|l| l.iter().any(|r| r == id))
+    }
+}
+
+impl FleetRequest {
+    /// Robot `k`'s degradation model and parameters: its own, or the fleet's.
+    pub fn degradation_of(&self, k: usize) -> &DegradationParams {
+        self.robots[k]
+            .degradation
+            .as_ref()
+            .unwrap_or(&self.degradation)
     }
 }
 

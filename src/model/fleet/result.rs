@@ -5,7 +5,9 @@
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
-use crate::model::types::{Estimate, ObjectiveBreakdown, SolverStatus, StoppedBy};
+use crate::model::types::{
+    CellModel, Estimate, ModelLife, ObjectiveBreakdown, SolverStatus, StoppedBy,
+};
 
 /// What a robot does during a segment.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
@@ -86,8 +88,17 @@ pub struct RobotPlan {
     pub objective: ObjectiveBreakdown,
     /// Its degradation estimate and projected life over [0, H_k].
     pub estimate: Estimate,
-    /// The coefficients of its objective.
+    /// The coefficients of its objective under the paper's physics (a robot whose model
+    /// is a fitted cell is costed by the cell, not by them).
     pub coefficients: RobotCoefficients,
+    /// The model it is costed, planned and judged under: its own `degradation.model`,
+    /// or the fleet's.
+    pub model: CellModel,
+    /// In the plan (empty in the comparisons): its life under every built-in model, the
+    /// plan's against its own part of the `dispatcher` comparison (the fleet's baseline),
+    /// as a plan's `life_by_model` is against its baseline (docs/fleet.md §3).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub life_by_model: Vec<ModelLife>,
 }
 
 /// One charge at a charger.

@@ -3,12 +3,15 @@
 //! one-robot just-in-time plan of a set of groups (docs/fleet.md, "Method").
 
 use super::request::FleetRequest;
+use super::result::SegmentKind;
 use super::timeline::Item;
+use super::timeline::Seg;
 use crate::model::budget::Budget;
+use crate::model::cells::Judge;
 use crate::model::degradation::Physics;
 use crate::model::types::{
     BaselineSettings, ChargeTiming, DecisionMode, Linearization, ObjectiveSettings, PlanRequest,
-    TaskGroup,
+    ScheduleEntry, TaskGroup,
 };
 use crate::model::validate::{final_soc_of, soc_per_metre_of};
 use crate::model::MilpOptions;
@@ -51,6 +54,9 @@ pub struct RobotCtx {
     pub c_max: f64,
     /// Before this it neither drives nor charges.
     pub available_from_s: f64,
+    /// Its fitted cell from its battery's state, when its model is one (set by
+    /// [`RobotCtx::attach_judges`]): what costs it then (docs/fleet.md §3).
+    pub judge: Option<Judge>,
 }
 
 impl RobotCtx {
@@ -58,7 +64,8 @@ impl RobotCtx {
     pub fn all(req: &FleetRequest) -> Vec<RobotCtx> {
         req.robots
             .iter()
-            .map(|r| {
+            .enumerate()
+            .map(|(k, r)| {
                 let v = &r.vehicle;
                 let k_v = soc_per_metre_of(v);
                 let charger_rate: Vec<Option<f64>> =
@@ -93,7 +100,7 @@ impl RobotCtx {
                         time_intervals: Some(nt),
                     },
                     solver: req.solver.clone(),
-                    degradation: req.degradation.params(),
+                    degradation: req.degradation_of(k).clone(),
                     notify: None,
                 };
                 let phys = Physics::new(&template);
@@ -107,9 +114,30 @@ impl RobotCtx {
                     charger_rate,
                     c_max,
                     available_from_s: r.available_from_s,
+                    judge: None,
                 }
             })
             .collect()
+    }
+
+    /// Gives each robot whose model is a fitted cell its [`Judge`]: the cell at the
+    /// robot's state, a used battery's found by running `duty[k]` (its segments in the
+    /// dispatcher comparison, the fleet's baseline) until the cell has faded as much
+    /// (docs/model.md §3.4, as a plan's baseline does).
+    pub fn attach_judges(req: &FleetRequest, ctxs: &mut [RobotCtx], duty: &[Vec<Seg>]) {
+        for (k, ctx) in ctxs.iter_mut().enumerate() {
+            let d = req.degradation_of(k);
+            ctx.judge = d.model.fit().map(|fit| {
+                let v = &ctx.template.vehicle;
+                Judge::new(
+                    fit,
+                    v.temperature_c,
+                    v.capacity_fade_ah / v.capacity_ah,
+                    d.end_of_life_fade,
+                    &schedule_of(ctx.initial_soc(), &duty[k]),
+                )
+            });
+        }
     }
 
     /// S_0,k.
@@ -248,4 +276,47 @@ pub fn idle_robot_items(req: &FleetRequest, ctx: &RobotCtx) -> Vec<Item> {
         c_rate: c,
         planned_start_s: (req.horizon_s - duration).max(ctx.available_from_s),
     }]
+}
+
+/// A robot's segments as schedule rows, one segment a row (a drive, a charge or an idle
+/// stretch, the other parts empty), so that a fitted cell reads its SOC path as it reads
+/// a plan's (`cells::profile::Path::of`). `initial_soc` is the SOC at 0.
+pub fn schedule_of(initial_soc: f64, segs: &[Seg]) -> Vec<ScheduleEntry> {
+    let mut soc = initial_soc;
+    segs.iter()
+        .map(|s| {
+            let dur = s.end - s.start;
+            let (drive_s, charge_s, idle_s) = match s.kind {
+                SegmentKind::Drive => (dur, 0.0, 0.0),
+                SegmentKind::Charge => (0.0, dur, 0.0),
+                SegmentKind::Idle => (0.0, 0.0, dur),
+            };
+            let after_tasks = if s.kind == SegmentKind::Drive {
+                s.soc1
+            } else {
+                s.soc0
+            };
+            let row = ScheduleEntry {
+                id: String::new(),
+                release_s: s.start,
+                start_s: s.start,
+                delay_s: 0.0,
+                drive_s,
+                charge_s,
+                charge_start_s: (s.kind == SegmentKind::Charge).then_some(s.start),
+                idle_s,
+                speed_mps: if s.kind == SegmentKind::Drive {
+                    s.rate
+                } else {
+                    0.0
+                },
+                c_rate: (s.kind == SegmentKind::Charge).then_some(s.rate),
+                soc_start: soc,
+                soc_after_tasks: after_tasks,
+                soc_after_charge: s.soc1,
+            };
+            soc = s.soc1;
+            row
+        })
+        .collect()
 }

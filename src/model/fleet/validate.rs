@@ -102,7 +102,7 @@ impl FleetRequest {
                 format!("must be in [0, 1), got {gap}"),
             ));
         }
-        c.degradation_of(&self.degradation.params());
+        c.degradation_of(&self.degradation);
     }
 
     fn in_horizon(&self, c: &mut Checker, field: &str, t: f64) {
@@ -134,7 +134,11 @@ impl FleetRequest {
             let at = format!("robots[{i}].vehicle");
             let before = c.errors.len();
             c.vehicle_at(&at, &r.vehicle);
-            c.life_left(&at, &r.vehicle, self.degradation.end_of_life_fade);
+            if let Some(d) = &r.degradation {
+                c.degradation_at(&format!("robots[{i}].degradation"), d);
+            }
+            let eol = self.degradation_of(i).end_of_life_fade;
+            c.life_left(&at, &r.vehicle, eol);
             self.in_horizon(
                 c,
                 &format!("robots[{i}].available_from_s"),

@@ -497,6 +497,13 @@ pub(crate) mod map_only {
         Object::deserialize(d).map(|o| o.0)
     }
 
+    /// An optional field that must be a JSON object when given (null is none).
+    pub(crate) fn optional_object<'de, D: Deserializer<'de>, T: Deserialize<'de>>(
+        d: D,
+    ) -> Result<Option<T>, D::Error> {
+        Option::<Object<T>>::deserialize(d).map(|o| o.map(|o| o.0))
+    }
+
     /// A field that must be an array of JSON objects.
     pub(crate) fn objects<'de, D: Deserializer<'de>, T: Deserialize<'de>>(
         d: D,
