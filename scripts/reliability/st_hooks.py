@@ -20,7 +20,8 @@ express. Negative cases go out exactly as generated. The rules are those of
 - Cross-field rules of a fleet request (docs/fleet.md §5): unique robot, charger
   and group ids, each robot's vehicle as a plan's with `initial_soc` and
   `final_soc` in `[reserve_soc, max_soc]` and its fade below its own end of life (its
-  `degradation`'s, else the fleet's), `available_from_s` and every release in
+  `degradation`'s, else the fleet's), each robot's and charger's `available_from_s` and
+  every release in
   `[0, horizon_s)`, a group's `robots` naming known robots, each group drivable by
   an allowed robot, each robot able to use a charger, and groups × robots within
   the cap. Repaired the same way.
@@ -191,6 +192,9 @@ def _repair_fleet(body):
         c_min = v.get("c_rate", {}).get("min", 0.5)
         if all(c.get("max_c_rate") is not None and c["max_c_rate"] < c_min for c in chargers):
             chargers[0]["max_c_rate"] = None
+    for c in chargers:
+        if not (0.0 <= c.get("available_from_s", 0.0) < horizon):
+            c["available_from_s"] = 0.0
     for g in groups:
         if not (0.0 <= g.get("release_s", 0.0) < horizon):
             g["release_s"] = 0.0

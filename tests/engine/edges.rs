@@ -192,7 +192,7 @@ fn edge_fleet(seed: u64) -> Value {
             json!({"id": format!("r{i}"), "vehicle": vehicle, "available_from_s": available})
         })
         .collect();
-    let charger = if rng.random_bool(0.3) {
+    let mut charger = if rng.random_bool(0.3) {
         json!({"id": "dock", "max_c_rate": 0.5})
     } else {
         json!({"id": "dock"})
@@ -220,6 +220,11 @@ fn edge_fleet(seed: u64) -> Value {
             group
         })
         .collect();
+    // Drawn last, so that the instances before it stay what they were: a charger busy
+    // until the last moment of the horizon (docs/fleet.md §1).
+    if rng.random_bool(0.3) {
+        charger["available_from_s"] = json!(just_before);
+    }
     json!({"horizon_s": horizon, "robots": robots, "chargers": [charger], "task_groups": groups})
 }
 

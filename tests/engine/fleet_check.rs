@@ -76,6 +76,8 @@ struct Request {
     robots: Vec<Robot>,
     /// Charger id to its `max_c_rate`, if any.
     chargers: HashMap<String, Option<f64>>,
+    /// Charger id to its `available_from_s` (default 0): busy before it.
+    charger_from: HashMap<String, f64>,
     groups: BTreeMap<String, Group>,
 }
 
@@ -123,6 +125,15 @@ fn parse_request(req: &Value) -> Result<Request, String> {
         horizon: num(req, "horizon_s").ok_or("request: no horizon_s")?,
         robots: list(req, "robots").iter().map(parse_robot).collect(),
         chargers: list(req, "chargers").iter().map(charger).collect(),
+        charger_from: list(req, "chargers")
+            .iter()
+            .map(|c| {
+                (
+                    text(c, "id").unwrap_or_default(),
+                    num_or(c, "available_from_s", 0.0),
+                )
+            })
+            .collect(),
         groups,
     })
 }
@@ -381,6 +392,11 @@ fn check_chargers(req: &Request, plan: &Value, charges: &mut [Use], errs: &mut E
     for (cid, list) in &by {
         let mut prev: Option<&Use> = None;
         for &c in list {
+            let from = req.charger_from.get(*cid).copied().unwrap_or(0.0);
+            if !ge_t(c.2, from) {
+                let (robot, start) = (&c.1, c.2);
+                fail!(errs, "charger {cid}: charge of {robot:?} at {start} before its available_from_s {from}");
+            }
             if let Some(p) = prev.filter(|p| !ge_t(c.2, p.3)) {
                 let (a, b) = ((&p.1, p.2, p.3), (&c.1, c.2, c.3));
                 fail!(errs, "charger {cid}: charges {a:?} and {b:?} overlap");
@@ -491,6 +507,8 @@ seg 1 6..7 charge dock-1 9544 9724 0.7 0.8 2; idle 9724 10000 0.8
 plan /chargers/1/sessions/0/end_s = 1400
   => charger dock-2: sessions [(Some("amr-02"), Some(1000.0), Some(1400.0))], charges
 plan /chargers/1 - => chargers: dock-2 has charges but is not listed
+req /chargers/1/available_from_s = 1200
+  => charger dock-2: charge of "amr-02" at 1000 before its available_from_s 1200
 "#;
 
 /// Segments written "idle A B S", "drive G A B S0 S1 V" or "charge C A B S0 S1 RATE", `;` apart.

@@ -261,3 +261,39 @@ fn fleet_solve_prints_the_plan_of_the_example_and_rejects_bad_input_with_exit_2(
     assert_eq!(code, 2);
     assert!(err.contains("\"robots\""), "{err}");
 }
+
+/// A charger busy until 3 600 s (docs/fleet.md §1, `available_from_s`): no charge of the
+/// plan or of a comparison uses it before then (the checker's rule), and the dispatcher,
+/// worked by hand: the robot starts at 0.3, below S_b = max(0.8, 0.2 + ΔS, S_end 0.3) = 0.8,
+/// so it charges first, from 3 600 s at c̄ = 2 C for 3 600 · 0.5 / 2 = 900 s, and drives g1
+/// (10 km at v^U = 2 m/s, 5 000 s) from 4 500 s: 4 500 s late.
+#[test]
+fn a_charger_busy_until_a_time_is_not_used_before_it() {
+    let v = json!({
+        "horizon_s": 28800,
+        "robots": [{"id": "r1", "vehicle": {"initial_soc": 0.3}}],
+        "chargers": [{"id": "c1", "available_from_s": 3600}],
+        "task_groups": [{"id": "g1", "distance_m": 10000, "release_s": 0}]
+    });
+    let (_, out) = crate::fleet::solve_checked(&v);
+    let d = &out["comparisons"]["dispatcher"];
+    let segs = d["robots"][0]["segments"].as_array().unwrap();
+    let charge = segs.iter().find(|s| s["kind"] == "charge").unwrap();
+    assert_eq!(charge["start_s"], 3600.0);
+    assert!(
+        (charge["end_s"].as_f64().unwrap() - 4500.0).abs() < 1e-9,
+        "{charge}"
+    );
+    let g1 = &d["groups"][0];
+    assert!(
+        (g1["start_s"].as_f64().unwrap() - 4500.0).abs() < 1e-9,
+        "{g1}"
+    );
+    assert!(
+        (g1["delay_s"].as_f64().unwrap() - 4500.0).abs() < 1e-9,
+        "{g1}"
+    );
+    let mut v = v;
+    v["chargers"][0]["available_from_s"] = json!(28800);
+    assert_error(v, "chargers[0].available_from_s", "[0, horizon_s)");
+}

@@ -94,6 +94,12 @@ pub struct Charger {
     #[serde(default)]
     #[schema(exclusive_minimum = 0.0)]
     pub max_c_rate: Option<f64>,
+    /// Before this time (s) the charger is busy (a charge that runs when a re-plan
+    /// starts, say): no charge of the plan or its comparisons uses it. In [0,
+    /// horizon_s). Default 0.
+    #[serde(default)]
+    #[schema(minimum = 0.0)]
+    pub available_from_s: f64,
 }
 
 /// A task group: one round trip from the depot and back.

@@ -8,7 +8,8 @@ use super::result::SegmentKind;
 use super::robots::{short_of, RobotCtx};
 use super::timeline::{Cursor, Seg};
 
-/// The rules' shared state: every robot's line and every charger's last booked end.
+/// The rules' shared state: every robot's line and every charger's last booked end (at
+/// first its `available_from_s`).
 struct Fleet<'a> {
     req: &'a FleetRequest,
     ctxs: &'a [RobotCtx],
@@ -25,7 +26,7 @@ impl<'a> Fleet<'a> {
                 .iter()
                 .map(|c| Cursor::start(c.initial_soc()))
                 .collect(),
-            charger_end: vec![0.0; req.chargers.len()],
+            charger_end: req.chargers.iter().map(|c| c.available_from_s).collect(),
         }
     }
 

@@ -92,10 +92,24 @@ pub struct Chargers {
     pub sessions: Vec<Vec<(f64, f64, usize)>>,
 }
 
+/// The robot of the session that holds a charger busy until its `available_from_s`.
+pub const BUSY: usize = usize::MAX;
+
 impl Chargers {
-    fn new(n: usize) -> Self {
+    /// The chargers of `req`, each busy from 0 until its `available_from_s` (a session
+    /// of robot [`BUSY`], which no time line shows).
+    fn new(req: &FleetRequest) -> Self {
         Self {
-            sessions: vec![Vec::new(); n],
+            sessions: req
+                .chargers
+                .iter()
+                .map(|c| {
+                    let busy = c.available_from_s > 0.0;
+                    busy.then_some((0.0, c.available_from_s, BUSY))
+                        .into_iter()
+                        .collect()
+                })
+                .collect(),
         }
     }
 
@@ -239,7 +253,7 @@ pub fn lay_out(
     items: &[Vec<Item>],
     booking: Booking,
 ) -> (Vec<Vec<Seg>>, Chargers) {
-    let mut chargers = Chargers::new(req.chargers.len());
+    let mut chargers = Chargers::new(req);
     let mut cursors: Vec<Cursor> = ctxs
         .iter()
         .map(|c| Cursor::start(c.initial_soc()))

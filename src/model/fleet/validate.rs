@@ -180,6 +180,11 @@ impl FleetRequest {
             if let Some(m) = ch.max_c_rate {
                 c.positive(&format!("chargers[{i}].max_c_rate"), m);
             }
+            self.in_horizon(
+                c,
+                &format!("chargers[{i}].available_from_s"),
+                ch.available_from_s,
+            );
         }
     }
 
