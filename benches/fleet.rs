@@ -7,7 +7,8 @@
 
 mod common;
 
-use amr_planner::model::fleet::{solve_fleet, FleetRequest};
+use amr_planner::model::fleet::robots::RobotCtx;
+use amr_planner::model::fleet::{bound, solve_fleet, FleetRequest};
 use amr_planner::model::validate::parse_body;
 use serde_json::Value;
 use std::time::Instant;
@@ -25,10 +26,42 @@ fn quality(count: u64) {
     let mut fallbacks = [0usize; 3];
     let mut methods = std::collections::BTreeMap::new();
     let mut ms = Vec::new();
+    let mut gaps = Vec::new();
+    let mut rows = Vec::new();
     for seed in 0..count {
         let req = fleet(&common::fleet::random_fleet(seed));
+        let started = Instant::now();
         let r = solve_fleet(&req);
+        let wall_ms = started.elapsed().as_secs_f64() * 1e3;
         ms.push(r.solver.total_ms);
+        // The bound's own time: the same call the solve makes, after it.
+        let ctxs = RobotCtx::all(&req);
+        let t = Instant::now();
+        let b = bound::lower_bound(
+            &req,
+            &ctxs,
+            r.plan.estimate.total_delay_s,
+            t + std::time::Duration::from_secs(1),
+        )
+        .expect("the paper's physics has a bound");
+        let bound_ms = t.elapsed().as_secs_f64() * 1e3;
+        let gap = r.solver.gap.expect("a gap");
+        gaps.push(gap);
+        let o = &r.plan.objective;
+        rows.push(format!(
+            "| {seed} | {} | {} | {} | {:.4} | {:.4} | {:.4} | {:.4} | {:.4} | {:.1} % | {:.1} | {:.0} |",
+            req.robots.len(),
+            req.task_groups.len(),
+            req.chargers.len(),
+            o.total_ah,
+            o.charge_ah + o.calendar_ah + o.balance_ah,
+            b.fade_ah,
+            o.delay_ah,
+            b.delay_ah,
+            100.0 * gap,
+            bound_ms,
+            wall_ms,
+        ));
         *methods.entry(r.solver.method.clone()).or_insert(0) += 1;
         let c = &r.comparisons;
         let theirs = [
@@ -54,6 +87,21 @@ fn quality(count: u64) {
             "| `{name}` | {mean:.1} % | {worst:.1} % | {best:.1} % | {} of {count} |",
             fallbacks[i]
         );
+    }
+    gaps.sort_by(f64::total_cmp);
+    let pct = |q: f64| 100.0 * gaps[((gaps.len() - 1) as f64 * q).round() as usize];
+    println!(
+        "\ngap to the bound over {count} fleets: median {:.1} %, quartiles {:.1} % and {:.1} %, least {:.1} %, largest {:.1} %",
+        pct(0.5),
+        pct(0.25),
+        pct(0.75),
+        pct(0.0),
+        pct(1.0)
+    );
+    println!("\n| seed | K | N | C | objective Ah | fade + balance Ah | its bound | delay Ah | its bound | gap | bound ms | solve ms |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for row in &rows {
+        println!("{row}");
     }
     ms.sort_by(f64::total_cmp);
     println!(
@@ -95,8 +143,8 @@ fn main() {
     } else {
         &[(10, 100, 3, 2.0), (50, 1000, 10, 30.0)]
     };
-    println!("\n| K | N | C | wall time | target | peak RSS | method | stopped by | saving vs best comparison |");
-    println!("|---|---|---|---|---|---|---|---|---|");
+    println!("\n| K | N | C | wall time | target | peak RSS | method | stopped by | saving vs best comparison | gap to the bound |");
+    println!("|---|---|---|---|---|---|---|---|---|---|");
     for &(k, n, c, target) in sizes {
         let req = common::fleet::sized_fleet(k, n, c, 1);
         let (wall, peak, out) = timed_cli(&req);
@@ -110,10 +158,11 @@ fn main() {
             })
             .fold(f64::INFINITY, f64::min);
         println!(
-            "| {k} | {n} | {c} | {wall:.2} s | {target} s | {peak:.0} MB | {} | {} | {:.1} % |",
+            "| {k} | {n} | {c} | {wall:.2} s | {target} s | {peak:.0} MB | {} | {} | {:.1} % | {:.1} % |",
             out["solver"]["method"].as_str().unwrap(),
             out["solver"]["stopped_by"].as_str().unwrap(),
-            100.0 * (best - plan) / best
+            100.0 * (best - plan) / best,
+            100.0 * out["solver"]["gap"].as_f64().unwrap_or(f64::NAN)
         );
     }
 }

@@ -19,6 +19,8 @@ mod deadline;
 mod edges;
 mod fidelity;
 mod fleet;
+/// The fleet's proven lower bound and the status it decides (docs/fleet.md §6).
+mod fleet_bound;
 /// The independent feasibility checker of fleet plans (docs/fleet.md §2).
 mod fleet_check;
 mod fleet_rules;

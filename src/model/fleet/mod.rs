@@ -10,8 +10,10 @@
 //! - `cost.rs`: the exact cost of §3;
 //! - `rules.rs`: the dispatcher and threshold comparisons of §4;
 //! - `lean.rs`, `search.rs`: the assignment search with a charger per robot;
-//! - `improve.rs`: the search on the real chargers.
+//! - `improve.rs`: the search on the real chargers;
+//! - `bound/`: the proven lower bound of the objective, and the status it decides.
 
+pub mod bound;
 pub mod cost;
 pub mod improve;
 pub mod lean;
@@ -96,20 +98,24 @@ pub fn solve_fleet_within(req: &FleetRequest, budget: &Budget) -> FleetResult {
         threshold: savings(&plan_view, &comparisons.threshold),
     };
     let cut_short = assigned.cut_short || cut_by_search;
+    let plan_delay_s = plan.costs.iter().map(|c| c.estimate.total_delay_s).sum();
+    let bound = bound::lower_bound(req, &ctxs, plan_delay_s, budget.deadline());
+    let objective_ah = plan.total_ah();
+    let gap = bound.map(|b| bound::relative_gap(objective_ah, b.total_ah));
     FleetResult {
         solver: FleetSolverStats {
-            status: if cut_short {
-                SolverStatus::TimeLimit
-            } else {
-                SolverStatus::Optimal
+            status: match gap {
+                Some(g) if g <= bound::OPTIMAL_GAP => SolverStatus::Optimal,
+                _ => SolverStatus::Feasible,
             },
-            objective_ah: plan.total_ah(),
-            best_bound_ah: None,
+            objective_ah,
+            best_bound_ah: bound.map(|b| b.total_ah),
+            gap,
             total_ms: budget.started().elapsed().as_secs_f64() * 1e3,
-            stopped_by: if cut_short {
-                StoppedBy::TimeLimit
-            } else {
-                StoppedBy::Optimal
+            stopped_by: match (cut_short, assigned.method) {
+                (true, _) => StoppedBy::TimeLimit,
+                (false, "exhaustive") => StoppedBy::Exhaustive,
+                (false, _) => StoppedBy::LocalOptimum,
             },
             method: assigned.method.to_string(),
             robot_solves: assigned.robot_solves,

@@ -200,15 +200,24 @@ pub struct FleetSavingsSet {
 /// How the fleet solve went.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct FleetSolverStats {
-    /// `optimal` when the search ran to its end, `time_limit` when the deadline cut it.
+    /// `optimal` when proven: the objective is within 1e-6 (relative) of
+    /// `best_bound_ah`; else `feasible`, a feasible plan with no proof, `stopped_by`
+    /// saying how the search ended (docs/fleet.md §6, "Status").
     pub status: SolverStatus,
     /// The plan's objective, in Ah.
     pub objective_ah: f64,
-    /// A proven lower bound on the objective where the method gives one, else null.
+    /// A proven lower bound on the objective of every feasible fleet plan of the
+    /// request (docs/fleet.md §6, "Lower bound"), in Ah; null where the method gives
+    /// none (a robot under a fitted cell model).
     pub best_bound_ah: Option<f64>,
+    /// (objective_ah − best_bound_ah)/objective_ah: how far above the best possible
+    /// plan this one may be, at most; null without a bound (0 when the objective is 0).
+    pub gap: Option<f64>,
     /// Wall time of the whole solve, in ms.
     pub total_ms: f64,
-    /// What ended the search.
+    /// What ended the search: `exhaustive` (every assignment was tried),
+    /// `local_optimum` (no move of the local search lowered the objective) or
+    /// `time_limit` (the deadline cut the search).
     pub stopped_by: StoppedBy,
     /// How the assignment was searched: `exhaustive` (every assignment, each robot
     /// solved exactly) or `local_search`.

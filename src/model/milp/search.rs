@@ -121,7 +121,8 @@ pub(super) fn run_highs(
             polish_ms: 0.0,
             polish_rounds: 0,
             stopped_by: match status {
-                SolverStatus::TimeLimit => StoppedBy::TimeLimit,
+                // `feasible` is a fleet plan's status; the MILP never reports it.
+                SolverStatus::TimeLimit | SolverStatus::Feasible => StoppedBy::TimeLimit,
                 SolverStatus::Optimal if mip_gap > GAP_IS_ZERO => StoppedBy::Gap,
                 SolverStatus::Optimal => StoppedBy::Optimal,
             },

@@ -13,6 +13,10 @@ pub enum SolverStatus {
     Optimal,
     /// The time limit stopped the search; the best plan found is reported with its gap.
     TimeLimit,
+    /// Fleet plans only: a feasible plan whose optimality is not proven (the bound
+    /// does not meet the objective within 1e-6 relative, or there is no bound);
+    /// `stopped_by` says how the search ended and `gap` how far from the bound it is.
+    Feasible,
 }
 
 /// What ended the solve.
@@ -29,6 +33,13 @@ pub enum StoppedBy {
     /// The deadline stopped polishing (of the warm start or of the MILP's plan) before
     /// it had converged; the best plan found so far is reported.
     DeadlineInPolish,
+    /// Fleet plans only: the local search ran until no move lowered the objective (a
+    /// local optimum of its moves, not a proof).
+    LocalOptimum,
+    /// Fleet plans only: every assignment was tried, each robot's groups planned by the
+    /// one-robot engine (a heuristic: serving orders fixed, chargers booked after), so
+    /// not a proof either.
+    Exhaustive,
 }
 
 /// Solver statistics of one solve.

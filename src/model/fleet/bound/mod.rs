@@ -1,0 +1,75 @@
+//! A proven lower bound of the fleet's objective over every feasible fleet plan
+//! (docs/fleet.md §6, "Lower bound"), in two parts that bound the objective's terms
+//! apart: the fade terms and the balance term (`fade.rs`, an assignment relaxation over
+//! per-robot lines), and the delay term (`delay.rs`, a Lagrangian relaxation of a
+//! time-indexed relaxation of the drives). A sum of lower bounds of the terms is a lower
+//! bound of their sum.
+
+pub mod delay;
+pub mod fade;
+
+use std::time::{Duration, Instant};
+
+use super::request::FleetRequest;
+use super::robots::RobotCtx;
+use crate::model::types::CellModel;
+
+/// The bound is reduced by this relative margin, for the rounding of the f64 sums it
+/// compares with (each of order 1e-15 relative).
+pub const ROUNDING_MARGIN: f64 = 1e-9;
+/// A plan is proven optimal when its objective is within this relative gap of the bound.
+pub const OPTIMAL_GAP: f64 = 1e-6;
+/// Longest time the delay part may take.
+pub const MAX_DELAY_TIME: Duration = Duration::from_millis(150);
+
+/// The fleet's lower bound and its parts, in Ah.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FleetBound {
+    /// Σ_k J_k and the balance term: the fade part.
+    pub fade_ah: f64,
+    /// λ·(least Σ delays + overruns)/3600.
+    pub delay_ah: f64,
+    /// The bound: (fade + delay)·(1 − [`ROUNDING_MARGIN`]).
+    pub total_ah: f64,
+}
+
+/// The bound of a normalised fleet request, or `None` where the method has none: a
+/// robot under a fitted cell model (its fade has no closed form to bound).
+/// `plan_delay_s` (the plan's Σ delays + overruns) aims the delay part's steps, which
+/// stop at `until` or [`MAX_DELAY_TIME`] from now, whichever is first.
+pub fn lower_bound(
+    req: &FleetRequest,
+    ctxs: &[RobotCtx],
+    plan_delay_s: f64,
+    until: Instant,
+) -> Option<FleetBound> {
+    if ctxs
+        .iter()
+        .any(|c| c.template.degradation.model != CellModel::Paper)
+    {
+        return None;
+    }
+    let fade_ah = fade::fade_bound(req, ctxs);
+    let lambda_per_s = req.objective.delay_weight_ah_per_h / 3600.0;
+    let delay_ah = if lambda_per_s > 0.0 {
+        let until = until.min(Instant::now() + MAX_DELAY_TIME);
+        lambda_per_s * delay::least_delay_s(req, ctxs, plan_delay_s, until)
+    } else {
+        0.0
+    };
+    Some(FleetBound {
+        fade_ah,
+        delay_ah,
+        total_ah: (fade_ah + delay_ah) * (1.0 - ROUNDING_MARGIN),
+    })
+}
+
+/// (objective − bound)/objective, 0 when the objective is 0 (the bound is then at most
+/// 0: every term is ≥ 0). Not clipped: a negative gap would show a bound above a plan.
+pub fn relative_gap(objective_ah: f64, bound_ah: f64) -> f64 {
+    if objective_ah > 0.0 {
+        (objective_ah - bound_ah) / objective_ah
+    } else {
+        0.0
+    }
+}

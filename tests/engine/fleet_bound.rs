@@ -1,0 +1,283 @@
+//! The fleet's lower bound (docs/fleet.md §6, "Lower bound"): never above the plan or
+//! any comparison on seeded fleets under both aims and calendar forms, below a brute
+//! force over assignments of one-robot plans on tiny fleets, equal to a bound worked
+//! out by hand on a one-robot case, and its two lemmas (the bracket's least value, the
+//! chord below a robot's life-aim fade) checked on grids.
+
+use amr_planner::model::fleet::bound::{delay, fade, lower_bound, ROUNDING_MARGIN};
+use amr_planner::model::fleet::robots::RobotCtx;
+use amr_planner::model::fleet::FleetResult;
+use amr_planner::model::types::SolverStatus;
+use amr_planner::model::{solve, PlanRequest};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde_json::{json, Value};
+use std::time::{Duration, Instant};
+
+use crate::common::fleet::random_fleet;
+use crate::fleet::{fleet, solve_checked};
+
+/// The bound a result reports, and checks of the status and gap that go with it.
+fn reported_bound(r: &FleetResult) -> f64 {
+    let s = &r.solver;
+    let bound = s.best_bound_ah.expect("the paper's physics has a bound");
+    let gap = s.gap.expect("a bound has a gap");
+    assert!(
+        (gap - (s.objective_ah - bound) / s.objective_ah).abs() <= 1e-12,
+        "{s:?}"
+    );
+    let proven = gap <= 1e-6;
+    assert_eq!(s.status == SolverStatus::Optimal, proven, "{s:?}");
+    bound
+}
+
+#[test]
+fn the_bound_is_never_above_the_plan_or_a_comparison_on_seeded_fleets() {
+    for seed in 0..24 {
+        let mut req = random_fleet(seed);
+        // Both aims, both calendar forms (random_fleet draws the form).
+        if !seed.is_multiple_of(2) {
+            req["objective"]["aim"] = json!("horizon");
+        }
+        let (r, _) = solve_checked(&req);
+        let bound = reported_bound(&r);
+        assert!(bound > 0.0, "seed {seed}: {bound}");
+        let c = &r.comparisons;
+        for (name, total) in [
+            ("plan", r.plan.objective.total_ah),
+            ("dispatcher", c.dispatcher.objective.total_ah),
+            (
+                "charger_unaware",
+                c.charger_unaware.schedule.objective.total_ah,
+            ),
+            ("threshold", c.threshold.objective.total_ah),
+        ] {
+            assert!(
+                bound <= total,
+                "seed {seed}: bound {bound} above {name}'s {total}"
+            );
+        }
+    }
+}
+
+/// A tiny fleet: two robots, 2–5 groups, a charger each, under `aim: horizon` so that a
+/// robot's cost is the one-robot plan's objective plus its idle before the first release.
+fn tiny_fleet(seed: u64) -> Value {
+    let mut rng = ChaCha8Rng::seed_from_u64(1000 + seed);
+    let n = rng.random_range(2..=5);
+    let horizon = 28_800.0;
+    let robots: Vec<Value> = (0..2)
+        .map(|i| {
+            json!({"id": format!("r{i}"), "vehicle": {
+                "initial_soc": rng.random_range(0.6..0.95),
+                "capacity_fade_ah": rng.random_range(0.0..15.0)}})
+        })
+        .collect();
+    let groups: Vec<Value> = (0..n)
+        .map(|g| {
+            json!({"id": format!("g{g}"), "distance_m": rng.random_range(3000.0..14000.0),
+                   "release_s": rng.random_range(0.0..0.5 * horizon)})
+        })
+        .collect();
+    let calendar = if seed.is_multiple_of(2) {
+        "whole_horizon"
+    } else {
+        "idle_only"
+    };
+    json!({"horizon_s": horizon, "robots": robots,
+           "chargers": [{"id": "c0"}, {"id": "c1"}], "task_groups": groups,
+           "objective": {"calendar_aging": calendar, "aim": "horizon",
+                         "delay_weight_ah_per_h": 0.5}})
+}
+
+/// Robot `k`'s cost of serving `groups` by the one-robot engine, built from the request
+/// here: idle at S_0 until the first release, then the just-in-time per-group plan whose
+/// windows run from release to release and the last to H. A feasible fleet plan with a
+/// charger per robot, costed exactly as the fleet's objective under `aim: horizon`.
+fn one_robot_cost(req: &Value, k: usize, groups: &[usize]) -> f64 {
+    let r = &req["robots"][k];
+    let h = req["horizon_s"].as_f64().unwrap();
+    let s0 = r["vehicle"]["initial_soc"].as_f64().unwrap();
+    let calendar = req["objective"]["calendar_aging"].as_str().unwrap();
+    let lambda = req["objective"]["delay_weight_ah_per_h"].clone();
+    let probe: PlanRequest = serde_json::from_value(json!({"vehicle": r["vehicle"],
+        "task_groups": [{"distance_m": 1.0, "window_s": 1.0}]}))
+    .unwrap();
+    let phys = amr_planner::model::degradation::Physics::new(&probe.normalized().unwrap());
+    let idle = |t: f64| (phys.a_s + phys.b_s * s0) * t;
+    if groups.is_empty() {
+        return idle(h);
+    }
+    let mut gs: Vec<(f64, f64)> = groups
+        .iter()
+        .map(|&g| {
+            let t = &req["task_groups"][g];
+            (
+                t["release_s"].as_f64().unwrap(),
+                t["distance_m"].as_f64().unwrap(),
+            )
+        })
+        .collect();
+    gs.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let windows: Vec<Value> = gs
+        .iter()
+        .enumerate()
+        .map(|(i, &(r, d))| {
+            let next = gs.get(i + 1).map_or(h, |n| n.0);
+            json!({"distance_m": d, "window_s": (next - r).max(1e-3)})
+        })
+        .collect();
+    let plan: PlanRequest = serde_json::from_value(json!({
+        "decisions": "per_group", "vehicle": r["vehicle"], "task_groups": windows,
+        "objective": {"calendar_aging": calendar, "charge_timing": "just_in_time",
+                      "aim": "horizon", "baseline_guard": false,
+                      "delay_weight_ah_per_h": lambda}}))
+    .unwrap();
+    let one = solve(&plan.normalized().unwrap()).unwrap();
+    one.objective.total_ah + idle(gs[0].0)
+}
+
+#[test]
+fn on_tiny_fleets_the_bound_is_below_a_brute_force_over_assignments() {
+    for seed in 0..6 {
+        let req = tiny_fleet(seed);
+        let n = req["task_groups"].as_array().unwrap().len();
+        let mut best = f64::INFINITY;
+        for mask in 0..(1u32 << n) {
+            let a: Vec<usize> = (0..n).filter(|g| mask >> g & 1 == 0).collect();
+            let b: Vec<usize> = (0..n).filter(|g| mask >> g & 1 == 1).collect();
+            best = best.min(one_robot_cost(&req, 0, &a) + one_robot_cost(&req, 1, &b));
+        }
+        let (r, _) = solve_checked(&req);
+        let bound = reported_bound(&r);
+        assert!(
+            bound <= best,
+            "seed {seed}: bound {bound} above the brute force {best}"
+        );
+        assert!(bound <= r.plan.objective.total_ah);
+    }
+}
+
+/// One robot (the default vehicle), one charger, a horizon of 8 h, `aim: horizon`,
+/// `whole_horizon`, λ = 0.1 Ah/h and k1 = 0, so that the bracket is k3·e^{k4 σ}, least
+/// at σ = 0: B = k3.
+fn one_robot(groups: Value) -> Value {
+    json!({"horizon_s": 28800.0, "robots": [{"id": "r"}], "chargers": [{"id": "c"}],
+           "task_groups": groups,
+           "objective": {"aim": "horizon", "calendar_aging": "whole_horizon"},
+           "degradation": {"cycle": {"k1": 0.0}}})
+}
+
+#[test]
+fn a_one_robot_bound_worked_by_hand() {
+    // One group of 9 600 m released at 0. k_v = 0.1 Wh/m / 4 800 Wh = 2.0833e-5 per m,
+    // so ΔS = 0.2, and the SOC falls at most at k_v·2 m/s = 4.1667e-5 per s.
+    // Cycling: β = C·A_cyc·k3·F(0.5) = 100 · 1 · 1.408e-5 · e^{0.149386·(0.5 − 1)}
+    //   = 1.408e-3 · 0.928028 = 1.306663e-3 Ah per unit SOC; S_end = S_0, so the
+    //   rise is ΔS: 2.613326e-4 Ah.
+    // Calendar: a = 100 · 6.13e-10 = 6.13e-8 Ah/s, b = 100 · 1.84e-9 = 1.84e-7 Ah/s.
+    //   The SOC may fall from 0.8 at t = 0 to 0.2 by 14 400 s and stay there:
+    //   ∫SOC ≥ 0.8·14 400 − ½·4.1667e-5·14 400² + 0.2·14 400 = 11 520 − 4 320 + 2 880
+    //   = 10 080 SOC·s, so the term is ≥ 6.13e-8·28 800 + 1.84e-7·10 080
+    //   = 1.765440e-3 + 1.854720e-3 = 3.620160e-3 Ah.
+    // Delay: one job released at 0 starts at 0 in the relaxation: 0.
+    // Bound: (2.613326e-4 + 3.620160e-3)·(1 − 1e-9) = 3.881493e-3 Ah.
+    let req = one_robot(json!([{"id": "g1", "distance_m": 9600.0, "release_s": 0.0}]));
+    let (r, _) = solve_checked(&req);
+    let bound = reported_bound(&r);
+    assert!((bound - 3.881493e-3).abs() <= 1e-9, "{bound}");
+    assert!(bound <= r.plan.objective.total_ah);
+}
+
+#[test]
+fn two_jobs_at_once_on_one_robot_cost_the_bound_one_drive_of_delay() {
+    // Two groups of 9 600 m released at 0 on one robot: 4 800 s each at 2 m/s. The
+    // second starts at 4 800 s at the earliest, so every plan has ≥ 4 800 s of delay, and
+    // the time-indexed relaxation's optimum is 4 800 s too (its LP has the mean busy
+    // time bound Σ S ≥ p/2 + 3p/2 − 2·p/2 = p). The subgradient steps, aimed at the
+    // plan's delay, must land within 5 % of it, and never above.
+    let req = one_robot(json!([{"id": "g1", "distance_m": 9600.0, "release_s": 0.0},
+                                {"id": "g2", "distance_m": 9600.0, "release_s": 0.0}]));
+    let parsed = fleet(&req);
+    let ctxs = RobotCtx::all(&parsed);
+    let until = Instant::now() + Duration::from_secs(5);
+    let least = delay::least_delay_s(&parsed, &ctxs, 4800.0, until);
+    assert!(least <= 4800.0 + 1e-6, "{least}");
+    assert!(least >= 0.95 * 4800.0, "{least}");
+    let (r, _) = solve_checked(&req);
+    let total_delay: f64 = r.plan.estimate.total_delay_s;
+    assert!(total_delay >= 4800.0 - 1e-6, "{total_delay}");
+    let b = lower_bound(&parsed, &ctxs, total_delay, until).unwrap();
+    assert!(b.total_ah <= r.plan.objective.total_ah);
+    assert!((b.total_ah - (b.fade_ah + b.delay_ah) * (1.0 - ROUNDING_MARGIN)).abs() < 1e-15);
+}
+
+#[test]
+fn the_least_bracket_is_below_every_cycle_and_close_to_the_least_on_a_grid() {
+    for seed in 0..12 {
+        let req = fleet(&random_fleet(seed));
+        let ctxs = RobotCtx::all(&req);
+        let ctx = &ctxs[0];
+        let v = &ctx.template.vehicle;
+        let least = fade::least_bracket(&ctx.phys, v.reserve_soc, v.max_soc);
+        let steps = 400;
+        let mut grid = f64::INFINITY;
+        for i in 0..=steps {
+            for j in i..=steps {
+                let span = v.max_soc - v.reserve_soc;
+                let lo = v.reserve_soc + span * i as f64 / steps as f64;
+                let hi = v.reserve_soc + span * j as f64 / steps as f64;
+                grid = grid.min(ctx.phys.cycle_bracket(0.5 * (lo + hi), 0.5 * (hi - lo)));
+            }
+        }
+        assert!(least <= grid, "seed {seed}: {least} above {grid}");
+        assert!(
+            least >= 0.99 * grid,
+            "seed {seed}: {least} far below {grid}"
+        );
+    }
+}
+
+#[test]
+fn under_the_life_aim_each_robot_line_is_below_its_fade_on_a_grid() {
+    // The chord below J_k = φ(β·(E + e), least calendar) needs φ concave in E: checked
+    // at 200 points of [0, Ē] for every robot of 12 fleets (μ = 0 there, so the lines
+    // are the fade lines).
+    for seed in 0..12 {
+        let mut v = random_fleet(seed);
+        v["objective"]["balance_weight"] = json!(0.0);
+        let req = fleet(&v);
+        let ctxs = RobotCtx::all(&req);
+        let lines = fade::robot_lines(&req, &ctxs);
+        for (ctx, line) in ctxs.iter().zip(&lines) {
+            let reach: f64 = (0..req.task_groups.len())
+                .filter(|&g| ctx.allowed[g])
+                .map(|g| ctx.ds[g])
+                .sum();
+            let phys = &ctx.phys;
+            let veh = &ctx.template.vehicle;
+            let beta = phys.c_nom
+                * phys.cycle_arrhenius
+                * fade::least_bracket(phys, veh.reserve_soc, veh.max_soc)
+                * phys.c_rate_factor(veh.c_rate.min).min(1.0);
+            let rise0 = (ctx.final_soc() - ctx.initial_soc()).max(0.0);
+            let calendar =
+                phys.a_s * req.horizon_s + phys.b_s * fade::least_soc_integral(&req, ctx);
+            let aim = amr_planner::model::aim::LifeAim::new(phys);
+            for i in 0..=200 {
+                let e = reach * i as f64 / 200.0;
+                let h = amr_planner::model::aim::HorizonFade {
+                    cycle_ah: beta * (e + rise0),
+                    calendar_ah: calendar,
+                };
+                let j = aim.breakdown(h, 0.0).0.total_ah;
+                let on_line = line.intercept + line.slope * e;
+                assert!(
+                    on_line <= j * (1.0 + 1e-12),
+                    "seed {seed} robot {}: line {on_line} above J {j} at E = {e}",
+                    ctx.id
+                );
+            }
+        }
+    }
+}
