@@ -3,7 +3,7 @@
 
 use askama::Template;
 
-use super::view::{time, Status};
+use super::view::{time, words, Status};
 use crate::http::fleet_plans::FleetPlan;
 use crate::model::fleet::{FleetSavings, FleetSchedule};
 use crate::store::PlanSummary;
@@ -75,7 +75,7 @@ pub struct FleetResultView {
     pub comparisons: Vec<ComparisonRow>,
     /// Each robot.
     pub robots: Vec<RobotRow>,
-    /// The method and its time.
+    /// The status, how the search stopped, the bound and gap, the method and its time.
     pub solver: String,
 }
 
@@ -154,8 +154,17 @@ impl FleetPage {
                     })
                     .collect(),
                 solver: format!(
-                    "{}, {} one-robot solves, {:.0} ms",
-                    r.solver.method, r.solver.robot_solves, r.solver.total_ms
+                    "{} ({}), {}; {}, {} one-robot solves, {:.0} ms",
+                    words(r.solver.status),
+                    words(r.solver.stopped_by),
+                    match (r.solver.best_bound_ah, r.solver.gap) {
+                        (Some(b), Some(g)) =>
+                            format!("lower bound {b:.4} Ah, gap {:.1} %", 100.0 * g),
+                        _ => "no lower bound".to_string(),
+                    },
+                    r.solver.method,
+                    r.solver.robot_solves,
+                    r.solver.total_ms
                 ),
             }
         });
