@@ -143,11 +143,23 @@ fn main() {
     } else {
         &[(10, 100, 3, 2.0), (50, 1000, 10, 30.0)]
     };
-    println!("\n| K | N | C | wall time | target | peak RSS | method | stopped by | saving vs best comparison | gap to the bound |");
-    println!("|---|---|---|---|---|---|---|---|---|---|");
+    println!("\n| K | N | C | wall time | target | peak RSS | method | stopped by | saving vs best comparison | gap to the bound | bound ms |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
     for &(k, n, c, target) in sizes {
         let req = common::fleet::sized_fleet(k, n, c, 1);
         let (wall, peak, out) = timed_cli(&req);
+        // The bound's own time on this request, aimed at the plan's delay as in the solve.
+        let parsed = fleet(&req);
+        let ctxs = RobotCtx::all(&parsed);
+        let t = Instant::now();
+        let delay_s = out["estimate"]["total_delay_s"].as_f64().unwrap();
+        bound::lower_bound(
+            &parsed,
+            &ctxs,
+            delay_s,
+            t + std::time::Duration::from_secs(1),
+        );
+        let bound_ms = t.elapsed().as_secs_f64() * 1e3;
         let plan = out["objective"]["total_ah"].as_f64().unwrap();
         let best = ["dispatcher", "charger_unaware", "threshold"]
             .iter()
@@ -158,7 +170,7 @@ fn main() {
             })
             .fold(f64::INFINITY, f64::min);
         println!(
-            "| {k} | {n} | {c} | {wall:.2} s | {target} s | {peak:.0} MB | {} | {} | {:.1} % | {:.1} % |",
+            "| {k} | {n} | {c} | {wall:.2} s | {target} s | {peak:.0} MB | {} | {} | {:.1} % | {:.1} % | {bound_ms:.1} |",
             out["solver"]["method"].as_str().unwrap(),
             out["solver"]["stopped_by"].as_str().unwrap(),
             100.0 * (best - plan) / best,
