@@ -25,6 +25,10 @@ fn quality(count: u64) {
     let mut fallbacks = [0usize; 3];
     let mut methods = std::collections::BTreeMap::new();
     let mut ms = Vec::new();
+    // The search alone against the best comparison: the plan is the best of the
+    // search's plan and the three comparisons (the first of equals kept), so it is
+    // strictly below the best comparison exactly when the search's plan is.
+    let mut search_gains = Vec::new();
     for seed in 0..count {
         let req = fleet(&common::fleet::random_fleet(seed));
         let r = solve_fleet(&req);
@@ -36,6 +40,10 @@ fn quality(count: u64) {
             c.charger_unaware.schedule.objective.total_ah,
             c.threshold.objective.total_ah,
         ];
+        let best = theirs.iter().cloned().fold(f64::INFINITY, f64::min);
+        if r.plan.objective.total_ah < best {
+            search_gains.push(100.0 * (best - r.plan.objective.total_ah) / best);
+        }
         for (i, t) in theirs.iter().enumerate() {
             saved[i].push(100.0 * (t - r.plan.objective.total_ah) / t);
             if r.plan.objective.total_ah == *t {
@@ -55,6 +63,18 @@ fn quality(count: u64) {
             fallbacks[i]
         );
     }
+    let wins = search_gains.len();
+    let gain_sum: f64 = search_gains.iter().sum();
+    println!(
+        "\nthe search alone strictly below the best comparison: {wins} of {count}; \
+         mean gain {:.1} % over those, {:.1} % over all {count} (0 where it is not below)",
+        if wins > 0 {
+            gain_sum / wins as f64
+        } else {
+            0.0
+        },
+        gain_sum / count as f64
+    );
     ms.sort_by(f64::total_cmp);
     println!(
         "\nmethods: {methods:?}; solve time median {:.0} ms, largest {:.0} ms",
@@ -91,9 +111,13 @@ fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
     quality(if quick { 10 } else { 50 });
     let sizes: &[(usize, usize, usize, f64)] = if quick {
-        &[(10, 100, 3, 2.0)]
+        &[(10, 100, 3, 0.5)]
     } else {
-        &[(10, 100, 3, 2.0), (50, 1000, 10, 30.0)]
+        &[
+            (10, 100, 3, 0.5),
+            (50, 1000, 10, 30.0),
+            (100, 1000, 10, 10.0),
+        ]
     };
     println!("\n| K | N | C | wall time | target | peak RSS | method | stopped by | saving vs best comparison |");
     println!("|---|---|---|---|---|---|---|---|---|");

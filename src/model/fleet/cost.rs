@@ -34,6 +34,17 @@ impl RobotCost {
 
 /// The exact cost of one robot's segments (docs/fleet.md §3).
 pub fn robot_cost(req: &FleetRequest, ctx: &RobotCtx, segs: &[Seg]) -> RobotCost {
+    cost_of(req, ctx, segs, true)
+}
+
+/// [`robot_cost`] without the life projection (`estimate.projected_life_days` is NaN):
+/// the searches' score of a move. The projection (a bisection of 200 steps) enters no
+/// term of the objective, and was most of a lean plan's cost.
+pub fn robot_score(req: &FleetRequest, ctx: &RobotCtx, segs: &[Seg]) -> RobotCost {
+    cost_of(req, ctx, segs, false)
+}
+
+fn cost_of(req: &FleetRequest, ctx: &RobotCtx, segs: &[Seg], life: bool) -> RobotCost {
     let phys = &ctx.phys;
     let mut path = Vec::with_capacity(segs.len() + 1);
     path.push(ctx.initial_soc());
@@ -101,7 +112,11 @@ pub fn robot_cost(req: &FleetRequest, ctx: &RobotCtx, segs: &[Seg]) -> RobotCost
             total_fade_ah,
             total_fade_pct: 100.0 * total_fade_ah / phys.c_nom,
             total_delay_s: delay + overrun,
-            projected_life_days: phys.projected_life_days(h_k, integral, charge_ah),
+            projected_life_days: if life {
+                phys.projected_life_days(h_k, integral, charge_ah)
+            } else {
+                f64::NAN
+            },
         },
     }
 }
@@ -148,10 +163,25 @@ pub struct Costed {
 impl Costed {
     /// Costs laid-out lines.
     pub fn new(req: &FleetRequest, ctxs: &[RobotCtx], lines: Vec<Vec<Seg>>) -> Self {
+        Self::costed_by(req, ctxs, lines, robot_cost)
+    }
+
+    /// Scores laid-out lines by [`robot_score`]: the objective of [`Self::new`], no life
+    /// projection. The searches' trials; [`Self::new`] costs the plan they keep.
+    pub fn scored(req: &FleetRequest, ctxs: &[RobotCtx], lines: Vec<Vec<Seg>>) -> Self {
+        Self::costed_by(req, ctxs, lines, robot_score)
+    }
+
+    fn costed_by(
+        req: &FleetRequest,
+        ctxs: &[RobotCtx],
+        lines: Vec<Vec<Seg>>,
+        cost: fn(&FleetRequest, &RobotCtx, &[Seg]) -> RobotCost,
+    ) -> Self {
         let costs: Vec<RobotCost> = lines
             .iter()
             .zip(ctxs)
-            .map(|(l, c)| robot_cost(req, c, l))
+            .map(|(l, c)| cost(req, c, l))
             .collect();
         let objective = fleet_objective(ctxs, req.objective.balance_weight, &costs);
         Self {

@@ -6,11 +6,13 @@
 
 use std::time::Instant;
 
-use super::cost::Costed;
+use super::cost::{fleet_objective, robot_score, Costed, RobotCost};
 use super::lean::{lean_items, Charging};
+use super::orders::{inserted, places, release_place, without};
 use super::request::FleetRequest;
 use super::result::SegmentKind;
-use super::robots::RobotCtx;
+use super::robots::{solve_robot_polished, RobotCtx};
+use super::search::{cost_items, fastest_charger, silent};
 use super::timeline::{lay_out, Booking, Item, Seg};
 use crate::model::budget::Budget;
 
@@ -24,12 +26,39 @@ pub struct Candidate {
 }
 
 impl Candidate {
-    /// Lays `items` out on the real chargers (latest fit) and costs them.
+    /// Lays `items` out on the real chargers (latest fit) and scores them.
     pub fn of(req: &FleetRequest, ctxs: &[RobotCtx], items: Vec<Vec<Item>>) -> Self {
         let lines = lay_out(req, ctxs, &items, Booking::FitLatest).0;
         Self {
             items,
-            costed: Costed::new(req, ctxs, lines),
+            costed: Costed::scored(req, ctxs, lines),
+        }
+    }
+
+    /// [`Self::of`], a move away from `self`: each robot whose laid-out line is the same
+    /// as in `self` keeps its score (the bookings of the others may move it, so every
+    /// line is laid out again, but most stay as they were).
+    fn moved(&self, req: &FleetRequest, ctxs: &[RobotCtx], items: Vec<Vec<Item>>) -> Self {
+        let lines = lay_out(req, ctxs, &items, Booking::FitLatest).0;
+        let costs: Vec<RobotCost> = lines
+            .iter()
+            .enumerate()
+            .map(|(k, line)| {
+                if *line == self.costed.lines[k] {
+                    self.costed.costs[k].clone()
+                } else {
+                    robot_score(req, &ctxs[k], line)
+                }
+            })
+            .collect();
+        let objective = fleet_objective(ctxs, req.objective.balance_weight, &costs);
+        Self {
+            items,
+            costed: Costed {
+                lines,
+                costs,
+                objective,
+            },
         }
     }
 
@@ -106,16 +135,15 @@ pub fn relocate(
             let without: Vec<usize> = groups[a].iter().copied().filter(|&x| x != g).collect();
             let plans_a = plans(a, &without);
             'robots: for b in (0..ctxs.len()).filter(|&b| b != a && ctxs[b].allowed[g]) {
-                let mut with = groups[b].clone();
-                with.push(g);
-                RobotCtx::order(req, &mut with);
+                // At its place by release in b's serving order, which is kept.
+                let with = inserted(&groups[b], g, release_place(req, &groups[b], g));
                 let plans_b = plans(b, &with);
                 for pa in &plans_a {
                     for pb in &plans_b {
                         let mut items = best.items.clone();
                         items[a] = pa.clone();
                         items[b] = pb.clone();
-                        let trial = Candidate::of(req, ctxs, items);
+                        let trial = best.moved(req, ctxs, items);
                         if trial.total() < best.total() - 1e-12 * best.total().abs() {
                             best = trial;
                             groups[a] = without.clone();
@@ -145,7 +173,7 @@ pub fn swap_in(
         for alt in alts {
             let mut items = best.items.clone();
             items[k] = alt.clone();
-            let trial = Candidate::of(req, ctxs, items);
+            let trial = best.moved(req, ctxs, items);
             if trial.total() < best.total() {
                 best = trial;
             }
@@ -154,7 +182,117 @@ pub fn swap_in(
     best
 }
 
+/// The groups each robot serves, in its serving order, of each robot's items.
+pub fn assignment_of(items: &[Vec<Item>]) -> Vec<Vec<usize>> {
+    groups_of(items)
+}
+
 /// The groups each robot of a candidate serves.
 pub fn assignment(c: &Candidate) -> Vec<Vec<usize>> {
     groups_of(&c.items)
+}
+
+/// A move of the engine-scored search: robots and their new serving orders.
+type Move = Vec<(usize, Vec<usize>)>;
+
+/// Every relocation (at the place by release), swap (each at its place by release) and
+/// reorder (a group to another of its places) of `groups`, with its change of the moved
+/// robots' lean costs with a charger each: the ranking of [`engine_moves`].
+fn ranked_moves(
+    req: &FleetRequest,
+    ctxs: &[RobotCtx],
+    groups: &[Vec<usize>],
+    fastest: usize,
+) -> Vec<(f64, Move)> {
+    let score = |k: usize, list: &[usize]| {
+        let items = lean_items(req, &ctxs[k], list, Charging::NextGroup);
+        cost_items(req, &ctxs[k], items, fastest)
+            .cost
+            .objective
+            .total_ah
+    };
+    let base: Vec<f64> = (0..ctxs.len()).map(|k| score(k, &groups[k])).collect();
+    let mut moves: Vec<(f64, Move)> = Vec::new();
+    let mut push = |m: Move| {
+        let d: f64 = m.iter().map(|(k, l)| score(*k, l) - base[*k]).sum();
+        moves.push((d, m));
+    };
+    for (a, list) in groups.iter().enumerate() {
+        for (i, &g) in list.iter().enumerate() {
+            let rest = without(list, g);
+            for at in places(req, &rest, g).into_iter().filter(|&at| at != i) {
+                push(vec![(a, inserted(&rest, g, at))]);
+            }
+            for b in (0..ctxs.len()).filter(|&b| b != a && ctxs[b].allowed[g]) {
+                let lb = inserted(&groups[b], g, release_place(req, &groups[b], g));
+                push(vec![(a, rest.clone()), (b, lb)]);
+                let p = release_place(req, &groups[b], g);
+                if let Some(&h) = groups[b].get(p).filter(|&&h| ctxs[a].allowed[h]) {
+                    let rb = without(&groups[b], h);
+                    let la = inserted(&rest, h, release_place(req, &rest, h));
+                    let lb = inserted(&rb, g, release_place(req, &rb, g));
+                    push(vec![(a, la), (b, lb)]);
+                }
+            }
+        }
+    }
+    moves.sort_by(|x, y| x.0.total_cmp(&y.0));
+    moves
+}
+
+/// Moves scored at the fidelity of the final plan (docs/fleet.md, "Method", step 3):
+/// the `tries` moves ([`ranked_moves`]) that raise the moved robots' lean costs least,
+/// each with the moved robots re-planned by the one-robot engine in their new serving
+/// orders and the fleet laid out on the real chargers; a move is kept when it lowers
+/// the objective, and no later move touches its robots. Returns the candidate, the
+/// engine solves run, and whether `stop` cut it.
+pub fn engine_moves(
+    req: &FleetRequest,
+    ctxs: &[RobotCtx],
+    start: Candidate,
+    tries: usize,
+    stop: Instant,
+) -> (Candidate, u64, bool) {
+    let fastest = fastest_charger(req);
+    let groups = groups_of(&start.items);
+    let mut best = start;
+    let mut touched = vec![false; ctxs.len()];
+    let mut solves = 0;
+    for (_, m) in ranked_moves(req, ctxs, &groups, fastest)
+        .into_iter()
+        .take(tries)
+    {
+        if Instant::now() >= stop {
+            return (best, solves, true);
+        }
+        if m.iter().any(|(k, _)| touched[*k]) {
+            continue;
+        }
+        let mut kept = false;
+        // Scored unpolished; a move that gains is solved again polished, and kept in
+        // whichever form is the cheaper.
+        for polish in [false, true] {
+            if polish && !kept {
+                break;
+            }
+            let mut items = best.items.clone();
+            for (k, list) in &m {
+                solves += u64::from(!list.is_empty());
+                let sub = Budget::until(Instant::now(), Some(stop), list.len(), &silent);
+                items[*k] = solve_robot_polished(req, &ctxs[*k], list, &sub, polish)
+                    .unwrap_or_else(|| lean_items(req, &ctxs[*k], list, Charging::NextGroup));
+            }
+            let trial = best.moved(req, ctxs, items);
+            if trial.total() < best.total() - 1e-12 * best.total().abs() {
+                best = trial;
+                kept = true;
+            }
+        }
+        if kept {
+            for (k, _) in &m {
+                touched[*k] = true;
+            }
+        }
+    }
+    (best, solves, false)
 }

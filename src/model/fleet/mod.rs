@@ -10,11 +10,13 @@
 //! - `cost.rs`: the exact cost of §3;
 //! - `rules.rs`: the dispatcher and threshold comparisons of §4;
 //! - `lean.rs`, `search.rs`: the assignment search with a charger per robot;
+//! - `orders.rs`: the places a group may take in a robot's serving order;
 //! - `improve.rs`: the search on the real chargers.
 
 pub mod cost;
 pub mod improve;
 pub mod lean;
+pub mod orders;
 pub mod request;
 pub mod result;
 pub mod robots;
@@ -120,6 +122,9 @@ pub fn solve_fleet_within(req: &FleetRequest, budget: &Budget) -> FleetResult {
     }
 }
 
+/// Moves scored by the one-robot engine in step 3, per robot of the fleet.
+pub const ENGINE_MOVES_PER_ROBOT: usize = 3;
+
 /// Step 3 of the method (docs/fleet.md): the best of the charger-free plan laid out
 /// latest-fit and the comparisons, relocations on the real chargers, then each robot's
 /// engine plan of its final groups tried in its place. Returns the plan and whether
@@ -141,10 +146,15 @@ fn improve_on_chargers(
     }
     let (relocated, cut) = improve::relocate(req, ctxs, start, budget, budget.share_from_now(0.7));
     let groups = improve::assignment(&relocated);
+    let searched = improve::assignment_of(&assigned.items);
     let alternatives: Vec<Vec<Vec<timeline::Item>>> = groups
         .iter()
         .enumerate()
         .map(|(k, list)| {
+            // Step 1 solved this robot's groups in this order already.
+            if *list == searched[k] {
+                return vec![assigned.items[k].clone()];
+            }
             let left = budget
                 .work_deadline()
                 .saturating_duration_since(std::time::Instant::now());
@@ -164,5 +174,10 @@ fn improve_on_chargers(
         })
         .collect();
     let best = improve::swap_in(req, ctxs, relocated, &alternatives);
-    (best.costed, cut)
+    let tries = ENGINE_MOVES_PER_ROBOT * ctxs.len();
+    let (best, _, cut_moves) =
+        improve::engine_moves(req, ctxs, best, tries, budget.work_deadline());
+    let cut = cut || cut_moves;
+    // The trials were scored without the life projection: the plan kept is costed.
+    (Costed::new(req, ctxs, best.costed.lines), cut)
 }

@@ -199,6 +199,19 @@ pub fn solve_robot(
     groups: &[usize],
     budget: &Budget,
 ) -> Option<Vec<Item>> {
+    solve_robot_polished(req, ctx, groups, budget, true)
+}
+
+/// [`solve_robot`], with the engine's polishing of its plan on the true objective on
+/// or off (off: the MILP's plan as it is, several times faster; the moves scored by the
+/// engine use it, and re-solve polished what they keep).
+pub fn solve_robot_polished(
+    req: &FleetRequest,
+    ctx: &RobotCtx,
+    groups: &[usize],
+    budget: &Budget,
+    polish: bool,
+) -> Option<Vec<Item>> {
     if groups.is_empty() {
         return Some(idle_robot_items(req, ctx));
     }
@@ -206,6 +219,7 @@ pub fn solve_robot(
     let (sub, origin) = sub_request(req, ctx, groups, lead_in);
     let opts = MilpOptions {
         life_by_model: false,
+        polish,
         ..MilpOptions::default()
     };
     let plan = crate::model::solve_within(&sub, &opts, budget).ok()?;

@@ -6,8 +6,9 @@
 use std::collections::HashMap;
 use std::time::Instant;
 
-use super::cost::{fleet_objective, robot_cost, RobotCost};
+use super::cost::{fleet_objective, robot_score, RobotCost};
 use super::lean::{lean_items, Charging};
+use super::orders::{inserted, places, release_place, without};
 use super::request::FleetRequest;
 use super::robots::{solve_robot, RobotCtx};
 use super::timeline::{lay_out, Booking, Item};
@@ -37,19 +38,24 @@ pub struct Assigned {
 
 /// A robot's groups and items, costed with a charger of its own.
 #[derive(Debug, Clone)]
-struct Costed1 {
-    items: Vec<Item>,
-    cost: RobotCost,
+pub(crate) struct Costed1 {
+    pub(crate) items: Vec<Item>,
+    pub(crate) cost: RobotCost,
 }
 
-fn cost_items(req: &FleetRequest, ctx: &RobotCtx, items: Vec<Item>, fastest: usize) -> Costed1 {
+pub(crate) fn cost_items(
+    req: &FleetRequest,
+    ctx: &RobotCtx,
+    items: Vec<Item>,
+    fastest: usize,
+) -> Costed1 {
     let (lines, _) = lay_out(
         req,
         std::slice::from_ref(ctx),
         std::slice::from_ref(&items),
         Booking::Private { fastest },
     );
-    let cost = robot_cost(req, ctx, &lines[0]);
+    let cost = robot_score(req, ctx, &lines[0]);
     Costed1 { items, cost }
 }
 
@@ -99,6 +105,59 @@ impl Solver<'_> {
         match solved {
             Some(s) if s.cost.objective.total_ah <= lean.cost.objective.total_ah => s,
             _ => lean,
+        }
+    }
+}
+
+/// Most groups of one robot whose serving orders the exhaustive search enumerates
+/// (6! = 720 lean plans).
+pub const EXHAUSTIVE_ORDER_GROUPS: usize = 6;
+
+impl Solver<'_> {
+    /// The robot's groups in the serving order with the cheapest lean plan, over every
+    /// order of at most [`EXHAUSTIVE_ORDER_GROUPS`] groups (else `groups` as given).
+    fn best_lean_order(&self, k: usize, groups: &[usize]) -> Vec<usize> {
+        let mut best = (
+            self.lean(k, groups).cost.objective.total_ah,
+            groups.to_vec(),
+        );
+        if groups.len() > EXHAUSTIVE_ORDER_GROUPS {
+            return best.1;
+        }
+        let mut perm = groups.to_vec();
+        let mut c = vec![0usize; perm.len()];
+        let mut i = 1;
+        // Heap's algorithm: every order, one swap from the last.
+        while i < perm.len() {
+            if c[i] < i {
+                perm.swap(if i % 2 == 0 { 0 } else { c[i] }, i);
+                let t = self.lean(k, &perm).cost.objective.total_ah;
+                if t < best.0 {
+                    best = (t, perm.clone());
+                }
+                c[i] += 1;
+                i = 1;
+            } else {
+                c[i] = 0;
+                i += 1;
+            }
+        }
+        best.1
+    }
+
+    /// [`Self::exact`] of the groups in release order and in their best lean order
+    /// ([`Self::best_lean_order`]) where that differs: the cheaper.
+    fn exact_over_orders(&mut self, k: usize, groups: &[usize], until: Instant) -> Costed1 {
+        let by_release = self.exact(k, groups, until);
+        let order = self.best_lean_order(k, groups);
+        if order == groups || self.budget.passed(until) {
+            return by_release;
+        }
+        let reordered = self.exact(k, &order, until);
+        if reordered.cost.objective.total_ah < by_release.cost.objective.total_ah {
+            reordered
+        } else {
+            by_release
         }
     }
 }
@@ -154,7 +213,7 @@ fn exhaustive(solver: &mut Solver, choices: &[Vec<usize>]) -> Assigned {
                     cut_short = true;
                     solver.lean(k, &groups)
                 } else {
-                    solver.exact(k, &groups, until)
+                    solver.exact_over_orders(k, &groups, until)
                 }
             });
             costs.push(solved.cost.clone());
@@ -190,41 +249,27 @@ fn exhaustive(solver: &mut Solver, choices: &[Vec<usize>]) -> Assigned {
     }
 }
 
-/// Greedy insertion in release order, relocation of single groups while one lowers
-/// the fleet objective on lean plans, then each robot solved by the engine.
+/// Greedy insertion in release order, each group at the robot and place in its serving
+/// order that raise the fleet objective least; then passes of moves on lean plans,
+/// first improvement ([`Moves`]) for at most half the time; then each robot solved by
+/// the engine in its serving order.
 fn local_search(solver: &mut Solver) -> Assigned {
     let (req, ctxs, budget) = (solver.req, solver.ctxs, solver.budget);
     let k_count = ctxs.len();
-    let mut groups: Vec<Vec<usize>> = vec![Vec::new(); k_count];
-    let mut costs: Vec<RobotCost> = (0..k_count).map(|k| solver.lean(k, &[]).cost).collect();
+    let costs: Vec<RobotCost> = (0..k_count).map(|k| solver.lean(k, &[]).cost).collect();
     let mut order: Vec<usize> = (0..req.task_groups.len()).collect();
     RobotCtx::order(req, &mut order);
-    let with = |list: &[usize], g: usize| {
-        let mut l = list.to_vec();
-        l.push(g);
-        RobotCtx::order(req, &mut l);
-        l
+    let mut m = Moves {
+        solver,
+        groups: vec![Vec::new(); k_count],
+        current: total(req, ctxs, &costs),
+        costs,
     };
     for &g in &order {
-        let mut best: Option<(f64, usize, RobotCost)> = None;
-        for k in (0..k_count).filter(|&k| ctxs[k].allowed[g]) {
-            let c = solver.lean(k, &with(&groups[k], g)).cost;
-            let mut trial = costs.clone();
-            trial[k] = c.clone();
-            let t = total(req, ctxs, &trial);
-            if best.as_ref().is_none_or(|b| t < b.0) {
-                best = Some((t, k, c));
-            }
-        }
-        if let Some((_, k, c)) = best {
-            groups[k] = with(&groups[k], g);
-            costs[k] = c;
-        }
+        m.insert(g);
     }
-    // Relocations, first improvement, until none improves or half the time is gone.
     let stop = budget.share_from_now(0.5);
     let mut cut_short = false;
-    let mut current = total(req, ctxs, &costs);
     'passes: loop {
         let mut improved = false;
         for &g in &order {
@@ -232,32 +277,13 @@ fn local_search(solver: &mut Solver) -> Assigned {
                 cut_short = true;
                 break 'passes;
             }
-            let Some(a) = (0..k_count).find(|&k| groups[k].contains(&g)) else {
-                continue;
-            };
-            let without: Vec<usize> = groups[a].iter().copied().filter(|&x| x != g).collect();
-            let ca = solver.lean(a, &without).cost;
-            for b in (0..k_count).filter(|&b| b != a && ctxs[b].allowed[g]) {
-                let wb = with(&groups[b], g);
-                let cb = solver.lean(b, &wb).cost;
-                let mut trial = costs.clone();
-                trial[a] = ca.clone();
-                trial[b] = cb;
-                let t = total(req, ctxs, &trial);
-                if t < current - 1e-12 * current.abs() {
-                    groups[a] = without;
-                    groups[b] = wb;
-                    costs = trial;
-                    current = t;
-                    improved = true;
-                    break;
-                }
-            }
+            improved |= m.relocate(g) || m.reorder(g) || m.swap(g);
         }
         if !improved {
             break;
         }
     }
+    let groups = m.groups;
     // Each robot by the engine, sharing what is left of the time evenly.
     let mut items = Vec::with_capacity(k_count);
     for (k, list) in groups.iter().enumerate() {
@@ -277,5 +303,129 @@ fn local_search(solver: &mut Solver) -> Assigned {
         method: "local_search",
         robot_solves: solver.solves,
         cut_short,
+    }
+}
+
+/// The lean search's state: each robot's groups in serving order and their lean costs.
+struct Moves<'s, 'a> {
+    solver: &'s mut Solver<'a>,
+    groups: Vec<Vec<usize>>,
+    costs: Vec<RobotCost>,
+    current: f64,
+}
+
+impl Moves<'_, '_> {
+    /// The fleet objective with robots' lists replaced (lean costs), and their costs.
+    fn trial(&self, change: &[(usize, &[usize])]) -> (f64, Vec<RobotCost>) {
+        let mut costs = self.costs.clone();
+        for &(k, list) in change {
+            costs[k] = self.solver.lean(k, list).cost;
+        }
+        (total(self.solver.req, self.solver.ctxs, &costs), costs)
+    }
+
+    /// Keeps the change when it lowers the objective by more than rounding.
+    fn take(&mut self, change: Vec<(usize, Vec<usize>)>) -> bool {
+        let view: Vec<(usize, &[usize])> = change.iter().map(|(k, l)| (*k, &l[..])).collect();
+        let (t, costs) = self.trial(&view);
+        if t < self.current - 1e-12 * self.current.abs() {
+            for (k, l) in change {
+                self.groups[k] = l;
+            }
+            self.costs = costs;
+            self.current = t;
+            true
+        } else {
+            false
+        }
+    }
+
+    fn robot_of(&self, g: usize) -> Option<usize> {
+        self.groups.iter().position(|l| l.contains(&g))
+    }
+
+    /// Inserts `g` at the allowed robot and place that raise the objective least.
+    fn insert(&mut self, g: usize) {
+        let (req, ctxs) = (self.solver.req, self.solver.ctxs);
+        let mut best: Option<(f64, usize, Vec<usize>, Vec<RobotCost>)> = None;
+        for k in (0..ctxs.len()).filter(|&k| ctxs[k].allowed[g]) {
+            for at in places(req, &self.groups[k], g) {
+                let l = inserted(&self.groups[k], g, at);
+                let (t, costs) = self.trial(&[(k, &l)]);
+                if best.as_ref().is_none_or(|b| t < b.0) {
+                    best = Some((t, k, l, costs));
+                }
+            }
+        }
+        if let Some((t, k, l, costs)) = best {
+            self.groups[k] = l;
+            self.costs = costs;
+            self.current = t;
+        }
+    }
+
+    /// Moves `g` to another robot, at one of its places there; first improvement.
+    fn relocate(&mut self, g: usize) -> bool {
+        let (req, ctxs) = (self.solver.req, self.solver.ctxs);
+        let Some(a) = self.robot_of(g) else {
+            return false;
+        };
+        let rest = without(&self.groups[a], g);
+        for b in (0..ctxs.len()).filter(|&b| b != a && ctxs[b].allowed[g]) {
+            for at in places(req, &self.groups[b], g) {
+                let wb = inserted(&self.groups[b], g, at);
+                if self.take(vec![(a, rest.clone()), (b, wb)]) {
+                    return true;
+                }
+            }
+        }
+        false
+    }
+
+    /// Moves `g` to another place in its own robot's serving order; first improvement.
+    fn reorder(&mut self, g: usize) -> bool {
+        let req = self.solver.req;
+        let Some(a) = self.robot_of(g) else {
+            return false;
+        };
+        let here = self.groups[a].iter().position(|&x| x == g);
+        let rest = without(&self.groups[a], g);
+        for at in places(req, &rest, g) {
+            if Some(at) != here && self.take(vec![(a, inserted(&rest, g, at))]) {
+                return true;
+            }
+        }
+        false
+    }
+
+    /// Exchanges `g` with a group of another robot served near `g`'s release (the one
+    /// at or just before its place by release there), each inserted at its place by
+    /// release; first improvement.
+    fn swap(&mut self, g: usize) -> bool {
+        let (req, ctxs) = (self.solver.req, self.solver.ctxs);
+        let Some(a) = self.robot_of(g) else {
+            return false;
+        };
+        let rest_a = without(&self.groups[a], g);
+        for b in (0..ctxs.len()).filter(|&b| b != a && ctxs[b].allowed[g]) {
+            let p = release_place(req, &self.groups[b], g);
+            let near: Vec<usize> = [p.checked_sub(1), Some(p)]
+                .into_iter()
+                .flatten()
+                .filter_map(|i| self.groups[b].get(i).copied())
+                .collect();
+            for h in near {
+                if !ctxs[a].allowed[h] {
+                    continue;
+                }
+                let rest_b = without(&self.groups[b], h);
+                let la = inserted(&rest_a, h, release_place(req, &rest_a, h));
+                let lb = inserted(&rest_b, g, release_place(req, &rest_b, g));
+                if self.take(vec![(a, la), (b, lb)]) {
+                    return true;
+                }
+            }
+        }
+        false
     }
 }
