@@ -19,8 +19,13 @@ mod deadline;
 mod edges;
 mod fidelity;
 mod fleet;
+/// Fleet tests that can fail: a brute force over assignments and serving orders, a
+/// charger-unaware schedule by hand, the balance weight, independent re-costing.
+mod fleet_brute;
 /// The independent feasibility checker of fleet plans (docs/fleet.md §2).
 mod fleet_check;
+/// The independent checker's cost of a fleet plan (docs/fleet.md §3).
+mod fleet_cost;
 mod fleet_rules;
 mod outcomes;
 /// An independent rainflow count (four-point rule) that the fidelity and brute-force tests

@@ -195,14 +195,16 @@ pub fn assignment(c: &Candidate) -> Vec<Vec<usize>> {
 /// A move of the engine-scored search: robots and their new serving orders.
 type Move = Vec<(usize, Vec<usize>)>;
 
-/// Every relocation (at the place by release), swap (each at its place by release) and
-/// reorder (a group to another of its places) of `groups`, with its change of the moved
-/// robots' lean costs with a charger each: the ranking of [`engine_moves`].
+/// The `keep` of every relocation (at the place by release), swap (each at its place by
+/// release) and reorder (a group to another of its places) of `groups` that change the
+/// moved robots' lean costs with a charger each the least, least first: the ranking of
+/// [`engine_moves`].
 fn ranked_moves(
     req: &FleetRequest,
     ctxs: &[RobotCtx],
     groups: &[Vec<usize>],
     fastest: usize,
+    keep: usize,
 ) -> Vec<(f64, Move)> {
     let score = |k: usize, list: &[usize]| {
         let items = lean_items(req, &ctxs[k], list, Charging::NextGroup);
@@ -213,9 +215,14 @@ fn ranked_moves(
     };
     let base: Vec<f64> = (0..ctxs.len()).map(|k| score(k, &groups[k])).collect();
     let mut moves: Vec<(f64, Move)> = Vec::new();
+    // Only the best `keep` are held: sorted and cut whenever twice as many are.
     let mut push = |m: Move| {
         let d: f64 = m.iter().map(|(k, l)| score(*k, l) - base[*k]).sum();
         moves.push((d, m));
+        if moves.len() >= 2 * keep.max(1) {
+            moves.sort_by(|x, y| x.0.total_cmp(&y.0));
+            moves.truncate(keep);
+        }
     };
     for (a, list) in groups.iter().enumerate() {
         for (i, &g) in list.iter().enumerate() {
@@ -237,6 +244,7 @@ fn ranked_moves(
         }
     }
     moves.sort_by(|x, y| x.0.total_cmp(&y.0));
+    moves.truncate(keep);
     moves
 }
 
@@ -258,10 +266,7 @@ pub fn engine_moves(
     let mut best = start;
     let mut touched = vec![false; ctxs.len()];
     let mut solves = 0;
-    for (_, m) in ranked_moves(req, ctxs, &groups, fastest)
-        .into_iter()
-        .take(tries)
-    {
+    for (_, m) in ranked_moves(req, ctxs, &groups, fastest, tries) {
         if Instant::now() >= stop {
             return (best, solves, true);
         }
