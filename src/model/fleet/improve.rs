@@ -195,7 +195,7 @@ pub fn assignment(c: &Candidate) -> Vec<Vec<usize>> {
 /// A move of the engine-scored search: robots and their new serving orders.
 type Move = Vec<(usize, Vec<usize>)>;
 
-/// The `keep` of every relocation (at the place by release), swap (each at its place by
+/// The `keep` (of those ranked by `stop`) of every relocation (at the place by release), swap (each at its place by
 /// release) and reorder (a group to another of its places) of `groups` that change the
 /// moved robots' lean costs with a charger each the least, least first: the ranking of
 /// [`engine_moves`].
@@ -205,6 +205,7 @@ fn ranked_moves(
     groups: &[Vec<usize>],
     fastest: usize,
     keep: usize,
+    stop: Instant,
 ) -> Vec<(f64, Move)> {
     let score = |k: usize, list: &[usize]| {
         let items = lean_items(req, &ctxs[k], list, Charging::NextGroup);
@@ -226,6 +227,10 @@ fn ranked_moves(
     };
     for (a, list) in groups.iter().enumerate() {
         for (i, &g) in list.iter().enumerate() {
+            // Ranking every move of a large fleet takes seconds: it too stops at `stop`.
+            if Instant::now() >= stop {
+                break;
+            }
             let rest = without(list, g);
             for at in places(req, &rest, g).into_iter().filter(|&at| at != i) {
                 push(vec![(a, inserted(&rest, g, at))]);
@@ -266,7 +271,7 @@ pub fn engine_moves(
     let mut best = start;
     let mut touched = vec![false; ctxs.len()];
     let mut solves = 0;
-    for (_, m) in ranked_moves(req, ctxs, &groups, fastest, tries) {
+    for (_, m) in ranked_moves(req, ctxs, &groups, fastest, tries, stop) {
         if Instant::now() >= stop {
             return (best, solves, true);
         }

@@ -251,7 +251,7 @@ fn exhaustive(solver: &mut Solver, choices: &[Vec<usize>]) -> Assigned {
 
 /// Greedy insertion in release order, each group at the robot and place in its serving
 /// order that raise the fleet objective least; then passes of moves on lean plans,
-/// first improvement ([`Moves`]) for at most half the time; then each robot solved by
+/// first improvement ([`Moves`]), the two within half the time; then each robot solved by
 /// the engine in its serving order.
 fn local_search(solver: &mut Solver) -> Assigned {
     let (req, ctxs, budget) = (solver.req, solver.ctxs, solver.budget);
@@ -265,10 +265,12 @@ fn local_search(solver: &mut Solver) -> Assigned {
         current: total(req, ctxs, &costs),
         costs,
     };
-    for &g in &order {
-        m.insert(g);
-    }
+    // The insertion and the passes share half the time; once it is gone, a group is
+    // inserted at its place by release only.
     let stop = budget.share_from_now(0.5);
+    for &g in &order {
+        m.insert(g, budget.passed(stop));
+    }
     let mut cut_short = false;
     'passes: loop {
         let mut improved = false;
@@ -344,12 +346,17 @@ impl Moves<'_, '_> {
         self.groups.iter().position(|l| l.contains(&g))
     }
 
-    /// Inserts `g` at the allowed robot and place that raise the objective least.
-    fn insert(&mut self, g: usize) {
+    /// Inserts `g` at the allowed robot and place that raise the objective least (with
+    /// `narrow`, at its place by release only).
+    fn insert(&mut self, g: usize, narrow: bool) {
         let (req, ctxs) = (self.solver.req, self.solver.ctxs);
         let mut best: Option<(f64, usize, Vec<usize>, Vec<RobotCost>)> = None;
         for k in (0..ctxs.len()).filter(|&k| ctxs[k].allowed[g]) {
-            for at in places(req, &self.groups[k], g) {
+            let mut at_places = places(req, &self.groups[k], g);
+            if narrow {
+                at_places.truncate(1);
+            }
+            for at in at_places {
                 let l = inserted(&self.groups[k], g, at);
                 let (t, costs) = self.trial(&[(k, &l)]);
                 if best.as_ref().is_none_or(|b| t < b.0) {
