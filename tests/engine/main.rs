@@ -21,10 +21,15 @@ mod fidelity;
 mod fleet;
 /// The fleet's proven lower bound and the status it decides (docs/fleet.md §6).
 mod fleet_bound;
+/// Fleet tests that can fail: a brute force over assignments and serving orders, a
+/// charger-unaware schedule by hand, the balance weight, independent re-costing.
+mod fleet_brute;
 /// Fleets under fitted cells, each robot under its own model (docs/fleet.md §3).
 mod fleet_cells;
 /// The independent feasibility checker of fleet plans (docs/fleet.md §2).
 mod fleet_check;
+/// The independent checker's cost of a fleet plan (docs/fleet.md §3).
+mod fleet_cost;
 mod fleet_rules;
 mod outcomes;
 /// An independent rainflow count (four-point rule) that the fidelity and brute-force tests
