@@ -52,6 +52,17 @@ impl<F: Fn(&Progress)> Watch for F {
 /// What a running solve reports to.
 pub type Observer<'a> = &'a dyn Watch;
 
+/// A budget watches the solves it gives parts of its time to (a fleet robot's sub-plan):
+/// they report nothing, and are abandoned when it is, so that a cancelled fleet plan stops
+/// inside its robots' solves too.
+impl Watch for Budget<'_> {
+    fn report(&self, _: &Progress) {}
+
+    fn abandoned(&self) -> bool {
+        Budget::abandoned(self)
+    }
+}
+
 /// The deadline of one solve, and its observer.
 pub struct Budget<'a> {
     started: Instant,

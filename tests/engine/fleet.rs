@@ -221,8 +221,15 @@ fn a_one_robot_fleet_is_never_above_the_one_robot_just_in_time_plan() {
 /// The tiny fleet of §6's decomposition check: two robots, N groups, a charger per
 /// robot of one kind.
 fn tiny_fleet(seed: u64) -> Value {
+    two_robot_fleet(seed, 6, 12_000.0, 0.8)
+}
+
+/// Two robots (S_0 0.6–0.95, 0–15 Ah used), 2 to `most` groups of 3 km to `longest` m
+/// released in the first `released_by` of an 8-hour shift, a charger each; `whole_horizon`
+/// on even seeds, `idle_only` on odd ones.
+pub fn two_robot_fleet(seed: u64, most: usize, longest: f64, released_by: f64) -> Value {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let n = rng.random_range(2..=6);
+    let n = rng.random_range(2..=most);
     let horizon = 28_800.0;
     let robots: Vec<Value> = (0..2)
         .map(|i| {
@@ -233,13 +240,18 @@ fn tiny_fleet(seed: u64) -> Value {
         .collect();
     let groups: Vec<Value> = (0..n)
         .map(|g| {
-            json!({"id": format!("g{g}"), "distance_m": rng.random_range(3000.0..12000.0),
-                        "release_s": rng.random_range(0.0..0.8 * horizon)})
+            json!({"id": format!("g{g}"), "distance_m": rng.random_range(3000.0..longest),
+                        "release_s": rng.random_range(0.0..released_by * horizon)})
         })
         .collect();
+    let calendar = if seed.is_multiple_of(2) {
+        "whole_horizon"
+    } else {
+        "idle_only"
+    };
     json!({"horizon_s": horizon, "robots": robots,
            "chargers": [{"id": "c0"}, {"id": "c1"}], "task_groups": groups,
-           "objective": {"calendar_aging": if seed.is_multiple_of(2) { "whole_horizon" } else { "idle_only" }}})
+           "objective": {"calendar_aging": calendar}})
 }
 
 /// A robot's best fleet cost for a set of groups by the one-robot engine, built here
@@ -247,6 +259,17 @@ fn tiny_fleet(seed: u64) -> Value {
 /// then follows the one-robot just-in-time plan of its groups, whose windows run from
 /// release to release and the last to the horizon.
 fn per_robot_optimum(req: &Value, robot: usize, groups: &[usize]) -> f64 {
+    per_robot_optimum_under(req, robot, groups, json!({}))
+}
+
+/// [`per_robot_optimum`] with `objective`'s fields added to the one-robot plan's
+/// objective (the request's `calendar_aging` and just in time are always its own).
+pub fn per_robot_optimum_under(
+    req: &Value,
+    robot: usize,
+    groups: &[usize],
+    objective: Value,
+) -> f64 {
     let r = &req["robots"][robot];
     let h = req["horizon_s"].as_f64().unwrap();
     let s0 = r["vehicle"]["initial_soc"].as_f64().unwrap();
@@ -278,9 +301,13 @@ fn per_robot_optimum(req: &Value, robot: usize, groups: &[usize]) -> f64 {
             json!({"distance_m": d, "window_s": (next - r).max(1e-3)})
         })
         .collect();
+    let mut settings = json!({"calendar_aging": calendar, "charge_timing": "just_in_time"});
+    for (k, v) in objective.as_object().into_iter().flatten() {
+        settings[k] = v.clone();
+    }
     let plan: PlanRequest = serde_json::from_value(json!({
         "decisions": "per_group", "vehicle": r["vehicle"], "task_groups": windows,
-        "objective": {"calendar_aging": calendar, "charge_timing": "just_in_time"}}))
+        "objective": settings}))
     .unwrap();
     let one = solve(&plan.normalized().unwrap()).unwrap();
     one.objective.total_ah + lead_in_cost(gs[0].0)

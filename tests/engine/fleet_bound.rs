@@ -8,9 +8,6 @@ use amr_planner::model::fleet::bound::{delay, fade, lower_bound, ROUNDING_MARGIN
 use amr_planner::model::fleet::robots::RobotCtx;
 use amr_planner::model::fleet::FleetResult;
 use amr_planner::model::types::SolverStatus;
-use amr_planner::model::{solve, PlanRequest};
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 use serde_json::{json, Value};
 use std::time::{Duration, Instant};
 
@@ -63,31 +60,10 @@ fn the_bound_is_never_above_the_plan_or_a_comparison_on_seeded_fleets() {
 /// A tiny fleet: two robots, 2–5 groups, a charger each, under `aim: horizon` so that a
 /// robot's cost is the one-robot plan's objective plus its idle before the first release.
 fn tiny_fleet(seed: u64) -> Value {
-    let mut rng = ChaCha8Rng::seed_from_u64(1000 + seed);
-    let n = rng.random_range(2..=5);
-    let horizon = 28_800.0;
-    let robots: Vec<Value> = (0..2)
-        .map(|i| {
-            json!({"id": format!("r{i}"), "vehicle": {
-                "initial_soc": rng.random_range(0.6..0.95),
-                "capacity_fade_ah": rng.random_range(0.0..15.0)}})
-        })
-        .collect();
-    let groups: Vec<Value> = (0..n)
-        .map(|g| {
-            json!({"id": format!("g{g}"), "distance_m": rng.random_range(3000.0..14000.0),
-                   "release_s": rng.random_range(0.0..0.5 * horizon)})
-        })
-        .collect();
-    let calendar = if seed.is_multiple_of(2) {
-        "whole_horizon"
-    } else {
-        "idle_only"
-    };
-    json!({"horizon_s": horizon, "robots": robots,
-           "chargers": [{"id": "c0"}, {"id": "c1"}], "task_groups": groups,
-           "objective": {"calendar_aging": calendar, "aim": "horizon",
-                         "delay_weight_ah_per_h": 0.5}})
+    let mut v = crate::fleet::two_robot_fleet(1000 + seed, 5, 14_000.0, 0.5);
+    v["objective"]["aim"] = json!("horizon");
+    v["objective"]["delay_weight_ah_per_h"] = json!(0.5);
+    v
 }
 
 /// Robot `k`'s cost of serving `groups` by the one-robot engine, built from the request
@@ -95,46 +71,10 @@ fn tiny_fleet(seed: u64) -> Value {
 /// windows run from release to release and the last to H. A feasible fleet plan with a
 /// charger per robot, costed exactly as the fleet's objective under `aim: horizon`.
 fn one_robot_cost(req: &Value, k: usize, groups: &[usize]) -> f64 {
-    let r = &req["robots"][k];
-    let h = req["horizon_s"].as_f64().unwrap();
-    let s0 = r["vehicle"]["initial_soc"].as_f64().unwrap();
-    let calendar = req["objective"]["calendar_aging"].as_str().unwrap();
     let lambda = req["objective"]["delay_weight_ah_per_h"].clone();
-    let probe: PlanRequest = serde_json::from_value(json!({"vehicle": r["vehicle"],
-        "task_groups": [{"distance_m": 1.0, "window_s": 1.0}]}))
-    .unwrap();
-    let phys = amr_planner::model::degradation::Physics::new(&probe.normalized().unwrap());
-    let idle = |t: f64| (phys.a_s + phys.b_s * s0) * t;
-    if groups.is_empty() {
-        return idle(h);
-    }
-    let mut gs: Vec<(f64, f64)> = groups
-        .iter()
-        .map(|&g| {
-            let t = &req["task_groups"][g];
-            (
-                t["release_s"].as_f64().unwrap(),
-                t["distance_m"].as_f64().unwrap(),
-            )
-        })
-        .collect();
-    gs.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let windows: Vec<Value> = gs
-        .iter()
-        .enumerate()
-        .map(|(i, &(r, d))| {
-            let next = gs.get(i + 1).map_or(h, |n| n.0);
-            json!({"distance_m": d, "window_s": (next - r).max(1e-3)})
-        })
-        .collect();
-    let plan: PlanRequest = serde_json::from_value(json!({
-        "decisions": "per_group", "vehicle": r["vehicle"], "task_groups": windows,
-        "objective": {"calendar_aging": calendar, "charge_timing": "just_in_time",
-                      "aim": "horizon", "baseline_guard": false,
-                      "delay_weight_ah_per_h": lambda}}))
-    .unwrap();
-    let one = solve(&plan.normalized().unwrap()).unwrap();
-    one.objective.total_ah + idle(gs[0].0)
+    let objective = json!({"aim": "horizon", "baseline_guard": false,
+                           "delay_weight_ah_per_h": lambda});
+    crate::fleet::per_robot_optimum_under(req, k, groups, objective)
 }
 
 #[test]

@@ -49,6 +49,13 @@ pub fn robot_score(req: &FleetRequest, ctx: &RobotCtx, segs: &[Seg]) -> RobotCos
     cost_of(req, ctx, segs, false)
 }
 
+/// [`robot_score`] under the paper's physics whatever the robot's model: a cheap
+/// stand-in where a search ranks many candidates of one robot (its serving orders) and
+/// costs the best exactly.
+pub fn paper_score(req: &FleetRequest, ctx: &RobotCtx, segs: &[Seg]) -> RobotCost {
+    paper_cost(req, ctx, segs, false)
+}
+
 fn cost_of(req: &FleetRequest, ctx: &RobotCtx, segs: &[Seg], life: bool) -> RobotCost {
     let paper = paper_cost(req, ctx, segs, life);
     match &ctx.judge {

@@ -12,7 +12,7 @@ use super::orders::{inserted, places, release_place, without};
 use super::request::FleetRequest;
 use super::result::SegmentKind;
 use super::robots::{solve_robot_polished, RobotCtx};
-use super::search::{cost_items, fastest_charger, silent};
+use super::search::{cost_items, fastest_charger};
 use super::timeline::{lay_out, Booking, Item, Seg};
 use crate::model::budget::Budget;
 
@@ -264,8 +264,9 @@ pub fn engine_moves(
     ctxs: &[RobotCtx],
     start: Candidate,
     tries: usize,
-    stop: Instant,
+    budget: &Budget,
 ) -> (Candidate, u64, bool) {
+    let stop = budget.work_deadline();
     let fastest = fastest_charger(req);
     let groups = groups_of(&start.items);
     let mut best = start;
@@ -288,7 +289,7 @@ pub fn engine_moves(
             let mut items = best.items.clone();
             for (k, list) in &m {
                 solves += u64::from(!list.is_empty());
-                let sub = Budget::until(Instant::now(), Some(stop), list.len(), &silent);
+                let sub = Budget::until(Instant::now(), Some(stop), list.len(), budget);
                 items[*k] = solve_robot_polished(req, &ctxs[*k], list, &sub, polish)
                     .unwrap_or_else(|| lean_items(req, &ctxs[*k], list, Charging::NextGroup));
             }

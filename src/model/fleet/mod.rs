@@ -171,12 +171,7 @@ fn improve_on_chargers(
                 .work_deadline()
                 .saturating_duration_since(std::time::Instant::now());
             let until = std::time::Instant::now() + left / (ctxs.len() - k) as u32;
-            let sub = Budget::until(
-                std::time::Instant::now(),
-                Some(until),
-                list.len(),
-                &search::silent,
-            );
+            let sub = Budget::until(std::time::Instant::now(), Some(until), list.len(), budget);
             let engine = if list.is_empty() || budget.passed(budget.work_deadline()) {
                 None
             } else {
@@ -187,8 +182,7 @@ fn improve_on_chargers(
         .collect();
     let best = improve::swap_in(req, ctxs, relocated, &alternatives);
     let tries = ENGINE_MOVES_PER_ROBOT * ctxs.len();
-    let (best, _, cut_moves) =
-        improve::engine_moves(req, ctxs, best, tries, budget.work_deadline());
+    let (best, _, cut_moves) = improve::engine_moves(req, ctxs, best, tries, budget);
     let cut = cut || cut_moves;
     // The trials were scored without the life projection: the plan kept is costed.
     (Costed::new(req, ctxs, best.costed.lines), cut)

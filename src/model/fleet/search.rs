@@ -6,22 +6,18 @@
 use std::collections::HashMap;
 use std::time::Instant;
 
-use super::cost::{fleet_objective, robot_score, RobotCost};
+use super::cost::{fleet_objective, paper_score, robot_score, RobotCost};
 use super::lean::{lean_items, Charging};
 use super::orders::{inserted, places, release_place, without};
 use super::request::FleetRequest;
 use super::robots::{solve_robot, RobotCtx};
 use super::timeline::{lay_out, Booking, Item};
 use crate::model::budget::Budget;
-use crate::model::types::Progress;
 
 /// Most assignments the exhaustive search enumerates.
 pub const EXHAUSTIVE_ASSIGNMENTS: f64 = 4096.0;
 /// Most one-robot solves the exhaustive search may need.
 pub const EXHAUSTIVE_SOLVES: f64 = 256.0;
-
-/// A robot's sub-solve reports to nobody: the fleet solve reports for it.
-pub(crate) fn silent(_: &Progress) {}
 
 /// The outcome of the charger-free search: each robot's groups and items.
 #[derive(Debug, Clone)]
@@ -99,7 +95,7 @@ impl Solver<'_> {
             return lean;
         }
         self.solves += 1;
-        let sub = Budget::until(Instant::now(), Some(until), groups.len(), &silent);
+        let sub = Budget::until(Instant::now(), Some(until), groups.len(), self.budget);
         let solved = solve_robot(self.req, &self.ctxs[k], groups, &sub)
             .map(|items| cost_items(self.req, &self.ctxs[k], items, self.fastest));
         match solved {
@@ -117,21 +113,20 @@ impl Solver<'_> {
     /// The robot's groups in the serving order with the cheapest lean plan, over every
     /// order of at most [`EXHAUSTIVE_ORDER_GROUPS`] groups (else `groups` as given).
     fn best_lean_order(&self, k: usize, groups: &[usize]) -> Vec<usize> {
-        let mut best = (
-            self.lean(k, groups).cost.objective.total_ah,
-            groups.to_vec(),
-        );
+        let mut best = (self.order_score(k, groups), groups.to_vec());
         if groups.len() > EXHAUSTIVE_ORDER_GROUPS {
             return best.1;
         }
         let mut perm = groups.to_vec();
         let mut c = vec![0usize; perm.len()];
         let mut i = 1;
-        // Heap's algorithm: every order, one swap from the last.
-        while i < perm.len() {
+        // Heap's algorithm: every order, one swap from the last; cut at the deadline
+        // (720 lean plans of 6 groups under a fitted cell take seconds).
+        let until = self.budget.work_deadline();
+        while i < perm.len() && !self.budget.passed(until) {
             if c[i] < i {
                 perm.swap(if i % 2 == 0 { 0 } else { c[i] }, i);
-                let t = self.lean(k, &perm).cost.objective.total_ah;
+                let t = self.order_score(k, &perm);
                 if t < best.0 {
                     best = (t, perm.clone());
                 }
@@ -143,6 +138,26 @@ impl Solver<'_> {
             }
         }
         best.1
+    }
+
+    /// The lean plan's objective by which [`Self::best_lean_order`] ranks orders: under a
+    /// fitted cell the paper's ([`paper_score`]; the order it ranks first is then costed
+    /// by the cell, and kept only where that is cheaper than release order).
+    fn order_score(&self, k: usize, groups: &[usize]) -> f64 {
+        let ctx = &self.ctxs[k];
+        if ctx.judge.is_none() {
+            return self.lean(k, groups).cost.objective.total_ah;
+        }
+        let items = lean_items(self.req, ctx, groups, Charging::NextGroup);
+        let (lines, _) = lay_out(
+            self.req,
+            std::slice::from_ref(ctx),
+            std::slice::from_ref(&items),
+            Booking::Private {
+                fastest: self.fastest,
+            },
+        );
+        paper_score(self.req, ctx, &lines[0]).objective.total_ah
     }
 
     /// [`Self::exact`] of the groups in release order and in their best lean order
