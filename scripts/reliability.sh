@@ -64,26 +64,45 @@ trap cleanup EXIT
 # background), so that positive cases with `notify` can be valid (st_hooks.py points
 # them at it).
 printf 'whsec_%s\n' "$(head -c 32 /dev/urandom | base64)" >"$TMP/webhook-secrets"
-"$BIN" serve --bind 127.0.0.1:0 --database-url "sqlite://$TMP/plans.db" --workers 2 \
-    --webhook-allow-hosts http://127.0.0.1:9 --webhook-secret-file "$TMP/webhook-secrets" \
-    --log-format text >"$TMP/server.log" 2>&1 &
-SERVER_PID=$!
-PORT=
-for _ in $(seq 100); do
-    PORT=$(grep -ao 'listening addr=127\.0\.0\.1:[0-9]*' "$TMP/server.log" | head -1 | cut -d: -f2 || true)
-    [[ -n $PORT ]] && break
-    kill -0 "$SERVER_PID" 2>/dev/null || break
-    sleep 0.1
-done
-if [[ -z $PORT ]]; then
-    log "the server did not start"; cat "$TMP/server.log"; exit 1
-fi
-BASE=http://127.0.0.1:$PORT
-for _ in $(seq 100); do
-    curl -sf "$BASE/readyz" >/dev/null && break
-    sleep 0.1
-done
-curl -sf "$BASE/readyz" >/dev/null || { log "$BASE/readyz never answered 200"; exit 1; }
+# Starts a server on the SQLite file $1, logging to $2: sets SERVER_PID, LOG and BASE.
+start_server() {
+    LOG=$2
+    "$BIN" serve --bind 127.0.0.1:0 --database-url "sqlite://$1" --workers 2 \
+        --webhook-allow-hosts http://127.0.0.1:9 --webhook-secret-file "$TMP/webhook-secrets" \
+        --log-format text >"$LOG" 2>&1 &
+    SERVER_PID=$!
+    PORT=
+    for _ in $(seq 100); do
+        PORT=$(grep -ao 'listening addr=127\.0\.0\.1:[0-9]*' "$LOG" | head -1 | cut -d: -f2 || true)
+        [[ -n $PORT ]] && break
+        kill -0 "$SERVER_PID" 2>/dev/null || break
+        sleep 0.1
+    done
+    if [[ -z $PORT ]]; then
+        log "the server did not start"; cat "$LOG"; exit 1
+    fi
+    BASE=http://127.0.0.1:$PORT
+    for _ in $(seq 100); do
+        curl -sf "$BASE/readyz" >/dev/null && break
+        sleep 0.1
+    done
+    curl -sf "$BASE/readyz" >/dev/null || { log "$BASE/readyz never answered 200"; exit 1; }
+}
+# The server must be alive and its log free of panics.
+check_server() {
+    if ! kill -0 "$SERVER_PID" 2>/dev/null; then
+        log "the server died during the run"; cat "$LOG"; status=1
+    elif grep -aq 'panicked' "$LOG"; then
+        log "the server log has a panic:"; grep -a -A3 'panicked' "$LOG" | head -20; status=1
+    fi
+}
+stop_server() {
+    kill -TERM "$SERVER_PID" 2>/dev/null || true
+    for _ in $(seq 50); do kill -0 "$SERVER_PID" 2>/dev/null || break; sleep 0.1; done
+    kill -KILL "$SERVER_PID" 2>/dev/null || true
+    wait "$SERVER_PID" 2>/dev/null || true
+}
+start_server "$TMP/plans.db" "$TMP/server.log"
 log "server pid $SERVER_PID on $BASE"
 
 status=0
@@ -109,7 +128,13 @@ else
     status=1
 fi
 
-# 2. Generated client, from the committed document (not the served one).
+# 2. Generated client, from the committed document (not the served one), on a server
+#    of its own: the fuzzed fleet plans (up to 600 s each under a fitted cell) may still
+#    hold the first server's workers, and the client checks the client, not that queue.
+check_server
+stop_server
+start_server "$TMP/client.db" "$TMP/server-client.log"
+log "server pid $SERVER_PID on $BASE for the generated client"
 log "openapi-python-client: generating from openapi/openapi.json"
 (cd "$TMP" && "$VENV/bin/openapi-python-client" generate --path "$ROOT/openapi/openapi.json" \
     --output-path "$TMP/client" >"$TMP/generate.log" 2>&1) || {
@@ -128,10 +153,6 @@ else
     status=1
 fi
 
-if ! kill -0 "$SERVER_PID" 2>/dev/null; then
-    log "the server died during the run"; cat "$TMP/server.log"; status=1
-elif grep -aq 'panicked' "$TMP/server.log"; then
-    log "the server log has a panic:"; grep -a -A3 'panicked' "$TMP/server.log" | head -20; status=1
-fi
+check_server
 log "done in $(($(date +%s) - start)) s, status $status"
 exit $status
