@@ -313,17 +313,24 @@ pub fn per_robot_optimum_under(
     one.objective.total_ah + lead_in_cost(gs[0].0)
 }
 
+/// The least of `cost(robot 0, its groups) + cost(robot 1, the rest)` over every split of
+/// a two-robot fleet's groups.
+pub fn best_split(req: &Value, cost: impl Fn(&Value, usize, &[usize]) -> f64) -> f64 {
+    let n = req["task_groups"].as_array().unwrap().len();
+    let mut best = f64::INFINITY;
+    for mask in 0..(1u32 << n) {
+        let a: Vec<usize> = (0..n).filter(|g| mask >> g & 1 == 0).collect();
+        let b: Vec<usize> = (0..n).filter(|g| mask >> g & 1 == 1).collect();
+        best = best.min(cost(req, 0, &a) + cost(req, 1, &b));
+    }
+    best
+}
+
 #[test]
 fn tiny_fleets_with_a_charger_each_are_within_2_percent_of_exhaustive_per_robot_optima() {
     for seed in 0..10 {
         let req = tiny_fleet(seed);
-        let n = req["task_groups"].as_array().unwrap().len();
-        let mut best = f64::INFINITY;
-        for mask in 0..(1u32 << n) {
-            let a: Vec<usize> = (0..n).filter(|g| mask >> g & 1 == 0).collect();
-            let b: Vec<usize> = (0..n).filter(|g| mask >> g & 1 == 1).collect();
-            best = best.min(per_robot_optimum(&req, 0, &a) + per_robot_optimum(&req, 1, &b));
-        }
+        let best = best_split(&req, per_robot_optimum);
         let (result, _) = solve_checked(&req);
         let got = result.plan.objective.total_ah;
         assert!(

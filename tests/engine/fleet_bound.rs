@@ -81,13 +81,7 @@ fn one_robot_cost(req: &Value, k: usize, groups: &[usize]) -> f64 {
 fn on_tiny_fleets_the_bound_is_below_a_brute_force_over_assignments() {
     for seed in 0..6 {
         let req = tiny_fleet(seed);
-        let n = req["task_groups"].as_array().unwrap().len();
-        let mut best = f64::INFINITY;
-        for mask in 0..(1u32 << n) {
-            let a: Vec<usize> = (0..n).filter(|g| mask >> g & 1 == 0).collect();
-            let b: Vec<usize> = (0..n).filter(|g| mask >> g & 1 == 1).collect();
-            best = best.min(one_robot_cost(&req, 0, &a) + one_robot_cost(&req, 1, &b));
-        }
+        let best = crate::fleet::best_split(&req, one_robot_cost);
         let (r, _) = solve_checked(&req);
         let bound = reported_bound(&r);
         assert!(
