@@ -201,4 +201,28 @@ fn main() {
             100.0 * out["solver"]["gap"].as_f64().unwrap_or(f64::NAN)
         );
     }
+    warm_starts();
+}
+
+/// The warm start's speed target (docs/fleet.md §8): the K = 10, N = 100 fleet solved
+/// without one group, then whole, from that plan and from scratch.
+fn warm_starts() {
+    println!("\n| K | N | C | group added | from scratch | warm | target | objective from scratch | warm | robots solved warm |");
+    println!("|---|---|---|---|---|---|---|---|---|---|");
+    let full = common::fleet::sized_fleet(10, 100, 3, 1);
+    for g in [10, 30, 50, 70, 90] {
+        let (_, _, before) = timed_cli(&common::fleet::without_group(&full, g));
+        let (scratch_s, _, scratch) = timed_cli(&full);
+        let mut warm = full.clone();
+        warm["warm_start"] = common::fleet::warm_start_of(&before);
+        let (warm_s, _, after) = timed_cli(&warm);
+        let total = |o: &Value| o["objective"]["total_ah"].as_f64().unwrap();
+        println!(
+            "| 10 | 100 | 3 | {} | {scratch_s:.3} s | {warm_s:.3} s | 0.2 s | {:.4} Ah | {:.4} Ah | {} |",
+            full["task_groups"][g]["id"].as_str().unwrap(),
+            total(&scratch),
+            total(&after),
+            after["solver"]["robot_solves"]
+        );
+    }
 }

@@ -100,3 +100,25 @@ pub fn sized_fleet(k: usize, n: usize, c: usize, seed: u64) -> Value {
     json!({"horizon_s": horizon, "robots": robots, "chargers": chargers, "task_groups": groups,
            "solver": {"time_limit_s": 30}})
 }
+
+/// The warm start (docs/fleet.md §6) a client makes of a fleet plan's result: each
+/// robot's groups and segments as the result gives them.
+pub fn warm_start_of(result: &Value) -> Value {
+    let robots: Vec<Value> = result["robots"]
+        .as_array()
+        .expect("a fleet result has robots")
+        .iter()
+        .map(|r| json!({"id": r["id"], "groups": r["groups"], "segments": r["segments"]}))
+        .collect();
+    json!({ "robots": robots })
+}
+
+/// `req` without its group at index `g`: a request one group away.
+pub fn without_group(req: &Value, g: usize) -> Value {
+    let mut r = req.clone();
+    r["task_groups"]
+        .as_array_mut()
+        .expect("a fleet request has groups")
+        .remove(g);
+    r
+}

@@ -31,6 +31,8 @@ mod fleet_check;
 /// The independent checker's cost of a fleet plan (docs/fleet.md §3).
 mod fleet_cost;
 mod fleet_rules;
+/// The warm start: a plan one group away as the search's start (docs/fleet.md §6).
+mod fleet_warm;
 mod outcomes;
 /// An independent rainflow count (four-point rule) that the fidelity and brute-force tests
 /// check the engine's count against.

@@ -202,7 +202,45 @@ async fn retention_sweeps_finished_fleet_plans(backend: Backend) {
     server.stop().await;
 }
 
+/// Posts a fleet request and waits for its final state.
+async fn solved(server: &TestServer, body: &str) -> Value {
+    let r = post(server, body, None).await;
+    assert_eq!(r.status(), 202);
+    let id = r.json::<Value>().await.unwrap()["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    wait_final(server, &id).await
+}
+
+/// A client re-plans from the plan it has: the earlier result's robots (id, groups,
+/// segments) as the warm start of the same request solve no robot again, and the plan is
+/// no worse (docs/fleet.md §6, "Warm start").
+async fn a_fleet_plan_warm_started_from_an_earlier_result_solves_no_robot(backend: Backend) {
+    let server = TestServer::start(Options::on(backend)).await;
+    let first = solved(&server, NIGHT_SHIFT).await;
+    assert_eq!(first["status"], "succeeded", "{first}");
+    let mut request: Value = serde_json::from_str(NIGHT_SHIFT).unwrap();
+    let robots: Vec<Value> = first["result"]["robots"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| json!({"id": r["id"], "groups": r["groups"], "segments": r["segments"]}))
+        .collect();
+    request["warm_start"] = json!({ "robots": robots });
+    let again = solved(&server, &request.to_string()).await;
+    assert_eq!(again["status"], "succeeded", "{again}");
+    check_result(&request, &again["result"]).unwrap();
+    let total = |v: &Value| v["result"]["objective"]["total_ah"].as_f64().unwrap();
+    assert!(total(&again) <= total(&first) * (1.0 + 1e-9));
+    assert_eq!(first["result"]["solver"]["robot_solves"], 4);
+    assert_eq!(again["result"]["solver"]["robot_solves"], 0);
+    server.stop().await;
+}
+
 on_both_backends! {
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    a_fleet_plan_warm_started_from_an_earlier_result_solves_no_robot,
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     retention_sweeps_finished_fleet_plans,
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -4,6 +4,7 @@
 //! charge just enough for the next group, or for as many as fit); then each robot's
 //! engine plan is tried in its place.
 
+use std::collections::HashMap;
 use std::time::Instant;
 
 use super::cost::{fleet_objective, robot_score, Costed, RobotCost};
@@ -37,8 +38,15 @@ impl Candidate {
 
     /// [`Self::of`], a move away from `self`: each robot whose laid-out line is the same
     /// as in `self` keeps its score (the bookings of the others may move it, so every
-    /// line is laid out again, but most stay as they were).
-    fn moved(&self, req: &FleetRequest, ctxs: &[RobotCtx], items: Vec<Vec<Item>>) -> Self {
+    /// line is laid out again, but most stay as they were), and a line scored before
+    /// takes its score from `scores`.
+    fn moved(
+        &self,
+        req: &FleetRequest,
+        ctxs: &[RobotCtx],
+        items: Vec<Vec<Item>>,
+        scores: &mut Scores,
+    ) -> Self {
         let lines = lay_out(req, ctxs, &items, Booking::FitLatest).0;
         let costs: Vec<RobotCost> = lines
             .iter()
@@ -47,7 +55,7 @@ impl Candidate {
                 if *line == self.costed.lines[k] {
                     self.costed.costs[k].clone()
                 } else {
-                    robot_score(req, &ctxs[k], line)
+                    scores.score(req, ctxs, k, line)
                 }
             })
             .collect();
@@ -92,6 +100,55 @@ impl Candidate {
     }
 }
 
+/// Most lines [`Scores`] keeps (a line of 20 segments is about 1 kB); it forgets them
+/// all when it holds more.
+const SCORED_LINES: usize = 8_192;
+
+/// The scores ([`robot_score`]) of the laid-out lines a search has met, by robot and
+/// line: a relocation of g tries g's robot without g against every other robot, and
+/// its line comes out the same for most of them.
+#[derive(Default)]
+pub struct Scores {
+    memo: HashMap<(usize, Vec<[u64; 7]>), RobotCost>,
+}
+
+impl Scores {
+    /// Robot k's score of `line`, memoised by the line's exact bits.
+    fn score(
+        &mut self,
+        req: &FleetRequest,
+        ctxs: &[RobotCtx],
+        k: usize,
+        line: &[Seg],
+    ) -> RobotCost {
+        let key = (
+            k,
+            line.iter()
+                .map(|s| {
+                    [
+                        s.kind as u64,
+                        s.start.to_bits(),
+                        s.end.to_bits(),
+                        s.soc0.to_bits(),
+                        s.soc1.to_bits(),
+                        s.what as u64,
+                        s.rate.to_bits(),
+                    ]
+                })
+                .collect(),
+        );
+        if let Some(c) = self.memo.get(&key) {
+            return c.clone();
+        }
+        let cost = robot_score(req, &ctxs[k], line);
+        if self.memo.len() >= SCORED_LINES {
+            self.memo.clear();
+        }
+        self.memo.insert(key, cost.clone());
+        cost
+    }
+}
+
 /// Each robot's groups in the order its items drive them.
 fn groups_of(items: &[Vec<Item>]) -> Vec<Vec<usize>> {
     items
@@ -118,6 +175,7 @@ pub fn relocate(
 ) -> (Candidate, bool) {
     let mut best = start;
     let mut groups = groups_of(&best.items);
+    let mut scores = Scores::default();
     let mut order: Vec<usize> = (0..req.task_groups.len()).collect();
     RobotCtx::order(req, &mut order);
     let plans = |k: usize, list: &[usize]| {
@@ -143,7 +201,7 @@ pub fn relocate(
                         let mut items = best.items.clone();
                         items[a] = pa.clone();
                         items[b] = pb.clone();
-                        let trial = best.moved(req, ctxs, items);
+                        let trial = best.moved(req, ctxs, items, &mut scores);
                         if trial.total() < best.total() - 1e-12 * best.total().abs() {
                             best = trial;
                             groups[a] = without.clone();
@@ -169,11 +227,12 @@ pub fn swap_in(
     mut best: Candidate,
     alternatives: &[Vec<Vec<Item>>],
 ) -> Candidate {
+    let mut scores = Scores::default();
     for (k, alts) in alternatives.iter().enumerate() {
         for alt in alts {
             let mut items = best.items.clone();
             items[k] = alt.clone();
-            let trial = best.moved(req, ctxs, items);
+            let trial = best.moved(req, ctxs, items, &mut scores);
             if trial.total() < best.total() {
                 best = trial;
             }
@@ -206,7 +265,9 @@ fn ranked_moves(
     fastest: usize,
     keep: usize,
     stop: Instant,
+    dirty: Option<&[bool]>,
 ) -> Vec<(f64, Move)> {
+    let counts = |m: &Move| dirty.is_none_or(|d| m.iter().any(|(k, _)| d[*k]));
     let score = |k: usize, list: &[usize]| {
         let items = lean_items(req, &ctxs[k], list, Charging::NextGroup);
         cost_items(req, &ctxs[k], items, fastest)
@@ -218,6 +279,9 @@ fn ranked_moves(
     let mut moves: Vec<(f64, Move)> = Vec::new();
     // Only the best `keep` are held: sorted and cut whenever twice as many are.
     let mut push = |m: Move| {
+        if !counts(&m) {
+            return;
+        }
         let d: f64 = m.iter().map(|(k, l)| score(*k, l) - base[*k]).sum();
         moves.push((d, m));
         if moves.len() >= 2 * keep.max(1) {
@@ -265,6 +329,7 @@ pub fn engine_moves(
     start: Candidate,
     tries: usize,
     budget: &Budget,
+    dirty: Option<&[bool]>,
 ) -> (Candidate, u64, bool) {
     let stop = budget.work_deadline();
     let fastest = fastest_charger(req);
@@ -272,7 +337,8 @@ pub fn engine_moves(
     let mut best = start;
     let mut touched = vec![false; ctxs.len()];
     let mut solves = 0;
-    for (_, m) in ranked_moves(req, ctxs, &groups, fastest, tries, stop) {
+    let mut scores = Scores::default();
+    for (_, m) in ranked_moves(req, ctxs, &groups, fastest, tries, stop, dirty) {
         if Instant::now() >= stop {
             return (best, solves, true);
         }
@@ -293,7 +359,7 @@ pub fn engine_moves(
                 items[*k] = solve_robot_polished(req, &ctxs[*k], list, &sub, polish)
                     .unwrap_or_else(|| lean_items(req, &ctxs[*k], list, Charging::NextGroup));
             }
-            let trial = best.moved(req, ctxs, items);
+            let trial = best.moved(req, ctxs, items, &mut scores);
             if trial.total() < best.total() - 1e-12 * best.total().abs() {
                 best = trial;
                 kept = true;

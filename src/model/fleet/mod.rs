@@ -12,6 +12,7 @@
 //! - `lean.rs`, `search.rs`: the assignment search with a charger per robot;
 //! - `orders.rs`: the places a group may take in a robot's serving order;
 //! - `improve.rs`: the search on the real chargers;
+//! - `warm.rs`: the warm start, an earlier plan the search starts from;
 //! - `bound/`: the proven lower bound of the objective, and the status it decides.
 
 pub mod bound;
@@ -26,6 +27,7 @@ pub mod rules;
 pub mod search;
 pub mod timeline;
 pub mod validate;
+pub mod warm;
 
 pub use request::*;
 pub use result::*;
@@ -156,9 +158,23 @@ fn improve_on_chargers(
             start = c;
         }
     }
-    let (relocated, cut) = improve::relocate(req, ctxs, start, budget, budget.share_from_now(0.7));
-    let groups = improve::assignment(&relocated);
     let searched = improve::assignment_of(&assigned.items);
+    // A warm start's robots whose plans did not change need no new moves: those of a
+    // comparison the search starts from instead did (unless they serve the same groups).
+    let dirty = assigned.dirty.as_ref().map(|d| {
+        let start_groups = improve::assignment(&start);
+        (0..ctxs.len())
+            .map(|k| d[k] || start_groups[k] != searched[k])
+            .collect::<Vec<bool>>()
+    });
+    // From a warm start the relocations on lean plans are skipped, as the lean passes
+    // of step 1 are: the moves at the final plan's fidelity start from the robots it
+    // changed.
+    let (relocated, cut) = match &dirty {
+        Some(_) => (start, false),
+        None => improve::relocate(req, ctxs, start, budget, budget.share_from_now(0.7)),
+    };
+    let groups = improve::assignment(&relocated);
     let alternatives: Vec<Vec<Vec<timeline::Item>>> = groups
         .iter()
         .enumerate()
@@ -181,8 +197,12 @@ fn improve_on_chargers(
         })
         .collect();
     let best = improve::swap_in(req, ctxs, relocated, &alternatives);
-    let tries = ENGINE_MOVES_PER_ROBOT * ctxs.len();
-    let (best, _, cut_moves) = improve::engine_moves(req, ctxs, best, tries, budget);
+    let moved = dirty
+        .as_ref()
+        .map_or(ctxs.len(), |d| d.iter().filter(|&&x| x).count());
+    let tries = ENGINE_MOVES_PER_ROBOT * moved;
+    let (best, _, cut_moves) =
+        improve::engine_moves(req, ctxs, best, tries, budget, dirty.as_deref());
     let cut = cut || cut_moves;
     // The trials were scored without the life projection: the plan kept is costed.
     (Costed::new(req, ctxs, best.costed.lines), cut)

@@ -55,6 +55,48 @@ pub struct FleetRequest {
     /// Where to send the fleet plan's final event (docs/api.md "Webhooks"). Default none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub notify: Option<NotifySettings>,
+    /// Where the search starts (docs/fleet.md §6, "Warm start"): each robot's groups in
+    /// its serving order, as an earlier plan of a nearly equal request gave them (a
+    /// shift's current plan, say). Groups it leaves out are inserted as the search
+    /// inserts any group. It changes where the search starts and how long it takes,
+    /// never which plans are feasible. Default none: the search starts from scratch.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(deserialize_with = "map_only::optional_object")]
+    pub warm_start: Option<WarmStart>,
+}
+
+/// A fleet plan to start the search from: who serves what, in which order.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct WarmStart {
+    /// Robots by id, each at most once, with the groups they serve. A robot it does not
+    /// list starts with no group. Required.
+    #[schema(max_items = 1000)]
+    #[serde(deserialize_with = "map_only::objects")]
+    pub robots: Vec<WarmRobot>,
+}
+
+/// One robot of a warm start.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct WarmRobot {
+    /// A robot, by id, at most once in the warm start; an id `robots` does not have is
+    /// left out (the robot has left the fleet). Required.
+    #[schema(min_length = 1, max_length = 64)]
+    pub id: String,
+    /// The task groups it serves, by id, in its serving order, no group twice in the
+    /// warm start. A group `task_groups` does not have (done since), or that the robot
+    /// may not serve here, is left out. Required.
+    #[schema(max_items = 10000)]
+    pub groups: Vec<String>,
+    /// Its time line in that plan (the plan's `robots[].segments`), optional: where the
+    /// robot is planned to serve exactly `groups`, its drives and charges are tried as
+    /// its plan as they are, laid out again on this request (so a robot whose groups did
+    /// not change is not solved again). A time line that is no longer feasible (the
+    /// robot's SOC has moved, say) is not used. Its drives must drive `groups`, in order.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(max_items = 30000)]
+    pub segments: Option<Vec<super::result::Segment>>,
 }
 
 /// One robot of the fleet.

@@ -12,6 +12,7 @@ use super::orders::{inserted, places, release_place, without};
 use super::request::FleetRequest;
 use super::robots::{solve_robot, RobotCtx};
 use super::timeline::{lay_out, Booking, Item};
+use super::warm::{warm_plans, WarmPlan};
 use crate::model::budget::Budget;
 
 /// Most assignments the exhaustive search enumerates.
@@ -30,6 +31,10 @@ pub struct Assigned {
     pub robot_solves: u64,
     /// Whether the deadline cut the search.
     pub cut_short: bool,
+    /// With a warm start, the robots whose plan is not the warm start's (their groups
+    /// changed, or it gave no feasible time line): the later moves start from them.
+    /// `None` without a warm start.
+    pub dirty: Option<Vec<bool>>,
 }
 
 /// A robot's groups and items, costed with a charger of its own.
@@ -67,6 +72,10 @@ pub fn fastest_charger(req: &FleetRequest) -> usize {
     (0..req.chargers.len()).fold(0, |best, j| if rate(j) > rate(best) { j } else { best })
 }
 
+/// Most lean costs [`Solver::lean_cost`] keeps (about 200 bytes each); it forgets
+/// them all when it holds more.
+const LEAN_MEMO_ENTRIES: usize = 100_000;
+
 /// The best of a robot's engine plan and lean plan of `groups`.
 struct Solver<'a> {
     req: &'a FleetRequest,
@@ -74,9 +83,30 @@ struct Solver<'a> {
     budget: &'a Budget<'a>,
     fastest: usize,
     solves: u64,
+    /// The warm start's plan of each robot, where there is one.
+    warm: Option<Vec<WarmPlan>>,
+    /// The lean costs of (robot, serving order) the search has scored: a lean plan is a
+    /// function of the two, and the passes score the same ones again and again (a
+    /// relocation of g scores g's robot without g once per place it tries elsewhere;
+    /// a pass scores again every robot no move of the last one changed).
+    memo: std::cell::RefCell<HashMap<(usize, Vec<usize>), RobotCost>>,
 }
 
 impl Solver<'_> {
+    /// The cost of the robot's lean plan of `groups` ([`Self::lean`]), memoised.
+    fn lean_cost(&self, k: usize, groups: &[usize]) -> RobotCost {
+        if let Some(c) = self.memo.borrow().get(&(k, groups.to_vec())) {
+            return c.clone();
+        }
+        let cost = self.lean(k, groups).cost;
+        let mut memo = self.memo.borrow_mut();
+        if memo.len() >= LEAN_MEMO_ENTRIES {
+            memo.clear();
+        }
+        memo.insert((k, groups.to_vec()), cost.clone());
+        cost
+    }
+
     fn lean(&self, k: usize, groups: &[usize]) -> Costed1 {
         let ctx = &self.ctxs[k];
         cost_items(
@@ -185,6 +215,8 @@ pub fn assign(req: &FleetRequest, ctxs: &[RobotCtx], budget: &Budget) -> Assigne
         budget,
         fastest: fastest_charger(req),
         solves: 0,
+        warm: warm_plans(req, ctxs, fastest_charger(req)),
+        memo: Default::default(),
     };
     let n = req.task_groups.len();
     let choices: Vec<Vec<usize>> = (0..n)
@@ -261,33 +293,51 @@ fn exhaustive(solver: &mut Solver, choices: &[Vec<usize>]) -> Assigned {
         method: "exhaustive",
         robot_solves: solver.solves,
         cut_short,
+        dirty: None,
     }
 }
 
-/// Greedy insertion in release order, each group at the robot and place in its serving
-/// order that raise the fleet objective least; then passes of moves on lean plans,
+/// From the warm start's serving orders (or none), greedy insertion of the other groups
+/// in release order, each at the robot and place in its serving order that raise the
+/// fleet objective least; then passes of moves on lean plans,
 /// first improvement ([`Moves`]), the two within half the time; then each robot solved by
 /// the engine in its serving order.
 fn local_search(solver: &mut Solver) -> Assigned {
     let (req, ctxs, budget) = (solver.req, solver.ctxs, solver.budget);
     let k_count = ctxs.len();
-    let costs: Vec<RobotCost> = (0..k_count).map(|k| solver.lean(k, &[]).cost).collect();
+    // From the warm start's serving orders where there is one, else from no group.
+    let groups: Vec<Vec<usize>> = match &solver.warm {
+        Some(w) => w.iter().map(|p| p.groups.clone()).collect(),
+        None => vec![Vec::new(); k_count],
+    };
+    let costs: Vec<RobotCost> = (0..k_count)
+        .map(|k| solver.lean_cost(k, &groups[k]))
+        .collect();
     let mut order: Vec<usize> = (0..req.task_groups.len()).collect();
     RobotCtx::order(req, &mut order);
+    let placed: Vec<bool> = {
+        let mut p = vec![false; req.task_groups.len()];
+        groups.iter().flatten().for_each(|&g| p[g] = true);
+        p
+    };
     let mut m = Moves {
         solver,
-        groups: vec![Vec::new(); k_count],
+        groups,
         current: total(req, ctxs, &costs),
         costs,
     };
     // The insertion and the passes share half the time; once it is gone, a group is
     // inserted at its place by release only.
     let stop = budget.share_from_now(0.5);
-    for &g in &order {
+    for &g in order.iter().filter(|&&g| !placed[g]) {
         m.insert(g, budget.passed(stop));
     }
+    // From a warm start there are no passes on lean plans: its serving orders come from
+    // moves scored at the final plan's fidelity, which the lean plans (a poor guide to
+    // the engine's) would undo, and every robot they touched would be solved again.
+    // The moves on the chargers start from the robots the insertion changed.
     let mut cut_short = false;
-    'passes: loop {
+    'passes: while m.solver.warm.is_none() {
         let mut improved = false;
         for &g in &order {
             if budget.passed(stop) {
@@ -311,6 +361,8 @@ fn local_search(solver: &mut Solver) -> Assigned {
         if budget.passed(budget.work_deadline()) {
             cut_short = true;
             items.push(solver.lean(k, list).items);
+        } else if let Some(warm) = solver.warm_items(k, list) {
+            items.push(warm);
         } else {
             items.push(solver.exact(k, list, until).items);
         }
@@ -320,6 +372,27 @@ fn local_search(solver: &mut Solver) -> Assigned {
         method: "local_search",
         robot_solves: solver.solves,
         cut_short,
+        dirty: solver.warm.as_ref().map(|w| dirty_robots(w, &groups)),
+    }
+}
+
+/// The robots whose groups are not the warm start's, or that it gave no feasible time
+/// line.
+fn dirty_robots(warm: &[WarmPlan], groups: &[Vec<usize>]) -> Vec<bool> {
+    warm.iter()
+        .zip(groups)
+        .map(|(w, list)| w.items.is_none() || w.groups != *list)
+        .collect()
+}
+
+impl Solver<'_> {
+    /// The warm start's time line of robot k where it serves `groups` as the warm start
+    /// does: the robot is not solved again. Kept even where its lean plan costs less
+    /// with a charger of its own: the time line was laid out on the real chargers, the
+    /// lean plan was not.
+    fn warm_items(&self, k: usize, groups: &[usize]) -> Option<Vec<Item>> {
+        let warm = self.warm.as_ref()?.get(k)?;
+        warm.items.clone().filter(|_| warm.groups == groups)
     }
 }
 
@@ -336,7 +409,7 @@ impl Moves<'_, '_> {
     fn trial(&self, change: &[(usize, &[usize])]) -> (f64, Vec<RobotCost>) {
         let mut costs = self.costs.clone();
         for &(k, list) in change {
-            costs[k] = self.solver.lean(k, list).cost;
+            costs[k] = self.solver.lean_cost(k, list);
         }
         (total(self.solver.req, self.solver.ctxs, &costs), costs)
     }

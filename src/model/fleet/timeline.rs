@@ -90,6 +90,10 @@ pub enum Booking {
 pub struct Chargers {
     /// (start, end, robot) of each charger's sessions.
     pub sessions: Vec<Vec<(f64, f64, usize)>>,
+    /// Per charger, the latest end among its first i + 1 sessions: whether a span is
+    /// free is then one binary search, not a scan of every session (the search on the
+    /// real chargers lays a fleet of 1 000 groups out thousands of times).
+    reach: Vec<Vec<f64>>,
 }
 
 /// The robot of the session that holds a charger busy until its `available_from_s`.
@@ -99,59 +103,77 @@ impl Chargers {
     /// The chargers of `req`, each busy from 0 until its `available_from_s` (a session
     /// of robot [`BUSY`], which no time line shows).
     fn new(req: &FleetRequest) -> Self {
-        Self {
-            sessions: req
-                .chargers
-                .iter()
-                .map(|c| {
-                    let busy = c.available_from_s > 0.0;
-                    busy.then_some((0.0, c.available_from_s, BUSY))
-                        .into_iter()
-                        .collect()
-                })
-                .collect(),
-        }
+        let sessions: Vec<Vec<(f64, f64, usize)>> = req
+            .chargers
+            .iter()
+            .map(|c| {
+                let busy = c.available_from_s > 0.0;
+                busy.then_some((0.0, c.available_from_s, BUSY))
+                    .into_iter()
+                    .collect()
+            })
+            .collect();
+        let reach = sessions
+            .iter()
+            .map(|l| l.iter().map(|s| s.1).collect())
+            .collect();
+        Self { sessions, reach }
     }
 
+    /// Whether no session of charger j overlaps [s, e] (touching is no overlap): the
+    /// sessions that start before e − ε, a prefix of the list, all end by s + ε.
     fn free(&self, j: usize, s: f64, e: f64) -> bool {
-        self.sessions[j]
-            .iter()
-            .all(|&(a, b, _)| b <= s + TIME_EPS_S || a >= e - TIME_EPS_S)
+        let before = self.sessions[j].partition_point(|x| x.0 < e - TIME_EPS_S);
+        before == 0 || self.reach[j][before - 1] <= s + TIME_EPS_S
     }
 
     fn last_end(&self, j: usize) -> f64 {
-        self.sessions[j].iter().map(|s| s.1).fold(0.0, f64::max)
+        self.reach[j].last().copied().unwrap_or(0.0).max(0.0)
     }
 
     fn book(&mut self, j: usize, s: f64, e: f64, robot: usize) {
         let list = &mut self.sessions[j];
         let at = list.partition_point(|x| x.0 < s);
         list.insert(at, (s, e, robot));
+        let reach = &mut self.reach[j];
+        reach.insert(at, e);
+        let mut m = if at == 0 {
+            f64::NEG_INFINITY
+        } else {
+            reach[at - 1]
+        };
+        for (r, x) in reach[at..].iter_mut().zip(&list[at..]) {
+            m = m.max(x.1);
+            *r = m;
+        }
     }
 
-    /// The latest start in [lo, hi] at which charger j is free for `d`.
+    /// The latest start in [lo, hi] at which charger j is free for `d`: `hi`, or the
+    /// latest a − d in [lo, hi] of a session's start a (a − d grows with a).
     fn latest_fit(&self, j: usize, lo: f64, hi: f64, d: f64) -> Option<f64> {
-        let candidates = std::iter::once(hi).chain(
-            self.sessions[j]
-                .iter()
-                .map(|&(a, _, _)| a - d)
-                .filter(|&s| s >= lo && s <= hi),
-        );
-        candidates
-            .filter(|&s| self.free(j, s, s + d))
-            .max_by(f64::total_cmp)
+        if self.free(j, hi, hi + d) {
+            return Some(hi);
+        }
+        let list = &self.sessions[j];
+        let upto = list.partition_point(|&(a, _, _)| a - d <= hi);
+        list[..upto]
+            .iter()
+            .rev()
+            .map(|&(a, _, _)| a - d)
+            .take_while(|&s| s >= lo)
+            .find(|&s| self.free(j, s, s + d))
     }
 
-    /// The earliest start at or after `lo` at which charger j is free for `d`.
+    /// The earliest start at or after `lo` at which charger j is free for `d`: `lo`,
+    /// or the least end at or after it of a session.
     fn earliest_fit(&self, j: usize, lo: f64, d: f64) -> f64 {
-        std::iter::once(lo)
-            .chain(
-                self.sessions[j]
-                    .iter()
-                    .map(|&(_, b, _)| b)
-                    .filter(|&s| s >= lo),
-            )
-            .filter(|&s| self.free(j, s, s + d))
+        if self.free(j, lo, lo + d) {
+            return lo;
+        }
+        self.sessions[j]
+            .iter()
+            .map(|&(_, b, _)| b)
+            .filter(|&s| s >= lo && self.free(j, s, s + d))
             .fold(f64::INFINITY, f64::min)
     }
 }

@@ -1,0 +1,127 @@
+//! The warm start (docs/fleet.md §6, "Warm start"): an earlier plan's serving orders,
+//! and where it gives them, its robots' time lines, as the place the search starts.
+
+use super::request::FleetRequest;
+use super::result::{Segment, SegmentKind};
+use super::robots::{short_of, RobotCtx, SOC_EPS};
+use super::timeline::{lay_out, Booking, Item};
+use super::validate::MAX_HORIZON_S;
+
+/// One robot's part of the warm start: its groups in serving order, and its warm time
+/// line as items where it gave one that is feasible on this request.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct WarmPlan {
+    /// Its groups, in serving order.
+    pub groups: Vec<usize>,
+    /// Its drives and charges as the warm time line has them ([`warm_items`]).
+    pub items: Option<Vec<Item>>,
+}
+
+/// Each robot's warm plan (a robot the warm start does not list has no group); `None`
+/// without a warm start. Ids this request does not have, and groups a robot may not
+/// serve here, are left out: an earlier plan names groups that are done since, and
+/// those groups are inserted as new ones are.
+pub fn warm_plans(req: &FleetRequest, ctxs: &[RobotCtx], fastest: usize) -> Option<Vec<WarmPlan>> {
+    let warm = req.warm_start.as_ref()?;
+    let group_at: std::collections::HashMap<&str, usize> = req
+        .task_groups
+        .iter()
+        .enumerate()
+        .map(|(g, x)| (x.id.as_deref().unwrap_or_default(), g))
+        .collect();
+    let mut plans = vec![WarmPlan::default(); ctxs.len()];
+    for w in &warm.robots {
+        let Some(k) = ctxs.iter().position(|c| c.id == w.id) else {
+            continue;
+        };
+        let all: Vec<Option<usize>> = w
+            .groups
+            .iter()
+            .map(|id| group_at.get(id.as_str()).copied())
+            .map(|g| g.filter(|&g| ctxs[k].allowed[g]))
+            .collect();
+        let groups: Vec<usize> = all.iter().flatten().copied().collect();
+        // Its time line drives every group it lists: usable only if all are here.
+        let items = w
+            .segments
+            .as_deref()
+            .filter(|_| groups.len() == all.len())
+            .and_then(|segs| warm_items(req, &ctxs[k], &groups, segs, fastest));
+        plans[k] = WarmPlan { groups, items };
+    }
+    Some(plans)
+}
+
+/// A warm time line of robot `ctx` as the items that drive `groups` (in order) and
+/// charge as it did: each drive at its speed, each charge to its `soc_end` at its
+/// C-rate, each planned to start where it started. `None` unless it starts at the
+/// robot's initial SOC and is a feasible plan of this robot (docs/fleet.md §2), laid
+/// out with a charger of its own: speeds and
+/// C-rates within the robot's bounds (a C-rate some charger it may use gives), at most
+/// one charge between two drives, each charge a rise, the SOC within
+/// [S_min, S_max] throughout (to rounding) and at the end not short of S_end. Where it
+/// charges is chosen again on this request's chargers.
+pub fn warm_items(
+    req: &FleetRequest,
+    ctx: &RobotCtx,
+    groups: &[usize],
+    segs: &[Segment],
+    fastest: usize,
+) -> Option<Vec<Item>> {
+    let v = &ctx.template.vehicle;
+    // A time line from another state of the battery is another plan; one with times
+    // outside any plan's (validation checks only that they are finite) is none.
+    let starts_here = segs
+        .first()
+        .is_none_or(|s| (s.soc_start - ctx.initial_soc()).abs() <= SOC_EPS);
+    let in_time = segs
+        .iter()
+        .all(|s| (0.0..=2.0 * MAX_HORIZON_S).contains(&s.start_s));
+    if !starts_here || !in_time {
+        return None;
+    }
+    let mut drives = groups.iter();
+    let mut items = Vec::with_capacity(segs.len());
+    for s in segs {
+        let item = match s.kind {
+            SegmentKind::Idle => continue,
+            SegmentKind::Drive => Item::Drive {
+                group: *drives.next()?,
+                speed_mps: s
+                    .speed_mps
+                    .filter(|x| (v.speed_mps.min..=v.speed_mps.max).contains(x))?,
+                planned_start_s: s.start_s,
+            },
+            SegmentKind::Charge => {
+                if matches!(items.last(), Some(Item::Charge { .. })) {
+                    return None;
+                }
+                Item::Charge {
+                    to_soc: s.soc_end,
+                    c_rate: s
+                        .c_rate
+                        .filter(|c| (v.c_rate.min..=ctx.c_max).contains(c))?,
+                    planned_start_s: s.start_s,
+                }
+            }
+        };
+        items.push(item);
+    }
+    if drives.next().is_some() {
+        return None;
+    }
+    let (lines, _) = lay_out(
+        req,
+        std::slice::from_ref(ctx),
+        std::slice::from_ref(&items),
+        Booking::Private { fastest },
+    );
+    let (lo, hi) = (v.reserve_soc - SOC_EPS, v.max_soc + SOC_EPS);
+    let within = |x: f64| (lo..=hi).contains(&x);
+    let feasible = lines[0].iter().all(|s| {
+        within(s.soc0) && within(s.soc1) && (s.kind != SegmentKind::Charge || s.soc1 > s.soc0)
+    }) && lines[0]
+        .last()
+        .is_none_or(|s| !short_of(s.soc1, ctx.final_soc()));
+    feasible.then_some(items)
+}
