@@ -158,19 +158,24 @@ fn timed_cli(req: &Value) -> (f64, f64, Value) {
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
     quality(if quick { 10 } else { 50 });
-    let sizes: &[(usize, usize, usize, f64)] = if quick {
-        &[(10, 100, 3, 0.5)]
+    // (K, N, C, target s, time limit s): the request's own 30 s, or the target where
+    // the search cannot finish sooner than it (K = 100, N = 1 000 is cut by its limit,
+    // and its plan at 10 s is as good as at 30 s, docs/fleet.md §8).
+    let sizes: &[(usize, usize, usize, f64, f64)] = if quick {
+        &[(10, 100, 3, 0.5, 30.0)]
     } else {
         &[
-            (10, 100, 3, 0.5),
-            (50, 1000, 10, 30.0),
-            (100, 1000, 10, 10.0),
+            (10, 100, 3, 0.5, 30.0),
+            (50, 1000, 10, 30.0, 30.0),
+            (100, 1000, 10, 10.0, 10.0),
+            (100, 1000, 10, 10.0, 30.0),
         ]
     };
-    println!("\n| K | N | C | wall time | target | peak RSS | method | stopped by | saving vs best comparison | gap to the bound | bound ms |");
-    println!("|---|---|---|---|---|---|---|---|---|---|---|");
-    for &(k, n, c, target) in sizes {
-        let req = common::fleet::sized_fleet(k, n, c, 1);
+    println!("\n| K | N | C | time limit | wall time | target | peak RSS | method | stopped by | saving vs best comparison | gap to the bound | bound ms |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for &(k, n, c, target, limit) in sizes {
+        let mut req = common::fleet::sized_fleet(k, n, c, 1);
+        req["solver"]["time_limit_s"] = serde_json::json!(limit);
         let (wall, peak, out) = timed_cli(&req);
         // The bound's own time on this request, aimed at the plan's delay as in the solve.
         let parsed = fleet(&req);
@@ -194,7 +199,7 @@ fn main() {
             })
             .fold(f64::INFINITY, f64::min);
         println!(
-            "| {k} | {n} | {c} | {wall:.2} s | {target} s | {peak:.0} MB | {} | {} | {:.1} % | {:.1} % | {bound_ms:.1} |",
+            "| {k} | {n} | {c} | {limit} s | {wall:.2} s | {target} s | {peak:.0} MB | {} | {} | {:.1} % | {:.1} % | {bound_ms:.1} |",
             out["solver"]["method"].as_str().unwrap(),
             out["solver"]["stopped_by"].as_str().unwrap(),
             100.0 * (best - plan) / best,

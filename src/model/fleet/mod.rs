@@ -32,6 +32,8 @@ pub mod warm;
 pub use request::*;
 pub use result::*;
 
+use std::time::{Duration, Instant};
+
 use crate::model::budget::{Budget, Observer};
 use crate::model::types::{SolvePhase, SolverStatus, StoppedBy};
 use cost::{savings, Costed};
@@ -61,7 +63,15 @@ pub fn solve_fleet_within(req: &FleetRequest, budget: &Budget) -> FleetResult {
     let dispatcher = Costed::new(req, &ctxs, dispatched);
     let threshold = Costed::new(req, &ctxs, rules::threshold(req, &ctxs));
     budget.enter(SolvePhase::Solving);
-    let assigned = search::assign(req, &ctxs, budget);
+    // The searches work until the deadline less what the post-processing of their plan
+    // takes (costing it and its comparisons with their lives, the schedules, the bound).
+    let search = Budget::until(
+        budget.started(),
+        Some(search_deadline(req, budget)),
+        req.task_groups.len(),
+        budget,
+    );
+    let assigned = search::assign(req, &ctxs, &search);
     let fastest = search::fastest_charger(req);
     let private = lay_out(req, &ctxs, &assigned.items, Booking::Private { fastest }).0;
     let planned = Costed::new(req, &ctxs, private);
@@ -74,7 +84,7 @@ pub fn solve_fleet_within(req: &FleetRequest, budget: &Budget) -> FleetResult {
     let (improved, cut_by_search) = improve_on_chargers(
         req,
         &ctxs,
-        budget,
+        &search,
         &assigned,
         [&unaware, &dispatcher, &threshold],
     );
@@ -136,6 +146,22 @@ pub fn solve_fleet_within(req: &FleetRequest, budget: &Budget) -> FleetResult {
     }
 }
 
+/// What the post-processing of a fleet plan is given, per robot and per group: it
+/// took about 3.5 ms a robot at K = 100, N = 1 000 (docs/fleet.md §8), and 1.2 ms at
+/// K = 10, N = 100; this is about 1.5 times that.
+pub const POST_PROCESSING_PER_ITEM: Duration = Duration::from_micros(500);
+
+/// When the searches must stop: the deadline less [`POST_PROCESSING_PER_ITEM`] per
+/// robot and group, and at least half the time limit after the start.
+fn search_deadline(req: &FleetRequest, budget: &Budget) -> Instant {
+    let items = (req.robots.len() + req.task_groups.len()) as u32;
+    let limit = budget
+        .deadline()
+        .saturating_duration_since(budget.started());
+    let reserve = (POST_PROCESSING_PER_ITEM * items).min(limit / 2);
+    budget.deadline() - reserve
+}
+
 /// Moves scored by the one-robot engine in step 3, per robot of the fleet.
 pub const ENGINE_MOVES_PER_ROBOT: usize = 3;
 
@@ -185,9 +211,9 @@ fn improve_on_chargers(
             }
             let left = budget
                 .work_deadline()
-                .saturating_duration_since(std::time::Instant::now());
-            let until = std::time::Instant::now() + left / (ctxs.len() - k) as u32;
-            let sub = Budget::until(std::time::Instant::now(), Some(until), list.len(), budget);
+                .saturating_duration_since(Instant::now());
+            let until = Instant::now() + left / (ctxs.len() - k) as u32;
+            let sub = Budget::until(Instant::now(), Some(until), list.len(), budget);
             let engine = if list.is_empty() || budget.passed(budget.work_deadline()) {
                 None
             } else {
