@@ -118,50 +118,46 @@ fn ids_the_request_does_not_have_are_left_out() {
     assert_eq!(solves(&after), 1);
 }
 
-fn rejected(v: &Value) -> Vec<String> {
-    match parse_body::<FleetRequest>(v.to_string().as_bytes()) {
-        Err(e) => vec![format!("parse: {e:?}")],
-        Ok(req) => match req.normalized() {
-            Ok(_) => Vec::new(),
-            Err(errors) => errors.into_iter().map(|e| e.field).collect(),
-        },
-    }
+fn accepted(v: &Value) -> bool {
+    parse_body::<FleetRequest>(v.to_string().as_bytes())
+        .expect("parses")
+        .normalized()
+        .is_ok()
 }
 
 #[test]
-fn bad_warm_starts_get_their_field_paths() {
-    let req = sized_fleet(3, 9, 1, 2);
+fn a_warm_start_that_cannot_be_used_is_left_out_not_refused() {
+    let req = sized_fleet(6, 36, 2, 2);
     let (_, out) = solve_checked(&req);
     let warm = warm_of(&out);
-    assert!(rejected(&with_warm(&req, warm.clone())).is_empty());
-    // A robot listed twice.
+    assert!(accepted(&with_warm(&req, warm.clone())));
+    // Robot 0 listed again after the others, with another robot's groups: the second
+    // entry is left out, and every robot keeps its time line.
     let mut w = warm.clone();
-    let first = w["robots"][0].clone();
-    w["robots"].as_array_mut().unwrap().push(first);
-    assert!(rejected(&with_warm(&req, w)).contains(&"warm_start.robots[3].id".to_string()));
-    // A group listed twice (on another robot), without time lines.
-    let g = warm["robots"][0]["groups"][0].clone();
-    let w = json!({"robots": [
-        {"id": warm["robots"][0]["id"], "groups": [g]},
-        {"id": warm["robots"][1]["id"], "groups": [g]},
-    ]});
-    assert_eq!(
-        rejected(&with_warm(&req, w)),
-        vec!["warm_start.robots[1].groups[0]".to_string()]
-    );
-    // A drive with no speed, and a time line that drives other groups.
+    let mut again = w["robots"][1].clone();
+    again["id"] = w["robots"][0]["id"].clone();
+    w["robots"].as_array_mut().unwrap().push(again);
+    let (_, after) = solve_checked(&with_warm(&req, w));
+    assert_eq!(solves(&after), 0);
+    // Robot 1 lists robot 0's first group too: robot 0 keeps it, robot 1's time line
+    // (which would drive it) is not used, and robot 1 is solved again.
+    let mut w = warm.clone();
+    let g = w["robots"][0]["groups"][0].clone();
+    w["robots"][1]["groups"].as_array_mut().unwrap().insert(0, g);
+    let (_, after) = solve_checked(&with_warm(&req, w));
+    assert_eq!(solves(&after), 1);
+    // A drive with no speed, and a time line whose drives are not its groups: not used.
     let mut w = warm.clone();
     let segs = w["robots"][0]["segments"].as_array_mut().unwrap();
     let d = segs.iter().position(|s| s["kind"] == "drive").unwrap();
     segs[d].as_object_mut().unwrap().remove("speed_mps");
-    assert_eq!(
-        rejected(&with_warm(&req, w)),
-        vec![format!("warm_start.robots[0].segments[{d}].speed_mps")]
-    );
-    let mut w = warm;
-    w["robots"][0]["groups"] = json!([]);
-    assert_eq!(
-        rejected(&with_warm(&req, w)),
-        vec!["warm_start.robots[0].segments".to_string()]
-    );
+    let groups = w["robots"][1]["groups"].as_array_mut().unwrap();
+    groups.reverse();
+    let (_, after) = solve_checked(&with_warm(&req, w));
+    let reordered = groups_len(&warm, 1) > 1;
+    assert_eq!(solves(&after), 1 + u64::from(reordered));
+}
+
+fn groups_len(warm: &Value, k: usize) -> usize {
+    warm["robots"][k]["groups"].as_array().unwrap().len()
 }

@@ -229,7 +229,9 @@ fn improve_on_chargers(
     let tries = ENGINE_MOVES_PER_ROBOT * moved;
     let (best, _, cut_moves) =
         improve::engine_moves(req, ctxs, best, tries, budget, dirty.as_deref());
-    let cut = cut || cut_moves;
+    let (best, cut_charges) =
+        improve::charge_moves(req, ctxs, best, budget.work_deadline(), dirty.as_deref());
+    let cut = cut || cut_moves || cut_charges;
     // The trials were scored without the life projection: the plan kept is costed.
     (Costed::new(req, ctxs, best.costed.lines), cut)
 }

@@ -69,9 +69,8 @@ pub struct FleetRequest {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct WarmStart {
-    /// Robots by id, each at most once, with the groups they serve. A robot it does not
-    /// list starts with no group. Required.
-    #[schema(max_items = 1000)]
+    /// Robots by id, with the groups they serve. A robot it does not list starts with
+    /// no group. Required.
     #[serde(deserialize_with = "map_only::objects")]
     pub robots: Vec<WarmRobot>,
 }
@@ -80,22 +79,21 @@ pub struct WarmStart {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct WarmRobot {
-    /// A robot, by id, at most once in the warm start; an id `robots` does not have is
-    /// left out (the robot has left the fleet). Required.
+    /// A robot, by id; an id `robots` does not have, or one listed before, is left out
+    /// (the robot has left the fleet). Required.
     #[schema(min_length = 1, max_length = 64)]
     pub id: String,
-    /// The task groups it serves, by id, in its serving order, no group twice in the
-    /// warm start. A group `task_groups` does not have (done since), or that the robot
-    /// may not serve here, is left out. Required.
-    #[schema(max_items = 10000)]
+    /// The task groups it serves, by id, in its serving order. A group `task_groups`
+    /// does not have (done since), that the robot may not serve here, or that the warm
+    /// start listed before, is left out. Required.
     pub groups: Vec<String>,
     /// Its time line in that plan (the plan's `robots[].segments`), optional: where the
     /// robot is planned to serve exactly `groups`, its drives and charges are tried as
     /// its plan as they are, laid out again on this request (so a robot whose groups did
-    /// not change is not solved again). A time line that is no longer feasible (the
-    /// robot's SOC has moved, say) is not used. Its drives must drive `groups`, in order.
+    /// not change is not solved again). A time line that is not a feasible plan of the
+    /// robot here (its SOC has moved, its drives are not `groups` in order, a drive has
+    /// no speed, …) is not used.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(max_items = 30000)]
     pub segments: Option<Vec<super::result::Segment>>,
 }
 

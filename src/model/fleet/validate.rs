@@ -58,9 +58,6 @@ impl FleetRequest {
         self.check_robots(&mut c);
         self.check_chargers(&mut c);
         self.check_groups(&mut c);
-        if c.errors.is_empty() {
-            self.check_warm_start(&mut c);
-        }
         if !c.errors.is_empty() {
             return Err(c.errors);
         }
@@ -268,106 +265,5 @@ impl FleetRequest {
                 ),
             ));
         }
-    }
-    /// A warm start lists each robot once and each group once, with time lines of the
-    /// right shape. Ids the request does not have are not errors: an earlier plan names
-    /// groups that are done since (the engine leaves them out, `warm::warm_plans`).
-    fn check_warm_start(&self, c: &mut Checker) {
-        let Some(warm) = &self.warm_start else {
-            return;
-        };
-        if warm.robots.len() > MAX_ROBOTS {
-            c.errors.push(FieldError::new(
-                "warm_start.robots",
-                format!(
-                    "must hold at most {MAX_ROBOTS} robots, got {}",
-                    warm.robots.len()
-                ),
-            ));
-            return;
-        }
-        let mut robots_seen = std::collections::HashMap::new();
-        let mut groups_seen = std::collections::HashMap::new();
-        for (i, w) in warm.robots.iter().enumerate() {
-            let at = format!("warm_start.robots[{i}]");
-            if let Some(first) = robots_seen.insert(w.id.as_str(), i) {
-                c.errors.push(FieldError::new(
-                    format!("{at}.id"),
-                    format!(
-                        "robot {:?} is listed already, at warm_start.robots[{first}]",
-                        w.id
-                    ),
-                ));
-            }
-            for (j, id) in w.groups.iter().enumerate() {
-                let field = format!("{at}.groups[{j}]");
-                if let Some(first) = groups_seen.get(id.as_str()) {
-                    c.errors.push(FieldError::new(
-                        field,
-                        format!("group {id:?} is listed already, at {first}"),
-                    ));
-                } else {
-                    groups_seen.insert(id.as_str(), field);
-                }
-            }
-            if let Some(segs) = &w.segments {
-                check_warm_segments(c, &at, &w.groups, segs);
-            }
-        }
-    }
-}
-
-/// Most segments a warm start's robot may list.
-pub const MAX_WARM_SEGMENTS: usize = 30_000;
-
-/// A warm time line's shape: finite times, SOCs in [0, 1], a positive speed on every
-/// drive and C-rate on every charge, and its drives driving `groups` in order. Whether
-/// it is feasible on the request is the engine's test, not an error
-/// (`warm::warm_items`).
-fn check_warm_segments(
-    c: &mut Checker,
-    at: &str,
-    groups: &[String],
-    segs: &[super::result::Segment],
-) {
-    use super::result::SegmentKind;
-    if segs.len() > MAX_WARM_SEGMENTS {
-        c.errors.push(FieldError::new(
-            format!("{at}.segments"),
-            format!(
-                "must hold at most {MAX_WARM_SEGMENTS} segments, got {}",
-                segs.len()
-            ),
-        ));
-        return;
-    }
-    let mut drives = Vec::new();
-    for (j, s) in segs.iter().enumerate() {
-        let here = format!("{at}.segments[{j}]");
-        c.finite(&format!("{here}.start_s"), s.start_s);
-        c.finite(&format!("{here}.end_s"), s.end_s);
-        c.within(&format!("{here}.soc_start"), s.soc_start, 0.0, 1.0);
-        c.within(&format!("{here}.soc_end"), s.soc_end, 0.0, 1.0);
-        let (field, rate) = match s.kind {
-            SegmentKind::Idle => continue,
-            SegmentKind::Drive => {
-                drives.push(s.group.clone().unwrap_or_default());
-                ("speed_mps", s.speed_mps)
-            }
-            SegmentKind::Charge => ("c_rate", s.c_rate),
-        };
-        match rate {
-            Some(r) => c.positive(&format!("{here}.{field}"), r),
-            None => c.errors.push(FieldError::new(
-                format!("{here}.{field}"),
-                format!("a {:?} segment needs its {field}", s.kind).to_lowercase(),
-            )),
-        }
-    }
-    if drives != groups {
-        c.errors.push(FieldError::new(
-            format!("{at}.segments"),
-            "its drives must drive the robot's groups, in the order of groups",
-        ));
     }
 }

@@ -18,9 +18,10 @@ pub struct WarmPlan {
 }
 
 /// Each robot's warm plan (a robot the warm start does not list has no group); `None`
-/// without a warm start. Ids this request does not have, and groups a robot may not
-/// serve here, are left out: an earlier plan names groups that are done since, and
-/// those groups are inserted as new ones are.
+/// without a warm start. A warm start is a place to start from, never an error: ids
+/// this request does not have, groups a robot may not serve here, and a robot or group
+/// listed a second time are left out (an earlier plan names groups that are done
+/// since, and those groups are inserted as new ones are).
 pub fn warm_plans(req: &FleetRequest, ctxs: &[RobotCtx], fastest: usize) -> Option<Vec<WarmPlan>> {
     let warm = req.warm_start.as_ref()?;
     let group_at: std::collections::HashMap<&str, usize> = req
@@ -29,17 +30,30 @@ pub fn warm_plans(req: &FleetRequest, ctxs: &[RobotCtx], fastest: usize) -> Opti
         .enumerate()
         .map(|(g, x)| (x.id.as_deref().unwrap_or_default(), g))
         .collect();
+    let robot_at: std::collections::HashMap<&str, usize> = ctxs
+        .iter()
+        .enumerate()
+        .map(|(k, c)| (c.id.as_str(), k))
+        .collect();
     let mut plans = vec![WarmPlan::default(); ctxs.len()];
+    let mut listed = vec![false; ctxs.len()];
+    let mut placed = vec![false; req.task_groups.len()];
     for w in &warm.robots {
-        let Some(k) = ctxs.iter().position(|c| c.id == w.id) else {
+        let Some(k) = robot_at.get(w.id.as_str()).copied().filter(|&k| !listed[k]) else {
             continue;
         };
-        let all: Vec<Option<usize>> = w
-            .groups
-            .iter()
-            .map(|id| group_at.get(id.as_str()).copied())
-            .map(|g| g.filter(|&g| ctxs[k].allowed[g]))
-            .collect();
+        listed[k] = true;
+        let mut all: Vec<Option<usize>> = Vec::with_capacity(w.groups.len());
+        for id in &w.groups {
+            let g = group_at
+                .get(id.as_str())
+                .copied()
+                .filter(|&g| ctxs[k].allowed[g] && !placed[g]);
+            if let Some(g) = g {
+                placed[g] = true;
+            }
+            all.push(g);
+        }
         let groups: Vec<usize> = all.iter().flatten().copied().collect();
         // Its time line drives every group it lists: usable only if all are here.
         let items = w
@@ -55,8 +69,8 @@ pub fn warm_plans(req: &FleetRequest, ctxs: &[RobotCtx], fastest: usize) -> Opti
 /// A warm time line of robot `ctx` as the items that drive `groups` (in order) and
 /// charge as it did: each drive at its speed, each charge to its `soc_end` at its
 /// C-rate, each planned to start where it started. `None` unless it starts at the
-/// robot's initial SOC and is a feasible plan of this robot (docs/fleet.md §2), laid
-/// out with a charger of its own: speeds and
+/// robot's initial SOC, its drives drive `groups` in order, and it is a feasible plan
+/// of this robot (docs/fleet.md §2), laid out with a charger of its own: speeds and
 /// C-rates within the robot's bounds (a C-rate some charger it may use gives), at most
 /// one charge between two drives, each charge a rise, the SOC within
 /// [S_min, S_max] throughout (to rounding) and at the end not short of S_end. Where it
@@ -86,7 +100,10 @@ pub fn warm_items(
         let item = match s.kind {
             SegmentKind::Idle => continue,
             SegmentKind::Drive => Item::Drive {
-                group: *drives.next()?,
+                group: drives
+                    .next()
+                    .copied()
+                    .filter(|&g| s.group.as_deref() == req.task_groups[g].id.as_deref())?,
                 speed_mps: s
                     .speed_mps
                     .filter(|x| (v.speed_mps.min..=v.speed_mps.max).contains(x))?,
