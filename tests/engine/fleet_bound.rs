@@ -4,7 +4,7 @@
 //! out by hand on a one-robot case, and its two lemmas (the bracket's least value, the
 //! chord below a robot's life-aim fade) checked on grids.
 
-use amr_planner::model::fleet::bound::{delay, fade, lower_bound, ROUNDING_MARGIN};
+use amr_planner::model::fleet::bound::{delay, energy, fade, lower_bound, ROUNDING_MARGIN};
 use amr_planner::model::fleet::robots::RobotCtx;
 use amr_planner::model::fleet::FleetResult;
 use amr_planner::model::types::SolverStatus;
@@ -214,4 +214,57 @@ fn under_the_life_aim_each_robot_line_is_below_its_fade_on_a_grid() {
             }
         }
     }
+}
+
+#[test]
+fn a_robot_that_must_charge_first_costs_the_energy_bound_some_delay() {
+    // One robot at S_0 = 0.3 (S_min 0.2), one group of 9 600 m (ΔS = 0.2) released at
+    // 0: no plan drives it before charging 0.1 of SOC, which takes ≥ 3 600·0.1/2 = 180 s
+    // at 2 C, so every plan's delay is ≥ 180 s. The drives alone force none (one job,
+    // one robot), so their bound is 0; the relaxation with the fleet's energy must
+    // find the 180 s within 5 %, and never more.
+    let mut req = one_robot(json!([{"id": "g1", "distance_m": 9600.0, "release_s": 0.0}]));
+    req["robots"][0]["vehicle"] = json!({"initial_soc": 0.3});
+    let parsed = fleet(&req);
+    let ctxs = RobotCtx::all(&parsed);
+    let until = Instant::now() + Duration::from_secs(5);
+    assert_eq!(delay::least_delay_s(&parsed, &ctxs, 180.0, until), 0.0);
+    let least = energy::least_delay_s(&parsed, &ctxs, f64::INFINITY, until);
+    assert!((0.95 * 180.0..=180.0 + 1e-6).contains(&least), "{least}");
+    let (r, _) = solve_checked(&req);
+    assert!(r.plan.estimate.total_delay_s >= 180.0 - 1e-6);
+    assert!(reported_bound(&r) <= r.plan.objective.total_ah);
+}
+
+#[test]
+fn robots_that_share_one_charger_cost_the_energy_bound_the_queue() {
+    // Two robots at S_min = 0.2, one charger, two groups of 19 200 m (ΔS = 0.4) released
+    // at 0. Each robot charges ≥ 0.4 before its drive, 720 s at 2 C, one after the other
+    // on the one charger: the first drive starts at ≥ 720 s, the second at ≥ 1 440 s,
+    // so every plan's delay is ≥ 2 160 s. With a charger each it is ≥ 1 440 s (both
+    // charge at once). The bound with two chargers finds the 1 440 s within 5 %; with
+    // one it is higher, and never above 2 160 s.
+    let groups = json!([{"id": "g1", "distance_m": 19200.0, "release_s": 0.0},
+                        {"id": "g2", "distance_m": 19200.0, "release_s": 0.0}]);
+    let mut req = one_robot(groups);
+    let robot = |id: &str| json!({"id": id, "vehicle": {"initial_soc": 0.2}});
+    req["robots"] = json!([robot("a"), robot("b")]);
+    let least = |req: &Value| {
+        let parsed = fleet(req);
+        let ctxs = RobotCtx::all(&parsed);
+        let until = Instant::now() + Duration::from_secs(5);
+        energy::least_delay_s(&parsed, &ctxs, f64::INFINITY, until)
+    };
+    let one = least(&req);
+    let mut two = req.clone();
+    two["chargers"] = json!([{"id": "c1"}, {"id": "c2"}]);
+    let two = least(&two);
+    assert!((0.95 * 1440.0..=1440.0 + 1e-6).contains(&two), "{two}");
+    assert!(
+        one > two && one <= 2160.0 + 1e-6,
+        "one charger {one}, two {two}"
+    );
+    let (r, _) = solve_checked(&req);
+    assert!(r.plan.estimate.total_delay_s >= 2160.0 - 1e-6);
+    assert!(reported_bound(&r) <= r.plan.objective.total_ah);
 }

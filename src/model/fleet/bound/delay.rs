@@ -21,11 +21,48 @@ pub const SLOTS_PER_HORIZON: usize = 96;
 /// Most subgradient steps.
 pub const MAX_STEPS: usize = 200;
 
-/// One job of the relaxation.
+/// One job of the relaxations (this one and `energy.rs`): group g's first p_g seconds
+/// of drive, from r'_g, drawing between ΔS⁻_g and ΔS⁺_g of SOC (the least and largest
+/// ΔS_g,k of an allowed robot).
 #[derive(Debug, Clone, Copy)]
-struct Job {
-    release: f64,
-    duration: f64,
+pub(super) struct Job {
+    /// r'_g.
+    pub(super) release: f64,
+    /// p_g.
+    pub(super) duration: f64,
+    /// ΔS⁻_g.
+    pub(super) least_ds: f64,
+    /// ΔS⁺_g.
+    pub(super) most_ds: f64,
+}
+
+/// Every group's job (none for a group no robot may serve), and Σ_g (r'_g − r_g).
+pub(super) fn jobs(req: &FleetRequest, ctxs: &[RobotCtx]) -> (Vec<Job>, f64) {
+    let mut shift = 0.0;
+    let jobs = req
+        .task_groups
+        .iter()
+        .enumerate()
+        .filter_map(|(g, grp)| {
+            let allowed: Vec<&RobotCtx> = ctxs.iter().filter(|c| c.allowed[g]).collect();
+            let least = |f: &dyn Fn(&RobotCtx) -> f64| {
+                allowed.iter().map(|c| f(c)).fold(f64::INFINITY, f64::min)
+            };
+            let duration = least(&|c| grp.distance_m / c.template.vehicle.speed_mps.max);
+            if !duration.is_finite() {
+                return None;
+            }
+            let release = grp.release_s.max(least(&|c| c.available_from_s));
+            shift += release - grp.release_s;
+            Some(Job {
+                release,
+                duration,
+                least_ds: least(&|c| c.ds[g]),
+                most_ds: allowed.iter().map(|c| c.ds[g]).fold(0.0, f64::max),
+            })
+        })
+        .collect();
+    (jobs, shift)
 }
 
 /// The time-indexed relaxation.
@@ -45,25 +82,7 @@ struct Relaxation {
 
 impl Relaxation {
     fn new(req: &FleetRequest, ctxs: &[RobotCtx]) -> Self {
-        let mut shift = 0.0;
-        let jobs: Vec<Job> = req
-            .task_groups
-            .iter()
-            .enumerate()
-            .map(|(g, grp)| {
-                let allowed = || (0..ctxs.len()).filter(move |&k| ctxs[k].allowed[g]);
-                let duration = allowed()
-                    .map(|k| grp.distance_m / ctxs[k].template.vehicle.speed_mps.max)
-                    .fold(f64::INFINITY, f64::min);
-                let ready = allowed()
-                    .map(|k| ctxs[k].available_from_s)
-                    .fold(f64::INFINITY, f64::min);
-                let release = grp.release_s.max(ready);
-                shift += release - grp.release_s;
-                Job { release, duration }
-            })
-            .filter(|j| j.duration.is_finite())
-            .collect();
+        let (jobs, shift) = jobs(req, ctxs);
         let width = req.horizon_s / SLOTS_PER_HORIZON as f64;
         let work: f64 = jobs.iter().map(|j| j.duration).sum();
         let longest = jobs.iter().map(|j| j.duration).fold(0.0, f64::max);

@@ -1,11 +1,13 @@
 //! A proven lower bound of the fleet's objective over every feasible fleet plan
 //! (docs/fleet.md §6, "Lower bound"), in two parts that bound the objective's terms
 //! apart: the fade terms and the balance term (`fade.rs`, an assignment relaxation over
-//! per-robot lines), and the delay term (`delay.rs`, a Lagrangian relaxation of a
-//! time-indexed relaxation of the drives). A sum of lower bounds of the terms is a lower
-//! bound of their sum.
+//! per-robot lines), and the delay term, the larger of two Lagrangian bounds of
+//! time-indexed relaxations: of the drives alone (`delay.rs`, subgradient steps), and of
+//! the drives, the charges and the fleet's energy (`energy.rs`, multipliers from an LP).
+//! A sum of lower bounds of the terms is a lower bound of their sum.
 
 pub mod delay;
+pub mod energy;
 pub mod fade;
 
 use std::time::{Duration, Instant};
@@ -19,7 +21,7 @@ use crate::model::types::CellModel;
 pub const ROUNDING_MARGIN: f64 = 1e-9;
 /// A plan is proven optimal when its objective is within this relative gap of the bound.
 pub const OPTIMAL_GAP: f64 = 1e-6;
-/// Longest time the delay part may take.
+/// Longest time the delay part may take (both of its bounds).
 pub const MAX_DELAY_TIME: Duration = Duration::from_millis(150);
 
 /// The fleet's lower bound and its parts, in Ah.
@@ -36,7 +38,8 @@ pub struct FleetBound {
 /// The bound of a normalised fleet request, or `None` where the method has none: a
 /// robot under a fitted cell model (its fade has no closed form to bound).
 /// `plan_delay_s` (the plan's Σ delays + overruns) aims the delay part's steps, which
-/// stop at `until` or [`MAX_DELAY_TIME`] from now, whichever is first.
+/// stop at `until` or [`MAX_DELAY_TIME`] from now, whichever is first; the energy bound
+/// runs only when the drives' bound is below the plan's figure, in the time left.
 pub fn lower_bound(
     req: &FleetRequest,
     ctxs: &[RobotCtx],
@@ -53,7 +56,13 @@ pub fn lower_bound(
     let lambda_per_s = req.objective.delay_weight_ah_per_h / 3600.0;
     let delay_ah = if lambda_per_s > 0.0 {
         let until = until.min(Instant::now() + MAX_DELAY_TIME);
-        lambda_per_s * delay::least_delay_s(req, ctxs, plan_delay_s, until)
+        let drives = delay::least_delay_s(req, ctxs, plan_delay_s, until);
+        let charges = if drives < plan_delay_s {
+            energy::least_delay_s(req, ctxs, plan_delay_s, until)
+        } else {
+            0.0
+        };
+        lambda_per_s * drives.max(charges)
     } else {
         0.0
     };
