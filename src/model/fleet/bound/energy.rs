@@ -25,7 +25,7 @@
 //! The objective is Σ_g (s_g − r_g) plus the jobs' and the charges' time after H (a
 //! robot's drives and charges after H lie within [H, H_k]: at most its overrun).
 
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use highs::{ColProblem, HighsModelStatus, Row, Sense};
 
@@ -37,6 +37,11 @@ use crate::model::fleet::robots::RobotCtx;
 pub const SLOTS_PER_HORIZON: usize = super::delay::SLOTS_PER_HORIZON;
 /// Most rounds of column generation.
 pub const MAX_ROUNDS: usize = 60;
+/// Longest time the LP's rounds may take in a fleet's solve (`bound::lower_bound`).
+pub const MAX_TIME: Duration = Duration::from_millis(50);
+/// Above this many (job, bounded slot) pairs the LP is not built: at K = 50, N = 1 000
+/// (164 000 of them) its first rounds took 94 ms and found nothing.
+pub const MAX_JOB_SLOTS: usize = 60_000;
 
 /// Chargers of one fastest rate: the SOC per second they add at most, and their free
 /// time in each bounded slot.
@@ -441,12 +446,16 @@ impl Master {
 
 /// A proven lower bound of Σ_g delay_g + Σ_k overrun_k, in s, over every feasible
 /// fleet plan: the best Lagrangian value met. The rounds stop at `until`, after
-/// [`MAX_ROUNDS`], when no column prices out, or when the bound reaches `target_s`.
+/// [`MAX_ROUNDS`], when no column prices out, or when the bound reaches `target_s`;
+/// with more than [`MAX_JOB_SLOTS`] none is made.
 pub fn least_delay_s(req: &FleetRequest, ctxs: &[RobotCtx], target_s: f64, until: Instant) -> f64 {
     let rel = Relaxation::new(req, ctxs);
+    if rel.jobs.is_empty() || rel.jobs.len() * rel.slots > MAX_JOB_SLOTS {
+        return 0.0;
+    }
     let zero = Multipliers::zero(&rel);
     let mut best = Priced::new(&rel, &zero).value().0.max(0.0);
-    if rel.jobs.is_empty() || Instant::now() >= until {
+    if Instant::now() >= until {
         return best;
     }
     let Some(mut master) = Master::new(&rel) else {

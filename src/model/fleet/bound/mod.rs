@@ -39,7 +39,8 @@ pub struct FleetBound {
 /// robot under a fitted cell model (its fade has no closed form to bound).
 /// `plan_delay_s` (the plan's Σ delays + overruns) aims the delay part's steps, which
 /// stop at `until` or [`MAX_DELAY_TIME`] from now, whichever is first; the energy bound
-/// runs only when the drives' bound is below the plan's figure, in the time left.
+/// runs only when the drives' bound is below the plan's figure, in the time left (at
+/// most [`energy::MAX_TIME`]).
 pub fn lower_bound(
     req: &FleetRequest,
     ctxs: &[RobotCtx],
@@ -58,6 +59,7 @@ pub fn lower_bound(
         let until = until.min(Instant::now() + MAX_DELAY_TIME);
         let drives = delay::least_delay_s(req, ctxs, plan_delay_s, until);
         let charges = if drives < plan_delay_s {
+            let until = until.min(Instant::now() + energy::MAX_TIME);
             energy::least_delay_s(req, ctxs, plan_delay_s, until)
         } else {
             0.0
