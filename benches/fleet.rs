@@ -99,12 +99,13 @@ fn quality(count: u64) {
     gaps.sort_by(f64::total_cmp);
     let pct = |q: f64| 100.0 * gaps[((gaps.len() - 1) as f64 * q).round() as usize];
     println!(
-        "\ngap to the bound over {count} fleets: median {:.1} %, quartiles {:.1} % and {:.1} %, least {:.1} %, largest {:.1} %",
+        "\ngap to the bound over {count} fleets: median {:.1} %, quartiles {:.1} % and {:.1} %, least {:.1} %, largest {:.1} %; {} within 10 %",
         pct(0.5),
         pct(0.25),
         pct(0.75),
         pct(0.0),
-        pct(1.0)
+        pct(1.0),
+        gaps.iter().filter(|&&g| g <= 0.1).count()
     );
     println!("\n| seed | K | N | C | objective Ah | fade + balance Ah | its bound | delay Ah | its bound | gap | bound ms | solve ms |");
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
