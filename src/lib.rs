@@ -1,11 +1,17 @@
 //! amr-planner plans how an autonomous mobile robot (AMR) drives and charges so
-//! that its battery lasts longer without making tasks late.
+//! that its battery lasts longer without making tasks late, alone or in a fleet that
+//! shares its chargers.
 //!
 //! # Layout
 //!
+//! Every module is named here; `overview_names_every_module` (`layout_tests.rs`) fails
+//! when one is missing, and `no_module_imports_itself_through_others` when modules import
+//! each other in a circle. A path with braces, `a::{b, c}`, names `a::b` and `a::c`.
+//!
 //! - [`model`]: the planning domain, with no I/O.
-//!   - [`model::types`] (request, result, progress: `types/request.rs`, `result.rs`,
-//!     `progress.rs`), [`model::validate`], [`model::degradation`] (the fade models),
+//!   - [`model::types`] (`model::types::{request, objective, result, progress}`: the
+//!     request, its objective settings, the result and the progress reports),
+//!     [`model::validate`], [`model::degradation`] (the fade models),
 //!     [`model::rainflow`] (the cycle count), [`model::simulate`] (the exact timeline
 //!     and objective), `model::lp` (HiGHS plumbing), [`model::budget`] (the one
 //!     deadline and the progress reports);
@@ -14,13 +20,29 @@
 //!     surrogate), `model::baseline` (the rule-based baseline from the robot's state),
 //!     `model::finish` (polishing after the MILP) and `model::choose` (the baseline
 //!     guard's choice among candidates), [`model::descent`] (the exact descent);
-//!   - [`model::cells`], the published cell models, and [`model::fleet`], fleet plans;
-//!   - [`model::milp`], the MILP: `builder` (the shared collector), `variables`,
-//!     `rectangle`, `charge`, `calendar`, and `search`, which runs HiGHS;
+//!   - [`model::cells`], the published cell models:
+//!     `model::cells::{fits, sim, profile, windows, stress, anode, project, end_of_life}`
+//!     (the fits as data, the power-law machinery, the SOC profile of a schedule in
+//!     windows, the stress factors, the anode's, a projection over the horizon, and the
+//!     end of life);
+//!   - [`model::fleet`], fleet plans: `model::fleet::{request, result, validate}` (the
+//!     types and their checks), `model::fleet::robots` (each robot's physics and its
+//!     one-robot plans), `model::fleet::items` (what a time line is made of),
+//!     `model::fleet::timeline` (items booked onto the chargers), `model::fleet::cost`
+//!     (the exact cost), `model::fleet::rules` (the dispatcher and threshold
+//!     comparisons), `model::fleet::{lean, search, orders, improve}` (the assignment
+//!     search with a charger per robot, the serving orders, the search on the real
+//!     chargers), and `model::fleet::bound` with `model::fleet::bound::{fade, delay}`
+//!     (the proven lower bound and the status it decides);
+//!   - [`model::milp`], the MILP: `model::milp::builder` (the shared collector),
+//!     `model::milp::{variables, rectangle, charge, calendar}`, and
+//!     `model::milp::search`, which runs HiGHS on it;
 //!   - [`model::polish`], per-group polishing: the loop in `polish/mod.rs`, the SOC
-//!     and chain dynamic programmes (`chain`), the moves over pairs of targets
-//!     (`moves`), the times LP with its refit bound (`times`), and paper mode's C-rate
-//!     between the MILP's tangent cuts (`paper`).
+//!     and chain dynamic programmes (`model::polish::chain`), the moves over pairs of
+//!     targets (`model::polish::moves`), the times LP with its refit bound
+//!     (`model::polish::times`), the exact charge times (`model::polish::charge_times`)
+//!     and the costs of a second that both price with (`model::polish::time_costs`),
+//!     and paper mode's C-rate between the MILP's tangent cuts (`model::polish::paper`).
 //!
 //!   The solves are named for what they do: [`model::solve`] is the pure function
 //!   everything calls, [`model::solve_observed`] the same reporting progress,
@@ -28,50 +50,68 @@
 //!   one under a budget that they all end in; under it, [`model::milp::solve_milp`]
 //!   builds and searches the MILP, `milp::search::run_highs` runs HiGHS on it,
 //!   `lp::solve_watched` runs one HiGHS model under the budget, and the times LP's
-//!   `TimesLp::solve` refits one plan's times. A job's kind ([`store::JobKind::solve`])
-//!   calls the first of them on a worker's thread.
+//!   `TimesLp::solve` refits one plan's times. [`model::fleet::solve_fleet`] plans a
+//!   fleet with them.
+//! - [`chart`]: the SVG charts, `chart::soc` (a plan's SOC over time) and `chart::gantt`
+//!   (a fleet plan's robots and chargers over time), with the text and axis code they
+//!   share.
 //! - [`cli`]: the command line (`amr-planner solve FILE.json`).
 //! - [`config`]: the service's flags, each with an env fallback.
-//! - [`http`]: axum routers (one per resource: [`http::plans`], [`http::ops`]),
-//!   extractors ([`http::extract`]), API keys ([`http::auth`]), the one error type
-//!   (problem+json, [`http::error`]), the OpenAPI document and its examples
-//!   ([`http::examples`]); and the pages for people under `/ui` ([`http::ui`], with
-//!   [`http::ui::view`] and `result_view`; askama templates in `templates/ui/`).
+//! - [`http`]: axum routers, one per resource, all of them the generic handlers of
+//!   [`http::resource`] (create, get, list, cancel, delete over a [`http::resource::Resource`],
+//!   and the registry [`http::Resources`]) on a subject's URL root, with the documented
+//!   wrappers `http::stamp` stamps for [`http::plans`] and [`http::fleet_plans`] (and
+//!   their charts); [`http::list`] (pages and cursors), [`http::ops`], extractors
+//!   ([`http::extract`]), `Prefer: wait` (`http::wait`), API keys ([`http::auth`]), the
+//!   one error type (problem+json, [`http::error`]), the OpenAPI document and its
+//!   examples ([`http::examples`]); and the pages for people under `/ui` ([`http::ui`]:
+//!   [`http::ui::view`] and `http::ui::result_view` for plans, `http::ui::fleet_view`
+//!   for fleet plans, `http::ui::format` for the figures all of them show; askama
+//!   templates in `templates/ui/`).
 //! - [`store`]: every SQL statement (SQLite and PostgreSQL, each written once),
 //!   behind the [`store::Store`] boundary:
-//!   - `dialect` (the one part that differs between the backends: placeholders, the
-//!     transaction's start, NOTIFY, time encoding), `sqlite` and `postgres` (opening
-//!     each, its migrations and wake-ups);
-//!   - `queue` (the job queue with leases, on jobs of any kind), `kind` (the
-//!     [`store::JobKind`] trait and the registry), `outbox` (webhook events of any
-//!     kind);
-//!   - plans, the first kind: `plan_kind` ([`store::PlanKind`]), `plans` (their rows
-//!     at each step), `results` (a result as rows);
-//!   - `rows` (reading rows back, the same on both backends) and `records` (the plain
-//!     data the store takes and gives).
+//!   - `store::dialect` (the one part that differs between the backends: placeholders,
+//!     the transaction's start, NOTIFY, time encoding), `store::columns` (a row read
+//!     back by column name), `store::sqlite` and `store::postgres` (opening each, its
+//!     migrations and wake-ups);
+//!   - `store::subject` (a resource as one typed [`store::Subject`]), `store::kind`
+//!     (the one adapter from a subject and its engine to a [`store::JobKind`], and the
+//!     registry [`store::Kinds`]), `store::subjects` (any subject's rows: the one
+//!     enqueue, get, list, delete) and `store::lifecycle` (any subject's state at each
+//!     step of its job, written once, and the duties every kind gets: events,
+//!     retention, forgotten keys, counts);
+//!   - `store::queue` (the job queue with leases, on jobs of any kind) and
+//!     `store::outbox` (webhook events of any kind);
+//!   - the subjects: `store::plans` ([`store::Plans`], with `store::results`, a plan's
+//!     result as rows) and `store::fleets` ([`store::FleetPlans`]);
+//!   - `store::rows` (reading rows back, the same on both backends) and
+//!     `store::records` (the plain data the store takes and gives).
 //! - [`worker`]: the pool — claim a job of any kind, have its kind solve it on a
 //!   blocking thread while heartbeating, write the result, requeue the jobs of dead
 //!   workers.
 //! - [`webhooks`]: which `notify.url` targets may be called, the signature, and the
 //!   loop that delivers the outbox.
-//! - [`retention`]: the background sweep of finished subjects (plans) past their
-//!   retention, kind by kind ([`store::JobKind::swept`]).
-//! - [`svg`]: the SOC chart of a plan (for `soc.svg` and the plan page).
-//! - [`service`]: wires config, store, workers and HTTP together; graceful shutdown.
+//! - [`retention`]: the background sweep of every kind's finished subjects past their
+//!   retention ([`store::Subject::RETAIN`]), and of old Idempotency-Keys.
+//! - [`service`]: the composition root: the subjects with their engines
+//!   ([`service::kinds`]), config, store, workers and HTTP wired together; graceful
+//!   shutdown.
 //!
 //! A plan takes this path: request → validate ([`http::extract`]) → store (plan +
 //! queued job in one transaction) → a worker claims it → [`model::solve`] → store →
 //! `GET /plans/{id}`.
 #![warn(missing_docs)]
 
+pub mod chart;
 pub mod cli;
 pub mod config;
-pub mod gantt;
 pub mod http;
 pub mod model;
 pub mod retention;
 pub mod service;
 pub mod store;
-pub mod svg;
 pub mod webhooks;
 pub mod worker;
+
+#[cfg(test)]
+mod layout_tests;

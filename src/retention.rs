@@ -52,10 +52,9 @@ pub async fn sweep_once(
     finished: &broadcast::Sender<String>,
 ) -> crate::store::Result<u64> {
     let now = Utc::now();
-    let before = now - chrono::Duration::from_std(retain).unwrap_or(chrono::Duration::MAX);
     let mut swept = 0;
     loop {
-        let ids = store.sweep(before, BATCH).await?;
+        let ids = store.sweep(now, retain, BATCH).await?;
         swept += ids.len() as u64;
         metrics::counter!("amr_planner_plans_swept_total").increment(ids.len() as u64);
         let last = ids.len() < BATCH as usize;

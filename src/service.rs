@@ -1,6 +1,10 @@
-//! Wires the configuration, the store, the worker pool and the HTTP server together,
-//! and shuts them down in order: stop accepting requests, let running solves finish
-//! within a bound, leave queued jobs in the database.
+//! The composition root: wires the configuration, the store, the subjects with their
+//! engines ([`resources`]), the worker pool and the HTTP server together, and shuts them
+//! down in order: stop accepting requests, let running solves finish within a bound,
+//! leave queued jobs in the database.
+//!
+//! A subject's engine is a plain function registered here, as apalis registers a job's
+//! handler: [`plan_engine`] and [`fleet_engine`]. Nothing under `store/` builds one.
 
 use std::net::SocketAddr;
 use std::sync::atomic::AtomicUsize;
@@ -19,9 +23,12 @@ use tracing::{debug, info, warn};
 
 use crate::config::{Config, LogFormat};
 use crate::http::auth::ApiKeys;
-use crate::http::{self, AppState};
-use crate::store::{PlanKind, Store};
-use crate::worker::{self, SolveFn, WorkerContext};
+use crate::http::{self, AppState, Resources};
+use crate::model::budget::Observer;
+use crate::model::fleet::{FleetRequest, FleetResult};
+use crate::model::SolveError;
+use crate::store::{Engine, FleetPlans, Plans, Store};
+use crate::worker::{self, WorkerContext};
 
 /// Plan ids a slow `Prefer: wait` reader may fall behind by before it re-reads its plan
 /// anyway (a lagging receiver is told so, and treats it as a wake-up).
@@ -37,8 +44,13 @@ pub struct Service {
 impl Service {
     /// Opens the store, starts the workers and binds the listener; returns once the
     /// service accepts connections. `solve` is what each plan's job runs
-    /// ([`worker::engine`]).
-    pub async fn start(config: &Config, solve: SolveFn) -> anyhow::Result<Service> {
+    /// ([`plan_engine`]); every other subject runs its own engine ([`resources`]).
+    pub async fn start(config: &Config, solve: Engine<Plans>) -> anyhow::Result<Service> {
+        Service::start_with(config, resources(solve)).await
+    }
+
+    /// [`Service::start`] serving `resources`, each with its engine and its routes.
+    pub async fn start_with(config: &Config, resources: Resources) -> anyhow::Result<Service> {
         let api_keys = config
             .api_keys_file
             .as_deref()
@@ -52,7 +64,7 @@ impl Service {
         let store = Store::connect_with(&config.database_url, config.max_connections)
             .await
             .with_context(|| format!("opening {}", config.database_url))?
-            .with_kind(Arc::new(PlanKind::new(solve)));
+            .with_kinds(resources.kinds());
         let listener = tokio::net::TcpListener::bind(config.bind)
             .await
             .with_context(|| format!("binding {}", config.bind))?;
@@ -110,7 +122,7 @@ impl Service {
             finished,
             webhooks,
         };
-        let app = http::app(state);
+        let app = http::app(state, &resources);
         let grace = config.shutdown_grace();
         let header_read_timeout = config.limits().header_read_timeout;
         let mut stop = shutdown_rx;
@@ -207,9 +219,32 @@ async fn serve_http(
     graceful.shutdown().await;
 }
 
+/// Every subject the service serves, each with its engine, plans solved by `solve`
+/// ([`plan_engine`] in the service, something slower or failing in tests): the one
+/// place a subject is registered, one line each.
+pub fn resources(solve: Engine<Plans>) -> Resources {
+    Resources::default()
+        .with::<Plans>(solve)
+        .with::<FleetPlans>(fleet_engine())
+}
+
+/// A plan's engine: the pure solve, [`crate::model::solve_observed`].
+pub fn plan_engine() -> Engine<Plans> {
+    Arc::new(crate::model::solve_observed)
+}
+
+/// A fleet plan's engine: [`crate::model::fleet::solve_fleet_observed`]; every valid
+/// fleet request has a plan (docs/fleet.md §5).
+pub fn fleet_engine() -> Engine<FleetPlans> {
+    fn solve(request: &FleetRequest, observer: Observer) -> Result<FleetResult, SolveError> {
+        Ok(crate::model::fleet::solve_fleet_observed(request, observer))
+    }
+    Arc::new(solve)
+}
+
 /// Runs the service until SIGTERM or Ctrl-C, then shuts it down gracefully.
 pub async fn serve(config: Config) -> anyhow::Result<()> {
-    let service = Service::start(&config, worker::engine()).await?;
+    let service = Service::start(&config, plan_engine()).await?;
     shutdown_signal().await;
     info!("shutdown signal received");
     service.shutdown().await

@@ -19,7 +19,6 @@ use tracing::{error, info, info_span, warn, Instrument};
 
 use crate::model::budget::Watch;
 use crate::model::{Progress, SolveError, SolveErrorCode};
-pub use crate::store::{engine, SolveFn};
 use crate::store::{Claimed, Outcome, Store, StoreError};
 
 /// Attempts a job gets (claims, counting those whose worker died) before its plan fails.
@@ -261,7 +260,7 @@ async fn recovery_loop(ctx: WorkerContext, mut shutdown: watch::Receiver<bool>) 
 /// Claims one job and runs it to a stored outcome. Tests call this to drain the
 /// queue step by step.
 pub async fn run_once(ctx: &WorkerContext, owner: &str) -> Result<Step, StoreError> {
-    let Some(job) = ctx.store.claim_job(owner, ctx.lease).await? else {
+    let Some(job) = ctx.store.claim(owner, ctx.lease).await? else {
         return Ok(Step::EmptyQueue);
     };
     // More jobs may be waiting: let another idle worker look.
@@ -302,7 +301,7 @@ async fn run_job(ctx: &WorkerContext, owner: &str, job: Claimed) -> Result<Step,
         tokio::select! {
             joined = &mut task => break joined,
             _ = heartbeat.tick(), if lease_held => {
-                match ctx.store.heartbeat_job(&job_id, owner, ctx.lease).await {
+                match ctx.store.heartbeat(&job_id, owner, ctx.lease).await {
                     Ok(true) => {}
                     Ok(false) => {
                         info!("lease lost (cancelled, deleted or requeued); the solve is abandoned");
@@ -382,7 +381,7 @@ async fn store_outcome(
 ) -> Result<bool, StoreError> {
     let mut wait = Duration::from_millis(100);
     loop {
-        match ctx.store.finish_job(job_id, owner, outcome).await {
+        match ctx.store.finish(job_id, owner, outcome).await {
             Err(StoreError::Unavailable { outage, source }) => {
                 warn!(%outage, error = %source, retry_in_ms = wait.as_millis() as u64,
                       "cannot store the outcome yet; keeping it");

@@ -213,7 +213,7 @@ fn errors(openapi: &mut OpenApi, id: &str) {
 pub fn document(openapi: &mut OpenApi) {
     let plan = plan();
     let request: Value = serde_json::from_str(REQUEST).expect("the example is JSON");
-    let svg = crate::svg::soc_chart(
+    let svg = crate::chart::soc::soc_chart(
         plan.result.as_ref().expect("the example plan succeeded"),
         plan.request.vehicle.reserve_soc,
         plan.label.as_deref().unwrap_or(&plan.id),
@@ -356,6 +356,6 @@ fn fleet_examples(openapi: &mut OpenApi) {
     response(
         operation(openapi, "/fleet-plans/{id}/gantt.svg", |i| &mut i.get),
         "200",
-        Value::from(crate::gantt::gantt(&plan.request, result, title)),
+        Value::from(crate::chart::gantt::gantt(&plan.request, result, title)),
     );
 }

@@ -6,63 +6,15 @@ use axum::extract::{FromRequest, FromRequestParts, Query, Request};
 use axum::http::header;
 use axum::http::request::Parts;
 use serde::de::DeserializeOwned;
-use sha2::{Digest, Sha256};
 
 use super::error::ApiError;
 use super::AppState;
 use crate::model::fleet::FleetRequest;
 use crate::model::{self, ParseError, PlanRequest};
 
-/// A plan request body: checked to be JSON, parsed, validated and normalised
-/// (docs/model.md §7), with the hash of the bytes as received (for Idempotency-Key).
-#[derive(Debug, Clone)]
-pub struct PlanBody {
-    /// The normalised request, every default filled in.
-    pub request: PlanRequest,
-    /// Hex SHA-256 of the body bytes.
-    pub sha256: String,
-}
-
-impl FromRequest<AppState> for PlanBody {
-    type Rejection = ApiError;
-
-    async fn from_request(req: Request, state: &AppState) -> Result<Self, Self::Rejection> {
-        let bytes = json_bytes(req, state).await?;
-        Ok(PlanBody {
-            request: parse_plan_request(&bytes)?,
-            sha256: hex::encode(Sha256::digest(&bytes)),
-        })
-    }
-}
-
-/// A fleet request body (docs/fleet.md §5), as [`PlanBody`] is a plan's.
-#[derive(Debug, Clone)]
-pub struct FleetBody {
-    /// The normalised request, every default filled in.
-    pub request: FleetRequest,
-    /// Hex SHA-256 of the body bytes.
-    pub sha256: String,
-}
-
-impl FromRequest<AppState> for FleetBody {
-    type Rejection = ApiError;
-
-    async fn from_request(req: Request, state: &AppState) -> Result<Self, Self::Rejection> {
-        let bytes = json_bytes(req, state).await?;
-        let request = model::validate::parse_body::<FleetRequest>(&bytes).map_err(|e| match e {
-            ParseError::Syntax(detail) => ApiError::MalformedJson(detail),
-            ParseError::Invalid(errors) => ApiError::Validation(errors),
-        })?;
-        Ok(FleetBody {
-            request: request.normalized().map_err(ApiError::Validation)?,
-            sha256: hex::encode(Sha256::digest(&bytes)),
-        })
-    }
-}
-
 /// The bytes of a JSON body within the body limit: 415 when it is not JSON, 413 over
 /// the limit.
-async fn json_bytes(req: Request, state: &AppState) -> Result<Bytes, ApiError> {
+pub(super) async fn json_bytes(req: Request, state: &AppState) -> Result<Bytes, ApiError> {
     if !is_json(req.headers().get(header::CONTENT_TYPE)) {
         return Err(ApiError::UnsupportedMediaType);
     }
@@ -84,6 +36,22 @@ pub fn parse_plan_request(bytes: &[u8]) -> Result<PlanRequest, ApiError> {
         ParseError::Invalid(errors) => ApiError::Validation(errors),
     })?;
     request.normalized().map_err(ApiError::Validation)
+}
+
+/// Parses, validates and normalises a fleet request's JSON text (docs/fleet.md §5), as
+/// [`parse_plan_request`] a plan's.
+pub fn parse_fleet_request(bytes: &[u8]) -> Result<FleetRequest, ApiError> {
+    let request: FleetRequest = parse_json(bytes)?;
+    request.normalized().map_err(ApiError::Validation)
+}
+
+/// Parses a JSON object body into any request type: a 400 when it is not JSON, a 422
+/// with the field path of a schema error.
+pub fn parse_json<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
+    model::validate::parse_body::<T>(bytes).map_err(|e| match e {
+        ParseError::Syntax(detail) => ApiError::MalformedJson(detail),
+        ParseError::Invalid(errors) => ApiError::Validation(errors),
+    })
 }
 
 /// `application/json`, or any `application/…+json`, with or without parameters.

@@ -11,8 +11,11 @@ pub mod error;
 pub mod examples;
 pub mod extract;
 pub mod fleet_plans;
+pub mod list;
 pub mod ops;
 pub mod plans;
+pub mod resource;
+mod stamp;
 pub mod ui;
 mod wait;
 
@@ -36,6 +39,7 @@ use crate::config::Limits;
 use crate::store::Store;
 use auth::ApiKeys;
 use error::ApiError;
+pub use resource::Resources;
 
 /// Default largest request body, in bytes (`--max-body-bytes`).
 pub const BODY_LIMIT_BYTES: usize = crate::config::DEFAULT_MAX_BODY_BYTES;
@@ -97,12 +101,17 @@ pub struct AppState {
 )]
 struct ApiDoc;
 
-/// The API routes (the `/plans` ones behind the key check when `api_keys` is set) and
+/// The API routes (every resource's behind the key check when `api_keys` is set) and
 /// their OpenAPI document, which is the same with keys and without.
-fn api_parts(api_keys: Option<Arc<ApiKeys>>) -> (Router<AppState>, utoipa::openapi::OpenApi) {
+fn api_parts(
+    resources: &Resources,
+    api_keys: Option<Arc<ApiKeys>>,
+) -> (Router<AppState>, utoipa::openapi::OpenApi) {
+    let subjects = resources
+        .routers()
+        .fold(OpenApiRouter::new(), |all, router| all.merge(router));
     let (router, mut openapi) = OpenApiRouter::with_openapi(ApiDoc::openapi())
-        .merge(plans::router(api_keys.clone()))
-        .merge(fleet_plans::router(api_keys))
+        .merge(resource::behind_keys(subjects, api_keys))
         .merge(ops::router())
         .split_for_parts();
     auth::document(&mut openapi);
@@ -111,9 +120,17 @@ fn api_parts(api_keys: Option<Arc<ApiKeys>>) -> (Router<AppState>, utoipa::opena
     (router, openapi)
 }
 
-/// The OpenAPI 3.1 document of the service, as served at `/openapi.json`.
+/// The OpenAPI 3.1 document of a service of `resources`, as served at `/openapi.json`.
+pub fn openapi_of(resources: &Resources) -> utoipa::openapi::OpenApi {
+    api_parts(resources, None).1
+}
+
+/// The OpenAPI 3.1 document of the service (plans and fleet plans), as committed.
 pub fn openapi() -> utoipa::openapi::OpenApi {
-    api_parts(None).1
+    let documented = Resources::default()
+        .documented::<crate::store::Plans>()
+        .documented::<crate::store::FleetPlans>();
+    openapi_of(&documented)
 }
 
 /// The OpenAPI document as the pretty JSON committed at `openapi/openapi.json`.
@@ -130,9 +147,9 @@ pub fn openapi_json() -> String {
 /// that give each request a span, metrics, a time limit, a body limit, the API-key
 /// check of `/plans` (when keys are configured) and problem+json errors (a panicking
 /// handler answers a 500 problem).
-pub fn app(state: AppState) -> Router {
+pub fn app(state: AppState, resources: &Resources) -> Router {
     let limits = state.limits;
-    let (router, openapi) = api_parts(state.api_keys.clone());
+    let (router, openapi) = api_parts(resources, state.api_keys.clone());
     router
         .merge(ui::router(state.api_keys.clone()))
         .merge(SwaggerUi::new("/docs").url("/openapi.json", openapi))

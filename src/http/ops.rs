@@ -134,23 +134,16 @@ async fn readyz(State(state): State<AppState>) -> Result<&'static str> {
          headers(("Retry-After" = u64, description = "Seconds to wait"))),
     ))]
 async fn metrics(State(state): State<AppState>) -> Result<Response> {
-    let counts = state.store.status_counts().await?;
-    let fleets = state.store.fleet_status_counts().await?;
-    let mut queued = 0;
-    for (status, n) in &counts.counts {
-        metrics::gauge!("amr_planner_plans", "status" => status.as_str()).set(*n as f64);
-        if *status == crate::store::PlanStatus::Queued {
-            queued += n;
+    // Every registered kind's subjects by status, as `amr_planner_{table}`: a kind
+    // cannot be left out.
+    for (table, counts) in state.store.status_counts().await? {
+        for (status, n) in &counts.counts {
+            metrics::gauge!(format!("amr_planner_{table}"), "status" => status.as_str())
+                .set(*n as f64);
         }
     }
-    for (status, n) in &fleets.counts {
-        metrics::gauge!("amr_planner_fleet_plans", "status" => status.as_str()).set(*n as f64);
-        if *status == crate::store::PlanStatus::Queued {
-            queued += n;
-        }
-    }
-    // Every queued job, of either kind.
-    metrics::gauge!("amr_planner_queue_depth").set(queued as f64);
+    // Every queued job, of any kind.
+    metrics::gauge!("amr_planner_queue_depth").set(state.store.queue_depth().await? as f64);
     metrics::gauge!("amr_planner_workers_alive")
         .set(state.workers_alive.load(Ordering::SeqCst) as f64);
     Ok((

@@ -14,15 +14,16 @@
 //! - **refused writes**: SQLite's read-only refusals are noted, so that the pool
 //!   replaces connections that would go on refusing (`sqlite.rs`).
 
-use std::sync::Arc;
+use std::sync::{Arc, Mutex, PoisonError};
+use std::time::Instant;
 
 use chrono::{DateTime, Utc};
+use sqlx::pool::PoolConnectionMetadata;
 use sqlx::postgres::{PgArguments, PgRow};
 use sqlx::sqlite::{SqliteArguments, SqliteRow};
 use sqlx::{PgPool, Postgres, Sqlite, SqlitePool, Transaction};
 
-use super::rows::StoredRow;
-use super::sqlite::ReadOnlyRefusals;
+use super::columns::StoredRow;
 use super::{time_text, Result, StoreError};
 
 /// Channels a PostgreSQL commit notifies; on SQLite a notification is nothing.
@@ -204,6 +205,12 @@ impl StoredRow for Row {
         match self {
             Row::Sqlite(r) => r.int(col),
             Row::Postgres(r) => r.int(col),
+        }
+    }
+    fn opt_int(&self, col: &str) -> Result<Option<i64>> {
+        match self {
+            Row::Sqlite(r) => r.opt_int(col),
+            Row::Postgres(r) => r.opt_int(col),
         }
     }
     fn real(&self, col: &str) -> Result<f64> {
@@ -486,6 +493,34 @@ impl Tx {
 pub(super) fn values(rows: usize, cols: usize) -> String {
     let row = format!("({})", vec!["?"; cols].join(", "));
     vec![row; rows].join(", ")
+}
+
+/// When SQLite last refused a write as read-only.
+///
+/// A connection SQLite opened while the database could not be written keeps that state
+/// for its life, even once the file is writable again. `sqlite.rs`'s `still_usable` catches the
+/// connections whose database file was opened read-only, but not all of them: SQLite
+/// shares one mapping of the `-shm` file among all the connections of a process to the
+/// same file, so a connection opened after the file system turned writable again, while
+/// an older read-only one was still open, can get a writable database file and a
+/// read-only `-shm`, and have every write refused although `sqlite3_db_readonly` says 0.
+/// So any connection opened before the last refusal is closed before it is handed out.
+#[derive(Debug, Default)]
+pub struct ReadOnlyRefusals {
+    last: Mutex<Option<Instant>>,
+}
+
+impl ReadOnlyRefusals {
+    /// Notes a refusal now.
+    pub(super) fn note(&self) {
+        *self.last.lock().unwrap_or_else(PoisonError::into_inner) = Some(Instant::now());
+    }
+
+    /// Whether the connection was opened after the last refusal (or there was none).
+    pub(super) fn opened_since_last(&self, meta: PoolConnectionMetadata) -> bool {
+        let last = *self.last.lock().unwrap_or_else(PoisonError::into_inner);
+        last.is_none_or(|refused| meta.age < refused.elapsed())
+    }
 }
 
 #[cfg(test)]

@@ -1,125 +1,148 @@
-//! Kinds of job. The queue (`queue.rs`, `src/worker.rs`) works on jobs alone: their
-//! id, their kind's name, their subject's id, their lease. What a job is about lives
-//! with its kind, a [`JobKind`]: how its subject's rows change at each step of the
-//! job (claimed, requeued, succeeded, failed, cancelled), how its request is decoded
-//! and solved, and what its webhook event and link are called. Plans are the first
-//! kind (`plan_kind.rs`); a second kind is one more implementation registered with
-//! [`Store::with_kind`](super::Store::with_kind), and adds no line to the queue.
+//! Kinds of job: the one generic adapter ([`Kind`]) that turns a typed [`Subject`] and
+//! its [`Engine`] into what the queue (`queue.rs`) and the workers (`src/worker.rs`)
+//! work on, a [`JobKind`] behind a name. As River's `Worker[T]` does, the adapter
+//! decodes a job's request once, at its claim, into the subject's own type, and hands
+//! the engine's result, typed, to the subject's [`Subject::keep_result`]; a subject
+//! never sees a `dyn Any`. The queue knows jobs; each step of a job's subject is
+//! written once for every kind in `lifecycle.rs`.
 //!
-//! docs/service.md ("Kinds of job") says why a trait and not an enum.
+//! docs/service.md ("Subjects") says why a trait and a registry, not an enum.
 
 use std::any::Any;
 use std::fmt;
-use std::future::Future;
-use std::pin::Pin;
+use std::marker::PhantomData;
 use std::sync::Arc;
-
-use chrono::{DateTime, Utc};
+use std::time::Duration;
 
 use super::dialect::Tx;
-use super::{PlanStatus, Result};
+use super::subject::{Engine, Retain, StepFuture, Subject};
+use super::{Result, StoreError};
 use crate::model::budget::Observer;
-use crate::model::SolveError;
+use crate::model::{SolveError, SolveErrorCode};
 
-/// A kind's request or result on its way through the queue: the kind made it, and
-/// only the kind reads it (by downcasting to its own type).
+/// A request or result on its way through the queue, as the adapter of its kind made
+/// it: only that adapter reads it back (by downcasting to its subject's type).
 pub type Payload = Box<dyn Any + Send + Sync>;
 
-/// The future of a kind's step in the job's transaction.
-pub type StepFuture<'a, T = ()> = Pin<Box<dyn Future<Output = Result<T>> + Send + 'a>>;
-
-/// One kind of job on the one queue. Each step of the subject runs in the queue's
-/// transaction (`tx`), after the queue has locked and changed the job's row: the
-/// subject's rows and the job's commit together, or neither does.
+/// A kind of job as the queue and the workers see it: a [`Subject`] with its engine,
+/// behind a name. Implemented once, by [`Kind`].
 pub trait JobKind: Send + Sync + 'static {
-    /// The kind's name, stored in `jobs.kind`, unique among the kinds (`plan`).
+    /// The kind's name in `jobs.kind` ([`Subject::KIND`]).
     fn name(&self) -> &'static str;
 
-    /// The path of a subject's resource (`/plans/{id}`), for its webhook event.
+    /// Its subjects' table ([`Subject::TABLE`]).
+    fn table(&self) -> &'static str;
+
+    /// The path of subject `id`'s resource (`/plans/{id}`), for its webhook event.
     fn link(&self, subject_id: &str) -> String;
 
-    /// The type of a subject's webhook event when it ends in `status`:
-    /// `{name}.{status}` (`plan.succeeded`).
-    fn event_type(&self, status: PlanStatus) -> String {
-        format!("{}.{}", self.name(), status.as_str())
-    }
+    /// How long its finished subjects are kept, when the service keeps finished
+    /// subjects for `configured`.
+    fn retained_for(&self, configured: Duration) -> Duration;
 
-    /// A new subject with `request` (the kind's own type) is stored in `tx`, under
-    /// `subject_id`; its job is queued in the same transaction unless this returns
-    /// false (nothing was stored: the kind found a conflict, and rolls back).
-    fn stored<'a>(
-        &'a self,
-        tx: &'a mut Tx,
-        subject_id: &'a str,
-        request: &'a Payload,
-    ) -> StepFuture<'a, bool>;
+    /// Decodes a request as stored in `request_json`, once, when its job is claimed.
+    fn decode(&self, request_json: &str) -> Result<Payload>;
 
-    /// A worker claimed the subject's job: the subject is running. Returns its
-    /// request, decoded, for [`JobKind::solve`].
-    fn claimed<'a>(
-        &'a self,
-        tx: &'a mut Tx,
-        subject_id: &'a str,
-        now: DateTime<Utc>,
-    ) -> StepFuture<'a, Payload>;
-
-    /// Solves a request that [`JobKind::claimed`] returned, on a blocking thread,
-    /// telling `observer` where it is. The result goes to [`JobKind::succeeded`].
+    /// Solves a request [`JobKind::decode`] returned, on a blocking thread.
     fn solve(&self, request: &Payload, observer: Observer<'_>) -> Result<Payload, SolveError>;
 
-    /// The job is queued again (a retry, an expired lease): so is the subject.
-    fn requeued<'a>(&'a self, tx: &'a mut Tx, subject_id: &'a str) -> StepFuture<'a>;
-
-    /// The job solved: the subject keeps `result` (from [`JobKind::solve`]).
-    fn succeeded<'a>(
+    /// Keeps a result [`JobKind::solve`] returned for subject `id`, in `tx`; returns the
+    /// `summary` of its webhook event.
+    fn keep<'a>(
         &'a self,
         tx: &'a mut Tx,
         subject_id: &'a str,
         result: &'a Payload,
-        now: DateTime<Utc>,
-    ) -> StepFuture<'a>;
+    ) -> StepFuture<'a, serde_json::Value>;
+}
 
-    /// The job failed for good: so does the subject, with `err`.
-    fn failed<'a>(
-        &'a self,
-        tx: &'a mut Tx,
-        subject_id: &'a str,
-        err: &'a SolveError,
-        now: DateTime<Utc>,
-    ) -> StepFuture<'a>;
+/// The one adapter from a [`Subject`] and its engine to a [`JobKind`].
+pub struct Kind<S: Subject> {
+    engine: Engine<S>,
+    subject: PhantomData<fn() -> S>,
+}
 
-    /// The job was cancelled while queued or running: so is the subject.
-    fn cancelled<'a>(
-        &'a self,
-        tx: &'a mut Tx,
-        subject_id: &'a str,
-        now: DateTime<Utc>,
-    ) -> StepFuture<'a>;
-
-    /// Retention: deletes in `tx` up to `batch` of the kind's final subjects that
-    /// finished before `before`, except those whose event is still being delivered, and
-    /// returns their ids; the store deletes their jobs and events in the same
-    /// transaction. Lock the jobs' rows before the subjects' (`queue.rs`), with SKIP
-    /// LOCKED on PostgreSQL. The default keeps every subject until it is deleted.
-    fn swept<'a>(
-        &'a self,
-        tx: &'a mut Tx,
-        before: DateTime<Utc>,
-        batch: u32,
-    ) -> StepFuture<'a, Vec<String>> {
-        let _ = (tx, before, batch);
-        Box::pin(async { Ok(Vec::new()) })
+impl<S: Subject> Kind<S> {
+    /// `S`, solved by `engine`.
+    pub fn new(engine: Engine<S>) -> Kind<S> {
+        Kind {
+            engine,
+            subject: PhantomData,
+        }
     }
 }
 
-/// The kinds a store serves, by name. A job of a kind this process does not know
-/// (one that a newer replica queued) is left for a replica that does.
+/// A payload of another type than the kind's own: a bug.
+fn foreign(kind: &str, what: &str) -> String {
+    format!("a {kind} job was handed a {what} of another kind")
+}
+
+impl<S: Subject> JobKind for Kind<S> {
+    fn name(&self) -> &'static str {
+        S::KIND
+    }
+
+    fn table(&self) -> &'static str {
+        S::TABLE
+    }
+
+    fn link(&self, subject_id: &str) -> String {
+        format!("{}/{subject_id}", S::ROOT)
+    }
+
+    fn retained_for(&self, configured: Duration) -> Duration {
+        match S::RETAIN {
+            Retain::AsConfigured => configured,
+            Retain::AtMost(own) => own.min(configured),
+        }
+    }
+
+    fn decode(&self, request_json: &str) -> Result<Payload> {
+        Ok(Box::new(S::parse_request(request_json)?))
+    }
+
+    fn solve(&self, request: &Payload, observer: Observer<'_>) -> Result<Payload, SolveError> {
+        let failed = |detail: String| SolveError {
+            code: SolveErrorCode::SolverError,
+            detail,
+        };
+        let request = request
+            .downcast_ref::<S::Request>()
+            .ok_or_else(|| failed(foreign(S::KIND, "request")))?;
+        let result = (self.engine)(request, observer)?;
+        S::check_result(&result).map_err(failed)?;
+        Ok(Box::new(result))
+    }
+
+    fn keep<'a>(
+        &'a self,
+        tx: &'a mut Tx,
+        subject_id: &'a str,
+        result: &'a Payload,
+    ) -> StepFuture<'a, serde_json::Value> {
+        Box::pin(async move {
+            let result = result
+                .downcast_ref::<S::Result>()
+                .ok_or_else(|| StoreError::Corrupt(foreign(S::KIND, "result")))?;
+            S::keep_result(tx, subject_id, result).await?;
+            Ok(S::summary(result))
+        })
+    }
+}
+
+/// The kinds a store serves, by name: the registry the composition root
+/// (`src/service.rs`) fills. A job of a kind this process does not know (one that a
+/// newer replica queued) is left for a replica that does.
 #[derive(Clone, Default)]
-pub(super) struct Kinds(Vec<Arc<dyn JobKind>>);
+pub struct Kinds(Vec<Arc<dyn JobKind>>);
 
 impl Kinds {
-    /// These kinds with `kind`, in place of any kind of the same name.
-    pub(super) fn with(mut self, kind: Arc<dyn JobKind>) -> Kinds {
+    /// These kinds with `S` solved by `engine`, in place of any kind of the same name.
+    pub fn with<S: Subject>(self, engine: Engine<S>) -> Kinds {
+        self.with_kind(Arc::new(Kind::<S>::new(engine)))
+    }
+
+    fn with_kind(mut self, kind: Arc<dyn JobKind>) -> Kinds {
         self.0.retain(|k| k.name() != kind.name());
         self.0.push(kind);
         self
@@ -131,12 +154,12 @@ impl Kinds {
     }
 
     /// Every kind.
-    pub(super) fn all(&self) -> &[Arc<dyn JobKind>] {
+    pub fn all(&self) -> &[Arc<dyn JobKind>] {
         &self.0
     }
 
     /// Every kind's name.
-    pub(super) fn names(&self) -> Vec<&'static str> {
+    pub fn names(&self) -> Vec<&'static str> {
         self.0.iter().map(|k| k.name()).collect()
     }
 }
@@ -157,8 +180,18 @@ pub struct Claimed {
     pub subject_id: String,
     /// 1 for the first claim, 2 after one requeue, …
     pub attempt: u32,
-    /// The request, as the kind decoded it.
+    /// The request, as its kind decoded it.
     pub request: Payload,
+}
+
+impl Claimed {
+    /// The request, when the job is of subject `S` (a test's look at what it claimed).
+    pub fn request_of<S: Subject>(&self) -> Option<&S::Request> {
+        if self.kind.name() != S::KIND {
+            return None;
+        }
+        self.request.downcast_ref::<S::Request>()
+    }
 }
 
 impl fmt::Debug for Claimed {
@@ -182,23 +215,28 @@ pub enum Outcome {
     Retry(String),
 }
 
-impl fmt::Debug for Outcome {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Outcome::Succeeded(_) => f.write_str("Succeeded(..)"),
-            Outcome::Failed(e) => f.debug_tuple("Failed").field(e).finish(),
-            Outcome::Retry(r) => f.debug_tuple("Retry").field(r).finish(),
-        }
-    }
-}
-
 impl Outcome {
+    /// A success of subject `S` with `result` (as its engine would return it).
+    pub fn succeeded<S: Subject>(result: S::Result) -> Outcome {
+        Outcome::Succeeded(Box::new(result))
+    }
+
     /// The job's state after this outcome, and the error it keeps.
     pub(super) fn job_after(&self) -> (&'static str, Option<&str>) {
         match self {
             Outcome::Retry(reason) => ("queued", Some(reason.as_str())),
             Outcome::Failed(err) => ("done", Some(err.detail.as_str())),
             Outcome::Succeeded(_) => ("done", None),
+        }
+    }
+}
+
+impl fmt::Debug for Outcome {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Outcome::Succeeded(_) => f.write_str("Succeeded(..)"),
+            Outcome::Failed(e) => f.debug_tuple("Failed").field(e).finish(),
+            Outcome::Retry(r) => f.debug_tuple("Retry").field(r).finish(),
         }
     }
 }

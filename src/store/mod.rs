@@ -1,21 +1,27 @@
-//! Durable storage of plans, their job queue and their results.
+//! Durable storage of the subjects (plans, fleet plans), their job queue and their
+//! results.
 //!
 //! Every SQL statement of the crate lives under this folder. The HTTP layer and the
 //! worker pool see only [`Store`] and the plain data types below. Two backends:
 //! SQLite (the embedded default, one process) and PostgreSQL (any number of replicas
 //! on one queue: claims with `FOR UPDATE SKIP LOCKED`, wake-ups with `LISTEN/NOTIFY`).
 //!
-//! Each store operation is written once, for both backends:
+//! Each store operation is written once, for both backends and every subject:
 //!
-//! - `queue.rs`: the queue's rules (enqueue capacity, claim, lease, heartbeat, fenced
-//!   finish, requeue, cancel), on `jobs` alone;
-//! - `kind.rs`: kinds of job ([`JobKind`]): what a job's subject does at each step of
-//!   its job, how its request is solved, what its event and link are called;
-//! - `plan_kind.rs`: plans, the first kind ([`PlanKind`]);
-//! - `fleet_kind.rs`, `fleets.rs`: fleet plans, the second ([`FleetKind`]);
-//! - `plans.rs`: the plans, and what a plan's row does at each step of its job;
-//! - `results.rs`: a result's rows; `outbox.rs`: the webhook outbox;
-//! - `rows.rs`: rows read back into types; `records.rs`: the plain data types.
+//! - `subject.rs`: a resource as one typed [`Subject`] (its kind's name, table, URL
+//!   root, request and result types, event summary);
+//! - `kind.rs`: the one adapter from a subject and its [`Engine`] to a [`JobKind`], and
+//!   the registry of kinds ([`Kinds`]);
+//! - `subjects.rs`: any subject's rows (the one enqueue, get, list, delete);
+//! - `lifecycle.rs`: any subject's life (its state at each step of its job, written
+//!   once) and the duties every kind gets alike (events, retention, forgotten keys,
+//!   counts);
+//! - `queue.rs`: the queue's rules (capacity, claim, lease, heartbeat, fenced finish,
+//!   requeue, cancel), on `jobs` alone;
+//! - `plans.rs` ([`Plans`]) and `fleets.rs` ([`FleetPlans`]): the two subjects;
+//!   `results.rs`: a plan's result as rows; `outbox.rs`: the webhook outbox;
+//! - `rows.rs`: rows read back into types; `columns.rs`: a row by column name;
+//!   `records.rs`: the plain data types.
 //!
 //! What differs between the backends is in `dialect.rs` (placeholders, time encoding,
 //! how a transaction starts, row locks, NOTIFY), and how each connects in `sqlite.rs`
@@ -25,12 +31,12 @@
 //! it solves, and writes the result only while it still holds the lease, so a job
 //! that was requeued after a crash never ends with two results.
 
+mod columns;
 mod dialect;
-mod fleet_kind;
 mod fleets;
 mod kind;
+mod lifecycle;
 mod outbox;
-mod plan_kind;
 mod plans;
 mod postgres;
 mod queue;
@@ -38,25 +44,23 @@ mod records;
 mod results;
 mod rows;
 mod sqlite;
+mod subject;
+mod subjects;
 
-use std::sync::Arc;
 use std::time::Duration;
 
 use chrono::{DateTime, Utc};
 
-use crate::model::PlanRequest;
-
+pub use columns::StoredRow;
 pub use dialect::{Arg, Row, Tx};
-pub use fleet_kind::{fleet_engine, FleetKind, FleetSolveFn};
-pub use fleets::{FleetPlanRecord, NewFleetPlan};
-pub use kind::{Claimed, JobKind, Outcome, Payload, StepFuture};
-pub use plan_kind::{engine, PlanKind, SolveFn};
+pub use fleets::{FleetPlanRecord, FleetPlans, NewFleetPlan};
+pub use kind::{Claimed, JobKind, Kind, Kinds, Outcome, Payload};
+pub use plans::{NewPlan, PlanRecord, Plans};
 pub use records::{
-    Cancel, ClaimedJob, Delivery, DeliveryOutcome, DeliveryStatus, Enqueued, JobOutcome, ListQuery,
-    ListedPlan, NewPlan, NotifyState, Page, PlanRecord, PlanStatus, PlanSummary, Recovered,
-    StatusCounts,
+    Cancel, Delivery, DeliveryOutcome, DeliveryStatus, Enqueued, ListQuery, ListedPlan,
+    NotifyState, Page, PlanStatus, PlanSummary, Recovered, StatusCounts,
 };
-pub use rows::StoredRow;
+pub use subject::{readable_json, Common, Engine, New, Record, Retain, StepFuture, Subject};
 
 /// What can go wrong in the store. Callers log it; the HTTP layer answers 503 for an
 /// [`StoreError::Unavailable`] and 500 for the rest, never with its text.
@@ -143,9 +147,8 @@ pub type Result<T, E = StoreError> = std::result::Result<T, E>;
 #[derive(Debug, Clone)]
 pub struct Store {
     db: dialect::Db,
-    /// The kinds of job this process serves: plans, and any registered with
-    /// [`Store::with_kind`].
-    kinds: kind::Kinds,
+    /// The kinds of job this process serves ([`Store::with_kinds`]).
+    kinds: Kinds,
     /// PostgreSQL's connection for `LISTEN`, apart from the pool, so that
     /// notifications never take a connection from the requests and workers.
     listen_pool: Option<sqlx::PgPool>,
@@ -162,7 +165,8 @@ const SHARED_QUEUE_POLL: Duration = Duration::from_secs(2);
 
 impl Store {
     /// Opens the database at `url` (a SQLite file is created if missing) with the
-    /// default pool size, and applies the migrations.
+    /// default pool size, and applies the migrations. It serves no kind of job until
+    /// it is given some ([`Store::with_kinds`]).
     pub async fn connect(url: &str) -> Result<Store> {
         Store::connect_with(url, DEFAULT_MAX_CONNECTIONS).await
     }
@@ -174,14 +178,14 @@ impl Store {
         if url.starts_with("sqlite:") {
             Ok(Store {
                 db: sqlite::connect(url, max_connections).await?,
-                kinds: Store::default_kinds(),
+                kinds: Kinds::default(),
                 listen_pool: None,
             })
         } else if url.starts_with("postgres://") || url.starts_with("postgresql://") {
             let (db, listen_pool) = postgres::connect(url, max_connections).await?;
             Ok(Store {
                 db,
-                kinds: Store::default_kinds(),
+                kinds: Kinds::default(),
                 listen_pool: Some(listen_pool),
             })
         } else {
@@ -189,31 +193,23 @@ impl Store {
         }
     }
 
-    /// Plans, solved by the engine.
-    fn default_kinds() -> kind::Kinds {
-        kind::Kinds::default()
-            .with(Arc::new(PlanKind::engine()))
-            .with(Arc::new(FleetKind::engine()))
-    }
-
-    /// This store serving `kind` too, in place of any kind of the same name (plans
-    /// solved by another [`SolveFn`]: `PlanKind::new(solve)`).
-    pub fn with_kind(mut self, kind: Arc<dyn JobKind>) -> Store {
-        self.kinds = self.kinds.with(kind);
+    /// This store serving `kinds` (the registry `src/service.rs` fills): their jobs
+    /// are claimed, and their subjects swept, counted and cancelled.
+    pub fn with_kinds(mut self, kinds: Kinds) -> Store {
+        self.kinds = kinds;
         self
     }
 
-    /// The plan kind this store serves.
-    fn plan_kind(&self) -> Result<Arc<dyn JobKind>> {
-        self.kind(PlanKind::NAME)
+    /// The kinds this store serves.
+    pub fn kinds(&self) -> &Kinds {
+        &self.kinds
     }
 
-    /// The kind called `name`.
-    fn kind(&self, name: &str) -> Result<Arc<dyn JobKind>> {
+    /// The registered kind of subject `S`.
+    fn kind_of<S: Subject>(&self) -> Result<&std::sync::Arc<dyn JobKind>> {
         self.kinds
-            .get(name)
-            .cloned()
-            .ok_or_else(|| StoreError::Corrupt(format!("no {name} kind")))
+            .get(S::KIND)
+            .ok_or_else(|| StoreError::Corrupt(format!("no {} kind is registered", S::KIND)))
     }
 
     /// The backend's name, for logs: `sqlite` or `postgres`.
@@ -234,8 +230,9 @@ impl Store {
     }
 
     /// Relays what other processes on the same database do to this one's wake-ups
-    /// until `shutdown`: a queued job signals `wake`, a plan that ended or was deleted
-    /// is sent on `finished`. Returns at once on SQLite, which has no other process.
+    /// until `shutdown`: a queued job signals `wake`, a subject that ended or was
+    /// deleted is sent on `finished`. Returns at once on SQLite, which has no other
+    /// process.
     pub async fn relay(
         &self,
         wake: std::sync::Arc<tokio::sync::Notify>,
@@ -252,67 +249,43 @@ impl Store {
         self.db.execute("SELECT 1", &[]).await.map(drop)
     }
 
-    /// Stores a plan and its queued job in one transaction, unless the queue already
-    /// holds `capacity` plans or the idempotency key says otherwise.
-    pub async fn enqueue(&self, plan: NewPlan, capacity: u64) -> Result<Enqueued> {
-        plans::enqueue(&self.db, &*self.plan_kind()?, plan, capacity).await
-    }
-
-    /// Stores a new subject of the kind called `kind` with `request` (the kind's own
-    /// type, for its [`JobKind::stored`]) and queues its job, in one transaction,
-    /// unless the queue already holds `capacity` jobs. Returns the subject's id, or
-    /// `None` when the queue was full or the kind stored nothing.
-    pub async fn submit(
+    /// Stores a subject and its queued job in one transaction, unless the queue already
+    /// holds `capacity` jobs (of any kind) or the Idempotency-Key says otherwise: the
+    /// one enqueue.
+    pub async fn enqueue<S: Subject>(
         &self,
-        kind: &str,
-        request: &Payload,
+        new: New<S>,
         capacity: u64,
-    ) -> Result<Option<String>> {
-        let kind = self
-            .kinds
-            .get(kind)
-            .cloned()
-            .ok_or_else(|| StoreError::Corrupt(format!("no kind {kind:?}")))?;
-        let subject_id = uuid::Uuid::now_v7().to_string();
-        let mut tx = self.db.begin_enqueue().await?;
-        match queue::enqueue(&mut tx, &*kind, &subject_id, request, capacity).await? {
-            queue::Enqueue::Queued => {
-                tx.commit().await?;
-                Ok(Some(subject_id))
-            }
-            queue::Enqueue::Full | queue::Enqueue::Conflict => {
-                tx.rollback().await?;
-                Ok(None)
-            }
-        }
+    ) -> Result<Enqueued<Record<S>>> {
+        subjects::enqueue(&self.db, new, capacity).await
     }
 
-    /// The plan with this id, with its result or error.
-    pub async fn get(&self, id: &str) -> Result<Option<PlanRecord>> {
-        plans::get(&self.db, id).await
+    /// The subject with this id, with its result or error.
+    pub async fn get<S: Subject>(&self, id: &str) -> Result<Option<Record<S>>> {
+        subjects::get(&self.db, id).await
     }
 
-    /// A page of plans, newest first.
-    pub async fn list(&self, query: &ListQuery) -> Result<Page> {
-        plans::list(&self.db, query).await
+    /// A page of subjects, newest first.
+    pub async fn list<S: Subject>(&self, query: &ListQuery) -> Result<Page> {
+        subjects::list::<S>(&self.db, query).await
     }
 
-    /// The same page, each plan with its request and its result's figures, in one
-    /// query (no schedule rows are read).
+    /// A page of plans, each with its request and its result's figures, in one query
+    /// (no schedule rows are read): the plan list of the pages for people.
     pub async fn list_figures(&self, query: &ListQuery) -> Result<Page<ListedPlan>> {
         plans::list_figures(&self.db, query).await
     }
 
-    /// Cancels a queued or running plan. A running plan's worker loses its lease, so
+    /// Cancels a queued or running subject. A running one's worker loses its lease, so
     /// its result is discarded when it arrives.
-    pub async fn cancel(&self, id: &str) -> Result<Cancel> {
-        let found = queue::cancel(&self.db, &*self.plan_kind()?, id).await?;
+    pub async fn cancel<S: Subject>(&self, id: &str) -> Result<Cancel<Record<S>>> {
+        let found = queue::cancel(&self.db, &**self.kind_of::<S>()?, id).await?;
         if found == queue::Cancelled::NotFound {
             return Ok(Cancel::NotFound);
         }
-        let record = plans::get(&self.db, id)
+        let record = subjects::get::<S>(&self.db, id)
             .await?
-            .ok_or_else(|| StoreError::Corrupt(format!("plan {id} vanished")))?;
+            .ok_or_else(|| StoreError::Corrupt(format!("{} {id} vanished", S::NOUN)))?;
         Ok(if found == queue::Cancelled::Now {
             Cancel::Cancelled(record)
         } else {
@@ -320,68 +293,29 @@ impl Store {
         })
     }
 
-    /// Deletes a plan with its job, result and everything stored with it; false when
-    /// there was no such plan. Its Idempotency-Key goes with it.
-    pub async fn delete(&self, id: &str) -> Result<bool> {
-        plans::delete(&self.db, id).await
+    /// Deletes a subject with its job, result and everything stored with it; false
+    /// when there was none. Its Idempotency-Key goes with it.
+    pub async fn delete<S: Subject>(&self, id: &str) -> Result<bool> {
+        subjects::delete::<S>(&self.db, id).await
     }
 
     /// Leases the oldest queued job of any kind this store serves to `owner` for
-    /// `lease`, atomically; its kind has marked its subject running and decoded its
-    /// request.
-    pub async fn claim_job(&self, owner: &str, lease: Duration) -> Result<Option<Claimed>> {
+    /// `lease`, atomically: the one claim. Its subject is running, and its request
+    /// decoded by its kind.
+    pub async fn claim(&self, owner: &str, lease: Duration) -> Result<Option<Claimed>> {
         queue::claim(&self.db, &self.kinds, owner, lease).await
     }
 
     /// Extends `owner`'s lease on job `job_id`. False when the lease is lost (the
     /// subject was cancelled or deleted, or the job was requeued).
-    pub async fn heartbeat_job(&self, job_id: &str, owner: &str, lease: Duration) -> Result<bool> {
+    pub async fn heartbeat(&self, job_id: &str, owner: &str, lease: Duration) -> Result<bool> {
         queue::heartbeat(&self.db, job_id, owner, lease).await
     }
 
     /// Records how `owner`'s attempt at job `job_id` ended, in one transaction, only
     /// if `owner` still holds the lease. False when the outcome was discarded.
-    pub async fn finish_job(&self, job_id: &str, owner: &str, outcome: &Outcome) -> Result<bool> {
+    pub async fn finish(&self, job_id: &str, owner: &str, outcome: &Outcome) -> Result<bool> {
         queue::finish(&self.db, &self.kinds, job_id, owner, outcome).await
-    }
-
-    /// Leases the oldest queued plan job to `owner` for `lease` ([`Store::claim_job`]
-    /// restricted to plans, with the plan's request as its type).
-    pub async fn claim(&self, owner: &str, lease: Duration) -> Result<Option<ClaimedJob>> {
-        let plans_only = kind::Kinds::default().with(self.plan_kind()?);
-        let Some(job) = queue::claim(&self.db, &plans_only, owner, lease).await? else {
-            return Ok(None);
-        };
-        let request = job
-            .request
-            .downcast::<PlanRequest>()
-            .map_err(|_| StoreError::Corrupt("a plan job without a plan request".into()))?;
-        Ok(Some(ClaimedJob {
-            plan_id: job.subject_id,
-            attempt: job.attempt,
-            request: *request,
-        }))
-    }
-
-    /// Extends `owner`'s lease on the job of plan `plan_id` ([`Store::heartbeat_job`]).
-    pub async fn heartbeat(&self, plan_id: &str, owner: &str, lease: Duration) -> Result<bool> {
-        match queue::job_of(&self.db, PlanKind::NAME, plan_id).await? {
-            Some(job_id) => self.heartbeat_job(&job_id, owner, lease).await,
-            None => Ok(false),
-        }
-    }
-
-    /// Records how `owner`'s attempt at plan `plan_id` ended ([`Store::finish_job`]).
-    pub async fn finish(&self, plan_id: &str, owner: &str, outcome: &JobOutcome) -> Result<bool> {
-        let Some(job_id) = queue::job_of(&self.db, PlanKind::NAME, plan_id).await? else {
-            return Ok(false);
-        };
-        let outcome = match outcome {
-            JobOutcome::Succeeded(result) => Outcome::Succeeded(Box::new((**result).clone())),
-            JobOutcome::Failed(err) => Outcome::Failed(err.clone()),
-            JobOutcome::Retry(reason) => Outcome::Retry(reason.clone()),
-        };
-        self.finish_job(&job_id, owner, &outcome).await
     }
 
     /// Puts jobs whose lease has expired back on the queue; a job that had its
@@ -390,61 +324,53 @@ impl Store {
         queue::requeue_expired(&self.db, &self.kinds, max_attempts).await
     }
 
-    /// Deletes up to `batch` final subjects of each kind (plans: succeeded, failed,
-    /// cancelled) that finished before `before`, with their jobs and events, as DELETE
-    /// does; returns their ids.
-    pub async fn sweep(&self, before: DateTime<Utc>, batch: u32) -> Result<Vec<String>> {
+    /// Deletes up to `batch` final subjects of each kind (succeeded, failed, cancelled)
+    /// that finished longer ago than the kind keeps them (`retain`, the service's
+    /// setting, unless the kind keeps them less: [`Subject::RETAIN`]), with their jobs
+    /// and events, as DELETE does; returns their ids.
+    pub async fn sweep(
+        &self,
+        now: DateTime<Utc>,
+        retain: Duration,
+        batch: u32,
+    ) -> Result<Vec<String>> {
         let mut all = Vec::new();
         for kind in self.kinds.all() {
+            let kept = chrono::Duration::from_std(kind.retained_for(retain))
+                .unwrap_or(chrono::Duration::MAX);
+            let before = now
+                .checked_sub_signed(kept)
+                .unwrap_or(DateTime::<Utc>::MIN_UTC);
             all.extend(queue::sweep(&self.db, kind.as_ref(), before, batch).await?);
         }
         Ok(all)
     }
 
-    /// Forgets the Idempotency-Keys of plans created before `before`; returns how many.
+    /// Forgets the Idempotency-Keys of every kind's subjects created before `before`;
+    /// returns how many.
     pub async fn forget_keys(&self, before: DateTime<Utc>) -> Result<u64> {
-        let plans = plans::forget_keys(&self.db, "plans", before).await?;
-        Ok(plans + plans::forget_keys(&self.db, fleets::TABLE, before).await?)
-    }
-
-    /// Stores a fleet plan with its queued job (as [`Store::enqueue`] a plan).
-    pub async fn enqueue_fleet(
-        &self,
-        plan: NewFleetPlan,
-        capacity: u64,
-    ) -> Result<Enqueued<FleetPlanRecord>> {
-        fleets::enqueue(&self.db, &*self.kind(FleetKind::NAME)?, plan, capacity).await
-    }
-
-    /// The fleet plan with this id.
-    pub async fn get_fleet(&self, id: &str) -> Result<Option<FleetPlanRecord>> {
-        fleets::get(&self.db, id).await
-    }
-
-    /// A page of fleet plans, newest first.
-    pub async fn list_fleets(&self, query: &ListQuery) -> Result<Page> {
-        fleets::list(&self.db, query).await
-    }
-
-    /// Cancels a queued or running fleet plan (as [`Store::cancel`] a plan).
-    pub async fn cancel_fleet(&self, id: &str) -> Result<Cancel<FleetPlanRecord>> {
-        let found = queue::cancel(&self.db, &*self.kind(FleetKind::NAME)?, id).await?;
-        if found == queue::Cancelled::NotFound {
-            return Ok(Cancel::NotFound);
+        let mut forgotten = 0;
+        for kind in self.kinds.all() {
+            forgotten += lifecycle::forget_keys(&self.db, kind.as_ref(), before).await?;
         }
-        let record = fleets::get(&self.db, id)
-            .await?
-            .ok_or_else(|| StoreError::Corrupt(format!("fleet plan {id} vanished")))?;
-        Ok(if found == queue::Cancelled::Now {
-            Cancel::Cancelled(record)
-        } else {
-            Cancel::AlreadyFinished(record)
-        })
+        Ok(forgotten)
     }
 
-    /// Deletes a fleet plan with its job and event; false when there was none.
-    pub async fn delete_fleet(&self, id: &str) -> Result<bool> {
-        plans::delete_in(&self.db, FleetKind::NAME, fleets::TABLE, id).await
+    /// How many subjects of each kind are in each status, by kind (its table's name).
+    pub async fn status_counts(&self) -> Result<Vec<(&'static str, StatusCounts)>> {
+        let mut all = Vec::new();
+        for kind in self.kinds.all() {
+            all.push((
+                kind.table(),
+                lifecycle::status_counts(&self.db, kind.as_ref()).await?,
+            ));
+        }
+        Ok(all)
+    }
+
+    /// How many jobs of any kind wait for a worker.
+    pub async fn queue_depth(&self) -> Result<u64> {
+        queue::depth(&self.db).await
     }
 
     /// Returns the space deleted rows took to the file system, where the backend can.
@@ -465,16 +391,6 @@ impl Store {
         outcome: &DeliveryOutcome,
     ) -> Result<()> {
         outbox::delivery_attempted(&self.db, event_id, outcome).await
-    }
-
-    /// How many plans are in each status.
-    pub async fn status_counts(&self) -> Result<StatusCounts> {
-        plans::status_counts(&self.db, "plans").await
-    }
-
-    /// How many fleet plans are in each status.
-    pub async fn fleet_status_counts(&self) -> Result<StatusCounts> {
-        plans::status_counts(&self.db, fleets::TABLE).await
     }
 }
 

@@ -27,7 +27,7 @@ pub(super) async fn write(
     let Some(url) = url else {
         return Ok(());
     };
-    let body = rows::event_body(kind, subject_id, status, &time_text(finished_at), summary);
+    let body = event_body(kind, subject_id, status, &time_text(finished_at), summary);
     let now_ms = Utc::now().timestamp_millis();
     tx.execute(
         "INSERT INTO deliveries (kind, subject_id, event_id, url, body, status, attempts, \
@@ -36,7 +36,7 @@ pub(super) async fn write(
         args![
             kind.name(),
             subject_id,
-            &rows::event_id(),
+            &event_id(),
             &url,
             &body,
             now_ms,
@@ -117,4 +117,31 @@ pub(super) async fn delivery_attempted(
     )
     .await?;
     Ok(())
+}
+
+/// The webhook event of a subject that just became final, as the outbox stores it:
+/// its type and link as its kind names them.
+pub(super) fn event_body(
+    kind: &dyn JobKind,
+    subject_id: &str,
+    status: PlanStatus,
+    finished_at: &str,
+    summary: serde_json::Value,
+) -> String {
+    let name = kind.name();
+    let mut links = serde_json::Map::new();
+    links.insert(name.to_string(), kind.link(subject_id).into());
+    let mut body = serde_json::Map::new();
+    body.insert("type".into(), format!("{name}.{}", status.as_str()).into());
+    body.insert(format!("{name}_id"), subject_id.into());
+    body.insert("status".into(), status.as_str().into());
+    body.insert("finished_at".into(), finished_at.into());
+    body.insert("summary".into(), summary);
+    body.insert("links".into(), links.into());
+    serde_json::Value::Object(body).to_string()
+}
+
+/// A new webhook event id (`webhook-id`).
+pub(super) fn event_id() -> String {
+    format!("evt_{}", uuid::Uuid::now_v7().simple())
 }

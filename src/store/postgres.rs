@@ -19,7 +19,7 @@ use tokio::sync::{broadcast, watch, Notify};
 use tracing::{info, warn};
 
 use super::dialect::{Channel, Db};
-use super::rows::{self, StoredRow};
+use super::rows::StoredRow;
 use super::{Outage, Result};
 
 /// How long a caller waits for a pooled connection (including connecting) before the
@@ -139,7 +139,7 @@ fn wake_every_worker(wake: &Notify) {
 }
 
 impl StoredRow for PgRow {
-    rows::stored_row_accessors!();
+    super::columns::stored_row_accessors!();
 
     fn opt_time(&self, col: &str) -> Result<Option<DateTime<Utc>>> {
         Ok(self.try_get(col)?)

@@ -1,8 +1,8 @@
 //! The queue's rules, written once for both backends: enqueue with a capacity, claim
 //! with a lease, heartbeat, the fenced finish, the requeue of expired leases, and
 //! cancel. The queue knows jobs (an id, a kind's name, a subject's id, a lease) and
-//! nothing of what their subjects are: each step of a subject is its kind's
-//! ([`JobKind`], `kind.rs`), called in the queue's transaction.
+//! nothing of what their subjects are: each step of a subject is written once for every
+//! kind in `lifecycle.rs`, and called in the queue's transaction.
 //!
 //! The queue is at-least-once with a lease: a worker claims a job, heartbeats while it
 //! solves, and writes the outcome only while it still holds the lease (the fence), so
@@ -19,12 +19,14 @@ use std::time::Duration;
 use chrono::Utc;
 
 use super::dialect::{args, Arg, Channel, Db, Tx};
-use super::kind::{Claimed, JobKind, Kinds, Outcome, Payload};
+use super::kind::{Claimed, JobKind, Kinds, Outcome};
+use super::lifecycle;
 use super::rows::{self, StoredRow};
 use super::{deadline_ms, now, Recovered, Result, StoreError};
 
-/// Queues a job of `kind` for the subject that `tx` just stored, and wakes the other
-/// replicas' workers once it commits. Returns the job's id.
+/// Queues a job of `kind` for the subject that `tx` just stored (the one enqueue,
+/// `subjects.rs`), and wakes the other replicas' workers once it commits. Returns the
+/// job's id.
 pub(super) async fn push(tx: &mut Tx, kind: &str, subject_id: &str) -> Result<String> {
     let id = uuid::Uuid::now_v7().to_string();
     tx.execute(
@@ -45,35 +47,12 @@ pub(super) async fn queued(tx: &mut Tx) -> Result<u64> {
     row.count("n")
 }
 
-/// What [`enqueue`] did.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(super) enum Enqueue {
-    /// The subject and its job are stored.
-    Queued,
-    /// The queue holds `capacity` jobs already; nothing was stored.
-    Full,
-    /// The kind stored nothing (a conflict it found); the caller rolls back.
-    Conflict,
-}
-
-/// Stores a new subject of `kind` with `request` and queues its job, in `tx`, unless
-/// the queue already holds `capacity` jobs. The caller commits, or rolls back when
-/// nothing was stored.
-pub(super) async fn enqueue(
-    tx: &mut Tx,
-    kind: &dyn JobKind,
-    subject_id: &str,
-    request: &Payload,
-    capacity: u64,
-) -> Result<Enqueue> {
-    if queued(tx).await? >= capacity {
-        return Ok(Enqueue::Full);
-    }
-    if !kind.stored(tx, subject_id, request).await? {
-        return Ok(Enqueue::Conflict);
-    }
-    push(tx, kind.name(), subject_id).await?;
-    Ok(Enqueue::Queued)
+/// How many jobs of any kind wait for a worker (the queue-depth gauge).
+pub(super) async fn depth(db: &Db) -> Result<u64> {
+    let row = db
+        .fetch_all("SELECT COUNT(*) AS n FROM jobs WHERE state = 'queued'", &[])
+        .await?;
+    row.first().map_or(Ok(0), |r| r.count("n"))
 }
 
 /// `?, ?, …`: one placeholder for each of `n` values of an `IN (…)`.
@@ -119,7 +98,7 @@ pub(super) async fn claim(
     };
     let kind = kind_of(kinds, &row.text("kind")?)?;
     let subject_id = row.text("subject_id")?;
-    let request = kind.claimed(&mut tx, &subject_id, now).await?;
+    let request = lifecycle::claimed(&mut tx, &*kind, &subject_id, now).await?;
     tx.commit().await?;
     Ok(Some(Claimed {
         job_id: row.text("id")?,
@@ -128,17 +107,6 @@ pub(super) async fn claim(
         attempt: u32::try_from(row.int("attempts")?).unwrap_or(u32::MAX),
         request,
     }))
-}
-
-/// The id of the job of `kind`'s subject `subject_id`, if it has one.
-pub(super) async fn job_of(db: &Db, kind: &str, subject_id: &str) -> Result<Option<String>> {
-    let row = db
-        .fetch_optional(
-            "SELECT id FROM jobs WHERE kind = ? AND subject_id = ?",
-            args![kind, subject_id],
-        )
-        .await?;
-    row.map(|r| r.text("id")).transpose()
 }
 
 /// Extends `owner`'s lease on job `job_id`; false when the lease is lost.
@@ -183,15 +151,15 @@ pub(super) async fn finish(
     let now = now();
     match outcome {
         Outcome::Retry(_) => {
-            kind.requeued(&mut tx, &subject_id).await?;
+            lifecycle::requeued(&mut tx, &*kind, &subject_id).await?;
             tx.notify(Channel::Queued, job_id).await?;
         }
         Outcome::Failed(err) => {
-            kind.failed(&mut tx, &subject_id, err, now).await?;
+            lifecycle::failed(&mut tx, &*kind, &subject_id, err, now).await?;
             tx.notify(Channel::Finished, &subject_id).await?;
         }
         Outcome::Succeeded(result) => {
-            kind.succeeded(&mut tx, &subject_id, result, now).await?;
+            lifecycle::succeeded(&mut tx, &*kind, &subject_id, result, now).await?;
             tx.notify(Channel::Finished, &subject_id).await?;
         }
     }
@@ -228,12 +196,12 @@ pub(super) async fn requeue_expired(
         let kind = kind_of(kinds, &row.text("kind")?)?;
         let subject_id = row.text("subject_id")?;
         if row.text("state")? == "queued" {
-            kind.requeued(&mut tx, &subject_id).await?;
+            lifecycle::requeued(&mut tx, &*kind, &subject_id).await?;
             tx.notify(Channel::Queued, &row.text("id")?).await?;
             recovered.requeued += 1;
         } else {
             let err = rows::interrupted_too_often(max_attempts);
-            kind.failed(&mut tx, &subject_id, &err, now).await?;
+            lifecycle::failed(&mut tx, &*kind, &subject_id, &err, now).await?;
             tx.notify(Channel::Finished, &subject_id).await?;
             recovered.failed += 1;
         }
@@ -274,7 +242,7 @@ pub(super) async fn cancel(db: &Db, kind: &dyn JobKind, subject_id: &str) -> Res
         tx.rollback().await?;
         return Ok(Cancelled::AlreadyFinished);
     }
-    kind.cancelled(&mut tx, subject_id, now()).await?;
+    lifecycle::cancelled(&mut tx, kind, subject_id, now()).await?;
     tx.execute(
         "UPDATE jobs SET state = 'done', lease_owner = NULL, lease_expires_ms = NULL \
          WHERE id = ?",
@@ -302,7 +270,7 @@ pub(super) async fn lock_jobs(tx: &mut Tx, kind: &str, subject_ids: &[&str]) -> 
     Ok(())
 }
 
-/// One retention sweep of `kind` ([`JobKind::swept`]): its swept subjects' jobs and events
+/// One retention sweep of `kind` (`lifecycle::swept`): its swept subjects' jobs and events
 /// go with them ([`remove`]), and their `Prefer: wait` readers are woken. Returns their ids.
 pub(super) async fn sweep(
     db: &Db,
@@ -311,7 +279,7 @@ pub(super) async fn sweep(
     batch: u32,
 ) -> Result<Vec<String>> {
     let mut tx = db.begin_write().await?;
-    let ids = kind.swept(&mut tx, before, batch).await?;
+    let ids = lifecycle::swept(&mut tx, kind, before, batch).await?;
     let swept: Vec<&str> = ids.iter().map(String::as_str).collect();
     remove(&mut tx, kind.name(), &swept).await?;
     tx.notify_all(Channel::Finished, &ids).await?;

@@ -7,7 +7,7 @@ use chrono::{DateTime, Utc};
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
-use crate::model::{PlanRequest, PlanResult, SolveError};
+use crate::model::PlanRequest;
 
 /// Life cycle of a plan (docs/api.md).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, ToSchema)]
@@ -57,17 +57,6 @@ impl PlanStatus {
             PlanStatus::Succeeded | PlanStatus::Failed | PlanStatus::Cancelled
         )
     }
-}
-
-/// A validated, normalised request to be stored with its queued job.
-#[derive(Debug, Clone)]
-pub struct NewPlan {
-    /// The request with every default filled in; this is what the worker solves.
-    pub request: PlanRequest,
-    /// The client's Idempotency-Key header, when it sent one.
-    pub idempotency_key: Option<String>,
-    /// Hex SHA-256 of the body as received, to tell a replay from a reused key.
-    pub body_sha256: String,
 }
 
 /// Where the webhook event of a plan is (docs/api.md "Webhooks").
@@ -143,23 +132,6 @@ pub enum DeliveryOutcome {
     Failed(String),
 }
 
-/// A stored plan, with its result or error once it has one.
-#[derive(Debug, Clone)]
-pub struct PlanRecord {
-    /// Its id, status, label and times: what the list shows of it.
-    pub summary: PlanSummary,
-    /// The normalised request.
-    pub request: PlanRequest,
-    /// The result, when `status` is succeeded.
-    pub result: Option<PlanResult>,
-    /// Why there is no plan, when `status` is failed.
-    pub error: Option<SolveError>,
-    /// How many times a worker has claimed the job.
-    pub attempts: u32,
-    /// The delivery of its webhook event, when the request has `notify`.
-    pub notify: Option<NotifyState>,
-}
-
 /// A plan as the list shows it: no request, no result.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct PlanSummary {
@@ -217,7 +189,7 @@ pub struct ListedPlan {
 
 /// What [`Store::enqueue`](super::Store::enqueue) did.
 #[derive(Debug, Clone)]
-pub enum Enqueued<R = PlanRecord> {
+pub enum Enqueued<R> {
     /// A new plan and its job were stored.
     Created(R),
     /// The Idempotency-Key was seen before with the same body: the plan it made.
@@ -230,35 +202,13 @@ pub enum Enqueued<R = PlanRecord> {
 
 /// What [`Store::cancel`](super::Store::cancel) did.
 #[derive(Debug, Clone)]
-pub enum Cancel<R = PlanRecord> {
+pub enum Cancel<R> {
     /// The plan was queued or running and is now cancelled.
     Cancelled(R),
     /// The plan had finished already and was left alone.
     AlreadyFinished(R),
     /// No plan has that id.
     NotFound,
-}
-
-/// A plan's job a worker has leased ([`Store::claim`](super::Store::claim)).
-#[derive(Debug, Clone)]
-pub struct ClaimedJob {
-    /// The plan to solve.
-    pub plan_id: String,
-    /// 1 for the first claim, 2 after one requeue, …
-    pub attempt: u32,
-    /// The normalised request to solve.
-    pub request: PlanRequest,
-}
-
-/// How a claimed plan's job ended ([`Store::finish`](super::Store::finish)).
-#[derive(Debug, Clone)]
-pub enum JobOutcome {
-    /// The engine returned a plan.
-    Succeeded(Box<PlanResult>),
-    /// The plan fails for good with this reason.
-    Failed(SolveError),
-    /// The attempt failed in a way worth another try; the text is kept as `last_error`.
-    Retry(String),
 }
 
 /// What [`Store::requeue_expired`](super::Store::requeue_expired) did.

@@ -1,14 +1,13 @@
 //! Reading plans, results and deliveries back from their rows, the same on both
 //! backends: the columns, and what they mean, are the same on both (`migrations/*`).
 
-use chrono::{DateTime, Utc};
 use serde::de::DeserializeOwned;
 use serde::Serialize;
 
-use super::kind::JobKind;
+pub use super::columns::StoredRow;
 use super::{
-    Delivery, DeliveryStatus, ListedPlan, NotifyState, Page, PlanRecord, PlanStatus, PlanSummary,
-    Result, StatusCounts, StoreError,
+    Delivery, DeliveryStatus, ListedPlan, NotifyState, Page, PlanStatus, PlanSummary, Result,
+    StatusCounts, StoreError,
 };
 use crate::model::{
     Approximation, BaselineResult, Coefficients, Decisions, Estimate, NotifySettings,
@@ -16,17 +15,8 @@ use crate::model::{
     SolveErrorCode, SolverStats,
 };
 
-/// Columns of `plans` (as `p`) and `jobs` (as `j`) that [`plan_record`] reads.
-pub(super) const PLAN_COLUMNS: &str = "p.id, p.status, p.label, p.created_at, p.started_at, \
-     p.finished_at, p.request_json, p.error_code, p.error_detail, j.attempts";
-
-/// The plans (as `p`) of a list page, with the columns [`summary`] reads; a backend
-/// adds its `WHERE`, order and limit.
-pub(super) const LIST_SUMMARIES: &str =
-    "SELECT p.id, p.status, p.label, p.created_at, p.started_at, p.finished_at FROM plans p";
-
-/// The same with each plan's request and its `plan_results` row's figures
-/// (left-joined), the columns [`listed`] reads.
+/// The plans (as `p`) of a list page with each one's request and its `plan_results`
+/// row's figures (left-joined), the columns [`listed`] reads.
 pub(super) const LIST_FIGURES: &str = "SELECT p.id, p.status, p.label, p.created_at, \
      p.started_at, p.finished_at, p.request_json, r.plan_id AS result_id, r.target_soc, \
      r.savings_fade_pct, r.savings_life_days \
@@ -35,75 +25,6 @@ pub(super) const LIST_FIGURES: &str = "SELECT p.id, p.status, p.label, p.created
 /// Columns of `deliveries` that [`delivery`] reads.
 pub(super) const DELIVERY_COLUMNS: &str =
     "kind, subject_id, event_id, url, body, attempts, created_ms";
-
-/// A row of either backend, read by column name. Times are the one column type the
-/// backends keep differently: RFC 3339 text on SQLite, `TIMESTAMPTZ` on PostgreSQL.
-pub trait StoredRow {
-    /// A non-null text column.
-    fn text(&self, col: &str) -> Result<String>;
-    /// A nullable text column.
-    fn opt_text(&self, col: &str) -> Result<Option<String>>;
-    /// A non-null integer column.
-    fn int(&self, col: &str) -> Result<i64>;
-    /// A non-null floating-point column.
-    fn real(&self, col: &str) -> Result<f64>;
-    /// A nullable floating-point column.
-    fn opt_real(&self, col: &str) -> Result<Option<f64>>;
-    /// A boolean column (an integer 0/1 on SQLite).
-    fn flag(&self, col: &str) -> Result<bool>;
-    /// A nullable time column.
-    fn opt_time(&self, col: &str) -> Result<Option<DateTime<Utc>>>;
-
-    /// A non-null time column.
-    fn time(&self, col: &str) -> Result<DateTime<Utc>> {
-        self.opt_time(col)?
-            .ok_or_else(|| StoreError::Corrupt(format!("{col} is null")))
-    }
-
-    /// A non-negative integer column.
-    fn count(&self, col: &str) -> Result<u64> {
-        let n = self.int(col)?;
-        u64::try_from(n).map_err(|_| StoreError::Corrupt(format!("{col} = {n}")))
-    }
-}
-
-/// Implements the accessors of [`StoredRow`] that decode the same way on a backend's
-/// row type; its `opt_time` is the backend's own.
-macro_rules! stored_row_accessors {
-    () => {
-        fn text(&self, col: &str) -> $crate::store::Result<String> {
-            Ok(::sqlx::Row::try_get(self, col)?)
-        }
-        fn opt_text(&self, col: &str) -> $crate::store::Result<Option<String>> {
-            Ok(::sqlx::Row::try_get(self, col)?)
-        }
-        fn int(&self, col: &str) -> $crate::store::Result<i64> {
-            Ok(::sqlx::Row::try_get(self, col)?)
-        }
-        fn real(&self, col: &str) -> $crate::store::Result<f64> {
-            Ok(::sqlx::Row::try_get(self, col)?)
-        }
-        fn opt_real(&self, col: &str) -> $crate::store::Result<Option<f64>> {
-            Ok(::sqlx::Row::try_get(self, col)?)
-        }
-        fn flag(&self, col: &str) -> $crate::store::Result<bool> {
-            Ok(::sqlx::Row::try_get(self, col)?)
-        }
-    };
-}
-pub(super) use stored_row_accessors;
-
-/// A plan from [`PLAN_COLUMNS`], without its result and notify state.
-pub(super) fn plan_record(row: &impl StoredRow) -> Result<PlanRecord> {
-    Ok(PlanRecord {
-        summary: summary(row)?,
-        request: parse_request(&row.text("request_json")?)?,
-        result: None,
-        error: solve_error(row)?,
-        attempts: u32::try_from(row.int("attempts")?).unwrap_or(u32::MAX),
-        notify: None,
-    })
-}
 
 /// The error a failed subject's row keeps (`error_code`, `error_detail`), if any.
 pub(super) fn solve_error(row: &impl StoredRow) -> Result<Option<SolveError>> {
@@ -116,7 +37,7 @@ pub(super) fn solve_error(row: &impl StoredRow) -> Result<Option<SolveError>> {
     }
 }
 
-/// A plan as the list shows it, from [`LIST_SUMMARIES`].
+/// A subject as the list shows it (its `id`, `status`, `label` and times).
 pub(super) fn summary(row: &impl StoredRow) -> Result<PlanSummary> {
     Ok(PlanSummary {
         id: row.text("id")?,
@@ -220,41 +141,6 @@ pub(super) fn fresh_notify(notify: Option<&NotifySettings>) -> Option<NotifyStat
         last_error: None,
         delivered_at: None,
     })
-}
-
-/// The webhook event of a subject that just became final, as the outbox stores it:
-/// its type and link as its kind names them.
-pub(super) fn event_body(
-    kind: &dyn JobKind,
-    subject_id: &str,
-    status: PlanStatus,
-    finished_at: &str,
-    summary: serde_json::Value,
-) -> String {
-    let name = kind.name();
-    let mut links = serde_json::Map::new();
-    links.insert(name.to_string(), kind.link(subject_id).into());
-    let mut body = serde_json::Map::new();
-    body.insert("type".into(), kind.event_type(status).into());
-    body.insert(format!("{name}_id"), subject_id.into());
-    body.insert("status".into(), status.as_str().into());
-    body.insert("finished_at".into(), finished_at.into());
-    body.insert("summary".into(), summary);
-    body.insert("links".into(), links.into());
-    serde_json::Value::Object(body).to_string()
-}
-
-/// The event summary of a succeeded plan.
-pub(super) fn success_summary(result: &PlanResult) -> serde_json::Value {
-    serde_json::json!({
-        "target_soc": result.decisions.target_soc,
-        "savings": result.savings,
-    })
-}
-
-/// A new webhook event id (`webhook-id`).
-pub(super) fn event_id() -> String {
-    format!("evt_{}", uuid::Uuid::now_v7().simple())
 }
 
 /// The estimate and the objective of one `estimates` row.
@@ -389,12 +275,6 @@ pub(super) fn assemble_result<R: StoredRow>(
     })
 }
 
-/// The request the worker solves, as stored.
-pub(super) fn request_json(request: &PlanRequest) -> Result<String> {
-    serde_json::to_string(request)
-        .map_err(|e| StoreError::Corrupt(format!("request does not serialise: {e}")))
-}
-
 /// Parses a stored status.
 pub(super) fn parse_status(s: &str) -> Result<PlanStatus> {
     from_name(s, "status")
@@ -430,12 +310,6 @@ pub(super) fn parse_stored<T: serde::de::DeserializeOwned>(
         }
     }
     serde_json::from_value(value).map_err(corrupt)
-}
-
-/// A stored fleet request ([`parse_stored`]): one stored before the aim costed each
-/// robot over the horizon.
-pub(super) fn parse_fleet_request(json: &str) -> Result<crate::model::fleet::FleetRequest> {
-    parse_stored(json, "stored fleet request", &[("aim", "horizon".into())])
 }
 
 /// The name a unit variant is stored as: the one serde gives it (its `rename_all`),

@@ -6,23 +6,22 @@
 //! A database that turns read-only (its file system remounted, its file's mode changed)
 //! and writable again needs no restart: connections SQLite opened read-only are closed
 //! instead of pooled, and so are those opened before the last write it refused
-//! ([`ReadOnlyRefusals`]).
+//! (`dialect::ReadOnlyRefusals`).
 
 use chrono::{DateTime, Utc};
 use std::ffi::c_int;
 use std::str::FromStr;
-use std::sync::{Arc, Mutex, PoisonError};
-use std::time::{Duration, Instant};
+use std::sync::Arc;
+use std::time::Duration;
 
-use sqlx::pool::PoolConnectionMetadata;
 use sqlx::sqlite::{
     SqliteConnectOptions, SqliteConnection, SqliteJournalMode, SqlitePoolOptions, SqliteRow,
     SqliteSynchronous,
 };
 use sqlx::{Row, SqlitePool};
 
-use super::dialect::Db;
-use super::rows::{self, StoredRow};
+use super::dialect::{Db, ReadOnlyRefusals};
+use super::rows::StoredRow;
 use super::{parse_time, Outage, Result};
 
 /// How long a statement waits for the write lock, and a caller for a free connection,
@@ -74,34 +73,6 @@ pub(super) async fn connect(url: &str, max_connections: u32) -> Result<Db> {
     sqlx::migrate!("./migrations/sqlite").run(&pool).await?;
     reclaimable(&pool).await?;
     Ok(Db::Sqlite(pool, refusals))
-}
-
-/// When SQLite last refused a write as read-only.
-///
-/// A connection SQLite opened while the database could not be written keeps that state
-/// for its life, even once the file is writable again. [`still_usable`] catches the
-/// connections whose database file was opened read-only, but not all of them: SQLite
-/// shares one mapping of the `-shm` file among all the connections of a process to the
-/// same file, so a connection opened after the file system turned writable again, while
-/// an older read-only one was still open, can get a writable database file and a
-/// read-only `-shm`, and have every write refused although `sqlite3_db_readonly` says 0.
-/// So any connection opened before the last refusal is closed before it is handed out.
-#[derive(Debug, Default)]
-pub struct ReadOnlyRefusals {
-    last: Mutex<Option<Instant>>,
-}
-
-impl ReadOnlyRefusals {
-    /// Notes a refusal now.
-    pub(super) fn note(&self) {
-        *self.last.lock().unwrap_or_else(PoisonError::into_inner) = Some(Instant::now());
-    }
-
-    /// Whether the connection was opened after the last refusal (or there was none).
-    fn opened_since_last(&self, meta: PoolConnectionMetadata) -> bool {
-        let last = *self.last.lock().unwrap_or_else(PoisonError::into_inner);
-        last.is_none_or(|refused| meta.age < refused.elapsed())
-    }
 }
 
 /// Keeps the `-wal` and `-shm` files when the last connection closes (SQLite deletes
@@ -177,7 +148,7 @@ pub(super) fn outage(code: i32) -> Option<Outage> {
 }
 
 impl StoredRow for SqliteRow {
-    rows::stored_row_accessors!();
+    super::columns::stored_row_accessors!();
 
     fn opt_time(&self, col: &str) -> Result<Option<DateTime<Utc>>> {
         self.try_get::<Option<String>, _>(col)?

@@ -12,10 +12,15 @@ use std::sync::{mpsc, Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
 
 use amr_planner::config::Config;
+use amr_planner::http::Resources;
 use amr_planner::model::budget::Observer;
 use amr_planner::model::{PlanRequest, PlanResult, SolveError};
 use amr_planner::service::Service;
-use amr_planner::worker::{self, SolveFn};
+use amr_planner::service::{plan_engine, resources};
+use amr_planner::store::{Engine, Plans};
+
+/// What a plan's job runs: the engine, or something slower or failing.
+pub type SolveFn = Engine<Plans>;
 use serde_json::Value;
 use tokio::io::AsyncReadExt;
 use tokio::net::TcpStream;
@@ -91,9 +96,14 @@ impl Client {
     }
 
     pub async fn get_plan(&self, id: &str) -> Value {
+        self.get_at("/plans", id).await
+    }
+
+    /// `GET {root}/{id}`, expected to be there.
+    pub async fn get_at(&self, root: &str, id: &str) -> Value {
         let r = self
             .client
-            .get(self.url(&format!("/plans/{id}")))
+            .get(self.url(&format!("{root}/{id}")))
             .send()
             .await
             .unwrap();
@@ -103,15 +113,20 @@ impl Client {
 
     /// Polls until the plan's status satisfies `done`, and returns the plan.
     pub async fn wait_for(&self, id: &str, done: impl Fn(&str) -> bool) -> Value {
+        self.wait_for_at("/plans", id, done).await
+    }
+
+    /// Polls until the status of `{root}/{id}` satisfies `done`, and returns it.
+    pub async fn wait_for_at(&self, root: &str, id: &str, done: impl Fn(&str) -> bool) -> Value {
         let start = Instant::now();
         loop {
-            let plan = self.get_plan(id).await;
+            let plan = self.get_at(root, id).await;
             if done(plan["status"].as_str().unwrap()) {
                 return plan;
             }
             assert!(
                 start.elapsed() < DEADLINE,
-                "plan {id} still {} after {DEADLINE:?}",
+                "{root}/{id} still {} after {DEADLINE:?}",
                 plan["status"]
             );
             tokio::time::sleep(Duration::from_millis(10)).await;
@@ -187,6 +202,22 @@ impl Db {
             Db::Postgres(sqlx::PgPool::connect(url).await.unwrap())
         }
     }
+
+    /// Closes the pool.
+    pub async fn close(&self) {
+        match self {
+            Db::Sqlite(pool) => pool.close().await,
+            Db::Postgres(pool) => pool.close().await,
+        }
+    }
+
+    /// Runs one statement (a test's migration).
+    pub async fn execute(&self, sql: &str) {
+        match self {
+            Db::Sqlite(pool) => drop(sqlx::query(sql).execute(pool).await.unwrap()),
+            Db::Postgres(pool) => drop(sqlx::query(sql).execute(pool).await.unwrap()),
+        }
+    }
 }
 
 /// Held by the tests that load the machine or the database the most (a 10 000-plan
@@ -234,6 +265,11 @@ pub struct Options {
     pub solve: SolveFn,
     /// Sets any other field of the configuration (limits, API keys, …).
     pub configure: Box<dyn FnOnce(&mut Config)>,
+    /// Registers more resources than the service's own (a test's stub subject).
+    pub register: Box<dyn FnOnce(Resources) -> Resources>,
+    /// SQL a test's own subject needs on a fresh database before the service opens it
+    /// (its migration), on each backend.
+    pub migration: Option<fn(Backend) -> String>,
 }
 
 impl Default for Options {
@@ -242,8 +278,10 @@ impl Default for Options {
             backend: Backend::Sqlite,
             workers: 2,
             queue_capacity: 10_000,
-            solve: worker::engine(),
+            solve: plan_engine(),
             configure: Box::new(|_| {}),
+            register: Box::new(|resources| resources),
+            migration: None,
         }
     }
 }
@@ -265,13 +303,24 @@ impl TestServer {
             url: database_url,
             dir,
         } = TestDb::new(options.backend).await;
+        if let Some(migration) = options.migration {
+            // The service creates a SQLite file when it opens it; here it opens one first.
+            let url = match options.backend {
+                Backend::Sqlite => format!("{database_url}?mode=rwc"),
+                Backend::Postgres => database_url.clone(),
+            };
+            let db = Db::connect(&url).await;
+            db.execute(&migration(options.backend)).await;
+            db.close().await;
+        }
         let mut config = Config::from_env();
         config.bind = "127.0.0.1:0".parse().unwrap();
         config.database_url = database_url.clone();
         config.workers = std::num::NonZeroUsize::new(options.workers);
         config.queue_capacity = options.queue_capacity;
         (options.configure)(&mut config);
-        let service = Service::start(&config, options.solve)
+        let resources = (options.register)(resources(options.solve));
+        let service = Service::start_with(&config, resources)
             .await
             .expect("service starts");
         TestServer {

@@ -1,160 +1,106 @@
-//! A second kind of job on the one queue, end to end on both backends: a stub kind
-//! ("echo", which upper-cases its words) lives in this file only, keeps its subjects
-//! in a table of its own, and is queued, claimed, solved, requeued after a lost lease
-//! and finished by the same queue and workers as plans, next to a plan. Adding it
-//! took no line of the queue's code (`src/store/queue.rs`, `src/worker.rs`).
+//! A third subject, end to end on both backends: a stub subject ("echo", which
+//! upper-cases its words) lives in this file only: its definition, its migration, its
+//! engine and one registration line. On the queue, it is queued, claimed, solved,
+//! requeued after a lost lease and finished by the same queue and workers as plans,
+//! next to a plan; over HTTP, it is created, replayed, waited for, listed, cancelled,
+//! deleted, swept, signed and counted by the same generic layers. Adding it took no
+//! line of `src/`.
 
 use std::sync::atomic::AtomicUsize;
 use std::sync::Arc;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
-use chrono::{DateTime, Utc};
+use base64::engine::general_purpose::STANDARD;
+use base64::Engine;
+use serde::{Deserialize, Serialize};
+use serde_json::{json, Value};
 
-use crate::common::{count, Backend, Db, TestDb};
+use crate::common::{assert_problem, count, Backend, Db, Options, TestDb, TestServer, DEADLINE};
+use crate::webhooks::{secret_file, Receiver, KEY_B64};
+use amr_planner::http::resource::{Resource, View};
 use amr_planner::model::budget::Observer;
-use amr_planner::model::{self, SolveError, SolveErrorCode};
-use amr_planner::store::{
-    Arg, Enqueued, JobKind, NewPlan, Payload, PlanStatus, StepFuture, Store, StoredRow, Tx,
-};
+use amr_planner::model::{self, NotifySettings, SolveError, SolveErrorCode};
+use amr_planner::retention::Retention;
+use amr_planner::service::{plan_engine, resources};
+use amr_planner::store::{Enqueued, New, NewPlan, Outcome, PlanStatus, Plans, Store, Subject};
 use amr_planner::worker::{self, Step, WorkerContext};
 use tokio::sync::Notify;
 
 const PAPER_5: &str = include_str!("../../examples/paper-5.json");
 
-/// The stub kind's request: words to upper-case.
-struct Words(Vec<String>);
+/// The stub subject's request: words to upper-case.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct Words {
+    words: Vec<String>,
+    label: Option<String>,
+    notify: Option<NotifySettings>,
+}
 
-/// The stub kind's result.
-struct Shout(String);
+/// The stub subject's result.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct Shout {
+    shout: String,
+}
 
-/// The stub kind. Its subjects are rows of `echoes`, which it creates when it stores
-/// its first one.
+/// The stub subject: its definition.
 struct Echo;
 
-impl JobKind for Echo {
-    fn name(&self) -> &'static str {
-        "echo"
-    }
+impl Subject for Echo {
+    const KIND: &'static str = "echo";
+    const TABLE: &'static str = "echoes";
+    const ROOT: &'static str = "/echoes";
+    const NOUN: &'static str = "echo";
+    type Request = Words;
+    type Result = Shout;
 
-    fn link(&self, subject_id: &str) -> String {
-        format!("/echoes/{subject_id}")
+    fn summary(result: &Shout) -> serde_json::Value {
+        serde_json::json!({ "shout": result.shout })
     }
+}
 
-    fn stored<'a>(
-        &'a self,
-        tx: &'a mut Tx,
-        subject_id: &'a str,
-        request: &'a Payload,
-    ) -> StepFuture<'a, bool> {
-        Box::pin(async move {
-            let words = request.downcast_ref::<Words>().expect("echo's own request");
-            tx.execute(
-                "CREATE TABLE IF NOT EXISTS echoes (id TEXT PRIMARY KEY, status TEXT NOT NULL, \
-                 words TEXT NOT NULL, shout TEXT, error TEXT)",
-                &[],
-            )
-            .await?;
-            let joined = words.0.join(" ");
-            tx.execute(
-                "INSERT INTO echoes (id, status, words) VALUES (?, 'queued', ?)",
-                &[Arg::from(subject_id), Arg::from(joined.as_str())],
-            )
-            .await?;
-            Ok(true)
-        })
-    }
+impl Resource for Echo {
+    type View = View<Echo>;
+}
 
-    fn claimed<'a>(
-        &'a self,
-        tx: &'a mut Tx,
-        subject_id: &'a str,
-        _now: DateTime<Utc>,
-    ) -> StepFuture<'a, Payload> {
-        Box::pin(async move {
-            let row = tx
-                .fetch_one(
-                    "UPDATE echoes SET status = 'running' WHERE id = ? RETURNING words",
-                    &[Arg::from(subject_id)],
-                )
-                .await?;
-            let words = row.text("words")?;
-            let words: Vec<String> = words.split_whitespace().map(str::to_string).collect();
-            Ok(Box::new(Words(words)) as Payload)
-        })
+/// Its engine. `hold` runs until it is abandoned (cancelled or deleted).
+fn shout(request: &Words, observer: Observer) -> Result<Shout, SolveError> {
+    while request.words == ["hold"] && !observer.abandoned() {
+        std::thread::sleep(Duration::from_millis(5));
     }
+    if request.words.is_empty() {
+        return Err(SolveError {
+            code: SolveErrorCode::Infeasible,
+            detail: "nothing to echo".into(),
+        });
+    }
+    Ok(Shout {
+        shout: request.words.join(" ").to_uppercase(),
+    })
+}
 
-    fn solve(&self, request: &Payload, _observer: Observer<'_>) -> Result<Payload, SolveError> {
-        let words = request.downcast_ref::<Words>().expect("echo's own request");
-        if words.0.is_empty() {
-            return Err(SolveError {
-                code: SolveErrorCode::Infeasible,
-                detail: "nothing to echo".into(),
-            });
-        }
-        Ok(Box::new(Shout(words.0.join(" ").to_uppercase())))
-    }
+/// Its migration, on each backend (times are text on SQLite, `TIMESTAMPTZ` on
+/// PostgreSQL, as in `migrations/`).
+fn migration(backend: Backend) -> String {
+    let time = match backend {
+        Backend::Sqlite => "TEXT",
+        Backend::Postgres => "TIMESTAMPTZ",
+    };
+    format!(
+        "CREATE TABLE echoes (id TEXT PRIMARY KEY, status TEXT NOT NULL, label TEXT, \
+         request_json TEXT NOT NULL, idempotency_key TEXT UNIQUE, body_sha256 TEXT NOT NULL, \
+         created_at {time} NOT NULL, started_at {time}, finished_at {time}, result_json TEXT, \
+         error_code TEXT, error_detail TEXT, notify_url TEXT)"
+    )
+}
 
-    fn requeued<'a>(&'a self, tx: &'a mut Tx, subject_id: &'a str) -> StepFuture<'a> {
-        Box::pin(async move {
-            tx.execute(
-                "UPDATE echoes SET status = 'queued' WHERE id = ?",
-                &[Arg::from(subject_id)],
-            )
-            .await
-            .map(drop)
-        })
-    }
-
-    fn succeeded<'a>(
-        &'a self,
-        tx: &'a mut Tx,
-        subject_id: &'a str,
-        result: &'a Payload,
-        _now: DateTime<Utc>,
-    ) -> StepFuture<'a> {
-        Box::pin(async move {
-            let shout = result.downcast_ref::<Shout>().expect("echo's own result");
-            tx.execute(
-                "UPDATE echoes SET status = 'succeeded', shout = ? WHERE id = ?",
-                &[Arg::from(shout.0.as_str()), Arg::from(subject_id)],
-            )
-            .await
-            .map(drop)
-        })
-    }
-
-    fn failed<'a>(
-        &'a self,
-        tx: &'a mut Tx,
-        subject_id: &'a str,
-        err: &'a SolveError,
-        _now: DateTime<Utc>,
-    ) -> StepFuture<'a> {
-        Box::pin(async move {
-            tx.execute(
-                "UPDATE echoes SET status = 'failed', error = ? WHERE id = ?",
-                &[Arg::from(err.detail.as_str()), Arg::from(subject_id)],
-            )
-            .await
-            .map(drop)
-        })
-    }
-
-    fn cancelled<'a>(
-        &'a self,
-        tx: &'a mut Tx,
-        subject_id: &'a str,
-        _now: DateTime<Utc>,
-    ) -> StepFuture<'a> {
-        Box::pin(async move {
-            tx.execute(
-                "UPDATE echoes SET status = 'cancelled' WHERE id = ?",
-                &[Arg::from(subject_id)],
-            )
-            .await
-            .map(drop)
-        })
-    }
+/// What the echo `id` shouted, read back through the store.
+async fn shouted(store: &Store, id: &str) -> String {
+    let echo = store
+        .get::<Echo>(id)
+        .await
+        .unwrap()
+        .expect("the echo is stored");
+    echo.result.expect("the echo succeeded").shout
 }
 
 /// One text column of one row, read directly from the test's database.
@@ -179,11 +125,15 @@ fn context(store: &Store) -> WorkerContext {
 
 async fn a_second_kind_runs_from_queue_to_result(backend: Backend) {
     let test_db = TestDb::new(backend).await;
-    let store = Store::connect(&test_db.url)
-        .await
-        .unwrap()
-        .with_kind(Arc::new(Echo));
+    let store = Store::connect(&test_db.url).await.unwrap();
     let db = Db::connect(&test_db.url).await;
+    db.execute(&migration(backend)).await;
+    // Its one registration line.
+    let store = store.with_kinds(
+        resources(plan_engine())
+            .kinds()
+            .with::<Echo>(Arc::new(shout)),
+    );
 
     // A plan and three echoes on the one queue, served oldest first.
     let plan = NewPlan {
@@ -197,23 +147,29 @@ async fn a_second_kind_runs_from_queue_to_result(backend: Backend) {
     let Enqueued::Created(plan) = store.enqueue(plan, 100).await.unwrap() else {
         panic!("the plan is queued");
     };
-    let words =
-        |w: &[&str]| -> Payload { Box::new(Words(w.iter().map(|s| s.to_string()).collect())) };
-    let hello = store
-        .submit("echo", &words(&["hello", "queue"]), 100)
-        .await
-        .unwrap();
+    let echo_of = |w: &[&str], capacity: u64| {
+        let new = New::<Echo> {
+            request: Words {
+                words: w.iter().map(|s| s.to_string()).collect(),
+                label: None,
+                notify: None,
+            },
+            idempotency_key: None,
+            body_sha256: "0".repeat(64),
+        };
+        let store = store.clone();
+        async move {
+            match store.enqueue(new, capacity).await.unwrap() {
+                Enqueued::Created(record) => Some(record.summary.id),
+                Enqueued::QueueFull => None,
+                other => panic!("{other:?}"),
+            }
+        }
+    };
+    let hello = echo_of(&["hello", "queue"], 100).await;
     let hello = hello.expect("the echo is queued");
-    let empty = store
-        .submit("echo", &words(&[]), 100)
-        .await
-        .unwrap()
-        .unwrap();
-    let again = store
-        .submit("echo", &words(&["once", "more"]), 100)
-        .await
-        .unwrap()
-        .unwrap();
+    let empty = echo_of(&[], 100).await.unwrap();
+    let again = echo_of(&["once", "more"], 100).await.unwrap();
     assert_eq!(
         count(
             &db,
@@ -223,10 +179,7 @@ async fn a_second_kind_runs_from_queue_to_result(backend: Backend) {
         3
     );
     // The queue's capacity counts every kind's jobs.
-    assert_eq!(
-        store.submit("echo", &words(&["full"]), 4).await.unwrap(),
-        None
-    );
+    assert_eq!(echo_of(&["full"], 4).await, None);
 
     let ctx = context(&store);
     for subject in [&plan.summary.id, &hello, &empty] {
@@ -239,7 +192,7 @@ async fn a_second_kind_runs_from_queue_to_result(backend: Backend) {
     }
     assert_eq!(
         store
-            .get(&plan.summary.id)
+            .get::<Plans>(&plan.summary.id)
             .await
             .unwrap()
             .unwrap()
@@ -252,26 +205,19 @@ async fn a_second_kind_runs_from_queue_to_result(backend: Backend) {
         text(&db, &echo(&hello, "status")).await.as_deref(),
         Some("succeeded")
     );
-    assert_eq!(
-        text(&db, &echo(&hello, "shout")).await.as_deref(),
-        Some("HELLO QUEUE")
-    );
+    assert_eq!(shouted(&store, &hello).await, "HELLO QUEUE");
     assert_eq!(
         text(&db, &echo(&empty, "status")).await.as_deref(),
         Some("failed")
     );
     assert_eq!(
-        text(&db, &echo(&empty, "error")).await.as_deref(),
+        text(&db, &echo(&empty, "error_detail")).await.as_deref(),
         Some("nothing to echo")
     );
 
     // A worker that claims the last echo and dies: its lease expires, the queue puts
     // the job back and the kind its subject, and another worker finishes it.
-    let dying = store
-        .claim_job("dying", Duration::ZERO)
-        .await
-        .unwrap()
-        .unwrap();
+    let dying = store.claim("dying", Duration::ZERO).await.unwrap().unwrap();
     assert_eq!(
         (dying.kind.name(), dying.subject_id.as_str()),
         ("echo", again.as_str())
@@ -293,10 +239,7 @@ async fn a_second_kind_runs_from_queue_to_result(backend: Backend) {
             subject_id: again.clone()
         }
     );
-    assert_eq!(
-        text(&db, &echo(&again, "shout")).await.as_deref(),
-        Some("ONCE MORE")
-    );
+    assert_eq!(shouted(&store, &again).await, "ONCE MORE");
     assert_eq!(
         worker::run_once(&ctx, "kinds-w0").await.unwrap(),
         Step::EmptyQueue
@@ -310,15 +253,11 @@ async fn a_second_kind_runs_from_queue_to_result(backend: Backend) {
         2
     );
     // The outcome of the dead worker's attempt is fenced off.
-    let late = amr_planner::store::Outcome::Succeeded(Box::new(Shout("LATE".into())));
-    assert!(!store
-        .finish_job(&dying.job_id, "dying", &late)
-        .await
-        .unwrap());
-    assert_eq!(
-        text(&db, &echo(&again, "shout")).await.as_deref(),
-        Some("ONCE MORE")
-    );
+    let late = Outcome::succeeded::<Echo>(Shout {
+        shout: "LATE".into(),
+    });
+    assert!(!store.finish(&dying.job_id, "dying", &late).await.unwrap());
+    assert_eq!(shouted(&store, &again).await, "ONCE MORE");
     // Every job is done, and each has an id of its own apart from its subject's.
     assert_eq!(
         count(&db, "SELECT COUNT(*) FROM jobs WHERE state = 'done'").await,
@@ -330,7 +269,174 @@ async fn a_second_kind_runs_from_queue_to_result(backend: Backend) {
     );
 }
 
+/// The stub subject over HTTP, end to end on a real server: create with an
+/// Idempotency-Key and its replay, `Prefer: wait`, the list, cancel, delete, its signed
+/// webhook events, its metrics and the retention sweep, all by the generic layers of
+/// `src/` for a subject that `src/` does not name.
+async fn a_stub_subject_is_served_end_to_end_over_http(backend: Backend) {
+    let key = STANDARD.decode(KEY_B64).unwrap();
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let port = listener.local_addr().unwrap().port();
+    let receiver = Receiver::start(listener, 0).await;
+    let secrets = tempfile::tempdir().unwrap();
+    let secret_path = secret_file(secrets.path());
+    let server = TestServer::start(Options {
+        backend,
+        workers: 1,
+        migration: Some(migration),
+        // Its one registration line.
+        register: Box::new(|resources| resources.with::<Echo>(Arc::new(shout))),
+        configure: Box::new(move |c| {
+            c.webhook_allow_hosts = vec![format!("http://127.0.0.1:{port}")];
+            c.webhook_secret_file = Some(secret_path);
+            c.retain_finished_for = Retention(Some(Duration::from_secs(15)));
+        }),
+        ..Options::default()
+    })
+    .await;
+    let hooks = format!("http://127.0.0.1:{port}/hooks");
+    let post = |body: Value, key: Option<&'static str>| {
+        let mut request = server
+            .client
+            .post(server.url("/echoes"))
+            .header("content-type", "application/json")
+            .body(body.to_string());
+        if let Some(key) = key {
+            request = request.header("idempotency-key", key);
+        }
+        async move { request.send().await.expect("POST /echoes") }
+    };
+
+    // Create, with an Idempotency-Key; the same key and body replays it, another body
+    // with the same key is refused, and a body of the wrong shape is a 422 with its path.
+    let hello = json!({ "words": ["hello", "http"], "label": "greeting",
+                        "notify": { "url": hooks } });
+    let created = post(hello.clone(), Some("echo-key-1")).await;
+    assert_eq!(created.status(), 202);
+    let location = created.headers()["location"].to_str().unwrap().to_string();
+    let created: Value = created.json().await.unwrap();
+    let id = created["id"].as_str().unwrap().to_string();
+    assert_eq!(location, format!("/echoes/{id}"));
+    assert_eq!(created["label"], "greeting");
+    let replay = post(hello.clone(), Some("echo-key-1")).await;
+    assert_eq!(replay.status(), 202);
+    assert_eq!(replay.json::<Value>().await.unwrap()["id"], id.as_str());
+    let reused = post(json!({ "words": ["other"] }), Some("echo-key-1")).await;
+    assert_problem(reused, 422).await;
+    let bad = assert_problem(post(json!({ "words": "not a list" }), None).await, 422).await;
+    assert_eq!(bad["errors"][0]["field"], "words", "{bad}");
+
+    // `Prefer: wait` holds the answer until it is final.
+    let waited = server
+        .client
+        .get(server.url(&location))
+        .header("prefer", "wait=30")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(waited.status(), 200);
+    assert!(waited.headers().contains_key("preference-applied"));
+    let done: Value = waited.json().await.unwrap();
+    assert_eq!(done["status"], "succeeded", "{done}");
+    assert_eq!(done["result"]["shout"], "HELLO HTTP");
+    assert_eq!(done["request"]["words"], json!(["hello", "http"]));
+
+    // The list, newest first, under the subject's table name.
+    let failed = post(json!({ "words": [] }), None).await;
+    let failed: Value = failed.json().await.unwrap();
+    let failed_id = failed["id"].as_str().unwrap().to_string();
+    let failed = server
+        .wait_for_at("/echoes", &failed_id, |s| s == "failed")
+        .await;
+    assert_eq!(failed["error"]["code"], "infeasible", "{failed}");
+    let list: Value = server.get("/echoes?limit=1").await.json().await.unwrap();
+    assert_eq!(list["echoes"][0]["id"], failed_id.as_str(), "{list}");
+    assert!(list["next_cursor"].is_string(), "{list}");
+
+    // Cancel a running one (its engine runs until it is abandoned), then once more.
+    let running = post(
+        json!({ "words": ["hold"], "notify": { "url": hooks } }),
+        None,
+    )
+    .await;
+    let running: Value = running.json().await.unwrap();
+    let running_id = running["id"].as_str().unwrap().to_string();
+    server
+        .wait_for_at("/echoes", &running_id, |s| s == "running")
+        .await;
+    let cancel = format!("/echoes/{running_id}/cancel");
+    let cancelled = server.post_empty(&cancel).await;
+    assert_eq!(cancelled.status(), 200);
+    assert_eq!(
+        cancelled.json::<Value>().await.unwrap()["status"],
+        "cancelled"
+    );
+    assert_problem(server.post_empty(&cancel).await, 409).await;
+
+    // Its signed events: succeeded and cancelled, named after its kind.
+    let got = receiver.wait_for(2).await;
+    let mut types = Vec::new();
+    for r in &got {
+        assert!(
+            r.verifies(&key),
+            "signature {} does not verify",
+            r.signature
+        );
+        let event = r.event();
+        types.push(event["type"].as_str().unwrap().to_string());
+        let subject = event["echo_id"].as_str().unwrap();
+        assert_eq!(event["links"]["echo"], format!("/echoes/{subject}"));
+    }
+    types.sort();
+    assert_eq!(types, ["echo.cancelled", "echo.succeeded"]);
+    let succeeded = got
+        .iter()
+        .map(|r| r.event())
+        .find(|e| e["type"] == "echo.succeeded");
+    let succeeded = succeeded.unwrap();
+    assert_eq!(succeeded["echo_id"], id.as_str());
+    assert_eq!(succeeded["summary"]["shout"], "HELLO HTTP");
+
+    // Its metrics: its subjects by status, and the queue's depth.
+    let metrics = server.get("/metrics").await.text().await.unwrap();
+    for line in [
+        "amr_planner_echoes{status=\"succeeded\"} 1",
+        "amr_planner_echoes{status=\"failed\"} 1",
+        "amr_planner_echoes{status=\"cancelled\"} 1",
+        "amr_planner_queue_depth 0",
+        "amr_planner_echoes_accepted_total",
+    ] {
+        assert!(metrics.contains(line), "no {line} in\n{metrics}");
+    }
+
+    // Delete one: every route on it answers 404 afterwards, and its job is gone.
+    let deleted = server.delete(&format!("/echoes/{failed_id}")).await;
+    assert_eq!(deleted.status(), 204);
+    assert_problem(server.get(&format!("/echoes/{failed_id}")).await, 404).await;
+    assert_problem(server.delete(&format!("/echoes/{failed_id}")).await, 404).await;
+    let db = server.db().await;
+    let jobs = format!("SELECT COUNT(*) FROM jobs WHERE subject_id = '{failed_id}'");
+    assert_eq!(count(&db, &jobs).await, 0);
+
+    // The retention sweep takes the finished ones (their events delivered), with their
+    // jobs; the Idempotency-Key goes with its subject.
+    let start = Instant::now();
+    while count(&db, "SELECT COUNT(*) FROM echoes").await > 0 {
+        assert!(start.elapsed() < DEADLINE, "the sweep left echoes");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    assert_problem(server.get(&location).await, 404).await;
+    let echo_jobs = "SELECT COUNT(*) FROM jobs WHERE kind = 'echo'";
+    assert_eq!(count(&db, echo_jobs).await, 0);
+    let again = post(hello, Some("echo-key-1")).await;
+    assert_eq!(again.status(), 202);
+    assert_ne!(again.json::<Value>().await.unwrap()["id"], id.as_str());
+    server.stop().await;
+}
+
 on_both_backends! {
     #[tokio::test]
     a_second_kind_runs_from_queue_to_result,
+    #[tokio::test]
+    a_stub_subject_is_served_end_to_end_over_http,
 }

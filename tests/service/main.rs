@@ -9,6 +9,7 @@ mod common;
 
 mod api;
 mod auth;
+mod before_subjects;
 mod crash;
 mod faults;
 /// The independent feasibility checker of fleet plans (the engine suite's).

@@ -7,7 +7,8 @@ use std::time::Duration;
 
 use crate::common::{count, Backend, Db, TestDb};
 use amr_planner::model::{self, PlanRequest};
-use amr_planner::store::{Enqueued, JobOutcome, ListQuery, NewPlan, PlanStatus, Store};
+use amr_planner::service::{plan_engine, resources};
+use amr_planner::store::{Enqueued, ListQuery, NewPlan, Outcome, PlanStatus, Plans, Store};
 use amr_planner::worker::{self, Step, WorkerContext, MAX_ATTEMPTS};
 use tokio::sync::Notify;
 
@@ -26,7 +27,8 @@ fn request() -> PlanRequest {
 
 async fn store(backend: Backend) -> (Store, TestDb) {
     let db = TestDb::new(backend).await;
-    (Store::connect(&db.url).await.unwrap(), db)
+    let store = Store::connect(&db.url).await.unwrap();
+    (store.with_kinds(resources(plan_engine()).kinds()), db)
 }
 
 async fn enqueue(store: &Store) -> String {
@@ -51,7 +53,7 @@ async fn a_requeued_job_keeps_one_result(backend: Backend) {
     let id = enqueue(&store).await;
 
     let first = store.claim("worker-a", EXPIRED).await.unwrap().unwrap();
-    assert_eq!((first.plan_id.as_str(), first.attempt), (id.as_str(), 1));
+    assert_eq!((first.subject_id.as_str(), first.attempt), (id.as_str(), 1));
     assert!(
         store.claim("worker-b", LONG).await.unwrap().is_none(),
         "one claim per job"
@@ -62,32 +64,45 @@ async fn a_requeued_job_keeps_one_result(backend: Backend) {
     let recovered = store.requeue_expired(MAX_ATTEMPTS).await.unwrap();
     assert_eq!((recovered.requeued, recovered.failed), (1, 0));
     assert_eq!(
-        store.get(&id).await.unwrap().unwrap().summary.status,
+        store
+            .get::<Plans>(&id)
+            .await
+            .unwrap()
+            .unwrap()
+            .summary
+            .status,
         PlanStatus::Queued
     );
     let second = store.claim("worker-b", LONG).await.unwrap().unwrap();
     assert_eq!(second.attempt, 2);
 
     // Both solve; only the lease holder's result is written.
-    let result = Box::new(model::solve(&first.request).unwrap());
-    assert!(!store.heartbeat(&id, "worker-a", LONG).await.unwrap());
-    let late = JobOutcome::Succeeded(result.clone());
-    assert!(!store.finish(&id, "worker-a", &late).await.unwrap());
-    assert!(store
-        .finish(&id, "worker-b", &JobOutcome::Succeeded(result.clone()))
+    assert_eq!(second.job_id, first.job_id, "the same job, claimed again");
+    let result = model::solve(first.request_of::<Plans>().unwrap()).unwrap();
+    let outcome = || Outcome::succeeded::<Plans>(result.clone());
+    assert!(!store
+        .heartbeat(&first.job_id, "worker-a", LONG)
         .await
         .unwrap());
     assert!(!store
-        .finish(&id, "worker-b", &JobOutcome::Succeeded(result.clone()))
+        .finish(&first.job_id, "worker-a", &outcome())
+        .await
+        .unwrap());
+    assert!(store
+        .finish(&second.job_id, "worker-b", &outcome())
+        .await
+        .unwrap());
+    assert!(!store
+        .finish(&second.job_id, "worker-b", &outcome())
         .await
         .unwrap());
 
-    let plan = store.get(&id).await.unwrap().unwrap();
+    let plan = store.get::<Plans>(&id).await.unwrap().unwrap();
     assert_eq!(plan.summary.status, PlanStatus::Succeeded);
     assert_eq!(plan.attempts, 2);
     assert_eq!(
         plan.result.as_ref(),
-        Some(&*result),
+        Some(&result),
         "rows read back to the same result"
     );
 }
@@ -107,7 +122,7 @@ async fn a_job_whose_worker_dies_three_times_fails(backend: Backend) {
         };
         assert_eq!((recovered.requeued, recovered.failed), expected);
     }
-    let plan = store.get(&id).await.unwrap().unwrap();
+    let plan = store.get::<Plans>(&id).await.unwrap().unwrap();
     assert_eq!(plan.summary.status, PlanStatus::Failed);
     let error = plan.error.unwrap();
     assert_eq!(error.code, model::SolveErrorCode::SolverError);
@@ -141,7 +156,7 @@ async fn run_once_drains_the_queue_in_order(backend: Backend) {
         Step::EmptyQueue
     );
     for id in &ids {
-        let plan = store.get(id).await.unwrap().unwrap();
+        let plan = store.get::<Plans>(id).await.unwrap().unwrap();
         assert_eq!(plan.summary.status, PlanStatus::Succeeded);
         assert_eq!(plan.attempts, 1);
         assert_eq!(
@@ -158,9 +173,9 @@ async fn the_list_with_figures_matches_each_result(backend: Backend) {
     let (store, _dir) = store(backend).await;
     let solved = enqueue(&store).await;
     let job = store.claim("w", LONG).await.unwrap().unwrap();
-    let result = model::solve(&job.request).unwrap();
-    let outcome = JobOutcome::Succeeded(Box::new(result.clone()));
-    assert!(store.finish(&solved, "w", &outcome).await.unwrap());
+    let result = model::solve(job.request_of::<Plans>().unwrap()).unwrap();
+    let outcome = Outcome::succeeded::<Plans>(result.clone());
+    assert!(store.finish(&job.job_id, "w", &outcome).await.unwrap());
     let queued = enqueue(&store).await;
     let query = ListQuery {
         status: None,
@@ -218,13 +233,15 @@ async fn a_plan_of_2500_groups_reads_back_whole(backend: Backend) {
         panic!("expected a new plan");
     };
     let job = store.claim("w", LONG).await.unwrap().unwrap();
-    let result = model::solve(&job.request).unwrap();
-    let outcome = JobOutcome::Succeeded(Box::new(result.clone()));
-    assert!(store
-        .finish(&record.summary.id, "w", &outcome)
+    assert_eq!(job.subject_id, record.summary.id);
+    let result = model::solve(job.request_of::<Plans>().unwrap()).unwrap();
+    let outcome = Outcome::succeeded::<Plans>(result.clone());
+    assert!(store.finish(&job.job_id, "w", &outcome).await.unwrap());
+    let stored = store
+        .get::<Plans>(&record.summary.id)
         .await
-        .unwrap());
-    let stored = store.get(&record.summary.id).await.unwrap().unwrap();
+        .unwrap()
+        .unwrap();
     assert_eq!(stored.request, request);
     assert_eq!(stored.result.as_ref(), Some(&result));
     assert_eq!(result.schedule.len(), 2500);
@@ -250,9 +267,9 @@ async fn a_sweep_of_10000_plans_gives_the_space_back(backend: Backend) {
     for _ in 0..n {
         let id = enqueue(&store).await;
         let job = store.claim("w", LONG).await.unwrap().unwrap();
-        assert_eq!(job.plan_id, id);
-        let outcome = JobOutcome::Succeeded(Box::new(result.clone()));
-        assert!(store.finish(&id, "w", &outcome).await.unwrap());
+        assert_eq!(job.subject_id, id);
+        let outcome = Outcome::succeeded::<Plans>(result.clone());
+        assert!(store.finish(&job.job_id, "w", &outcome).await.unwrap());
     }
     let kept = enqueue(&store).await;
     let db = Db::connect(&dir.url).await;
@@ -276,7 +293,13 @@ async fn a_sweep_of_10000_plans_gives_the_space_back(backend: Backend) {
     assert_eq!(swept, n);
     let after = sqlite_bytes().await;
     assert_eq!(
-        store.get(&kept).await.unwrap().unwrap().summary.status,
+        store
+            .get::<Plans>(&kept)
+            .await
+            .unwrap()
+            .unwrap()
+            .summary
+            .status,
         PlanStatus::Queued
     );
     for table in ["plan_results", "schedule_entries", "estimates"] {

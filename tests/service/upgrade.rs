@@ -12,7 +12,6 @@
 use crate::common::{count, init_log, Client, Db};
 use amr_planner::config::Config;
 use amr_planner::service::Service;
-use amr_planner::worker;
 use serde_json::Value;
 
 const FIXTURE: &[u8] = include_bytes!("fixtures/before-job-kinds.sqlite");
@@ -85,7 +84,7 @@ fn copy_of_the_fixture(dir: &tempfile::TempDir) -> String {
 }
 
 /// The service on the database at `url` (migrated at start), on a free port.
-async fn serve(url: &str) -> (Service, Client) {
+pub(crate) async fn serve(url: &str) -> (Service, Client) {
     let mut config = Config::from_env();
     config.bind = "127.0.0.1:0".parse().unwrap();
     config.database_url = url.to_string();
@@ -94,7 +93,9 @@ async fn serve(url: &str) -> (Service, Client) {
     // would forget their Idempotency-Keys 24 h later and delete the plans 30 days later,
     // by the clock and not by the upgrade this test is about.
     config.retain_finished_for = amr_planner::retention::Retention(None);
-    let service = Service::start(&config, worker::engine()).await.unwrap();
+    let service = Service::start(&config, amr_planner::service::plan_engine())
+        .await
+        .unwrap();
     let http = Client::new(format!("http://{}", service.addr()));
     (service, http)
 }

@@ -16,7 +16,7 @@ use serde_json::{json, Value};
 use sha2::{Digest, Sha256};
 
 /// 32 bytes of key, as a Standard Webhooks secret.
-const KEY_B64: &str = "3q2+796tvu/erb7v3q2+796tvu/erb7v3q2+796tvu8=";
+pub(crate) const KEY_B64: &str = "3q2+796tvu/erb7v3q2+796tvu/erb7v3q2+796tvu8=";
 
 /// HMAC-SHA256 (RFC 2104) from the hash alone.
 fn hmac_sha256(key: &[u8], message: &[u8]) -> Vec<u8> {
@@ -33,17 +33,17 @@ fn hmac_sha256(key: &[u8], message: &[u8]) -> Vec<u8> {
 
 /// One request the receiver got.
 #[derive(Debug, Clone)]
-struct Received {
+pub(crate) struct Received {
     id: String,
     timestamp: i64,
-    signature: String,
+    pub(crate) signature: String,
     body: String,
 }
 
 impl Received {
     /// Standard Webhooks verification: one of the space-separated `v1,` signatures is
     /// base64(HMAC-SHA256(key, "id.timestamp.body")).
-    fn verifies(&self, key: &[u8]) -> bool {
+    pub(crate) fn verifies(&self, key: &[u8]) -> bool {
         let signed = format!("{}.{}.{}", self.id, self.timestamp, self.body);
         let expected = format!(
             "v1,{}",
@@ -52,21 +52,21 @@ impl Received {
         self.signature.split(' ').any(|s| s == expected)
     }
 
-    fn event(&self) -> Value {
+    pub(crate) fn event(&self) -> Value {
         serde_json::from_str(&self.body).unwrap()
     }
 }
 
 /// A webhook receiver on 127.0.0.1 that answers 500 to its first `fail_first`
 /// requests and 204 afterwards, and records them all.
-struct Receiver {
+pub(crate) struct Receiver {
     port: u16,
     got: Arc<Mutex<Vec<Received>>>,
     task: tokio::task::JoinHandle<()>,
 }
 
 impl Receiver {
-    async fn start(listener: tokio::net::TcpListener, fail_first: usize) -> Receiver {
+    pub(crate) async fn start(listener: tokio::net::TcpListener, fail_first: usize) -> Receiver {
         let port = listener.local_addr().unwrap().port();
         let got: Arc<Mutex<Vec<Received>>> = Arc::default();
         let record = got.clone();
@@ -107,7 +107,7 @@ impl Receiver {
     }
 
     /// Waits until `n` requests came.
-    async fn wait_for(&self, n: usize) -> Vec<Received> {
+    pub(crate) async fn wait_for(&self, n: usize) -> Vec<Received> {
         let start = Instant::now();
         loop {
             let got = self.got();
@@ -120,7 +120,7 @@ impl Receiver {
     }
 }
 
-fn secret_file(dir: &std::path::Path) -> std::path::PathBuf {
+pub(crate) fn secret_file(dir: &std::path::Path) -> std::path::PathBuf {
     let path = dir.join("webhook-secrets");
     std::fs::write(&path, format!("# the test's key\nwhsec_{KEY_B64}\n")).unwrap();
     path

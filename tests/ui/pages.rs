@@ -346,7 +346,7 @@ async fn with_api_keys_the_pages_ask_for_the_key_as_the_basic_password() {
 async fn a_failed_plan_says_why_and_a_cancelled_one_says_so() {
     use amr_planner::model::budget::Observer;
     use amr_planner::model::{PlanRequest, PlanResult, SolveError, SolveErrorCode};
-    let fail: amr_planner::worker::SolveFn = std::sync::Arc::new(
+    let fail: amr_planner::store::Engine<amr_planner::store::Plans> = std::sync::Arc::new(
         |_: &PlanRequest, _: Observer| -> Result<PlanResult, SolveError> {
             Err(SolveError {
                 code: SolveErrorCode::Infeasible,
@@ -584,7 +584,7 @@ async fn the_plan_page_shows_the_life_under_every_degradation_model() {
     server.stop().await;
 
     // A result without `life_by_model`, as stored before the models existed.
-    let old: amr_planner::worker::SolveFn = std::sync::Arc::new(
+    let old: amr_planner::store::Engine<amr_planner::store::Plans> = std::sync::Arc::new(
         |request: &PlanRequest, observer: Observer| -> Result<PlanResult, SolveError> {
             let mut result = amr_planner::model::solve_observed(request, observer)?;
             result.life_by_model.clear();

@@ -3,7 +3,7 @@
 
 use askama::Template;
 
-use super::view::{time, words, Status};
+use super::format::{code_and_detail, time, words, Status};
 use crate::http::fleet_plans::FleetPlan;
 use crate::model::fleet::{FleetSavings, FleetSchedule};
 use crate::store::PlanSummary;
@@ -114,7 +114,7 @@ impl FleetPage {
         let result = plan.result.as_ref().map(|r| {
             let c = &r.comparisons;
             FleetResultView {
-                chart: crate::gantt::gantt(req, r, &title),
+                chart: crate::chart::gantt::gantt(req, r, &title),
                 comparisons: vec![
                     ComparisonRow::new("plan", "this fleet plan", &r.plan, None),
                     ComparisonRow::new(
@@ -181,14 +181,7 @@ impl FleetPage {
             created: time(Some(plan.created_at)),
             finished: time(plan.finished_at),
             refresh_s: (!plan.status.is_final()).then_some(REFRESH_S),
-            error: plan.error.as_ref().map(|p| {
-                (
-                    p.code
-                        .and_then(|c| crate::model::wire_name(&c))
-                        .unwrap_or_default(),
-                    p.detail.clone().unwrap_or_default(),
-                )
-            }),
+            error: plan.error.as_ref().map(code_and_detail),
             result,
         }
     }

@@ -18,6 +18,7 @@
 //! and these are its view for people (docs/api.md, "Pages for people").
 
 mod fleet_view;
+mod format;
 mod result_view;
 pub mod view;
 
@@ -40,7 +41,7 @@ use super::extract::{parse_plan_request, QueryParams};
 use super::plans::{self, Plan};
 use super::AppState;
 use crate::model::FieldError;
-use crate::store::{ListQuery, PlanStatus};
+use crate::store::{FleetPlans, ListQuery, PlanStatus, Plans};
 use view::{ErrorPage, FormPage, ListPage, PlanPage};
 
 /// `Content-Security-Policy` of every page: nothing but this origin's stylesheet and
@@ -257,7 +258,7 @@ async fn list(
         .cursor
         .as_deref()
         .filter(|c| !c.is_empty())
-        .map(plans::decode_cursor)
+        .map(super::list::decode_cursor)
         .transpose()
     {
         Ok(id) => id,
@@ -278,7 +279,7 @@ async fn list(
     };
     let rows = page_of.plans.iter().map(view::ListRow::new).collect();
     let next = page_of.next_before_id.as_deref().map(|id| {
-        let mut href = format!("/ui/plans?cursor={}", plans::encode_cursor(id));
+        let mut href = format!("/ui/plans?cursor={}", super::list::encode_cursor(id));
         if let Some(status) = status {
             href.push_str("&status=");
             href.push_str(status.as_str());
@@ -292,7 +293,7 @@ async fn list(
             limit: LIST_PAGE,
             before_id: None,
         };
-        match state.store.list_fleets(&query).await {
+        match state.store.list::<FleetPlans>(&query).await {
             Ok(p) => list.fleets = p.plans.iter().map(fleet_view::FleetListRow::new).collect(),
             Err(e) => return api_error_page(e.into()),
         }
@@ -302,7 +303,7 @@ async fn list(
 
 /// `GET /ui/fleet-plans/{id}`: the fleet plan page.
 async fn show_fleet(State(state): State<AppState>, Path(id): Path<String>) -> Response {
-    let record = match state.store.get_fleet(&id).await {
+    let record = match state.store.get::<FleetPlans>(&id).await {
         Ok(Some(record)) => record,
         Ok(None) => {
             return error_page(
@@ -402,7 +403,7 @@ async fn create(State(state): State<AppState>, request: Request) -> Response {
         Err(e) => return api_error_page(e),
     };
     let sha256 = hex::encode(Sha256::digest(text.as_bytes()));
-    match plans::submit(&state, request, None, sha256).await {
+    match super::resource::submit::<Plans>(&state, request, None, sha256).await {
         Ok(record) => Redirect::to(&format!("/ui/plans/{}", record.summary.id)).into_response(),
         Err(ApiError::Validation(errors)) => {
             form_again(StatusCode::UNPROCESSABLE_ENTITY, None, errors)

@@ -2,7 +2,7 @@
 //! the headline figures, plan against baseline, the chart, the schedules and the
 //! solver's facts, each made by a function of its own.
 
-use super::view::{grouped, rel_error, sig, signed, words};
+use super::format::{grouped, rel_error, sig, signed, words};
 use crate::http::plans::Plan;
 use crate::model::degradation::MAX_LIFE_DAYS;
 use crate::model::{Aim, CellModel, ModelLife, PlanResult, ScheduleEntry};
@@ -258,7 +258,7 @@ impl Shown {
 impl ResultView {
     pub(super) fn new(plan: &Plan, result: &PlanResult) -> Result<ResultView, String> {
         let shown = Shown::of(result);
-        let chart = crate::svg::soc_chart(
+        let chart = crate::chart::soc::soc_chart(
             result,
             plan.request.vehicle.reserve_soc,
             plan.label.as_deref().unwrap_or(&plan.id),

@@ -6,6 +6,7 @@
 //! - `validate.rs`: docs/fleet.md §5, with field paths;
 //! - `robots.rs`: each robot's physics, and its one-robot just-in-time plan of a set of
 //!   groups by the existing engine;
+//! - `items.rs`: what a robot's time line is made of (items it means to do, segments);
 //! - `timeline.rs`: items booked onto the chargers, and the segments that result;
 //! - `cost.rs`: the exact cost of §3;
 //! - `rules.rs`: the dispatcher and threshold comparisons of §4;
@@ -17,6 +18,7 @@
 pub mod bound;
 pub mod cost;
 pub mod improve;
+pub mod items;
 pub mod lean;
 pub mod orders;
 pub mod request;

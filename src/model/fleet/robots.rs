@@ -2,10 +2,9 @@
 //! serve and what they cost it in SOC, the chargers it may use and how fast; and the
 //! one-robot just-in-time plan of a set of groups (docs/fleet.md, "Method").
 
+use super::items::{Item, Seg};
 use super::request::FleetRequest;
 use super::result::SegmentKind;
-use super::timeline::Item;
-use super::timeline::Seg;
 use crate::model::budget::Budget;
 use crate::model::cells::Judge;
 use crate::model::degradation::Physics;

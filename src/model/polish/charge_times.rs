@@ -24,7 +24,7 @@
 //! A move is kept only when it costs less, so the step never returns a worse plan.
 
 use super::golden_section;
-use super::times::TimeCosts;
+use super::time_costs::TimeCosts;
 use crate::model::degradation::Physics;
 use crate::model::simulate::{simulate, GroupDecision};
 use crate::model::types::PlanRequest;

@@ -35,6 +35,7 @@ mod chain;
 mod charge_times;
 mod moves;
 mod paper;
+mod time_costs;
 mod times;
 
 use std::time::Instant;

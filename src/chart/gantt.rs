@@ -7,8 +7,8 @@
 
 use std::fmt::Write;
 
+use super::{c_rate_label, tick_step_h, truncate, xml_escape};
 use crate::model::fleet::{FleetRequest, FleetResult, SegmentKind};
-use crate::svg::{c_rate_label, truncate, xml_escape};
 
 const WIDTH: f64 = 1200.0;
 const LEFT: f64 = 110.0;
@@ -203,28 +203,6 @@ fn soc_line(
     );
 }
 
-/// Hours between two ticks of an axis of `hours`: 1, 2, 4, 6, 12, 24 or 48 hours, or a
-/// week, or on longer axes a 1-2-5 multiple of a power of ten; at most 16 intervals
-/// whatever the length (a plan whose figures are huge but finite still draws at once).
-fn tick_step_h(hours: f64) -> f64 {
-    if !hours.is_finite() || hours <= 0.0 {
-        return f64::INFINITY;
-    }
-    let raw = hours / 16.0;
-    if let Some(step) = [1.0, 2.0, 4.0, 6.0, 12.0, 24.0, 48.0, 168.0]
-        .into_iter()
-        .find(|s| *s >= raw)
-    {
-        return step;
-    }
-    let decade = 10f64.powf(raw.log10().floor());
-    [1.0, 2.0, 5.0, 10.0]
-        .into_iter()
-        .map(|m| m * decade)
-        .find(|s| *s >= raw)
-        .unwrap_or(10.0 * decade)
-}
-
 /// The time axis in hours, with a tick every hour (every few hours on long plans).
 fn axis(svg: &mut String, at: f64, end_s: f64, x: &dyn Fn(f64) -> f64) {
     let hours = end_s / 3600.0;
@@ -256,19 +234,15 @@ mod tests {
     use super::*;
 
     fn example() -> (FleetRequest, FleetResult) {
-        let plan: crate::http::fleet_plans::FleetPlan =
-            serde_json::from_str(include_str!("../examples/fleet-plan-night-shift.json")).unwrap();
-        (plan.request, plan.result.unwrap())
-    }
-
-    #[test]
-    fn an_axis_has_at_most_16_intervals_whatever_its_length() {
-        for hours in [0.5, 8.0, 30.0, 500.0, 2778.0, 1e6, 1e290] {
-            let step = tick_step_h(hours);
-            assert!(hours / step <= 16.0 + 1e-9, "{hours} h: step {step}");
-        }
-        assert_eq!(tick_step_h(8.0), 1.0);
-        assert_eq!(tick_step_h(f64::INFINITY), f64::INFINITY);
+        // The example as the API serves it, read as plain JSON: a chart knows no HTTP.
+        let plan: serde_json::Value =
+            serde_json::from_str(include_str!("../../examples/fleet-plan-night-shift.json"))
+                .unwrap();
+        let request = serde_json::from_value(plan["request"].clone()).unwrap();
+        (
+            request,
+            serde_json::from_value(plan["result"].clone()).unwrap(),
+        )
     }
 
     #[test]

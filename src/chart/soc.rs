@@ -12,6 +12,7 @@
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
+use super::{c_rate_label, truncate, xml_escape};
 use crate::model::{PlanResult, ScheduleEntry};
 
 const WIDTH: u32 = 960;
@@ -99,39 +100,6 @@ pub fn stagger(
             Some((row, centre))
         })
         .collect()
-}
-
-/// A C-rate as a label: `0.5 C`, `1.25 C`.
-pub(crate) fn c_rate_label(c: f64) -> String {
-    let text = format!("{c:.2}");
-    let text = text.trim_end_matches('0').trim_end_matches('.');
-    format!("{text} C")
-}
-
-/// `text` cut to `max` characters with an ellipsis.
-pub(crate) fn truncate(text: &str, max: usize) -> String {
-    if text.chars().count() <= max {
-        return text.to_string();
-    }
-    let mut cut: String = text.chars().take(max - 1).collect();
-    cut.push('…');
-    cut
-}
-
-/// Escapes text for SVG/XML content and attribute values.
-pub(crate) fn xml_escape(text: &str) -> String {
-    let mut out = String::with_capacity(text.len());
-    for c in text.chars() {
-        match c {
-            '<' => out.push_str("&lt;"),
-            '>' => out.push_str("&gt;"),
-            '&' => out.push_str("&amp;"),
-            '"' => out.push_str("&quot;"),
-            '\'' => out.push_str("&apos;"),
-            c => out.push(c),
-        }
-    }
-    out
 }
 
 /// Draws the chart as an SVG document. `title` names the plan (its label, or its id

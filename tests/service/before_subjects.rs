@@ -1,0 +1,106 @@
+//! A SQLite database from before a resource was one typed subject (issue 35) opens and
+//! serves its plans and fleet plans.
+//!
+//! `fixtures/before-subjects.sqlite` was made by the binary of the commit before the
+//! change (main at 5c4e7d8 with the first commit of the change, which moved code but
+//! changed no schema and no statement), over HTTP: the paper-5 plan solved (with the
+//! Idempotency-Key `before-subjects-plan`), the night-shift fleet plan solved (with the
+//! Idempotency-Key `before-subjects-fleet`), the same fleet once more without a key, and
+//! a plan of 2000 groups cancelled while it ran. `fixtures/before-subjects.*.json` are
+//! the old server's answers to `GET /plans/{id}` and `GET /fleet-plans/{id}`. The new
+//! code opens a copy, answers the same, replays the keys, and goes on.
+
+use crate::common::Client;
+use crate::upgrade::serve;
+use serde_json::Value;
+
+const FIXTURE: &[u8] = include_bytes!("fixtures/before-subjects.sqlite");
+const PLAN: &str = include_str!("fixtures/before-subjects.plan.json");
+const FLEET_PLAN: &str = include_str!("fixtures/before-subjects.fleet-plan.json");
+const PAPER_5: &str = include_str!("../../examples/paper-5.json");
+const NIGHT_SHIFT: &str = include_str!("../../examples/fleet-night-shift.json");
+
+const PLAN_ID: &str = "01a2a902-d4cf-751b-9b78-35ae190c786a";
+const FLEET_PLAN_ID: &str = "01a2a902-d55f-728f-b470-edeb75d02a03";
+const UNKEYED_FLEET_PLAN_ID: &str = "01a2a902-f1fb-7672-8c3d-466f41f5fb04";
+const CANCELLED_ID: &str = "01a2a903-27cd-7772-be07-3325d8791514";
+
+/// POSTs `body` to `root` with `key`; the answer's id.
+async fn post_keyed(http: &Client, root: &str, body: &str, key: &str) -> String {
+    let r = http
+        .client
+        .post(http.url(root))
+        .header("content-type", "application/json")
+        .header("idempotency-key", key)
+        .body(body.to_string())
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 202, "POST {root}");
+    let body: Value = r.json().await.unwrap();
+    body["id"].as_str().unwrap().to_string()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_database_from_before_subjects_serves_its_plans_and_fleet_plans() {
+    crate::common::init_log();
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("before-subjects.db");
+    std::fs::write(&file, FIXTURE).unwrap();
+    let (service, http) = serve(&format!("sqlite://{}", file.display())).await;
+
+    // Field for field, as the old server answered.
+    let plan: Value = serde_json::from_str(PLAN).unwrap();
+    assert_eq!(http.get_at("/plans", PLAN_ID).await, plan);
+    let fleet_plan: Value = serde_json::from_str(FLEET_PLAN).unwrap();
+    assert_eq!(http.get_at("/fleet-plans", FLEET_PLAN_ID).await, fleet_plan);
+    let cancelled = http.get_at("/plans", CANCELLED_ID).await;
+    assert_eq!(cancelled["status"], "cancelled");
+    assert_eq!(cancelled["label"], "cancelled before subjects");
+    assert!(cancelled["result"].is_null() && cancelled["finished_at"].is_string());
+    for chart in [
+        format!("/plans/{PLAN_ID}/soc.svg"),
+        format!("/fleet-plans/{FLEET_PLAN_ID}/gantt.svg"),
+    ] {
+        assert_eq!(http.get(&chart).await.status(), 200, "{chart}");
+    }
+
+    // The lists, newest first.
+    let plans: Value = http.get("/plans").await.json().await.unwrap();
+    let ids: Vec<&str> = plans["plans"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["id"].as_str().unwrap())
+        .collect();
+    assert_eq!(ids, [CANCELLED_ID, PLAN_ID]);
+    let fleets: Value = http.get("/fleet-plans").await.json().await.unwrap();
+    let ids: Vec<&str> = fleets["fleet_plans"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["id"].as_str().unwrap())
+        .collect();
+    assert_eq!(ids, [UNKEYED_FLEET_PLAN_ID, FLEET_PLAN_ID]);
+
+    // The Idempotency-Keys still name their subjects (the fixture's bodies were sent by
+    // `curl --data-binary @examples/…`, byte for byte).
+    let replayed = post_keyed(&http, "/plans", PAPER_5, "before-subjects-plan").await;
+    assert_eq!(replayed, PLAN_ID);
+    let replayed = post_keyed(&http, "/fleet-plans", NIGHT_SHIFT, "before-subjects-fleet").await;
+    assert_eq!(replayed, FLEET_PLAN_ID);
+
+    // New subjects go next to the old ones, and old ones can be deleted.
+    let new = post_keyed(&http, "/fleet-plans", NIGHT_SHIFT, "after-subjects").await;
+    let new = http
+        .wait_for_at("/fleet-plans", &new, |s| s.ne("queued") && s.ne("running"))
+        .await;
+    assert_eq!(new["status"], "succeeded", "{new}");
+    let deleted = http
+        .delete(&format!("/fleet-plans/{UNKEYED_FLEET_PLAN_ID}"))
+        .await;
+    assert_eq!(deleted.status(), 204);
+    let deleted = http.delete(&format!("/plans/{CANCELLED_ID}")).await;
+    assert_eq!(deleted.status(), 204);
+    service.shutdown().await.unwrap();
+}
