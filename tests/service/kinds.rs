@@ -397,16 +397,29 @@ async fn a_stub_subject_is_served_end_to_end_over_http(backend: Backend) {
     assert_eq!(succeeded["echo_id"], id.as_str());
     assert_eq!(succeeded["summary"]["shout"], "HELLO HTTP");
 
-    // Its metrics: its subjects by status, and the queue's depth.
-    let metrics = server.get("/metrics").await.text().await.unwrap();
-    for line in [
-        "amr_planner_echoes{status=\"succeeded\"} 1",
-        "amr_planner_echoes{status=\"failed\"} 1",
-        "amr_planner_echoes{status=\"cancelled\"} 1",
-        "amr_planner_queue_depth 0",
-        "amr_planner_echoes_accepted_total",
-    ] {
-        assert!(metrics.contains(line), "no {line} in\n{metrics}");
+    // Its metrics: its subjects by status, the queue's depth and its accepted count.
+    // Every server of the test binary shares one recorder, so another one may set the
+    // queue's depth between this one's setting and rendering it: scrape until it is
+    // this one's.
+    let start = Instant::now();
+    loop {
+        let metrics = server.get("/metrics").await.text().await.unwrap();
+        let has = |line: &str| metrics.lines().any(|l| l == line);
+        let accepted = metrics
+            .lines()
+            .any(|l| l.starts_with("amr_planner_echoes_accepted_total "));
+        let counted = has("amr_planner_echoes{status=\"succeeded\"} 1")
+            && has("amr_planner_echoes{status=\"failed\"} 1")
+            && has("amr_planner_echoes{status=\"cancelled\"} 1")
+            && has("amr_planner_echoes{status=\"queued\"} 0");
+        if counted && accepted && has("amr_planner_queue_depth 0") {
+            break;
+        }
+        assert!(
+            start.elapsed() < DEADLINE,
+            "echoes not counted in\n{metrics}"
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
     }
 
     // Delete one: every route on it answers 404 afterwards, and its job is gone.
