@@ -99,6 +99,16 @@ impl Client {
         self.get_at("/plans", id).await
     }
 
+    /// The ids of the first page of `GET {root}`, whose array is `field`.
+    pub async fn listed_ids(&self, root: &str, field: &str) -> Vec<String> {
+        let page: Value = self.get(root).await.json().await.unwrap();
+        let items = page[field].as_array().expect("a page of the list");
+        items
+            .iter()
+            .map(|item| item["id"].as_str().unwrap().to_string())
+            .collect()
+    }
+
     /// `GET {root}/{id}`, expected to be there.
     pub async fn get_at(&self, root: &str, id: &str) -> Value {
         let r = self

@@ -66,22 +66,10 @@ async fn a_database_from_before_subjects_serves_its_plans_and_fleet_plans() {
     }
 
     // The lists, newest first.
-    let plans: Value = http.get("/plans").await.json().await.unwrap();
-    let ids: Vec<&str> = plans["plans"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|p| p["id"].as_str().unwrap())
-        .collect();
-    assert_eq!(ids, [CANCELLED_ID, PLAN_ID]);
-    let fleets: Value = http.get("/fleet-plans").await.json().await.unwrap();
-    let ids: Vec<&str> = fleets["fleet_plans"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|p| p["id"].as_str().unwrap())
-        .collect();
-    assert_eq!(ids, [UNKEYED_FLEET_PLAN_ID, FLEET_PLAN_ID]);
+    let plans = http.listed_ids("/plans", "plans").await;
+    assert_eq!(plans, [CANCELLED_ID, PLAN_ID]);
+    let fleets = http.listed_ids("/fleet-plans", "fleet_plans").await;
+    assert_eq!(fleets, [UNKEYED_FLEET_PLAN_ID, FLEET_PLAN_ID]);
 
     // The Idempotency-Keys still name their subjects (the fixture's bodies were sent by
     // `curl --data-binary @examples/…`, byte for byte).

@@ -10,13 +10,11 @@ use std::sync::atomic::AtomicUsize;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use base64::engine::general_purpose::STANDARD;
-use base64::Engine;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 
 use crate::common::{assert_problem, count, Backend, Db, Options, TestDb, TestServer, DEADLINE};
-use crate::webhooks::{secret_file, Receiver, KEY_B64};
+use crate::webhooks::Signed;
 use amr_planner::http::resource::{Resource, View};
 use amr_planner::model::budget::Observer;
 use amr_planner::model::{self, NotifySettings, SolveError, SolveErrorCode};
@@ -274,12 +272,8 @@ async fn a_second_kind_runs_from_queue_to_result(backend: Backend) {
 /// webhook events, its metrics and the retention sweep, all by the generic layers of
 /// `src/` for a subject that `src/` does not name.
 async fn a_stub_subject_is_served_end_to_end_over_http(backend: Backend) {
-    let key = STANDARD.decode(KEY_B64).unwrap();
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-    let port = listener.local_addr().unwrap().port();
-    let receiver = Receiver::start(listener, 0).await;
-    let secrets = tempfile::tempdir().unwrap();
-    let secret_path = secret_file(secrets.path());
+    let signed = Signed::start(0).await;
+    let (receiver, key, allow) = (&signed.receiver, &signed.key, signed.allow());
     let server = TestServer::start(Options {
         backend,
         workers: 1,
@@ -287,14 +281,13 @@ async fn a_stub_subject_is_served_end_to_end_over_http(backend: Backend) {
         // Its one registration line.
         register: Box::new(|resources| resources.with::<Echo>(Arc::new(shout))),
         configure: Box::new(move |c| {
-            c.webhook_allow_hosts = vec![format!("http://127.0.0.1:{port}")];
-            c.webhook_secret_file = Some(secret_path);
+            allow(c);
             c.retain_finished_for = Retention(Some(Duration::from_secs(15)));
         }),
         ..Options::default()
     })
     .await;
-    let hooks = format!("http://127.0.0.1:{port}/hooks");
+    let hooks = signed.url();
     let post = |body: Value, key: Option<&'static str>| {
         let mut request = server
             .client
@@ -377,11 +370,7 @@ async fn a_stub_subject_is_served_end_to_end_over_http(backend: Backend) {
     let got = receiver.wait_for(2).await;
     let mut types = Vec::new();
     for r in &got {
-        assert!(
-            r.verifies(&key),
-            "signature {} does not verify",
-            r.signature
-        );
+        assert!(r.verifies(key), "signature {} does not verify", r.signature);
         let event = r.event();
         types.push(event["type"].as_str().unwrap().to_string());
         let subject = event["echo_id"].as_str().unwrap();

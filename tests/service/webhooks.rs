@@ -6,6 +6,8 @@
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+use amr_planner::config::Config;
+
 use crate::common::{
     assert_problem, Backend, Invocation, Options, Server, TestDb, TestServer, DEADLINE, PAPER_5,
 };
@@ -16,7 +18,7 @@ use serde_json::{json, Value};
 use sha2::{Digest, Sha256};
 
 /// 32 bytes of key, as a Standard Webhooks secret.
-pub(crate) const KEY_B64: &str = "3q2+796tvu/erb7v3q2+796tvu/erb7v3q2+796tvu8=";
+const KEY_B64: &str = "3q2+796tvu/erb7v3q2+796tvu/erb7v3q2+796tvu8=";
 
 /// HMAC-SHA256 (RFC 2104) from the hash alone.
 fn hmac_sha256(key: &[u8], message: &[u8]) -> Vec<u8> {
@@ -66,7 +68,7 @@ pub(crate) struct Receiver {
 }
 
 impl Receiver {
-    pub(crate) async fn start(listener: tokio::net::TcpListener, fail_first: usize) -> Receiver {
+    async fn start(listener: tokio::net::TcpListener, fail_first: usize) -> Receiver {
         let port = listener.local_addr().unwrap().port();
         let got: Arc<Mutex<Vec<Received>>> = Arc::default();
         let record = got.clone();
@@ -120,10 +122,52 @@ impl Receiver {
     }
 }
 
-pub(crate) fn secret_file(dir: &std::path::Path) -> std::path::PathBuf {
-    let path = dir.join("webhook-secrets");
+/// The name of a test's webhook secret file in its folder.
+const SECRET_FILE: &str = "webhook-secrets";
+
+fn secret_file(dir: &std::path::Path) -> std::path::PathBuf {
+    let path = dir.join(SECRET_FILE);
     std::fs::write(&path, format!("# the test's key\nwhsec_{KEY_B64}\n")).unwrap();
     path
+}
+
+/// A receiver on 127.0.0.1 with the key its events are signed with, and the folder of
+/// the secret file that a server signs them with (kept as long as the server runs).
+pub(crate) struct Signed {
+    pub(crate) receiver: Receiver,
+    pub(crate) key: Vec<u8>,
+    secrets: tempfile::TempDir,
+}
+
+impl Signed {
+    /// A receiver that answers 500 to its first `fail_first` requests.
+    pub(crate) async fn start(fail_first: usize) -> Signed {
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let receiver = Receiver::start(listener, fail_first).await;
+        let secrets = tempfile::tempdir().unwrap();
+        secret_file(secrets.path());
+        let key = STANDARD.decode(KEY_B64).unwrap();
+        Signed {
+            receiver,
+            key,
+            secrets,
+        }
+    }
+
+    /// Where its events go: a `notify.url`.
+    pub(crate) fn url(&self) -> String {
+        format!("http://127.0.0.1:{}/hooks", self.receiver.port)
+    }
+
+    /// Configures a server that may call the receiver and signs with the key.
+    pub(crate) fn allow(&self) -> impl FnOnce(&mut Config) + 'static {
+        let host = format!("http://127.0.0.1:{}", self.receiver.port);
+        let secret = self.secrets.path().join(SECRET_FILE);
+        move |c| {
+            c.webhook_allow_hosts = vec![host];
+            c.webhook_secret_file = Some(secret);
+        }
+    }
 }
 
 fn with_notify(body: &str, url: &str) -> String {
@@ -133,23 +177,16 @@ fn with_notify(body: &str, url: &str) -> String {
 }
 
 async fn events_are_signed_and_a_failed_attempt_is_retried_with_the_same_id(backend: Backend) {
-    let key = STANDARD.decode(KEY_B64).unwrap();
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-    let port = listener.local_addr().unwrap().port();
-    let receiver = Receiver::start(listener, 1).await;
-    let secrets = tempfile::tempdir().unwrap();
-    let secret_path = secret_file(secrets.path());
+    let signed = Signed::start(1).await;
+    let (receiver, key, allow) = (&signed.receiver, &signed.key, signed.allow());
     let server = TestServer::start(Options {
         backend,
         workers: 1,
-        configure: Box::new(move |c| {
-            c.webhook_allow_hosts = vec![format!("http://127.0.0.1:{port}")];
-            c.webhook_secret_file = Some(secret_path);
-        }),
+        configure: Box::new(allow),
         ..Options::default()
     })
     .await;
-    let url = format!("http://127.0.0.1:{}/hooks", receiver.port);
+    let url = signed.url();
     let id = server.accept(&with_notify(PAPER_5, &url)).await;
     let plan = server.wait_final(&id).await;
     assert_eq!(plan["status"], "succeeded");
@@ -161,11 +198,7 @@ async fn events_are_signed_and_a_failed_attempt_is_retried_with_the_same_id(back
     assert!(got[0].id.starts_with("evt_"));
     assert!(got[1].timestamp >= got[0].timestamp);
     for r in &got {
-        assert!(
-            r.verifies(&key),
-            "signature {} does not verify",
-            r.signature
-        );
+        assert!(r.verifies(key), "signature {} does not verify", r.signature);
         assert!(!r.verifies(b"another key of twenty-four b"));
         let event = r.event();
         assert_eq!(event["type"], "plan.succeeded");
@@ -339,23 +372,16 @@ async fn a_receiver_down_across_a_kill_and_a_restart_still_gets_every_event(back
 /// A fleet plan with `notify` sends `fleet_plan.succeeded`, signed, with its link and
 /// summary (docs/api.md "Fleet plans").
 async fn a_fleet_plan_sends_its_own_event(backend: Backend) {
-    let key = STANDARD.decode(KEY_B64).unwrap();
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-    let port = listener.local_addr().unwrap().port();
-    let receiver = Receiver::start(listener, 0).await;
-    let secrets = tempfile::tempdir().unwrap();
-    let secret_path = secret_file(secrets.path());
+    let signed = Signed::start(0).await;
+    let (receiver, key, allow) = (&signed.receiver, &signed.key, signed.allow());
     let server = TestServer::start(Options {
         backend,
         workers: 1,
-        configure: Box::new(move |c| {
-            c.webhook_allow_hosts = vec![format!("http://127.0.0.1:{port}")];
-            c.webhook_secret_file = Some(secret_path);
-        }),
+        configure: Box::new(allow),
         ..Options::default()
     })
     .await;
-    let url = format!("http://127.0.0.1:{port}/hooks");
+    let url = signed.url();
     let body = with_notify(include_str!("../../examples/fleet-night-shift.json"), &url);
     let r = reqwest::Client::new()
         .post(server.http.url("/fleet-plans"))
@@ -370,7 +396,7 @@ async fn a_fleet_plan_sends_its_own_event(backend: Backend) {
         .unwrap()
         .to_string();
     let got = receiver.wait_for(1).await;
-    assert!(got[0].verifies(&key));
+    assert!(got[0].verifies(key));
     let event = got[0].event();
     assert_eq!(event["type"], "fleet_plan.succeeded");
     assert_eq!(event["fleet_plan_id"], id.as_str());
