@@ -32,8 +32,9 @@
 //!     (the exact cost), `model::fleet::rules` (the dispatcher and threshold
 //!     comparisons), `model::fleet::{lean, search, orders, improve}` (the assignment
 //!     search with a charger per robot, the serving orders, the search on the real
-//!     chargers), and `model::fleet::bound` with `model::fleet::bound::{fade, delay}`
-//!     (the proven lower bound and the status it decides);
+//!     chargers), `model::fleet::warm` (the warm start from an earlier plan, where main
+//!     has it), and `model::fleet::bound` with `model::fleet::bound::{fade, delay}` (the
+//!     proven lower bound and the status it decides);
 //!   - [`model::milp`], the MILP: `model::milp::builder` (the shared collector),
 //!     `model::milp::{variables, rectangle, charge, calendar}`, and
 //!     `model::milp::search`, which runs HiGHS on it;
