@@ -6,6 +6,8 @@
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+use amr_planner::config::Config;
+
 use crate::common::{
     assert_problem, Backend, Invocation, Options, Server, TestDb, TestServer, DEADLINE, PAPER_5,
 };
@@ -33,17 +35,17 @@ fn hmac_sha256(key: &[u8], message: &[u8]) -> Vec<u8> {
 
 /// One request the receiver got.
 #[derive(Debug, Clone)]
-struct Received {
+pub(crate) struct Received {
     id: String,
     timestamp: i64,
-    signature: String,
+    pub(crate) signature: String,
     body: String,
 }
 
 impl Received {
     /// Standard Webhooks verification: one of the space-separated `v1,` signatures is
     /// base64(HMAC-SHA256(key, "id.timestamp.body")).
-    fn verifies(&self, key: &[u8]) -> bool {
+    pub(crate) fn verifies(&self, key: &[u8]) -> bool {
         let signed = format!("{}.{}.{}", self.id, self.timestamp, self.body);
         let expected = format!(
             "v1,{}",
@@ -52,14 +54,14 @@ impl Received {
         self.signature.split(' ').any(|s| s == expected)
     }
 
-    fn event(&self) -> Value {
+    pub(crate) fn event(&self) -> Value {
         serde_json::from_str(&self.body).unwrap()
     }
 }
 
 /// A webhook receiver on 127.0.0.1 that answers 500 to its first `fail_first`
 /// requests and 204 afterwards, and records them all.
-struct Receiver {
+pub(crate) struct Receiver {
     port: u16,
     got: Arc<Mutex<Vec<Received>>>,
     task: tokio::task::JoinHandle<()>,
@@ -107,7 +109,7 @@ impl Receiver {
     }
 
     /// Waits until `n` requests came.
-    async fn wait_for(&self, n: usize) -> Vec<Received> {
+    pub(crate) async fn wait_for(&self, n: usize) -> Vec<Received> {
         let start = Instant::now();
         loop {
             let got = self.got();
@@ -120,10 +122,52 @@ impl Receiver {
     }
 }
 
+/// The name of a test's webhook secret file in its folder.
+const SECRET_FILE: &str = "webhook-secrets";
+
 fn secret_file(dir: &std::path::Path) -> std::path::PathBuf {
-    let path = dir.join("webhook-secrets");
+    let path = dir.join(SECRET_FILE);
     std::fs::write(&path, format!("# the test's key\nwhsec_{KEY_B64}\n")).unwrap();
     path
+}
+
+/// A receiver on 127.0.0.1 with the key its events are signed with, and the folder of
+/// the secret file that a server signs them with (kept as long as the server runs).
+pub(crate) struct Signed {
+    pub(crate) receiver: Receiver,
+    pub(crate) key: Vec<u8>,
+    secrets: tempfile::TempDir,
+}
+
+impl Signed {
+    /// A receiver that answers 500 to its first `fail_first` requests.
+    pub(crate) async fn start(fail_first: usize) -> Signed {
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let receiver = Receiver::start(listener, fail_first).await;
+        let secrets = tempfile::tempdir().unwrap();
+        secret_file(secrets.path());
+        let key = STANDARD.decode(KEY_B64).unwrap();
+        Signed {
+            receiver,
+            key,
+            secrets,
+        }
+    }
+
+    /// Where its events go: a `notify.url`.
+    pub(crate) fn url(&self) -> String {
+        format!("http://127.0.0.1:{}/hooks", self.receiver.port)
+    }
+
+    /// Configures a server that may call the receiver and signs with the key.
+    pub(crate) fn allow(&self) -> impl FnOnce(&mut Config) + 'static {
+        let host = format!("http://127.0.0.1:{}", self.receiver.port);
+        let secret = self.secrets.path().join(SECRET_FILE);
+        move |c| {
+            c.webhook_allow_hosts = vec![host];
+            c.webhook_secret_file = Some(secret);
+        }
+    }
 }
 
 fn with_notify(body: &str, url: &str) -> String {
@@ -133,23 +177,16 @@ fn with_notify(body: &str, url: &str) -> String {
 }
 
 async fn events_are_signed_and_a_failed_attempt_is_retried_with_the_same_id(backend: Backend) {
-    let key = STANDARD.decode(KEY_B64).unwrap();
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-    let port = listener.local_addr().unwrap().port();
-    let receiver = Receiver::start(listener, 1).await;
-    let secrets = tempfile::tempdir().unwrap();
-    let secret_path = secret_file(secrets.path());
+    let signed = Signed::start(1).await;
+    let (receiver, key, allow) = (&signed.receiver, &signed.key, signed.allow());
     let server = TestServer::start(Options {
         backend,
         workers: 1,
-        configure: Box::new(move |c| {
-            c.webhook_allow_hosts = vec![format!("http://127.0.0.1:{port}")];
-            c.webhook_secret_file = Some(secret_path);
-        }),
+        configure: Box::new(allow),
         ..Options::default()
     })
     .await;
-    let url = format!("http://127.0.0.1:{}/hooks", receiver.port);
+    let url = signed.url();
     let id = server.accept(&with_notify(PAPER_5, &url)).await;
     let plan = server.wait_final(&id).await;
     assert_eq!(plan["status"], "succeeded");
@@ -161,11 +198,7 @@ async fn events_are_signed_and_a_failed_attempt_is_retried_with_the_same_id(back
     assert!(got[0].id.starts_with("evt_"));
     assert!(got[1].timestamp >= got[0].timestamp);
     for r in &got {
-        assert!(
-            r.verifies(&key),
-            "signature {} does not verify",
-            r.signature
-        );
+        assert!(r.verifies(key), "signature {} does not verify", r.signature);
         assert!(!r.verifies(b"another key of twenty-four b"));
         let event = r.event();
         assert_eq!(event["type"], "plan.succeeded");
@@ -339,23 +372,16 @@ async fn a_receiver_down_across_a_kill_and_a_restart_still_gets_every_event(back
 /// A fleet plan with `notify` sends `fleet_plan.succeeded`, signed, with its link and
 /// summary (docs/api.md "Fleet plans").
 async fn a_fleet_plan_sends_its_own_event(backend: Backend) {
-    let key = STANDARD.decode(KEY_B64).unwrap();
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-    let port = listener.local_addr().unwrap().port();
-    let receiver = Receiver::start(listener, 0).await;
-    let secrets = tempfile::tempdir().unwrap();
-    let secret_path = secret_file(secrets.path());
+    let signed = Signed::start(0).await;
+    let (receiver, key, allow) = (&signed.receiver, &signed.key, signed.allow());
     let server = TestServer::start(Options {
         backend,
         workers: 1,
-        configure: Box::new(move |c| {
-            c.webhook_allow_hosts = vec![format!("http://127.0.0.1:{port}")];
-            c.webhook_secret_file = Some(secret_path);
-        }),
+        configure: Box::new(allow),
         ..Options::default()
     })
     .await;
-    let url = format!("http://127.0.0.1:{port}/hooks");
+    let url = signed.url();
     let body = with_notify(include_str!("../../examples/fleet-night-shift.json"), &url);
     let r = reqwest::Client::new()
         .post(server.http.url("/fleet-plans"))
@@ -370,7 +396,7 @@ async fn a_fleet_plan_sends_its_own_event(backend: Backend) {
         .unwrap()
         .to_string();
     let got = receiver.wait_for(1).await;
-    assert!(got[0].verifies(&key));
+    assert!(got[0].verifies(key));
     let event = got[0].event();
     assert_eq!(event["type"], "fleet_plan.succeeded");
     assert_eq!(event["fleet_plan_id"], id.as_str());
