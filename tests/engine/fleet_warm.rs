@@ -143,7 +143,10 @@ fn a_warm_start_that_cannot_be_used_is_left_out_not_refused() {
     // (which would drive it) is not used, and robot 1 is solved again.
     let mut w = warm.clone();
     let g = w["robots"][0]["groups"][0].clone();
-    w["robots"][1]["groups"].as_array_mut().unwrap().insert(0, g);
+    w["robots"][1]["groups"]
+        .as_array_mut()
+        .unwrap()
+        .insert(0, g);
     let (_, after) = solve_checked(&with_warm(&req, w));
     assert_eq!(solves(&after), 1);
     // A drive with no speed, and a time line whose drives are not its groups: not used.
