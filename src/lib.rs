@@ -32,9 +32,11 @@
 //!     (the exact cost), `model::fleet::rules` (the dispatcher and threshold
 //!     comparisons), `model::fleet::{lean, search, orders, improve}` (the assignment
 //!     search with a charger per robot, the serving orders, the search on the real
-//!     chargers), `model::fleet::warm` (the warm start from an earlier plan, where main
-//!     has it), and `model::fleet::bound` with `model::fleet::bound::{fade, delay}` (the
-//!     proven lower bound and the status it decides);
+//!     chargers and its charger-aware moves), `model::fleet::warm` (the warm start from
+//!     an earlier plan), and `model::fleet::bound` with
+//!     `model::fleet::bound::{fade, delay, energy}` (the proven lower bound, its fade, its
+//!     delay over the drives alone and over the fleet's energy and chargers, and the
+//!     status it decides);
 //!   - [`model::milp`], the MILP: `model::milp::builder` (the shared collector),
 //!     `model::milp::{variables, rectangle, charge, calendar}`, and
 //!     `model::milp::search`, which runs HiGHS on it;
