@@ -81,7 +81,6 @@ pub struct WarmStart {
 pub struct WarmRobot {
     /// A robot, by id; an id `robots` does not have, or one listed before, is left out
     /// (the robot has left the fleet). Required.
-    #[schema(min_length = 1, max_length = 64)]
     pub id: String,
     /// The task groups it serves, by id, in its serving order. A group `task_groups`
     /// does not have (done since), that the robot may not serve here, or that the warm
