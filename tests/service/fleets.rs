@@ -233,7 +233,8 @@ async fn a_fleet_plan_warm_started_from_an_earlier_result_solves_no_robot(backen
     check_result(&request, &again["result"]).unwrap();
     let total = |v: &Value| v["result"]["objective"]["total_ah"].as_f64().unwrap();
     assert!(total(&again) <= total(&first) * (1.0 + 1e-9));
-    assert_eq!(first["result"]["solver"]["robot_solves"], 4);
+    // From scratch every robot is solved, once per search (docs/fleet.md §6).
+    assert!(first["result"]["solver"]["robot_solves"].as_u64().unwrap() >= 4);
     assert_eq!(again["result"]["solver"]["robot_solves"], 0);
     server.stop().await;
 }

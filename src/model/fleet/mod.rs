@@ -90,6 +90,14 @@ pub fn solve_fleet_within(req: &FleetRequest, budget: &Budget) -> FleetResult {
         &assigned,
         [&unaware, &dispatcher, &threshold],
     );
+    let others = [&unaware, &dispatcher, &threshold];
+    let (improved, cut_by_search, fast_solves) = match fast_charging(req, &ctxs, &search, others) {
+        Some((fast, cut, solves)) if fast.total_ah() < improved.total_ah() => {
+            (fast, cut_by_search || cut, solves)
+        }
+        Some((_, cut, solves)) => (improved, cut_by_search || cut, solves),
+        None => (improved, cut_by_search, 0),
+    };
     budget.enter(SolvePhase::Estimating);
     // Never worse than a comparison: each is a feasible plan, the first of equals wins.
     let plan = [&unaware, &dispatcher, &threshold]
@@ -140,7 +148,7 @@ pub fn solve_fleet_within(req: &FleetRequest, budget: &Budget) -> FleetResult {
                 (false, _) => StoppedBy::LocalOptimum,
             },
             method: assigned.method.to_string(),
-            robot_solves: assigned.robot_solves,
+            robot_solves: assigned.robot_solves + fast_solves,
         },
         plan: plan_view,
         comparisons,
@@ -162,6 +170,43 @@ fn search_deadline(req: &FleetRequest, budget: &Budget) -> Instant {
         .saturating_duration_since(budget.started());
     let reserve = (POST_PROCESSING_PER_ITEM * items).min(limit / 2);
     budget.deadline() - reserve
+}
+
+/// The search again with every robot charging at the fastest C-rate its chargers give
+/// (docs/fleet.md §6, "Fast charging"), in the time the first search left: a robot's own
+/// plan prices the fade of a fast charge, not the queue its slow charges make at a
+/// shared charger, and on half the 50 seeded fleets the fleet was cheaper so. Its plan
+/// is a plan of `req` (its C-rates are within every robot's range), costed under
+/// `ctxs`. `None` from a warm start, when no time is left, or when every robot charges
+/// at one rate anyway; else the plan, whether the deadline cut it, and its solves.
+fn fast_charging(
+    req: &FleetRequest,
+    ctxs: &[RobotCtx],
+    search: &Budget,
+    others: [&Costed; 3],
+) -> Option<(Costed, bool, u64)> {
+    let fixed = ctxs
+        .iter()
+        .all(|c| c.template.vehicle.c_rate.min >= c.c_max);
+    if req.warm_start.is_some() || fixed || search.passed(search.work_deadline()) {
+        return None;
+    }
+    let fast: Vec<RobotCtx> = ctxs
+        .iter()
+        .map(|c| {
+            let mut f = c.clone();
+            f.template.vehicle.c_rate.min = c.c_max;
+            f
+        })
+        .collect();
+    let assigned = search::assign(req, &fast, search);
+    let (plan, cut) = improve_on_chargers(req, &fast, search, &assigned, others);
+    let cut = cut || assigned.cut_short;
+    Some((
+        Costed::new(req, ctxs, plan.lines),
+        cut,
+        assigned.robot_solves,
+    ))
 }
 
 /// Moves scored by the one-robot engine in step 3, per robot of the fleet.
