@@ -182,6 +182,12 @@ fn paper_cost(req: &FleetRequest, ctx: &RobotCtx, segs: &[Seg], life: bool) -> R
     }
 }
 
+/// Whether `new` is below `old` by more than rounding (10⁻¹² relative): the one
+/// "lower" by which every search of the fleet engine keeps a move.
+pub fn improves(new: f64, old: f64) -> bool {
+    new < old - 1e-12 * old.abs()
+}
+
 /// The fleet's objective of robots' costs (docs/fleet.md §3), with the balance term
 /// μ·C̄·[max_k (Q_0,k + ΔQ_k)/C_k − max_k Q_0,k/C_k].
 pub fn fleet_objective(ctxs: &[RobotCtx], mu: f64, costs: &[RobotCost]) -> FleetObjectiveBreakdown {

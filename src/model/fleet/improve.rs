@@ -7,7 +7,7 @@
 use std::collections::HashMap;
 use std::time::Instant;
 
-use super::cost::{fleet_objective, robot_score, Costed, RobotCost};
+use super::cost::{fleet_objective, improves, robot_score, Costed, RobotCost};
 use super::lean::{lean_items, Charging};
 use super::orders::{inserted, places, release_place, without};
 use super::request::FleetRequest;
@@ -202,7 +202,7 @@ pub fn relocate(
                         items[a] = pa.clone();
                         items[b] = pb.clone();
                         let trial = best.moved(req, ctxs, items, &mut scores);
-                        if trial.total() < best.total() - 1e-12 * best.total().abs() {
+                        if improves(trial.total(), best.total()) {
                             best = trial;
                             groups[a] = without.clone();
                             groups[b] = with;
@@ -360,7 +360,7 @@ pub fn engine_moves(
                     .unwrap_or_else(|| lean_items(req, &ctxs[*k], list, Charging::NextGroup));
             }
             let trial = best.moved(req, ctxs, items, &mut scores);
-            if trial.total() < best.total() - 1e-12 * best.total().abs() {
+            if improves(trial.total(), best.total()) {
                 best = trial;
                 kept = true;
             }
@@ -385,7 +385,7 @@ fn least_charge_to(ctx: &RobotCtx, items: &[Item], i: usize) -> f64 {
             Item::Charge { .. } => return ctx.template.vehicle.reserve_soc + need,
         }
     }
-    (ctx.template.vehicle.reserve_soc + need).max(ctx.final_soc() + need)
+    ctx.template.vehicle.reserve_soc.max(ctx.final_soc()) + need
 }
 
 /// Charger-aware moves (docs/fleet.md, "Method", step 3): each charge of the plan tried
@@ -448,7 +448,7 @@ pub fn charge_moves(
                     }
                 }
                 let trial = best.moved(req, ctxs, items, &mut scores);
-                if trial.total() < best.total() - 1e-12 * best.total().abs() {
+                if improves(trial.total(), best.total()) {
                     best = trial;
                     break;
                 }

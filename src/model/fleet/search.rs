@@ -6,7 +6,7 @@
 use std::collections::HashMap;
 use std::time::Instant;
 
-use super::cost::{fleet_objective, paper_score, robot_score, RobotCost};
+use super::cost::{fleet_objective, improves, paper_score, robot_score, RobotCost};
 use super::lean::{lean_items, Charging};
 use super::orders::{inserted, places, release_place, without};
 use super::request::FleetRequest;
@@ -361,7 +361,7 @@ fn local_search(solver: &mut Solver) -> Assigned {
         if budget.passed(budget.work_deadline()) {
             cut_short = true;
             items.push(solver.lean(k, list).items);
-        } else if let Some(warm) = solver.warm_items(k, list) {
+        } else if let Some(warm) = solver.warm_time_line(k, list) {
             items.push(warm);
         } else {
             items.push(solver.exact(k, list, until).items);
@@ -390,7 +390,7 @@ impl Solver<'_> {
     /// does: the robot is not solved again. Kept even where its lean plan costs less
     /// with a charger of its own: the time line was laid out on the real chargers, the
     /// lean plan was not.
-    fn warm_items(&self, k: usize, groups: &[usize]) -> Option<Vec<Item>> {
+    fn warm_time_line(&self, k: usize, groups: &[usize]) -> Option<Vec<Item>> {
         let warm = self.warm.as_ref()?.get(k)?;
         warm.items.clone().filter(|_| warm.groups == groups)
     }
@@ -418,7 +418,7 @@ impl Moves<'_, '_> {
     fn take(&mut self, change: Vec<(usize, Vec<usize>)>) -> bool {
         let view: Vec<(usize, &[usize])> = change.iter().map(|(k, l)| (*k, &l[..])).collect();
         let (t, costs) = self.trial(&view);
-        if t < self.current - 1e-12 * self.current.abs() {
+        if improves(t, self.current) {
             for (k, l) in change {
                 self.groups[k] = l;
             }
