@@ -89,6 +89,8 @@
 //!     result as rows) and `store::fleets` ([`store::FleetPlans`]);
 //!   - `store::rows` (reading rows back, the same on both backends) and
 //!     `store::records` (the plain data the store takes and gives).
+//! - [`vda5050`]: VDA 5050 2.1 (LIVE.md): `vda5050::report` (what an accepted
+//!   message of a robot says, and what the store did with it).
 //! - [`worker`]: the pool — claim a job of any kind, have its kind solve it on a
 //!   blocking thread while heartbeating, write the result, requeue the jobs of dead
 //!   workers.
@@ -113,6 +115,7 @@ pub mod model;
 pub mod retention;
 pub mod service;
 pub mod store;
+pub mod vda5050;
 pub mod webhooks;
 pub mod worker;
 

@@ -1,0 +1,14 @@
+//! VDA 5050 2.1, the AGV–master-control interface over MQTT (`../shared/LIVE.md` §1–3,
+//! §5; docs/service.md): what the robots tell the service, read into plain reports.
+//!
+//! - `report`: the reports an accepted message yields (a state, a connection, a
+//!   factsheet), keyed by the robot's VDA 5050 identity, and the outcome of handing one
+//!   to the store. The listener makes them; the store keeps them; nothing here talks
+//!   to a broker or a database.
+
+mod report;
+
+pub use report::{
+    BlockingType, ChargingActions, ConnectionReport, ConnectionState, FactsheetReport, Ingested,
+    Report, RobotKey, StateReport,
+};
