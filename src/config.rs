@@ -111,6 +111,23 @@ pub struct Config {
     /// `HOST[:PORT] whsec_…` (that target only; several sign together, for rotation).
     #[arg(long, env = "AMR_PLANNER_WEBHOOK_SECRET_FILE")]
     pub webhook_secret_file: Option<PathBuf>,
+
+    /// The MQTT broker to hear the robots on, VDA 5050 2.1 (`mqtt://HOST:PORT`;
+    /// docs/service.md "Robots"). Unset (the default): no listener, and live robots go
+    /// `not_seen`.
+    #[arg(long, env = "AMR_PLANNER_MQTT_URL")]
+    pub mqtt_url: Option<String>,
+
+    /// VDA 5050's `interfaceName`, the first level of the topics heard
+    /// (`NAME/v2/+/+/state`, `…/connection`, `…/factsheet`).
+    #[arg(long, env = "AMR_PLANNER_VDA5050_INTERFACE", default_value = "uagv")]
+    pub vda5050_interface: String,
+
+    /// Seconds after which a robot's newest state (by the server's clock when it was
+    /// received) is too old to plan from: the robot is not usable (`stale`). VDA 5050
+    /// sends a state at least every 30 s.
+    #[arg(long, env = "AMR_PLANNER_VDA5050_STALE_AFTER_S", default_value_t = 90, value_parser = clap::value_parser!(u64).range(1..))]
+    pub vda5050_stale_after_s: u64,
 }
 
 /// The limits the HTTP layer enforces, from a [`Config`].
@@ -153,6 +170,11 @@ impl Config {
     /// The shutdown bound as a duration.
     pub fn shutdown_grace(&self) -> Duration {
         Duration::from_secs(self.shutdown_grace_s)
+    }
+
+    /// How old a robot's newest state may be and the robot still usable.
+    pub fn vda5050_stale_after(&self) -> Duration {
+        Duration::from_secs(self.vda5050_stale_after_s)
     }
 
     /// The request limits.
