@@ -37,6 +37,10 @@
 //!     `model::fleet::bound::{fade, delay, energy}` (the proven lower bound, its fade, its
 //!     delay over the drives alone and over the fleet's energy and chargers, and the
 //!     status it decides);
+//!   - [`model::shift`], shifts that re-plan as the day unfolds (LIVE.md §4):
+//!     `model::shift::{timeline, revise, triggers}` (the shift's time line and the SOC
+//!     it gives, one revision's committed part and fleet request, and when a revision
+//!     starts);
 //!   - [`model::milp`], the MILP: `model::milp::builder` (the shared collector),
 //!     `model::milp::{variables, rectangle, charge, calendar}`, and
 //!     `model::milp::search`, which runs HiGHS on it;

@@ -18,6 +18,7 @@ pub mod milp;
 pub mod polish;
 pub mod rainflow;
 pub mod scoring;
+pub mod shift;
 pub mod simulate;
 pub mod types;
 pub mod validate;

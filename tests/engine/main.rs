@@ -39,4 +39,6 @@ mod outcomes;
 mod rainflow;
 mod rectangle;
 mod reference;
+/// Shifts: revisions and their triggers (LIVE.md §4).
+mod shift;
 mod validation;
