@@ -69,6 +69,58 @@ pub fn fleet_solve_file(path: &str) -> i32 {
     EXIT_INVALID
 }
 
+/// `amr-planner simulate-shift FILE --seed S [--json]`: the shift of FILE (a fleet
+/// request with `known_at_s` per group, `noise` and `replan`; docs/fleet.md §9) run in
+/// simulated time under each policy on the world of seed S, printed as a table or as
+/// `{"policies": {"replan": {…}, …}}`. Exit codes as for `solve`.
+pub fn simulate_shift_file(path: &str, seed: u64, json: bool) -> i32 {
+    let Some(body) = read_body(path) else {
+        return 1;
+    };
+    let scenario = match model::shift::Scenario::parse(&body) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("invalid scenario: {e}");
+            return EXIT_INVALID;
+        }
+    };
+    let report = model::shift::simulate_shift(&scenario, seed);
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&report).expect("reports serialise")
+        );
+    } else {
+        println!(
+            "{:<11} {:>12} {:>9} {:>9} {:>10} {:>8} {:>9} {:>9} {:>11}",
+            "policy",
+            "objective Ah",
+            "fade Ah",
+            "delay h",
+            "life d",
+            "breaches",
+            "emergency",
+            "revisions",
+            "planner ms"
+        );
+        for (name, p) in &report.policies {
+            println!(
+                "{:<11} {:>12.5} {:>9.5} {:>9.3} {:>10.0} {:>8} {:>9} {:>9} {:>11.0}",
+                name,
+                p.objective.total_ah,
+                p.fade_ah,
+                p.delay_s / 3600.0,
+                p.shortest_life_days,
+                p.reserve_breaches,
+                p.emergency_charges,
+                p.revisions,
+                p.planner_ms
+            );
+        }
+    }
+    0
+}
+
 /// What `amr-planner cell-life` reads.
 #[derive(serde::Deserialize)]
 #[serde(deny_unknown_fields)]

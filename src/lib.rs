@@ -40,7 +40,8 @@
 //!   - [`model::shift`], shifts that re-plan as the day unfolds (LIVE.md §4):
 //!     `model::shift::{timeline, revise, triggers}` (the shift's time line and the SOC
 //!     it gives, one revision's committed part and fleet request, and when a revision
-//!     starts);
+//!     starts) and `model::shift::{world, simulator}` (the shift simulator's seeded
+//!     world and its policies);
 //!   - [`model::milp`], the MILP: `model::milp::builder` (the shared collector),
 //!     `model::milp::{variables, rectangle, charge, calendar}`, and
 //!     `model::milp::search`, which runs HiGHS on it;

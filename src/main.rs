@@ -33,6 +33,18 @@ enum Command {
         /// Path of the request, or - for stdin.
         file: String,
     },
+    /// Run a shift in simulated time under each policy (docs/fleet.md §9) and print the
+    /// table of their objectives, fades, delays, breaches and revisions.
+    SimulateShift {
+        /// Path of the scenario (a fleet request with `known_at_s`, `noise`, `replan`), or -.
+        file: String,
+        /// The seed of the world's energy factors.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Print JSON instead of the table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Run a fitted cell model (docs/model.md §3.4) on a schedule's repeated SOC profile
     /// until a time or a capacity, as BLAST-Lite's `simulate_battery_life` stops, and print
     /// the capacity and the years at the stop as JSON (scripts/cells-compare.sh).
@@ -52,6 +64,9 @@ fn main() {
         Some(Command::Solve { file }) => amr_planner::cli::solve_file(&file),
         Some(Command::FleetSolve { file }) => amr_planner::cli::fleet_solve_file(&file),
         Some(Command::CellLife { file }) => amr_planner::cli::cell_life_file(&file),
+        Some(Command::SimulateShift { file, seed, json }) => {
+            amr_planner::cli::simulate_shift_file(&file, seed, json)
+        }
         Some(Command::Openapi) => {
             print!("{}", amr_planner::http::openapi_json());
             0

@@ -41,4 +41,6 @@ mod rectangle;
 mod reference;
 /// Shifts: revisions and their triggers (LIVE.md §4).
 mod shift;
+/// The shift simulator (LIVE.md §6).
+mod shift_sim;
 mod validation;

@@ -8,18 +8,24 @@
 //!   robots' state at the end of their commitments (their live SOC carried through
 //!   them), and the fleet request over [t′, H] that the fleet engine plans;
 //! - `triggers`: when a revision starts (drift, groups added, a robot becoming usable or
-//!   not, by hand), folded to at most one per `min_interval_s` and none while one runs.
+//!   not, by hand), folded to at most one per `min_interval_s` and none while one runs;
+//! - `world` and `simulator`: the shift simulator (LIVE.md §6), a shift in simulated time
+//!   against noisy energy under each policy on the same seeded world.
 
 mod revise;
+mod simulator;
 mod timeline;
 mod triggers;
+mod world;
 
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
 pub use revise::{revise, GroupState, GroupStatus, LiveRobot, Revision};
+pub use simulator::{simulate_shift, Policy, PolicyReport, SimulationReport, STATE_EVERY_S};
 pub use timeline::{RobotLine, ShiftTimeline};
 pub use triggers::{Event, Reason, Start, Trigger, Triggers};
+pub use world::{energy_factors, Scenario};
 
 /// When and how a shift is planned again (LIVE.md §4, `replan`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]

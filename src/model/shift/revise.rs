@@ -74,7 +74,7 @@ pub struct Revision {
     /// Every robot's committed segments, their SOC carried from its live state.
     pub committed: ShiftTimeline,
     /// The fleet request over [t′, H], shifted so that t′ is 0, warm-started from the
-    /// current plan; `None` when no group is left to plan, or no robot or charger to
+    /// current plan (when it plans any of the open groups); `None` when no group is left to plan, or no robot or charger to
     /// plan it with (then the revision is its committed segments alone).
     pub request: Option<FleetRequest>,
     /// Every group of the shift (planned ones with no robot until merged).
@@ -387,7 +387,7 @@ impl Inputs<'_> {
                 }),
             })
             .collect();
-        let warm = self
+        let warm: Vec<WarmRobot> = self
             .present
             .iter()
             .map(|&k| WarmRobot {
@@ -411,7 +411,10 @@ impl Inputs<'_> {
             degradation: shift.degradation.clone(),
             solver,
             notify: None,
-            warm_start: Some(WarmStart { robots: warm }),
+            warm_start: warm
+                .iter()
+                .any(|w| !w.groups.is_empty())
+                .then_some(WarmStart { robots: warm }),
         }
     }
 

@@ -1,0 +1,591 @@
+//! The shift simulator (LIVE.md §6): a shift run in simulated time against noisy energy,
+//! with no broker and no waiting, under each policy on the same world.
+//!
+//! Every 30 s of simulated time the robots send their true state. The world moves in
+//! those steps: robots act in the order of the moment they are free, each taking the next
+//! drive or charge of the shift's time line it has not done (not before its planned
+//! start; a charger taken by another robot is waited for), so no action starts after the
+//! step in which a revision reads the state. A drive takes its planned time and its ΔS
+//! times the pair's energy factor ([`energy_factors`]); a charge runs at its C-rate until
+//! the robot reaches its `soc_end` or the charge's planned length has passed, whichever
+//! comes first (LIVE.md §5's `stopCharging`). Before a drive, a robot whose true SOC less
+//! the model's ΔS is below its reserve first charges at the charger that can start it
+//! soonest, at c̄_kj, to S_min + ΔS (an emergency charge).
+//!
+//! Policies: `replan` (LIVE.md §4's machinery, every trigger), `static` (the same with
+//! `groups_added` as its only trigger), and `dispatcher` and `threshold` (FLEET.md §4's
+//! rules, applied at each `groups_added` revision to what is left). `hindsight` needs
+//! the energy factors inside the engine and is not built yet (docs/fleet.md §9).
+//!
+//! The paths are costed by FLEET.md §3 on the whole shift's request; a group never
+//! driven counts as delayed to the end of the simulation.
+
+use std::collections::{BTreeMap, HashMap, HashSet};
+use std::time::Instant;
+
+use serde::Serialize;
+
+use super::revise::{revise, LiveRobot};
+use super::timeline::{idle, RobotLine, ShiftTimeline};
+use super::triggers::{Event, Triggers};
+use super::world::{energy_factors, Scenario};
+use super::ReplanSettings;
+use crate::model::fleet::cost::Costed;
+use crate::model::fleet::items::Seg;
+use crate::model::fleet::robots::RobotCtx;
+use crate::model::fleet::{
+    rules, solve_fleet, FleetObjectiveBreakdown, FleetRequest, FleetSchedule, Segment, SegmentKind,
+};
+
+/// How often the robots send their state, in simulated s (VDA 5050: at least every 30 s).
+pub const STATE_EVERY_S: f64 = 30.0;
+
+/// A way to run a shift.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Policy {
+    /// Revisions on every trigger of LIVE.md §4.
+    Replan,
+    /// Revisions when groups are added, and only then.
+    Static,
+    /// FLEET.md §4's dispatcher on what is left, when groups are added.
+    Dispatcher,
+    /// FLEET.md §4's threshold manager on what is left, when groups are added.
+    Threshold,
+}
+
+impl Policy {
+    /// Every policy the simulator runs.
+    pub const ALL: [Policy; 4] = [
+        Policy::Replan,
+        Policy::Static,
+        Policy::Dispatcher,
+        Policy::Threshold,
+    ];
+
+    /// Its name in the report.
+    pub fn name(self) -> &'static str {
+        match self {
+            Policy::Replan => "replan",
+            Policy::Static => "static",
+            Policy::Dispatcher => "dispatcher",
+            Policy::Threshold => "threshold",
+        }
+    }
+}
+
+/// What one policy did with the shift, on the true paths.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PolicyReport {
+    /// FLEET.md §3's objective of the true paths (with the unserved groups' delay).
+    pub objective: FleetObjectiveBreakdown,
+    /// Σ_k estimated fade over the shift, in Ah.
+    pub fade_ah: f64,
+    /// Σ delays from each group's release, in s (unserved groups to the end).
+    pub delay_s: f64,
+    /// The shortest projected life of any robot, in days.
+    pub shortest_life_days: f64,
+    /// Times a robot's true SOC went below its reserve.
+    pub reserve_breaches: u32,
+    /// Seconds spent below the reserve, all robots.
+    pub reserve_breach_s: f64,
+    /// The deepest fall below a reserve, in SOC.
+    pub deepest_breach_soc: f64,
+    /// Emergency charges.
+    pub emergency_charges: u32,
+    /// Revisions made, revision 0 included.
+    pub revisions: u32,
+    /// Revisions whose request did not validate (the plan before them was kept).
+    pub failed_revisions: u32,
+    /// Groups known but never driven.
+    pub unserved_groups: u32,
+    /// Wall time spent planning, in ms.
+    pub planner_ms: f64,
+}
+
+/// The simulator's output: every policy on the same world.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SimulationReport {
+    /// The seed of the world.
+    pub seed: u64,
+    /// Each policy's report, by name.
+    pub policies: BTreeMap<String, PolicyReport>,
+}
+
+/// Runs `scenario` under every policy on the world of `seed`.
+pub fn simulate_shift(scenario: &Scenario, seed: u64) -> SimulationReport {
+    let settings = scenario.replan;
+    let req = &scenario.request;
+    let factors = energy_factors(
+        seed,
+        req.task_groups.len(),
+        req.robots.len(),
+        scenario.energy_sigma,
+    );
+    let policies = Policy::ALL
+        .iter()
+        .map(|&p| {
+            let report = Run::new(scenario, &factors, settings, p).run();
+            (p.name().to_string(), report)
+        })
+        .collect();
+    SimulationReport { seed, policies }
+}
+
+/// A robot of the world.
+struct Robot {
+    soc: f64,
+    /// When its current action ends.
+    free_s: f64,
+    /// The planned start of the last item it did.
+    cursor_s: f64,
+    /// Its true path.
+    line: Vec<Seg>,
+}
+
+/// One policy's run.
+struct Run<'a> {
+    scenario: &'a Scenario,
+    req: &'a FleetRequest,
+    factors: &'a [Vec<f64>],
+    settings: ReplanSettings,
+    policy: Policy,
+    ctxs: Vec<RobotCtx>,
+    group_index: HashMap<String, usize>,
+    known: Vec<bool>,
+    driven: HashSet<usize>,
+    robots: Vec<Robot>,
+    charger_free: Vec<f64>,
+    timeline: ShiftTimeline,
+    triggers: Triggers,
+    report: PolicyReport,
+}
+
+impl<'a> Run<'a> {
+    fn new(
+        scenario: &'a Scenario,
+        factors: &'a [Vec<f64>],
+        settings: ReplanSettings,
+        policy: Policy,
+    ) -> Run<'a> {
+        let req = &scenario.request;
+        let h = req.horizon_s;
+        Run {
+            scenario,
+            req,
+            factors,
+            settings,
+            policy,
+            ctxs: RobotCtx::all(req),
+            group_index: req
+                .task_groups
+                .iter()
+                .enumerate()
+                .map(|(g, x)| (x.id.clone().unwrap_or_default(), g))
+                .collect(),
+            known: scenario.known_at_s.iter().map(|&k| k <= 0.0).collect(),
+            driven: HashSet::new(),
+            robots: req
+                .robots
+                .iter()
+                .map(|r| Robot {
+                    soc: r.vehicle.initial_soc,
+                    free_s: 0.0,
+                    cursor_s: f64::NEG_INFINITY,
+                    line: Vec::new(),
+                })
+                .collect(),
+            charger_free: req.chargers.iter().map(|c| c.available_from_s).collect(),
+            timeline: ShiftTimeline {
+                robots: req
+                    .robots
+                    .iter()
+                    .map(|r| RobotLine {
+                        id: r.id.clone(),
+                        segments: vec![idle(0.0, h, r.vehicle.initial_soc)],
+                    })
+                    .collect(),
+            },
+            triggers: Triggers::new(settings, h, 0.0),
+            report: PolicyReport {
+                objective: FleetObjectiveBreakdown {
+                    charge_ah: 0.0,
+                    calendar_ah: 0.0,
+                    delay_ah: 0.0,
+                    balance_ah: 0.0,
+                    total_ah: 0.0,
+                },
+                fade_ah: 0.0,
+                delay_s: 0.0,
+                shortest_life_days: 0.0,
+                reserve_breaches: 0,
+                reserve_breach_s: 0.0,
+                deepest_breach_soc: 0.0,
+                emergency_charges: 0,
+                revisions: 0,
+                failed_revisions: 0,
+                unserved_groups: 0,
+                planner_ms: 0.0,
+            },
+        }
+    }
+
+    fn run(mut self) -> PolicyReport {
+        let h = self.req.horizon_s;
+        self.revision(0.0, 0.0);
+        let mut now = 0.0;
+        // A shift runs to its horizon, then until its robots are done (at most 2H).
+        while now < 2.0 * h {
+            let next = now + STATE_EVERY_S;
+            self.advance(next);
+            now = next;
+            self.hear(now);
+            if self.triggers.due(now).is_some() {
+                self.revision(now, self.settings.lead_s);
+            }
+            if now >= h && self.done() {
+                break;
+            }
+        }
+        self.finish(now)
+    }
+
+    /// What the shift hears at `now`: groups that became known, and (under `replan`)
+    /// the robots' states.
+    fn hear(&mut self, now: f64) {
+        let newly: Vec<usize> = (0..self.known.len())
+            .filter(|&g| !self.known[g] && self.scenario.known_at_s[g] <= now)
+            .collect();
+        let mut added = Vec::with_capacity(newly.len());
+        for g in newly {
+            self.known[g] = true;
+            added.push(self.req.task_groups[g].id.clone().unwrap_or_default());
+        }
+        if !added.is_empty() {
+            self.triggers
+                .hear(&self.timeline, Event::GroupsAdded { groups: added });
+        }
+        if self.policy == Policy::Replan {
+            for k in 0..self.robots.len() {
+                let event = Event::State {
+                    robot: self.req.robots[k].id.clone(),
+                    observed_s: now,
+                    soc: self.soc_at(k, now),
+                };
+                self.triggers.hear(&self.timeline, event);
+            }
+        }
+    }
+
+    /// The true SOC of robot `k` at `at_s`.
+    fn soc_at(&self, k: usize, at_s: f64) -> f64 {
+        let r = &self.robots[k];
+        match r.line.iter().find(|s| at_s < s.end) {
+            Some(s) if s.end > s.start && at_s > s.start => {
+                s.soc0 + (at_s - s.start) / (s.end - s.start) * (s.soc1 - s.soc0)
+            }
+            Some(s) => s.soc0,
+            None => r.soc,
+        }
+    }
+
+    /// A revision at `t` with `lead_s`: the shift as known, the true states, the
+    /// policy's planner; the time line merged.
+    fn revision(&mut self, t: f64, lead_s: f64) {
+        let mut shift = self.req.clone();
+        shift.task_groups = (self.req.task_groups.iter().zip(&self.known))
+            .filter(|(_, &k)| k)
+            .map(|(g, _)| g.clone())
+            .collect();
+        let live: Vec<LiveRobot> = (0..self.robots.len())
+            .map(|k| LiveRobot {
+                id: self.req.robots[k].id.clone(),
+                usable: true,
+                soc: self.soc_at(k, t),
+                observed_s: t,
+            })
+            .collect();
+        let rev = revise(&shift, &self.timeline, &live, t, lead_s);
+        let started = Instant::now();
+        let plan = match &rev.request {
+            None => Ok(None),
+            Some(r) => r.clone().normalized().map(|r| Some(self.plan(&r))),
+        };
+        self.report.planner_ms += started.elapsed().as_secs_f64() * 1e3;
+        self.report.revisions += 1;
+        match plan {
+            Ok(plan) => self.timeline = rev.merged(plan.as_ref()).0,
+            Err(_) => self.report.failed_revisions += 1,
+        }
+        self.triggers.finished();
+    }
+
+    /// The policy's plan of a revision's request.
+    fn plan(&self, req: &FleetRequest) -> FleetSchedule {
+        let rule = match self.policy {
+            Policy::Replan | Policy::Static => return solve_fleet(req).plan,
+            Policy::Dispatcher => rules::dispatcher,
+            Policy::Threshold => rules::threshold,
+        };
+        let mut ctxs = RobotCtx::all(req);
+        let lines = rule(req, &ctxs);
+        RobotCtx::attach_judges(req, &mut ctxs, &lines);
+        Costed::new(req, &ctxs, lines).schedule(req, &ctxs)
+    }
+
+    /// Whether every robot is past every item of its line.
+    fn done(&self) -> bool {
+        (0..self.robots.len()).all(|k| self.next_item(k).is_none())
+    }
+
+    /// Robot `k`'s next drive or charge of the time line that it has not done.
+    fn next_item(&self, k: usize) -> Option<&Segment> {
+        let cursor = self.robots[k].cursor_s;
+        self.timeline.robots[k].segments.iter().find(|s| {
+            s.start_s > cursor
+                && match s.kind {
+                    SegmentKind::Idle => false,
+                    SegmentKind::Charge => true,
+                    SegmentKind::Drive => s
+                        .group
+                        .as_ref()
+                        .and_then(|g| self.group_index.get(g))
+                        .is_some_and(|g| !self.driven.contains(g)),
+                }
+        })
+    }
+
+    /// Moves the world to `until`: robots act in the order their next actions start
+    /// (ties: the robot listed first), so that chargers are booked in time order.
+    fn advance(&mut self, until: f64) {
+        while let Some(k) = (0..self.robots.len())
+            .filter(|&k| self.robots[k].free_s < until)
+            .map(|k| (k, self.next_begin(k)))
+            .min_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)))
+            .map(|(k, _)| k)
+        {
+            self.act(k, until);
+        }
+    }
+
+    /// When robot `k`'s next action would start.
+    fn next_begin(&self, k: usize) -> f64 {
+        let tau = self.robots[k].free_s;
+        match self.next_item(k) {
+            None => tau,
+            Some(item) if item.kind == SegmentKind::Charge => tau
+                .max(item.start_s)
+                .max(self.charger_free[self.charger_of(item.charger.as_deref())]),
+            Some(item) => tau.max(item.start_s),
+        }
+    }
+
+    /// Robot `k` does its next thing, or waits to `until`.
+    fn act(&mut self, k: usize, until: f64) {
+        let tau = self.robots[k].free_s;
+        let Some(item) = self.next_item(k).cloned() else {
+            return self.wait(k, until);
+        };
+        let begin = tau.max(item.start_s);
+        match item.kind {
+            SegmentKind::Drive => {
+                let g = self.group_index[item.group.as_deref().unwrap_or_default()];
+                let ds = self.ctxs[k].ds[g];
+                let reserve = self.req.robots[k].vehicle.reserve_soc;
+                if self.robots[k].soc - ds < reserve - 1e-12 {
+                    return self.emergency(k, ds, until);
+                }
+                if begin >= until {
+                    return self.wait(k, until);
+                }
+                let soc = self.robots[k].soc;
+                let to = soc - ds * self.factors[g][k];
+                let speed = item.speed_mps.unwrap_or(1.0);
+                self.push(
+                    k,
+                    begin,
+                    item.end_s - item.start_s,
+                    to,
+                    SegmentKind::Drive,
+                    g,
+                    speed,
+                );
+                self.driven.insert(g);
+                self.robots[k].cursor_s = item.start_s;
+            }
+            SegmentKind::Charge => {
+                let j = self.charger_of(item.charger.as_deref());
+                let begin = begin.max(self.charger_free[j]);
+                let (soc, rate) = (self.robots[k].soc, item.c_rate.unwrap_or(1.0));
+                if soc >= item.soc_end - 1e-12 {
+                    self.robots[k].cursor_s = item.start_s;
+                    return;
+                }
+                if begin >= until {
+                    return self.wait(k, until);
+                }
+                let length = (item.end_s - item.start_s).min(3600.0 * (item.soc_end - soc) / rate);
+                let to = soc + rate * length / 3600.0;
+                self.push(k, begin, length, to, SegmentKind::Charge, j, rate);
+                self.charger_free[j] = begin + length;
+                self.robots[k].cursor_s = item.start_s;
+            }
+            SegmentKind::Idle => self.wait(k, until),
+        }
+    }
+
+    fn charger_of(&self, id: Option<&str>) -> usize {
+        self.req
+            .chargers
+            .iter()
+            .position(|c| Some(c.id.as_str()) == id)
+            .unwrap_or(0)
+    }
+
+    /// Robot `k` idles to `until`.
+    fn wait(&mut self, k: usize, until: f64) {
+        let r = &mut self.robots[k];
+        let soc = r.soc;
+        r.line
+            .push(seg(SegmentKind::Idle, r.free_s, until, soc, soc, 0, 0.0));
+        r.free_s = until;
+    }
+
+    /// Robot `k` does `kind` from `begin` for `length` s, ending at `to`; it idles before.
+    #[allow(clippy::too_many_arguments)]
+    fn push(
+        &mut self,
+        k: usize,
+        begin: f64,
+        length: f64,
+        to: f64,
+        kind: SegmentKind,
+        what: usize,
+        rate: f64,
+    ) {
+        let r = &mut self.robots[k];
+        if begin > r.free_s {
+            r.line.push(seg(
+                SegmentKind::Idle,
+                r.free_s,
+                begin,
+                r.soc,
+                r.soc,
+                0,
+                0.0,
+            ));
+        }
+        r.line
+            .push(seg(kind, begin, begin + length, r.soc, to, what, rate));
+        r.soc = to;
+        r.free_s = begin + length;
+    }
+
+    /// Robot `k`'s emergency charge before a drive of model ΔS `ds`: at the charger that
+    /// can start it soonest (ties: the first listed), at c̄_kj, to S_min + ΔS.
+    fn emergency(&mut self, k: usize, ds: f64, until: f64) {
+        let tau = self.robots[k].free_s;
+        let v = &self.req.robots[k].vehicle;
+        let to = (v.reserve_soc + ds).min(v.max_soc);
+        let best = (self.ctxs[k].charger_rate.iter().enumerate())
+            .filter_map(|(j, r)| r.map(|r| (j, r, tau.max(self.charger_free[j]))))
+            .min_by(|a, b| a.2.total_cmp(&b.2));
+        let Some((j, rate, begin)) = best else {
+            return self.wait(k, until);
+        };
+        if begin >= until {
+            return self.wait(k, until);
+        }
+        let length = 3600.0 * (to - self.robots[k].soc).max(0.0) / rate;
+        self.push(k, begin, length, to, SegmentKind::Charge, j, rate);
+        self.charger_free[j] = begin + length;
+        self.report.emergency_charges += 1;
+    }
+
+    /// The report: the true paths costed, the breaches counted.
+    fn finish(mut self, end: f64) -> PolicyReport {
+        let h = self.req.horizon_s;
+        let mut lines: Vec<Vec<Seg>> = Vec::with_capacity(self.robots.len());
+        for (k, r) in self.robots.iter_mut().enumerate() {
+            // Its waits past the horizon after its last action are no overrun: the line
+            // ends at H or at the end of its last drive or charge, whichever is later.
+            let busy_to = (r.line.iter())
+                .filter(|s| s.kind != SegmentKind::Idle)
+                .map(|s| s.end)
+                .fold(h, f64::max);
+            r.line.retain(|s| s.start < busy_to);
+            if let Some(last) = r.line.last_mut() {
+                last.end = last.end.min(busy_to);
+            }
+            r.free_s = r.free_s.min(busy_to);
+            if r.free_s < h {
+                let soc = r.soc;
+                r.line
+                    .push(seg(SegmentKind::Idle, r.free_s, h, soc, soc, 0, 0.0));
+            }
+            let reserve = self.req.robots[k].vehicle.reserve_soc;
+            breaches(&r.line, reserve, &mut self.report);
+            lines.push(r.line.iter().filter(|s| s.end > s.start).copied().collect());
+        }
+        let mut ctxs = RobotCtx::all(self.req);
+        RobotCtx::attach_judges(self.req, &mut ctxs, &lines);
+        let schedule = Costed::new(self.req, &ctxs, lines).schedule(self.req, &ctxs);
+        let lambda = self.req.objective.delay_weight_ah_per_h;
+        let unserved: Vec<f64> = (0..self.req.task_groups.len())
+            .filter(|g| !self.driven.contains(g))
+            .map(|g| (end - self.req.task_groups[g].release_s).max(0.0))
+            .collect();
+        let late_s: f64 = unserved.iter().sum();
+        let mut objective = schedule.objective;
+        objective.delay_ah += lambda * late_s / 3600.0;
+        objective.total_ah += lambda * late_s / 3600.0;
+        PolicyReport {
+            objective,
+            fade_ah: schedule.estimate.total_fade_ah,
+            delay_s: schedule.estimate.total_delay_s + late_s,
+            shortest_life_days: schedule.estimate.shortest_life_days,
+            unserved_groups: unserved.len() as u32,
+            ..self.report
+        }
+    }
+}
+
+fn seg(
+    kind: SegmentKind,
+    start: f64,
+    end: f64,
+    soc0: f64,
+    soc1: f64,
+    what: usize,
+    rate: f64,
+) -> Seg {
+    Seg {
+        kind,
+        start,
+        end,
+        soc0,
+        soc1,
+        what,
+        rate,
+    }
+}
+
+/// Counts the falls of `line`'s SOC below `reserve`: how many, how long, how deep.
+fn breaches(line: &[Seg], reserve: f64, report: &mut PolicyReport) {
+    let mut below = false;
+    for s in line {
+        let (lo, hi) = (s.soc0.min(s.soc1), s.soc0.max(s.soc1));
+        if lo < reserve {
+            report.deepest_breach_soc = report.deepest_breach_soc.max(reserve - lo);
+            let length = s.end - s.start;
+            report.reserve_breach_s += if hi <= reserve || hi == lo {
+                length
+            } else {
+                length * (reserve - lo) / (hi - lo)
+            };
+            if !below {
+                report.reserve_breaches += 1;
+            }
+        }
+        below = s.soc1 < reserve;
+    }
+}
