@@ -22,7 +22,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Run the HTTP service (the default when no subcommand is given).
-    Serve(Config),
+    Serve(Box<Config>),
     /// Solve one plan request (a JSON file, or - for stdin) and print the result as JSON.
     Solve {
         /// Path of the request, or - for stdin.
@@ -57,7 +57,7 @@ fn main() {
             0
         }
         Some(Command::HashKey) => amr_planner::cli::hash_key_from_stdin(),
-        Some(Command::Serve(config)) => serve(config),
+        Some(Command::Serve(config)) => serve(*config),
         None => serve(cli.serve),
     };
     std::process::exit(code);
