@@ -12,7 +12,8 @@
 //!   - [`model::types`] (`model::types::{request, objective, result, progress}`: the
 //!     request, its objective settings, the result and the progress reports),
 //!     [`model::validate`], [`model::degradation`] (the fade models),
-//!     [`model::rainflow`] (the cycle count), [`model::simulate`] (the exact timeline
+//!     [`model::rainflow`] (the cycle count), [`model::robot`] (a registered robot,
+//!     its live state and the one usable rule), [`model::simulate`] (the exact timeline
 //!     and objective), `model::lp` (HiGHS plumbing), [`model::budget`] (the one
 //!     deadline and the progress reports);
 //!   - [`model::aim`] (the life-equivalent objective J and its linear surrogate),
@@ -87,6 +88,8 @@
 //!     `store::outbox` (webhook events of any kind);
 //!   - the subjects: `store::plans` ([`store::Plans`], with `store::results`, a plan's
 //!     result as rows) and `store::fleets` ([`store::FleetPlans`]);
+//!   - `store::robots`: the registered robots and their live state, with the
+//!     ingestion of the VDA 5050 listener's reports (no job, not a subject);
 //!   - `store::rows` (reading rows back, the same on both backends) and
 //!     `store::records` (the plain data the store takes and gives).
 //! - [`vda5050`]: VDA 5050 2.1 (LIVE.md): `vda5050::report` (what an accepted

@@ -17,6 +17,7 @@ pub(crate) mod lp;
 pub mod milp;
 pub mod polish;
 pub mod rainflow;
+pub mod robot;
 pub mod scoring;
 pub mod simulate;
 pub mod types;

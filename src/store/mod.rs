@@ -20,6 +20,8 @@
 //!   requeue, cancel), on `jobs` alone;
 //! - `plans.rs` ([`Plans`]) and `fleets.rs` ([`FleetPlans`]): the two subjects;
 //!   `results.rs`: a plan's result as rows; `outbox.rs`: the webhook outbox;
+//! - `robots.rs`: the registered robots and their live state (LIVE.md §1–3), with
+//!   the ingestion of the VDA 5050 listener's reports; not a subject (no job);
 //! - `rows.rs`: rows read back into types; `columns.rs`: a row by column name;
 //!   `records.rs`: the plain data types.
 //!
@@ -42,6 +44,7 @@ mod postgres;
 mod queue;
 mod records;
 mod results;
+mod robots;
 mod rows;
 mod sqlite;
 mod subject;
@@ -50,6 +53,9 @@ mod subjects;
 use std::time::Duration;
 
 use chrono::{DateTime, Utc};
+
+use crate::model::robot::RobotRegistration;
+use crate::vda5050::{Ingested, Report, RobotKey};
 
 pub use columns::StoredRow;
 pub use dialect::{Arg, Row, Tx};
@@ -60,6 +66,7 @@ pub use records::{
     Cancel, Delivery, DeliveryOutcome, DeliveryStatus, Enqueued, ListQuery, ListedPlan,
     NotifyState, Page, PlanStatus, PlanSummary, Recovered, StatusCounts,
 };
+pub use robots::{Registered, RobotPage, RobotRecord, Sighting};
 pub use subject::{readable_json, Common, Engine, New, Record, Retain, StepFuture, Subject};
 
 /// What can go wrong in the store. Callers log it; the HTTP layer answers 503 for an
@@ -391,6 +398,73 @@ impl Store {
         outcome: &DeliveryOutcome,
     ) -> Result<()> {
         outbox::delivery_attempted(&self.db, event_id, outcome).await
+    }
+}
+
+/// The registered robots (LIVE.md §1) and the ingestion of what they say (§2).
+impl Store {
+    /// Registers robot `id`, or replaces its registration (PUT), unless another robot
+    /// has the same VDA 5050 identity.
+    pub async fn register_robot(
+        &self,
+        id: &str,
+        registration: &RobotRegistration,
+    ) -> Result<Registered> {
+        robots::register(&self.db, id, registration).await
+    }
+
+    /// Robot `id` with what it last said, if registered.
+    pub async fn get_robot(&self, id: &str) -> Result<Option<RobotRecord>> {
+        robots::get(&self.db, id).await
+    }
+
+    /// Up to `limit` robots in id order, after `after_id` when given.
+    pub async fn list_robots(&self, limit: u32, after_id: Option<&str>) -> Result<RobotPage> {
+        robots::list(&self.db, limit, after_id).await
+    }
+
+    /// Deletes robot `id`; false when there was none.
+    pub async fn delete_robot(&self, id: &str) -> Result<bool> {
+        robots::delete(&self.db, id).await
+    }
+
+    /// Keeps one report (see src/vda5050/report.rs): a state only when newer than the
+    /// stored one (by observed_at, then header_id) in ONE conditional UPDATE statement
+    /// (several replicas write concurrently); a connection always (in arrival order); a
+    /// factsheet always. An unknown identity is upserted into the unregistered
+    /// sightings.
+    pub async fn ingest(&self, report: &Report, received_at: DateTime<Utc>) -> Result<Ingested> {
+        let batch = [(report.clone(), received_at)];
+        let outcomes = robots::ingest(&self.db, &batch).await?;
+        outcomes
+            .first()
+            .copied()
+            .ok_or_else(|| StoreError::Corrupt("no outcome of an ingested report".into()))
+    }
+
+    /// The same for many reports in one transaction, in order (the listener batches
+    /// bursts); the outcomes in the order of `reports`.
+    pub async fn ingest_batch(&self, reports: &[(Report, DateTime<Utc>)]) -> Result<Vec<Ingested>> {
+        if reports.is_empty() {
+            return Ok(Vec::new());
+        }
+        robots::ingest(&self.db, reports).await
+    }
+
+    /// A dropped message's reason becomes the robot's `last_error` (no-op for an
+    /// unknown robot).
+    pub async fn record_invalid(
+        &self,
+        robot: &RobotKey,
+        reason: &str,
+        received_at: DateTime<Utc>,
+    ) -> Result<()> {
+        robots::record_invalid(&self.db, robot, reason, received_at).await
+    }
+
+    /// Up to `limit` unregistered sightings, newest first.
+    pub async fn unregistered(&self, limit: u32) -> Result<Vec<Sighting>> {
+        robots::unregistered(&self.db, limit).await
     }
 }
 
