@@ -1,4 +1,4 @@
-//! A registered robot (`../shared/LIVE.md` §1–3): what it is (its VDA 5050 identity,
+//! A registered robot (LIVE.md §1–3, docs/service.md "Robots"): what it is (its VDA 5050 identity,
 //! the battery facts VDA 5050 does not carry, its own degradation model), what it last
 //! said (its live state, connection and factsheet), and the one rule of whether it is
 //! usable now ([`why_not`]), which the robots' routes and the live requests both apply.

@@ -1,4 +1,4 @@
-//! Shifts (`../shared/LIVE.md` §4, docs/fleet.md "Shifts"): a fleet request that stays
+//! Shifts (docs/fleet.md §9): a fleet request that stays
 //! open while the day runs and is planned again as it unfolds. Everything here is pure:
 //! the service and the shift simulator call the same functions with the same inputs.
 //!
