@@ -66,6 +66,7 @@
 //!   wrappers `http::stamp` stamps for [`http::plans`] and [`http::fleet_plans`] (and
 //!   their charts); [`http::list`] (pages and cursors), [`http::ops`], extractors
 //!   ([`http::extract`]), `Prefer: wait` (`http::wait`), API keys ([`http::auth`]), the
+//!   VDA 5050 rendering of a fleet plan ([`http::vda5050`]), the
 //!   one error type (problem+json, [`http::error`]), the OpenAPI document and its
 //!   examples ([`http::examples`]); and the pages for people under `/ui` ([`http::ui`]:
 //!   [`http::ui::view`] and `http::ui::result_view` for plans, `http::ui::fleet_view`
@@ -91,6 +92,8 @@
 //!     `store::records` (the plain data the store takes and gives).
 //! - [`vda5050`]: VDA 5050 2.1 (LIVE.md): `vda5050::report` (what an accepted
 //!   message of a robot says, and what the store did with it).
+//!   `vda5050::actions`: the outgoing `instantActions` message and the pure rendering of
+//!   a fleet plan into it ([`vda5050::render`]).
 //! - [`worker`]: the pool — claim a job of any kind, have its kind solve it on a
 //!   blocking thread while heartbeating, write the result, requeue the jobs of dead
 //!   workers.

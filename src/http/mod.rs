@@ -17,6 +17,7 @@ pub mod plans;
 pub mod resource;
 mod stamp;
 pub mod ui;
+pub mod vda5050;
 mod wait;
 
 use std::sync::atomic::AtomicUsize;
@@ -109,13 +110,15 @@ fn api_parts(
 ) -> (Router<AppState>, utoipa::openapi::OpenApi) {
     let subjects = resources
         .routers()
-        .fold(OpenApiRouter::new(), |all, router| all.merge(router));
+        .fold(OpenApiRouter::new(), |all, router| all.merge(router))
+        .merge(vda5050::router());
     let (router, mut openapi) = OpenApiRouter::with_openapi(ApiDoc::openapi())
         .merge(resource::behind_keys(subjects, api_keys))
         .merge(ops::router())
         .split_for_parts();
     auth::document(&mut openapi);
     ops::document(&mut openapi);
+    vda5050::document(&mut openapi);
     examples::document(&mut openapi);
     (router, openapi)
 }

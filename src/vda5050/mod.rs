@@ -5,8 +5,18 @@
 //!   factsheet), keyed by the robot's VDA 5050 identity, and the outcome of handing one
 //!   to the store. The listener makes them; the store keeps them; nothing here talks
 //!   to a broker or a database.
+//! - `actions`: telling the robots (docs/service.md "Telling the robots"): the outgoing
+//!   `instantActions` message as typed structs, and the pure rendering of a fleet plan
+//!   into the messages it implies ([`render`]).
 
+mod actions;
 mod report;
+
+pub use actions::{
+    fits_wall_clock, last_s, render, timestamp, wall_clock, Action, ActionParameter, Addressee,
+    ChargeCommand, DriveSpeed, EdgeSpeed, InstantActions, Outgoing, RenderStatus, Rendering,
+    RobotRendering, START_CHARGING, STOP_CHARGING, VERSION,
+};
 
 pub use report::{
     BlockingType, ChargingActions, ConnectionReport, ConnectionState, FactsheetReport, Ingested,

@@ -4,6 +4,7 @@
 #![allow(dead_code)]
 
 pub mod postgres;
+pub mod vda5050_schema;
 
 use std::io::{BufRead, BufReader};
 use std::path::Path;

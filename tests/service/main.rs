@@ -26,4 +26,8 @@ mod replicas;
 mod seeded_fleets;
 mod store;
 mod upgrade;
+/// Telling the robots: the VDA 5050 rendering, against the standard's schema.
+mod vda5050_render;
+/// `GET /fleet-plans/{id}/vda5050` end to end.
+mod vda5050_route;
 mod webhooks;
