@@ -262,7 +262,7 @@ fn every_operation_has_an_example() {
             }
         }
     }
-    assert_eq!(operations, 15);
+    assert_eq!(operations, 16);
     let body = &doc["paths"]["/plans"]["post"]["requestBody"]["content"]["application/json"];
     let examples = body["examples"].as_object().unwrap();
     assert_eq!(examples.len(), 2);
