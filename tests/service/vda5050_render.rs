@@ -56,13 +56,16 @@ fn stored_result() -> Value {
     serde_json::from_str::<Value>(STORED_PLAN).unwrap()["result"].clone()
 }
 
+/// A field and the test of its value.
+type Rule = (&'static str, fn(&Value) -> bool);
+
 /// One message as the standard's text describes it (§6.9 instantActions, §6.6 action),
 /// field by field: required fields with their data types, optional ones typed when
 /// present, nothing else. Returns what is wrong.
 fn against_the_text(message: &Value) -> Vec<String> {
     let mut wrong = Vec::new();
     let object = message.as_object().unwrap();
-    let top: [(&str, fn(&Value) -> bool); 6] = [
+    let top: [Rule; 6] = [
         // headerId | uint32
         ("headerId", |v| {
             v.as_u64().is_some_and(|n| n <= u32::MAX as u64)
@@ -97,7 +100,7 @@ fn against_the_text(message: &Value) -> Vec<String> {
     }
     for action in object["actions"].as_array().into_iter().flatten() {
         let action = action.as_object().unwrap();
-        let required: [(&str, fn(&Value) -> bool); 3] = [
+        let required: [Rule; 3] = [
             ("actionType", Value::is_string),
             ("actionId", Value::is_string),
             // Enum {'NONE', 'SOFT', 'HARD'}
