@@ -76,7 +76,8 @@
 //!   one error type (problem+json, [`http::error`]), the OpenAPI document and its
 //!   examples ([`http::examples`]); and the pages for people under `/ui` ([`http::ui`]:
 //!   [`http::ui::view`] and `http::ui::result_view` for plans, `http::ui::fleet_view`
-//!   for fleet plans, `http::ui::format` for the figures all of them show; askama
+//!   for fleet plans, `http::ui::robots_view` for the robots page, `http::ui::format`
+//!   for the figures all of them show; askama
 //!   templates in `templates/ui/`).
 //! - [`store`]: every SQL statement (SQLite and PostgreSQL, each written once),
 //!   behind the [`store::Store`] boundary:

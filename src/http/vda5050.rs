@@ -120,10 +120,21 @@ pub fn parse_starts_at(text: Option<&str>) -> Result<DateTime<Utc>> {
         })
 }
 
-/// The VDA 5050 identities and factsheets of the plan's robots that are registered.
+/// The VDA 5050 identities and factsheets of the plan's robots that are registered
+/// (`/robots/{id}` with the fleet robot's id), read now: a robot registered or given a
+/// factsheet since the plan was made is addressed as it is now.
 async fn addressees(state: &AppState, result: &FleetResult) -> Result<HashMap<String, Addressee>> {
-    let _ = (state, result);
-    Ok(HashMap::new())
+    let mut found = HashMap::new();
+    for robot in &result.plan.robots {
+        if let Some(record) = state.store.get_robot(&robot.id).await? {
+            let addressee = Addressee {
+                key: record.key(),
+                charging: record.charging_actions(),
+            };
+            found.insert(robot.id.clone(), addressee);
+        }
+    }
+    Ok(found)
 }
 
 /// The examples of this route in `openapi`: the example night shift rendered from

@@ -129,6 +129,8 @@ on_both_backends! {
     a_solved_fleet_plan_is_rendered_for_its_robots,
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     a_fleet_plan_without_a_result_is_a_409,
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    registered_robots_are_addressed_by_their_identity,
 }
 
 /// With API keys on, the rendering needs one, as every `/fleet-plans` route does.
@@ -155,5 +157,97 @@ async fn the_rendering_needs_an_api_key_when_keys_are_on() {
         .await
         .unwrap();
     assert_problem(r, 404).await;
+    server.stop().await;
+}
+
+/// With robots registered (through the store the robots' routes and the listener use),
+/// each registered robot of the plan is addressed by its VDA 5050 identity with its
+/// factsheet's blocking type (HARD without a factsheet), and the one not registered gets
+/// no message; every message is valid against the standard's schema.
+async fn registered_robots_are_addressed_by_their_identity(backend: Backend) {
+    use amr_planner::model::robot::RobotRegistration;
+    use amr_planner::store::Store;
+    use amr_planner::vda5050::{BlockingType, ChargingActions, FactsheetReport, Report, RobotKey};
+    let server = TestServer::start(Options::on(backend)).await;
+    let store = Store::connect(&server.database_url).await.unwrap();
+    for (id, serial) in [
+        ("amr-01", "SN-01"),
+        ("amr-02", "SN-02"),
+        ("amr-03", "SN-03"),
+    ] {
+        let registration: RobotRegistration = serde_json::from_value(serde_json::json!({
+            "vda5050": {"manufacturer": "acme", "serial_number": serial},
+        }))
+        .unwrap();
+        store.register_robot(id, &registration).await.unwrap();
+    }
+    let factsheet = Report::Factsheet(FactsheetReport {
+        robot: RobotKey {
+            manufacturer: "acme".into(),
+            serial_number: "SN-02".into(),
+        },
+        speed_min_mps: None,
+        speed_max_mps: None,
+        charging: ChargingActions {
+            start: true,
+            stop: true,
+            blocking_type: BlockingType::Soft,
+        },
+    });
+    store.ingest(&factsheet, chrono::Utc::now()).await.unwrap();
+
+    let id = post_fleet(&server, NIGHT_SHIFT).await;
+    let done = server
+        .http
+        .wait_for_at("/fleet-plans", &id, |s| s != "queued" && s != "running")
+        .await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    let r = server
+        .http
+        .get(&format!(
+            "/fleet-plans/{id}/vda5050?starts_at=2026-12-16T22:00:00Z"
+        ))
+        .await;
+    assert_eq!(r.status(), 200);
+    let rendering: Value = r.json().await.unwrap();
+    let schema = load("instantActions");
+    let expected = [
+        ("amr-01", Some("SN-01"), "HARD"),
+        ("amr-02", Some("SN-02"), "SOFT"),
+        ("amr-03", Some("SN-03"), "HARD"),
+        ("amr-04", None, ""),
+    ];
+    let robots = rendering["robots"].as_array().unwrap();
+    let planned = done["result"]["robots"].as_array().unwrap();
+    for (((id, serial, blocking), robot), plan) in expected.iter().zip(robots).zip(planned) {
+        assert_eq!(robot["id"], *id);
+        let charges = plan["segments"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|s| s["kind"] == "charge")
+            .count();
+        let messages = robot["messages"].as_array().unwrap();
+        match serial {
+            Some(serial) => {
+                assert_eq!(robot["status"], "rendered", "{robot}");
+                assert_eq!(robot["vda5050"]["serial_number"], *serial);
+                assert_eq!(robot["blocking_type"], *blocking);
+                assert_eq!(messages.len(), 2 * charges, "{id}");
+                for message in messages {
+                    let m = &message["instantActions"];
+                    assert_eq!(violations(&schema, m), Vec::<String>::new(), "{m}");
+                    assert_eq!(m["manufacturer"], "acme");
+                    assert_eq!(m["serialNumber"], *serial);
+                    assert_eq!(m["actions"][0]["blockingType"], *blocking);
+                }
+            }
+            None => {
+                assert_eq!(robot["status"], "unregistered", "{robot}");
+                assert!(messages.is_empty());
+                assert_eq!(robot["charges"].as_array().unwrap().len(), charges);
+            }
+        }
+    }
     server.stop().await;
 }

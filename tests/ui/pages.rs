@@ -660,3 +660,118 @@ async fn a_plan_that_shortens_the_life_says_so_in_red() {
         }
     }
 }
+
+/// `/ui/robots` lists the registered robots with their live state, as the store holds
+/// it from the listener's reports: a usable robot with its SOC, health, connection and
+/// age; one whose connection broke (its last will) and one never seen, each with why
+/// not; a dropped message's reason escaped; and an identity heard but not registered.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_robots_page_shows_live_state_and_why_not() {
+    use amr_planner::model::robot::RobotRegistration;
+    use amr_planner::store::Store;
+    use amr_planner::vda5050::{ConnectionReport, ConnectionState, Report, RobotKey, StateReport};
+    let server = TestServer::start(Options::default()).await;
+    let store = Store::connect(&server.database_url).await.unwrap();
+    let key = |serial: &str| RobotKey {
+        manufacturer: "acme".into(),
+        serial_number: serial.into(),
+    };
+    for (id, serial) in [
+        ("amr-01", "SN-01"),
+        ("amr-02", "SN-02"),
+        ("amr-03", "SN-03"),
+    ] {
+        let registration: RobotRegistration = serde_json::from_value(json!({
+            "vda5050": {"manufacturer": "acme", "serial_number": serial},
+            "vehicle": {"capacity_ah": 100, "reserve_soc": 0.2},
+        }))
+        .unwrap();
+        store.register_robot(id, &registration).await.unwrap();
+    }
+    let now = chrono::Utc::now();
+    let state = |serial: &str, soc: f64, health: f64| {
+        Report::State(StateReport {
+            robot: key(serial),
+            header_id: 1,
+            observed_at: now,
+            soc,
+            state_of_health_pct: Some(health),
+            charging: true,
+            driving: false,
+            operating_mode: "AUTOMATIC".into(),
+            fatal_errors: vec![],
+        })
+    };
+    let connection = |serial: &str, state: ConnectionState| {
+        Report::Connection(ConnectionReport {
+            robot: key(serial),
+            header_id: 2,
+            observed_at: now,
+            state,
+        })
+    };
+    for report in [
+        state("SN-01", 0.62, 96.0),
+        connection("SN-01", ConnectionState::Online),
+        state("SN-02", 0.41, 88.5),
+        connection("SN-02", ConnectionState::ConnectionBroken),
+        state("SN-99", 0.5, 90.0),
+    ] {
+        store.ingest(&report, now).await.unwrap();
+    }
+    store
+        .record_invalid(&key("SN-03"), "<script>alert(1)</script> is not JSON", now)
+        .await
+        .unwrap();
+
+    let page = html(server.get("/ui/robots").await, 200).await;
+    assert!(
+        page.contains(r#"<a href="/ui/robots">Robots</a>"#),
+        "the navigation links it"
+    );
+    let row = |id: &str| {
+        let start = page
+            .find(&format!(">{id}</a>"))
+            .unwrap_or_else(|| panic!("{id}: {page}"));
+        let end = page[start..].find("</tr>").unwrap() + start;
+        page[start..end].to_string()
+    };
+    let usable = row("amr-01");
+    for cell in [
+        "acme / SN-01",
+        ">usable<",
+        "62.0 %",
+        "96.0 %",
+        "ONLINE",
+        "AUTOMATIC",
+        "charging",
+    ] {
+        assert!(usable.contains(cell), "{cell}: {usable}");
+    }
+    let broken = row("amr-02");
+    for cell in [
+        "not usable: connection broken",
+        "last will",
+        "41.0 %",
+        "88.5 %",
+        "CONNECTIONBROKEN",
+    ] {
+        assert!(broken.contains(cell), "{cell}: {broken}");
+    }
+    let unseen = row("amr-03");
+    assert!(unseen.contains("not usable: not seen"), "{unseen}");
+    assert!(
+        !page.contains("<script>alert"),
+        "a dropped message's reason is escaped"
+    );
+    assert!(
+        unseen.contains("&#60;script&#62;alert(1)&#60;/script&#62; is not JSON"),
+        "{unseen}"
+    );
+    // Heard, not registered.
+    let heard = &page[page
+        .find("id=\"unregistered\"")
+        .expect("the sightings table")..];
+    assert!(heard.contains("SN-99"), "{heard}");
+    server.stop().await;
+}

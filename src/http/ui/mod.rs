@@ -1,4 +1,5 @@
-//! Pages for people (docs/ui.md): the plan list, the plan page and the request form,
+//! Pages for people (docs/ui.md): the plan list, the plan page and the request form
+//! (and the fleet plan page and the robots page),
 //! served under `/ui` as plain HTML with one small stylesheet, no JavaScript, and
 //! nothing fetched from elsewhere.
 //!
@@ -20,6 +21,7 @@
 mod fleet_view;
 mod format;
 mod result_view;
+mod robots_view;
 pub mod view;
 
 use std::sync::Arc;
@@ -67,6 +69,7 @@ pub fn router(api_keys: Option<Arc<ApiKeys>>) -> Router<AppState> {
         .route("/ui/plans/new", get(new_form))
         .route("/ui/plans/{id}", get(show))
         .route("/ui/fleet-plans/{id}", get(show_fleet))
+        .route("/ui/robots", get(robots))
         .route("/ui/style.css", get(stylesheet))
         .route("/ui/{*rest}", get(no_such_page));
     let router = match api_keys {
@@ -315,6 +318,49 @@ async fn show_fleet(State(state): State<AppState>, Path(id): Path<String>) -> Re
     };
     let plan = crate::http::fleet_plans::FleetPlan::from(record);
     page(StatusCode::OK, &fleet_view::FleetPage::new(&plan))
+}
+
+/// Query of the robots page: the id the page starts after.
+#[derive(Debug, Deserialize)]
+struct RobotsPageParams {
+    after: Option<String>,
+}
+
+/// `GET /ui/robots`: the registered robots with their live state, in id order, and the
+/// identities heard but not registered.
+async fn robots(
+    State(state): State<AppState>,
+    query: Result<QueryParams<RobotsPageParams>, ApiError>,
+) -> Response {
+    let params = match query {
+        Ok(QueryParams(params)) => params,
+        Err(e) => return api_error_page(e),
+    };
+    let after = params.after.as_deref().filter(|a| !a.is_empty());
+    let listed = match state
+        .store
+        .list_robots(robots_view::ROBOTS_PAGE, after)
+        .await
+    {
+        Ok(listed) => listed,
+        Err(e) => return api_error_page(e.into()),
+    };
+    let sightings = match after {
+        Some(_) => Vec::new(),
+        None => match state.store.unregistered(robots_view::SIGHTINGS_SHOWN).await {
+            Ok(sightings) => sightings,
+            Err(e) => return api_error_page(e.into()),
+        },
+    };
+    let view = robots_view::RobotsPage::new(
+        &listed.robots,
+        &sightings,
+        chrono::Utc::now(),
+        state.limits.vda5050_stale_after_s,
+        listed.next_after_id.as_deref(),
+        after.is_some(),
+    );
+    page(StatusCode::OK, &view)
 }
 
 /// `GET /ui/plans/{id}`: the plan page.
