@@ -690,3 +690,53 @@ async fn a_person_reads_a_fleet_plan_in_chromium() {
     browser.close().await;
     server.stop().await;
 }
+
+/// A shift lead opens the robots from the navigation in Chromium: each registered robot
+/// is a row with its live SOC and whether it is usable, the robot whose connection broke
+/// says why not, and the table fits the page.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_person_reads_the_robots_live_state_in_chromium() {
+    let server = TestServer::start(Options::default()).await;
+    crate::pages::seed_robots(&server.database_url).await;
+    let base = server.base.clone();
+    let browser = Browser::start().await;
+    browser.goto(&format!("{base}/ui/plans")).await;
+    browser
+        .client()
+        .find(Locator::Css("header nav a[href='/ui/robots']"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    browser.wait_path(|p| p == "/ui/robots").await;
+    let ids = browser.texts("table#robots tbody th a").await;
+    assert_eq!(ids, ["amr-01", "amr-02", "amr-03"]);
+    let usable = browser
+        .texts("table#robots tbody td:nth-child(3) span.badge")
+        .await;
+    assert_eq!(
+        usable,
+        [
+            "usable",
+            "not usable: connection broken",
+            "not usable: not seen"
+        ]
+    );
+    let socs = browser.texts("table#robots tbody td:nth-child(4)").await;
+    assert_eq!(socs, ["62.0 %", "41.0 %", "—"]);
+    let why = browser
+        .text("table#robots tbody tr:nth-child(2) small.why")
+        .await;
+    assert!(why.contains("last will"), "{why}");
+    let fits = browser
+        .js(
+            "const t = document.querySelector('#robots').closest('.scroll');\
+             return t.getBoundingClientRect().right <= document.documentElement.clientWidth + 1;",
+        )
+        .await;
+    assert_eq!(fits, json!(true), "the table is within the page");
+    browser.screenshot("robots").await;
+    browser.close().await;
+    server.stop().await;
+}

@@ -6,4 +6,4 @@
 mod common;
 
 mod browser;
-mod pages;
+pub mod pages;

@@ -661,17 +661,16 @@ async fn a_plan_that_shortens_the_life_says_so_in_red() {
     }
 }
 
-/// `/ui/robots` lists the registered robots with their live state, as the store holds
-/// it from the listener's reports: a usable robot with its SOC, health, connection and
-/// age; one whose connection broke (its last will) and one never seen, each with why
-/// not; a dropped message's reason escaped; and an identity heard but not registered.
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn the_robots_page_shows_live_state_and_why_not() {
+/// Registers `amr-01` to `amr-03` (acme / SN-01 … SN-03) in the store of the server at
+/// `database_url` and feeds it what the listener would: SN-01 online at SOC 0.62 and
+/// health 96 %, SN-02 at 0.41 and 88.5 % whose connection broke (its last will), no
+/// state from SN-03 but a dropped message with markup in its reason, and a state from
+/// SN-99, which no robot is registered with.
+pub async fn seed_robots(database_url: &str) {
     use amr_planner::model::robot::RobotRegistration;
     use amr_planner::store::Store;
     use amr_planner::vda5050::{ConnectionReport, ConnectionState, Report, RobotKey, StateReport};
-    let server = TestServer::start(Options::default()).await;
-    let store = Store::connect(&server.database_url).await.unwrap();
+    let store = Store::connect(database_url).await.unwrap();
     let key = |serial: &str| RobotKey {
         manufacturer: "acme".into(),
         serial_number: serial.into(),
@@ -723,7 +722,16 @@ async fn the_robots_page_shows_live_state_and_why_not() {
         .record_invalid(&key("SN-03"), "<script>alert(1)</script> is not JSON", now)
         .await
         .unwrap();
+}
 
+/// `/ui/robots` lists the registered robots with their live state, as the store holds
+/// it from the listener's reports: a usable robot with its SOC, health, connection and
+/// age; one whose connection broke (its last will) and one never seen, each with why
+/// not; a dropped message's reason escaped; and an identity heard but not registered.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_robots_page_shows_live_state_and_why_not() {
+    let server = TestServer::start(Options::default()).await;
+    seed_robots(&server.database_url).await;
     let page = html(server.get("/ui/robots").await, 200).await;
     assert!(
         page.contains(r#"<a href="/ui/robots">Robots</a>"#),
