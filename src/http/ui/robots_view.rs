@@ -41,7 +41,7 @@ pub struct RobotRow {
     pub connection: String,
     /// `operatingMode` as sent.
     pub mode: String,
-    /// `charging`, `driving`, both, or `standing`.
+    /// `charging`, `driving`, both, or `standing`; empty before the first state.
     pub doing: String,
     /// How long ago the newest state was received.
     pub age: String,
@@ -88,7 +88,7 @@ impl RobotRow {
         );
         let state = record.state.as_ref();
         let key = record.key();
-        let doing = state.map_or("—", |s| match (s.charging, s.driving) {
+        let doing = state.map_or("", |s| match (s.charging, s.driving) {
             (true, true) => "charging and driving",
             (true, false) => "charging",
             (false, true) => "driving",
