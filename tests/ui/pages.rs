@@ -738,11 +738,10 @@ async fn the_robots_page_shows_live_state_and_why_not() {
         "the navigation links it"
     );
     let row = |id: &str| {
-        let start = page
-            .find(&format!(">{id}</a>"))
-            .unwrap_or_else(|| panic!("{id}: {page}"));
-        let end = page[start..].find("</tr>").unwrap() + start;
-        page[start..end].to_string()
+        page.split_once(&format!(">{id}</a>"))
+            .and_then(|(_, rest)| rest.split_once("</tr>"))
+            .map(|(row, _)| row.to_string())
+            .unwrap_or_else(|| panic!("{id}: {page}"))
     };
     let usable = row("amr-01");
     for cell in [
@@ -777,9 +776,9 @@ async fn the_robots_page_shows_live_state_and_why_not() {
         "{unseen}"
     );
     // Heard, not registered.
-    let heard = &page[page
-        .find("id=\"unregistered\"")
-        .expect("the sightings table")..];
+    let (_, heard) = page
+        .split_once("id=\"unregistered\"")
+        .expect("the sightings table");
     assert!(heard.contains("SN-99"), "{heard}");
     server.stop().await;
 }
