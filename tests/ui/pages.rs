@@ -660,3 +660,125 @@ async fn a_plan_that_shortens_the_life_says_so_in_red() {
         }
     }
 }
+
+/// Registers `amr-01` to `amr-03` (acme / SN-01 … SN-03) in the store of the server at
+/// `database_url` and feeds it what the listener would: SN-01 online at SOC 0.62 and
+/// health 96 %, SN-02 at 0.41 and 88.5 % whose connection broke (its last will), no
+/// state from SN-03 but a dropped message with markup in its reason, and a state from
+/// SN-99, which no robot is registered with.
+pub async fn seed_robots(database_url: &str) {
+    use amr_planner::model::robot::RobotRegistration;
+    use amr_planner::store::Store;
+    use amr_planner::vda5050::{ConnectionReport, ConnectionState, Report, RobotKey, StateReport};
+    let store = Store::connect(database_url).await.unwrap();
+    let key = |serial: &str| RobotKey {
+        manufacturer: "acme".into(),
+        serial_number: serial.into(),
+    };
+    for (id, serial) in [
+        ("amr-01", "SN-01"),
+        ("amr-02", "SN-02"),
+        ("amr-03", "SN-03"),
+    ] {
+        let registration: RobotRegistration = serde_json::from_value(json!({
+            "vda5050": {"manufacturer": "acme", "serial_number": serial},
+            "vehicle": {"capacity_ah": 100, "reserve_soc": 0.2},
+        }))
+        .unwrap();
+        store.register_robot(id, &registration).await.unwrap();
+    }
+    let now = chrono::Utc::now();
+    let state = |serial: &str, soc: f64, health: f64| {
+        Report::State(StateReport {
+            robot: key(serial),
+            header_id: 1,
+            observed_at: now,
+            soc,
+            state_of_health_pct: Some(health),
+            charging: true,
+            driving: false,
+            operating_mode: "AUTOMATIC".into(),
+            fatal_errors: vec![],
+        })
+    };
+    let connection = |serial: &str, state: ConnectionState| {
+        Report::Connection(ConnectionReport {
+            robot: key(serial),
+            header_id: 2,
+            observed_at: now,
+            state,
+        })
+    };
+    for report in [
+        state("SN-01", 0.62, 96.0),
+        connection("SN-01", ConnectionState::Online),
+        state("SN-02", 0.41, 88.5),
+        connection("SN-02", ConnectionState::ConnectionBroken),
+        state("SN-99", 0.5, 90.0),
+    ] {
+        store.ingest(&report, now).await.unwrap();
+    }
+    store
+        .record_invalid(&key("SN-03"), "<script>alert(1)</script> is not JSON", now)
+        .await
+        .unwrap();
+}
+
+/// `/ui/robots` lists the registered robots with their live state, as the store holds
+/// it from the listener's reports: a usable robot with its SOC, health, connection and
+/// age; one whose connection broke (its last will) and one never seen, each with why
+/// not; a dropped message's reason escaped; and an identity heard but not registered.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_robots_page_shows_live_state_and_why_not() {
+    let server = TestServer::start(Options::default()).await;
+    seed_robots(&server.database_url).await;
+    let page = html(server.get("/ui/robots").await, 200).await;
+    assert!(
+        page.contains(r#"<a href="/ui/robots">Robots</a>"#),
+        "the navigation links it"
+    );
+    let row = |id: &str| {
+        page.split_once(&format!(">{id}</a>"))
+            .and_then(|(_, rest)| rest.split_once("</tr>"))
+            .map(|(row, _)| row.to_string())
+            .unwrap_or_else(|| panic!("{id}: {page}"))
+    };
+    let usable = row("amr-01");
+    for cell in [
+        "acme / SN-01",
+        ">usable<",
+        "62.0 %",
+        "96.0 %",
+        "ONLINE",
+        "AUTOMATIC",
+        "charging",
+    ] {
+        assert!(usable.contains(cell), "{cell}: {usable}");
+    }
+    let broken = row("amr-02");
+    for cell in [
+        "not usable: connection broken",
+        "last will",
+        "41.0 %",
+        "88.5 %",
+        "CONNECTIONBROKEN",
+    ] {
+        assert!(broken.contains(cell), "{cell}: {broken}");
+    }
+    let unseen = row("amr-03");
+    assert!(unseen.contains("not usable: not seen"), "{unseen}");
+    assert!(
+        !page.contains("<script>alert"),
+        "a dropped message's reason is escaped"
+    );
+    assert!(
+        unseen.contains("&#60;script&#62;alert(1)&#60;/script&#62; is not JSON"),
+        "{unseen}"
+    );
+    // Heard, not registered.
+    let (_, heard) = page
+        .split_once("id=\"unregistered\"")
+        .expect("the sightings table");
+    assert!(heard.contains("SN-99"), "{heard}");
+    server.stop().await;
+}
