@@ -141,6 +141,9 @@ pub struct Limits {
     pub header_read_timeout: Duration,
     /// Longest solver time limit granted, in s.
     pub max_solve_time_s: f64,
+    /// Seconds after which a robot's newest state is stale (`--vda5050-stale-after-s`):
+    /// the robots' routes and live requests read it.
+    pub vda5050_stale_after_s: f64,
 }
 
 impl Config {
@@ -184,6 +187,7 @@ impl Config {
             request_timeout: Duration::from_secs(self.request_timeout_s),
             header_read_timeout: Duration::from_secs(self.header_read_timeout_s),
             max_solve_time_s: self.max_solve_time_s as f64,
+            vda5050_stale_after_s: self.vda5050_stale_after_s as f64,
         }
     }
 }

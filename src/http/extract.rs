@@ -45,6 +45,27 @@ pub fn parse_fleet_request(bytes: &[u8]) -> Result<FleetRequest, ApiError> {
     request.normalized().map_err(ApiError::Validation)
 }
 
+/// [`parse_plan_request`] when the service accepts it (`POST /plans`): a `robot` is read
+/// from the store into `vehicle` first (LIVE.md §3), and is a 422 at `robot` when it is
+/// not registered or not usable.
+pub async fn accept_plan_request(state: &AppState, bytes: &[u8]) -> Result<PlanRequest, ApiError> {
+    let request: PlanRequest = parse_json(bytes)?;
+    let request = super::live::resolve_plan(state, bytes, request).await?;
+    request.normalized().map_err(ApiError::Validation)
+}
+
+/// [`parse_fleet_request`] when the service accepts it (`POST /fleet-plans`): every
+/// `live` robot is read from the store first (LIVE.md §3), a 422 at `robots[k]` when
+/// it is not registered or not usable.
+pub async fn accept_fleet_request(
+    state: &AppState,
+    bytes: &[u8],
+) -> Result<FleetRequest, ApiError> {
+    let request: FleetRequest = parse_json(bytes)?;
+    let request = super::live::resolve_fleet(state, bytes, request).await?;
+    request.normalized().map_err(ApiError::Validation)
+}
+
 /// Parses a JSON object body into any request type: a 400 when it is not JSON, a 422
 /// with the field path of a schema error.
 pub fn parse_json<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {

@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
 use super::error::{Problem, Result};
-use super::extract::{parse_fleet_request, QueryParams};
+use super::extract::{accept_fleet_request, QueryParams};
 use super::list::ListParams;
 use super::resource::{self, Body, Resource};
 use super::AppState;
@@ -40,7 +40,7 @@ pub struct FleetPlanList {
 
 crate::resource_routes! {
     resource = FleetPlans, view = FleetPlan, list = FleetPlanList, request = FleetRequest,
-    parse = parse_fleet_request,
+    parse = accept_fleet_request,
     tag = "fleet plans", root = "/fleet-plans", item = "/fleet-plans/{id}",
     cancel_path = "/fleet-plans/{id}/cancel", id = "Fleet plan id",
     unavailable = "The database is unavailable",

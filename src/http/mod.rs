@@ -12,9 +12,11 @@ pub mod examples;
 pub mod extract;
 pub mod fleet_plans;
 pub mod list;
+mod live;
 pub mod ops;
 pub mod plans;
 pub mod resource;
+pub mod robots;
 mod stamp;
 pub mod ui;
 mod wait;
@@ -95,6 +97,7 @@ pub struct AppState {
     tags(
         (name = "plans", description = "Plan requests, their solve jobs and results"),
         (name = "fleet plans", description = "Fleet plan requests (several robots, shared chargers), their solve jobs and results"),
+        (name = "robots", description = "Registered robots with their live VDA 5050 state (LIVE.md §1–3)"),
         (name = "operations", description = "Health, readiness and metrics"),
     ),
     components(schemas(error::Problem))
@@ -109,7 +112,8 @@ fn api_parts(
 ) -> (Router<AppState>, utoipa::openapi::OpenApi) {
     let subjects = resources
         .routers()
-        .fold(OpenApiRouter::new(), |all, router| all.merge(router));
+        .fold(OpenApiRouter::new(), |all, router| all.merge(router))
+        .merge(robots::router());
     let (router, mut openapi) = OpenApiRouter::with_openapi(ApiDoc::openapi())
         .merge(resource::behind_keys(subjects, api_keys))
         .merge(ops::router())
@@ -117,6 +121,7 @@ fn api_parts(
     auth::document(&mut openapi);
     ops::document(&mut openapi);
     examples::document(&mut openapi);
+    robots::document(&mut openapi);
     (router, openapi)
 }
 

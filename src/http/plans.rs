@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
 use super::error::{ApiError, Problem, Result};
-use super::extract::{parse_plan_request, QueryParams};
+use super::extract::{accept_plan_request, QueryParams};
 use super::list::ListParams;
 pub use super::list::{DEFAULT_PAGE, MAX_PAGE};
 use super::resource::{self, Body, Resource};
@@ -56,7 +56,7 @@ pub struct PlanList {
 
 crate::resource_routes! {
     resource = Plans, view = Plan, list = PlanList, request = PlanRequest,
-    parse = parse_plan_request,
+    parse = accept_plan_request,
     tag = "plans", root = "/plans", item = "/plans/{id}", cancel_path = "/plans/{id}/cancel",
     id = "Plan id",
     unavailable = "The database is unavailable (locked, read-only, disk full, server unreachable)",

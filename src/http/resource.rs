@@ -55,6 +55,18 @@ pub trait Resource: Subject {
         parse_json(body)
     }
 
+    /// Accepts a request body: [`Resource::parse`], with what the request names by
+    /// reference read into it when it is accepted (a live robot's state: LIVE.md §3),
+    /// which takes the store. By default `parse` alone.
+    fn accept(
+        state: &AppState,
+        body: axum::body::Bytes,
+    ) -> impl std::future::Future<Output = Result<Self::Request>> + Send {
+        let _ = state;
+        let parsed = Self::parse(&body);
+        async move { parsed }
+    }
+
     /// The request's solver settings, if it has any: their time limit is lowered to the
     /// server's before the request is stored.
     fn solver(request: &mut Self::Request) -> Option<&mut SolverSettings> {
@@ -148,8 +160,9 @@ impl Resources {
     }
 }
 
-/// A request body of resource `R`: within the body limit, JSON, parsed, validated and
-/// normalised ([`Resource::parse`]), with the hash of its bytes (for Idempotency-Key).
+/// A request body of resource `R`: within the body limit, JSON, parsed, resolved,
+/// validated and normalised ([`Resource::accept`]), with the hash of its bytes (for
+/// Idempotency-Key).
 pub struct Body<R: Resource> {
     /// The normalised request, every default filled in.
     pub request: R::Request,
@@ -162,9 +175,10 @@ impl<R: Resource> FromRequest<AppState> for Body<R> {
 
     async fn from_request(req: Request, state: &AppState) -> Result<Self, Self::Rejection> {
         let bytes = json_bytes(req, state).await?;
+        let sha256 = hex::encode(Sha256::digest(&bytes));
         Ok(Body {
-            request: R::parse(&bytes)?,
-            sha256: hex::encode(Sha256::digest(&bytes)),
+            request: R::accept(state, bytes).await?,
+            sha256,
         })
     }
 }

@@ -5,7 +5,9 @@
 //! template holds what every resource's operations share (statuses, headers, problem
 //! bodies), so that a resource gives only its names and texts.
 
-/// Stamps a documented resource: its `impl Resource` (its view, its body's parser, its
+/// Stamps a documented resource: its `impl Resource` (its view, its body's parser —
+/// `parse`, an async `fn(&AppState, &[u8])` that may read the store, as live robots
+/// are read (LIVE.md §3) —, its
 /// solver settings, and its routes: the documented wrappers and its chart) and the
 /// `#[utoipa::path]` wrappers. To be called where `AppState`, `HeaderMap`, `Path`,
 /// `State`, `Response`, `Json`, `StatusCode`, `Problem`, `Result`, `QueryParams`,
@@ -32,8 +34,12 @@ macro_rules! resource_routes {
         impl Resource for $r {
             type View = $view;
 
-            fn parse(body: &[u8]) -> Result<$req> {
-                $parse(body)
+            fn accept(
+                state: &AppState,
+                body: axum::body::Bytes,
+            ) -> impl std::future::Future<Output = Result<$req>> + Send {
+                let state = state.clone();
+                async move { $parse(&state, &body).await }
             }
 
             fn solver(request: &mut $req) -> Option<&mut SolverSettings> {

@@ -483,6 +483,13 @@ impl PlanRequest {
         c.settings(&self);
         c.degradation(&self);
         c.groups(&self);
+        if self.robot.is_some() && self.live_source.is_none() {
+            c.errors.push(FieldError::new(
+                "robot",
+                "a live robot is read when the service accepts the request (POST /plans); \
+                 here give `vehicle` instead",
+            ));
+        }
         if !c.errors.is_empty() {
             return Err(c.errors);
         }

@@ -20,6 +20,7 @@ mod kinds;
 mod limits;
 mod openapi;
 mod replicas;
+mod robots;
 mod robots_store;
 /// The seeded fleets of the benchmarks.
 #[allow(dead_code)]

@@ -262,7 +262,8 @@ fn every_operation_has_an_example() {
             }
         }
     }
-    assert_eq!(operations, 15);
+    // 15 of plans, fleet plans and operations; 5 of robots.
+    assert_eq!(operations, 20);
     let body = &doc["paths"]["/plans"]["post"]["requestBody"]["content"]["application/json"];
     let examples = body["examples"].as_object().unwrap();
     assert_eq!(examples.len(), 2);

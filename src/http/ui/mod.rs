@@ -37,7 +37,7 @@ use sha2::{Digest, Sha256};
 
 use super::auth::{self, ApiKeys};
 use super::error::ApiError;
-use super::extract::{parse_plan_request, QueryParams};
+use super::extract::{accept_plan_request, QueryParams};
 use super::plans::{self, Plan};
 use super::AppState;
 use crate::model::FieldError;
@@ -388,7 +388,7 @@ async fn create(State(state): State<AppState>, request: Request) -> Response {
     let form_again = |status: StatusCode, message: Option<String>, errors: Vec<FieldError>| {
         page(status, &FormPage::new(text.clone(), message, errors))
     };
-    let request = match parse_plan_request(text.as_bytes()) {
+    let request = match accept_plan_request(&state, text.as_bytes()).await {
         Ok(request) => request,
         Err(ApiError::MalformedJson(detail)) => {
             return form_again(

@@ -6,7 +6,8 @@ use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
 use crate::model::types::{
-    map_only, Aim, CalendarForm, DegradationParams, NotifySettings, SolverSettings, Vehicle,
+    map_only, Aim, CalendarForm, DegradationParams, LiveSource, NotifySettings, SolverSettings,
+    Vehicle,
 };
 use crate::model::validate::drivable_on_one_charge;
 
@@ -119,6 +120,18 @@ pub struct FleetRobot {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[serde(deserialize_with = "map_only::optional_object")]
     pub degradation: Option<DegradationParams>,
+    /// A registered robot (`/robots/{id}`, by this `id`) planned from its live state
+    /// (LIVE.md §3): when the request is accepted its registered vehicle, with
+    /// `initial_soc` and `capacity_fade_ah` from its live state, becomes `vehicle`, and
+    /// its own degradation `degradation`. A robot that is not registered, or not usable,
+    /// is a 422 at `robots[k]` naming the rule it fails. Default false.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub live: bool,
+    /// Where a live robot's values came from, written by the service when it reads
+    /// them, so that the plan can be reproduced from the stored request.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(deserialize_with = "map_only::optional_object")]
+    pub live_source: Option<LiveSource>,
 }
 
 /// A charger at the depot: it charges one robot at a time.

@@ -101,6 +101,8 @@ impl RobotCtx {
                     solver: req.solver.clone(),
                     degradation: req.degradation_of(k).clone(),
                     notify: None,
+                    robot: None,
+                    live_source: None,
                 };
                 let phys = Physics::new(&template);
                 let allowed = req.task_groups.iter().map(|g| r.may_serve(g)).collect();

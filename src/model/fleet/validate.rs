@@ -131,6 +131,13 @@ impl FleetRequest {
             self.robots.iter().map(|r| r.id.as_str()).enumerate(),
         );
         for (i, r) in self.robots.iter().enumerate() {
+            if r.live && r.live_source.is_none() {
+                c.errors.push(FieldError::new(
+                    format!("robots[{i}].live"),
+                    "a live robot is read when the service accepts the request \
+                     (POST /fleet-plans); here give its `vehicle` instead",
+                ));
+            }
             let at = format!("robots[{i}].vehicle");
             let before = c.errors.len();
             c.vehicle_at(&at, &r.vehicle);

@@ -450,6 +450,37 @@ pub struct PlanRequest {
     /// Default none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub notify: Option<NotifySettings>,
+    /// A registered robot (`/robots/{id}`) in place of `vehicle` (LIVE.md §3): when the
+    /// request is accepted its registered vehicle, with `initial_soc` and
+    /// `capacity_fade_ah` from its live state, becomes `vehicle`, and its own
+    /// degradation (if it has one) `degradation`. A robot that is not registered, or
+    /// not usable, is a 422 at `robot` naming the rule it fails. Default none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(min_length = 1, max_length = 64)]
+    pub robot: Option<String>,
+    /// Where the live values came from, written by the service when it reads `robot`'s
+    /// live state, so that the plan can be reproduced from the stored request.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(deserialize_with = "map_only::optional_object")]
+    pub live_source: Option<LiveSource>,
+}
+
+/// The live state a request's robot was planned from (LIVE.md §3), as the service read
+/// it when it accepted the request.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct LiveSource {
+    /// The state's header `timestamp` (the robot's clock).
+    pub observed_at: chrono::DateTime<chrono::Utc>,
+    /// When the service received the state.
+    pub received_at: chrono::DateTime<chrono::Utc>,
+    /// The SOC it reported (`batteryCharge / 100`): the plan's `initial_soc`.
+    #[schema(minimum = 0.0, maximum = 1.0)]
+    pub soc: f64,
+    /// The state of health it reported (`batteryHealth`, %), when it did: the plan's
+    /// `capacity_fade_ah` is (1 − it/100) · `capacity_ah`.
+    #[schema(minimum = 0.0, maximum = 100.0)]
+    pub state_of_health_pct: Option<f64>,
 }
 
 /// The webhook target of a plan.
