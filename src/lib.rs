@@ -65,7 +65,10 @@
 //!   [`http::resource`] (create, get, list, cancel, delete over a [`http::resource::Resource`],
 //!   and the registry [`http::Resources`]) on a subject's URL root, with the documented
 //!   wrappers `http::stamp` stamps for [`http::plans`] and [`http::fleet_plans`] (and
-//!   their charts); [`http::list`] (pages and cursors), [`http::ops`], extractors
+//!   their charts); [`http::robots`] (the registered robots with their live state,
+//!   plain handlers: robots are not jobs) and `http::live` (live robots read into plan
+//!   and fleet requests when they are accepted); [`http::list`] (pages and cursors),
+//!   [`http::ops`], extractors
 //!   ([`http::extract`]), `Prefer: wait` (`http::wait`), API keys ([`http::auth`]), the
 //!   one error type (problem+json, [`http::error`]), the OpenAPI document and its
 //!   examples ([`http::examples`]); and the pages for people under `/ui` ([`http::ui`]:

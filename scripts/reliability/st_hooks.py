@@ -25,6 +25,11 @@ express. Negative cases go out exactly as generated. The rules are those of
   `[0, horizon_s)`, a group's `robots` naming known robots, each group drivable by
   an allowed robot, each robot able to use a charger, and groups × robots within
   the cap. Repaired the same way.
+- A live robot (a plan's `robot`, a fleet robot's `live: true`) must be registered and
+  heard over VDA 5050 (LIVE.md §3), which is state, not shape: positive requests name
+  none. A robot's registration (`PUT /robots/{id}`) gets an identity of its own per
+  case (no two robots share one: 409 by contract), its vehicle repaired as a fleet
+  robot's, without the `initial_soc` a registration never takes.
 - `notify.url` must name a target the server allows, which no schema can say:
   scripts/reliability.sh allows `http://127.0.0.1:9`, and a positive body's
   `notify.url` is pointed there.
@@ -83,6 +88,7 @@ def _repair_life_left(v, eol):
 def _repair_plan(body):
     if not isinstance(body, dict) or not isinstance(body.get("task_groups"), list):
         return
+    body.pop("robot", None)
     if isinstance(body.get("notify"), dict):
         body["notify"]["url"] = WEBHOOK_TARGET
     v = body.setdefault("vehicle", {})
@@ -183,6 +189,7 @@ def _repair_fleet(body):
     _unique(groups)
     ids = [r.get("id") for r in robots]
     for r in robots:
+        r.pop("live", None)
         v = r.setdefault("vehicle", {})
         # A robot's own degradation, when it has one, sets its end of life.
         own = r if isinstance(r.get("degradation"), dict) else body
@@ -210,6 +217,19 @@ def _repair_fleet(body):
             g["distance_m"] = 0.5 * reach
 
 
+def _repair_robot(body):
+    if not isinstance(body, dict):
+        return
+    identity = body.get("vda5050")
+    if isinstance(identity, dict) and isinstance(identity.get("serial_number"), str):
+        suffix = f"-{_RUN}-{next(_COUNTER)}"
+        identity["serial_number"] = identity["serial_number"][: 128 - len(suffix)] + suffix
+    v = body.get("vehicle")
+    if isinstance(v, dict):
+        _repair_vehicle(v, 1.0)
+        v.pop("initial_soc", None)
+
+
 @schemathesis.hook
 def map_case(context, case):
     if case.meta is None or case.meta.generation.mode != GenerationMode.POSITIVE:
@@ -219,4 +239,6 @@ def map_case(context, case):
         _repair_plan(case.body)
     if case.operation.method.upper() == "POST" and case.operation.path == "/fleet-plans":
         _repair_fleet(case.body)
+    if case.operation.method.upper() == "PUT" and case.operation.path == "/robots/{id}":
+        _repair_robot(case.body)
     return case

@@ -141,14 +141,16 @@ async fn plans_routes_need_a_valid_key_and_operations_routes_do_not() {
     }
     let r = c.get(server.url("/fleet-plans")).send().await.unwrap();
     assert_unauthorized(r, "Bearer").await;
-    // The served document says which operations take a key: exactly the /plans and
-    // /fleet-plans ones,
+    // The served document says which operations take a key: exactly the /plans,
+    // /fleet-plans, /robots and /vda5050 ones,
     // optionally (the same document serves a server without keys), each with its 401.
     let spec: Value = server.get("/openapi.json").await.json().await.unwrap();
     for (path, item) in spec["paths"].as_object().unwrap() {
         for (method, operation) in item.as_object().unwrap() {
             let secured = operation["security"] == json!([{}, {"bearer": []}]);
-            let keyed = path.starts_with("/plans") || path.starts_with("/fleet-plans");
+            let keyed = ["/plans", "/fleet-plans", "/robots", "/vda5050/"]
+                .iter()
+                .any(|root| path.starts_with(root));
             assert_eq!(secured, keyed, "{method} {path}");
             assert_eq!(
                 operation["responses"]["401"].is_object(),

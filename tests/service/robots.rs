@@ -473,3 +473,41 @@ on_both_backends! {
     #[tokio::test]
     unknown_or_unusable_robots_are_a_422_naming_the_rule,
 }
+
+/// With `--api-keys-file`, the robots' routes need a key as `/plans` does.
+#[tokio::test]
+async fn the_robots_routes_need_an_api_key() {
+    const KEY: &str = "wms-robots-5b1e0c9a77d2";
+    let dir = tempfile::tempdir().unwrap();
+    let keys = dir.path().join("api-keys");
+    std::fs::write(
+        &keys,
+        amr_planner::http::auth::hash_key(KEY).unwrap() + "\n",
+    )
+    .unwrap();
+    let server = TestServer::start(Options {
+        configure: Box::new(move |c| c.api_keys_file = Some(keys)),
+        ..Options::default()
+    })
+    .await;
+    for path in ["/robots", "/robots/amr-01", "/vda5050/unregistered"] {
+        assert_problem(server.http.get(path).await, 401).await;
+    }
+    assert_problem(put(&server, "amr-01", &registration("s1")).await, 401).await;
+    let r = reqwest::Client::new()
+        .put(server.http.url("/robots/amr-01"))
+        .bearer_auth(KEY)
+        .json(&registration("s1"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 201);
+    let r = reqwest::Client::new()
+        .get(server.http.url("/robots/amr-01"))
+        .bearer_auth(KEY)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 200);
+    server.stop().await;
+}
