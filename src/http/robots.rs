@@ -171,30 +171,37 @@ pub struct UnregisteredList {
     pub unregistered: Vec<Sighting>,
 }
 
-/// Query of `GET /robots` and `GET /vda5050/unregistered`.
+/// Query of `GET /robots`.
 #[derive(Debug, Clone, Deserialize, IntoParams)]
 #[into_params(parameter_in = Query)]
 pub struct PageParams {
-    /// Items per page, 1 to 500. Default 50.
+    /// Robots per page, 1 to 500. Default 50.
     #[param(minimum = 1, maximum = 500)]
     pub limit: Option<u32>,
-    /// `next_cursor` of the previous page (base64url, no padding); `GET /robots` only.
+    /// `next_cursor` of the previous page (base64url, no padding).
     #[param(pattern = "^[A-Za-z0-9_-]+$")]
     pub cursor: Option<String>,
 }
 
-impl PageParams {
-    /// The limit: 422 out of [1, MAX_PAGE].
-    fn limit(&self) -> Result<u32> {
-        let limit = self.limit.unwrap_or(DEFAULT_PAGE);
-        if !(1..=MAX_PAGE).contains(&limit) {
-            return Err(ApiError::Validation(vec![FieldError {
-                field: "limit".into(),
-                message: format!("must be in [1, {MAX_PAGE}], got {limit}"),
-            }]));
-        }
-        Ok(limit)
+/// Query of `GET /vda5050/unregistered`.
+#[derive(Debug, Clone, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct LimitParams {
+    /// Most identities listed, 1 to 500. Default 50.
+    #[param(minimum = 1, maximum = 500)]
+    pub limit: Option<u32>,
+}
+
+/// A `limit`: 422 out of [1, MAX_PAGE].
+fn page_limit(limit: Option<u32>) -> Result<u32> {
+    let limit = limit.unwrap_or(DEFAULT_PAGE);
+    if !(1..=MAX_PAGE).contains(&limit) {
+        return Err(ApiError::Validation(vec![FieldError {
+            field: "limit".into(),
+            message: format!("must be in [1, {MAX_PAGE}], got {limit}"),
+        }]));
     }
+    Ok(limit)
 }
 
 /// A robot id: 1 to [`MAX_ROBOT_ID_CHARS`] characters, else a 422 at `id`.
@@ -369,7 +376,7 @@ async fn list_robots(
     State(state): State<AppState>,
     QueryParams(params): QueryParams<PageParams>,
 ) -> Result<Response> {
-    let limit = params.limit()?;
+    let limit = page_limit(params.limit)?;
     let after = params.cursor.as_deref().map(decode_cursor).transpose()?;
     let page = state.store.list_robots(limit, after.as_deref()).await?;
     let next_cursor = page.next_after_id.as_deref().map(encode_cursor);
@@ -405,7 +412,7 @@ async fn list_robots(
     get,
     path = "/vda5050/unregistered",
     tag = "robots",
-    params(PageParams),
+    params(LimitParams),
     responses(
         (status = 200, description = "The unregistered identities", body = UnregisteredList),
         (status = 400, description = "Malformed query", body = Problem, content_type = "application/problem+json"),
@@ -416,9 +423,9 @@ async fn list_robots(
 )]
 async fn list_unregistered(
     State(state): State<AppState>,
-    QueryParams(params): QueryParams<PageParams>,
+    QueryParams(params): QueryParams<LimitParams>,
 ) -> Result<Json<UnregisteredList>> {
-    let limit = params.limit()?;
+    let limit = page_limit(params.limit)?;
     Ok(Json(UnregisteredList {
         unregistered: state.store.unregistered(limit).await?,
     }))

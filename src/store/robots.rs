@@ -150,9 +150,19 @@ pub(super) async fn register(db: &Db, id: &str, reg: &RobotRegistration) -> Resu
                 )
                 .await?;
             if inserted.is_none() {
-                // A concurrent registration took the id or the identity first.
+                // A concurrent registration took the identity (or the id) first.
                 tx.rollback().await?;
-                return Ok(Registered::IdentityTaken(id.to_string()));
+                let holder = db
+                    .fetch_optional(
+                        "SELECT id FROM robots WHERE manufacturer = ? AND serial_number = ?",
+                        args![&key.manufacturer, &key.serial_number],
+                    )
+                    .await?;
+                let holder = match holder {
+                    Some(row) => row.text("id")?,
+                    None => id.to_string(),
+                };
+                return Ok(Registered::IdentityTaken(holder));
             }
             true
         }
