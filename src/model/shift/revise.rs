@@ -362,6 +362,9 @@ impl Inputs<'_> {
                     vehicle,
                     available_from_s: (self.carried[k].free_s - self.start).max(0.0),
                     degradation: r.degradation.clone(),
+                    // The revision's robot is its carried state, written out in full.
+                    live: false,
+                    live_source: None,
                 }
             })
             .collect();
