@@ -91,6 +91,10 @@
 //!     `store::records` (the plain data the store takes and gives).
 //! - [`vda5050`]: VDA 5050 2.1 (LIVE.md): `vda5050::report` (what an accepted
 //!   message of a robot says, and what the store did with it).
+//!   The listener's part: [`vda5050::messages`] (the incoming messages, typed),
+//!   [`vda5050::read`] (a message into a report, or its rejection), `vda5050::pending`
+//!   (the newest report per robot between batched writes) and [`vda5050::listener`]
+//!   (the MQTT client, its back-off and its counts).
 //! - [`worker`]: the pool — claim a job of any kind, have its kind solve it on a
 //!   blocking thread while heartbeating, write the result, requeue the jobs of dead
 //!   workers.

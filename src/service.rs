@@ -28,6 +28,7 @@ use crate::model::budget::Observer;
 use crate::model::fleet::{FleetRequest, FleetResult};
 use crate::model::SolveError;
 use crate::store::{Engine, FleetPlans, Plans, Store};
+use crate::vda5050::listener::ListenerConfig;
 use crate::worker::{self, WorkerContext};
 
 /// Plan ids a slow `Prefer: wait` reader may fall behind by before it re-reads its plan
@@ -61,6 +62,13 @@ impl Service {
             &config.webhook_allow_hosts,
             config.webhook_secret_file.as_deref(),
         )?);
+        // Checked before anything starts: a wrong --mqtt-url is a start-up error.
+        let instance = format!("{}-{}", std::process::id(), uuid::Uuid::new_v4().simple());
+        let mqtt = config
+            .mqtt_url
+            .as_deref()
+            .map(|url| ListenerConfig::new(url, &config.vda5050_interface, &instance))
+            .transpose()?;
         let store = Store::connect_with(&config.database_url, config.max_connections)
             .await
             .with_context(|| format!("opening {}", config.database_url))?
@@ -78,7 +86,7 @@ impl Service {
             store: store.clone(),
             wake: wake.clone(),
             lease: config.lease(),
-            instance: format!("{}-{}", std::process::id(), uuid::Uuid::new_v4().simple()),
+            instance,
             alive: alive.clone(),
             progress: progress.clone(),
             finished: finished.clone(),
@@ -100,6 +108,15 @@ impl Service {
             finished.clone(),
             shutdown_rx.clone(),
         ));
+        // The VDA 5050 listener, when a broker is configured (off by default; /readyz
+        // does not depend on it). It stops with the workers, at shutdown.
+        if let Some(mqtt) = mqtt {
+            workers.spawn(crate::vda5050::listener::run(
+                mqtt,
+                store.clone(),
+                shutdown_rx.clone(),
+            ));
+        }
         if let Some(retain) = config.retain_finished_for.0 {
             workers.spawn(crate::retention::sweep_loop(
                 store.clone(),

@@ -3,9 +3,18 @@
 //!
 //! - `report`: the reports an accepted message yields (a state, a connection, a
 //!   factsheet), keyed by the robot's VDA 5050 identity, and the outcome of handing one
-//!   to the store. The listener makes them; the store keeps them; nothing here talks
-//!   to a broker or a database.
+//!   to the store. The listener makes them; the store keeps them.
+//! - `messages`: the incoming messages as typed serde structs, from the standard's
+//!   text; `read`: one message (topic and payload) into a report, or a rejection with
+//!   its reason (LIVE.md §2's rules). Neither talks to a broker or a database.
+//! - `pending`: the newest report per robot and topic between two batched writes;
+//!   `listener`: the MQTT client that hears the robots and hands the store their
+//!   reports.
 
+pub mod listener;
+pub mod messages;
+mod pending;
+pub mod read;
 mod report;
 
 pub use report::{
