@@ -1,4 +1,5 @@
-# PostgreSQL plus two amr-planner replicas on one database (docs/deploy.md).
+# PostgreSQL plus two amr-planner replicas on one database (docs/deploy.md), and an MQTT
+# broker the replicas hear the robots on (VDA 5050; docs/service.md "VDA 5050 listener").
 #   docker compose up -d --build       then   curl localhost:8081/readyz   (8082: replica 2)
 # Put a load balancer in front of 8081 and 8082: any replica answers any request.
 # Validated with the Compose specification's schema, not run here (docs/deploy.md).
@@ -20,6 +21,10 @@ x-planner: &planner
     AMR_PLANNER_LOG_FORMAT: json
     AMR_PLANNER_SHUTDOWN_GRACE_S: "30"
     AMR_PLANNER_LEASE_S: "30"
+    # The robots' broker; each replica subscribes with a client id of its own. The
+    # listener reconnects by itself, so the broker need not be up first.
+    AMR_PLANNER_MQTT_URL: mqtt://mosquitto:1883
+    AMR_PLANNER_VDA5050_INTERFACE: uagv
   healthcheck:
     # The runtime image has curl. /readyz: the database answers, a worker runs, and
     # no shutdown is in progress (503 while the replica drains).
@@ -51,6 +56,15 @@ services:
       timeout: 3s
       retries: 10
       start_period: 10s
+    restart: unless-stopped
+
+  mosquitto:
+    image: eclipse-mosquitto:2
+    # The image's own file for a listener on 1883 with anonymous clients; the robots
+    # publish here too (put authentication in front of it outside a closed network).
+    command: ["mosquitto", "-c", "/mosquitto-no-auth.conf"]
+    ports:
+      - "1883:1883"
     restart: unless-stopped
 
   planner-1:

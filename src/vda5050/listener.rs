@@ -288,8 +288,14 @@ async fn write_loop(store: Store, shared: Arc<Shared>, mut stop: watch::Receiver
             () = shared.filled.notified() => false,
             _ = stop.wait_for(|s| *s) => true,
         };
-        let (slots, invalid) = shared.lock().take();
-        let failed = write(&store, slots, invalid).await;
+        let taken = {
+            let mut pending = shared.lock();
+            (!pending.is_empty()).then(|| pending.take())
+        };
+        let failed = match taken {
+            Some((slots, invalid)) => write(&store, slots, invalid).await,
+            None => Vec::new(),
+        };
         if stopping {
             return;
         }

@@ -3,7 +3,9 @@
 //! the tests start themselves ([`postgres`]), and polling with generous deadlines.
 #![allow(dead_code)]
 
+pub mod mosquitto;
 pub mod postgres;
+pub mod robot;
 
 use std::io::{BufRead, BufReader};
 use std::path::Path;

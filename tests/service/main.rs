@@ -26,4 +26,5 @@ mod replicas;
 mod seeded_fleets;
 mod store;
 mod upgrade;
+mod vda5050;
 mod webhooks;
