@@ -180,7 +180,7 @@ fn state_message(k: usize, robots: usize) -> (String, Vec<u8>) {
     let m = json!({"headerId": k / robots + 1, "timestamp": at, "version": "2.1.0",
         "manufacturer": "acme", "serialNumber": serial,
         "orderId": "", "orderUpdateId": 0, "lastNodeId": "", "lastNodeSequenceId": 0,
-        "nodeStates": [], "edgeStates": [], "driving": k % 3 == 0, "actionStates": [],
+        "nodeStates": [], "edgeStates": [], "driving": k.is_multiple_of(3), "actionStates": [],
         "batteryState": {"batteryCharge": 20.0 + (k % 7000) as f64 / 100.0,
                          "batteryHealth": 96.5, "charging": false, "batteryVoltage": 48.1},
         "operatingMode": "AUTOMATIC", "errors": [],

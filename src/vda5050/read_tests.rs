@@ -130,7 +130,8 @@ fn a_missing_required_field_is_named() {
 
 #[test]
 fn a_wrong_type_is_named_with_its_path() {
-    let cases: [(&str, fn(&mut Value)); 6] = [
+    type Break = fn(&mut Value);
+    let cases: [(&str, Break); 6] = [
         ("batteryState.batteryCharge", |m| {
             m["batteryState"]["batteryCharge"] = json!("62")
         }),
