@@ -28,7 +28,7 @@ use crate::model::budget::Observer;
 use crate::model::fleet::{FleetRequest, FleetResult};
 use crate::model::SolveError;
 use crate::store::{Engine, FleetPlans, Plans, Store};
-use crate::vda5050::listener::ListenerConfig;
+use crate::vda5050::listener::{self, ListenerConfig};
 use crate::worker::{self, WorkerContext};
 
 /// Plan ids a slow `Prefer: wait` reader may fall behind by before it re-reads its plan
@@ -62,13 +62,9 @@ impl Service {
             &config.webhook_allow_hosts,
             config.webhook_secret_file.as_deref(),
         )?);
-        // Checked before anything starts: a wrong --mqtt-url is a start-up error.
         let instance = format!("{}-{}", std::process::id(), uuid::Uuid::new_v4().simple());
-        let mqtt = config
-            .mqtt_url
-            .as_deref()
-            .map(|url| ListenerConfig::new(url, &config.vda5050_interface, &instance))
-            .transpose()?;
+        // Before anything starts: a wrong --mqtt-url is a start-up error.
+        let mqtt = ListenerConfig::from_config(config, &instance)?;
         let store = Store::connect_with(&config.database_url, config.max_connections)
             .await
             .with_context(|| format!("opening {}", config.database_url))?
@@ -108,14 +104,9 @@ impl Service {
             finished.clone(),
             shutdown_rx.clone(),
         ));
-        // The VDA 5050 listener, when a broker is configured (off by default; /readyz
-        // does not depend on it). It stops with the workers, at shutdown.
+        // The VDA 5050 listener, with a broker only; it stops with the workers.
         if let Some(mqtt) = mqtt {
-            workers.spawn(crate::vda5050::listener::run(
-                mqtt,
-                store.clone(),
-                shutdown_rx.clone(),
-            ));
+            workers.spawn(listener::run(mqtt, store.clone(), shutdown_rx.clone()));
         }
         if let Some(retain) = config.retain_finished_for.0 {
             workers.spawn(crate::retention::sweep_loop(

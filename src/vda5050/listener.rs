@@ -27,6 +27,7 @@ use tracing::{debug, info, warn};
 use super::pending::{Pending, Pushed, Slot};
 use super::read::{self, Topic};
 use super::report::{Ingested, Report, RobotKey};
+use crate::config::Config;
 use crate::store::Store;
 
 /// `amr_planner_vda5050_messages_total{topic, outcome}`: every message heard, by its
@@ -74,6 +75,15 @@ pub struct ListenerConfig {
 }
 
 impl ListenerConfig {
+    /// The listener of `config` (`--mqtt-url`, `--vda5050-interface`), if it has a
+    /// broker; `instance` tells this replica from the others.
+    pub fn from_config(config: &Config, instance: &str) -> anyhow::Result<Option<ListenerConfig>> {
+        let Some(url) = config.mqtt_url.as_deref() else {
+            return Ok(None);
+        };
+        ListenerConfig::new(url, &config.vda5050_interface, instance).map(Some)
+    }
+
     /// Reads `mqtt://HOST[:PORT]`; `instance` tells this replica from the others.
     pub fn new(url: &str, interface: &str, instance: &str) -> anyhow::Result<ListenerConfig> {
         let parsed = url::Url::parse(url).with_context(|| format!("--mqtt-url {url}"))?;

@@ -1,4 +1,4 @@
-//! VDA 5050 2.1, the AGV–master-control interface over MQTT (`../shared/LIVE.md` §1–3,
+//! VDA 5050 2.1, the AGV–master-control interface over MQTT (LIVE.md §1–3,
 //! §5; docs/service.md): what the robots tell the service, read into plain reports.
 //!
 //! - `report`: the reports an accepted message yields (a state, a connection, a
