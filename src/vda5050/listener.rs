@@ -385,25 +385,3 @@ impl RateLimit {
         true
     }
 }
-
-// TEMPORARY, until the robots store lands on main (`robots store:`): the three calls
-// the listener makes, with no robot registered. Removed by the merge.
-impl Store {
-    /// Stub: every report is of an unregistered robot.
-    pub async fn ingest_batch(
-        &self,
-        reports: &[(Report, DateTime<Utc>)],
-    ) -> crate::store::Result<Vec<Ingested>> {
-        Ok(vec![Ingested::Unregistered; reports.len()])
-    }
-
-    /// Stub: nothing recorded.
-    pub async fn record_invalid(
-        &self,
-        _robot: &RobotKey,
-        _reason: &str,
-        _received_at: DateTime<Utc>,
-    ) -> crate::store::Result<()> {
-        Ok(())
-    }
-}
