@@ -177,8 +177,9 @@ impl SimRobot {
         let (tx, said) = mpsc::channel();
         std::thread::spawn(move || {
             for line in BufReader::new(stdout).lines().map_while(Result::ok) {
-                if let Some(what) = line.strip_prefix("robot: ") {
-                    if tx.send(what.to_string()).is_err() {
+                // libtest may print its "test … " before the robot's first line.
+                if let Some(at) = line.find("robot: ") {
+                    if tx.send(line[at + "robot: ".len()..].to_string()).is_err() {
                         return;
                     }
                 }

@@ -28,4 +28,5 @@ mod seeded_fleets;
 mod store;
 mod upgrade;
 mod vda5050;
+mod vda5050_robots;
 mod webhooks;

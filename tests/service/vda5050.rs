@@ -13,7 +13,7 @@ use crate::common::{Backend, Client, Invocation, Server, TestDb, DEADLINE, PAPER
 
 /// The VDA 5050 interface name the tests use (not the default, so that the flag is
 /// exercised).
-const INTERFACE: &str = "plant7";
+pub const INTERFACE: &str = "plant7";
 
 /// The simulated robot's process: this binary run again on this test alone, with
 /// `SIM_ROBOT_PORT` set ([`crate::common::robot`]). Without it, does nothing.
@@ -26,7 +26,7 @@ async fn simulated_robot() {
 }
 
 /// A server of the real binary on `database_url` that listens to `broker`.
-fn listening_server(database_url: &str, broker: &Mosquitto) -> Server {
+pub fn listening_server(database_url: &str, broker: &Mosquitto) -> Server {
     let url = broker.url();
     Server::spawn_on(
         database_url,
@@ -40,12 +40,12 @@ fn listening_server(database_url: &str, broker: &Mosquitto) -> Server {
 }
 
 /// The topic of `serial`'s messages of `kind` (manufacturer `acme`).
-fn topic(serial: &str, kind: &str) -> String {
+pub fn topic(serial: &str, kind: &str) -> String {
     format!("{INTERFACE}/v2/acme/{serial}/{kind}")
 }
 
 /// A valid 2.1 state of `serial` (manufacturer `acme`).
-fn state(serial: &str, header_id: u64, timestamp: &str, charge: f64) -> Value {
+pub fn state(serial: &str, header_id: u64, timestamp: &str, charge: f64) -> Value {
     json!({"headerId": header_id, "timestamp": timestamp, "version": "2.1.0",
            "manufacturer": "acme", "serialNumber": serial,
            "orderId": "", "orderUpdateId": 0, "lastNodeId": "", "lastNodeSequenceId": 0,
@@ -56,7 +56,7 @@ fn state(serial: &str, header_id: u64, timestamp: &str, charge: f64) -> Value {
 }
 
 /// A timestamp `ms` milliseconds after a fixed start, as VDA 5050 writes it.
-fn at_ms(ms: i64) -> String {
+pub fn at_ms(ms: i64) -> String {
     let start = chrono::DateTime::parse_from_rfc3339("2026-12-24T08:00:00Z").unwrap();
     (start + chrono::Duration::milliseconds(ms))
         .with_timezone(&chrono::Utc)
@@ -81,7 +81,7 @@ pub async fn metric(client: &Client, name: &str, labels: &[&str]) -> f64 {
 }
 
 /// `amr_planner_vda5050_messages_total` of `topic` and `outcome`.
-async fn messages(client: &Client, topic: &str, outcome: &str) -> f64 {
+pub async fn messages(client: &Client, topic: &str, outcome: &str) -> f64 {
     metric(
         client,
         "amr_planner_vda5050_messages_total",
@@ -94,7 +94,7 @@ async fn messages(client: &Client, topic: &str, outcome: &str) -> f64 {
 }
 
 /// Waits until `read` gives `wanted`; returns how long it took.
-async fn wait_until<F, Fut>(what: &str, mut read: F, wanted: f64) -> Duration
+pub async fn wait_until<F, Fut>(what: &str, mut read: F, wanted: f64) -> Duration
 where
     F: FnMut() -> Fut,
     Fut: std::future::Future<Output = f64>,
@@ -113,7 +113,7 @@ where
     }
 }
 
-async fn wait_connected(client: &Client, wanted: f64) {
+pub async fn wait_connected(client: &Client, wanted: f64) {
     wait_until(
         "amr_planner_mqtt_connected",
         || metric(client, "amr_planner_mqtt_connected", &[]),
