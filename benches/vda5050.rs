@@ -193,24 +193,25 @@ fn state_message(k: usize, robots: usize) -> (String, Vec<u8>) {
     )
 }
 
-/// Registers the robots (`PUT /robots/{id}`); returns how many were registered (0 when
-/// the server has no robots registry).
-async fn register(http: &reqwest::Client, base: &str, robots: usize) -> usize {
-    let mut registered = 0;
+/// Registers the robots through the store, on the server's own database (as
+/// `PUT /robots/{id}` does); returns how many.
+async fn register(database_url: &str, robots: usize) -> usize {
+    let store = amr_planner::store::Store::connect(database_url)
+        .await
+        .expect("the store opens");
     for i in 0..robots {
-        let body = json!({"vda5050": {"manufacturer": "acme", "serial_number": robot_id(i)},
-                          "vehicle": {"capacity_ah": 100, "nominal_voltage_v": 48}});
-        let r = http
-            .put(format!("{base}/robots/{}", robot_id(i)))
-            .json(&body)
-            .send()
+        let registration: amr_planner::model::robot::RobotRegistration =
+            serde_json::from_value(json!({
+                "vda5050": {"manufacturer": "acme", "serial_number": robot_id(i)},
+                "vehicle": {"capacity_ah": 100, "nominal_voltage_v": 48}
+            }))
+            .unwrap();
+        store
+            .register_robot(&robot_id(i), &registration)
             .await
-            .expect("PUT /robots");
-        if r.status().is_success() {
-            registered += 1;
-        }
+            .expect("registered");
     }
-    registered
+    robots
 }
 
 async fn wait_counted(http: &reqwest::Client, base: &str, wanted: f64) -> Instant {
@@ -253,7 +254,7 @@ async fn main() {
     while metric(&http, &base, "amr_planner_mqtt_connected", &[]).await != 1.0 {
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
-    let registered = register(&http, &base, robots).await;
+    let registered = register(&database_url, robots).await;
     let server_pid = server.child.id();
     let mosquitto_pid = broker_pid(&broker);
     println!(
@@ -329,19 +330,22 @@ async fn main() {
             .rev()
             .find(|k| k % robots == robots - 1)
             .unwrap();
-        let robot: Value = http
-            .get(format!("{base}/robots/{}", robot_id(robots - 1)))
-            .send()
-            .await
-            .unwrap()
-            .json()
+        let store = amr_planner::store::Store::connect(&database_url)
             .await
             .unwrap();
+        let robot = store
+            .get_robot(&robot_id(robots - 1))
+            .await
+            .unwrap()
+            .unwrap();
         let wanted: Value = serde_json::from_slice(&state_message(last, robots).1).unwrap();
+        let stored = robot.state.map(|s| {
+            s.observed_at
+                .to_rfc3339_opts(chrono::SecondsFormat::Millis, true)
+        });
         println!(
-            "| newest state kept (robot {}) | observed_at {} (sent {}) |",
+            "| newest state kept (robot {}) | stored {stored:?}, newest sent {} |",
             robot_id(robots - 1),
-            robot["live"]["observed_at"],
             wanted["timestamp"]
         );
     }

@@ -44,8 +44,11 @@ const FIRST_BACKOFF: Duration = Duration::from_secs(1);
 const MAX_BACKOFF: Duration = Duration::from_secs(30);
 
 /// MQTT keep-alive. VDA 5050 §6.14 suggests about 15 s for the robots; the listener's
-/// own only decides how soon it notices a dead broker.
-const KEEP_ALIVE: Duration = Duration::from_secs(15);
+/// own only decides how soon it notices a silent broker (a broker that goes away is
+/// noticed at once, by its closed connection). Not shorter: the client counts a
+/// PINGRESP missing at the next tick as a dead connection, and under a burst the
+/// broker's PINGRESP waits behind every message queued for the listener.
+const KEEP_ALIVE: Duration = Duration::from_secs(30);
 
 /// The largest MQTT packet taken from the broker. Larger than
 /// [`read::MAX_PAYLOAD_BYTES`], so that an oversized message up to this size is read

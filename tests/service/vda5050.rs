@@ -232,7 +232,21 @@ async fn a_burst_of_10000_states_is_absorbed(backend: Backend) {
     let start = Instant::now();
     publisher.publish_all(burst).await;
     let published = start.elapsed();
-    let absorbed = wait_until("states counted", counted, before + 10_000.0).await;
+    let start = Instant::now();
+    loop {
+        let now = counted().await;
+        if now == before + 10_000.0 {
+            break;
+        }
+        assert!(
+            start.elapsed() < DEADLINE,
+            "{} of 10 000 states counted after {DEADLINE:?}; connections lost: {}",
+            now - before,
+            server.logged("MQTT connection lost; reconnecting with back-off")
+        );
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    let absorbed = start.elapsed();
     eprintln!("10 000 states: published in {published:?}, all counted {absorbed:?} later");
     assert_eq!(messages(&server, "state", "invalid").await, 0.0);
     assert_eq!(
