@@ -144,6 +144,10 @@ impl Shared {
 /// Runs the listener until `stop` turns true: the MQTT loop and the writer, which
 /// writes what is left before it returns.
 pub async fn run(config: ListenerConfig, store: Store, stop: watch::Receiver<bool>) {
+    // The process's recorder, installed now if the HTTP layer has not yet: a count or
+    // a gauge set before it is installed goes nowhere, and a connection made at once
+    // would never show in `amr_planner_mqtt_connected`.
+    let _ = crate::http::ops::metrics_handle();
     for topic in Topic::ALL.iter().map(|t| t.as_str()).chain(["other"]) {
         for outcome in ["accepted", "invalid", "out_of_order", "unregistered"] {
             metrics::counter!(MESSAGES_METRIC, "topic" => topic, "outcome" => outcome).increment(0);
