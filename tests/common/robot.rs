@@ -178,8 +178,8 @@ impl SimRobot {
         std::thread::spawn(move || {
             for line in BufReader::new(stdout).lines().map_while(Result::ok) {
                 // libtest may print its "test … " before the robot's first line.
-                if let Some(at) = line.find("robot: ") {
-                    if tx.send(line[at + "robot: ".len()..].to_string()).is_err() {
+                if let Some((_, what)) = line.split_once("robot: ") {
+                    if tx.send(what.to_string()).is_err() {
                         return;
                     }
                 }
