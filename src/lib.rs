@@ -106,6 +106,10 @@
 //!   message of a robot says, and what the store did with it).
 //!   `vda5050::actions`: the outgoing `instantActions` message and the pure rendering of
 //!   a fleet plan into it ([`vda5050::render`]).
+//!   The listener's part: [`vda5050::messages`] (the incoming messages, typed),
+//!   [`vda5050::read`] (a message into a report, or its rejection), `vda5050::pending`
+//!   (the newest report per robot between batched writes) and [`vda5050::listener`]
+//!   (the MQTT client, its back-off and its counts).
 //! - [`worker`]: the pool — claim a job of any kind, have its kind solve it on a
 //!   blocking thread while heartbeating, write the result, requeue the jobs of dead
 //!   workers.

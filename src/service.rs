@@ -28,6 +28,7 @@ use crate::model::budget::Observer;
 use crate::model::fleet::{FleetRequest, FleetResult};
 use crate::model::SolveError;
 use crate::store::{Engine, FleetPlans, Plans, Store};
+use crate::vda5050::listener::{self, ListenerConfig};
 use crate::worker::{self, WorkerContext};
 
 /// Plan ids a slow `Prefer: wait` reader may fall behind by before it re-reads its plan
@@ -61,6 +62,9 @@ impl Service {
             &config.webhook_allow_hosts,
             config.webhook_secret_file.as_deref(),
         )?);
+        let instance = format!("{}-{}", std::process::id(), uuid::Uuid::new_v4().simple());
+        // Before anything starts: a wrong --mqtt-url is a start-up error.
+        let mqtt = ListenerConfig::from_config(config, &instance)?;
         let store = Store::connect_with(&config.database_url, config.max_connections)
             .await
             .with_context(|| format!("opening {}", config.database_url))?
@@ -78,7 +82,7 @@ impl Service {
             store: store.clone(),
             wake: wake.clone(),
             lease: config.lease(),
-            instance: format!("{}-{}", std::process::id(), uuid::Uuid::new_v4().simple()),
+            instance,
             alive: alive.clone(),
             progress: progress.clone(),
             finished: finished.clone(),
@@ -100,6 +104,10 @@ impl Service {
             finished.clone(),
             shutdown_rx.clone(),
         ));
+        // The VDA 5050 listener, with a broker only; it stops with the workers.
+        if let Some(mqtt) = mqtt {
+            workers.spawn(listener::run(mqtt, store.clone(), shutdown_rx.clone()));
+        }
         if let Some(retain) = config.retain_finished_for.0 {
             workers.spawn(crate::retention::sweep_loop(
                 store.clone(),

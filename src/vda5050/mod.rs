@@ -1,15 +1,24 @@
-//! VDA 5050 2.1, the AGV–master-control interface over MQTT (`../shared/LIVE.md` §1–3,
+//! VDA 5050 2.1, the AGV–master-control interface over MQTT (LIVE.md §1–3,
 //! §5; docs/service.md): what the robots tell the service, read into plain reports.
 //!
 //! - `report`: the reports an accepted message yields (a state, a connection, a
 //!   factsheet), keyed by the robot's VDA 5050 identity, and the outcome of handing one
-//!   to the store. The listener makes them; the store keeps them; nothing here talks
-//!   to a broker or a database.
+//!   to the store. The listener makes them; the store keeps them.
+//! - `messages`: the incoming messages as typed serde structs, from the standard's
+//!   text; `read`: one message (topic and payload) into a report, or a rejection with
+//!   its reason (LIVE.md §2's rules). Neither talks to a broker or a database.
+//! - `pending`: the newest report per robot and topic between two batched writes;
+//!   `listener`: the MQTT client that hears the robots and hands the store their
+//!   reports.
 //! - `actions`: telling the robots (docs/service.md "Telling the robots"): the outgoing
 //!   `instantActions` message as typed structs, and the pure rendering of a fleet plan
 //!   into the messages it implies ([`render`]).
 
 mod actions;
+pub mod listener;
+pub mod messages;
+mod pending;
+pub mod read;
 mod report;
 
 pub use actions::{
