@@ -29,9 +29,9 @@ mod seeded_fleets;
 mod store;
 mod upgrade;
 mod vda5050;
-mod vda5050_robots;
 /// Telling the robots: the VDA 5050 rendering, against the standard's schema.
 mod vda5050_render;
+mod vda5050_robots;
 /// `GET /fleet-plans/{id}/vda5050` end to end.
 mod vda5050_route;
 mod webhooks;
