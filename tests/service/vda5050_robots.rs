@@ -1,7 +1,8 @@
 //! The listener's effect on registered robots, end to end over a real broker: a
 //! simulated robot's states reach every replica's view of it within 1 s, its last will
 //! (on SIGKILL) makes it unusable, a burst keeps the newest state, and old or hostile
-//! messages leave the stored state alone and show as `last_error`. The robots are
+//! messages leave the stored state alone and show as `last_error`; a live fleet request
+//! starts from the heard state, and is a 422 once the last will is in. The robots are
 //! registered and read back through the store on the servers' own database.
 
 use std::time::{Duration, Instant};
@@ -127,6 +128,21 @@ async fn a_robots_states_arrive_within_1_s_and_its_last_will_makes_it_unusable(b
             (charge / 100.0, Some(health))
         );
         assert_eq!(why(&r), None, "{r:?}");
+        // Every replica's GET /robots/{id} says the same.
+        for server in &servers {
+            let got: serde_json::Value = server.get("/robots/amr-01").await.json().await.unwrap();
+            let live = &got["live"];
+            assert_eq!(live["soc"], json!(charge / 100.0), "{got}");
+            assert_eq!(live["state_of_health_pct"], json!(health), "{got}");
+            assert_eq!(
+                parse(live["observed_at"].as_str().unwrap()),
+                parse(&timestamp)
+            );
+            assert_eq!(
+                (live["usable"].clone(), live["connection"].clone()),
+                (json!(true), json!("ONLINE"))
+            );
+        }
     }
     // The factsheet's charging actions and speeds (the simulated robot lists SOFT and HARD).
     let r = robots.get("amr-01").await;
@@ -143,6 +159,25 @@ async fn a_robots_states_arrive_within_1_s_and_its_last_will_makes_it_unusable(b
         accepted += stored;
     }
     assert_eq!(accepted, 2.0);
+    // A fleet plan with the robot `live` starts at its reported SOC and health, and its
+    // stored request says when that state was observed.
+    let last = robots.get("amr-01").await.state.unwrap();
+    let http = &servers[servers.len() - 1];
+    let (status, plan) = post_live_fleet(http).await;
+    assert_eq!(status, 202, "{plan}");
+    let id = plan["id"].as_str().unwrap();
+    let stored = http.get(&format!("/fleet-plans/{id}")).await;
+    let stored: serde_json::Value = stored.json().await.unwrap();
+    let robot_req = &stored["request"]["robots"][0];
+    assert_eq!(robot_req["vehicle"]["initial_soc"], json!(0.6175));
+    let fade = robot_req["vehicle"]["capacity_fade_ah"].as_f64().unwrap();
+    assert!((fade - (1.0 - 0.955) * 100.0).abs() < 1e-9, "{robot_req}");
+    let source = &robot_req["live_source"];
+    assert_eq!(
+        parse(source["observed_at"].as_str().unwrap()),
+        last.observed_at
+    );
+    assert_eq!(source["state_of_health_pct"], json!(95.5));
     robot.kill();
     let (r, _) = robots
         .wait("amr-01", "connection broken", |r| {
@@ -150,8 +185,31 @@ async fn a_robots_states_arrive_within_1_s_and_its_last_will_makes_it_unusable(b
         })
         .await;
     assert_eq!(why(&r), Some(WhyNot::ConnectionBroken));
-    // Its newest state is kept.
+    // Its newest state is kept, and a live request for it is a 422 naming the rule.
     assert_eq!(r.state.unwrap().soc, 0.6175);
+    let (status, problem) = post_live_fleet(http).await;
+    assert_eq!(status, 422, "{problem}");
+    assert!(
+        problem.to_string().contains("connection_broken"),
+        "{problem}"
+    );
+}
+
+/// POSTs a fleet request whose one robot is `amr-01`, live; the status and the body.
+async fn post_live_fleet(http: &Server) -> (u16, serde_json::Value) {
+    let body = json!({"horizon_s": 7200, "robots": [{"id": "amr-01", "live": true}],
+                      "chargers": [{"id": "c0"}],
+                      "task_groups": [{"id": "g1", "distance_m": 3000, "release_s": 600}]});
+    let r = http
+        .client
+        .post(http.url("/fleet-plans"))
+        .header("content-type", "application/json")
+        .body(body.to_string())
+        .send()
+        .await
+        .unwrap();
+    let status = r.status().as_u16();
+    (status, r.json().await.unwrap())
 }
 
 /// A burst of 10 000 states of a registered robot: every one is accepted (each was
