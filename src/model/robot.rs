@@ -8,7 +8,7 @@ use chrono::{DateTime, Utc};
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
-use super::types::{map_only, DegradationParams, Range, Vehicle};
+use super::types::{map_only, vehicle_default, DegradationParams, Range, Vehicle};
 use super::validate::{Checker, FieldError};
 use crate::vda5050::{ChargingActions, ConnectionState, RobotKey};
 
@@ -64,16 +64,16 @@ impl Vda5050Identity {
 #[serde(deny_unknown_fields)]
 pub struct RobotVehicle {
     /// Nominal capacity C_nom in Ah. Default 100.
-    #[schema(exclusive_minimum = 0.0, default = robot_default::capacity_ah)]
-    #[serde(default = "robot_default::capacity_ah")]
+    #[schema(exclusive_minimum = 0.0, default = vehicle_default::capacity_ah)]
+    #[serde(default = "vehicle_default::capacity_ah")]
     pub capacity_ah: f64,
     /// Nominal pack voltage V_nom in V. Default 48.
-    #[schema(exclusive_minimum = 0.0, default = robot_default::nominal_voltage_v)]
-    #[serde(default = "robot_default::nominal_voltage_v")]
+    #[schema(exclusive_minimum = 0.0, default = vehicle_default::nominal_voltage_v)]
+    #[serde(default = "vehicle_default::nominal_voltage_v")]
     pub nominal_voltage_v: f64,
     /// Energy use e in kWh per km driven. Default 0.1.
-    #[schema(exclusive_minimum = 0.0, default = robot_default::energy_kwh_per_km)]
-    #[serde(default = "robot_default::energy_kwh_per_km")]
+    #[schema(exclusive_minimum = 0.0, default = vehicle_default::energy_kwh_per_km)]
+    #[serde(default = "vehicle_default::energy_kwh_per_km")]
     pub energy_kwh_per_km: f64,
     /// Allowed driving speed [v^L, v^U] in m/s. Default none: the factsheet's
     /// `physicalParameters.speedMin/speedMax` when it gives them, else [0.5, 2.0].
@@ -81,16 +81,16 @@ pub struct RobotVehicle {
     #[serde(deserialize_with = "map_only::optional_object")]
     pub speed_mps: Option<Range>,
     /// Allowed charging C-rate [c^L, c^U] in 1/h. Default [0.5, 2.0].
-    #[serde(default = "robot_default::c_rate")]
+    #[serde(default = "vehicle_default::c_rate")]
     #[serde(deserialize_with = "map_only::object")]
     pub c_rate: Range,
     /// Reserve S_min (fraction). Default 0.2.
-    #[schema(minimum = 0.0, maximum = 1.0, default = robot_default::reserve_soc)]
-    #[serde(default = "robot_default::reserve_soc")]
+    #[schema(minimum = 0.0, maximum = 1.0, default = vehicle_default::reserve_soc)]
+    #[serde(default = "vehicle_default::reserve_soc")]
     pub reserve_soc: f64,
     /// S_max (fraction). Default 1.0.
-    #[schema(minimum = 0.0, maximum = 1.0, default = robot_default::max_soc)]
-    #[serde(default = "robot_default::max_soc")]
+    #[schema(minimum = 0.0, maximum = 1.0, default = vehicle_default::max_soc)]
+    #[serde(default = "vehicle_default::max_soc")]
     pub max_soc: f64,
     /// S_end: lowest SOC (fraction) at the end of a plan. Default: the live SOC.
     #[schema(minimum = 0.0, maximum = 1.0)]
@@ -98,12 +98,12 @@ pub struct RobotVehicle {
     pub final_soc: Option<f64>,
     /// Q_0: capacity already lost in Ah, used only while the robot reports no
     /// `batteryHealth` (else (1 − batteryHealth/100) · capacity_ah). Default 0.
-    #[schema(minimum = 0.0, default = robot_default::capacity_fade_ah)]
-    #[serde(default = "robot_default::capacity_fade_ah")]
+    #[schema(minimum = 0.0, default = vehicle_default::capacity_fade_ah)]
+    #[serde(default = "vehicle_default::capacity_fade_ah")]
     pub capacity_fade_ah: f64,
     /// Battery temperature in °C (VDA 5050 carries none). Default 25.
-    #[schema(minimum = -40.0, maximum = 80.0, default = robot_default::temperature_c)]
-    #[serde(default = "robot_default::temperature_c")]
+    #[schema(minimum = -40.0, maximum = 80.0, default = vehicle_default::temperature_c)]
+    #[serde(default = "vehicle_default::temperature_c")]
     pub temperature_c: f64,
 }
 
@@ -122,37 +122,6 @@ impl Default for RobotVehicle {
             capacity_fade_ah: v.capacity_fade_ah,
             temperature_c: v.temperature_c,
         }
-    }
-}
-
-/// Field defaults of [`RobotVehicle`], each from `Vehicle::default()` (one place for
-/// each default).
-mod robot_default {
-    use super::{Range, Vehicle};
-
-    pub fn capacity_ah() -> f64 {
-        Vehicle::default().capacity_ah
-    }
-    pub fn nominal_voltage_v() -> f64 {
-        Vehicle::default().nominal_voltage_v
-    }
-    pub fn energy_kwh_per_km() -> f64 {
-        Vehicle::default().energy_kwh_per_km
-    }
-    pub fn c_rate() -> Range {
-        Vehicle::default().c_rate
-    }
-    pub fn reserve_soc() -> f64 {
-        Vehicle::default().reserve_soc
-    }
-    pub fn max_soc() -> f64 {
-        Vehicle::default().max_soc
-    }
-    pub fn capacity_fade_ah() -> f64 {
-        Vehicle::default().capacity_fade_ah
-    }
-    pub fn temperature_c() -> f64 {
-        Vehicle::default().temperature_c
     }
 }
 

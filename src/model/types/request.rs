@@ -142,7 +142,7 @@ impl Default for Vehicle {
 }
 
 /// Field defaults of [`Vehicle`], each taken from `Vehicle::default()`.
-mod vehicle_default {
+pub(crate) mod vehicle_default {
     use super::{Range, Vehicle};
 
     pub fn capacity_ah() -> f64 {
