@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""The shift simulator's benchmark (LIVE.md §6, docs/performance.md "Shifts"): seeded
+"""The shift simulator's benchmark (docs/fleet.md §9, docs/performance.md "Shifts"): seeded
 shifts of K robots, N groups and C chargers over 8 hours (benches/common/fleet.rs's sized
 fleets), sigma = 0.1, each group known 30 minutes before its release, run by
 `amr-planner simulate-shift --json` under every policy; prints a row per shift and the

@@ -38,7 +38,7 @@
 //!     `model::fleet::bound::{fade, delay, energy}` (the proven lower bound, its fade, its
 //!     delay over the drives alone and over the fleet's energy and chargers, and the
 //!     status it decides);
-//!   - [`model::shift`], shifts that re-plan as the day unfolds (LIVE.md §4):
+//!   - [`model::shift`], shifts that re-plan as the day unfolds (docs/fleet.md §9):
 //!     `model::shift::{timeline, revise, triggers}` (the shift's time line and the SOC
 //!     it gives, one revision's committed part and fleet request, and when a revision
 //!     starts) and `model::shift::{world, simulator}` (the shift simulator's seeded
@@ -102,7 +102,7 @@
 //!     ingestion of the VDA 5050 listener's reports (no job, not a subject);
 //!   - `store::rows` (reading rows back, the same on both backends) and
 //!     `store::records` (the plain data the store takes and gives).
-//! - [`vda5050`]: VDA 5050 2.1 (LIVE.md): `vda5050::report` (what an accepted
+//! - [`vda5050`]: VDA 5050 2.1 (docs/service.md): `vda5050::report` (what an accepted
 //!   message of a robot says, and what the store did with it).
 //!   `vda5050::actions`: the outgoing `instantActions` message and the pure rendering of
 //!   a fleet plan into it ([`vda5050::render`]).

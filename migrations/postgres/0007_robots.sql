@@ -1,4 +1,4 @@
--- Robots (LIVE.md §1–3, docs/service.md "Robots"), as migrations/sqlite 0010 with PostgreSQL's
+-- Robots (docs/service.md#robots), as migrations/sqlite 0010 with PostgreSQL's
 -- types: one row per registered robot, the registration as JSON text, the newest live state in
 -- columns (written only when newer, in one conditional UPDATE, by any replica).
 CREATE TABLE robots (

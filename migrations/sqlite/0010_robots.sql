@@ -1,4 +1,4 @@
--- Robots (LIVE.md §1–3, docs/service.md "Robots"): one row per registered robot, with the
+-- Robots (docs/service.md#robots): one row per registered robot, with the
 -- registration as JSON and the newest live state its VDA 5050 messages gave, in columns, so that
 -- every replica sees it and a state is written only when newer (one conditional UPDATE).
 CREATE TABLE robots (
@@ -6,7 +6,7 @@ CREATE TABLE robots (
     registration_json       TEXT NOT NULL,         -- the PUT body as normalised (vda5050, vehicle, degradation)
     manufacturer            TEXT NOT NULL,         -- VDA 5050 identity, copied from the registration
     serial_number           TEXT NOT NULL,
-    -- The newest state (null before the first): LIVE.md §2's mapping.
+    -- The newest state (null before the first): the mapping of docs/service.md#vda-5050-listener.
     soc                     REAL,                  -- batteryState.batteryCharge / 100
     state_of_health_pct     REAL,                  -- batteryState.batteryHealth, when sent
     charging                INTEGER,               -- batteryState.charging (0/1)

@@ -26,7 +26,7 @@ express. Negative cases go out exactly as generated. The rules are those of
   an allowed robot, each robot able to use a charger, and groups × robots within
   the cap. Repaired the same way.
 - A live robot (a plan's `robot`, a fleet robot's `live: true`) must be registered and
-  heard over VDA 5050 (LIVE.md §3), which is state, not shape: positive requests name
+  heard over VDA 5050 (docs/service.md#robots), which is state, not shape: positive requests name
   none. A robot's registration (`PUT /robots/{id}`) gets an identity of its own per
   case (no two robots share one: 409 by contract), its vehicle repaired as a fleet
   robot's, without the `initial_soc` a registration never takes.

@@ -46,7 +46,7 @@ pub fn parse_fleet_request(bytes: &[u8]) -> Result<FleetRequest, ApiError> {
 }
 
 /// [`parse_plan_request`] when the service accepts it (`POST /plans`): a `robot` is read
-/// from the store into `vehicle` first (LIVE.md §3), and is a 422 at `robot` when it is
+/// from the store into `vehicle` first (docs/service.md#robots), and is a 422 at `robot` when it is
 /// not registered or not usable.
 pub async fn accept_plan_request(state: &AppState, bytes: &[u8]) -> Result<PlanRequest, ApiError> {
     let request: PlanRequest = parse_json(bytes)?;
@@ -55,7 +55,7 @@ pub async fn accept_plan_request(state: &AppState, bytes: &[u8]) -> Result<PlanR
 }
 
 /// [`parse_fleet_request`] when the service accepts it (`POST /fleet-plans`): every
-/// `live` robot is read from the store first (LIVE.md §3), a 422 at `robots[k]` when
+/// `live` robot is read from the store first (docs/service.md#robots), a 422 at `robots[k]` when
 /// it is not registered or not usable.
 pub async fn accept_fleet_request(
     state: &AppState,

@@ -1,4 +1,4 @@
-//! Live robots in requests (LIVE.md §3): a plan request's `robot` and a fleet
+//! Live robots in requests (docs/service.md#robots): a plan request's `robot` and a fleet
 //! request's `{"id": …, "live": true}` are read from the store when the request is
 //! accepted, before it is validated. The stored request then holds the robot's whole
 //! `vehicle` (`initial_soc` the live SOC, `capacity_fade_ah` from the live state of

@@ -98,7 +98,7 @@ pub struct AppState {
     tags(
         (name = "plans", description = "Plan requests, their solve jobs and results"),
         (name = "fleet plans", description = "Fleet plan requests (several robots, shared chargers), their solve jobs and results"),
-        (name = "robots", description = "Registered robots with their live VDA 5050 state (LIVE.md §1–3)"),
+        (name = "robots", description = "Registered robots with their live VDA 5050 state (docs/service.md#robots)"),
         (name = "operations", description = "Health, readiness and metrics"),
     ),
     components(schemas(error::Problem))

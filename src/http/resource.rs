@@ -56,7 +56,7 @@ pub trait Resource: Subject {
     }
 
     /// Accepts a request body: [`Resource::parse`], with what the request names by
-    /// reference read into it when it is accepted (a live robot's state: LIVE.md §3),
+    /// reference read into it when it is accepted (a live robot's state: docs/service.md#robots),
     /// which takes the store. By default `parse` alone.
     fn accept(
         state: &AppState,

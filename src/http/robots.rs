@@ -1,4 +1,4 @@
-//! The `/robots` resource (LIVE.md §1, docs/api.md "Robots"): a robot is registered
+//! The `/robots` resource (docs/service.md#robots, docs/api.md "Robots"): a robot is registered
 //! with `PUT /robots/{id}` (its VDA 5050 identity, the battery facts VDA 5050 does not
 //! carry, its degradation), read back with its live state (`GET /robots/{id}`, `GET
 //! /robots`), and deleted; `GET /vda5050/unregistered` lists the identities heard that
@@ -63,7 +63,7 @@ pub struct Robot {
     pub updated_at: DateTime<Utc>,
 }
 
-/// A robot's live state (LIVE.md §1–2), from its newest VDA 5050 messages; every field
+/// A robot's live state (docs/service.md#robots), from its newest VDA 5050 messages; every field
 /// null before the first.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct Live {
@@ -89,13 +89,13 @@ pub struct Live {
     pub age_s: Option<f64>,
     /// Whether a live request may plan the robot now.
     pub usable: bool,
-    /// The first rule it fails when not usable, in the order of the enum (LIVE.md §2).
+    /// The first rule it fails when not usable, in the order of the enum (docs/service.md#vda-5050-listener).
     pub why_not: Option<WhyNot>,
     /// Why its last dropped message was dropped.
     pub last_error: Option<String>,
 }
 
-/// What a robot's factsheet said (LIVE.md §2).
+/// What a robot's factsheet said (docs/service.md#vda-5050-listener).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct FactsheetView {
     /// `physicalParameters.speedMin` in m/s, when above 0.
@@ -432,7 +432,7 @@ async fn list_unregistered(
 }
 
 /// The examples of the robots' routes in the OpenAPI document, from real values: the
-/// registration of LIVE.md §1 and what it reads back as, and the problems each route
+/// registration of docs/service.md#robots and what it reads back as, and the problems each route
 /// answers with.
 pub fn document(openapi: &mut utoipa::openapi::OpenApi) {
     use utoipa::openapi::RefOr;
@@ -551,7 +551,7 @@ pub fn document(openapi: &mut utoipa::openapi::OpenApi) {
     }
 }
 
-/// The example robot: LIVE.md §1's registration, read back with a fresh live state.
+/// The example robot: the registration of docs/service.md#robots, read back with a fresh live state.
 fn example_robot(registration: &serde_json::Value) -> Robot {
     let registration: RobotRegistration =
         serde_json::from_value(registration.clone()).expect("the example is a registration");

@@ -7,7 +7,7 @@
 
 /// Stamps a documented resource: its `impl Resource` (its view, its body's parser —
 /// `parse`, an async `fn(&AppState, &[u8])` that may read the store, as live robots
-/// are read (LIVE.md §3) —, its
+/// are read (docs/service.md#robots) —, its
 /// solver settings, and its routes: the documented wrappers and its chart) and the
 /// `#[utoipa::path]` wrappers. To be called where `AppState`, `HeaderMap`, `Path`,
 /// `State`, `Response`, `Json`, `StatusCode`, `Problem`, `Result`, `QueryParams`,

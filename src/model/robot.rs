@@ -1,4 +1,4 @@
-//! A registered robot (LIVE.md §1–3, docs/service.md "Robots"): what it is (its VDA 5050 identity,
+//! A registered robot (docs/service.md#robots): what it is (its VDA 5050 identity,
 //! the battery facts VDA 5050 does not carry, its own degradation model), what it last
 //! said (its live state, connection and factsheet), and the one rule of whether it is
 //! usable now ([`why_not`]), which the robots' routes and the live requests both apply.
@@ -127,7 +127,7 @@ impl Default for RobotVehicle {
 
 impl RobotVehicle {
     /// The plan's vehicle at live SOC `soc`, with `capacity_fade_ah` from the live
-    /// state of health when the robot reports one (LIVE.md §2), and the factsheet's
+    /// state of health when the robot reports one (docs/service.md#vda-5050-listener), and the factsheet's
     /// speeds where the registration gives none.
     pub fn vehicle(
         &self,
@@ -216,7 +216,7 @@ impl RobotRegistration {
     }
 }
 
-/// A robot's newest state as stored: LIVE.md §2's mapping of a VDA 5050 `state`.
+/// A robot's newest state as stored: the mapping of a VDA 5050 `state` in docs/service.md#vda-5050-listener.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LiveState {
     /// `batteryState.batteryCharge / 100`.
@@ -271,7 +271,7 @@ impl Factsheet {
     }
 }
 
-/// Why a robot is not usable now: the first of LIVE.md §2–3's rules it fails, in this
+/// Why a robot is not usable now: the first of the rules of docs/service.md#robots it fails, in this
 /// order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 #[serde(rename_all = "snake_case")]
@@ -320,7 +320,7 @@ pub struct Condition<'a> {
     pub end_of_life_fade: f64,
 }
 
-/// The one usable rule (LIVE.md §2–3): `None` when the robot is usable at `now`, else
+/// The one usable rule (docs/service.md#robots): `None` when the robot is usable at `now`, else
 /// the first rule it fails, in the order not_seen, offline, connection_broken, stale
 /// (on `received_at`, more than `stale_after_s` ago), mode, fatal_error, end_of_life. A
 /// robot that sent no connection message is not held to one.

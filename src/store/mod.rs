@@ -20,7 +20,7 @@
 //!   requeue, cancel), on `jobs` alone;
 //! - `plans.rs` ([`Plans`]) and `fleets.rs` ([`FleetPlans`]): the two subjects;
 //!   `results.rs`: a plan's result as rows; `outbox.rs`: the webhook outbox;
-//! - `robots.rs`: the registered robots and their live state (LIVE.md §1–3), with
+//! - `robots.rs`: the registered robots and their live state (docs/service.md#robots), with
 //!   the ingestion of the VDA 5050 listener's reports; not a subject (no job);
 //! - `rows.rs`: rows read back into types; `columns.rs`: a row by column name;
 //!   `records.rs`: the plain data types.
@@ -401,7 +401,7 @@ impl Store {
     }
 }
 
-/// The registered robots (LIVE.md §1) and the ingestion of what they say (§2).
+/// The registered robots (docs/service.md#robots) and the ingestion of what they say (docs/service.md#vda-5050-listener).
 impl Store {
     /// Registers robot `id`, or replaces its registration (PUT), unless another robot
     /// has the same VDA 5050 identity.

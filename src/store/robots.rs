@@ -1,4 +1,4 @@
-//! The registered robots and what their VDA 5050 messages said (LIVE.md §1–3), on both
+//! The registered robots and what their VDA 5050 messages said (docs/service.md#robots), on both
 //! backends: registering (PUT semantics), reading, listing and deleting robots; and the
 //! ingestion the listener calls, which keeps a robot's newest state in ONE conditional
 //! UPDATE (several replicas write concurrently; the row's own values decide), its

@@ -1,4 +1,4 @@
-//! The VDA 5050 listener (LIVE.md §2; docs/service.md "VDA 5050 listener"): one MQTT
+//! The VDA 5050 listener (docs/service.md#vda-5050-listener): one MQTT
 //! client per replica that subscribes to every robot's `state`, `connection` and
 //! `factsheet`, reads each message ([`super::read`]) and hands the reports to the
 //! store in batches.

@@ -1,4 +1,4 @@
-//! The incoming messages of VDA 5050 2.1 as far as the service reads them (LIVE.md §2),
+//! The incoming messages of VDA 5050 2.1 as far as the service reads them (docs/service.md#vda-5050-listener),
 //! typed from the standard's text (VDA5050_EN.md §6.10 `state`, §6.14 `connection`,
 //! §6.15 `factsheet`) and its JSON schemas (tag 2.1.0). Fields are spelled as the
 //! standard spells them (`camelCase` on the wire); every field the service does not
@@ -34,7 +34,7 @@ pub struct State {
     /// `batteryState`: the SOC and health the planner starts from.
     pub battery_state: BatteryState,
     /// `driving`: the robot drives or rotates. Required by the schema, but not among
-    /// the fields LIVE.md §2 needs to plan, so a state without it reads as `false`.
+    /// the fields docs/service.md#vda-5050-listener needs to plan, so a state without it reads as `false`.
     #[serde(default)]
     pub driving: bool,
     /// `operatingMode`: a robot is usable only in AUTOMATIC or SEMIAUTOMATIC.

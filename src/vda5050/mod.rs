@@ -1,4 +1,4 @@
-//! VDA 5050 2.1, the AGV–master-control interface over MQTT (LIVE.md §1–3,
+//! VDA 5050 2.1, the AGV–master-control interface over MQTT (docs/service.md#robots,
 //! §5; docs/service.md): what the robots tell the service, read into plain reports.
 //!
 //! - `report`: the reports an accepted message yields (a state, a connection, a
@@ -6,7 +6,7 @@
 //!   to the store. The listener makes them; the store keeps them.
 //! - `messages`: the incoming messages as typed serde structs, from the standard's
 //!   text; `read`: one message (topic and payload) into a report, or a rejection with
-//!   its reason (LIVE.md §2's rules). Neither talks to a broker or a database.
+//!   its reason (the rules of docs/service.md#vda-5050-listener). Neither talks to a broker or a database.
 //! - `pending`: the newest report per robot and topic between two batched writes;
 //!   `listener`: the MQTT client that hears the robots and hands the store their
 //!   reports.

@@ -1,5 +1,5 @@
 //! Reading one MQTT message into a [`Report`], or rejecting it with a reason
-//! (LIVE.md §2): the topic's levels, a size cap, JSON, the fields the 2.1 schema
+//! (docs/service.md#vda-5050-listener): the topic's levels, a size cap, JSON, the fields the 2.1 schema
 //! requires for what is read, their types, the ranges of `batteryCharge` and
 //! `batteryHealth`, and a header that names the topic's robot. Pure: no clock, no
 //! broker, no database; the listener counts and stores what comes out.
@@ -212,7 +212,7 @@ fn connection(robot: &RobotKey, m: messages::Connection) -> Result<Report, Strin
 
 fn factsheet(robot: &RobotKey, m: messages::Factsheet) -> Result<Report, String> {
     same_robot(robot, &m.manufacturer, &m.serial_number)?;
-    // Speeds apply only when speedMin > 0 (LIVE.md §2), and then only as a pair that
+    // Speeds apply only when speedMin > 0 (docs/service.md#vda-5050-listener), and then only as a pair that
     // makes a range.
     let speeds = m.physical_parameters.and_then(|p| {
         let (min, max) = (p.speed_min?, p.speed_max?);
@@ -232,7 +232,7 @@ fn factsheet(robot: &RobotKey, m: messages::Factsheet) -> Result<Report, String>
 
 /// Whether the robot takes `startCharging` and `stopCharging`, and the blocking type
 /// to send them with: HARD if either lists it or neither lists any, else SOFT if
-/// listed, else NONE (LIVE.md §2).
+/// listed, else NONE (docs/service.md#vda-5050-listener).
 pub fn charging_actions(actions: &[AgvAction]) -> ChargingActions {
     let charging: Vec<&AgvAction> = actions
         .iter()

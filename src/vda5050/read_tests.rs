@@ -1,4 +1,4 @@
-//! One test per rule of LIVE.md §2 that [`read`] applies, on messages written out by
+//! One test per rule of docs/service.md#vda-5050-listener that [`read`] applies, on messages written out by
 //! hand from VDA 5050 2.1's text (§6.10, §6.14, §6.15).
 
 use serde_json::{json, Value};

@@ -1,6 +1,6 @@
 //! The reports an accepted VDA 5050 message yields, and what the store did with one.
 //!
-//! A message is read (and rejected when it breaks LIVE.md §2's rules) before it becomes
+//! A message is read (and rejected when it breaks the rules of docs/service.md#vda-5050-listener) before it becomes
 //! a [`Report`]; the store then keeps it when the robot is registered and the report is
 //! not older than what it holds ([`Ingested`]).
 
@@ -88,7 +88,7 @@ pub struct ChargingActions {
     /// The robot lists `stopCharging`.
     pub stop: bool,
     /// The blocking type to send them with: HARD if listed or if none is listed, else
-    /// SOFT, else NONE (LIVE.md §2).
+    /// SOFT, else NONE (docs/service.md#vda-5050-listener).
     pub blocking_type: BlockingType,
 }
 

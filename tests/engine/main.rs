@@ -39,8 +39,8 @@ mod outcomes;
 mod rainflow;
 mod rectangle;
 mod reference;
-/// Shifts: revisions and their triggers (LIVE.md §4).
+/// Shifts: revisions and their triggers (docs/fleet.md §9).
 mod shift;
-/// The shift simulator (LIVE.md §6).
+/// The shift simulator (docs/fleet.md §9).
 mod shift_sim;
 mod validation;

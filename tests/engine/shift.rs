@@ -1,4 +1,4 @@
-//! Shifts (LIVE.md §4, `model::shift`): a revision keeps the committed part of the time
+//! Shifts (docs/fleet.md §9, `model::shift`): a revision keeps the committed part of the time
 //! line, carries the live SOC through it, plans the rest with the fleet engine, and
 //! loses no group nor serves one twice; the triggers fold and space revisions. The
 //! figures are worked by hand here (SOC shifts, charge times), and the merged time lines

@@ -1,6 +1,6 @@
-//! The shift simulator (LIVE.md §6, `model::shift::simulate_shift`): with no noise and
+//! The shift simulator (docs/fleet.md §9, `model::shift::simulate_shift`): with no noise and
 //! every group known at 0 the world follows each plan exactly, so the simulated
-//! `dispatcher` and `threshold` equal FLEET.md §4's comparisons of the same request, and
+//! `dispatcher` and `threshold` equal docs/fleet.md §4's comparisons of the same request, and
 //! `replan` makes one revision and costs what the fleet plan costs; the world's energy
 //! factors are the documented seeded normals.
 

@@ -1,4 +1,4 @@
-//! `/robots` and live robots in requests over HTTP, on both backends (LIVE.md §1–3,
+//! `/robots` and live robots in requests over HTTP, on both backends (docs/service.md#robots,
 //! docs/api.md "Robots"): registration with field paths and a unique identity, the
 //! live state read back with `usable`/`why_not`, cursor pages, the unregistered list;
 //! and plan and fleet requests that name a live robot, planned from the state written
@@ -263,7 +263,7 @@ async fn why(server: &TestServer, id: &str) -> Value {
     server.http.get_at("/robots", id).await["live"]["why_not"].clone()
 }
 
-/// Each rule of LIVE.md §2 read back as `why_not`, the first that fails.
+/// Each rule of docs/service.md#vda-5050-listener read back as `why_not`, the first that fails.
 async fn why_not_names_the_first_rule_that_fails(backend: Backend) {
     let (server, store) = server(backend).await;
     for (id, serial) in [

@@ -1,4 +1,4 @@
-//! The robots' store without a server (LIVE.md §1–2): registration with a unique
+//! The robots' store without a server (docs/service.md#robots): registration with a unique
 //! identity, and the ingestion the VDA 5050 listener calls — a newer state wins, an
 //! older or equal one is out of order, concurrent writers leave the newest, a
 //! connection always applies in arrival order, and unknown robots are listed.

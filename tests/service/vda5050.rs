@@ -1,4 +1,4 @@
-//! The VDA 5050 listener over a real broker (LIVE.md §2; docs/service.md "VDA 5050
+//! The VDA 5050 listener over a real broker (docs/service.md#vda-5050-listener; docs/service.md "VDA 5050
 //! listener"): Debian's mosquitto on a free loopback port per test
 //! ([`crate::common::mosquitto`]), the real binary with `--mqtt-url`, a simulated robot
 //! in a process of its own ([`crate::common::robot`]) and the test's own MQTT client for

@@ -30,7 +30,7 @@ impl Robots {
         }
     }
 
-    /// Registers robot `id` as acme/`serial` (LIVE.md §1's example vehicle).
+    /// Registers robot `id` as acme/`serial` (the example of docs/service.md#robots vehicle).
     async fn register(&self, id: &str, serial: &str) {
         let registration: RobotRegistration = serde_json::from_value(json!({
             "vda5050": {"manufacturer": "acme", "serial_number": serial},
@@ -66,7 +66,7 @@ impl Robots {
     }
 }
 
-/// Why robot `r` is not usable now (LIVE.md §2's rule, the service's default staleness).
+/// Why robot `r` is not usable now (the rule of docs/service.md#vda-5050-listener, the service's default staleness).
 fn why(r: &RobotRecord) -> Option<WhyNot> {
     why_not(
         &r.condition(&DegradationParams::default()),

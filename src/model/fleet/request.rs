@@ -121,7 +121,7 @@ pub struct FleetRobot {
     #[serde(deserialize_with = "map_only::optional_object")]
     pub degradation: Option<DegradationParams>,
     /// A registered robot (`/robots/{id}`, by this `id`) planned from its live state
-    /// (LIVE.md §3): when the request is accepted its registered vehicle, with
+    /// (docs/service.md#robots): when the request is accepted its registered vehicle, with
     /// `initial_soc` and `capacity_fade_ah` from its live state, becomes `vehicle`, and
     /// its own degradation `degradation`. A robot that is not registered, or not usable,
     /// is a 422 at `robots[k]` naming the rule it fails. Default false.

@@ -9,7 +9,7 @@
 //!   them), and the fleet request over [t′, H] that the fleet engine plans;
 //! - `triggers`: when a revision starts (drift, groups added, a robot becoming usable or
 //!   not, by hand), folded to at most one per `min_interval_s` and none while one runs;
-//! - `world` and `simulator`: the shift simulator (LIVE.md §6), a shift in simulated time
+//! - `world` and `simulator`: the shift simulator (docs/fleet.md §9), a shift in simulated time
 //!   against noisy energy under each policy on the same seeded world.
 
 mod revise;
@@ -27,7 +27,7 @@ pub use timeline::{RobotLine, ShiftTimeline};
 pub use triggers::{Event, Reason, Start, Trigger, Triggers};
 pub use world::{energy_factors, Scenario};
 
-/// When and how a shift is planned again (LIVE.md §4, `replan`).
+/// When and how a shift is planned again (docs/fleet.md §9, `replan`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(default, deny_unknown_fields)]
 #[schema(default)]

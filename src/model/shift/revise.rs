@@ -1,9 +1,9 @@
-//! One revision of a shift at time t (LIVE.md §4, "A revision"): what the current time
+//! One revision of a shift at time t (docs/fleet.md §9, "A revision"): what the current time
 //! line commits before t′ = t + `lead_s`, each robot's live SOC carried through its
 //! commitments, and the fleet request over [t′, H] (shifted so that t′ is 0) that the
 //! fleet engine plans; then that plan merged back into the shift's time line.
 //!
-//! Where LIVE.md leaves a choice, this file makes it (docs/fleet.md "Shifts"):
+//! Where docs/service.md leaves a choice, this file makes it (docs/fleet.md "Shifts"):
 //! - a robot whose carried SOC is below its reserve is given its first charge here, at
 //!   the charger that ends it soonest, at that charger's fastest rate for it, up to the
 //!   baseline's `target_soc` (raised to what its longest remaining group needs): the
@@ -30,7 +30,7 @@ use crate::model::validate::soc_per_metre_of;
 pub struct LiveRobot {
     /// The robot's id in the shift.
     pub id: String,
-    /// Whether it may be planned (LIVE.md §2, "Usable").
+    /// Whether it may be planned (docs/service.md#vda-5050-listener, "Usable").
     pub usable: bool,
     /// Its newest SOC.
     pub soc: f64,

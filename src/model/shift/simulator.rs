@@ -1,4 +1,4 @@
-//! The shift simulator (LIVE.md §6): a shift run in simulated time against noisy energy,
+//! The shift simulator (docs/fleet.md §9): a shift run in simulated time against noisy energy,
 //! with no broker and no waiting, under each policy on the same world.
 //!
 //! Every 30 s of simulated time the robots send their true state. The world moves in
@@ -8,16 +8,16 @@
 //! step in which a revision reads the state. A drive takes its planned time and its ΔS
 //! times the pair's energy factor ([`energy_factors`]); a charge runs at its C-rate until
 //! the robot reaches its `soc_end` or the charge's planned length has passed, whichever
-//! comes first (LIVE.md §5's `stopCharging`). Before a drive, a robot whose true SOC less
+//! comes first (the `stopCharging` of docs/fleet.md §10). Before a drive, a robot whose true SOC less
 //! the model's ΔS is below its reserve first charges at the charger that can start it
 //! soonest, at c̄_kj, to S_min + ΔS (an emergency charge).
 //!
-//! Policies: `replan` (LIVE.md §4's machinery, every trigger), `static` (the same with
-//! `groups_added` as its only trigger), and `dispatcher` and `threshold` (FLEET.md §4's
+//! Policies: `replan` (the machinery of docs/fleet.md §9, every trigger), `static` (the same with
+//! `groups_added` as its only trigger), and `dispatcher` and `threshold` (docs/fleet.md §4's
 //! rules, applied at each `groups_added` revision to what is left). `hindsight` needs
 //! the energy factors inside the engine and is not built yet (docs/fleet.md §9).
 //!
-//! The paths are costed by FLEET.md §3 on the whole shift's request; a group never
+//! The paths are costed by docs/fleet.md §3 on the whole shift's request; a group never
 //! driven counts as delayed to the end of the simulation.
 
 use std::collections::{BTreeMap, HashMap, HashSet};
@@ -43,13 +43,13 @@ pub const STATE_EVERY_S: f64 = 30.0;
 /// A way to run a shift.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Policy {
-    /// Revisions on every trigger of LIVE.md §4.
+    /// Revisions on every trigger of docs/fleet.md §9.
     Replan,
     /// Revisions when groups are added, and only then.
     Static,
-    /// FLEET.md §4's dispatcher on what is left, when groups are added.
+    /// docs/fleet.md §4's dispatcher on what is left, when groups are added.
     Dispatcher,
-    /// FLEET.md §4's threshold manager on what is left, when groups are added.
+    /// docs/fleet.md §4's threshold manager on what is left, when groups are added.
     Threshold,
 }
 
@@ -76,7 +76,7 @@ impl Policy {
 /// What one policy did with the shift, on the true paths.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct PolicyReport {
-    /// FLEET.md §3's objective of the true paths (with the unserved groups' delay).
+    /// docs/fleet.md §3's objective of the true paths (with the unserved groups' delay).
     pub objective: FleetObjectiveBreakdown,
     /// Σ_k estimated fade over the shift, in Ah.
     pub fade_ah: f64,

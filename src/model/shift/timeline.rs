@@ -1,6 +1,6 @@
 //! A shift's time line: every robot's segments in shift seconds (0 is the shift's
 //! `starts_at`), the committed ones of earlier revisions followed by the current plan.
-//! Drift is measured against it (LIVE.md §4).
+//! Drift is measured against it (docs/fleet.md §9).
 
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;

@@ -1,4 +1,4 @@
-//! When a shift is planned again (LIVE.md §4, "Triggers"): the shift's logic as a pure
+//! When a shift is planned again (docs/fleet.md §9, "Triggers"): the shift's logic as a pure
 //! state machine. The service and the simulator feed it what they hear ([`Event`]) and
 //! ask it, at any moment, whether a revision starts now ([`Triggers::due`]); nothing
 //! here reads a clock.

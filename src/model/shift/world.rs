@@ -1,4 +1,4 @@
-//! The shift simulator's world (LIVE.md §6): a fleet request whose groups become known
+//! The shift simulator's world (docs/fleet.md §9): a fleet request whose groups become known
 //! over time, and the energy each (group, robot) pair really takes.
 //!
 //! The energy factors are drawn once from the seed, so that every policy meets the same
@@ -34,7 +34,7 @@ pub struct Scenario {
 impl Scenario {
     /// Reads a scenario: a fleet request plus, per group, `known_at_s`, and, at the top
     /// level, `noise: {"energy_sigma": σ}` (σ default 0.1 within `noise`) and `replan`
-    /// (LIVE.md §4's settings, their defaults when absent).
+    /// (the settings of docs/fleet.md §9, their defaults when absent).
     pub fn parse(body: &[u8]) -> Result<Scenario, String> {
         let mut v: Value = serde_json::from_slice(body).map_err(|e| e.to_string())?;
         let obj = v.as_object_mut().ok_or("a scenario is a JSON object")?;

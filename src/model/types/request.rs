@@ -450,7 +450,7 @@ pub struct PlanRequest {
     /// Default none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub notify: Option<NotifySettings>,
-    /// A registered robot (`/robots/{id}`) in place of `vehicle` (LIVE.md §3): when the
+    /// A registered robot (`/robots/{id}`) in place of `vehicle` (docs/service.md#robots): when the
     /// request is accepted its registered vehicle, with `initial_soc` and
     /// `capacity_fade_ah` from its live state, becomes `vehicle`, and its own
     /// degradation (if it has one) `degradation`. A robot that is not registered, or
@@ -465,7 +465,7 @@ pub struct PlanRequest {
     pub live_source: Option<LiveSource>,
 }
 
-/// The live state a request's robot was planned from (LIVE.md §3), as the service read
+/// The live state a request's robot was planned from (docs/service.md#robots), as the service read
 /// it when it accepted the request.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
