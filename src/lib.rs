@@ -41,7 +41,8 @@
 //!   - [`model::shift`], shifts that re-plan as the day unfolds (docs/fleet.md §9):
 //!     `model::shift::{timeline, revise, triggers}` (the shift's time line and the SOC
 //!     it gives, one revision's committed part and fleet request, and when a revision
-//!     starts) and `model::shift::{world, simulator}` (the shift simulator's seeded
+//!     starts), `model::shift::machine` (a shift's life as the service runs it: one pure
+//!     tick) and `model::shift::{world, simulator}` (the shift simulator's seeded
 //!     world and its policies);
 //!   - [`model::milp`], the MILP: `model::milp::builder` (the shared collector),
 //!     `model::milp::{variables, rectangle, charge, calendar}`, and
@@ -71,7 +72,9 @@
 //!   and the registry [`http::Resources`]) on a subject's URL root, with the documented
 //!   wrappers `http::stamp` stamps for [`http::plans`] and [`http::fleet_plans`] (and
 //!   their charts); [`http::robots`] (the registered robots with their live state,
-//!   plain handlers: robots are not jobs) and `http::live` (live robots read into plan
+//!   plain handlers: robots are not jobs), [`http::shifts`] (shifts, whose revisions are
+//!   fleet plans; shown by [`http::shift_view`], their OpenAPI examples in
+//!   `http::shift_examples`) and `http::live` (live robots read into plan
 //!   and fleet requests when they are accepted); [`http::list`] (pages and cursors),
 //!   [`http::ops`], extractors
 //!   ([`http::extract`]), `Prefer: wait` (`http::wait`), API keys ([`http::auth`]), the
@@ -100,6 +103,8 @@
 //!     result as rows) and `store::fleets` ([`store::FleetPlans`]);
 //!   - `store::robots`: the registered robots and their live state, with the
 //!     ingestion of the VDA 5050 listener's reports (no job, not a subject);
+//!   - `store::shifts`: shifts, each a row with its document and state, changed under
+//!     its lock, its revisions' fleet plans owned by it;
 //!   - `store::rows` (reading rows back, the same on both backends) and
 //!     `store::records` (the plain data the store takes and gives).
 //! - [`vda5050`]: VDA 5050 2.1 (docs/service.md): `vda5050::report` (what an accepted
@@ -115,6 +120,8 @@
 //!   workers.
 //! - [`webhooks`]: which `notify.url` targets may be called, the signature, and the
 //!   loop that delivers the outbox.
+//! - [`shifts`]: the shifts' clock, ticking every active shift on every replica (the
+//!   row lock makes one tick of one replica count).
 //! - [`retention`]: the background sweep of every kind's finished subjects past their
 //!   retention ([`store::Subject::RETAIN`]), and of old Idempotency-Keys.
 //! - [`service`]: the composition root: the subjects with their engines
@@ -133,6 +140,7 @@ pub mod http;
 pub mod model;
 pub mod retention;
 pub mod service;
+pub mod shifts;
 pub mod store;
 pub mod vda5050;
 pub mod webhooks;

@@ -66,6 +66,12 @@ pub async fn sweep_once(
         }
         tokio::task::yield_now().await;
     }
+    // Shifts that ended before `retain`, with their fleet plans (which the sweep above
+    // leaves: they go with their shift).
+    let ended_before = now - chrono::Duration::from_std(retain).unwrap_or(chrono::Duration::MAX);
+    while store.sweep_shifts(ended_before, BATCH).await? == u64::from(BATCH) {
+        tokio::task::yield_now().await;
+    }
     let key_ttl = chrono::Duration::from_std(KEY_TTL.min(retain)).unwrap_or(chrono::Duration::MAX);
     store.forget_keys(now - key_ttl).await?;
     if swept > 0 {

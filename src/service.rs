@@ -88,34 +88,18 @@ impl Service {
             finished: finished.clone(),
         };
         let mut workers = worker::spawn(ctx, config.worker_count(), shutdown_rx.clone());
-        // Other replicas' enqueues and finishes wake this one's workers and waiters.
-        workers.spawn({
-            let (store, wake, finished, stop) = (
-                store.clone(),
-                wake.clone(),
-                finished.clone(),
-                shutdown_rx.clone(),
-            );
-            async move { store.relay(wake, finished, stop).await }
-        });
-        workers.spawn(crate::webhooks::delivery_loop(
-            store.clone(),
-            webhooks.clone(),
-            finished.clone(),
-            shutdown_rx.clone(),
-        ));
-        // The VDA 5050 listener, with a broker only; it stops with the workers.
-        if let Some(mqtt) = mqtt {
-            workers.spawn(listener::run(mqtt, store.clone(), shutdown_rx.clone()));
-        }
-        if let Some(retain) = config.retain_finished_for.0 {
-            workers.spawn(crate::retention::sweep_loop(
-                store.clone(),
-                retain,
-                finished.clone(),
-                shutdown_rx.clone(),
-            ));
-        }
+        spawn_loops(
+            &mut workers,
+            Loops {
+                store: &store,
+                wake: &wake,
+                finished: &finished,
+                webhooks: &webhooks,
+                config,
+                mqtt,
+            },
+            &shutdown_rx,
+        );
         let store_backend = store.backend_name();
         let state = AppState {
             store,
@@ -293,4 +277,59 @@ pub fn init_tracing(format: LogFormat) {
         LogFormat::Text => builder.try_init(),
         LogFormat::Json => builder.json().flatten_event(true).try_init(),
     };
+}
+
+/// What the background loops of a service share.
+struct Loops<'a> {
+    store: &'a Store,
+    wake: &'a Arc<Notify>,
+    finished: &'a tokio::sync::broadcast::Sender<String>,
+    webhooks: &'a Arc<crate::webhooks::WebhookConfig>,
+    config: &'a Config,
+    mqtt: Option<ListenerConfig>,
+}
+
+/// Spawns a service's loops beside its workers (they stop with them): the relay of
+/// other replicas' wake-ups, the shifts' clock, webhook delivery, the VDA 5050
+/// listener (with a broker) and retention (when finished subjects are not kept forever).
+fn spawn_loops(
+    workers: &mut tokio::task::JoinSet<()>,
+    l: Loops<'_>,
+    shutdown: &watch::Receiver<bool>,
+) {
+    // Other replicas' enqueues and finishes wake this one's workers and waiters.
+    workers.spawn({
+        let (store, wake, finished, stop) = (
+            l.store.clone(),
+            l.wake.clone(),
+            l.finished.clone(),
+            shutdown.clone(),
+        );
+        async move { store.relay(wake, finished, stop).await }
+    });
+    // Every replica ticks every active shift; the row lock makes one tick count.
+    workers.spawn(crate::shifts::tick_loop(
+        l.store.clone(),
+        l.wake.clone(),
+        l.config.vda5050_stale_after().as_secs_f64(),
+        shutdown.clone(),
+    ));
+    workers.spawn(crate::webhooks::delivery_loop(
+        l.store.clone(),
+        l.webhooks.clone(),
+        l.finished.clone(),
+        shutdown.clone(),
+    ));
+    // The VDA 5050 listener, with a broker only; it stops with the workers.
+    if let Some(mqtt) = l.mqtt {
+        workers.spawn(listener::run(mqtt, l.store.clone(), shutdown.clone()));
+    }
+    if let Some(retain) = l.config.retain_finished_for.0 {
+        workers.spawn(crate::retention::sweep_loop(
+            l.store.clone(),
+            retain,
+            l.finished.clone(),
+            shutdown.clone(),
+        ));
+    }
 }

@@ -17,6 +17,9 @@ pub mod ops;
 pub mod plans;
 pub mod resource;
 pub mod robots;
+mod shift_examples;
+pub mod shift_view;
+pub mod shifts;
 mod stamp;
 pub mod ui;
 pub mod vda5050;
@@ -99,6 +102,7 @@ pub struct AppState {
         (name = "plans", description = "Plan requests, their solve jobs and results"),
         (name = "fleet plans", description = "Fleet plan requests (several robots, shared chargers), their solve jobs and results"),
         (name = "robots", description = "Registered robots with their live VDA 5050 state (docs/service.md#robots)"),
+        (name = "shifts", description = "Shifts: fleet plans that plan again as the day unfolds (docs/fleet.md §9)"),
         (name = "operations", description = "Health, readiness and metrics"),
     ),
     components(schemas(error::Problem))
@@ -115,7 +119,8 @@ fn api_parts(
         .routers()
         .fold(OpenApiRouter::new(), |all, router| all.merge(router))
         .merge(vda5050::router())
-        .merge(robots::router());
+        .merge(robots::router())
+        .merge(shifts::router());
     let (router, mut openapi) = OpenApiRouter::with_openapi(ApiDoc::openapi())
         .merge(resource::behind_keys(subjects, api_keys))
         .merge(ops::router())
@@ -125,6 +130,7 @@ fn api_parts(
     vda5050::document(&mut openapi);
     examples::document(&mut openapi);
     robots::document(&mut openapi);
+    shift_examples::document(&mut openapi);
     (router, openapi)
 }
 

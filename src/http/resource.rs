@@ -240,7 +240,7 @@ pub(super) async fn submit<R: Resource>(
 }
 
 /// A request's webhook target must be one the server may call.
-fn admit(state: &AppState, notify: Option<&NotifySettings>) -> Result<()> {
+pub(super) fn admit(state: &AppState, notify: Option<&NotifySettings>) -> Result<()> {
     if let Some(notify) = notify {
         state.webhooks.check(&notify.url).map_err(|message| {
             ApiError::Validation(vec![FieldError {
@@ -331,6 +331,7 @@ pub async fn cancel<R: Resource>(
     Path(id): Path<String>,
 ) -> Result<Json<R::View>> {
     tracing::Span::current().record("plan_id", id.as_str());
+    owned::<R>(&state, &id, "cancelled").await?;
     match state.store.cancel::<R>(&id).await? {
         Cancel::Cancelled(record) => {
             ended(&state, id);
@@ -351,12 +352,26 @@ pub async fn delete<R: Resource>(
     Path(id): Path<String>,
 ) -> Result<StatusCode> {
     tracing::Span::current().record("plan_id", id.as_str());
+    owned::<R>(&state, &id, "deleted").await?;
     if !state.store.delete::<R>(&id).await? {
         return Err(ApiError::NotFound(format!("no {} has id {id}", R::NOUN)));
     }
     ended(&state, id);
     metrics::counter!(format!("amr_planner_{}_deleted_total", R::TABLE)).increment(1);
     Ok(StatusCode::NO_CONTENT)
+}
+
+/// A 409 for a subject another resource owns (a shift's fleet plan): it goes with its
+/// owner, never `done` by hand on its own.
+async fn owned<R: Resource>(state: &AppState, id: &str, done: &str) -> Result<()> {
+    match state.store.owner_of::<R>(id).await? {
+        Some(owner) => Err(ApiError::Conflict(format!(
+            "{} {id} belongs to shift {owner} and cannot be {done} by itself: \
+             end or delete the shift (/shifts/{owner})",
+            R::NOUN
+        ))),
+        None => Ok(()),
+    }
 }
 
 /// A subject was cancelled or deleted: its solve, if it runs here, is abandoned, and

@@ -24,6 +24,7 @@ impl Subject for FleetPlans {
     const TABLE: &'static str = "fleet_plans";
     const ROOT: &'static str = "/fleet-plans";
     const NOUN: &'static str = "fleet plan";
+    const OWNER: Option<&'static str> = Some("shift_id");
     type Request = FleetRequest;
     type Result = FleetResult;
 

@@ -40,6 +40,9 @@ pub trait JobKind: Send + Sync + 'static {
     /// subjects for `configured`.
     fn retained_for(&self, configured: Duration) -> Duration;
 
+    /// The column naming its rows' owner ([`Subject::OWNER`]).
+    fn owner_column(&self) -> Option<&'static str>;
+
     /// Decodes a request as stored in `request_json`, once, when its job is claimed.
     fn decode(&self, request_json: &str) -> Result<Payload>;
 
@@ -95,6 +98,10 @@ impl<S: Subject> JobKind for Kind<S> {
             Retain::AsConfigured => configured,
             Retain::AtMost(own) => own.min(configured),
         }
+    }
+
+    fn owner_column(&self) -> Option<&'static str> {
+        S::OWNER
     }
 
     fn decode(&self, request_json: &str) -> Result<Payload> {

@@ -149,10 +149,14 @@ pub(super) async fn swept(
     batch: u32,
 ) -> Result<Vec<String>> {
     let (table, name) = (kind.table(), kind.name());
+    // An owned row goes with its owner (`Subject::OWNER`).
+    let unowned = kind
+        .owner_column()
+        .map_or(String::new(), |c| format!("AND p.{c} IS NULL"));
     let sql = format!(
         "DELETE FROM {table} WHERE id IN ( \
              SELECT p.id FROM {table} p JOIN jobs j ON j.kind = '{name}' AND j.subject_id = p.id \
-             WHERE p.status IN ('succeeded', 'failed', 'cancelled') AND p.finished_at < ? \
+             WHERE p.status IN ('succeeded', 'failed', 'cancelled') AND p.finished_at < ? {unowned} \
                AND NOT EXISTS (SELECT 1 FROM deliveries d \
                                WHERE d.kind = '{name}' AND d.subject_id = p.id \
                                  AND d.status = 'pending') \

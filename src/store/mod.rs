@@ -20,6 +20,8 @@
 //!   requeue, cancel), on `jobs` alone;
 //! - `plans.rs` ([`Plans`]) and `fleets.rs` ([`FleetPlans`]): the two subjects;
 //!   `results.rs`: a plan's result as rows; `outbox.rs`: the webhook outbox;
+//! - `shifts.rs`: shifts (docs/fleet.md §9), each a row with its document and state and
+//!   its revisions' fleet plans; not a subject (the shift machine decides, it keeps);
 //! - `robots.rs`: the registered robots and their live state (docs/service.md#robots), with
 //!   the ingestion of the VDA 5050 listener's reports; not a subject (no job);
 //! - `rows.rs`: rows read back into types; `columns.rs`: a row by column name;
@@ -46,6 +48,7 @@ mod records;
 mod results;
 mod robots;
 mod rows;
+mod shifts;
 mod sqlite;
 mod subject;
 mod subjects;
@@ -67,6 +70,7 @@ pub use records::{
     NotifyState, Page, PlanStatus, PlanSummary, Recovered, StatusCounts,
 };
 pub use robots::{Registered, RobotPage, RobotRecord, Sighting};
+pub use shifts::{Lock, NewShift, PlanOutcome, ShiftContext, ShiftRecord, ShiftSummary};
 pub use subject::{readable_json, Common, Engine, New, Record, Retain, StepFuture, Subject};
 
 /// What can go wrong in the store. Callers log it; the HTTP layer answers 503 for an
@@ -298,6 +302,12 @@ impl Store {
         } else {
             Cancel::AlreadyFinished(record)
         })
+    }
+
+    /// The resource that owns subject `id` ([`Subject::OWNER`]: a shift owns its
+    /// revisions' fleet plans), if one does.
+    pub async fn owner_of<S: Subject>(&self, id: &str) -> Result<Option<String>> {
+        subjects::owner::<S>(&self.db, id).await
     }
 
     /// Deletes a subject with its job, result and everything stored with it; false

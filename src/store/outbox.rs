@@ -28,20 +28,24 @@ pub(super) async fn write(
         return Ok(());
     };
     let body = event_body(kind, subject_id, status, &time_text(finished_at), summary);
+    insert(tx, kind.name(), subject_id, &url, &body).await
+}
+
+/// Writes an event with `body` to `url` under (`kind`, `subject_id`), due now; nothing
+/// when that pair has one already (an event is written once).
+pub(super) async fn insert(
+    tx: &mut Tx,
+    kind: &str,
+    subject_id: &str,
+    url: &str,
+    body: &str,
+) -> Result<()> {
     let now_ms = Utc::now().timestamp_millis();
     tx.execute(
         "INSERT INTO deliveries (kind, subject_id, event_id, url, body, status, attempts, \
                                  created_ms, next_attempt_ms) \
          VALUES (?, ?, ?, ?, ?, 'pending', 0, ?, ?) ON CONFLICT (kind, subject_id) DO NOTHING",
-        args![
-            kind.name(),
-            subject_id,
-            &event_id(),
-            &url,
-            &body,
-            now_ms,
-            now_ms
-        ],
+        args![kind, subject_id, &event_id(), url, body, now_ms, now_ms],
     )
     .await?;
     Ok(())

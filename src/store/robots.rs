@@ -206,7 +206,8 @@ pub(super) async fn get(db: &Db, id: &str) -> Result<Option<RobotRecord>> {
         .transpose()
 }
 
-async fn read_in(tx: &mut Tx, id: &str) -> Result<Option<RobotRecord>> {
+/// Robot `id`'s row, read in `tx`.
+pub(super) async fn read_in(tx: &mut Tx, id: &str) -> Result<Option<RobotRecord>> {
     tx.fetch_optional("SELECT * FROM robots WHERE id = ?", args![id])
         .await?
         .as_ref()

@@ -82,6 +82,10 @@ pub trait Subject: Sized + Send + Sync + 'static {
     const NOUN: &'static str;
     /// How long its finished rows are kept.
     const RETAIN: Retain = Retain::AsConfigured;
+    /// The column that names the resource owning one of its rows, when its rows may
+    /// belong to another resource (a shift's fleet plans: `shift_id`). An owned row
+    /// answers 409 to its own cancel and DELETE and is not swept: it goes with its owner.
+    const OWNER: Option<&'static str> = None;
 
     /// The normalised request its engine solves.
     type Request: Serialize + DeserializeOwned + Clone + Debug + Send + Sync + 'static;

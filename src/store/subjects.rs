@@ -206,3 +206,13 @@ pub(super) async fn delete<S: Subject>(db: &Db, id: &str) -> Result<bool> {
     tx.commit().await?;
     Ok(deleted > 0)
 }
+
+/// The owner of subject `id` ([`Subject::OWNER`]), if its row has one.
+pub(super) async fn owner<S: Subject>(db: &Db, id: &str) -> Result<Option<String>> {
+    let Some(column) = S::OWNER else {
+        return Ok(None);
+    };
+    let sql = format!("SELECT {column} AS owner FROM {} WHERE id = ?", S::TABLE);
+    let row = db.fetch_optional(&sql, args![id]).await?;
+    Ok(row.map(|r| r.opt_text("owner")).transpose()?.flatten())
+}

@@ -26,6 +26,8 @@ mod robots_store;
 #[allow(dead_code)]
 #[path = "../../benches/common/fleet.rs"]
 mod seeded_fleets;
+/// Shifts end to end, over a real broker and simulated robots.
+mod shifts;
 mod store;
 mod upgrade;
 mod vda5050;

@@ -7,11 +7,14 @@
 //! - `revise`: one revision at time t: what is committed before t′ = t + `lead_s`, the
 //!   robots' state at the end of their commitments (their live SOC carried through
 //!   them), and the fleet request over [t′, H] that the fleet engine plans;
+//! - `machine`: a shift's life as the service runs it, one pure tick of (shift, state,
+//!   what was observed) → steps;
 //! - `triggers`: when a revision starts (drift, groups added, a robot becoming usable or
 //!   not, by hand), folded to at most one per `min_interval_s` and none while one runs;
 //! - `world` and `simulator`: the shift simulator (docs/fleet.md §9), a shift in simulated time
 //!   against noisy energy under each policy on the same seeded world.
 
+mod machine;
 mod revise;
 mod simulator;
 mod timeline;
@@ -21,6 +24,10 @@ mod world;
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
+pub use machine::{
+    Dispatch, Observed, Outcome, RevisionRecord, RevisionStatus, ShiftDoc, ShiftGroup, ShiftState,
+    Step,
+};
 pub use revise::{revise, GroupState, GroupStatus, LiveRobot, Revision};
 pub use simulator::{simulate_shift, Policy, PolicyReport, SimulationReport, STATE_EVERY_S};
 pub use timeline::{RobotLine, ShiftTimeline};

@@ -65,7 +65,7 @@ pub struct GroupStatus {
 }
 
 /// A revision, before its plan is made.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Revision {
     /// t: when the live state was read, in shift seconds.
     pub t_s: f64,
