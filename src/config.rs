@@ -123,6 +123,14 @@ pub struct Config {
     #[arg(long, env = "AMR_PLANNER_VDA5050_INTERFACE", default_value = "uagv")]
     pub vda5050_interface: String,
 
+    /// Publish the shifts' charges to their robots as VDA 5050 `instantActions`
+    /// (`startCharging`, `stopCharging`) for shifts with `dispatch.vda5050` true
+    /// (docs/service.md "Telling the robots"). Needs `--mqtt-url`. Off by default: VDA
+    /// 5050 assumes one master control per robot.
+    #[arg(long, env = "AMR_PLANNER_VDA5050_PUBLISH", default_value_t = false,
+          num_args = 0..=1, default_missing_value = "true", action = clap::ArgAction::Set)]
+    pub vda5050_publish: bool,
+
     /// Seconds after which a robot's newest state (by the server's clock when it was
     /// received) is too old to plan from: the robot is not usable (`stale`). VDA 5050
     /// sends a state at least every 30 s.

@@ -65,6 +65,9 @@ impl Service {
         let instance = format!("{}-{}", std::process::id(), uuid::Uuid::new_v4().simple());
         // Before anything starts: a wrong --mqtt-url is a start-up error.
         let mqtt = ListenerConfig::from_config(config, &instance)?;
+        if config.vda5050_publish && mqtt.is_none() {
+            anyhow::bail!("--vda5050-publish needs --mqtt-url: the broker to publish to");
+        }
         let store = Store::connect_with(&config.database_url, config.max_connections)
             .await
             .with_context(|| format!("opening {}", config.database_url))?
@@ -78,6 +81,7 @@ impl Service {
         let alive = Arc::new(AtomicUsize::new(0));
         let progress = Arc::new(worker::ProgressBoard::default());
         let (finished, _) = tokio::sync::broadcast::channel(FINISHED_BACKLOG);
+        let ctx_owner = instance.clone();
         let ctx = WorkerContext {
             store: store.clone(),
             wake: wake.clone(),
@@ -97,6 +101,7 @@ impl Service {
                 webhooks: &webhooks,
                 config,
                 mqtt,
+                owner: &ctx_owner,
             },
             &shutdown_rx,
         );
@@ -287,11 +292,13 @@ struct Loops<'a> {
     webhooks: &'a Arc<crate::webhooks::WebhookConfig>,
     config: &'a Config,
     mqtt: Option<ListenerConfig>,
+    /// This replica's name, in the claims of the outgoing messages.
+    owner: &'a str,
 }
 
 /// Spawns a service's loops beside its workers (they stop with them): the relay of
 /// other replicas' wake-ups, the shifts' clock, webhook delivery, the VDA 5050
-/// listener (with a broker) and retention (when finished subjects are not kept forever).
+/// listener and (with `--vda5050-publish`) the publisher, with a broker, and retention (when finished subjects are not kept forever).
 fn spawn_loops(
     workers: &mut tokio::task::JoinSet<()>,
     l: Loops<'_>,
@@ -322,6 +329,15 @@ fn spawn_loops(
     ));
     // The VDA 5050 listener, with a broker only; it stops with the workers.
     if let Some(mqtt) = l.mqtt {
+        // The publisher of the shifts' charges, with --vda5050-publish only.
+        if l.config.vda5050_publish {
+            workers.spawn(crate::vda5050::publisher::run(
+                mqtt.clone(),
+                l.store.clone(),
+                l.owner.to_string(),
+                shutdown.clone(),
+            ));
+        }
         workers.spawn(listener::run(mqtt, l.store.clone(), shutdown.clone()));
     }
     if let Some(retain) = l.config.retain_finished_for.0 {

@@ -8,7 +8,10 @@ use serde_json::{json, Value};
 use utoipa::openapi::{OpenApi, RefOr};
 
 use super::error::ApiError;
+use super::shift_vda5050::{rendering, ShiftRendering};
 use super::shift_view::{AddGroups, Shift, ShiftList, ShiftTimelineView};
+use crate::model::shift::ShiftTimeline;
+use crate::vda5050::{OutboundRecord, OutboundStatus};
 use crate::model::FieldError;
 
 /// `value` after reading it as a `T` and writing it back.
@@ -74,6 +77,60 @@ fn example_timeline() -> Value {
     }))
 }
 
+/// The example night shift's time line (its fleet plan from 22:00 UTC) told to its
+/// robots, published: the first charge's messages sent (its `stopCharging` early, at
+/// its target), the rest pending.
+fn example_rendering() -> Value {
+    let plan = super::examples::fleet_plan();
+    let result = plan
+        .result
+        .as_ref()
+        .expect("the example fleet plan succeeded");
+    let timeline = ShiftTimeline::of_plan(&result.plan, 0.0);
+    let starts_at = chrono::DateTime::parse_from_rfc3339("2026-12-24T22:00:00Z")
+        .expect("the example time parses")
+        .with_timezone(&chrono::Utc);
+    let mut rendered = rendering(
+        "01a2aa57-6136-7504-9c96-8a91a8d18999",
+        &timeline,
+        starts_at,
+        1,
+        true,
+        super::vda5050::example_addressee,
+        Vec::new(),
+    );
+    let messages = rendered
+        .robots
+        .iter()
+        .flat_map(|r| r.messages.iter().map(move |m| (r.id.clone(), m)));
+    for (n, (robot, m)) in messages.take(4).enumerate() {
+        let Some(action) = m.instant_actions.actions.first() else {
+            continue;
+        };
+        let sent = n < 2;
+        let early = n == 1;
+        let sent_at = (early.then(|| m.send_at - chrono::TimeDelta::seconds(95))).unwrap_or(m.send_at);
+        rendered.outgoing.push(OutboundRecord {
+            robot,
+            action_id: action.action_id.clone(),
+            action_type: action.action_type.clone(),
+            revision: if sent { 0 } else { 1 },
+            send_at: m.send_at,
+            status: if sent {
+                OutboundStatus::Sent
+            } else {
+                OutboundStatus::Pending
+            },
+            sent_at: sent.then_some(sent_at),
+            header_id: sent.then_some(n as u32),
+            early,
+            action_status: sent.then(|| "FINISHED".to_string()),
+            action_status_at: sent.then(|| sent_at + chrono::TimeDelta::seconds(2)),
+        });
+    }
+    typed::<ShiftRendering>(serde_json::to_value(rendered).expect("a rendering serialises"))
+}
+
 /// Adds the examples to every `/shifts` operation.
 pub fn document(openapi: &mut OpenApi) {
     let shift = example_shift();
@@ -85,6 +142,7 @@ pub fn document(openapi: &mut OpenApi) {
         "next_cursor": null
     }));
     let timeline = example_timeline();
+    let rendering = example_rendering();
     let groups = typed::<AddGroups>(json!({
         "task_groups": [{"id": "g9", "distance_m": 2500.0, "release_s": 5400.0}]
     }));
@@ -145,6 +203,7 @@ pub fn document(openapi: &mut OpenApi) {
                 let example = match (status.as_str(), path.as_str(), method) {
                     ("200", "/shifts", "get") => list.clone(),
                     ("200", p, _) if p.ends_with("/timeline") => timeline.clone(),
+                    ("200", p, _) if p.ends_with("/vda5050") => rendering.clone(),
                     ("200" | "201" | "202", _, _) => shift.clone(),
                     ("422", "/shifts", "get") => {
                         problem(&field("limit", "must be in [1, 500], got 0"))

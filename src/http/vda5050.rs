@@ -186,7 +186,7 @@ const EXAMPLE_STARTS_AT: &str = "2026-12-16T22:00:00Z";
 
 /// The example's registry: `amr-01` to `amr-03` made by `acme`, `amr-02` with a
 /// factsheet that allows SOFT charging, `amr-04` not registered.
-fn example_addressee(robot: &str) -> Option<Addressee> {
+pub(super) fn example_addressee(robot: &str) -> Option<Addressee> {
     let charging = (robot == "amr-02").then_some(crate::vda5050::ChargingActions {
         start: true,
         stop: true,

@@ -41,6 +41,7 @@ mod fleets;
 mod kind;
 mod lifecycle;
 mod outbox;
+mod outgoing;
 mod plans;
 mod postgres;
 mod queue;
@@ -64,6 +65,7 @@ pub use columns::StoredRow;
 pub use dialect::{Arg, Row, Tx};
 pub use fleets::{FleetPlanRecord, FleetPlans, NewFleetPlan};
 pub use kind::{Claimed, JobKind, Kind, Kinds, Outcome, Payload};
+pub use outgoing::{topic, ClaimedMessage, EXPIRE_AFTER_S};
 pub use plans::{NewPlan, PlanRecord, Plans};
 pub use records::{
     Cancel, Delivery, DeliveryOutcome, DeliveryStatus, Enqueued, ListQuery, ListedPlan,

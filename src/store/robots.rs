@@ -269,7 +269,11 @@ pub(super) async fn ingest(db: &Db, reports: &[(Report, DateTime<Utc>)]) -> Resu
 /// Keeps one report in `tx` (see [`ingest`]).
 async fn ingest_one(tx: &mut Tx, report: &Report, received_at: DateTime<Utc>) -> Result<Ingested> {
     let changed = match report {
-        Report::State(s) => keep_state(tx, s, received_at).await?,
+        Report::State(s) => {
+            super::outgoing::record_action_states(tx, &s.robot, s.observed_at, &s.action_states)
+                .await?;
+            keep_state(tx, s, received_at).await?
+        }
         Report::Connection(c) => keep_connection(tx, c, received_at).await?,
         Report::Factsheet(f) => keep_factsheet(tx, f, received_at).await?,
     };

@@ -17,9 +17,10 @@ use super::dialect::{args, Row, Tx};
 use super::records::{Enqueued, PlanStatus};
 use super::robots::RobotRecord;
 use super::rows::StoredRow;
-use super::{now, outbox, queue, robots, time_text, Result, Store, StoreError};
+use super::{now, outbox, outgoing, queue, robots, time_text, Result, Store, StoreError};
 use crate::model::fleet::{FleetRequest, FleetResult};
 use crate::model::shift::{ShiftDoc, ShiftState, Step};
+use crate::vda5050::{outbound, render_shift, Addressee};
 
 /// A shift as stored.
 #[derive(Debug, Clone)]
@@ -158,7 +159,12 @@ impl Store {
         .await?;
         let mut state = new.state;
         let notify = request.notify.as_ref().map(|n| n.url.clone());
-        carry_out(&mut tx, &id, &new.doc, &mut state, &new.steps, notify, at).await?;
+        let shift = Shift {
+            id: &id,
+            doc: &new.doc,
+            starts_at: new.starts_at,
+        };
+        carry_out(&mut tx, shift, &mut state, &new.steps, notify, at).await?;
         write_state(&mut tx, &id, &new.doc, &state, at).await?;
         tx.commit().await?;
         Ok(Enqueued::Created(id))
@@ -265,7 +271,12 @@ impl Store {
         };
         let steps = change(&mut doc, &mut state, &context);
         let notify = row.opt_text("notify_url")?;
-        carry_out(&mut tx, id, &doc, &mut state, &steps, notify, at).await?;
+        let shift = Shift {
+            id,
+            doc: &doc,
+            starts_at: context.starts_at,
+        };
+        carry_out(&mut tx, shift, &mut state, &steps, notify, at).await?;
         write_state(&mut tx, id, &doc, &state, at).await?;
         let row = tx
             .fetch_one("SELECT * FROM shifts WHERE id = ?", args![id])
@@ -285,6 +296,8 @@ impl Store {
         queue::lock_jobs(&mut tx, "fleet_plan", &plan_refs).await?;
         queue::remove(&mut tx, "fleet_plan", &plan_refs).await?;
         tx.execute("DELETE FROM fleet_plans WHERE shift_id = ?", args![id])
+            .await?;
+        tx.execute("DELETE FROM vda5050_outgoing WHERE shift_id = ?", args![id])
             .await?;
         let prefix = format!("{id}/%");
         tx.execute(
@@ -347,17 +360,27 @@ async fn write_state(
     Ok(())
 }
 
-/// Carries out `steps` for shift `id`: each revision's fleet plan with its job, each
-/// event to `notify` (when the shift has a target).
+/// The shift [`carry_out`] acts for.
+#[derive(Clone, Copy)]
+struct Shift<'a> {
+    id: &'a str,
+    doc: &'a ShiftDoc,
+    starts_at: DateTime<Utc>,
+}
+
+/// Carries out `steps` for `shift`: each revision's fleet plan with its job, each
+/// event to `notify` (when the shift has a target), and (with `dispatch.vda5050`) the
+/// outgoing messages of the time line a revision made current, or their withdrawal
+/// when the shift ends.
 async fn carry_out(
     tx: &mut Tx,
-    id: &str,
-    doc: &ShiftDoc,
+    shift: Shift<'_>,
     state: &mut ShiftState,
     steps: &[Step],
     notify: Option<String>,
     at: DateTime<Utc>,
 ) -> Result<()> {
+    let Shift { id, doc, .. } = shift;
     for step in steps {
         let (subject, body) = match step {
             Step::Plan { revision, request } => {
@@ -366,24 +389,13 @@ async fn carry_out(
                 continue;
             }
             Step::Replanned { revision } => {
-                let record = state.revisions.get(*revision as usize);
-                let body = serde_json::json!({
-                    "type": "shift.replanned",
-                    "shift_id": id,
-                    "revision": revision,
-                    "reason": record.map(|r| r.reason),
-                    "status": "active",
-                    "at": time_text(at),
-                    "links": {
-                        "shift": format!("/shifts/{id}"),
-                        "fleet_plan": record
-                            .and_then(|r| r.fleet_plan.as_ref())
-                            .map(|p| format!("/fleet-plans/{p}")),
-                    },
-                });
-                (format!("{id}/revisions/{revision}"), body)
+                if doc.dispatch.vda5050 {
+                    dispatch(tx, shift, state, *revision).await?;
+                }
+                (format!("{id}/revisions/{revision}"), replanned(id, state, *revision, at))
             }
             Step::Ended => {
+                outgoing::withdraw(tx, id, Some(at)).await?;
                 let body = serde_json::json!({
                     "type": "shift.ended",
                     "shift_id": id,
@@ -403,6 +415,49 @@ async fn carry_out(
         }
     }
     Ok(())
+}
+
+/// The `shift.replanned` event of revision `revision`.
+fn replanned(id: &str, state: &ShiftState, revision: u32, at: DateTime<Utc>) -> serde_json::Value {
+    let record = state.revisions.get(revision as usize);
+    serde_json::json!({
+        "type": "shift.replanned",
+        "shift_id": id,
+        "revision": revision,
+        "reason": record.map(|r| r.reason),
+        "status": "active",
+        "at": time_text(at),
+        "links": {
+            "shift": format!("/shifts/{id}"),
+            "fleet_plan": record
+                .and_then(|r| r.fleet_plan.as_ref())
+                .map(|p| format!("/fleet-plans/{p}")),
+        },
+    })
+}
+
+/// The messages of `state`'s time line (revision `revision` just made it current)
+/// replace the shift's unsent ones (docs/fleet.md §10), its robots addressed as the
+/// registry knows them now.
+async fn dispatch(tx: &mut Tx, shift: Shift<'_>, state: &ShiftState, revision: u32) -> Result<()> {
+    let mut addressees = std::collections::HashMap::new();
+    for r in &shift.doc.request.robots {
+        if let Some(record) = robots::read_in(tx, &r.id).await? {
+            let addressee = Addressee {
+                key: record.key(),
+                charging: record.charging_actions(),
+            };
+            addressees.insert(r.id.clone(), addressee);
+        }
+    }
+    let rendered = render_shift(shift.id, &state.timeline, shift.starts_at, |robot| {
+        addressees.get(robot).cloned()
+    });
+    let messages: Vec<_> = outbound(&rendered)
+        .into_iter()
+        .filter_map(|m| Some((addressees.get(&m.robot)?.key.clone(), m)))
+        .collect();
+    outgoing::replace(tx, shift.id, revision, &messages).await
 }
 
 /// Stores a revision's fleet plan, owned by shift `shift_id`, with its queued job.

@@ -14,7 +14,7 @@ use sha2::{Digest, Sha256};
 use utoipa::ToSchema;
 
 use super::report::{BlockingType, ChargingActions, RobotKey};
-use crate::model::fleet::{FleetResult, RobotPlan, Segment, SegmentKind};
+use crate::model::fleet::{FleetResult, Segment, SegmentKind};
 
 /// The protocol version every rendered message carries ([Major].[Minor].[Patch]).
 pub const VERSION: &str = "2.1.0";
@@ -222,18 +222,55 @@ pub fn render(
     starts_at: DateTime<Utc>,
     addressee: impl Fn(&str) -> Option<Addressee>,
 ) -> Rendering {
-    let robots = result
+    let lines = result
         .plan
         .robots
         .iter()
-        .map(|robot| render_robot(plan_id, robot, starts_at, addressee(&robot.id)))
-        .collect();
+        .map(|r| (r.id.as_str(), r.segments.as_slice()));
+    let robots = render_lines(plan_id, ChargeKey::Ordinal, lines, starts_at, addressee);
     Rendering {
         fleet_plan: plan_id.to_string(),
         starts_at,
         version: VERSION.to_string(),
         robots,
     }
+}
+
+/// How a charge is told from the robot's other charges in its `actionId`s.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ChargeKey {
+    /// By its place among the robot's charges (a fleet plan, rendered whole).
+    Ordinal,
+    /// By its charger and its start to the millisecond, so that a charge a revision
+    /// keeps (a shift's committed charge) keeps its `actionId`s.
+    Start,
+}
+
+/// Renders robot lines (a fleet plan's robots, or a shift's time line): each robot's
+/// id and its segments in seconds from `starts_at`, as [`render`] does. `scope` names
+/// what is rendered (the fleet plan's id, or a shift's `shift/{id}`) in the
+/// `actionId`s, and `key` how a charge is told from the others.
+pub fn render_lines<'a>(
+    scope: &str,
+    key: ChargeKey,
+    lines: impl IntoIterator<Item = (&'a str, &'a [Segment])>,
+    starts_at: DateTime<Utc>,
+    addressee: impl Fn(&str) -> Option<Addressee>,
+) -> Vec<RobotRendering> {
+    lines
+        .into_iter()
+        .map(|(id, segments)| {
+            let robot = RobotLine { id, segments };
+            render_robot(scope, key, robot, starts_at, addressee(id))
+        })
+        .collect()
+}
+
+/// One robot's segments, as [`render_lines`] takes them.
+#[derive(Clone, Copy)]
+struct RobotLine<'a> {
+    id: &'a str,
+    segments: &'a [Segment],
 }
 
 /// The wall-clock time `t_s` seconds after `starts_at`, to the millisecond (VDA 5050's
@@ -293,7 +330,8 @@ fn status_of(addressee: Option<&Addressee>) -> (RenderStatus, Option<BlockingTyp
 
 fn render_robot(
     plan_id: &str,
-    robot: &RobotPlan,
+    charge_key: ChargeKey,
+    robot: RobotLine<'_>,
     starts_at: DateTime<Utc>,
     addressee: Option<Addressee>,
 ) -> RobotRendering {
@@ -310,11 +348,19 @@ fn render_robot(
     for (n, segment) in charging.enumerate() {
         let mut charge = charge_command(segment, starts_at);
         if let (true, Some(blocking)) = (sends, blocking_type) {
+            let charge_part = match charge_key {
+                ChargeKey::Ordinal => n.to_string(),
+                ChargeKey::Start => format!(
+                    "{}@{}",
+                    segment.charger.as_deref().unwrap_or_default(),
+                    (segment.start_s * 1000.0).round()
+                ),
+            };
             let scope = ActionScope {
                 plan_id,
                 starts_at,
-                robot: &robot.id,
-                charge: n,
+                robot: robot.id,
+                charge: charge_part,
             };
             let start = charge_action(&scope, START_CHARGING, blocking, &charge);
             let stop = charge_action(&scope, STOP_CHARGING, blocking, &charge);
@@ -355,7 +401,7 @@ fn render_robot(
         .filter_map(|s| drive_speed(s, starts_at))
         .collect();
     RobotRendering {
-        id: robot.id.clone(),
+        id: robot.id.to_string(),
         status,
         vda5050: key,
         blocking_type,
@@ -401,7 +447,7 @@ struct ActionScope<'a> {
     plan_id: &'a str,
     starts_at: DateTime<Utc>,
     robot: &'a str,
-    charge: usize,
+    charge: String,
 }
 
 fn charge_action(
@@ -445,7 +491,7 @@ fn action_id(scope: &ActionScope, action_type: &str) -> String {
         scope.plan_id,
         &timestamp(scope.starts_at),
         scope.robot,
-        &scope.charge.to_string(),
+        &scope.charge,
         action_type,
     ] {
         // Length-prefixed, so that no two tuples hash the same text.

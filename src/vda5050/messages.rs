@@ -41,6 +41,20 @@ pub struct State {
     pub operating_mode: OperatingMode,
     /// `errors`: every active error; a FATAL one makes the robot unusable.
     pub errors: Vec<Error>,
+    /// `actionStates`: the robot's actions and their status (the instant actions the
+    /// service sent among them). Required by the schema; read as empty when missing.
+    #[serde(default)]
+    pub action_states: Vec<ActionState>,
+}
+
+/// `actionState` (§6.10.4), the fields read.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(rename_all = "camelCase")]
+pub struct ActionState {
+    /// `actionId`.
+    pub action_id: String,
+    /// `actionStatus`: WAITING, INITIALIZING, RUNNING, PAUSED, FINISHED, FAILED.
+    pub action_status: String,
 }
 
 /// `batteryState` (§6.10.5), the fields read.

@@ -12,22 +12,30 @@
 //!   reports.
 //! - `actions`: telling the robots (docs/service.md "Telling the robots"): the outgoing
 //!   `instantActions` message as typed structs, and the pure rendering of a fleet plan
-//!   into the messages it implies ([`render`]).
+//!   into the messages it implies ([`render`]); `outbound`: a shift's time line
+//!   rendered the same way, and the messages it is to send with what became of them;
+//!   `publisher`: the MQTT client that claims the due ones and publishes them.
 
 mod actions;
 pub mod listener;
 pub mod messages;
+mod outbound;
 mod pending;
+pub mod publisher;
 pub mod read;
 mod report;
 
 pub use actions::{
-    fits_wall_clock, last_s, render, timestamp, wall_clock, Action, ActionParameter, Addressee,
+    fits_wall_clock, last_s, render, render_lines, timestamp, wall_clock, Action, ActionParameter, Addressee, ChargeKey,
     ChargeCommand, DriveSpeed, EdgeSpeed, InstantActions, Outgoing, RenderStatus, Rendering,
     RobotRendering, START_CHARGING, STOP_CHARGING, VERSION,
 };
 
+pub use outbound::{
+    outbound, render_shift, shift_scope, OutboundMessage, OutboundRecord, OutboundStatus,
+};
+
 pub use report::{
     BlockingType, ChargingActions, ConnectionReport, ConnectionState, FactsheetReport, Ingested,
-    Report, RobotKey, StateReport,
+    ActionStateReport, Report, RobotKey, StateReport,
 };

@@ -164,6 +164,7 @@ mod tests {
             driving: false,
             operating_mode: "AUTOMATIC".into(),
             fatal_errors: vec![],
+            action_states: vec![],
         })
     }
 

@@ -8,7 +8,7 @@ use serde::de::DeserializeOwned;
 
 use super::messages::{self, AgvAction, ErrorLevel};
 use super::report::{
-    BlockingType, ChargingActions, ConnectionReport, FactsheetReport, Report, RobotKey, StateReport,
+    ActionStateReport, BlockingType, ChargingActions, ConnectionReport, FactsheetReport, Report, RobotKey, StateReport,
 };
 
 /// The largest payload read, in bytes. A state is about 1 to 10 KiB and a factsheet a
@@ -196,6 +196,14 @@ fn state(robot: &RobotKey, m: messages::State) -> Result<Report, String> {
             .into_iter()
             .filter(|e| e.error_level == ErrorLevel::Fatal)
             .map(|e| e.error_type)
+            .collect(),
+        action_states: m
+            .action_states
+            .into_iter()
+            .map(|a| ActionStateReport {
+                action_id: a.action_id,
+                action_status: a.action_status,
+            })
             .collect(),
     }))
 }

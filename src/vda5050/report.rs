@@ -39,6 +39,18 @@ pub struct StateReport {
     pub operating_mode: String,
     /// The `errorType` of every error of `errorLevel` FATAL.
     pub fatal_errors: Vec<String>,
+    /// `actionStates`: each action's id and status, recorded with the messages the
+    /// service sent (docs/fleet.md §10).
+    pub action_states: Vec<ActionStateReport>,
+}
+
+/// One entry of a state's `actionStates`: an action the robot knows and where it is.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ActionStateReport {
+    /// `actionId`.
+    pub action_id: String,
+    /// `actionStatus`: WAITING, INITIALIZING, RUNNING, PAUSED, FINISHED or FAILED.
+    pub action_status: String,
 }
 
 /// VDA 5050's `connectionState`.

@@ -232,3 +232,85 @@ impl Drop for Publisher {
         self.task.abort();
     }
 }
+
+/// An MQTT client of the test that subscribes to a topic filter and hands over every
+/// message it hears, with when it heard it (to check what the service publishes).
+pub struct Subscriber {
+    heard: mpsc::UnboundedReceiver<Heard>,
+    client: AsyncClient,
+    task: tokio::task::JoinHandle<()>,
+}
+
+/// One message a [`Subscriber`] heard.
+#[derive(Debug, Clone)]
+pub struct Heard {
+    /// Its topic.
+    pub topic: String,
+    /// Its payload.
+    pub payload: Vec<u8>,
+    /// Whether the broker delivered it as retained.
+    pub retain: bool,
+    /// Its QoS.
+    pub qos: QoS,
+    /// When it arrived (wall clock).
+    pub at: chrono::DateTime<chrono::Utc>,
+}
+
+impl Subscriber {
+    /// Connects to `broker` as `client_id` and subscribes to `filter` (QoS 1: the
+    /// delivery is at the publisher's QoS); returns once the broker has the subscription.
+    pub async fn connect(broker: &Mosquitto, client_id: &str, filter: &str) -> Subscriber {
+        let mut options = MqttOptions::new(client_id, "127.0.0.1", broker.port());
+        options.set_keep_alive(Duration::from_secs(30));
+        let (client, mut events) = AsyncClient::new(options, 100);
+        let (subscribed_tx, mut subscribed) = mpsc::unbounded_channel();
+        let (heard_tx, heard) = mpsc::unbounded_channel();
+        let (filter_owned, sub_client) = (filter.to_string(), client.clone());
+        let task = tokio::spawn(async move {
+            loop {
+                match events.poll().await {
+                    Ok(Event::Incoming(Packet::ConnAck(_))) => {
+                        let _ = sub_client.try_subscribe(&filter_owned, QoS::AtLeastOnce);
+                    }
+                    Ok(Event::Incoming(Packet::SubAck(_))) => {
+                        let _ = subscribed_tx.send(());
+                    }
+                    Ok(Event::Incoming(Packet::Publish(p))) => {
+                        let _ = heard_tx.send(Heard {
+                            topic: p.topic.clone(),
+                            payload: p.payload.to_vec(),
+                            retain: p.retain,
+                            qos: p.qos,
+                            at: chrono::Utc::now(),
+                        });
+                    }
+                    Ok(_) => {}
+                    Err(_) => tokio::time::sleep(Duration::from_millis(100)).await,
+                }
+            }
+        });
+        tokio::time::timeout(START_TIMEOUT, subscribed.recv())
+            .await
+            .expect("the subscriber subscribes");
+        Subscriber {
+            heard,
+            client,
+            task,
+        }
+    }
+
+    /// The next message heard within `within`, if any.
+    pub async fn next(&mut self, within: Duration) -> Option<Heard> {
+        tokio::time::timeout(within, self.heard.recv())
+            .await
+            .ok()
+            .flatten()
+    }
+}
+
+impl Drop for Subscriber {
+    fn drop(&mut self) {
+        let _ = self.client.try_disconnect();
+        self.task.abort();
+    }
+}

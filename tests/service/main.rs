@@ -28,6 +28,7 @@ mod robots_store;
 mod seeded_fleets;
 /// Shifts end to end, over a real broker and simulated robots.
 mod shifts;
+mod shifts_publish;
 mod store;
 mod upgrade;
 mod vda5050;

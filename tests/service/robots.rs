@@ -85,6 +85,7 @@ async fn ingest(
         driving: true,
         operating_mode: said.mode.into(),
         fatal_errors: said.fatal,
+        action_states: vec![],
     });
     store.ingest(&report, received_at).await.unwrap();
 }

@@ -49,6 +49,7 @@ fn state(serial: &str, header_id: u64, observed_at: DateTime<Utc>, soc: f64) -> 
         driving: true,
         operating_mode: "AUTOMATIC".into(),
         fatal_errors: vec![],
+        action_states: vec![],
     })
 }
 

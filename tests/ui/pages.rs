@@ -699,6 +699,7 @@ pub async fn seed_robots(database_url: &str) {
             driving: false,
             operating_mode: "AUTOMATIC".into(),
             fatal_errors: vec![],
+            action_states: vec![],
         })
     };
     let connection = |serial: &str, state: ConnectionState| {
