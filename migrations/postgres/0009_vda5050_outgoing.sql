@@ -7,7 +7,7 @@
 CREATE TABLE vda5050_outgoing (
     shift_id          TEXT NOT NULL REFERENCES shifts (id) ON DELETE CASCADE,
     action_id         TEXT NOT NULL,         -- the one action's actionId
-    revision          INTEGER NOT NULL,      -- the revision that last rendered it
+    revision          BIGINT NOT NULL,       -- the revision that last rendered it
     robot             TEXT NOT NULL,         -- the fleet robot's id
     manufacturer      TEXT NOT NULL,         -- the topic's manufacturer and serialNumber
     serial_number     TEXT NOT NULL,
