@@ -11,8 +11,8 @@ use super::error::ApiError;
 use super::shift_vda5050::{rendering, ShiftRendering};
 use super::shift_view::{AddGroups, Shift, ShiftList, ShiftTimelineView};
 use crate::model::shift::ShiftTimeline;
-use crate::vda5050::{OutboundRecord, OutboundStatus};
 use crate::model::FieldError;
+use crate::vda5050::{OutboundRecord, OutboundStatus};
 
 /// `value` after reading it as a `T` and writing it back.
 fn typed<T: DeserializeOwned + serde::Serialize>(value: Value) -> Value {
@@ -109,7 +109,11 @@ fn example_rendering() -> Value {
         };
         let sent = n < 2;
         let early = n == 1;
-        let sent_at = (early.then(|| m.send_at - chrono::TimeDelta::seconds(95))).unwrap_or(m.send_at);
+        let sent_at = if early {
+            m.send_at - chrono::TimeDelta::seconds(95)
+        } else {
+            m.send_at
+        };
         rendered.outgoing.push(OutboundRecord {
             robot,
             action_id: action.action_id.clone(),

@@ -154,9 +154,7 @@ impl Store {
                     AND r.observed_at >= o.charge_start_at AND r.soc >= o.stop_soc - 1e-9)) \
              ORDER BY o.send_at, o.action_id LIMIT ? {clause}"
         );
-        let due = tx
-            .fetch_all(&sql, args![at, at, i64::from(limit)])
-            .await?;
+        let due = tx.fetch_all(&sql, args![at, at, i64::from(limit)]).await?;
         let mut claimed = Vec::with_capacity(due.len());
         for row in &due {
             claimed.push(claim_one(&mut tx, row, owner, interface, at).await?);

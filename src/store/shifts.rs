@@ -392,7 +392,10 @@ async fn carry_out(
                 if doc.dispatch.vda5050 {
                     dispatch(tx, shift, state, *revision).await?;
                 }
-                (format!("{id}/revisions/{revision}"), replanned(id, state, *revision, at))
+                (
+                    format!("{id}/revisions/{revision}"),
+                    replanned(id, state, *revision, at),
+                )
             }
             Step::Ended => {
                 outgoing::withdraw(tx, id, Some(at)).await?;

@@ -26,9 +26,9 @@ pub mod read;
 mod report;
 
 pub use actions::{
-    fits_wall_clock, last_s, render, render_lines, timestamp, wall_clock, Action, ActionParameter, Addressee, ChargeKey,
-    ChargeCommand, DriveSpeed, EdgeSpeed, InstantActions, Outgoing, RenderStatus, Rendering,
-    RobotRendering, START_CHARGING, STOP_CHARGING, VERSION,
+    fits_wall_clock, last_s, render, render_lines, timestamp, wall_clock, Action, ActionParameter,
+    Addressee, ChargeCommand, ChargeKey, DriveSpeed, EdgeSpeed, InstantActions, Outgoing,
+    RenderStatus, Rendering, RobotRendering, START_CHARGING, STOP_CHARGING, VERSION,
 };
 
 pub use outbound::{
@@ -36,6 +36,6 @@ pub use outbound::{
 };
 
 pub use report::{
-    BlockingType, ChargingActions, ConnectionReport, ConnectionState, FactsheetReport, Ingested,
-    ActionStateReport, Report, RobotKey, StateReport,
+    ActionStateReport, BlockingType, ChargingActions, ConnectionReport, ConnectionState,
+    FactsheetReport, Ingested, Report, RobotKey, StateReport,
 };

@@ -70,9 +70,10 @@ pub fn outbound(robots: &[RobotRendering]) -> Vec<OutboundMessage> {
             let Some(action) = m.instant_actions.actions.first() else {
                 continue;
             };
-            let charge = robot.charges.iter().find(|c| {
-                c.stop_action_id.as_deref() == Some(action.action_id.as_str())
-            });
+            let charge = robot
+                .charges
+                .iter()
+                .find(|c| c.stop_action_id.as_deref() == Some(action.action_id.as_str()));
             let stop = action.action_type == STOP_CHARGING;
             out.push(OutboundMessage {
                 robot: robot.id.clone(),

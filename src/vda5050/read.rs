@@ -8,7 +8,8 @@ use serde::de::DeserializeOwned;
 
 use super::messages::{self, AgvAction, ErrorLevel};
 use super::report::{
-    ActionStateReport, BlockingType, ChargingActions, ConnectionReport, FactsheetReport, Report, RobotKey, StateReport,
+    ActionStateReport, BlockingType, ChargingActions, ConnectionReport, FactsheetReport, Report,
+    RobotKey, StateReport,
 };
 
 /// The largest payload read, in bytes. A state is about 1 to 10 KiB and a factsheet a

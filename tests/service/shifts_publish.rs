@@ -113,7 +113,10 @@ fn expected(rendering: &Value) -> Vec<Expected> {
                 .unwrap();
             out.push(Expected {
                 robot: robot["id"].as_str().unwrap().to_string(),
-                serial: robot["vda5050"]["serial_number"].as_str().unwrap().to_string(),
+                serial: robot["vda5050"]["serial_number"]
+                    .as_str()
+                    .unwrap()
+                    .to_string(),
                 action_id: id,
                 action_type: action["actionType"].as_str().unwrap().to_string(),
                 send_at: time(&m["send_at"]),
@@ -148,7 +151,9 @@ async fn a_shift_publishes_its_charges(backend: Backend) {
         Backend::Sqlite => 1,
         Backend::Postgres => 2,
     };
-    let servers: Vec<Server> = (0..n).map(|_| publishing_server(&db.url, &broker)).collect();
+    let servers: Vec<Server> = (0..n)
+        .map(|_| publishing_server(&db.url, &broker))
+        .collect();
     let store = Store::connect(&db.url).await.unwrap();
     register(&store).await;
     for s in &servers {
@@ -221,13 +226,19 @@ async fn a_shift_publishes_its_charges(backend: Backend) {
             panic!("heard only {heard:#?} of {expected:#?}");
         };
         let message = check_heard(&m, &schema);
-        let action_id = message["actions"][0]["actionId"].as_str().unwrap().to_string();
+        let action_id = message["actions"][0]["actionId"]
+            .as_str()
+            .unwrap()
+            .to_string();
         let e = expected
             .iter()
             .find(|e| e.action_id == action_id)
             .unwrap_or_else(|| panic!("not rendered: {message:#}"));
+        assert_eq!(message["serialNumber"], e.serial.as_str(), "{message:#}");
         assert!(
-            heard.insert(action_id.clone(), (message.clone(), m.at)).is_none(),
+            heard
+                .insert(action_id.clone(), (message.clone(), m.at))
+                .is_none(),
             "sent twice: {message:#}"
         );
         let early = e.robot == "amr-02" && e.action_type == "stopCharging";
@@ -235,7 +246,10 @@ async fn a_shift_publishes_its_charges(backend: Backend) {
         if early {
             assert!(off < -TOLERANCE_MS, "early by {off} ms: {message:#}");
         } else {
-            assert!(off.abs() <= TOLERANCE_MS, "{off} ms from its send_at: {message:#}");
+            assert!(
+                off.abs() <= TOLERANCE_MS,
+                "{off} ms from its send_at: {message:#}"
+            );
         }
         // amr-02 reports its target SOC (and its charge running) once it starts.
         if e.robot == "amr-02" && e.action_type == "startCharging" {
@@ -268,11 +282,9 @@ async fn a_shift_publishes_its_charges(backend: Backend) {
     let start = std::time::Instant::now();
     let rendering = loop {
         let rendering = get(http, &format!("/shifts/{id}/vda5050")).await;
-        let reported = rendering["outgoing"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .any(|o| o["action_id"] == start_02.action_id.as_str() && o["action_status"] == "RUNNING");
+        let reported = rendering["outgoing"].as_array().unwrap().iter().any(|o| {
+            o["action_id"] == start_02.action_id.as_str() && o["action_status"] == "RUNNING"
+        });
         if reported {
             break rendering;
         }
