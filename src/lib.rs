@@ -78,7 +78,8 @@
 //!   and fleet requests when they are accepted); [`http::list`] (pages and cursors),
 //!   [`http::ops`], extractors
 //!   ([`http::extract`]), `Prefer: wait` (`http::wait`), API keys ([`http::auth`]), the
-//!   VDA 5050 rendering of a fleet plan ([`http::vda5050`]), the
+//!   VDA 5050 rendering of a fleet plan ([`http::vda5050`]) and of a shift
+//!   ([`http::shift_vda5050`]), the
 //!   one error type (problem+json, [`http::error`]), the OpenAPI document and its
 //!   examples ([`http::examples`]); and the pages for people under `/ui` ([`http::ui`]:
 //!   [`http::ui::view`] and `http::ui::result_view` for plans, `http::ui::fleet_view`
@@ -104,13 +105,18 @@
 //!   - `store::robots`: the registered robots and their live state, with the
 //!     ingestion of the VDA 5050 listener's reports (no job, not a subject);
 //!   - `store::shifts`: shifts, each a row with its document and state, changed under
-//!     its lock, its revisions' fleet plans owned by it;
+//!     its lock, its revisions' fleet plans owned by it; `store::outgoing`: a shift's
+//!     outgoing VDA 5050 messages, written with the state that renders them, claimed
+//!     once by one replica's publisher, with the robot's reported action states;
 //!   - `store::rows` (reading rows back, the same on both backends) and
 //!     `store::records` (the plain data the store takes and gives).
 //! - [`vda5050`]: VDA 5050 2.1 (docs/service.md): `vda5050::report` (what an accepted
 //!   message of a robot says, and what the store did with it).
 //!   `vda5050::actions`: the outgoing `instantActions` message and the pure rendering of
-//!   a fleet plan into it ([`vda5050::render`]).
+//!   a fleet plan into it ([`vda5050::render`]); `vda5050::outbound`: a shift's time
+//!   line rendered by the same code, and its messages to send and what became of them;
+//!   [`vda5050::publisher`]: the MQTT client that publishes the due ones
+//!   (`--vda5050-publish`).
 //!   The listener's part: [`vda5050::messages`] (the incoming messages, typed),
 //!   [`vda5050::read`] (a message into a report, or its rejection), `vda5050::pending`
 //!   (the newest report per robot between batched writes) and [`vda5050::listener`]
