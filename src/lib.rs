@@ -63,8 +63,8 @@
 //!   `TimesLp::solve` refits one plan's times. [`model::fleet::solve_fleet`] plans a
 //!   fleet with them.
 //! - [`chart`]: the SVG charts, `chart::soc` (a plan's SOC over time) and `chart::gantt`
-//!   (a fleet plan's robots and chargers over time), with the text and axis code they
-//!   share.
+//!   (a fleet plan's or a shift's robots and chargers over time), with the text and axis
+//!   code they share.
 //! - [`cli`]: the command line (`amr-planner solve FILE.json`).
 //! - [`config`]: the service's flags, each with an env fallback.
 //! - [`http`]: axum routers, one per resource, all of them the generic handlers of
@@ -74,7 +74,7 @@
 //!   their charts); [`http::robots`] (the registered robots with their live state,
 //!   plain handlers: robots are not jobs), [`http::shifts`] (shifts, whose revisions are
 //!   fleet plans; shown by [`http::shift_view`], their OpenAPI examples in
-//!   `http::shift_examples`) and `http::live` (live robots read into plan
+//!   `http::shift_examples`, their Gantt chart `gantt.svg` in [`http::shift_gantt`]) and `http::live` (live robots read into plan
 //!   and fleet requests when they are accepted); [`http::list`] (pages and cursors),
 //!   [`http::ops`], extractors
 //!   ([`http::extract`]), `Prefer: wait` (`http::wait`), API keys ([`http::auth`]), the
@@ -82,7 +82,8 @@
 //!   one error type (problem+json, [`http::error`]), the OpenAPI document and its
 //!   examples ([`http::examples`]); and the pages for people under `/ui` ([`http::ui`]:
 //!   [`http::ui::view`] and `http::ui::result_view` for plans, `http::ui::fleet_view`
-//!   for fleet plans, `http::ui::robots_view` for the robots page, `http::ui::format`
+//!   for fleet plans, `http::ui::robots_view` for the robots page,
+//!   `http::ui::shifts_view` for the shift pages, `http::ui::format`
 //!   for the figures all of them show; askama
 //!   templates in `templates/ui/`).
 //! - [`store`]: every SQL statement (SQLite and PostgreSQL, each written once),

@@ -1,6 +1,6 @@
 //! The charts, as SVG documents: a plan's SOC over time ([`soc`], for `soc.svg` and the
-//! plan page) and a fleet plan's Gantt chart ([`gantt`], for `gantt.svg` and the fleet
-//! plan page). What both draw alike lives here: the text of a C-rate, truncation and XML
+//! plan page) and the Gantt chart of a fleet plan or a shift's time line ([`gantt`], for
+//! both `gantt.svg`s, the fleet plan page and the shift page). What both draw alike lives here: the text of a C-rate, truncation and XML
 //! escaping of every text a client sent (a label, an id), and the step of a time axis's
 //! ticks. A chart reads the model's types and knows nothing of HTTP or the store.
 

@@ -18,6 +18,7 @@ pub mod plans;
 pub mod resource;
 pub mod robots;
 mod shift_examples;
+pub mod shift_gantt;
 pub mod shift_view;
 pub mod shifts;
 mod stamp;
@@ -120,7 +121,8 @@ fn api_parts(
         .fold(OpenApiRouter::new(), |all, router| all.merge(router))
         .merge(vda5050::router())
         .merge(robots::router())
-        .merge(shifts::router());
+        .merge(shifts::router())
+        .merge(shift_gantt::router());
     let (router, mut openapi) = OpenApiRouter::with_openapi(ApiDoc::openapi())
         .merge(resource::behind_keys(subjects, api_keys))
         .merge(ops::router())
@@ -131,6 +133,7 @@ fn api_parts(
     examples::document(&mut openapi);
     robots::document(&mut openapi);
     shift_examples::document(&mut openapi);
+    shift_gantt::document(&mut openapi);
     (router, openapi)
 }
 

@@ -410,7 +410,7 @@ pub const SVG_CSP: &str = "default-src 'none'; style-src 'unsafe-inline'";
 
 /// An SVG drawing as a response: nothing in it may run or load anything, even if an
 /// escaped label in it were not.
-fn svg_response(svg: String) -> Response {
+pub(super) fn svg_response(svg: String) -> Response {
     (
         [
             (header::CONTENT_TYPE, "image/svg+xml"),

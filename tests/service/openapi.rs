@@ -263,9 +263,9 @@ fn every_operation_has_an_example() {
         }
     }
     // 15 of plans, fleet plans and operations; 1 of the fleet plans' VDA 5050
-    // rendering; 5 of robots; 8 of shifts (create, list, get, delete, groups, replan,
-    // end, timeline).
-    assert_eq!(operations, 29);
+    // rendering; 5 of robots; 9 of shifts (create, list, get, delete, groups, replan,
+    // end, timeline, gantt.svg).
+    assert_eq!(operations, 30);
     let body = &doc["paths"]["/plans"]["post"]["requestBody"]["content"]["application/json"];
     let examples = body["examples"].as_object().unwrap();
     assert_eq!(examples.len(), 2);

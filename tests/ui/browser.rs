@@ -740,3 +740,69 @@ async fn a_person_reads_the_robots_live_state_in_chromium() {
     browser.close().await;
     server.stop().await;
 }
+
+/// A shift lead opens a shift from the navigation in Chromium: its chart stands with the
+/// line at now inside the plot, both revisions are listed with their reasons (the last
+/// one amr-02's last will), the robot whose connection broke says why it is not usable,
+/// and the label with a `<script>` in it is shown as text, with nothing run.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_person_reads_a_shift_in_chromium() {
+    let server = crate::shift_pages::shift_server().await;
+    let id = crate::shift_pages::seed_shift(&server).await;
+    let base = server.base.clone();
+    let browser = Browser::start().await;
+    browser.goto(&format!("{base}/ui/plans")).await;
+    browser
+        .client()
+        .find(Locator::Css("header nav a[href='/ui/shifts']"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    browser.wait_path(|p| p == "/ui/shifts").await;
+    browser.screenshot("shifts").await;
+    browser
+        .client()
+        .find(Locator::Css(&format!(
+            "table#shifts a[href='/ui/shifts/{id}']"
+        )))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    browser.wait_path(|p| p == format!("/ui/shifts/{id}")).await;
+    assert_eq!(
+        browser.text("#shift-title").await,
+        crate::shift_pages::SHIFT_LABEL,
+        "the label is shown as text"
+    );
+    let ran = browser
+        .js("return document.title.includes('pwned') || typeof window.pwned !== 'undefined';")
+        .await;
+    assert_eq!(ran, json!(false), "nothing in the label ran");
+    let reasons = browser.texts("table#revisions tbody td.reason").await;
+    assert_eq!(reasons, ["robot unusable", "start of the shift"]);
+    let triggers = browser.texts("table#revisions tbody td.triggers").await;
+    assert_eq!(triggers[0], "robot unusable of amr-02");
+    // The line at now stands inside the plot, between its first and last hour ticks.
+    let now = browser
+        .js("const svg = document.querySelector('#gantt svg');\
+             const line = svg.querySelector('line.now');\
+             if (!line) return null;\
+             const l = line.getBoundingClientRect(), s = svg.getBoundingClientRect();\
+             return {inside: l.left >= s.left && l.right <= s.right && l.height > 40,\
+                     title: line.querySelector('title').textContent};")
+        .await;
+    assert_eq!(now["inside"], json!(true), "{now}");
+    assert!(now["title"].as_str().unwrap().starts_with("now: "), "{now}");
+    let usable = browser
+        .texts("table#robots tbody td:nth-child(2) span.badge")
+        .await;
+    assert_eq!(usable, ["usable", "not usable: connection broken"]);
+    browser.screenshot("shift").await;
+    browser.element_screenshot("#gantt", "chart-shift").await;
+    browser.close().await;
+    server.stop().await;
+}

@@ -7,3 +7,4 @@ mod common;
 
 mod browser;
 pub mod pages;
+pub mod shift_pages;

@@ -295,7 +295,14 @@ async fn with_api_keys_the_pages_ask_for_the_key_as_the_basic_password() {
     })
     .await;
     let c = no_redirects();
-    for path in ["/ui", "/ui/plans", "/ui/plans/new", "/ui/style.css"] {
+    for path in [
+        "/ui",
+        "/ui/plans",
+        "/ui/plans/new",
+        "/ui/style.css",
+        "/ui/shifts",
+        "/ui/shifts/some-id",
+    ] {
         let r = c.get(server.url(path)).send().await.unwrap();
         assert_eq!(r.status(), 401, "{path}");
         assert_eq!(

@@ -1,5 +1,5 @@
 //! Pages for people (docs/ui.md): the plan list, the plan page and the request form
-//! (and the fleet plan page and the robots page),
+//! (and the fleet plan page, the robots page and the shift pages),
 //! served under `/ui` as plain HTML with one small stylesheet, no JavaScript, and
 //! nothing fetched from elsewhere.
 //!
@@ -22,6 +22,7 @@ mod fleet_view;
 mod format;
 mod result_view;
 mod robots_view;
+mod shifts_view;
 pub mod view;
 
 use std::sync::Arc;
@@ -70,6 +71,8 @@ pub fn router(api_keys: Option<Arc<ApiKeys>>) -> Router<AppState> {
         .route("/ui/plans/{id}", get(show))
         .route("/ui/fleet-plans/{id}", get(show_fleet))
         .route("/ui/robots", get(robots))
+        .route("/ui/shifts", get(shifts_view::shifts))
+        .route("/ui/shifts/{id}", get(shifts_view::shift))
         .route("/ui/style.css", get(stylesheet))
         .route("/ui/{*rest}", get(no_such_page));
     let router = match api_keys {

@@ -50,7 +50,7 @@ pub struct RobotRow {
 }
 
 /// What a failing rule means, for a person.
-fn explain(why: WhyNot, stale_after_s: f64) -> String {
+pub(super) fn explain(why: WhyNot, stale_after_s: f64) -> String {
     match why {
         WhyNot::NotSeen => "no state has been received from it yet".into(),
         WhyNot::Offline => "it said it went offline".into(),
@@ -67,7 +67,7 @@ fn explain(why: WhyNot, stale_after_s: f64) -> String {
 }
 
 /// A path segment, percent-encoded (RFC 3986 unreserved characters kept).
-fn path_segment(text: &str) -> String {
+pub(super) fn path_segment(text: &str) -> String {
     text.bytes()
         .map(|b| match b {
             b'A'..=b'Z' | b'a'..=b'z' | b'0'..=b'9' | b'-' | b'.' | b'_' | b'~' => {
