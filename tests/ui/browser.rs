@@ -778,10 +778,13 @@ async fn a_person_reads_a_shift_in_chromium() {
         crate::shift_pages::SHIFT_LABEL,
         "the label is shown as text"
     );
-    let ran = browser
-        .js("return document.title.includes('pwned') || typeof window.pwned !== 'undefined';")
-        .await;
-    assert_eq!(ran, json!(false), "nothing in the label ran");
+    // Had the script run, the title would be "pwned"; it is the label, as text.
+    let title = browser.js("return document.title;").await;
+    assert_eq!(
+        title,
+        json!(format!("{} · amr-planner", crate::shift_pages::SHIFT_LABEL)),
+        "nothing in the label ran"
+    );
     let reasons = browser.texts("table#revisions tbody td.reason").await;
     assert_eq!(reasons, ["robot unusable", "start of the shift"]);
     let triggers = browser.texts("table#revisions tbody td.triggers").await;
