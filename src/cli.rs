@@ -72,7 +72,9 @@ pub fn fleet_solve_file(path: &str) -> i32 {
 /// `amr-planner simulate-shift FILE --seed S [--json]`: the shift of FILE (a fleet
 /// request with `known_at_s` per group, `noise` and `replan`; docs/fleet.md §9) run in
 /// simulated time under each policy on the world of seed S, printed as a table or as
-/// `{"policies": {"replan": {…}, …}}`. Exit codes as for `solve`.
+/// `{"policies": {"replan": {…}, …}}`. The JSON is a function of the file and the seed
+/// (the solves are work-limited); each policy's planner wall time, the machine's, goes
+/// to stderr as `planner_ms POLICY MS`. Exit codes as for `solve`.
 pub fn simulate_shift_file(path: &str, seed: u64, json: bool) -> i32 {
     let Some(body) = read_body(path) else {
         return 1;
@@ -90,6 +92,9 @@ pub fn simulate_shift_file(path: &str, seed: u64, json: bool) -> i32 {
             "{}",
             serde_json::to_string_pretty(&report).expect("reports serialise")
         );
+        for (name, p) in &report.policies {
+            eprintln!("planner_ms {name} {:.1}", p.planner_ms);
+        }
     } else {
         println!(
             "{:<11} {:>12} {:>9} {:>9} {:>10} {:>8} {:>9} {:>9} {:>11}",

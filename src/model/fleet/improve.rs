@@ -15,6 +15,7 @@ use super::result::SegmentKind;
 use super::robots::{short_of, solve_robot_polished, RobotCtx};
 use super::search::{cost_items, fastest_charger};
 use super::timeline::{lay_out, Booking, Item, Seg};
+use super::engine::Work;
 use crate::model::budget::Budget;
 
 /// A laid-out plan and the items it came from.
@@ -165,13 +166,14 @@ fn groups_of(items: &[Vec<Item>]) -> Vec<Vec<usize>> {
 }
 
 /// Relocates single groups between robots, first improvement, until a pass changes
-/// nothing or `stop` passes. Returns the improved candidate and whether `stop` cut it.
+/// nothing or `stop` passes (a point in time, and a count of `work`'s moves, each trial
+/// laid out one). Returns the improved candidate and whether `stop` cut it.
 pub fn relocate(
     req: &FleetRequest,
     ctxs: &[RobotCtx],
     start: Candidate,
-    budget: &Budget,
-    stop: Instant,
+    (budget, work): (&Budget, &Work),
+    (stop, moves_stop): (Instant, u64),
 ) -> (Candidate, bool) {
     let mut best = start;
     let mut groups = groups_of(&best.items);
@@ -184,7 +186,7 @@ pub fn relocate(
     loop {
         let mut improved = false;
         for &g in &order {
-            if budget.passed(stop) {
+            if budget.passed(stop) || work.passed(moves_stop) {
                 return (best, true);
             }
             let Some(a) = groups.iter().position(|l| l.contains(&g)) else {
@@ -201,6 +203,7 @@ pub fn relocate(
                         let mut items = best.items.clone();
                         items[a] = pa.clone();
                         items[b] = pb.clone();
+                        work.spend();
                         let trial = best.moved(req, ctxs, items, &mut scores);
                         if improves(trial.total(), best.total()) {
                             best = trial;
@@ -321,14 +324,15 @@ fn ranked_moves(
 /// the `tries` moves ([`ranked_moves`]) that raise the moved robots' lean costs least,
 /// each with the moved robots re-planned by the one-robot engine in their new serving
 /// orders and the fleet laid out on the real chargers; a move is kept when it lowers
-/// the objective, and no later move touches its robots. Returns the candidate, the
-/// engine solves run, and whether `stop` cut it.
+/// the objective, and no later move touches its robots. Each try is one of `work`'s
+/// moves. Returns the candidate, the engine solves run, and whether the deadline or
+/// the work limit cut it.
 pub fn engine_moves(
     req: &FleetRequest,
     ctxs: &[RobotCtx],
     start: Candidate,
     tries: usize,
-    budget: &Budget,
+    (budget, work): (&Budget, &Work),
     dirty: Option<&[bool]>,
 ) -> (Candidate, u64, bool) {
     let stop = budget.work_deadline();
@@ -339,12 +343,13 @@ pub fn engine_moves(
     let mut solves = 0;
     let mut scores = Scores::default();
     for (_, m) in ranked_moves(req, ctxs, &groups, fastest, tries, stop, dirty) {
-        if Instant::now() >= stop {
+        if Instant::now() >= stop || work.exhausted() {
             return (best, solves, true);
         }
         if m.iter().any(|(k, _)| touched[*k]) {
             continue;
         }
+        work.spend();
         let mut kept = false;
         // Scored unpolished; a move that gains is solved again polished, and kept in
         // whichever form is the cheaper.
@@ -392,12 +397,13 @@ fn least_charge_to(ctx: &RobotCtx, items: &[Item], i: usize) -> f64 {
 /// at the fastest C-rate the robot's chargers give (it holds a charger for less time),
 /// and to the least SOC its next drives need (for less time again), each laid out on
 /// the real chargers and costed; a variant is kept when it lowers the objective. With
-/// `dirty`, only the robots it marks. Returns the candidate and whether `stop` cut it.
+/// `dirty`, only the robots it marks. Each variant is one of `work`'s moves. Returns
+/// the candidate and whether `stop` or the work limit cut it.
 pub fn charge_moves(
     req: &FleetRequest,
     ctxs: &[RobotCtx],
     start: Candidate,
-    stop: Instant,
+    (stop, work): (Instant, &Work),
     dirty: Option<&[bool]>,
 ) -> (Candidate, bool) {
     let mut best = start;
@@ -428,12 +434,13 @@ pub fn charge_moves(
                     vec![Some((to_soc, ctx.c_max)), None]
                 };
             for variant in variants {
-                if Instant::now() >= stop {
+                if Instant::now() >= stop || work.exhausted() {
                     return (best, true);
                 }
                 if variant == Some((to_soc, c_rate)) {
                     continue;
                 }
+                work.spend();
                 let mut items = best.items.clone();
                 match variant {
                     Some((to, c)) => {

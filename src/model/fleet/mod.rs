@@ -14,10 +14,12 @@
 //! - `orders.rs`: the places a group may take in a robot's serving order;
 //! - `improve.rs`: the search on the real chargers;
 //! - `warm.rs`: the warm start, an earlier plan the search starts from;
+//! - `engine.rs`: the engine's internal inputs (energy factors, a work limit);
 //! - `bound/`: the proven lower bound of the objective, and the status it decides.
 
 pub mod bound;
 pub mod cost;
+pub mod engine;
 pub mod improve;
 pub mod items;
 pub mod lean;
@@ -39,6 +41,7 @@ use std::time::{Duration, Instant};
 use crate::model::budget::{Budget, Observer};
 use crate::model::types::{SolvePhase, SolverStatus, StoppedBy};
 use cost::{savings, Costed};
+use engine::{EngineOptions, Work};
 use robots::RobotCtx;
 use timeline::{lay_out, Booking};
 
@@ -58,8 +61,32 @@ pub fn solve_fleet_observed(req: &FleetRequest, observer: Observer) -> FleetResu
 /// Solves a normalised fleet request within `budget`. Every request that passed
 /// validation has a plan (docs/fleet.md §5): at worst a comparison's.
 pub fn solve_fleet_within(req: &FleetRequest, budget: &Budget) -> FleetResult {
+    solve_fleet_engine(req, budget, &EngineOptions::default()).0
+}
+
+/// Solves a normalised fleet request with the engine's internal inputs: under
+/// `opts.max_moves` with no wall-time deadline (the plan is the machine's no more), else
+/// within `solver.time_limit_s`.
+pub fn solve_fleet_with(req: &FleetRequest, opts: &EngineOptions) -> (FleetResult, u64) {
+    let limit_s = match opts.max_moves {
+        Some(_) => f64::INFINITY,
+        None => req.solver.time_limit_s,
+    };
+    let budget = Budget::unobserved(limit_s, req.task_groups.len());
+    solve_fleet_engine(req, &budget, opts)
+}
+
+/// [`solve_fleet_within`] with the engine's internal inputs ([`EngineOptions`]): its
+/// energy factors, and its work limit beside `budget`. A search cut by the work limit
+/// is reported as one cut by the time limit. Returns the result and the moves tried.
+pub fn solve_fleet_engine(
+    req: &FleetRequest,
+    budget: &Budget,
+    opts: &EngineOptions,
+) -> (FleetResult, u64) {
+    let work = Work::new(opts.max_moves);
     budget.enter(SolvePhase::Building);
-    let mut ctxs = RobotCtx::all(req);
+    let mut ctxs = RobotCtx::all_with(req, opts.energy_factors.as_deref());
     let dispatched = rules::dispatcher(req, &ctxs);
     RobotCtx::attach_judges(req, &mut ctxs, &dispatched);
     let dispatcher = Costed::new(req, &ctxs, dispatched);
@@ -73,7 +100,7 @@ pub fn solve_fleet_within(req: &FleetRequest, budget: &Budget) -> FleetResult {
         req.task_groups.len(),
         budget,
     );
-    let assigned = search::assign(req, &ctxs, &search);
+    let assigned = search::assign(req, &ctxs, &search, &work);
     let fastest = search::fastest_charger(req);
     let private = lay_out(req, &ctxs, &assigned.items, Booking::Private { fastest }).0;
     let planned = Costed::new(req, &ctxs, private);
@@ -86,12 +113,13 @@ pub fn solve_fleet_within(req: &FleetRequest, budget: &Budget) -> FleetResult {
     let (improved, cut_by_search) = improve_on_chargers(
         req,
         &ctxs,
-        &search,
+        (&search, &work),
         &assigned,
         [&unaware, &dispatcher, &threshold],
     );
     let others = [&unaware, &dispatcher, &threshold];
-    let (improved, cut_by_search, fast_solves) = match fast_charging(req, &ctxs, &search, others) {
+    let fast = fast_charging(req, &ctxs, (&search, &work), others);
+    let (improved, cut_by_search, fast_solves) = match fast {
         Some((fast, cut, solves)) if fast.total_ah() < improved.total_ah() => {
             (fast, cut_by_search || cut, solves)
         }
@@ -132,7 +160,7 @@ pub fn solve_fleet_within(req: &FleetRequest, budget: &Budget) -> FleetResult {
     let bound = bound::lower_bound(req, &ctxs, plan_delay_s, budget.deadline());
     let objective_ah = plan.total_ah();
     let gap = bound.map(|b| bound::relative_gap(objective_ah, b.total_ah));
-    FleetResult {
+    let result = FleetResult {
         solver: FleetSolverStats {
             status: match gap {
                 Some(g) if g <= bound::OPTIMAL_GAP => SolverStatus::Optimal,
@@ -153,7 +181,8 @@ pub fn solve_fleet_within(req: &FleetRequest, budget: &Budget) -> FleetResult {
         plan: plan_view,
         comparisons,
         savings,
-    }
+    };
+    (result, work.done())
 }
 
 /// What the post-processing of a fleet plan is given, per robot and per group: it
@@ -182,13 +211,14 @@ fn search_deadline(req: &FleetRequest, budget: &Budget) -> Instant {
 fn fast_charging(
     req: &FleetRequest,
     ctxs: &[RobotCtx],
-    search: &Budget,
+    (search, work): (&Budget, &Work),
     others: [&Costed; 3],
 ) -> Option<(Costed, bool, u64)> {
     let fixed = ctxs
         .iter()
         .all(|c| c.template.vehicle.c_rate.min >= c.c_max);
-    if req.warm_start.is_some() || fixed || search.passed(search.work_deadline()) {
+    let spent = search.passed(search.work_deadline()) || work.exhausted();
+    if req.warm_start.is_some() || fixed || spent {
         return None;
     }
     let fast: Vec<RobotCtx> = ctxs
@@ -199,8 +229,8 @@ fn fast_charging(
             f
         })
         .collect();
-    let assigned = search::assign(req, &fast, search);
-    let (plan, cut) = improve_on_chargers(req, &fast, search, &assigned, others);
+    let assigned = search::assign(req, &fast, search, work);
+    let (plan, cut) = improve_on_chargers(req, &fast, (search, work), &assigned, others);
     let cut = cut || assigned.cut_short;
     Some((
         Costed::new(req, ctxs, plan.lines),
@@ -219,7 +249,7 @@ pub const ENGINE_MOVES_PER_ROBOT: usize = 3;
 fn improve_on_chargers(
     req: &FleetRequest,
     ctxs: &[RobotCtx],
-    budget: &Budget,
+    (budget, work): (&Budget, &Work),
     assigned: &search::Assigned,
     others: [&Costed; 3],
 ) -> (Costed, bool) {
@@ -245,7 +275,10 @@ fn improve_on_chargers(
     // changed.
     let (relocated, cut) = match &dirty {
         Some(_) => (start, false),
-        None => improve::relocate(req, ctxs, start, budget, budget.share_from_now(0.7)),
+        None => {
+            let stop = (budget.share_from_now(0.7), work.share_from_now(0.7));
+            improve::relocate(req, ctxs, start, (budget, work), stop)
+        }
     };
     let groups = improve::assignment(&relocated);
     let alternatives: Vec<Vec<Vec<timeline::Item>>> = groups
@@ -275,9 +308,10 @@ fn improve_on_chargers(
         .map_or(ctxs.len(), |d| d.iter().filter(|&&x| x).count());
     let tries = ENGINE_MOVES_PER_ROBOT * moved;
     let (best, _, cut_moves) =
-        improve::engine_moves(req, ctxs, best, tries, budget, dirty.as_deref());
+        improve::engine_moves(req, ctxs, best, tries, (budget, work), dirty.as_deref());
+    let stop = budget.work_deadline();
     let (best, cut_charges) =
-        improve::charge_moves(req, ctxs, best, budget.work_deadline(), dirty.as_deref());
+        improve::charge_moves(req, ctxs, best, (stop, work), dirty.as_deref());
     let cut = cut || cut_moves || cut_charges;
     // The trials were scored without the life projection: the plan kept is costed.
     (Costed::new(req, ctxs, best.costed.lines), cut)

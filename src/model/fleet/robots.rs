@@ -43,8 +43,12 @@ pub struct RobotCtx {
     pub template: PlanRequest,
     /// Its physics (the group-independent fields).
     pub phys: Physics,
-    /// ΔS_g,k of every group of the fleet.
+    /// ΔS_g,k of every group of the fleet: the model's, times the group's
+    /// [`RobotCtx::energy_factor`].
     pub ds: Vec<f64>,
+    /// The factor on the model's ΔS of each group ([`super::engine::EngineOptions`]; 1
+    /// for every group of an API solve).
+    pub energy_factor: Vec<f64>,
     /// Whether it may serve each group.
     pub allowed: Vec<bool>,
     /// c̄_kj of each charger it may use, `None` for one it may not.
@@ -61,6 +65,12 @@ pub struct RobotCtx {
 impl RobotCtx {
     /// Every robot of a normalised fleet request.
     pub fn all(req: &FleetRequest) -> Vec<RobotCtx> {
+        RobotCtx::all_with(req, None)
+    }
+
+    /// [`RobotCtx::all`], each drive's ΔS times its factor (`factors[g][k]`; `None`: 1).
+    /// A pair whose factored ΔS does not fit between S_min,k and S_max,k is not allowed.
+    pub fn all_with(req: &FleetRequest, factors: Option<&[Vec<f64>]>) -> Vec<RobotCtx> {
         req.robots
             .iter()
             .enumerate()
@@ -105,12 +115,24 @@ impl RobotCtx {
                     live_source: None,
                 };
                 let phys = Physics::new(&template);
-                let allowed = req.task_groups.iter().map(|g| r.may_serve(g)).collect();
+                let energy_factor: Vec<f64> = (0..req.task_groups.len())
+                    .map(|g| factors.map_or(1.0, |f| f[g][k]))
+                    .collect();
+                // (k_v·d)·f: exactly k_v·d at f = 1.
+                let ds: Vec<f64> = (req.task_groups.iter().zip(&energy_factor))
+                    .map(|(g, f)| k_v * g.distance_m * f)
+                    .collect();
+                let allowed = (req.task_groups.iter().zip(&ds))
+                    .map(|(g, &d)| {
+                        r.may_serve(g) && (factors.is_none() || v.reserve_soc + d <= v.max_soc)
+                    })
+                    .collect();
                 RobotCtx {
                     id: r.id.clone(),
                     template,
                     phys,
-                    ds: req.task_groups.iter().map(|g| k_v * g.distance_m).collect(),
+                    ds,
+                    energy_factor,
                     allowed,
                     charger_rate,
                     c_max,
@@ -196,10 +218,14 @@ fn sub_request(
         releases.push(r);
     }
     let mut sub = ctx.template.clone();
-    let distances = lead_in
-        .then_some(LEAD_IN_DISTANCE_M)
-        .into_iter()
-        .chain(groups.iter().map(|&g| req.task_groups[g].distance_m));
+    // The one-robot engine reckons a drive's ΔS as k_v·d: it is given f·d, so that its
+    // charges are sized for the factored energy. It then times the drive as f·d/v; the
+    // fleet's time line lays it out at d/v, the robot's true drive time.
+    let distances = lead_in.then_some(LEAD_IN_DISTANCE_M).into_iter().chain(
+        groups
+            .iter()
+            .map(|&g| req.task_groups[g].distance_m * ctx.energy_factor[g]),
+    );
     for (i, d) in distances.enumerate() {
         let end = releases.get(i + 1).copied().unwrap_or(req.horizon_s);
         sub.task_groups.push(TaskGroup {

@@ -6,6 +6,7 @@
 use std::collections::HashMap;
 use std::time::Instant;
 
+use super::engine::Work;
 use super::cost::{fleet_objective, improves, paper_score, robot_score, RobotCost};
 use super::lean::{lean_items, Charging};
 use super::orders::{inserted, places, release_place, without};
@@ -81,6 +82,7 @@ struct Solver<'a> {
     req: &'a FleetRequest,
     ctxs: &'a [RobotCtx],
     budget: &'a Budget<'a>,
+    work: &'a Work,
     fastest: usize,
     solves: u64,
     /// The warm start's plan of each robot, where there is one.
@@ -207,12 +209,14 @@ impl Solver<'_> {
     }
 }
 
-/// Assigns the groups with a charger per robot of the fastest kind.
-pub fn assign(req: &FleetRequest, ctxs: &[RobotCtx], budget: &Budget) -> Assigned {
+/// Assigns the groups with a charger per robot of the fastest kind, within `budget`
+/// and `work` (the local search's lean trials count as moves).
+pub fn assign(req: &FleetRequest, ctxs: &[RobotCtx], budget: &Budget, work: &Work) -> Assigned {
     let mut solver = Solver {
         req,
         ctxs,
         budget,
+        work,
         fastest: fastest_charger(req),
         solves: 0,
         warm: warm_plans(req, ctxs, fastest_charger(req)),
@@ -303,7 +307,7 @@ fn exhaustive(solver: &mut Solver, choices: &[Vec<usize>]) -> Assigned {
 /// first improvement ([`Moves`]), the two within half the time; then each robot solved by
 /// the engine in its serving order.
 fn local_search(solver: &mut Solver) -> Assigned {
-    let (req, ctxs, budget) = (solver.req, solver.ctxs, solver.budget);
+    let (req, ctxs, budget, work) = (solver.req, solver.ctxs, solver.budget, solver.work);
     let k_count = ctxs.len();
     // From the warm start's serving orders where there is one, else from no group.
     let groups: Vec<Vec<usize>> = match &solver.warm {
@@ -326,11 +330,13 @@ fn local_search(solver: &mut Solver) -> Assigned {
         current: total(req, ctxs, &costs),
         costs,
     };
-    // The insertion and the passes share half the time; once it is gone, a group is
-    // inserted at its place by release only.
+    // The insertion and the passes share half the time (and half the moves); once it
+    // is gone, a group is inserted at its place by release only.
     let stop = budget.share_from_now(0.5);
+    let moves_stop = work.share_from_now(0.5);
+    let passed = || budget.passed(stop) || work.passed(moves_stop);
     for &g in order.iter().filter(|&&g| !placed[g]) {
-        m.insert(g, budget.passed(stop));
+        m.insert(g, passed());
     }
     // From a warm start there are no passes on lean plans: its serving orders come from
     // moves scored at the final plan's fidelity, which the lean plans (a poor guide to
@@ -340,7 +346,7 @@ fn local_search(solver: &mut Solver) -> Assigned {
     'passes: while m.solver.warm.is_none() {
         let mut improved = false;
         for &g in &order {
-            if budget.passed(stop) {
+            if passed() {
                 cut_short = true;
                 break 'passes;
             }
@@ -407,6 +413,7 @@ struct Moves<'s, 'a> {
 impl Moves<'_, '_> {
     /// The fleet objective with robots' lists replaced (lean costs), and their costs.
     fn trial(&self, change: &[(usize, &[usize])]) -> (f64, Vec<RobotCost>) {
+        self.solver.work.spend();
         let mut costs = self.costs.clone();
         for &(k, list) in change {
             costs[k] = self.solver.lean_cost(k, list);

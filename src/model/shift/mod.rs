@@ -9,9 +9,11 @@
 //!   them), and the fleet request over [t′, H] that the fleet engine plans;
 //! - `triggers`: when a revision starts (drift, groups added, a robot becoming usable or
 //!   not, by hand), folded to at most one per `min_interval_s` and none while one runs;
-//! - `world` and `simulator`: the shift simulator (docs/fleet.md §9), a shift in simulated time
-//!   against noisy energy under each policy on the same seeded world.
+//! - `world`, `simulator` and `report`: the shift simulator (docs/fleet.md §9), a shift in
+//!   simulated time against noisy energy under each policy on the same seeded world, and
+//!   what it reports of each.
 
+mod report;
 mod revise;
 mod simulator;
 mod timeline;
@@ -22,7 +24,8 @@ use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
 pub use revise::{revise, GroupState, GroupStatus, LiveRobot, Revision};
-pub use simulator::{simulate_shift, Policy, PolicyReport, SimulationReport, STATE_EVERY_S};
+pub use report::{Policy, PolicyReport, SimulationReport};
+pub use simulator::{simulate_policy, simulate_shift, SIM_MAX_MOVES, STATE_EVERY_S};
 pub use timeline::{RobotLine, ShiftTimeline};
 pub use triggers::{Event, Reason, Start, Trigger, Triggers};
 pub use world::{energy_factors, Scenario};

@@ -13,103 +13,43 @@
 //! soonest, at c̄_kj, to S_min + ΔS (an emergency charge).
 //!
 //! Policies: `replan` (the machinery of docs/fleet.md §9, every trigger), `static` (the same with
-//! `groups_added` as its only trigger), and `dispatcher` and `threshold` (docs/fleet.md §4's
-//! rules, applied at each `groups_added` revision to what is left). `hindsight` needs
-//! the energy factors inside the engine and is not built yet (docs/fleet.md §9).
+//! `groups_added` as its only trigger), `dispatcher` and `threshold` (docs/fleet.md §4's
+//! rules, applied at each `groups_added` revision to what is left), and `hindsight` (one
+//! fleet plan at 0 of every group, the engine given every energy factor). A robot's
+//! guard before a drive reckons with the ΔS its plans are made with: the model's, or
+//! under `hindsight` the true one.
 //!
-//! The paths are costed by docs/fleet.md §3 on the whole shift's request; a group never
-//! driven counts as delayed to the end of the simulation.
+//! The fleet solves are work-limited ([`SIM_MAX_MOVES`] moves, no wall-time deadline),
+//! so that a run is the same on every machine. The paths are costed in `report.rs`.
 
-use std::collections::{BTreeMap, HashMap, HashSet};
+use std::collections::{HashMap, HashSet};
 use std::time::Instant;
 
-use serde::Serialize;
-
+use super::report::{finish, seg, Policy, PolicyReport, SimulationReport, TruePath};
 use super::revise::{revise, LiveRobot};
 use super::timeline::{idle, RobotLine, ShiftTimeline};
 use super::triggers::{Event, Triggers};
 use super::world::{energy_factors, Scenario};
 use super::ReplanSettings;
 use crate::model::fleet::cost::Costed;
+use crate::model::fleet::engine::EngineOptions;
 use crate::model::fleet::items::Seg;
 use crate::model::fleet::robots::RobotCtx;
+use crate::model::types::StoppedBy;
 use crate::model::fleet::{
-    rules, solve_fleet, FleetObjectiveBreakdown, FleetRequest, FleetSchedule, Segment, SegmentKind,
+    rules, solve_fleet_with, FleetRequest, FleetSchedule, Segment, SegmentKind,
 };
 
 /// How often the robots send their state, in simulated s (VDA 5050: at least every 30 s).
 pub const STATE_EVERY_S: f64 = 30.0;
 
-/// A way to run a shift.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Policy {
-    /// Revisions on every trigger of docs/fleet.md §9.
-    Replan,
-    /// Revisions when groups are added, and only then.
-    Static,
-    /// docs/fleet.md §4's dispatcher on what is left, when groups are added.
-    Dispatcher,
-    /// docs/fleet.md §4's threshold manager on what is left, when groups are added.
-    Threshold,
-}
+/// The work limit of every fleet solve of the simulator, in moves
+/// ([`EngineOptions::max_moves`]).
+pub const SIM_MAX_MOVES: u64 = 200_000;
 
-impl Policy {
-    /// Every policy the simulator runs.
-    pub const ALL: [Policy; 4] = [
-        Policy::Replan,
-        Policy::Static,
-        Policy::Dispatcher,
-        Policy::Threshold,
-    ];
-
-    /// Its name in the report.
-    pub fn name(self) -> &'static str {
-        match self {
-            Policy::Replan => "replan",
-            Policy::Static => "static",
-            Policy::Dispatcher => "dispatcher",
-            Policy::Threshold => "threshold",
-        }
-    }
-}
-
-/// What one policy did with the shift, on the true paths.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct PolicyReport {
-    /// docs/fleet.md §3's objective of the true paths (with the unserved groups' delay).
-    pub objective: FleetObjectiveBreakdown,
-    /// Σ_k estimated fade over the shift, in Ah.
-    pub fade_ah: f64,
-    /// Σ delays from each group's release, in s (unserved groups to the end).
-    pub delay_s: f64,
-    /// The shortest projected life of any robot, in days.
-    pub shortest_life_days: f64,
-    /// Times a robot's true SOC went below its reserve.
-    pub reserve_breaches: u32,
-    /// Seconds spent below the reserve, all robots.
-    pub reserve_breach_s: f64,
-    /// The deepest fall below a reserve, in SOC.
-    pub deepest_breach_soc: f64,
-    /// Emergency charges.
-    pub emergency_charges: u32,
-    /// Revisions made, revision 0 included.
-    pub revisions: u32,
-    /// Revisions whose request did not validate (the plan before them was kept).
-    pub failed_revisions: u32,
-    /// Groups known but never driven.
-    pub unserved_groups: u32,
-    /// Wall time spent planning, in ms.
-    pub planner_ms: f64,
-}
-
-/// The simulator's output: every policy on the same world.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct SimulationReport {
-    /// The seed of the world.
-    pub seed: u64,
-    /// Each policy's report, by name.
-    pub policies: BTreeMap<String, PolicyReport>,
-}
+/// The time limit the one-robot MILPs of a simulated solve are left, in s: a safety net
+/// far above what they take (they end by their gap, HiGHS on one thread).
+const SIM_MILP_TIME_LIMIT_S: f64 = 3600.0;
 
 /// Runs `scenario` under every policy on the world of `seed`.
 pub fn simulate_shift(scenario: &Scenario, seed: u64) -> SimulationReport {
@@ -129,6 +69,19 @@ pub fn simulate_shift(scenario: &Scenario, seed: u64) -> SimulationReport {
         })
         .collect();
     SimulationReport { seed, policies }
+}
+
+/// Runs `scenario` under `policy` alone on the world of `seed`: its part of
+/// [`simulate_shift`].
+pub fn simulate_policy(scenario: &Scenario, seed: u64, policy: Policy) -> PolicyReport {
+    let req = &scenario.request;
+    let factors = energy_factors(
+        seed,
+        req.task_groups.len(),
+        req.robots.len(),
+        scenario.energy_sigma,
+    );
+    Run::new(scenario, &factors, scenario.replan, policy).run()
 }
 
 /// A robot of the world.
@@ -182,7 +135,10 @@ impl<'a> Run<'a> {
                 .enumerate()
                 .map(|(g, x)| (x.id.clone().unwrap_or_default(), g))
                 .collect(),
-            known: scenario.known_at_s.iter().map(|&k| k <= 0.0).collect(),
+            // Hindsight knows every group at 0.
+            known: (scenario.known_at_s.iter())
+                .map(|&k| k <= 0.0 || policy == Policy::Hindsight)
+                .collect(),
             driven: HashSet::new(),
             robots: req
                 .robots
@@ -206,26 +162,7 @@ impl<'a> Run<'a> {
                     .collect(),
             },
             triggers: Triggers::new(settings, h, 0.0),
-            report: PolicyReport {
-                objective: FleetObjectiveBreakdown {
-                    charge_ah: 0.0,
-                    calendar_ah: 0.0,
-                    delay_ah: 0.0,
-                    balance_ah: 0.0,
-                    total_ah: 0.0,
-                },
-                fade_ah: 0.0,
-                delay_s: 0.0,
-                shortest_life_days: 0.0,
-                reserve_breaches: 0,
-                reserve_breach_s: 0.0,
-                deepest_breach_soc: 0.0,
-                emergency_charges: 0,
-                revisions: 0,
-                failed_revisions: 0,
-                unserved_groups: 0,
-                planner_ms: 0.0,
-            },
+            report: PolicyReport::empty(),
         }
     }
 
@@ -246,7 +183,14 @@ impl<'a> Run<'a> {
                 break;
             }
         }
-        self.finish(now)
+        let paths = (self.robots.into_iter())
+            .map(|r| TruePath {
+                line: r.line,
+                soc: r.soc,
+                free_s: r.free_s,
+            })
+            .collect();
+        finish(self.req, paths, &self.driven, now, self.report)
     }
 
     /// What the shift hears at `now`: groups that became known, and (under `replan`)
@@ -308,7 +252,7 @@ impl<'a> Run<'a> {
         let started = Instant::now();
         let plan = match &rev.request {
             None => Ok(None),
-            Some(r) => r.clone().normalized().map(|r| Some(self.plan(&r))),
+            Some(r) => r.clone().normalized().map(|r| Some(self.plan(r))),
         };
         self.report.planner_ms += started.elapsed().as_secs_f64() * 1e3;
         self.report.revisions += 1;
@@ -319,17 +263,57 @@ impl<'a> Run<'a> {
         self.triggers.finished();
     }
 
-    /// The policy's plan of a revision's request.
-    fn plan(&self, req: &FleetRequest) -> FleetSchedule {
+    /// The policy's plan of a revision's request: the fleet engine's, work-limited
+    /// (under `hindsight` with every pair's energy factor), or a rule's.
+    fn plan(&mut self, mut req: FleetRequest) -> FleetSchedule {
         let rule = match self.policy {
-            Policy::Replan | Policy::Static => return solve_fleet(req).plan,
+            Policy::Replan | Policy::Static | Policy::Hindsight => {
+                req.solver.time_limit_s = SIM_MILP_TIME_LIMIT_S;
+                let opts = EngineOptions {
+                    energy_factors: (self.policy == Policy::Hindsight)
+                        .then(|| self.factors_of(&req)),
+                    max_moves: Some(SIM_MAX_MOVES),
+                };
+                let (result, moves) = solve_fleet_with(&req, &opts);
+                self.report.planner_moves += moves;
+                if result.solver.stopped_by == StoppedBy::TimeLimit {
+                    self.report.work_limited_solves += 1;
+                }
+                return result.plan;
+            }
             Policy::Dispatcher => rules::dispatcher,
             Policy::Threshold => rules::threshold,
         };
-        let mut ctxs = RobotCtx::all(req);
-        let lines = rule(req, &ctxs);
-        RobotCtx::attach_judges(req, &mut ctxs, &lines);
-        Costed::new(req, &ctxs, lines).schedule(req, &ctxs)
+        let mut ctxs = RobotCtx::all(&req);
+        let lines = rule(&req, &ctxs);
+        RobotCtx::attach_judges(&req, &mut ctxs, &lines);
+        Costed::new(&req, &ctxs, lines).schedule(&req, &ctxs)
+    }
+
+    /// The world's energy factors of a revision's request, `[g][k]` in its order (its
+    /// groups and robots found by id in the shift's).
+    fn factors_of(&self, req: &FleetRequest) -> Vec<Vec<f64>> {
+        let robot: HashMap<&str, usize> = (self.req.robots.iter().enumerate())
+            .map(|(k, r)| (r.id.as_str(), k))
+            .collect();
+        (req.task_groups.iter())
+            .map(|g| {
+                let g = self.group_index[g.id.as_deref().unwrap_or_default()];
+                (req.robots.iter())
+                    .map(|r| self.factors[g][robot[r.id.as_str()]])
+                    .collect()
+            })
+            .collect()
+    }
+
+    /// The ΔS robot `k`'s guard reckons group `g` with before driving it: the model's,
+    /// or under `hindsight`, whose plan knows them, the true one.
+    fn guard_ds(&self, k: usize, g: usize) -> f64 {
+        let ds = self.ctxs[k].ds[g];
+        match self.policy {
+            Policy::Hindsight => ds * self.factors[g][k],
+            _ => ds,
+        }
     }
 
     /// Whether every robot is past every item of its line.
@@ -389,7 +373,7 @@ impl<'a> Run<'a> {
         match item.kind {
             SegmentKind::Drive => {
                 let g = self.group_index[item.group.as_deref().unwrap_or_default()];
-                let ds = self.ctxs[k].ds[g];
+                let ds = self.guard_ds(k, g);
                 let reserve = self.req.robots[k].vehicle.reserve_soc;
                 if self.robots[k].soc - ds < reserve - 1e-12 {
                     return self.emergency(k, ds, until);
@@ -398,7 +382,7 @@ impl<'a> Run<'a> {
                     return self.wait(k, until);
                 }
                 let soc = self.robots[k].soc;
-                let to = soc - ds * self.factors[g][k];
+                let to = soc - self.ctxs[k].ds[g] * self.factors[g][k];
                 let speed = item.speed_mps.unwrap_or(1.0);
                 self.push(
                     k,
@@ -499,93 +483,5 @@ impl<'a> Run<'a> {
         self.push(k, begin, length, to, SegmentKind::Charge, j, rate);
         self.charger_free[j] = begin + length;
         self.report.emergency_charges += 1;
-    }
-
-    /// The report: the true paths costed, the breaches counted.
-    fn finish(mut self, end: f64) -> PolicyReport {
-        let h = self.req.horizon_s;
-        let mut lines: Vec<Vec<Seg>> = Vec::with_capacity(self.robots.len());
-        for (k, r) in self.robots.iter_mut().enumerate() {
-            // Its waits past the horizon after its last action are no overrun: the line
-            // ends at H or at the end of its last drive or charge, whichever is later.
-            let busy_to = (r.line.iter())
-                .filter(|s| s.kind != SegmentKind::Idle)
-                .map(|s| s.end)
-                .fold(h, f64::max);
-            r.line.retain(|s| s.start < busy_to);
-            if let Some(last) = r.line.last_mut() {
-                last.end = last.end.min(busy_to);
-            }
-            r.free_s = r.free_s.min(busy_to);
-            if r.free_s < h {
-                let soc = r.soc;
-                r.line
-                    .push(seg(SegmentKind::Idle, r.free_s, h, soc, soc, 0, 0.0));
-            }
-            let reserve = self.req.robots[k].vehicle.reserve_soc;
-            breaches(&r.line, reserve, &mut self.report);
-            lines.push(r.line.iter().filter(|s| s.end > s.start).copied().collect());
-        }
-        let mut ctxs = RobotCtx::all(self.req);
-        RobotCtx::attach_judges(self.req, &mut ctxs, &lines);
-        let schedule = Costed::new(self.req, &ctxs, lines).schedule(self.req, &ctxs);
-        let lambda = self.req.objective.delay_weight_ah_per_h;
-        let unserved: Vec<f64> = (0..self.req.task_groups.len())
-            .filter(|g| !self.driven.contains(g))
-            .map(|g| (end - self.req.task_groups[g].release_s).max(0.0))
-            .collect();
-        let late_s: f64 = unserved.iter().sum();
-        let mut objective = schedule.objective;
-        objective.delay_ah += lambda * late_s / 3600.0;
-        objective.total_ah += lambda * late_s / 3600.0;
-        PolicyReport {
-            objective,
-            fade_ah: schedule.estimate.total_fade_ah,
-            delay_s: schedule.estimate.total_delay_s + late_s,
-            shortest_life_days: schedule.estimate.shortest_life_days,
-            unserved_groups: unserved.len() as u32,
-            ..self.report
-        }
-    }
-}
-
-fn seg(
-    kind: SegmentKind,
-    start: f64,
-    end: f64,
-    soc0: f64,
-    soc1: f64,
-    what: usize,
-    rate: f64,
-) -> Seg {
-    Seg {
-        kind,
-        start,
-        end,
-        soc0,
-        soc1,
-        what,
-        rate,
-    }
-}
-
-/// Counts the falls of `line`'s SOC below `reserve`: how many, how long, how deep.
-fn breaches(line: &[Seg], reserve: f64, report: &mut PolicyReport) {
-    let mut below = false;
-    for s in line {
-        let (lo, hi) = (s.soc0.min(s.soc1), s.soc0.max(s.soc1));
-        if lo < reserve {
-            report.deepest_breach_soc = report.deepest_breach_soc.max(reserve - lo);
-            let length = s.end - s.start;
-            report.reserve_breach_s += if hi <= reserve || hi == lo {
-                length
-            } else {
-                length * (reserve - lo) / (hi - lo)
-            };
-            if !below {
-                report.reserve_breaches += 1;
-            }
-        }
-        below = s.soc1 < reserve;
     }
 }

@@ -66,7 +66,8 @@ pub fn least_bracket(phys: &Physics, s_min: f64, s_max: f64) -> f64 {
 /// A proven lower bound of ∫_0^H SOC dt of the robot, whatever it serves: it idles at
 /// S_0 until it may first drive (the later of `available_from_s` and the first release
 /// of a group it is allowed on), its SOC falls only while it drives, at most at
-/// k_v·v^U per second, and never below S_min.
+/// k_v·v^U per second (times the largest energy factor of its groups), and never below
+/// S_min.
 pub fn least_soc_integral(req: &FleetRequest, ctx: &RobotCtx) -> f64 {
     let v = &ctx.template.vehicle;
     let h = req.horizon_s;
@@ -76,7 +77,13 @@ pub fn least_soc_integral(req: &FleetRequest, ctx: &RobotCtx) -> f64 {
         .fold(f64::INFINITY, f64::min);
     let t0 = ctx.available_from_s.max(first).min(h);
     let (s0, s_min) = (ctx.initial_soc(), v.reserve_soc);
-    let rate = soc_per_metre_of(v) * v.speed_mps.max;
+    // The largest energy factor of its allowed groups (1 for an API solve, so k_v·v^U).
+    let f_max = (ctx.energy_factor.iter().zip(&ctx.allowed))
+        .filter(|(_, &a)| a)
+        .map(|(&f, _)| f)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let f_max = if f_max.is_finite() { f_max } else { 1.0 };
+    let rate = soc_per_metre_of(v) * v.speed_mps.max * f_max;
     let tail = h - t0;
     let falling = if rate > 0.0 {
         ((s0 - s_min).max(0.0) / rate).min(tail)
