@@ -280,13 +280,23 @@ pub fn solve_robot_polished(
     let plan = crate::model::solve_within(&sub, &opts, budget).ok()?;
     let mut items = Vec::with_capacity(2 * groups.len() + 1);
     let offset = usize::from(lead_in);
+    // The engine timed a drive of factor f > 1 as f·d/v (see `sub_request`): what it
+    // plans after it moves earlier by the (f − 1)·d/v it believed, so that no item
+    // waits for a drive longer than the true one (the time line starts an item at the
+    // later of its planned start and when it can).
+    let mut excess_s = 0.0;
     for (i, e) in plan.schedule.iter().enumerate() {
         if i >= offset {
+            let g = groups[i - offset];
             items.push(Item::Drive {
-                group: groups[i - offset],
+                group: g,
                 speed_mps: e.speed_mps,
-                planned_start_s: origin + e.start_s,
+                planned_start_s: origin + e.start_s - excess_s,
             });
+            let f = ctx.energy_factor[g];
+            if f > 1.0 {
+                excess_s += (f - 1.0) * req.task_groups[g].distance_m / e.speed_mps;
+            }
         }
         if let (Some(c), Some(start)) = (e.c_rate, e.charge_start_s) {
             // The engine's C-rates are within [c^L, c_max] up to its rounding; the
@@ -295,7 +305,7 @@ pub fn solve_robot_polished(
             items.push(Item::Charge {
                 to_soc: e.soc_after_charge,
                 c_rate: c,
-                planned_start_s: origin + start,
+                planned_start_s: origin + start - excess_s,
             });
         }
     }

@@ -7,12 +7,14 @@
 //! - `revise`: one revision at time t: what is committed before t′ = t + `lead_s`, the
 //!   robots' state at the end of their commitments (their live SOC carried through
 //!   them), and the fleet request over [t′, H] that the fleet engine plans;
+//! - `plan`: a revision's fleet solve, warm-started and cold, the cheaper kept;
 //! - `triggers`: when a revision starts (drift, groups added, a robot becoming usable or
 //!   not, by hand), folded to at most one per `min_interval_s` and none while one runs;
 //! - `world`, `simulator` and `report`: the shift simulator (docs/fleet.md §9), a shift in
 //!   simulated time against noisy energy under each policy on the same seeded world, and
 //!   what it reports of each.
 
+mod plan;
 mod report;
 mod revise;
 mod simulator;
@@ -24,6 +26,7 @@ use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
 pub use revise::{revise, GroupState, GroupStatus, LiveRobot, Revision};
+pub use plan::plan_revision;
 pub use report::{Policy, PolicyReport, SimulationReport};
 pub use simulator::{simulate_policy, simulate_shift, SIM_MAX_MOVES, STATE_EVERY_S};
 pub use timeline::{RobotLine, ShiftTimeline};

@@ -8,7 +8,7 @@ use serde::Serialize;
 
 use crate::model::fleet::cost::Costed;
 use crate::model::fleet::items::Seg;
-use crate::model::fleet::robots::RobotCtx;
+use crate::model::fleet::robots::{RobotCtx, SOC_EPS};
 use crate::model::fleet::{FleetObjectiveBreakdown, FleetRequest, SegmentKind};
 
 /// A way to run a shift.
@@ -208,12 +208,15 @@ pub(super) fn seg(
     }
 }
 
-/// Counts the falls of `line`'s SOC below `reserve`: how many, how long, how deep.
+/// Counts the falls of `line`'s SOC below `reserve`: how many, how long, how deep. A
+/// fall of rounding ([`SOC_EPS`], the engine's one "below") is none: a charge to
+/// S_min + ΔS followed by that drive ends at S_min up to a few ulps.
 fn breaches(line: &[Seg], reserve: f64, report: &mut PolicyReport) {
     let mut below = false;
+    let reserve_eps = reserve - SOC_EPS;
     for s in line {
         let (lo, hi) = (s.soc0.min(s.soc1), s.soc0.max(s.soc1));
-        if lo < reserve {
+        if lo < reserve_eps {
             report.deepest_breach_soc = report.deepest_breach_soc.max(reserve - lo);
             let length = s.end - s.start;
             report.reserve_breach_s += if hi <= reserve || hi == lo {
@@ -225,6 +228,6 @@ fn breaches(line: &[Seg], reserve: f64, report: &mut PolicyReport) {
                 report.reserve_breaches += 1;
             }
         }
-        below = s.soc1 < reserve;
+        below = s.soc1 < reserve_eps;
     }
 }

@@ -13,7 +13,8 @@
 //! soonest, at c̄_kj, to S_min + ΔS (an emergency charge).
 //!
 //! Policies: `replan` (the machinery of docs/fleet.md §9, every trigger), `static` (the same with
-//! `groups_added` as its only trigger), `dispatcher` and `threshold` (docs/fleet.md §4's
+//! `groups_added` as its only trigger), both solved by `plan::plan_revision` as the service
+//! solves a revision, `dispatcher` and `threshold` (docs/fleet.md §4's
 //! rules, applied at each `groups_added` revision to what is left), and `hindsight` (one
 //! fleet plan at 0 of every group, the engine given every energy factor). A robot's
 //! guard before a drive reckons with the ΔS its plans are made with: the model's, or
@@ -25,6 +26,7 @@
 use std::collections::{HashMap, HashSet};
 use std::time::Instant;
 
+use super::plan::plan_revision;
 use super::report::{finish, seg, Policy, PolicyReport, SimulationReport, TruePath};
 use super::revise::{revise, LiveRobot};
 use super::timeline::{idle, RobotLine, ShiftTimeline};
@@ -37,7 +39,7 @@ use crate::model::fleet::items::Seg;
 use crate::model::fleet::robots::RobotCtx;
 use crate::model::types::StoppedBy;
 use crate::model::fleet::{
-    rules, solve_fleet_with, FleetRequest, FleetSchedule, Segment, SegmentKind,
+    rules, FleetRequest, FleetSchedule, Segment, SegmentKind,
 };
 
 /// How often the robots send their state, in simulated s (VDA 5050: at least every 30 s).
@@ -274,7 +276,7 @@ impl<'a> Run<'a> {
                         .then(|| self.factors_of(&req)),
                     max_moves: Some(SIM_MAX_MOVES),
                 };
-                let (result, moves) = solve_fleet_with(&req, &opts);
+                let (result, moves) = plan_revision(&req, &opts);
                 self.report.planner_moves += moves;
                 if result.solver.stopped_by == StoppedBy::TimeLimit {
                     self.report.work_limited_solves += 1;
