@@ -31,12 +31,24 @@ fn fleet(v: &serde_json::Value) -> FleetRequest {
 }
 
 /// One timed revision at `t`: the time line after it, and its wall time in ms.
-fn timed(shift: &FleetRequest, line: &ShiftTimeline, live: &[LiveRobot], t: f64) -> (ShiftTimeline, f64) {
-    let lead = if t == 0.0 { 0.0 } else { ReplanSettings::default().lead_s };
+fn timed(
+    shift: &FleetRequest,
+    line: &ShiftTimeline,
+    live: &[LiveRobot],
+    t: f64,
+) -> (ShiftTimeline, f64) {
+    let lead = if t == 0.0 {
+        0.0
+    } else {
+        ReplanSettings::default().lead_s
+    };
     let started = Instant::now();
     let rev = revise(shift, line, live, t, lead);
     let plan = rev.request.as_ref().map(|r| {
-        let r = r.clone().normalized().expect("a revision's request is valid");
+        let r = r
+            .clone()
+            .normalized()
+            .expect("a revision's request is valid");
         plan_revision(&r, &EngineOptions::default()).0.plan
     });
     let ms = started.elapsed().as_secs_f64() * 1e3;

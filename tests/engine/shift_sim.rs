@@ -11,8 +11,7 @@ use amr_planner::model::fleet::{
     FleetSchedule, SegmentKind,
 };
 use amr_planner::model::shift::{
-    energy_factors, simulate_policy, simulate_shift, Policy, PolicyReport, Scenario,
-    SIM_MAX_MOVES,
+    energy_factors, simulate_policy, simulate_shift, Policy, PolicyReport, Scenario, SIM_MAX_MOVES,
 };
 use amr_planner::model::types::StoppedBy;
 use serde_json::json;
@@ -293,14 +292,18 @@ fn hindsight_plans_with_the_worlds_energy() {
 /// search under the clock) and one of 30 s give the same JSON, and so do two runs.
 #[test]
 fn a_run_is_the_same_whatever_the_clock_allows() {
-    let json_of = |limit_s: f64| {
-        serde_json::to_string(&simulate_shift(&noisy(7, 0.15, limit_s), 3)).unwrap()
-    };
+    let json_of =
+        |limit_s: f64| serde_json::to_string(&simulate_shift(&noisy(7, 0.15, limit_s), 3)).unwrap();
     let slow = json_of(30.0);
     assert_eq!(slow, json_of(0.001));
     assert_eq!(slow, json_of(30.0));
     let report: serde_json::Value = serde_json::from_str(&slow).unwrap();
     assert_eq!(report["policies"].as_object().unwrap().len(), 5);
-    assert!(report["policies"]["replan"]["planner_moves"].as_u64().unwrap() > 0);
+    assert!(
+        report["policies"]["replan"]["planner_moves"]
+            .as_u64()
+            .unwrap()
+            > 0
+    );
     assert!(report["policies"]["replan"].get("planner_ms").is_none());
 }

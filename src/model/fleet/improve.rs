@@ -8,6 +8,7 @@ use std::collections::HashMap;
 use std::time::Instant;
 
 use super::cost::{fleet_objective, improves, robot_score, Costed, RobotCost};
+use super::engine::Work;
 use super::lean::{lean_items, Charging};
 use super::orders::{inserted, places, release_place, without};
 use super::request::FleetRequest;
@@ -15,7 +16,6 @@ use super::result::SegmentKind;
 use super::robots::{short_of, solve_robot_polished, RobotCtx};
 use super::search::{cost_items, fastest_charger};
 use super::timeline::{lay_out, Booking, Item, Seg};
-use super::engine::Work;
 use crate::model::budget::Budget;
 
 /// A laid-out plan and the items it came from.

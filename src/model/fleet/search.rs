@@ -6,8 +6,8 @@
 use std::collections::HashMap;
 use std::time::Instant;
 
-use super::engine::Work;
 use super::cost::{fleet_objective, improves, paper_score, robot_score, RobotCost};
+use super::engine::Work;
 use super::lean::{lean_items, Charging};
 use super::orders::{inserted, places, release_place, without};
 use super::request::FleetRequest;

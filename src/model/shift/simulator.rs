@@ -37,10 +37,8 @@ use crate::model::fleet::cost::Costed;
 use crate::model::fleet::engine::EngineOptions;
 use crate::model::fleet::items::Seg;
 use crate::model::fleet::robots::RobotCtx;
+use crate::model::fleet::{rules, FleetRequest, FleetSchedule, Segment, SegmentKind};
 use crate::model::types::StoppedBy;
-use crate::model::fleet::{
-    rules, FleetRequest, FleetSchedule, Segment, SegmentKind,
-};
 
 /// How often the robots send their state, in simulated s (VDA 5050: at least every 30 s).
 pub const STATE_EVERY_S: f64 = 30.0;
