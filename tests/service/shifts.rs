@@ -16,7 +16,7 @@ use serde_json::{json, Value};
 use super::vda5050::INTERFACE;
 use crate::common::mosquitto::Mosquitto;
 use crate::common::robot::SimRobot;
-use crate::common::{Backend, Invocation, Server, TestDb, DEADLINE};
+use crate::common::{Backend, Client, Invocation, Options, Server, TestDb, TestServer, DEADLINE};
 use crate::fleet_check::check_result;
 
 const ROBOTS: [(&str, &str); 3] = [
@@ -52,7 +52,7 @@ async fn register(store: &Store) {
     }
 }
 
-async fn post(server: &Server, path: &str, body: &Value) -> (u16, Value) {
+async fn post(server: &Client, path: &str, body: &Value) -> (u16, Value) {
     let r = server
         .client
         .post(server.url(path))
@@ -65,14 +65,14 @@ async fn post(server: &Server, path: &str, body: &Value) -> (u16, Value) {
     (status, r.json().await.unwrap_or(Value::Null))
 }
 
-async fn get(server: &Server, path: &str) -> Value {
+async fn get(server: &Client, path: &str) -> Value {
     let r = server.get(path).await;
     assert_eq!(r.status().as_u16(), 200, "GET {path}");
     r.json().await.unwrap()
 }
 
 /// Polls shift `id` on `server` until `done` holds.
-async fn wait_shift(server: &Server, id: &str, what: &str, done: impl Fn(&Value) -> bool) -> Value {
+async fn wait_shift(server: &Client, id: &str, what: &str, done: impl Fn(&Value) -> bool) -> Value {
     let start = Instant::now();
     loop {
         let shift = get(server, &format!("/shifts/{id}")).await;
@@ -170,7 +170,7 @@ fn none_lost_or_twice(shift: &Value, timeline: &Value) {
 
 /// Every succeeded revision's fleet plan passes the independent checker against its own
 /// stored request, and is owned by the shift: its own cancel and DELETE are 409s.
-async fn plans_check(server: &Server, shift: &Value) {
+async fn plans_check(server: &Client, shift: &Value) {
     for rev in succeeded(shift) {
         let Some(plan) = rev["fleet_plan"].as_str() else {
             continue;
@@ -415,9 +415,83 @@ async fn bad_shifts_are_422s_at_their_fields(backend: Backend) {
     assert_eq!(server.get("/shifts/nope").await.status().as_u16(), 404);
 }
 
+/// A shift with `notify` sends a signed `shift.replanned` when a revision becomes current
+/// and a `shift.ended` when it ends; its fleet plans send none of their own.
+async fn a_shift_sends_signed_replanned_and_ended_events(backend: Backend) {
+    let signed = super::webhooks::Signed::start(0).await;
+    let broker = Mosquitto::start();
+    let (allow, mqtt) = (signed.allow(), broker.url());
+    let server = TestServer::start(Options {
+        backend,
+        workers: 1,
+        configure: Box::new(move |c| {
+            allow(c);
+            c.mqtt_url = Some(mqtt);
+            c.vda5050_interface = INTERFACE.into();
+            c.vda5050_stale_after_s = 3600;
+        }),
+        ..Options::default()
+    })
+    .await;
+    let store = Store::connect(&server.database_url).await.unwrap();
+    register(&store).await;
+    super::vda5050::wait_connected(&server.http, 1.0).await;
+    let mut robots: Vec<SimRobot> = ROBOTS
+        .iter()
+        .map(|(_, serial)| SimRobot::start(broker.port(), INTERFACE, "acme", serial))
+        .collect();
+    for robot in &mut robots {
+        robot.send_state(json!({"batteryCharge": 80.0, "batteryHealth": 95.0}));
+    }
+    for (id, _) in ROBOTS {
+        let start = Instant::now();
+        while store.get_robot(id).await.unwrap().unwrap().state.is_none() {
+            assert!(start.elapsed() < DEADLINE);
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+    }
+    let mut body = shift_body(&[("g1", 3000.0, 600.0), ("g2", 2000.0, 3000.0)]);
+    body["notify"] = json!({"url": signed.url()});
+    let (status, shift) = post(&server.http, "/shifts", &body).await;
+    assert_eq!(status, 201, "{shift:#}");
+    let id = shift["id"].as_str().unwrap().to_string();
+    let got = signed.receiver.wait_for(1).await;
+    assert!(got[0].verifies(&signed.key));
+    let event = got[0].event();
+    let shift = get(&server.http, &format!("/shifts/{id}")).await;
+    let plan = shift["current"]["fleet_plan"].as_str().unwrap();
+    assert_eq!(
+        (
+            event["type"].clone(),
+            event["shift_id"].clone(),
+            event["revision"].clone()
+        ),
+        (json!("shift.replanned"), json!(id), json!(0))
+    );
+    assert_eq!(event["reason"], "start");
+    assert_eq!(event["links"]["shift"], format!("/shifts/{id}"));
+    assert_eq!(event["links"]["fleet_plan"], format!("/fleet-plans/{plan}"));
+    let (status, _) = post(&server.http, &format!("/shifts/{id}/end"), &json!({})).await;
+    assert_eq!(status, 200);
+    let got = signed.receiver.wait_for(2).await;
+    assert!(got[1].verifies(&signed.key));
+    let ended = got[1].event();
+    assert_eq!(
+        (ended["type"].clone(), ended["shift_id"].clone()),
+        (json!("shift.ended"), json!(id))
+    );
+    assert_eq!(ended["summary"]["revisions"], 1);
+    // The revision's fleet plan sent nothing of its own.
+    tokio::time::sleep(Duration::from_secs(1)).await;
+    assert_eq!(signed.receiver.got().len(), 2);
+    server.stop().await;
+}
+
 on_both_backends! {
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     a_shift_revises_on_drift_groups_and_a_last_will,
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     bad_shifts_are_422s_at_their_fields,
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    a_shift_sends_signed_replanned_and_ended_events,
 }

@@ -104,7 +104,7 @@ impl Receiver {
         Receiver { port, got, task }
     }
 
-    fn got(&self) -> Vec<Received> {
+    pub(crate) fn got(&self) -> Vec<Received> {
         self.got.lock().unwrap().clone()
     }
 
