@@ -206,7 +206,7 @@ pub fn document(openapi: &mut OpenApi) {
         .header("WWW-Authenticate", challenge)
         .build();
     let plans = openapi.paths.paths.iter_mut().filter(|(path, _)| {
-        ["/plans", "/fleet-plans", "/robots", "/vda5050"]
+        ["/plans", "/fleet-plans", "/robots", "/vda5050", "/shifts"]
             .iter()
             .any(|root| *path == root || path.starts_with(&format!("{root}/")))
     });

@@ -74,8 +74,42 @@ fn example_timeline() -> Value {
     }))
 }
 
-/// Adds the examples to every `/shifts` operation.
+/// `ShiftRequest` as one object: the fleet request's properties and the shift's own,
+/// with the fleet request's `additionalProperties: false` and required fields (an
+/// `allOf` of the two would admit no body, each part refusing the other's fields).
+fn merge_request_schema(openapi: &mut OpenApi) {
+    let Some(components) = openapi.components.as_mut() else {
+        return;
+    };
+    let (Some(fleet), Some(shift)) = (
+        components.schemas.get("FleetRequest"),
+        components.schemas.get("ShiftRequest"),
+    ) else {
+        return;
+    };
+    let (Ok(mut merged), Ok(shift)) = (serde_json::to_value(fleet), serde_json::to_value(shift))
+    else {
+        return;
+    };
+    let own = shift
+        .pointer("/allOf/1/properties")
+        .and_then(Value::as_object)
+        .cloned()
+        .unwrap_or_default();
+    if let Some(properties) = merged.get_mut("properties").and_then(Value::as_object_mut) {
+        properties.extend(own);
+    }
+    if let (Some(m), Some(d)) = (merged.as_object_mut(), shift.get("description")) {
+        m.insert("description".into(), d.clone());
+    }
+    if let Ok(schema) = serde_json::from_value(merged) {
+        components.schemas.insert("ShiftRequest".into(), schema);
+    }
+}
+
+/// Adds the examples to every `/shifts` operation (and makes `ShiftRequest` one object).
 pub fn document(openapi: &mut OpenApi) {
+    merge_request_schema(openapi);
     let shift = example_shift();
     let of = |f: &str| shift.get(f).cloned().unwrap_or_default();
     let list = typed::<ShiftList>(json!({
