@@ -1,14 +1,15 @@
 //! A SQLite database from before a resource was one typed subject (issue 35) opens and
 //! serves its plans and fleet plans.
 //!
-//! `fixtures/before-subjects.sqlite` was made by the binary of the commit before the
-//! change (main at 5c4e7d8 with the first commit of the change, which moved code but
-//! changed no schema and no statement), over HTTP: the paper-5 plan solved (with the
-//! Idempotency-Key `before-subjects-plan`), the night-shift fleet plan solved (with the
-//! Idempotency-Key `before-subjects-fleet`), the same fleet once more without a key, and
-//! a plan of 2000 groups cancelled while it ran. `fixtures/before-subjects.*.json` are
-//! the old server's answers to `GET /plans/{id}` and `GET /fleet-plans/{id}`. The new
-//! code opens a copy, answers the same, replays the keys, and goes on.
+//! `fixtures/before-subjects.sqlite` was made by the binary of main's last commit before
+//! the change (55433a2, the first parent of the merge of branch `subjects`, d52e53d),
+//! over HTTP, by `fixtures/before-subjects.sh` (which says how to build that binary):
+//! the paper-5 plan solved (with the Idempotency-Key `before-subjects-plan`), the
+//! night-shift fleet plan solved (with the Idempotency-Key `before-subjects-fleet`), the
+//! same fleet once more without a key, and a plan of 2000 groups cancelled while it ran.
+//! `fixtures/before-subjects.*.json` are the old server's answers to `GET /plans/{id}`
+//! and `GET /fleet-plans/{id}`. The new code opens a copy, answers the same, replays the
+//! keys, and goes on.
 
 use crate::common::Client;
 use crate::upgrade::serve;
@@ -20,10 +21,10 @@ const FLEET_PLAN: &str = include_str!("fixtures/before-subjects.fleet-plan.json"
 const PAPER_5: &str = include_str!("../../examples/paper-5.json");
 const NIGHT_SHIFT: &str = include_str!("../../examples/fleet-night-shift.json");
 
-const PLAN_ID: &str = "01a2a902-d4cf-751b-9b78-35ae190c786a";
-const FLEET_PLAN_ID: &str = "01a2a902-d55f-728f-b470-edeb75d02a03";
-const UNKEYED_FLEET_PLAN_ID: &str = "01a2a902-f1fb-7672-8c3d-466f41f5fb04";
-const CANCELLED_ID: &str = "01a2a903-27cd-7772-be07-3325d8791514";
+const PLAN_ID: &str = "01a2aa3d-2ee8-7662-bb1e-3fe8c5367af0";
+const FLEET_PLAN_ID: &str = "01a2aa3d-2f7f-75eb-a6cc-0abb6188b417";
+const UNKEYED_FLEET_PLAN_ID: &str = "01a2aa3d-3108-77d1-bbe6-aa8c1de4707f";
+const CANCELLED_ID: &str = "01a2aa3d-33d7-7072-96e2-b221f9377a36";
 
 /// POSTs `body` to `root` with `key`; the answer's id.
 async fn post_keyed(http: &Client, root: &str, body: &str, key: &str) -> String {
