@@ -4,28 +4,17 @@
 //! every subject's are by default; everything a fleet plan goes through is every
 //! subject's (`subjects.rs`, `lifecycle.rs`).
 
-use super::subject::{New, Record, Subject};
+use super::subject::{New, Record};
 use super::{rows, Result};
 use crate::model::fleet::{FleetRequest, FleetResult};
 
-/// Fleet plans: `POST /fleet-plans`, solved by the fleet engine
-/// ([`crate::model::fleet::solve_fleet_observed`]).
-#[derive(Debug, Clone, Copy)]
-pub struct FleetPlans;
-
-/// A stored fleet plan.
-pub type FleetPlanRecord = Record<FleetPlans>;
-
-/// A fleet request to store with its job.
-pub type NewFleetPlan = New<FleetPlans>;
-
-impl Subject for FleetPlans {
-    const KIND: &'static str = "fleet_plan";
-    const TABLE: &'static str = "fleet_plans";
-    const ROOT: &'static str = "/fleet-plans";
-    const NOUN: &'static str = "fleet plan";
-    type Request = FleetRequest;
-    type Result = FleetResult;
+crate::subject! {
+    /// Fleet plans: `POST /fleet-plans`, solved by the fleet engine
+    /// ([`crate::model::fleet::solve_fleet_observed`]).
+    pub struct FleetPlans {
+        kind: "fleet_plan", table: "fleet_plans", root: "/fleet-plans", noun: "fleet plan",
+    }
+    FleetRequest => FleetResult;
 
     fn summary(result: &FleetResult) -> serde_json::Value {
         serde_json::json!({
@@ -41,3 +30,9 @@ impl Subject for FleetPlans {
         rows::parse_stored(json, "stored fleet request", &[("aim", "horizon".into())])
     }
 }
+
+/// A stored fleet plan.
+pub type FleetPlanRecord = Record<FleetPlans>;
+
+/// A fleet request to store with its job.
+pub type NewFleetPlan = New<FleetPlans>;

@@ -6,34 +6,14 @@
 
 use super::dialect::{Db, Row, Tx};
 use super::records::{ListQuery, ListedPlan, Page};
-use super::subject::{New, Record, StepFuture, Subject};
+use super::subject::{New, Record, StepFuture};
 use super::{results, rows, subjects, Result};
 use crate::model::{PlanRequest, PlanResult};
 
-/// Plans: `POST /plans`, solved by the engine ([`crate::model::solve_observed`]).
-#[derive(Debug, Clone, Copy)]
-pub struct Plans;
-
-/// A stored plan.
-pub type PlanRecord = Record<Plans>;
-
-/// A plan request to store with its job.
-pub type NewPlan = New<Plans>;
-
-impl Subject for Plans {
-    const KIND: &'static str = "plan";
-    const TABLE: &'static str = "plans";
-    const ROOT: &'static str = "/plans";
-    const NOUN: &'static str = "plan";
-    type Request = PlanRequest;
-    type Result = PlanResult;
-
-    fn summary(result: &PlanResult) -> serde_json::Value {
-        serde_json::json!({
-            "target_soc": result.decisions.target_soc,
-            "savings": result.savings,
-        })
-    }
+crate::subject! {
+    /// Plans: `POST /plans`, solved by the engine ([`crate::model::solve_observed`]).
+    pub struct Plans { kind: "plan", table: "plans", root: "/plans", noun: "plan" }
+    PlanRequest => PlanResult;
 
     fn parse_request(json: &str) -> Result<PlanRequest> {
         rows::parse_request(json)
@@ -55,7 +35,20 @@ impl Subject for Plans {
     ) -> StepFuture<'a, Option<PlanResult>> {
         Box::pin(async move { results::read(tx, id).await.map(Some) })
     }
+
+    fn summary(result: &PlanResult) -> serde_json::Value {
+        serde_json::json!({
+            "target_soc": result.decisions.target_soc,
+            "savings": result.savings,
+        })
+    }
 }
+
+/// A stored plan.
+pub type PlanRecord = Record<Plans>;
+
+/// A plan request to store with its job.
+pub type NewPlan = New<Plans>;
 
 /// A page of plans, newest first, each with its request and its result's figures, in
 /// one query (no schedule rows are read).

@@ -229,3 +229,46 @@ impl<S: Subject> Debug for Record<S> {
             .finish()
     }
 }
+
+/// Declares a subject: its marker type (`Debug`, `Clone`, `Copy`) and the
+/// [`Subject`] impl of its names and types, with the rest of that impl (its event
+/// summary, and any default it overrides) given as its items. The names are the
+/// subject's data, written once, and the impl's fixed part is written here once for
+/// every subject:
+///
+/// ```ignore
+/// amr_planner::subject! {
+///     /// Echoes, a stub.
+///     pub struct Echoes { kind: "echo", table: "echoes", root: "/echoes", noun: "echo" }
+///     Words => Shout;
+///     fn summary(result: &Shout) -> serde_json::Value {
+///         serde_json::json!({ "shout": result.shout })
+///     }
+/// }
+/// ```
+#[macro_export]
+macro_rules! subject {
+    (
+        $(#[$attr:meta])*
+        $vis:vis struct $name:ident {
+            kind: $kind:literal, table: $table:literal, root: $root:literal, noun: $noun:literal $(,)?
+        }
+        $request:ty => $result:ty;
+        $($items:tt)*
+    ) => {
+        $(#[$attr])*
+        #[derive(Debug, Clone, Copy)]
+        $vis struct $name;
+
+        impl $crate::store::Subject for $name {
+            const KIND: &'static str = $kind;
+            const TABLE: &'static str = $table;
+            const ROOT: &'static str = $root;
+            const NOUN: &'static str = $noun;
+            type Request = $request;
+            type Result = $result;
+
+            $($items)*
+        }
+    };
+}
