@@ -21,10 +21,10 @@ const FLEET_PLAN: &str = include_str!("fixtures/before-subjects.fleet-plan.json"
 const PAPER_5: &str = include_str!("../../examples/paper-5.json");
 const NIGHT_SHIFT: &str = include_str!("../../examples/fleet-night-shift.json");
 
-const PLAN_ID: &str = "01a2aa3d-2ee8-7662-bb1e-3fe8c5367af0";
-const FLEET_PLAN_ID: &str = "01a2aa3d-2f7f-75eb-a6cc-0abb6188b417";
-const UNKEYED_FLEET_PLAN_ID: &str = "01a2aa3d-3108-77d1-bbe6-aa8c1de4707f";
-const CANCELLED_ID: &str = "01a2aa3d-33d7-7072-96e2-b221f9377a36";
+const PLAN_ID: &str = "01a2aa46-b7f7-72d3-8e5f-77448d056e30";
+const FLEET_PLAN_ID: &str = "01a2aa46-b88a-758b-b7b0-70a112e19a01";
+const UNKEYED_FLEET_PLAN_ID: &str = "01a2aa46-b9ff-734f-935c-2ce8734710cf";
+const CANCELLED_ID: &str = "01a2aa46-bd03-70d7-a684-545238869521";
 
 /// POSTs `body` to `root` with `key`; the answer's id.
 async fn post_keyed(http: &Client, root: &str, body: &str, key: &str) -> String {
