@@ -8,8 +8,6 @@ use axum::extract::{Path, State};
 use axum::http::{HeaderMap, StatusCode};
 use axum::response::Response;
 use axum::Json;
-use serde::{Deserialize, Serialize};
-use utoipa::ToSchema;
 
 use super::error::{Problem, Result};
 use super::extract::{accept_fleet_request, QueryParams};
@@ -18,7 +16,7 @@ use super::resource::{self, Body, Resource};
 use super::AppState;
 use crate::model::fleet::{FleetRequest, FleetResult};
 use crate::model::SolverSettings;
-use crate::store::{FleetPlans, PlanSummary};
+use crate::store::FleetPlans;
 
 crate::resource_view! {
     /// A fleet plan: its request, where it is, and its result or error.
@@ -29,74 +27,41 @@ crate::resource_view! {
     notify: "The delivery of its webhook event, when the request has `notify`.",
 }
 
-/// One page of fleet plans, newest first.
-#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
-pub struct FleetPlanList {
-    /// The fleet plans, as summaries without request or result.
-    pub fleet_plans: Vec<PlanSummary>,
-    /// Pass as `cursor` to get the next page; null on the last page.
-    pub next_cursor: Option<String>,
-}
-
 crate::resource_routes! {
-    resource = FleetPlans, view = FleetPlan, list = FleetPlanList, request = FleetRequest,
-    parse = accept_fleet_request,
-    tag = "fleet plans", root = "/fleet-plans", item = "/fleet-plans/{id}",
-    cancel_path = "/fleet-plans/{id}/cancel", id = "Fleet plan id",
-    unavailable = "The database is unavailable",
-    create {
-        /// Queue a fleet plan request.
-        ///
-        /// Validates the request (docs/fleet.md §5), stores it with its solve job and returns
-        /// at once; poll `GET /fleet-plans/{id}` (the Location header) for the result. A
-        /// `solver.time_limit_s` over the server's maximum is lowered to it.
-        fn create_fleet_plan;
-        key = "The same key with the same body returns the same fleet plan; with another body, 422. \
-               1 to 255 visible ASCII characters (inner spaces allowed), bare or as a quoted sf-string.";
-        accepted = "Queued (or the fleet plan an earlier request with the same Idempotency-Key made)";
-        location = "/fleet-plans/{id}";
-        too_large = "Body over the server's limit";
-        full = "Queue full, or the database is unavailable; nothing was stored";
+    resource = FleetPlans, view = FleetPlan, request = FleetRequest,
+    parse = accept_fleet_request, noun = "fleet plan", title = "Fleet plan", root = "/fleet-plans",
+    item = "/fleet-plans/{id}",
+    /// One page of fleet plans, newest first.
+    list FleetPlanList {
+        /// The fleet plans, as summaries without request or result.
+        fleet_plans
     }
-    list {
-        /// List fleet plans, newest first.
-        ///
-        /// Cursor pagination: pass the body's `next_cursor` (also in the `Link: rel="next"`
-        /// header) as `cursor`.
-        fn list_fleet_plans;
-        page = "A page of fleet plans";
-    }
-    get {
-        /// Get a fleet plan, with its result once it has succeeded.
-        ///
-        /// `Prefer: wait=N` holds a queued or running fleet plan's answer as for plans.
-        fn get_fleet_plan;
-        prefer = "`wait=N`: hold the answer until the fleet plan is final or N seconds pass \
-                  (clamped to 60 and to the request timeout less 1 s)";
-        found = "The fleet plan";
-        missing = "No such fleet plan";
-    }
-    cancel {
-        /// Cancel a queued or running fleet plan, and keep its record.
-        fn cancel_fleet_plan;
-        finished = "The fleet plan has finished already";
-    }
-    delete {
-        /// Delete a fleet plan: its record, job and result, and its Idempotency-Key.
-        fn delete_fleet_plan;
-    }
-    chart {
-        /// The fleet plan as a Gantt chart, as SVG.
-        ///
-        /// A row per robot (drives with their group, charges with their C-rate, idle time, the
-        /// SOC as a line, each release as a tick and each delay as a red bar) and a row per
-        /// charger (its sessions, with the robot), against time in hours; titled with the
-        /// label (or the id).
-        fn gantt_chart;
-        path = "/fleet-plans/{id}/gantt.svg";
-        no_result = "The fleet plan has no result (yet)";
-        draw = |request: &FleetRequest, result: &FleetResult, title: &str| {
-            Ok(crate::chart::gantt::gantt(request, result, title))
-        };
-    }
+    /// Queue a fleet plan request.
+    ///
+    /// Validates the request (docs/fleet.md §5), stores it with its solve job and returns
+    /// at once; poll `GET /fleet-plans/{id}` (the Location header) for the result. A
+    /// `solver.time_limit_s` over the server's maximum is lowered to it.
+    fn create_fleet_plan;
+    /// List fleet plans, newest first.
+    ///
+    /// Cursor pagination: pass the body's `next_cursor` (also in the `Link: rel="next"`
+    /// header) as `cursor`.
+    fn list_fleet_plans;
+    /// Get a fleet plan, with its result once it has succeeded.
+    ///
+    /// `Prefer: wait=N` holds a queued or running fleet plan's answer as for plans.
+    fn get_fleet_plan;
+    /// Cancel a queued or running fleet plan, and keep its record.
+    fn cancel_fleet_plan;
+    /// Delete a fleet plan: its record, job and result, and its Idempotency-Key.
+    fn delete_fleet_plan;
+    /// The fleet plan as a Gantt chart, as SVG.
+    ///
+    /// A row per robot (drives with their group, charges with their C-rate, idle time, the
+    /// SOC as a line, each release as a tick and each delay as a red bar) and a row per
+    /// charger (its sessions, with the robot), against time in hours; titled with the
+    /// label (or the id).
+    fn gantt_chart at "/fleet-plans/{id}/gantt.svg" = |request: &FleetRequest, result: &FleetResult, title: &str| {
+        Ok(crate::chart::gantt::gantt(request, result, title))
+    };
 }

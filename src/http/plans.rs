@@ -6,8 +6,6 @@ use axum::extract::{Path, State};
 use axum::http::{HeaderMap, StatusCode};
 use axum::response::Response;
 use axum::Json;
-use serde::{Deserialize, Serialize};
-use utoipa::ToSchema;
 
 use super::error::{ApiError, Problem, Result};
 use super::extract::{accept_plan_request, QueryParams};
@@ -45,87 +43,54 @@ impl Plan {
     }
 }
 
-/// One page of plans, newest first.
-#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
-pub struct PlanList {
-    /// The plans, as summaries without request or result.
-    pub plans: Vec<PlanSummary>,
-    /// Pass as `cursor` to get the next page; null on the last page.
-    pub next_cursor: Option<String>,
-}
-
 crate::resource_routes! {
-    resource = Plans, view = Plan, list = PlanList, request = PlanRequest,
-    parse = accept_plan_request,
-    tag = "plans", root = "/plans", item = "/plans/{id}", cancel_path = "/plans/{id}/cancel",
-    id = "Plan id",
-    unavailable = "The database is unavailable (locked, read-only, disk full, server unreachable)",
-    create {
-        /// Queue a plan request.
-        ///
-        /// Validates the request, stores it with its solve job and returns at once; poll
-        /// `GET /plans/{id}` (the Location header) for the result. A `solver.time_limit_s`
-        /// over the server's maximum (`--max-solve-time-s`, default 60 s) is lowered to it:
-        /// the plan's `request` shows the limit the solve runs with.
-        fn create_plan;
-        key = "The same key with the same body returns the same plan; with another body, 422. \
-               1 to 255 visible ASCII characters (inner spaces allowed), bare or as a quoted sf-string.";
-        accepted = "Queued (or the plan an earlier request with the same Idempotency-Key made)";
-        location = "/plans/{id}";
-        too_large = "Body over the server's limit (`--max-body-bytes`, default 4 MiB); `detail` names it";
-        full = "Queue full, or the database is unavailable (locked, read-only, disk full, server unreachable); nothing was stored";
+    resource = Plans, view = Plan, request = PlanRequest,
+    parse = accept_plan_request, noun = "plan", title = "Plan", root = "/plans", item = "/plans/{id}",
+    unavailable = " (locked, read-only, disk full, server unreachable)",
+    /// One page of plans, newest first.
+    list PlanList {
+        /// The plans, as summaries without request or result.
+        plans
     }
-    list {
-        /// List plans, newest first.
-        ///
-        /// Cursor pagination: pass the body's `next_cursor` (also in the `Link: rel="next"`
-        /// header) as `cursor`.
-        fn list_plans;
-        page = "A page of plans";
-    }
-    get {
-        /// Get a plan, with its result once it has succeeded.
-        ///
-        /// With `Prefer: wait=N` (N ≤ 60 s, and under the server's request timeout), a queued or
-        /// running plan is held until it is final, cancelled or deleted, or N seconds pass; the
-        /// response says `Preference-Applied: wait=N` with the N used. A malformed preference is
-        /// ignored (RFC 7240). Waiting holds no database connection.
-        fn get_plan;
-        prefer = "`wait=N`: hold the answer until the plan is final or N seconds pass \
-                  (clamped to 60 and to the request timeout less 1 s)";
-        found = "The plan";
-        missing = "No such plan";
-    }
-    cancel {
-        /// Cancel a queued or running plan, and keep its record.
-        ///
-        /// A queued plan is cancelled at once; a running one is cancelled, its solve abandoned
-        /// (its worker is free within milliseconds) and its result dropped.
-        fn cancel_plan;
-        finished = "The plan has finished already (succeeded, failed or cancelled)";
-    }
-    delete {
-        /// Delete a plan: its record, job and result, and its Idempotency-Key.
-        ///
-        /// A queued or running plan is cancelled first (a running solve is abandoned). Every
-        /// route on the id answers 404 afterwards.
-        fn delete_plan;
-    }
-    chart {
-        /// SOC over time of the plan and the baseline, as SVG.
-        ///
-        /// Titled with the plan's label (or its id). The reserve SOC is a dashed line, each
-        /// group's release a vertical mark with its id (staggered so that ids do not overlap),
-        /// and each charge of the plan a shaded band with its C-rate. The plan page
-        /// `/ui/plans/{id}` shows the same drawing.
-        fn soc_chart;
-        path = "/plans/{id}/soc.svg";
-        no_result = "The plan has no result (yet)";
-        draw = |request: &PlanRequest, result: &PlanResult, title: &str| {
-            crate::chart::soc::soc_chart(result, request.vehicle.reserve_soc, title)
-                .map_err(ApiError::Internal)
-        };
-    }
+    /// Queue a plan request.
+    ///
+    /// Validates the request, stores it with its solve job and returns at once; poll
+    /// `GET /plans/{id}` (the Location header) for the result. A `solver.time_limit_s`
+    /// over the server's maximum (`--max-solve-time-s`, default 60 s) is lowered to it:
+    /// the plan's `request` shows the limit the solve runs with.
+    fn create_plan, too_large = " (`--max-body-bytes`, default 4 MiB); `detail` names it";
+    /// List plans, newest first.
+    ///
+    /// Cursor pagination: pass the body's `next_cursor` (also in the `Link: rel="next"`
+    /// header) as `cursor`.
+    fn list_plans;
+    /// Get a plan, with its result once it has succeeded.
+    ///
+    /// With `Prefer: wait=N` (N ≤ 60 s, and under the server's request timeout), a queued or
+    /// running plan is held until it is final, cancelled or deleted, or N seconds pass; the
+    /// response says `Preference-Applied: wait=N` with the N used. A malformed preference is
+    /// ignored (RFC 7240). Waiting holds no database connection.
+    fn get_plan;
+    /// Cancel a queued or running plan, and keep its record.
+    ///
+    /// A queued plan is cancelled at once; a running one is cancelled, its solve abandoned
+    /// (its worker is free within milliseconds) and its result dropped.
+    fn cancel_plan, finished = " (succeeded, failed or cancelled)";
+    /// Delete a plan: its record, job and result, and its Idempotency-Key.
+    ///
+    /// A queued or running plan is cancelled first (a running solve is abandoned). Every
+    /// route on the id answers 404 afterwards.
+    fn delete_plan;
+    /// SOC over time of the plan and the baseline, as SVG.
+    ///
+    /// Titled with the plan's label (or its id). The reserve SOC is a dashed line, each
+    /// group's release a vertical mark with its id (staggered so that ids do not overlap),
+    /// and each charge of the plan a shaded band with its C-rate. The plan page
+    /// `/ui/plans/{id}` shows the same drawing.
+    fn soc_chart at "/plans/{id}/soc.svg" = |request: &PlanRequest, result: &PlanResult, title: &str| {
+        crate::chart::soc::soc_chart(result, request.vehicle.reserve_soc, title)
+            .map_err(ApiError::Internal)
+    };
 }
 
 /// The plan of `id`, or 404 (the pages read it too).

@@ -9,28 +9,40 @@
 /// `parse`, an async `fn(&AppState, &[u8])` that may read the store, as live robots
 /// are read (docs/service.md#robots) —, its
 /// solver settings, and its routes: the documented wrappers and its chart) and the
-/// `#[utoipa::path]` wrappers. To be called where `AppState`, `HeaderMap`, `Path`,
-/// `State`, `Response`, `Json`, `StatusCode`, `Problem`, `Result`, `QueryParams`,
-/// `ListParams`, `Body`, `Resource`, `resource` and `SolverSettings` are in scope
-/// (`plans.rs`).
+/// `#[utoipa::path]` wrappers, and its list's page (`list`, with its field of
+/// summaries). Every text that is the same for every resource but for
+/// its name is written here once, from its `noun` (`fleet plan`), its `title` (`Fleet
+/// plan`), its `root` and its `item` (`/fleet-plans/{id}`, given whole because a
+/// header's description must be a literal); a resource gives its operations' docs and
+/// the details only it has: what makes its database `unavailable`, its body
+/// `too_large`, and its resource `finished`, each appended to the shared sentence. To
+/// be called where `AppState`, `HeaderMap`, `Path`, `State`, `Response`, `Json`,
+/// `StatusCode`, `Problem`, `Result`, `QueryParams`, `ListParams`, `Body`, `Resource`,
+/// `resource` and `SolverSettings` are in scope (`plans.rs`).
 #[macro_export]
 macro_rules! resource_routes {
     (
-        resource = $r:ty, view = $view:ident, list = $list:ident, request = $req:ident,
-        parse = $parse:path,
-        tag = $tag:tt, root = $root:tt, item = $item:tt, cancel_path = $cancel_path:tt,
-        id = $id:tt, unavailable = $unavailable:tt,
-        create { $(#[doc = $create_doc:tt])* fn $create:ident; key = $key:tt;
-                 accepted = $accepted:tt; location = $location:tt; too_large = $too_large:tt;
-                 full = $full:tt; }
-        list { $(#[doc = $list_doc:tt])* fn $list_fn:ident; page = $page:tt; }
-        get { $(#[doc = $get_doc:tt])* fn $get:ident; prefer = $prefer:tt; found = $found:tt;
-              missing = $missing:tt; }
-        cancel { $(#[doc = $cancel_doc:tt])* fn $cancel:ident; finished = $finished:tt; }
-        delete { $(#[doc = $delete_doc:tt])* fn $delete:ident; }
-        chart { $(#[doc = $chart_doc:tt])* fn $chart:ident; path = $chart_path:tt;
-                no_result = $no_result:tt; draw = $draw:expr; }
+        resource = $r:ty, view = $view:ident, request = $req:ident,
+        parse = $parse:path, noun = $noun:literal, title = $title:literal,
+        root = $root:literal, item = $item:literal,
+        $(unavailable = $unavailable:literal,)?
+        $(#[doc = $page_doc:tt])* list $list:ident { $(#[doc = $field_doc:tt])* $field:ident }
+        $(#[doc = $create_doc:tt])* fn $create:ident $(, too_large = $too_large:literal)?;
+        $(#[doc = $list_doc:tt])* fn $list_fn:ident;
+        $(#[doc = $get_doc:tt])* fn $get:ident;
+        $(#[doc = $cancel_doc:tt])* fn $cancel:ident $(, finished = $finished:literal)?;
+        $(#[doc = $delete_doc:tt])* fn $delete:ident;
+        $(#[doc = $chart_doc:tt])* fn $chart:ident at $chart_path:literal = $draw:expr;
     ) => {
+        $(#[doc = $page_doc])*
+        #[derive(Debug, Clone, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
+        pub struct $list {
+            $(#[doc = $field_doc])*
+            pub $field: Vec<$crate::store::PlanSummary>,
+            /// Pass as `cursor` to get the next page; null on the last page.
+            pub next_cursor: Option<String>,
+        }
+
         impl Resource for $r {
             type View = $view;
 
@@ -59,21 +71,26 @@ macro_rules! resource_routes {
         #[utoipa::path(
             post,
             path = $root,
-            tag = $tag,
+            tag = concat!($noun, "s"),
             request_body(content = $req, content_type = "application/json"),
             params(
-                ("Idempotency-Key" = Option<String>, Header, description = $key,
+                ("Idempotency-Key" = Option<String>, Header, description = concat!(
+                 "The same key with the same body returns the same ", $noun,
+                 "; with another body, 422. 1 to 255 visible ASCII characters (inner spaces \
+                  allowed), bare or as a quoted sf-string."),
                  min_length = 1, max_length = 255, pattern = "^[!-~]([ -~]*[!-~])?$"),
             ),
             responses(
-                (status = 202, description = $accepted,
-                 body = $view, headers(("Location" = String, description = $location))),
+                (status = 202,
+                 description = concat!("Queued (or the ", $noun, " an earlier request with the same Idempotency-Key made)"),
+                 body = $view, headers(("Location" = String, description = $item))),
                 (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
-                (status = 413, description = $too_large, body = Problem, content_type = "application/problem+json"),
+                (status = 413, description = concat!("Body over the server's limit" $(, $too_large)?), body = Problem, content_type = "application/problem+json"),
                 (status = 415, description = "Not application/json", body = Problem, content_type = "application/problem+json"),
                 (status = 422, description = "Invalid request, or Idempotency-Key reused with another body",
                  body = Problem, content_type = "application/problem+json"),
-                (status = 503, description = $full,
+                (status = 503,
+                 description = concat!("Queue full, or the database is unavailable" $(, $unavailable)?, "; nothing was stored"),
                  body = Problem, content_type = "application/problem+json",
                  headers(("Retry-After" = u64, description = "Seconds to wait"))),
             )
@@ -90,14 +107,14 @@ macro_rules! resource_routes {
         #[utoipa::path(
             get,
             path = $root,
-            tag = $tag,
+            tag = concat!($noun, "s"),
             params(ListParams),
             responses(
-                (status = 200, description = $page, body = $list,
+                (status = 200, description = concat!("A page of ", $noun, "s"), body = $list,
                  headers(("Link" = String, description = "<…>; rel=\"next\" when there is a next page"))),
                 (status = 400, description = "Malformed query or cursor", body = Problem, content_type = "application/problem+json"),
                 (status = 422, description = "limit out of range", body = Problem, content_type = "application/problem+json"),
-                (status = 503, description = $unavailable,
+                (status = 503, description = concat!("The database is unavailable" $(, $unavailable)?),
                  body = Problem, content_type = "application/problem+json",
                  headers(("Retry-After" = u64, description = "Seconds to wait"))),
             )
@@ -113,19 +130,21 @@ macro_rules! resource_routes {
         #[utoipa::path(
             get,
             path = $item,
-            tag = $tag,
+            tag = concat!($noun, "s"),
             params(
-                ("id" = String, Path, description = $id),
-                ("Prefer" = Option<String>, Header, description = $prefer),
+                ("id" = String, Path, description = concat!($title, " id")),
+                ("Prefer" = Option<String>, Header, description = concat!(
+                 "`wait=N`: hold the answer until the ", $noun,
+                 " is final or N seconds pass (clamped to 60 and to the request timeout less 1 s)")),
             ),
             responses(
-                (status = 200, description = $found, body = $view,
+                (status = 200, description = concat!("The ", $noun), body = $view,
                  headers(
                      ("Preference-Applied" = String, description = "`wait=N`, the wait used, when `Prefer: wait` was honoured"),
                      ("Vary" = String, description = "`Prefer`, on answers to requests that sent it"),
                  )),
-                (status = 404, description = $missing, body = Problem, content_type = "application/problem+json"),
-                (status = 503, description = $unavailable,
+                (status = 404, description = concat!("No such ", $noun), body = Problem, content_type = "application/problem+json"),
+                (status = 503, description = concat!("The database is unavailable" $(, $unavailable)?),
                  body = Problem, content_type = "application/problem+json",
                  headers(("Retry-After" = u64, description = "Seconds to wait"))),
             )
@@ -141,15 +160,15 @@ macro_rules! resource_routes {
         $(#[doc = $cancel_doc])*
         #[utoipa::path(
             post,
-            path = $cancel_path,
-            tag = $tag,
-            params(("id" = String, Path, description = $id)),
+            path = concat!($root, "/{id}/cancel"),
+            tag = concat!($noun, "s"),
+            params(("id" = String, Path, description = concat!($title, " id"))),
             responses(
                 (status = 200, description = "Cancelled", body = $view),
-                (status = 404, description = $missing, body = Problem, content_type = "application/problem+json"),
-                (status = 409, description = $finished,
+                (status = 404, description = concat!("No such ", $noun), body = Problem, content_type = "application/problem+json"),
+                (status = 409, description = concat!("The ", $noun, " has finished already" $(, $finished)?),
                  body = Problem, content_type = "application/problem+json"),
-                (status = 503, description = $unavailable,
+                (status = 503, description = concat!("The database is unavailable" $(, $unavailable)?),
                  body = Problem, content_type = "application/problem+json",
                  headers(("Retry-After" = u64, description = "Seconds to wait"))),
             )
@@ -165,12 +184,12 @@ macro_rules! resource_routes {
         #[utoipa::path(
             delete,
             path = $item,
-            tag = $tag,
-            params(("id" = String, Path, description = $id)),
+            tag = concat!($noun, "s"),
+            params(("id" = String, Path, description = concat!($title, " id"))),
             responses(
                 (status = 204, description = "Deleted"),
-                (status = 404, description = $missing, body = Problem, content_type = "application/problem+json"),
-                (status = 503, description = $unavailable,
+                (status = 404, description = concat!("No such ", $noun), body = Problem, content_type = "application/problem+json"),
+                (status = 503, description = concat!("The database is unavailable" $(, $unavailable)?),
                  body = Problem, content_type = "application/problem+json",
                  headers(("Retry-After" = u64, description = "Seconds to wait"))),
             )
@@ -186,8 +205,8 @@ macro_rules! resource_routes {
         #[utoipa::path(
             get,
             path = $chart_path,
-            tag = $tag,
-            params(("id" = String, Path, description = $id)),
+            tag = concat!($noun, "s"),
+            params(("id" = String, Path, description = concat!($title, " id"))),
             responses(
                 (status = 200, description = "The chart", body = String, content_type = "image/svg+xml",
                  headers(
@@ -195,9 +214,9 @@ macro_rules! resource_routes {
                       description = "`default-src 'none'; style-src 'unsafe-inline'`: nothing in the drawing runs or loads"),
                      ("X-Content-Type-Options" = String, description = "`nosniff`"),
                  )),
-                (status = 404, description = $missing, body = Problem, content_type = "application/problem+json"),
-                (status = 409, description = $no_result, body = Problem, content_type = "application/problem+json"),
-                (status = 503, description = $unavailable,
+                (status = 404, description = concat!("No such ", $noun), body = Problem, content_type = "application/problem+json"),
+                (status = 409, description = concat!("The ", $noun, " has no result (yet)"), body = Problem, content_type = "application/problem+json"),
+                (status = 503, description = concat!("The database is unavailable" $(, $unavailable)?),
                  body = Problem, content_type = "application/problem+json",
                  headers(("Retry-After" = u64, description = "Seconds to wait"))),
             )
