@@ -77,17 +77,17 @@ impl Builder {
                 s.clone() * b + x.clone() * c + a
             } else {
                 let cells = Cells {
+                    s: &s,
+                    s0,
+                    x: &x,
+                    x0,
                     gs: &gs,
                     gx: &gx,
                     start: (cell_of(&gs, s0), cell_of(&gx, x0)),
                 };
                 match self.form {
-                    RectangleForm::ConvexHull => {
-                        self.hull_product(&s, s0, &x, x0, &cells, zero_edge)
-                    }
-                    RectangleForm::BigM { membership } => {
-                        self.big_m_product(&s, s0, &x, x0, &cells, membership)
-                    }
+                    RectangleForm::ConvexHull => self.hull_product(cells, zero_edge),
+                    RectangleForm::BigM { membership } => self.big_m_product(cells, membership),
                 }
             }
         };
@@ -101,16 +101,8 @@ impl Builder {
     }
 
     /// Convex-hull (disaggregated) form of the cell disjunction.
-    fn hull_product(
-        &mut self,
-        s: &Expression,
-        s0: f64,
-        x: &Expression,
-        x0: f64,
-        cells: &Cells,
-        zero_edge: bool,
-    ) -> Expression {
-        let (gs, gx) = (cells.gs, cells.gx);
+    fn hull_product(&mut self, cells: Cells, zero_edge: bool) -> Expression {
+        let Cells { gs, gx, .. } = cells;
         let mut pick = Expression::from(0.0);
         let mut s_sum = Expression::from(0.0);
         let mut x_sum = Expression::from(0.0);
@@ -119,8 +111,8 @@ impl Builder {
             for k in 0..gx.len() - 1 {
                 let here = (j, k) == cells.start;
                 let z = self.binary(here);
-                let sj = self.var(0.0, gs[j + 1], if here { s0 } else { 0.0 });
-                let xk = self.var(0.0, gx[k + 1], if here { x0 } else { 0.0 });
+                let sj = self.var(0.0, gs[j + 1], if here { cells.s0 } else { 0.0 });
+                let xk = self.var(0.0, gx[k + 1], if here { cells.x0 } else { 0.0 });
                 self.row((gs[j] * z).leq(sj));
                 self.row((gs[j + 1] * z).geq(sj));
                 self.row((gx[k] * z).leq(xk));
@@ -137,23 +129,22 @@ impl Builder {
             }
         }
         self.row(pick.eq(1.0));
-        self.row(s_sum.eq(s.clone()));
-        self.row(x_sum.eq(x.clone()));
+        self.row(s_sum.eq(cells.s.clone()));
+        self.row(x_sum.eq(cells.x.clone()));
         w
     }
 
     /// Big-M form (paper eqs. 20–21) with the smallest valid M per cell.
-    fn big_m_product(
-        &mut self,
-        s: &Expression,
-        s0: f64,
-        x: &Expression,
-        x0: f64,
-        cells: &Cells,
-        membership: bool,
-    ) -> Expression {
-        let (gs, gx) = (cells.gs, cells.gx);
-        let (j0, k0) = cells.start;
+    fn big_m_product(&mut self, cells: Cells, membership: bool) -> Expression {
+        let Cells {
+            s,
+            s0,
+            x,
+            x0,
+            gs,
+            gx,
+            start: (j0, k0),
+        } = cells;
         let corners = |a: f64, b: f64, c: f64| {
             let (s_lo, s_hi) = (gs[0], gs[gs.len() - 1]);
             let (x_lo, x_hi) = (gx[0], gx[gx.len() - 1]);
@@ -220,9 +211,19 @@ impl Builder {
     }
 }
 
-/// The grid of one product and the cell of its warm start.
+/// One product w ≈ s·x over its grid: its factors with their warm-start values, the
+/// grid, and the cell of the warm start, as both forms of the choice of cell take it.
+#[derive(Clone, Copy)]
 struct Cells<'a> {
+    /// The factor S̄ and its warm-start value.
+    s: &'a Expression,
+    s0: f64,
+    /// The factor X and its warm-start value.
+    x: &'a Expression,
+    x0: f64,
+    /// The grid points of S̄ and of X.
     gs: &'a [f64],
     gx: &'a [f64],
+    /// The cell (j, k) that holds (s0, x0).
     start: (usize, usize),
 }
