@@ -160,18 +160,19 @@ fn robot_for(
         ));
     };
     let registration = &record.registration;
+    let reading = &state.reading;
     Ok(Resolved {
         vehicle: registration.vehicle.vehicle(
-            state.soc,
-            state.state_of_health_pct,
+            reading.soc,
+            reading.state_of_health_pct,
             record.factsheet.as_ref(),
         ),
         degradation: registration.degradation.clone(),
         source: LiveSource {
-            observed_at: state.observed_at,
+            observed_at: reading.observed_at,
             received_at: state.received_at,
-            soc: state.soc,
-            state_of_health_pct: state.state_of_health_pct,
+            soc: reading.soc,
+            state_of_health_pct: reading.state_of_health_pct,
         },
     })
 }

@@ -119,15 +119,16 @@ impl Robot {
         let condition = record.condition(&DegradationParams::default());
         let why = why_not(&condition, now, stale_after_s);
         let state = record.state.as_ref();
+        let reading = state.map(|s| &s.reading);
         let live = Live {
-            soc: state.map(|s| s.soc),
-            state_of_health_pct: state.and_then(|s| s.state_of_health_pct),
-            charging: state.map(|s| s.charging),
-            driving: state.map(|s| s.driving),
+            soc: reading.map(|s| s.soc),
+            state_of_health_pct: reading.and_then(|s| s.state_of_health_pct),
+            charging: reading.map(|s| s.charging),
+            driving: reading.map(|s| s.driving),
             connection: record.connection.map(|c| c.state),
-            operating_mode: state.map(|s| s.operating_mode.clone()),
-            fatal_errors: state.map(|s| s.fatal_errors.clone()).unwrap_or_default(),
-            observed_at: state.map(|s| s.observed_at),
+            operating_mode: reading.map(|s| s.operating_mode.clone()),
+            fatal_errors: reading.map(|s| s.fatal_errors.clone()).unwrap_or_default(),
+            observed_at: reading.map(|s| s.observed_at),
             received_at: state.map(|s| s.received_at),
             age_s: state.map(|s| age_s(s.received_at, now)),
             usable: why.is_none(),

@@ -10,7 +10,7 @@ use utoipa::ToSchema;
 
 use super::types::{map_only, vehicle_default, DegradationParams, Range, Vehicle};
 use super::validate::{Checker, FieldError};
-use crate::vda5050::{ChargingActions, ConnectionState, RobotKey};
+use crate::vda5050::{ChargingActions, ConnectionState, RobotKey, StateReading};
 
 /// Longest `manufacturer` or `serial_number`, in characters.
 pub const MAX_IDENTITY_CHARS: usize = 128;
@@ -216,25 +216,12 @@ impl RobotRegistration {
     }
 }
 
-/// A robot's newest state as stored: the mapping of a VDA 5050 `state` in docs/service.md#vda-5050-listener.
+/// A robot's newest state as stored: what its newest VDA 5050 `state` said, and when the
+/// service received it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LiveState {
-    /// `batteryState.batteryCharge / 100`.
-    pub soc: f64,
-    /// `batteryState.batteryHealth`, when sent.
-    pub state_of_health_pct: Option<f64>,
-    /// `batteryState.charging`.
-    pub charging: bool,
-    /// `driving`.
-    pub driving: bool,
-    /// `operatingMode` as sent.
-    pub operating_mode: String,
-    /// The `errorType` of each FATAL error.
-    pub fatal_errors: Vec<String>,
-    /// The header's `timestamp` (the robot's clock).
-    pub observed_at: DateTime<Utc>,
-    /// The header's `headerId`.
-    pub header_id: u64,
+    /// What the state said.
+    pub reading: StateReading,
     /// When the service received it (its own clock: staleness is measured on it).
     pub received_at: DateTime<Utc>,
 }
@@ -336,13 +323,17 @@ pub fn why_not(robot: &Condition<'_>, now: DateTime<Utc>, stale_after_s: f64) ->
     if age_s(state.received_at, now) > stale_after_s {
         return Some(WhyNot::Stale);
     }
-    if !matches!(state.operating_mode.as_str(), "AUTOMATIC" | "SEMIAUTOMATIC") {
+    let reading = &state.reading;
+    if !matches!(
+        reading.operating_mode.as_str(),
+        "AUTOMATIC" | "SEMIAUTOMATIC"
+    ) {
         return Some(WhyNot::Mode);
     }
-    if !state.fatal_errors.is_empty() {
+    if !reading.fatal_errors.is_empty() {
         return Some(WhyNot::FatalError);
     }
-    let health = robot.vehicle.health_pct(state.state_of_health_pct);
+    let health = robot.vehicle.health_pct(reading.state_of_health_pct);
     if health <= (1.0 - robot.end_of_life_fade) * 100.0 {
         return Some(WhyNot::EndOfLife);
     }
@@ -362,16 +353,25 @@ mod tests {
 
     fn state(received_at: DateTime<Utc>) -> LiveState {
         LiveState {
-            soc: 0.6,
-            state_of_health_pct: Some(95.0),
-            charging: false,
-            driving: false,
-            operating_mode: "AUTOMATIC".into(),
-            fatal_errors: vec![],
-            observed_at: received_at,
-            header_id: 1,
+            reading: StateReading {
+                header_id: 1,
+                observed_at: received_at,
+                soc: 0.6,
+                state_of_health_pct: Some(95.0),
+                charging: false,
+                driving: false,
+                operating_mode: "AUTOMATIC".into(),
+                fatal_errors: vec![],
+            },
             received_at,
         }
+    }
+
+    /// `state` with its reading changed by `change`.
+    fn changed(state: &LiveState, change: impl FnOnce(&mut StateReading)) -> LiveState {
+        let mut changed = state.clone();
+        change(&mut changed.reading);
+        changed
     }
 
     /// Each rule fails on its own, and an earlier rule wins over a later one.
@@ -412,37 +412,29 @@ mod tests {
             why_not(&at(Some(&old), offline), now, 90.0),
             Some(WhyNot::Offline)
         );
-        let manual = LiveState {
-            operating_mode: "MANUAL".into(),
-            fatal_errors: vec!["x".into()],
-            ..fresh.clone()
-        };
+        let manual = changed(&fresh, |r| {
+            r.operating_mode = "MANUAL".into();
+            r.fatal_errors = vec!["x".into()];
+        });
         assert_eq!(
             why_not(&at(Some(&manual), online), now, 90.0),
             Some(WhyNot::Mode)
         );
-        let fatal = LiveState {
-            operating_mode: "SEMIAUTOMATIC".into(),
-            state_of_health_pct: Some(10.0),
-            ..manual.clone()
-        };
+        let fatal = changed(&manual, |r| {
+            r.operating_mode = "SEMIAUTOMATIC".into();
+            r.state_of_health_pct = Some(10.0);
+        });
         assert_eq!(
             why_not(&at(Some(&fatal), online), now, 90.0),
             Some(WhyNot::FatalError)
         );
         // 80 % is (1 − 0.2) · 100 exactly: at the end of life.
-        let worn = LiveState {
-            state_of_health_pct: Some(80.0),
-            ..fresh.clone()
-        };
+        let worn = changed(&fresh, |r| r.state_of_health_pct = Some(80.0));
         assert_eq!(
             why_not(&at(Some(&worn), online), now, 90.0),
             Some(WhyNot::EndOfLife)
         );
-        let worn_unreported = LiveState {
-            state_of_health_pct: None,
-            ..fresh.clone()
-        };
+        let worn_unreported = changed(&fresh, |r| r.state_of_health_pct = None);
         let faded = RobotVehicle {
             capacity_fade_ah: 20.0,
             ..RobotVehicle::default()

@@ -19,7 +19,7 @@ use crate::model::robot::{Condition, Factsheet, LiveConnection, LiveState, Robot
 use crate::model::DegradationParams;
 use crate::vda5050::{
     BlockingType, ChargingActions, ConnectionReport, ConnectionState, FactsheetReport, Ingested,
-    Report, RobotKey, StateReport,
+    Report, RobotKey, StateReading, StateReport,
 };
 
 /// A registered robot as stored: its registration and what it last said.
@@ -308,7 +308,8 @@ async fn ingest_one(tx: &mut Tx, report: &Report, received_at: DateTime<Utc>) ->
 /// by `observed_at`, then `header_id`. The row's values are compared in the statement,
 /// so that of two replicas writing at once the newer state stays, whichever commits
 /// last.
-async fn keep_state(tx: &mut Tx, s: &StateReport, received_at: DateTime<Utc>) -> Result<u64> {
+async fn keep_state(tx: &mut Tx, report: &StateReport, received_at: DateTime<Utc>) -> Result<u64> {
+    let s = &report.reading;
     let fatal = serde_json::to_string(&s.fatal_errors)
         .map_err(|e| StoreError::Corrupt(format!("fatal errors: {e}")))?;
     let header_id = i64::try_from(s.header_id).unwrap_or(i64::MAX);
@@ -332,8 +333,8 @@ async fn keep_state(tx: &mut Tx, s: &StateReport, received_at: DateTime<Utc>) ->
             header_id,
             received_at,
             received_at,
-            &s.robot.manufacturer,
-            &s.robot.serial_number,
+            &report.robot.manufacturer,
+            &report.robot.serial_number,
             observed_at,
             observed_at,
             header_id,
@@ -466,14 +467,16 @@ fn state(row: &Row) -> Result<Option<LiveState>> {
     let fatal_errors = serde_json::from_str(&row.text("fatal_errors_json")?)
         .map_err(|e| StoreError::Corrupt(format!("fatal errors: {e}")))?;
     Ok(Some(LiveState {
-        soc: row.real("soc")?,
-        state_of_health_pct: row.opt_real("state_of_health_pct")?,
-        charging: row.flag("charging")?,
-        driving: row.flag("driving")?,
-        operating_mode: row.text("operating_mode")?,
-        fatal_errors,
-        observed_at,
-        header_id: row.count("header_id")?,
+        reading: StateReading {
+            header_id: row.count("header_id")?,
+            observed_at,
+            soc: row.real("soc")?,
+            state_of_health_pct: row.opt_real("state_of_health_pct")?,
+            charging: row.flag("charging")?,
+            driving: row.flag("driving")?,
+            operating_mode: row.text("operating_mode")?,
+            fatal_errors,
+        },
         received_at: row.time("received_at")?,
     }))
 }

@@ -29,5 +29,5 @@ pub use actions::{
 
 pub use report::{
     BlockingType, ChargingActions, ConnectionReport, ConnectionState, FactsheetReport, Ingested,
-    Report, RobotKey, StateReport,
+    Report, RobotKey, StateReading, StateReport,
 };

@@ -69,6 +69,7 @@ impl Pending {
         match self.reports.get_mut(&key) {
             Some(slot) => {
                 if let (Report::State(waiting), Report::State(new)) = (&slot.report, &report) {
+                    let (new, waiting) = (&new.reading, &waiting.reading);
                     if (new.observed_at, new.header_id) <= (waiting.observed_at, waiting.header_id)
                     {
                         return Pushed::OutOfOrder;
@@ -144,7 +145,7 @@ mod tests {
     use chrono::TimeZone;
 
     use super::*;
-    use crate::vda5050::{ConnectionReport, ConnectionState, StateReport};
+    use crate::vda5050::{ConnectionReport, ConnectionState, StateReading, StateReport};
 
     fn robot(serial: &str) -> RobotKey {
         RobotKey {
@@ -156,14 +157,16 @@ mod tests {
     fn state(serial: &str, second: u32, header_id: u64) -> Report {
         Report::State(StateReport {
             robot: robot(serial),
-            header_id,
-            observed_at: Utc.with_ymd_and_hms(2026, 12, 24, 10, 0, second).unwrap(),
-            soc: f64::from(second) / 100.0,
-            state_of_health_pct: None,
-            charging: false,
-            driving: false,
-            operating_mode: "AUTOMATIC".into(),
-            fatal_errors: vec![],
+            reading: StateReading {
+                header_id,
+                observed_at: Utc.with_ymd_and_hms(2026, 12, 24, 10, 0, second).unwrap(),
+                soc: f64::from(second) / 100.0,
+                state_of_health_pct: None,
+                charging: false,
+                driving: false,
+                operating_mode: "AUTOMATIC".into(),
+                fatal_errors: vec![],
+            },
         })
     }
 

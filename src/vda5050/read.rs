@@ -8,7 +8,8 @@ use serde::de::DeserializeOwned;
 
 use super::messages::{self, AgvAction, ErrorLevel};
 use super::report::{
-    BlockingType, ChargingActions, ConnectionReport, FactsheetReport, Report, RobotKey, StateReport,
+    BlockingType, ChargingActions, ConnectionReport, FactsheetReport, Report, RobotKey,
+    StateReading, StateReport,
 };
 
 /// The largest payload read, in bytes. A state is about 1 to 10 KiB and a factsheet a
@@ -184,19 +185,21 @@ fn state(robot: &RobotKey, m: messages::State) -> Result<Report, String> {
         .transpose()?;
     Ok(Report::State(StateReport {
         robot: robot.clone(),
-        header_id: u64::from(m.header_id),
-        observed_at: m.timestamp,
-        soc: charge / 100.0,
-        state_of_health_pct: health,
-        charging: m.battery_state.charging,
-        driving: m.driving,
-        operating_mode: m.operating_mode.as_str().to_string(),
-        fatal_errors: m
-            .errors
-            .into_iter()
-            .filter(|e| e.error_level == ErrorLevel::Fatal)
-            .map(|e| e.error_type)
-            .collect(),
+        reading: StateReading {
+            header_id: u64::from(m.header_id),
+            observed_at: m.timestamp,
+            soc: charge / 100.0,
+            state_of_health_pct: health,
+            charging: m.battery_state.charging,
+            driving: m.driving,
+            operating_mode: m.operating_mode.as_str().to_string(),
+            fatal_errors: m
+                .errors
+                .into_iter()
+                .filter(|e| e.error_level == ErrorLevel::Fatal)
+                .map(|e| e.error_type)
+                .collect(),
+        },
     }))
 }
 

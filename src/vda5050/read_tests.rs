@@ -50,6 +50,7 @@ fn a_state_reads_into_its_report() {
         panic!("not a state report");
     };
     assert_eq!(s.robot, key("acme", "amr-01"));
+    let s = s.reading;
     assert_eq!(s.header_id, 17);
     assert_eq!(s.observed_at.to_rfc3339(), "2026-12-24T10:00:03.120+00:00");
     assert_eq!(s.soc, 0.625);
@@ -77,8 +78,8 @@ fn battery_health_may_be_absent_and_the_bounds_are_inside() {
         let Ok(Report::State(s)) = read_json(STATE_TOPIC, &m) else {
             panic!("{charge} {health:?} rejected");
         };
-        assert_eq!(s.soc, charge / 100.0);
-        assert_eq!(s.state_of_health_pct, health);
+        assert_eq!(s.reading.soc, charge / 100.0);
+        assert_eq!(s.reading.state_of_health_pct, health);
     }
 }
 

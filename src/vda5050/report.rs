@@ -23,9 +23,18 @@ pub struct RobotKey {
 pub struct StateReport {
     /// Whose state it is.
     pub robot: RobotKey,
+    /// What it says.
+    pub reading: StateReading,
+}
+
+/// What a `state` message says of a robot's battery and condition, as the listener
+/// reads it and the store keeps it (docs/service.md#vda-5050-listener): a report's, and
+/// a robot's newest live state's ([`crate::model::robot::LiveState`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct StateReading {
     /// The header's `headerId`, which breaks ties of `observed_at` (a later one wins).
     pub header_id: u64,
-    /// The header's `timestamp`: when the robot observed this state.
+    /// The header's `timestamp`: when the robot observed this state (its clock).
     pub observed_at: DateTime<Utc>,
     /// `batteryState.batteryCharge / 100`, in [0, 1].
     pub soc: f64,

@@ -10,7 +10,9 @@ use serde_json::{json, Value};
 
 use crate::common::{assert_problem, Backend, Options, TestServer};
 use amr_planner::store::Store;
-use amr_planner::vda5050::{ConnectionReport, ConnectionState, Report, RobotKey, StateReport};
+use amr_planner::vda5050::{
+    ConnectionReport, ConnectionState, Report, RobotKey, StateReading, StateReport,
+};
 
 async fn put(server: &TestServer, id: &str, body: &Value) -> reqwest::Response {
     reqwest::Client::new()
@@ -77,14 +79,16 @@ async fn ingest(
 ) {
     let report = Report::State(StateReport {
         robot: key(serial),
-        header_id: 7,
-        observed_at,
-        soc: said.soc,
-        state_of_health_pct: said.health,
-        charging: false,
-        driving: true,
-        operating_mode: said.mode.into(),
-        fatal_errors: said.fatal,
+        reading: StateReading {
+            header_id: 7,
+            observed_at,
+            soc: said.soc,
+            state_of_health_pct: said.health,
+            charging: false,
+            driving: true,
+            operating_mode: said.mode.into(),
+            fatal_errors: said.fatal,
+        },
     });
     store.ingest(&report, received_at).await.unwrap();
 }

@@ -10,7 +10,7 @@ use amr_planner::model::robot::RobotRegistration;
 use amr_planner::store::{Registered, Store};
 use amr_planner::vda5050::{
     BlockingType, ChargingActions, ConnectionReport, ConnectionState, FactsheetReport, Ingested,
-    Report, RobotKey, StateReport,
+    Report, RobotKey, StateReading, StateReport,
 };
 
 async fn store(backend: Backend) -> (Store, TestDb) {
@@ -41,14 +41,16 @@ fn t(s: i64) -> DateTime<Utc> {
 fn state(serial: &str, header_id: u64, observed_at: DateTime<Utc>, soc: f64) -> Report {
     Report::State(StateReport {
         robot: key(serial),
-        header_id,
-        observed_at,
-        soc,
-        state_of_health_pct: Some(96.0),
-        charging: false,
-        driving: true,
-        operating_mode: "AUTOMATIC".into(),
-        fatal_errors: vec![],
+        reading: StateReading {
+            header_id,
+            observed_at,
+            soc,
+            state_of_health_pct: Some(96.0),
+            charging: false,
+            driving: true,
+            operating_mode: "AUTOMATIC".into(),
+            fatal_errors: vec![],
+        },
     })
 }
 
@@ -74,6 +76,7 @@ async fn soc_of(store: &Store, id: &str) -> f64 {
         .unwrap()
         .state
         .unwrap()
+        .reading
         .soc
 }
 
@@ -172,12 +175,13 @@ async fn a_newer_state_wins_and_an_older_or_equal_one_is_out_of_order(backend: B
     );
 
     let r = store.get_robot("amr-01").await.unwrap().unwrap();
-    let s = r.state.unwrap();
+    let live = r.state.unwrap();
+    let s = &live.reading;
     assert_eq!(
         (s.soc, s.state_of_health_pct, s.header_id),
         (0.35, Some(96.0), 7)
     );
-    assert_eq!((s.observed_at, s.received_at), (t(20), at));
+    assert_eq!((s.observed_at, live.received_at), (t(20), at));
     assert!(s.driving && !s.charging);
     assert_eq!(s.operating_mode, "AUTOMATIC");
 }
@@ -214,6 +218,7 @@ async fn concurrent_writers_leave_the_newest(backend: Backend) {
     b.await.unwrap();
     for id in ["amr-01", "amr-02"] {
         let s = store.get_robot(id).await.unwrap().unwrap().state.unwrap();
+        let s = s.reading;
         assert_eq!((s.header_id, s.soc, s.observed_at), (200, 0.2, t(200)));
     }
 }

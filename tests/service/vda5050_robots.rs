@@ -114,14 +114,16 @@ async fn a_robots_states_arrive_within_1_s_and_its_last_will_makes_it_unusable(b
             robot.send_state(json!({"batteryCharge": charge, "batteryHealth": health}));
         let (r, took) = robots
             .wait("amr-01", "at the new state", |r| {
-                r.state.as_ref().is_some_and(|s| s.header_id == header_id)
+                r.state
+                    .as_ref()
+                    .is_some_and(|s| s.reading.header_id == header_id)
             })
             .await;
         assert!(
             took < Duration::from_secs(1),
             "stored {took:?} after it was sent"
         );
-        let s = r.state.as_ref().unwrap();
+        let s = &r.state.as_ref().unwrap().reading;
         assert_eq!(s.observed_at, parse(&timestamp));
         assert_eq!(
             (s.soc, s.state_of_health_pct),
@@ -161,7 +163,7 @@ async fn a_robots_states_arrive_within_1_s_and_its_last_will_makes_it_unusable(b
     assert_eq!(accepted, 2.0);
     // A fleet plan with the robot `live` starts at its reported SOC and health, and its
     // stored request says when that state was observed.
-    let last = robots.get("amr-01").await.state.unwrap();
+    let last = robots.get("amr-01").await.state.unwrap().reading;
     let http = &servers[servers.len() - 1];
     let (status, plan) = post_live_fleet(http).await;
     assert_eq!(status, 202, "{plan}");
@@ -186,7 +188,7 @@ async fn a_robots_states_arrive_within_1_s_and_its_last_will_makes_it_unusable(b
         .await;
     assert_eq!(why(&r), Some(WhyNot::ConnectionBroken));
     // Its newest state is kept, and a live request for it is a 422 naming the rule.
-    assert_eq!(r.state.unwrap().soc, 0.6175);
+    assert_eq!(r.state.unwrap().reading.soc, 0.6175);
     let (status, problem) = post_live_fleet(http).await;
     assert_eq!(status, 422, "{problem}");
     assert!(
@@ -242,7 +244,7 @@ async fn a_burst_keeps_the_newest_state(backend: Backend) {
         assert_eq!(messages(&servers[0], "state", "accepted").await, 10_000.0);
     }
     let r = robots.get("amr-b").await;
-    let s = r.state.unwrap();
+    let s = r.state.unwrap().reading;
     assert_eq!(
         (s.header_id, s.observed_at),
         (10_000, parse(&at_ms(10_000)))
@@ -299,7 +301,7 @@ async fn old_and_hostile_states_leave_the_stored_one(backend: Backend) {
         r.last_error.as_deref(),
         Some("batteryState.batteryCharge: 140 is outside [0, 100]")
     );
-    let s = r.state.unwrap();
+    let s = r.state.unwrap().reading;
     assert_eq!((s.header_id, s.soc), (5, 0.7));
     assert_eq!(messages(server, "state", "invalid").await, 1.0);
     assert_eq!(messages(server, "state", "accepted").await, 1.0);

@@ -669,7 +669,9 @@ async fn a_plan_that_shortens_the_life_says_so_in_red() {
 pub async fn seed_robots(database_url: &str) {
     use amr_planner::model::robot::RobotRegistration;
     use amr_planner::store::Store;
-    use amr_planner::vda5050::{ConnectionReport, ConnectionState, Report, RobotKey, StateReport};
+    use amr_planner::vda5050::{
+        ConnectionReport, ConnectionState, Report, RobotKey, StateReading, StateReport,
+    };
     let store = Store::connect(database_url).await.unwrap();
     let key = |serial: &str| RobotKey {
         manufacturer: "acme".into(),
@@ -691,14 +693,16 @@ pub async fn seed_robots(database_url: &str) {
     let state = |serial: &str, soc: f64, health: f64| {
         Report::State(StateReport {
             robot: key(serial),
-            header_id: 1,
-            observed_at: now,
-            soc,
-            state_of_health_pct: Some(health),
-            charging: true,
-            driving: false,
-            operating_mode: "AUTOMATIC".into(),
-            fatal_errors: vec![],
+            reading: StateReading {
+                header_id: 1,
+                observed_at: now,
+                soc,
+                state_of_health_pct: Some(health),
+                charging: true,
+                driving: false,
+                operating_mode: "AUTOMATIC".into(),
+                fatal_errors: vec![],
+            },
         })
     };
     let connection = |serial: &str, state: ConnectionState| {

@@ -87,8 +87,9 @@ impl RobotRow {
             stale_after_s,
         );
         let state = record.state.as_ref();
+        let reading = state.map(|s| &s.reading);
         let key = record.key();
-        let doing = state.map_or("", |s| match (s.charging, s.driving) {
+        let doing = reading.map_or("", |s| match (s.charging, s.driving) {
             (true, true) => "charging and driving",
             (true, false) => "charging",
             (false, true) => "driving",
@@ -108,15 +109,15 @@ impl RobotRow {
                 "badge failed"
             },
             why_not_detail: why.map(|w| explain(w, stale_after_s)),
-            soc: state.map_or_else(|| "—".into(), |s| format!("{} %", sig(s.soc * 100.0, 3))),
-            health: state
+            soc: reading.map_or_else(|| "—".into(), |s| format!("{} %", sig(s.soc * 100.0, 3))),
+            health: reading
                 .and_then(|s| s.state_of_health_pct)
                 .map_or_else(|| "—".into(), |h| format!("{} %", sig(h, 3))),
             connection: record.connection.map_or_else(
                 || "—".into(),
                 |c| crate::model::wire_name(&c.state).unwrap_or_default(),
             ),
-            mode: state.map_or_else(|| "—".into(), |s| s.operating_mode.clone()),
+            mode: reading.map_or_else(|| "—".into(), |s| s.operating_mode.clone()),
             doing: doing.to_string(),
             age: state.map_or_else(
                 || "—".into(),
