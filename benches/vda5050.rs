@@ -340,7 +340,8 @@ async fn main() {
             .unwrap();
         let wanted: Value = serde_json::from_slice(&state_message(last, robots).1).unwrap();
         let stored = robot.state.map(|s| {
-            s.observed_at
+            s.reading
+                .observed_at
                 .to_rfc3339_opts(chrono::SecondsFormat::Millis, true)
         });
         println!(
