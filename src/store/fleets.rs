@@ -16,6 +16,8 @@ crate::subject! {
     }
     FleetRequest => FleetResult;
 
+    const OWNER: Option<&'static str> = Some("shift_id");
+
     fn summary(result: &FleetResult) -> serde_json::Value {
         serde_json::json!({
             "objective_ah": result.plan.objective.total_ah,
