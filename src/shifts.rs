@@ -48,9 +48,9 @@ pub fn live_robots(
             LiveRobot {
                 id: robot.id.clone(),
                 usable: usable && state.is_some(),
-                soc: state.map_or(robot.vehicle.initial_soc, |s| s.soc),
+                soc: state.map_or(robot.vehicle.initial_soc, |s| s.reading.soc),
                 observed_s: state.map_or(f64::NEG_INFINITY, |s| {
-                    shift_seconds(starts_at, s.observed_at)
+                    shift_seconds(starts_at, s.reading.observed_at)
                 }),
             }
         })
