@@ -28,7 +28,7 @@ use crate::model::fleet::FleetRequest;
 use crate::model::shift::{Dispatch, LiveRobot, ReplanSettings, ShiftDoc, ShiftState, Step};
 use crate::model::FieldError;
 use crate::shifts::{shift_seconds, step};
-use crate::store::{Enqueued, Lock, NewShift, ShiftRecord};
+use crate::store::{Enqueued, Lock, NewShift, ShiftContext, ShiftRecord};
 
 /// How far in the past a shift may start, in s.
 pub const MAX_PAST_START_S: f64 = 60.0;
@@ -343,29 +343,14 @@ async fn add_groups(
 ) -> Result<Response> {
     let bytes = json_bytes(request, &state).await?;
     let body: AddGroups = parse_json(&bytes)?;
-    let stale = state.limits.vda5050_stale_after_s;
-    let mut refused: Option<ApiError> = None;
-    let changed = state
-        .store
-        .with_shift(&id, Lock::Wait, |doc, shift, context| {
-            let mut steps = step(doc, shift, context, stale);
-            if shift.ended {
-                refused = Some(ended(&id));
-                return steps;
-            }
-            let now_s = shift_seconds(context.starts_at, context.now).max(0.0);
-            match with_groups(&doc.request, &body, now_s) {
-                Ok((request, added)) => {
-                    doc.request = request;
-                    shift.groups_added(&added);
-                }
-                Err(e) => refused = Some(e),
-            }
-            steps.extend(due(doc, shift, context, stale));
-            steps
-        })
-        .await?;
-    answer(&state, &id, changed, refused, StatusCode::ACCEPTED).await
+    change_active(&state, &id, |doc, shift, context| {
+        let now_s = shift_seconds(context.starts_at, context.now).max(0.0);
+        let (request, added) = with_groups(&doc.request, &body, now_s)?;
+        doc.request = request;
+        shift.groups_added(&added);
+        Ok(())
+    })
+    .await
 }
 
 /// `request` with `body`'s groups added (releases in the past moved to `now_s`),
@@ -430,22 +415,39 @@ fn rebase(field: &str, known: usize) -> String {
     )
 )]
 async fn replan_shift(State(state): State<AppState>, Path(id): Path<String>) -> Result<Response> {
+    change_active(&state, &id, |_, shift, _| {
+        shift.manual();
+        Ok(())
+    })
+    .await
+}
+
+/// Changes active shift `id` by `act`, under its lock after a tick, then starts a
+/// revision if one is due; answers 202 with the shift, 409 when it has ended, or
+/// `act`'s error (the tick is kept).
+async fn change_active<F>(state: &AppState, id: &str, act: F) -> Result<Response>
+where
+    F: FnOnce(&mut ShiftDoc, &mut ShiftState, &ShiftContext) -> Result<()>,
+{
     let stale = state.limits.vda5050_stale_after_s;
     let mut refused = None;
     let changed = state
         .store
-        .with_shift(&id, Lock::Wait, |doc, shift, context| {
+        .with_shift(id, Lock::Wait, |doc, shift, context| {
             let mut steps = step(doc, shift, context, stale);
-            if shift.ended {
-                refused = Some(ended(&id));
-                return steps;
+            let acted = if shift.ended {
+                Err(ended(id))
+            } else {
+                act(doc, shift, context)
+            };
+            match acted {
+                Ok(()) => steps.extend(due(doc, shift, context, stale)),
+                Err(e) => refused = Some(e),
             }
-            shift.manual();
-            steps.extend(due(doc, shift, context, stale));
             steps
         })
         .await?;
-    answer(&state, &id, changed, refused, StatusCode::ACCEPTED).await
+    answer(state, id, changed, refused, StatusCode::ACCEPTED).await
 }
 
 /// End a shift: it plans no more (its fleet plans stay until it is deleted).
@@ -501,7 +503,7 @@ async fn shift_timeline(
 fn due(
     doc: &mut ShiftDoc,
     shift: &mut ShiftState,
-    context: &crate::store::ShiftContext,
+    context: &ShiftContext,
     stale: f64,
 ) -> Vec<Step> {
     let mut later = context.clone();

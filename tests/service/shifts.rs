@@ -16,7 +16,7 @@ use serde_json::{json, Value};
 use super::vda5050::INTERFACE;
 use crate::common::mosquitto::Mosquitto;
 use crate::common::robot::SimRobot;
-use crate::common::{Backend, Client, Invocation, Options, Server, TestDb, TestServer, DEADLINE};
+use crate::common::{Backend, Client, Options, Server, TestDb, TestServer, DEADLINE};
 use crate::fleet_check::check_result;
 
 const ROBOTS: [(&str, &str); 3] = [
@@ -28,16 +28,10 @@ const ROBOTS: [(&str, &str); 3] = [
 /// A server listening to `broker` whose robots' states stay fresh for the whole test
 /// (the simulated robots send a state only when told to).
 fn listening_server(database_url: &str, broker: &Mosquitto) -> Server {
-    let url = broker.url();
-    Server::spawn_on(
+    super::vda5050::listening_server_with(
         database_url,
-        Invocation::Flags,
-        &[
-            ("workers", "1"),
-            ("mqtt-url", &url),
-            ("vda5050-interface", INTERFACE),
-            ("vda5050-stale-after-s", "3600"),
-        ],
+        broker,
+        &[("vda5050-stale-after-s", "3600")],
     )
 }
 

@@ -27,16 +27,23 @@ async fn simulated_robot() {
 
 /// A server of the real binary on `database_url` that listens to `broker`.
 pub fn listening_server(database_url: &str, broker: &Mosquitto) -> Server {
+    listening_server_with(database_url, broker, &[])
+}
+
+/// [`listening_server`] with more flags.
+pub fn listening_server_with(
+    database_url: &str,
+    broker: &Mosquitto,
+    more: &[(&str, &str)],
+) -> Server {
     let url = broker.url();
-    Server::spawn_on(
-        database_url,
-        Invocation::Flags,
-        &[
-            ("workers", "1"),
-            ("mqtt-url", &url),
-            ("vda5050-interface", INTERFACE),
-        ],
-    )
+    let mut settings = vec![
+        ("workers", "1"),
+        ("mqtt-url", url.as_str()),
+        ("vda5050-interface", INTERFACE),
+    ];
+    settings.extend_from_slice(more);
+    Server::spawn_on(database_url, Invocation::Flags, &settings)
 }
 
 /// The topic of `serial`'s messages of `kind` (manufacturer `acme`).

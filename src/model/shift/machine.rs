@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
 use super::revise::{revise, GroupState, GroupStatus, LiveRobot, Revision};
-use super::timeline::{idle, RobotLine, ShiftTimeline};
+use super::timeline::ShiftTimeline;
 use super::triggers::{Event, Reason, Start, Trigger, Triggers};
 use super::ReplanSettings;
 use crate::model::fleet::{FleetGroup, FleetRequest, FleetSchedule};
@@ -166,17 +166,7 @@ impl ShiftState {
     /// merged at once when there is nothing to plan).
     pub fn start(doc: &ShiftDoc, robots: &[LiveRobot], t0_s: f64) -> (ShiftState, Vec<Step>) {
         let h = doc.request.horizon_s;
-        let timeline = ShiftTimeline {
-            robots: doc
-                .request
-                .robots
-                .iter()
-                .map(|r| RobotLine {
-                    id: r.id.clone(),
-                    segments: vec![idle(0.0, h, r.vehicle.initial_soc)],
-                })
-                .collect(),
-        };
+        let timeline = ShiftTimeline::idle(&doc.request);
         let mut state = ShiftState {
             triggers: Triggers::new(doc.replan, h, t0_s),
             timeline,

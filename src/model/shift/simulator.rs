@@ -29,7 +29,7 @@ use std::time::Instant;
 use super::plan::plan_revision;
 use super::report::{finish, seg, Policy, PolicyReport, SimulationReport, TruePath};
 use super::revise::{revise, LiveRobot};
-use super::timeline::{idle, RobotLine, ShiftTimeline};
+use super::timeline::ShiftTimeline;
 use super::triggers::{Event, Triggers};
 use super::world::{energy_factors, Scenario};
 use super::ReplanSettings;
@@ -151,16 +151,7 @@ impl<'a> Run<'a> {
                 })
                 .collect(),
             charger_free: req.chargers.iter().map(|c| c.available_from_s).collect(),
-            timeline: ShiftTimeline {
-                robots: req
-                    .robots
-                    .iter()
-                    .map(|r| RobotLine {
-                        id: r.id.clone(),
-                        segments: vec![idle(0.0, h, r.vehicle.initial_soc)],
-                    })
-                    .collect(),
-            },
+            timeline: ShiftTimeline::idle(req),
             triggers: Triggers::new(settings, h, 0.0),
             report: PolicyReport::empty(),
         }

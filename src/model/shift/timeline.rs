@@ -39,6 +39,21 @@ impl ShiftTimeline {
         }
     }
 
+    /// A shift's time line before its first plan: each of `request`'s robots idle from
+    /// 0 to H at its initial SOC.
+    pub fn idle(request: &crate::model::fleet::FleetRequest) -> ShiftTimeline {
+        ShiftTimeline {
+            robots: request
+                .robots
+                .iter()
+                .map(|r| RobotLine {
+                    id: r.id.clone(),
+                    segments: vec![idle(0.0, request.horizon_s, r.vehicle.initial_soc)],
+                })
+                .collect(),
+        }
+    }
+
     /// Robot `id`'s line, if the shift has one for it.
     pub fn robot(&self, id: &str) -> Option<&RobotLine> {
         self.robots.iter().find(|r| r.id == id)
