@@ -53,18 +53,11 @@ const SIM_MILP_TIME_LIMIT_S: f64 = 3600.0;
 
 /// Runs `scenario` under every policy on the world of `seed`.
 pub fn simulate_shift(scenario: &Scenario, seed: u64) -> SimulationReport {
-    let settings = scenario.replan;
-    let req = &scenario.request;
-    let factors = energy_factors(
-        seed,
-        req.task_groups.len(),
-        req.robots.len(),
-        scenario.energy_sigma,
-    );
+    let factors = world_of(scenario, seed);
     let policies = Policy::ALL
         .iter()
         .map(|&p| {
-            let report = Run::new(scenario, &factors, settings, p).run();
+            let report = Run::new(scenario, &factors, scenario.replan, p).run();
             (p.name().to_string(), report)
         })
         .collect();
@@ -74,14 +67,19 @@ pub fn simulate_shift(scenario: &Scenario, seed: u64) -> SimulationReport {
 /// Runs `scenario` under `policy` alone on the world of `seed`: its part of
 /// [`simulate_shift`].
 pub fn simulate_policy(scenario: &Scenario, seed: u64, policy: Policy) -> PolicyReport {
+    let factors = world_of(scenario, seed);
+    Run::new(scenario, &factors, scenario.replan, policy).run()
+}
+
+/// The energy factors of `scenario`'s world of `seed`.
+fn world_of(scenario: &Scenario, seed: u64) -> Vec<Vec<f64>> {
     let req = &scenario.request;
-    let factors = energy_factors(
+    energy_factors(
         seed,
         req.task_groups.len(),
         req.robots.len(),
         scenario.energy_sigma,
-    );
-    Run::new(scenario, &factors, scenario.replan, policy).run()
+    )
 }
 
 /// A robot of the world.
