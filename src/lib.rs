@@ -34,7 +34,8 @@
 //!     comparisons), `model::fleet::{lean, search, orders, improve}` (the assignment
 //!     search with a charger per robot, the serving orders, the search on the real
 //!     chargers and its charger-aware moves), `model::fleet::warm` (the warm start from
-//!     an earlier plan), and `model::fleet::bound` with
+//!     an earlier plan), `model::fleet::engine` (the engine's internal options: energy
+//!     factors and a work limit, for the shift simulator), and `model::fleet::bound` with
 //!     `model::fleet::bound::{fade, delay, energy}` (the proven lower bound, its fade, its
 //!     delay over the drives alone and over the fleet's energy and chargers, and the
 //!     status it decides);
@@ -42,8 +43,9 @@
 //!     `model::shift::{timeline, revise, triggers}` (the shift's time line and the SOC
 //!     it gives, one revision's committed part and fleet request, and when a revision
 //!     starts), `model::shift::machine` (a shift's life as the service runs it: one pure
-//!     tick) and `model::shift::{world, simulator}` (the shift simulator's seeded
-//!     world and its policies);
+//!     tick), `model::shift::plan` (a revision's solve in the simulator, warm and cold)
+//!     and `model::shift::{world, simulator, report}` (the shift simulator's seeded
+//!     world, its policies and what it reports);
 //!   - [`model::milp`], the MILP: `model::milp::builder` (the shared collector),
 //!     `model::milp::{variables, rectangle, charge, calendar}`, and
 //!     `model::milp::search`, which runs HiGHS on it;

@@ -9,12 +9,16 @@
 //!   them), and the fleet request over [t′, H] that the fleet engine plans;
 //! - `machine`: a shift's life as the service runs it, one pure tick of (shift, state,
 //!   what was observed) → steps;
+//! - `plan`: a revision's fleet solve, warm-started and cold, the cheaper kept;
 //! - `triggers`: when a revision starts (drift, groups added, a robot becoming usable or
 //!   not, by hand), folded to at most one per `min_interval_s` and none while one runs;
-//! - `world` and `simulator`: the shift simulator (docs/fleet.md §9), a shift in simulated time
-//!   against noisy energy under each policy on the same seeded world.
+//! - `world`, `simulator` and `report`: the shift simulator (docs/fleet.md §9), a shift in
+//!   simulated time against noisy energy under each policy on the same seeded world, and
+//!   what it reports of each.
 
 mod machine;
+mod plan;
+mod report;
 mod revise;
 mod simulator;
 mod timeline;
@@ -28,8 +32,10 @@ pub use machine::{
     Dispatch, Observed, Outcome, RevisionRecord, RevisionStatus, ShiftDoc, ShiftGroup, ShiftState,
     Step,
 };
+pub use plan::plan_revision;
+pub use report::{Policy, PolicyReport, SimulationReport};
 pub use revise::{revise, GroupState, GroupStatus, LiveRobot, Revision};
-pub use simulator::{simulate_shift, Policy, PolicyReport, SimulationReport, STATE_EVERY_S};
+pub use simulator::{simulate_policy, simulate_shift, SIM_MAX_MOVES, STATE_EVERY_S};
 pub use timeline::{RobotLine, ShiftTimeline};
 pub use triggers::{Event, Reason, Start, Trigger, Triggers};
 pub use world::{energy_factors, Scenario};
