@@ -139,16 +139,18 @@ async fn plans_routes_need_a_valid_key_and_operations_routes_do_not() {
     for open in ["/healthz", "/readyz", "/metrics", "/openapi.json", "/docs/"] {
         assert_eq!(server.get(open).await.status(), 200, "{open}");
     }
-    let r = c.get(server.url("/fleet-plans")).send().await.unwrap();
-    assert_unauthorized(r, "Bearer").await;
+    for keyed in ["/fleet-plans", "/shifts"] {
+        let r = c.get(server.url(keyed)).send().await.unwrap();
+        assert_unauthorized(r, "Bearer").await;
+    }
     // The served document says which operations take a key: exactly the /plans,
-    // /fleet-plans, /robots and /vda5050 ones,
+    // /fleet-plans, /robots, /vda5050 and /shifts ones,
     // optionally (the same document serves a server without keys), each with its 401.
     let spec: Value = server.get("/openapi.json").await.json().await.unwrap();
     for (path, item) in spec["paths"].as_object().unwrap() {
         for (method, operation) in item.as_object().unwrap() {
             let secured = operation["security"] == json!([{}, {"bearer": []}]);
-            let keyed = ["/plans", "/fleet-plans", "/robots", "/vda5050/"]
+            let keyed = ["/plans", "/fleet-plans", "/robots", "/vda5050/", "/shifts"]
                 .iter()
                 .any(|root| path.starts_with(root));
             assert_eq!(secured, keyed, "{method} {path}");
