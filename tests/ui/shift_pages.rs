@@ -55,7 +55,9 @@ async fn wait_shift(server: &TestServer, id: &str, what: &str, done: impl Fn(&Va
 pub async fn seed_shift(server: &TestServer) -> String {
     use amr_planner::model::robot::RobotRegistration;
     use amr_planner::store::Store;
-    use amr_planner::vda5050::{ConnectionReport, ConnectionState, Report, RobotKey, StateReport};
+    use amr_planner::vda5050::{
+        ConnectionReport, ConnectionState, Report, RobotKey, StateReading, StateReport,
+    };
     let store = Store::connect(&server.database_url).await.unwrap();
     let key = |serial: &str| RobotKey {
         manufacturer: "acme".into(),
@@ -73,14 +75,16 @@ pub async fn seed_shift(server: &TestServer) -> String {
         for report in [
             Report::State(StateReport {
                 robot: key(serial),
-                header_id: 1,
-                observed_at: now,
-                soc,
-                state_of_health_pct: Some(95.0),
-                charging: false,
-                driving: false,
-                operating_mode: "AUTOMATIC".into(),
-                fatal_errors: vec![],
+                reading: StateReading {
+                    header_id: 1,
+                    observed_at: now,
+                    soc,
+                    state_of_health_pct: Some(95.0),
+                    charging: false,
+                    driving: false,
+                    operating_mode: "AUTOMATIC".into(),
+                    fatal_errors: vec![],
+                },
             }),
             Report::Connection(ConnectionReport {
                 robot: key(serial),
