@@ -142,7 +142,8 @@ log "openapi-python-client: generating from openapi/openapi.json"
 }
 # Only the SVG charts (not JSON) may be left out of the generated client.
 if grep -E '^WARNING' "$TMP/generate.log" |
-    grep -v -e 'GET /plans/{id}/soc.svg' -e 'GET /fleet-plans/{id}/gantt.svg' | grep -q .; then
+    grep -v -e 'GET /plans/{id}/soc.svg' -e 'GET /fleet-plans/{id}/gantt.svg' \
+        -e 'GET /shifts/{id}/gantt.svg' | grep -q .; then
     cat "$TMP/generate.log"; log "client generation left operations out"; status=1
 fi
 if PYTHONPATH="$TMP/client" "$VENV/bin/python" "$ROOT/scripts/reliability/client_paper5.py" \

@@ -30,6 +30,11 @@ express. Negative cases go out exactly as generated. The rules are those of
   none. A robot's registration (`PUT /robots/{id}`) gets an identity of its own per
   case (no two robots share one: 409 by contract), its vehicle repaired as a fleet
   robot's, without the `initial_soc` a registration never takes.
+- A shift's robots must all be live (`POST /shifts`: every robot registered and heard),
+  and its `starts_at` at most 60 s in the past: state and the clock, not shape. No
+  positive `POST /shifts` can be valid without a robot heard over MQTT, so positive cases
+  of it are not sent (`filter_case`); its negative cases are, and the shifts' routes are
+  tested end to end with real robots in tests/service/shifts.rs.
 - `notify.url` must name a target the server allows, which no schema can say:
   scripts/reliability.sh allows `http://127.0.0.1:9`, and a positive body's
   `notify.url` is pointed there.
@@ -81,6 +86,9 @@ def _end_of_life_fade(body):
 
 def _repair_life_left(v, eol):
     # A battery at or past its end of life has no life left to plan: 422 by contract.
+    # A capacity so small that its end of life rounds to 0 Ah leaves no fade below it.
+    if eol * _get(v, "capacity_ah") <= 0.0:
+        v["capacity_ah"] = _VEHICLE["capacity_ah"]
     if _get(v, "capacity_fade_ah") >= eol * _get(v, "capacity_ah"):
         v["capacity_fade_ah"] = 0.0
 
@@ -228,6 +236,14 @@ def _repair_robot(body):
     if isinstance(v, dict):
         _repair_vehicle(v, 1.0)
         v.pop("initial_soc", None)
+
+
+@schemathesis.hook
+def filter_case(context, case):
+    # An example case (no generation meta) is a positive one too.
+    positive = case.meta is None or case.meta.generation.mode == GenerationMode.POSITIVE
+    return not (positive and case.operation.method.upper() == "POST"
+                and case.operation.path == "/shifts")
 
 
 @schemathesis.hook
