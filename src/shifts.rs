@@ -14,7 +14,7 @@ use tracing::warn;
 
 use crate::model::robot::why_not;
 use crate::model::shift::{LiveRobot, Observed, Outcome, ShiftDoc, ShiftState, Step};
-use crate::store::{Lock, PlanOutcome, ShiftContext, ShiftRecord, Store};
+use crate::store::{Lock, PlanOutcome, ShiftContext, Store};
 
 /// How often each active shift is ticked.
 pub const TICK: Duration = Duration::from_millis(500);
@@ -57,25 +57,31 @@ pub fn live_robots(
         .collect()
 }
 
-/// One tick of shift `id` at the store's now; `None` when it does not exist or another
-/// replica is ticking it. Wakes this replica's workers when a revision was queued.
+/// One tick of shift `id` at the store's now: its steps; `None` when it does not exist
+/// or another replica is ticking it. Wakes this replica's workers when a revision was
+/// queued.
 pub async fn tick(
     store: &Store,
     wake: &Notify,
     id: &str,
     stale_after_s: f64,
-) -> crate::store::Result<Option<ShiftRecord>> {
-    let changed = store
+) -> crate::store::Result<Option<Vec<Step>>> {
+    let steps = store
         .with_shift(id, Lock::Skip, |doc, state, context| {
             step(doc, state, context, stale_after_s)
         })
         .await?;
-    Ok(changed.map(|(record, steps)| {
-        if steps.iter().any(|s| matches!(s, Step::Plan { .. })) {
-            wake.notify_one();
-        }
-        record
-    }))
+    if let Some(steps) = &steps {
+        wake_for(wake, steps);
+    }
+    Ok(steps)
+}
+
+/// Wakes a worker when `steps` queued a revision's fleet plan.
+pub fn wake_for(wake: &Notify, steps: &[Step]) {
+    if steps.iter().any(|s| matches!(s, Step::Plan { .. })) {
+        wake.notify_one();
+    }
 }
 
 /// The machine's tick with what `context` read (the change [`tick`] makes; a request's

@@ -27,7 +27,7 @@ use super::AppState;
 use crate::model::fleet::FleetRequest;
 use crate::model::shift::{Dispatch, LiveRobot, ReplanSettings, ShiftDoc, ShiftState, Step};
 use crate::model::FieldError;
-use crate::shifts::{shift_seconds, step};
+use crate::shifts::{shift_seconds, step, wake_for};
 use crate::store::{Enqueued, Lock, NewShift, ShiftContext, ShiftRecord};
 
 /// How far in the past a shift may start, in s.
@@ -422,32 +422,29 @@ async fn replan_shift(State(state): State<AppState>, Path(id): Path<String>) -> 
     .await
 }
 
-/// Changes active shift `id` by `act`, under its lock after a tick, then starts a
-/// revision if one is due; answers 202 with the shift, 409 when it has ended, or
-/// `act`'s error (the tick is kept).
+/// Changes active shift `id` by `act` under its lock, then ticks it (the tick folds the
+/// trigger `act` heard into a revision when one is due); answers 202 with the shift, 409
+/// when it has ended or its horizon has passed, or `act`'s error (the tick is kept).
 async fn change_active<F>(state: &AppState, id: &str, act: F) -> Result<Response>
 where
     F: FnOnce(&mut ShiftDoc, &mut ShiftState, &ShiftContext) -> Result<()>,
 {
     let stale = state.limits.vda5050_stale_after_s;
     let mut refused = None;
-    let changed = state
+    let steps = state
         .store
         .with_shift(id, Lock::Wait, |doc, shift, context| {
-            let mut steps = step(doc, shift, context, stale);
-            let acted = if shift.ended {
+            let past = shift_seconds(context.starts_at, context.now) >= doc.request.horizon_s;
+            let acted = if shift.ended || past {
                 Err(ended(id))
             } else {
                 act(doc, shift, context)
             };
-            match acted {
-                Ok(()) => steps.extend(due(doc, shift, context, stale)),
-                Err(e) => refused = Some(e),
-            }
-            steps
+            refused = acted.err();
+            step(doc, shift, context, stale)
         })
         .await?;
-    answer(state, id, changed, refused, StatusCode::ACCEPTED).await
+    answer(state, id, steps, refused, StatusCode::ACCEPTED).await
 }
 
 /// End a shift: it plans no more (its fleet plans stay until it is deleted).
@@ -465,7 +462,7 @@ where
 )]
 async fn end_shift(State(state): State<AppState>, Path(id): Path<String>) -> Result<Response> {
     let stale = state.limits.vda5050_stale_after_s;
-    let changed = state
+    let steps = state
         .store
         .with_shift(&id, Lock::Wait, |doc, shift, context| {
             let mut steps = step(doc, shift, context, stale);
@@ -475,7 +472,7 @@ async fn end_shift(State(state): State<AppState>, Path(id): Path<String>) -> Res
             steps
         })
         .await?;
-    answer(&state, &id, changed, None, StatusCode::OK).await
+    answer(&state, &id, steps, None, StatusCode::OK).await
 }
 
 /// A shift's time line: every robot's segments in shift seconds and on the wall clock.
@@ -499,35 +496,23 @@ async fn shift_timeline(
     Ok(Json(ShiftTimelineView::of(&record)))
 }
 
-/// A revision the change just made due, if one is (after its trigger was heard).
-fn due(
-    doc: &mut ShiftDoc,
-    shift: &mut ShiftState,
-    context: &ShiftContext,
-    stale: f64,
-) -> Vec<Step> {
-    let mut later = context.clone();
-    later.outcome = None;
-    step(doc, shift, &later, stale)
-}
-
-/// The answer of a change of shift `id`.
+/// The answer of a change of shift `id` that carried out `steps` (`None`: no such
+/// shift): the shift as it is now, or `refused`.
 async fn answer(
     state: &AppState,
     id: &str,
-    changed: Option<(ShiftRecord, Vec<Step>)>,
+    steps: Option<Vec<Step>>,
     refused: Option<ApiError>,
     status: StatusCode,
 ) -> Result<Response> {
-    let Some((record, steps)) = changed else {
+    let Some(steps) = steps else {
         return Err(not_found(id));
     };
-    if steps.iter().any(|s| matches!(s, Step::Plan { .. })) {
-        state.wake.notify_one();
-    }
+    wake_for(&state.wake, &steps);
     if let Some(e) = refused {
         return Err(e);
     }
+    let record = find(state, id).await?;
     Ok((status, Json(show(state, &record).await?)).into_response())
 }
 

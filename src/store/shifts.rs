@@ -225,14 +225,10 @@ impl Store {
 
     /// Changes shift `id` under its lock (module docs): `change` is given its document,
     /// its state and what it reads ([`ShiftContext`]), and returns the steps to carry
-    /// out. `None` when there is no such shift, or (with [`Lock::Skip`]) another
-    /// replica holds it.
-    pub async fn with_shift<F>(
-        &self,
-        id: &str,
-        lock: Lock,
-        change: F,
-    ) -> Result<Option<(ShiftRecord, Vec<Step>)>>
+    /// out, and are returned once committed. `None` when there is no such shift, or
+    /// (with [`Lock::Skip`]) another replica holds it. The shift is not read back: a
+    /// tick needs only its steps, and a request reads it after the lock is released.
+    pub async fn with_shift<F>(&self, id: &str, lock: Lock, change: F) -> Result<Option<Vec<Step>>>
     where
         F: FnOnce(&mut ShiftDoc, &mut ShiftState, &ShiftContext) -> Vec<Step>,
     {
@@ -267,12 +263,8 @@ impl Store {
         let notify = row.opt_text("notify_url")?;
         carry_out(&mut tx, id, &doc, &mut state, &steps, notify, at).await?;
         write_state(&mut tx, id, &doc, &state, at).await?;
-        let row = tx
-            .fetch_one("SELECT * FROM shifts WHERE id = ?", args![id])
-            .await?;
-        let record = record(&mut tx, &row).await?;
         tx.commit().await?;
-        Ok(Some((record, steps)))
+        Ok(Some(steps))
     }
 
     /// Deletes shift `id` with its fleet plans, their jobs and every event of either;
