@@ -34,7 +34,8 @@
 //!     comparisons), `model::fleet::{lean, search, orders, improve}` (the assignment
 //!     search with a charger per robot, the serving orders, the search on the real
 //!     chargers and its charger-aware moves), `model::fleet::warm` (the warm start from
-//!     an earlier plan), and `model::fleet::bound` with
+//!     an earlier plan), `model::fleet::engine` (the engine's internal options: energy
+//!     factors and a work limit, for the shift simulator), and `model::fleet::bound` with
 //!     `model::fleet::bound::{fade, delay, energy}` (the proven lower bound, its fade, its
 //!     delay over the drives alone and over the fleet's energy and chargers, and the
 //!     status it decides);
@@ -42,8 +43,9 @@
 //!     `model::shift::{timeline, revise, triggers}` (the shift's time line and the SOC
 //!     it gives, one revision's committed part and fleet request, and when a revision
 //!     starts), `model::shift::machine` (a shift's life as the service runs it: one pure
-//!     tick) and `model::shift::{world, simulator}` (the shift simulator's seeded
-//!     world and its policies);
+//!     tick), `model::shift::plan` (a revision's solve in the simulator, warm and cold)
+//!     and `model::shift::{world, simulator, report}` (the shift simulator's seeded
+//!     world, its policies and what it reports);
 //!   - [`model::milp`], the MILP: `model::milp::builder` (the shared collector),
 //!     `model::milp::{variables, rectangle, charge, calendar}`, and
 //!     `model::milp::search`, which runs HiGHS on it;
@@ -63,8 +65,8 @@
 //!   `TimesLp::solve` refits one plan's times. [`model::fleet::solve_fleet`] plans a
 //!   fleet with them.
 //! - [`chart`]: the SVG charts, `chart::soc` (a plan's SOC over time) and `chart::gantt`
-//!   (a fleet plan's robots and chargers over time), with the text and axis code they
-//!   share.
+//!   (a fleet plan's or a shift's robots and chargers over time), with the text and axis
+//!   code they share.
 //! - [`cli`]: the command line (`amr-planner solve FILE.json`).
 //! - [`config`]: the service's flags, each with an env fallback.
 //! - [`http`]: axum routers, one per resource, all of them the generic handlers of
@@ -74,7 +76,7 @@
 //!   their charts); [`http::robots`] (the registered robots with their live state,
 //!   plain handlers: robots are not jobs), [`http::shifts`] (shifts, whose revisions are
 //!   fleet plans; shown by [`http::shift_view`], their OpenAPI examples in
-//!   `http::shift_examples`) and `http::live` (live robots read into plan
+//!   `http::shift_examples`, their Gantt chart `gantt.svg` in [`http::shift_gantt`]) and `http::live` (live robots read into plan
 //!   and fleet requests when they are accepted); [`http::list`] (pages and cursors),
 //!   [`http::ops`], extractors
 //!   ([`http::extract`]), `Prefer: wait` (`http::wait`), API keys ([`http::auth`]), the
@@ -83,7 +85,8 @@
 //!   one error type (problem+json, [`http::error`]), the OpenAPI document and its
 //!   examples ([`http::examples`]); and the pages for people under `/ui` ([`http::ui`]:
 //!   [`http::ui::view`] and `http::ui::result_view` for plans, `http::ui::fleet_view`
-//!   for fleet plans, `http::ui::robots_view` for the robots page, `http::ui::format`
+//!   for fleet plans, `http::ui::robots_view` for the robots page,
+//!   `http::ui::shifts_view` for the shift pages, `http::ui::format`
 //!   for the figures all of them show; askama
 //!   templates in `templates/ui/`).
 //! - [`store`]: every SQL statement (SQLite and PostgreSQL, each written once),

@@ -18,6 +18,7 @@ pub mod plans;
 pub mod resource;
 pub mod robots;
 mod shift_examples;
+pub mod shift_gantt;
 pub mod shift_vda5050;
 pub mod shift_view;
 pub mod shifts;
@@ -122,6 +123,7 @@ fn api_parts(
         .merge(vda5050::router())
         .merge(robots::router())
         .merge(shifts::router())
+        .merge(shift_gantt::router())
         .merge(shift_vda5050::router());
     let (router, mut openapi) = OpenApiRouter::with_openapi(ApiDoc::openapi())
         .merge(resource::behind_keys(subjects, api_keys))
@@ -133,6 +135,7 @@ fn api_parts(
     examples::document(&mut openapi);
     robots::document(&mut openapi);
     shift_examples::document(&mut openapi);
+    shift_gantt::document(&mut openapi);
     (router, openapi)
 }
 

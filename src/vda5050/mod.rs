@@ -37,5 +37,5 @@ pub use outbound::{
 
 pub use report::{
     ActionStateReport, BlockingType, ChargingActions, ConnectionReport, ConnectionState,
-    FactsheetReport, Ingested, Report, RobotKey, StateReport,
+    FactsheetReport, Ingested, Report, RobotKey, StateReading, StateReport,
 };

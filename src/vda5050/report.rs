@@ -23,9 +23,21 @@ pub struct RobotKey {
 pub struct StateReport {
     /// Whose state it is.
     pub robot: RobotKey,
+    /// What it says.
+    pub reading: StateReading,
+    /// `actionStates`: each action's id and status, recorded with the messages the
+    /// service sent (docs/fleet.md §10).
+    pub action_states: Vec<ActionStateReport>,
+}
+
+/// What a `state` message says of a robot's battery and condition, as the listener
+/// reads it and the store keeps it (docs/service.md#vda-5050-listener): a report's, and
+/// a robot's newest live state's ([`crate::model::robot::LiveState`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct StateReading {
     /// The header's `headerId`, which breaks ties of `observed_at` (a later one wins).
     pub header_id: u64,
-    /// The header's `timestamp`: when the robot observed this state.
+    /// The header's `timestamp`: when the robot observed this state (its clock).
     pub observed_at: DateTime<Utc>,
     /// `batteryState.batteryCharge / 100`, in [0, 1].
     pub soc: f64,
@@ -39,9 +51,6 @@ pub struct StateReport {
     pub operating_mode: String,
     /// The `errorType` of every error of `errorLevel` FATAL.
     pub fatal_errors: Vec<String>,
-    /// `actionStates`: each action's id and status, recorded with the messages the
-    /// service sent (docs/fleet.md §10).
-    pub action_states: Vec<ActionStateReport>,
 }
 
 /// One entry of a state's `actionStates`: an action the robot knows and where it is.
