@@ -276,7 +276,7 @@ async fn ingest_one(tx: &mut Tx, report: &Report, received_at: DateTime<Utc>) ->
                 s.reading.observed_at,
                 &s.action_states,
             )
-                .await?;
+            .await?;
             keep_state(tx, s, received_at).await?
         }
         Report::Connection(c) => keep_connection(tx, c, received_at).await?,

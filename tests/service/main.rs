@@ -29,6 +29,8 @@ mod seeded_fleets;
 /// Shifts end to end, over a real broker and simulated robots.
 mod shifts;
 mod shifts_publish;
+/// What a publishing shift does not send: withdrawn messages, publishing off.
+mod shifts_withdraw;
 mod store;
 mod upgrade;
 mod vda5050;

@@ -24,12 +24,13 @@ use crate::common::{Backend, Invocation, Server, TestDb, DEADLINE};
 
 /// The fleet robots and their serial numbers. `amr-02` reports its target SOC as soon
 /// as its charge starts.
-const ROBOTS: [(&str, &str); 2] = [("amr-01", "pub-01"), ("amr-02", "pub-02")];
+pub(super) const ROBOTS: [(&str, &str); 2] = [("amr-01", "pub-01"), ("amr-02", "pub-02")];
 
 /// How far the arrival of a message may be from its `send_at`.
-const TOLERANCE_MS: i64 = 1000;
+pub(super) const TOLERANCE_MS: i64 = 1000;
 
-fn publishing_server(database_url: &str, broker: &Mosquitto) -> Server {
+/// A server on `database_url` listening to `broker`, publishing when `publish`.
+pub(super) fn publishing_server(database_url: &str, broker: &Mosquitto, publish: bool) -> Server {
     let url = broker.url();
     Server::spawn_on(
         database_url,
@@ -39,14 +40,14 @@ fn publishing_server(database_url: &str, broker: &Mosquitto) -> Server {
             ("mqtt-url", &url),
             ("vda5050-interface", INTERFACE),
             ("vda5050-stale-after-s", "3600"),
-            ("vda5050-publish", "true"),
+            ("vda5050-publish", if publish { "true" } else { "false" }),
         ],
     )
 }
 
 /// Robots whose one short drive takes back a little energy, so that each plan has one
 /// short charge (a few seconds at C-rates of 0.4 to 0.5).
-async fn register(store: &Store) {
+pub(super) async fn register(store: &Store) {
     for (id, serial) in ROBOTS {
         let registration: RobotRegistration = serde_json::from_value(json!({
             "vda5050": {"manufacturer": "acme", "serial_number": serial},
@@ -59,7 +60,8 @@ async fn register(store: &Store) {
     }
 }
 
-fn shift_body(starts_at: DateTime<Utc>) -> Value {
+/// A 45 s shift from `starts_at` of both robots, one group each, told to the robots.
+pub(super) fn shift_body(starts_at: DateTime<Utc>) -> Value {
     json!({
         "label": "publishing shift",
         "starts_at": starts_at.to_rfc3339(),
@@ -76,13 +78,13 @@ fn shift_body(starts_at: DateTime<Utc>) -> Value {
     })
 }
 
-async fn get(server: &Server, path: &str) -> Value {
+pub(super) async fn get(server: &Server, path: &str) -> Value {
     let r = server.get(path).await;
     assert_eq!(r.status().as_u16(), 200, "GET {path}");
     r.json().await.unwrap()
 }
 
-fn time(v: &Value) -> DateTime<Utc> {
+pub(super) fn time(v: &Value) -> DateTime<Utc> {
     DateTime::parse_from_rfc3339(v.as_str().unwrap())
         .unwrap()
         .with_timezone(&Utc)
@@ -90,16 +92,16 @@ fn time(v: &Value) -> DateTime<Utc> {
 
 /// A message the rendering says is to be sent.
 #[derive(Debug, Clone)]
-struct Expected {
-    robot: String,
-    serial: String,
-    action_id: String,
-    action_type: String,
-    send_at: DateTime<Utc>,
-    stop_at_battery_charge: f64,
+pub(super) struct Expected {
+    pub robot: String,
+    pub serial: String,
+    pub action_id: String,
+    pub action_type: String,
+    pub send_at: DateTime<Utc>,
+    pub stop_at_battery_charge: f64,
 }
 
-fn expected(rendering: &Value) -> Vec<Expected> {
+pub(super) fn expected(rendering: &Value) -> Vec<Expected> {
     let mut out = Vec::new();
     for robot in rendering["robots"].as_array().unwrap() {
         assert_eq!(robot["status"], "rendered", "{robot:#}");
@@ -129,7 +131,7 @@ fn expected(rendering: &Value) -> Vec<Expected> {
 }
 
 /// Checks one heard message against the schema and the topic, and returns it as JSON.
-fn check_heard(heard: &Heard, schema: &Value) -> Value {
+pub(super) fn check_heard(heard: &Heard, schema: &Value) -> Value {
     let message: Value = serde_json::from_slice(&heard.payload).unwrap();
     let broken = violations(schema, &message);
     assert!(broken.is_empty(), "{broken:#?} in {message:#}");
@@ -144,65 +146,122 @@ fn check_heard(heard: &Heard, schema: &Value) -> Value {
     message
 }
 
+/// A broker, a database, servers on it, the robots registered and heard, and a test
+/// client subscribed to every `instantActions` topic.
+pub(super) struct Rig {
+    /// The broker, kept for the rig's life.
+    _broker: Mosquitto,
+    /// The database, kept for the rig's life.
+    _db: TestDb,
+    pub servers: Vec<Server>,
+    pub store: Store,
+    pub subscriber: Subscriber,
+    pub robots: Vec<SimRobot>,
+}
+
+impl Rig {
+    /// `replicas` servers on `backend`, each publishing when `publish`; the robots
+    /// report 50 % and the store has their states.
+    pub async fn start(backend: Backend, replicas: usize, publish: bool) -> Rig {
+        let broker = Mosquitto::start();
+        let db = TestDb::new(backend).await;
+        let servers: Vec<Server> = (0..replicas)
+            .map(|_| publishing_server(&db.url, &broker, publish))
+            .collect();
+        let store = Store::connect(&db.url).await.unwrap();
+        register(&store).await;
+        for s in &servers {
+            super::vda5050::wait_connected(s, 1.0).await;
+        }
+        let subscriber = Subscriber::connect(
+            &broker,
+            "test-instant-actions",
+            &format!("{INTERFACE}/v2/+/+/instantActions"),
+        )
+        .await;
+        let mut robots: Vec<SimRobot> = ROBOTS
+            .iter()
+            .map(|(_, serial)| SimRobot::start(broker.port(), INTERFACE, "acme", serial))
+            .collect();
+        for robot in robots.iter_mut() {
+            robot.send_state(json!({"batteryCharge": 50.0, "batteryHealth": 95.0}));
+        }
+        let rig = Rig {
+            _broker: broker,
+            _db: db,
+            servers,
+            store,
+            subscriber,
+            robots,
+        };
+        for (id, _) in ROBOTS {
+            rig.wait_state(id, |_| true).await;
+        }
+        rig
+    }
+
+    /// The server the test talks HTTP to.
+    pub fn http(&self) -> &Server {
+        self.servers.last().unwrap()
+    }
+
+    /// Waits until the store's live state of `robot` passes `ok` (its SOC).
+    pub async fn wait_state(&self, robot: &str, ok: impl Fn(f64) -> bool) {
+        let start = std::time::Instant::now();
+        loop {
+            let record = self.store.get_robot(robot).await.unwrap().unwrap();
+            if record.state.as_ref().is_some_and(|s| ok(s.reading.soc)) {
+                return;
+            }
+            assert!(start.elapsed() < DEADLINE, "{robot}'s state never came");
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+    }
+
+    /// Creates a shift of `body`; its id.
+    pub async fn create(&self, body: &Value) -> String {
+        let http = self.http();
+        let r = http
+            .client
+            .post(http.url("/shifts"))
+            .header("content-type", "application/json")
+            .body(body.to_string())
+            .send()
+            .await
+            .unwrap();
+        let status = r.status().as_u16();
+        let shift: Value = r.json().await.unwrap();
+        assert_eq!(status, 201, "{shift:#}");
+        shift["id"].as_str().unwrap().to_string()
+    }
+
+    /// Waits until revision `revision` of shift `id` is current and has succeeded;
+    /// the shift's rendering then.
+    pub async fn rendering_at(&self, id: &str, revision: u64) -> Value {
+        let http = self.http();
+        let start = std::time::Instant::now();
+        loop {
+            let shift = get(http, &format!("/shifts/{id}")).await;
+            let current = &shift["current"];
+            if current["status"] == "succeeded" && current["revision"] == revision {
+                return get(http, &format!("/shifts/{id}/vda5050")).await;
+            }
+            assert!(start.elapsed() < DEADLINE, "not planned: {shift:#}");
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+    }
+}
+
 async fn a_shift_publishes_its_charges(backend: Backend) {
-    let broker = Mosquitto::start();
-    let db = TestDb::new(backend).await;
     let n = match backend {
         Backend::Sqlite => 1,
         Backend::Postgres => 2,
     };
-    let servers: Vec<Server> = (0..n)
-        .map(|_| publishing_server(&db.url, &broker))
-        .collect();
-    let store = Store::connect(&db.url).await.unwrap();
-    register(&store).await;
-    for s in &servers {
-        super::vda5050::wait_connected(s, 1.0).await;
-    }
-    let mut subscriber = Subscriber::connect(
-        &broker,
-        "test-instant-actions",
-        &format!("{INTERFACE}/v2/+/+/instantActions"),
-    )
-    .await;
-    let mut robots: Vec<SimRobot> = ROBOTS
-        .iter()
-        .map(|(_, serial)| SimRobot::start(broker.port(), INTERFACE, "acme", serial))
-        .collect();
-    for robot in robots.iter_mut() {
-        robot.send_state(json!({"batteryCharge": 50.0, "batteryHealth": 95.0}));
-    }
-    for (id, _) in ROBOTS {
-        let start = std::time::Instant::now();
-        while store.get_robot(id).await.unwrap().unwrap().state.is_none() {
-            assert!(start.elapsed() < DEADLINE);
-            tokio::time::sleep(Duration::from_millis(20)).await;
-        }
-    }
+    let mut rig = Rig::start(backend, n, true).await;
     // A few seconds ahead, so that revision 0 is planned before its first message.
     let starts_at = Utc::now() + chrono::TimeDelta::seconds(6);
-    let http = servers.last().unwrap();
-    let r = http
-        .client
-        .post(http.url("/shifts"))
-        .header("content-type", "application/json")
-        .body(shift_body(starts_at).to_string())
-        .send()
-        .await
-        .unwrap();
-    let status = r.status().as_u16();
-    let shift: Value = r.json().await.unwrap();
-    assert_eq!(status, 201, "{shift:#}");
-    let id = shift["id"].as_str().unwrap().to_string();
-    let start = std::time::Instant::now();
-    let rendering = loop {
-        let shift = get(http, &format!("/shifts/{id}")).await;
-        if shift["current"]["status"] == "succeeded" {
-            break get(http, &format!("/shifts/{id}/vda5050")).await;
-        }
-        assert!(start.elapsed() < DEADLINE, "not planned: {shift:#}");
-        tokio::time::sleep(Duration::from_millis(100)).await;
-    };
+    let id = rig.create(&shift_body(starts_at)).await;
+    let rendering = rig.rendering_at(&id, 0).await;
     assert!(Utc::now() < starts_at, "planned too late for the test");
     let expected = expected(&rendering);
     let kinds: Vec<(&str, &str)> = expected
@@ -222,7 +281,7 @@ async fn a_shift_publishes_its_charges(backend: Backend) {
     let last = expected.iter().map(|e| e.send_at).max().unwrap();
     while heard.len() < expected.len() {
         let wait = (last - Utc::now()).to_std().unwrap_or_default() + Duration::from_secs(5);
-        let Some(m) = subscriber.next(wait).await else {
+        let Some(m) = rig.subscriber.next(wait).await else {
             panic!("heard only {heard:#?} of {expected:#?}");
         };
         let message = check_heard(&m, &schema);
@@ -253,7 +312,7 @@ async fn a_shift_publishes_its_charges(backend: Backend) {
         }
         // amr-02 reports its target SOC (and its charge running) once it starts.
         if e.robot == "amr-02" && e.action_type == "startCharging" {
-            robots[1].send_state(json!({
+            rig.robots[1].send_state(json!({
                 "batteryCharge": e.stop_at_battery_charge, "batteryHealth": 95.0,
                 "charging": true,
                 "actionStates": [{"actionId": action_id, "actionType": "startCharging",
@@ -273,12 +332,17 @@ async fn a_shift_publishes_its_charges(backend: Backend) {
         assert_eq!(ids, (0..ids.len() as u64).collect::<Vec<_>>(), "{serial}");
     }
     // Nothing more is sent (each message once, whichever replica claimed it).
-    assert!(subscriber.next(Duration::from_millis(1500)).await.is_none());
+    assert!(rig
+        .subscriber
+        .next(Duration::from_millis(1500))
+        .await
+        .is_none());
     // The robots' actionStates show with the messages.
     let start_02 = expected
         .iter()
         .find(|e| e.robot == "amr-02" && e.action_type == "startCharging")
         .unwrap();
+    let http = rig.http();
     let start = std::time::Instant::now();
     let rendering = loop {
         let rendering = get(http, &format!("/shifts/{id}/vda5050")).await;
