@@ -4,11 +4,11 @@
 //! charge just enough for the next group, or for as many as fit); then each robot's
 //! engine plan is tried in its place.
 
-use std::collections::HashMap;
 use std::time::Instant;
 
 use super::cost::{fleet_objective, improves, robot_score, Costed, RobotCost};
 use super::engine::Work;
+use super::fxhash::FxHashMap;
 use super::lean::{lean_items, Charging};
 use super::orders::{inserted, places, release_place, without};
 use super::request::FleetRequest;
@@ -110,7 +110,7 @@ const SCORED_LINES: usize = 8_192;
 /// its line comes out the same for most of them.
 #[derive(Default)]
 pub struct Scores {
-    memo: HashMap<(usize, Vec<[u64; 7]>), RobotCost>,
+    memo: FxHashMap<(usize, Vec<[u64; 7]>), RobotCost>,
 }
 
 impl Scores {
@@ -198,8 +198,10 @@ pub fn relocate(
                 // At its place by release in b's serving order, which is kept.
                 let with = inserted(&groups[b], g, release_place(req, &groups[b], g));
                 let plans_b = plans(b, &with);
-                for pa in &plans_a {
-                    for pb in &plans_b {
+                // The two rules often give the same items: a pair tried once is not
+                // tried again (it would lay the same fleet out).
+                for pa in distinct(&plans_a) {
+                    for pb in distinct(&plans_b) {
                         let mut items = best.items.clone();
                         items[a] = pa.clone();
                         items[b] = pb.clone();
@@ -220,6 +222,12 @@ pub fn relocate(
             return (best, false);
         }
     }
+}
+
+/// The first of two plans, and the second where it differs from the first.
+fn distinct(plans: &[Vec<Item>; 2]) -> impl Iterator<Item = &Vec<Item>> {
+    let second = (plans[1] != plans[0]).then_some(&plans[1]);
+    std::iter::once(&plans[0]).chain(second)
 }
 
 /// Tries, robot by robot, each of `alternatives[k]` in place of its items; keeps what
@@ -342,6 +350,9 @@ pub fn engine_moves(
     let mut touched = vec![false; ctxs.len()];
     let mut solves = 0;
     let mut scores = Scores::default();
+    // A robot's list recurs across moves (the robot a group leaves, for each robot it
+    // may go to): each (robot, list, polish) is solved once.
+    let mut solved: FxHashMap<(usize, Vec<usize>, bool), Vec<Item>> = FxHashMap::default();
     for (_, m) in ranked_moves(req, ctxs, &groups, fastest, tries, stop, dirty) {
         if Instant::now() >= stop || work.exhausted() {
             return (best, solves, true);
@@ -359,10 +370,16 @@ pub fn engine_moves(
             }
             let mut items = best.items.clone();
             for (k, list) in &m {
+                let key = (*k, list.clone(), polish);
+                if let Some(known) = solved.get(&key) {
+                    items[*k] = known.clone();
+                    continue;
+                }
                 solves += u64::from(!list.is_empty());
                 let sub = Budget::until(Instant::now(), Some(stop), list.len(), budget);
                 items[*k] = solve_robot_polished(req, &ctxs[*k], list, &sub, polish)
                     .unwrap_or_else(|| lean_items(req, &ctxs[*k], list, Charging::NextGroup));
+                solved.insert(key, items[*k].clone());
             }
             let trial = best.moved(req, ctxs, items, &mut scores);
             if improves(trial.total(), best.total()) {

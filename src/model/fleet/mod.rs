@@ -15,11 +15,13 @@
 //! - `improve.rs`: the search on the real chargers;
 //! - `warm.rs`: the warm start, an earlier plan the search starts from;
 //! - `engine.rs`: the engine's internal inputs (energy factors, a work limit);
+//! - `fxhash.rs`: the fast hasher of the searches' memo keys;
 //! - `bound/`: the proven lower bound of the objective, and the status it decides.
 
 pub mod bound;
 pub mod cost;
 pub mod engine;
+pub mod fxhash;
 pub mod improve;
 pub mod items;
 pub mod lean;

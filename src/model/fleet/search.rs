@@ -8,6 +8,7 @@ use std::time::Instant;
 
 use super::cost::{fleet_objective, improves, paper_score, robot_score, RobotCost};
 use super::engine::Work;
+use super::fxhash::FxHashMap;
 use super::lean::{lean_items, Charging};
 use super::orders::{inserted, places, release_place, without};
 use super::request::FleetRequest;
@@ -91,7 +92,7 @@ struct Solver<'a> {
     /// function of the two, and the passes score the same ones again and again (a
     /// relocation of g scores g's robot without g once per place it tries elsewhere;
     /// a pass scores again every robot no move of the last one changed).
-    memo: std::cell::RefCell<HashMap<(usize, Vec<usize>), RobotCost>>,
+    memo: std::cell::RefCell<FxHashMap<(usize, Vec<usize>), RobotCost>>,
 }
 
 impl Solver<'_> {
