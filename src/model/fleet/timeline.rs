@@ -222,9 +222,15 @@ pub fn lay_out(
     booking: Booking,
 ) -> (Vec<Vec<Seg>>, Chargers) {
     let mut chargers = Chargers::new(req);
+    // Each item makes at most an idle and itself, and the line ends with an idle: the
+    // segments are held at once (the searches lay fleets out tens of thousands of times).
     let mut cursors: Vec<Cursor> = ctxs
         .iter()
-        .map(|c| Cursor::start(c.initial_soc()))
+        .zip(items)
+        .map(|(c, list)| Cursor {
+            segs: Vec::with_capacity(2 * list.len() + 1),
+            ..Cursor::start(c.initial_soc())
+        })
         .collect();
     let mut heap = BinaryHeap::new();
     for k in 0..ctxs.len() {
