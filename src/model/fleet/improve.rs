@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use super::cost::{fleet_objective, improves, robot_score, Costed, RobotCost};
 use super::engine::Work;
-use super::fxhash::FxHashMap;
+use super::items::FxHashMap;
 use super::lean::{lean_items, Charging};
 use super::orders::{inserted, places, release_place, without};
 use super::request::FleetRequest;

@@ -6,7 +6,8 @@
 //! - `validate.rs`: docs/fleet.md §5, with field paths;
 //! - `robots.rs`: each robot's physics, and its one-robot just-in-time plan of a set of
 //!   groups by the existing engine;
-//! - `items.rs`: what a robot's time line is made of (items it means to do, segments);
+//! - `items.rs`: what a robot's time line is made of (items it means to do, segments),
+//!   and the fast hasher of the searches' memo keys;
 //! - `timeline.rs`: items booked onto the chargers, and the segments that result;
 //! - `cost.rs`: the exact cost of §3;
 //! - `rules.rs`: the dispatcher and threshold comparisons of §4;
@@ -15,13 +16,11 @@
 //! - `improve.rs`: the search on the real chargers;
 //! - `warm.rs`: the warm start, an earlier plan the search starts from;
 //! - `engine.rs`: the engine's internal inputs (energy factors, a work limit);
-//! - `fxhash.rs`: the fast hasher of the searches' memo keys;
 //! - `bound/`: the proven lower bound of the objective, and the status it decides.
 
 pub mod bound;
 pub mod cost;
 pub mod engine;
-pub mod fxhash;
 pub mod improve;
 pub mod items;
 pub mod lean;
