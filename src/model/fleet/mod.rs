@@ -6,7 +6,8 @@
 //! - `validate.rs`: docs/fleet.md §5, with field paths;
 //! - `robots.rs`: each robot's physics, and its one-robot just-in-time plan of a set of
 //!   groups by the existing engine;
-//! - `items.rs`: what a robot's time line is made of (items it means to do, segments);
+//! - `items.rs`: what a robot's time line is made of (items it means to do, segments),
+//!   and the fast hasher of the searches' memo keys;
 //! - `timeline.rs`: items booked onto the chargers, and the segments that result;
 //! - `cost.rs`: the exact cost of §3;
 //! - `rules.rs`: the dispatcher and threshold comparisons of §4;
