@@ -4,7 +4,7 @@
 //! shift, each read with one robot's live SOC 0.06 below its time line (a drift) and
 //! every fourth with two groups added; each timed as the service runs it: `revise` and
 //! the fleet solve under the request's time limit (at most `lead_s`/2),
-//! `shift::plan_revision` (warm-started from the current plan, and cold beside it).
+//! `shift::plan_revision` (warm-started from the current plan, as the service solves it).
 //!
 //! `cargo bench --bench shift [-- SEEDS]` prints p50, p95 and the maximum (default 3
 //! seeds).

@@ -74,8 +74,21 @@ pub fn fleet_solve_file(path: &str) -> i32 {
 /// simulated time under each policy on the world of seed S, printed as a table or as
 /// `{"policies": {"replan": {…}, …}}`. The JSON is a function of the file and the seed
 /// (the solves are work-limited); each policy's planner wall time, the machine's, goes
-/// to stderr as `planner_ms POLICY MS`. Exit codes as for `solve`.
-pub fn simulate_shift_file(path: &str, seed: u64, json: bool) -> i32 {
+/// to stderr as `planner_ms POLICY MS`. `policies` names the policies to run (none: every
+/// one; an unknown name is an invalid input). Exit codes as for `solve`.
+pub fn simulate_shift_file(path: &str, seed: u64, json: bool, policies: &[String]) -> i32 {
+    let mut chosen = Vec::with_capacity(policies.len());
+    for name in policies {
+        match model::shift::Policy::ALL.iter().find(|p| p.name() == name) {
+            Some(&p) => chosen.push(p),
+            None => {
+                eprintln!(
+                    "invalid policy: {name} (replan, static, dispatcher, threshold, hindsight)"
+                );
+                return EXIT_INVALID;
+            }
+        }
+    }
     let Some(body) = read_body(path) else {
         return 1;
     };
@@ -86,7 +99,7 @@ pub fn simulate_shift_file(path: &str, seed: u64, json: bool) -> i32 {
             return EXIT_INVALID;
         }
     };
-    let report = model::shift::simulate_shift(&scenario, seed);
+    let report = model::shift::simulate_policies(&scenario, seed, &chosen);
     if json {
         println!(
             "{}",

@@ -44,6 +44,10 @@ enum Command {
         /// Print JSON instead of the table.
         #[arg(long)]
         json: bool,
+        /// Run only this policy (replan, static, dispatcher, threshold, hindsight); may be
+        /// given more than once. Default: every policy.
+        #[arg(long = "policy")]
+        policies: Vec<String>,
     },
     /// Run a fitted cell model (docs/model.md §3.4) on a schedule's repeated SOC profile
     /// until a time or a capacity, as BLAST-Lite's `simulate_battery_life` stops, and print
@@ -64,9 +68,12 @@ fn main() {
         Some(Command::Solve { file }) => amr_planner::cli::solve_file(&file),
         Some(Command::FleetSolve { file }) => amr_planner::cli::fleet_solve_file(&file),
         Some(Command::CellLife { file }) => amr_planner::cli::cell_life_file(&file),
-        Some(Command::SimulateShift { file, seed, json }) => {
-            amr_planner::cli::simulate_shift_file(&file, seed, json)
-        }
+        Some(Command::SimulateShift {
+            file,
+            seed,
+            json,
+            policies,
+        }) => amr_planner::cli::simulate_shift_file(&file, seed, json, &policies),
         Some(Command::Openapi) => {
             print!("{}", amr_planner::http::openapi_json());
             0

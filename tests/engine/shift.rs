@@ -275,7 +275,7 @@ fn a_robot_carried_below_its_reserve_charges_first_at_the_soonest_charger() {
             vec![seg(SegmentKind::Idle, 0.0, 20_000.0, (0.3, 0.3))],
         )],
     };
-    // Live 0.1, under the reserve 0.2. The level: max(target 0.8, 0.2 + k_v·9 000).
+    // Live 0.1, under the reserve 0.2. The level: the reserve; the engine plans the rest.
     let rev = revise(&shift, &timeline, &[live("a", 0.1, 900.0)], 1000.0, 30.0);
     let segs = &rev.committed.robots[0].segments;
     let first = segs.last().unwrap();
@@ -285,9 +285,8 @@ fn a_robot_carried_below_its_reserve_charges_first_at_the_soonest_charger() {
         Some("fast"),
         "ends sooner at 1 C than at 0.5 C"
     );
-    // The default vehicle: 0.1 kWh/km = 0.1 Wh/m over 100 Ah · 48 V; C-rates up to 2.
-    let k_v = 0.1 / (100.0 * 48.0);
-    let level = f64::max(0.8, 0.2 + k_v * 9000.0);
+    // The default vehicle: C-rates up to 2.
+    let level = 0.2;
     let end = 1030.0 + 3600.0 * (level - 0.1) / 2.0;
     assert_eq!(first.start_s, 1030.0);
     assert!((first.end_s - end).abs() < 1e-6 && (first.soc_end - level).abs() < TOL);
@@ -297,6 +296,23 @@ fn a_robot_carried_below_its_reserve_charges_first_at_the_soonest_charger() {
     let fast = req.chargers.iter().find(|c| c.id == "fast").unwrap();
     assert!((fast.available_from_s - (end - 1030.0)).abs() < 1e-6);
     assert!(req.normalized().is_ok());
+    // Below the reserve by rounding only: no charge (it would hold a charger for
+    // nothing), and the robot enters at the reserve.
+    let rounding = 0.2 - 1e-15;
+    let rev = revise(
+        &shift,
+        &timeline,
+        &[live("a", rounding, 900.0)],
+        1000.0,
+        30.0,
+    );
+    assert!(rev.committed.robots[0]
+        .segments
+        .iter()
+        .all(|s| s.kind != SegmentKind::Charge));
+    let req = rev.request.unwrap();
+    assert_eq!(req.robots[0].vehicle.initial_soc, 0.2);
+    assert_eq!(req.robots[0].available_from_s, 0.0);
 }
 
 /// Every robot's line runs end to end; no charger holds two robots at once; no group

@@ -307,3 +307,23 @@ fn a_run_is_the_same_whatever_the_clock_allows() {
     );
     assert!(report["policies"]["replan"].get("planner_ms").is_none());
 }
+
+/// `static` hears of new groups and not of the batteries: its revisions read the SOC its
+/// time line expects. With drift revisions turned off (a tolerance of 1), `replan` and
+/// `static` revise at the same moments; in a noiseless world they then cost the same,
+/// and in a noisy one they do not, since only `replan` reads the true SOC.
+#[test]
+fn static_reads_its_own_time_line_and_replan_the_batteries() {
+    let blind = |sigma: f64| {
+        let mut s = noisy(7, sigma, 2.0);
+        s.replan.soc_tolerance = 1.0;
+        let replan = simulate_policy(&s, 3, Policy::Replan);
+        let fixed = simulate_policy(&s, 3, Policy::Static);
+        assert_eq!(replan.revisions, fixed.revisions, "σ = {sigma}");
+        (replan, fixed)
+    };
+    let (replan, fixed) = blind(0.0);
+    assert_eq!(replan.objective, fixed.objective);
+    let (replan, fixed) = blind(0.15);
+    assert_ne!(replan.objective, fixed.objective);
+}

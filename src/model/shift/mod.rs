@@ -35,7 +35,9 @@ pub use machine::{
 pub use plan::plan_revision;
 pub use report::{Policy, PolicyReport, SimulationReport};
 pub use revise::{revise, GroupState, GroupStatus, LiveRobot, Revision};
-pub use simulator::{simulate_policy, simulate_shift, SIM_MAX_MOVES, STATE_EVERY_S};
+pub use simulator::{
+    simulate_policies, simulate_policy, simulate_shift, SIM_MAX_MOVES, STATE_EVERY_S,
+};
 pub use timeline::{RobotLine, ShiftTimeline};
 pub use triggers::{Event, Reason, Start, Trigger, Triggers};
 pub use world::{energy_factors, Scenario};

@@ -1,28 +1,17 @@
-//! A revision's fleet solve (docs/fleet.md §9): the request of [`super::revise`], warm-
-//! started from the current plan, and the same request solved cold beside it; the
-//! cheaper plan is kept (ties: the warm one, which moves least). A warm-started search
-//! inserts the new groups into the current serving orders and re-plans only the robots
-//! they touch, so revision after revision its plans drift from what a full search
-//! finds: on the 20 benchmark shifts of docs/performance.md ("Shifts") the warm start
-//! alone cost 30–40 % more than the cold search.
+//! A revision's fleet solve (docs/fleet.md §9): the request of [`super::revise`],
+//! warm-started from the current plan, solved as the service solves a shift's fleet plan
+//! (`fleet::solve_fleet_observed`, the same engine under the same request), so that the
+//! simulator's `replan` and `static` run the service's code.
+//!
+//! **Choice**: the warm start alone. Solving the request cold beside it and keeping the
+//! cheaper plan cost 14 % less on the 20 benchmark shifts of docs/performance.md
+//! ("Shifts"), but doubles a revision's time; the service does not do it.
 
 use crate::model::fleet::engine::EngineOptions;
 use crate::model::fleet::{solve_fleet_with, FleetRequest, FleetResult};
 
-/// Solves a revision's normalised request under `opts`: warm-started as it comes, and,
-/// when it has a warm start, cold too; the cheaper result, and the moves both tried.
+/// Solves a revision's normalised request under `opts`, warm-started as it comes: the
+/// result, and the moves tried.
 pub fn plan_revision(req: &FleetRequest, opts: &EngineOptions) -> (FleetResult, u64) {
-    let (warm, moves) = solve_fleet_with(req, opts);
-    if req.warm_start.is_none() {
-        return (warm, moves);
-    }
-    let mut cold_req = req.clone();
-    cold_req.warm_start = None;
-    let (cold, cold_moves) = solve_fleet_with(&cold_req, opts);
-    let best = if cold.solver.objective_ah < warm.solver.objective_ah {
-        cold
-    } else {
-        warm
-    };
-    (best, moves + cold_moves)
+    solve_fleet_with(req, opts)
 }

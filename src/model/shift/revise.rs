@@ -4,10 +4,11 @@
 //! fleet engine plans; then that plan merged back into the shift's time line.
 //!
 //! Where docs/service.md leaves a choice, this file makes it (docs/fleet.md "Shifts"):
-//! - a robot whose carried SOC is below its reserve is given its first charge here, at
-//!   the charger that ends it soonest, at that charger's fastest rate for it, up to the
-//!   baseline's `target_soc` (raised to what its longest remaining group needs): the
-//!   fleet engine plans from S_0 ≥ S_min only;
+//! - a robot whose carried SOC is short of its reserve (by more than rounding, the
+//!   engine's one "below") is given its first charge here, at the charger that ends it
+//!   soonest, at that charger's fastest rate for it, up to the reserve: the fleet engine
+//!   plans from S_0 ≥ S_min only, and plans the rest; a carried SOC below the reserve by
+//!   rounding enters as the reserve;
 //! - a carried SOC above `max_soc` enters the request as `max_soc` (the robot has at
 //!   least that much);
 //! - while a robot's live SOC is above a committed charge's `soc_end`, the charge ends
@@ -19,11 +20,11 @@ use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
 use super::timeline::{idle, moved, soc_on, RobotLine, ShiftTimeline};
+use crate::model::fleet::robots::short_of;
 use crate::model::fleet::{
     Charger, FleetGroup, FleetRequest, FleetRobot, FleetSchedule, Segment, SegmentKind, WarmRobot,
     WarmStart,
 };
-use crate::model::validate::soc_per_metre_of;
 
 /// A robot's live state as a revision reads it.
 #[derive(Debug, Clone, PartialEq)]
@@ -147,8 +148,15 @@ pub fn revise(
         }
     }
     for (k, c) in carried.iter_mut().enumerate() {
-        if c.usable && c.free_s < horizon && c.soc < shift.robots[k].vehicle.reserve_soc {
-            first_charge(shift, k, c, &open, &mut charger_free);
+        let reserve = shift.robots[k].vehicle.reserve_soc;
+        if !c.usable || c.free_s >= horizon {
+            continue;
+        }
+        if short_of(c.soc, reserve) {
+            first_charge(shift, k, c, &mut charger_free);
+        } else {
+            // Rounding below the reserve is the reserve (the engine's one "below").
+            c.soc = c.soc.max(reserve);
         }
     }
     let present: Vec<usize> = (0..shift.robots.len())
@@ -274,28 +282,14 @@ fn carry_soc(segments: &mut [Segment], mut delta: f64, observed_s: f64) {
     }
 }
 
-/// Gives robot `k`, whose carried SOC is below its reserve, its first charge: at the
+/// Gives robot `k`, whose carried SOC is short of its reserve, its first charge: at the
 /// charger that ends it soonest, at that charger's fastest rate for it, up to the
-/// baseline's `target_soc` or what the longest of the `open` groups it may serve needs,
-/// whichever is higher (never above `max_soc`).
-fn first_charge(
-    shift: &FleetRequest,
-    k: usize,
-    c: &mut Carried,
-    open: &[&FleetGroup],
-    charger_free: &mut [f64],
-) {
-    let robot = &shift.robots[k];
-    let v = &robot.vehicle;
-    let longest = open
-        .iter()
-        .filter(|g| robot.may_serve(g))
-        .map(|g| soc_per_metre_of(v) * g.distance_m)
-        .fold(0.0, f64::max);
-    let level = (shift.baseline.target_soc.max(v.reserve_soc + longest)).min(v.max_soc);
-    if level <= c.soc {
-        return;
-    }
+/// reserve. The fleet engine plans the rest from there (it plans from S_0 ≥ S_min, and
+/// charges before the first group what that group needs), so that a robot a little
+/// below its reserve holds a charger for what it lacks, not for a full charge.
+fn first_charge(shift: &FleetRequest, k: usize, c: &mut Carried, charger_free: &mut [f64]) {
+    let v = &shift.robots[k].vehicle;
+    let level = v.reserve_soc;
     let best = shift
         .chargers
         .iter()

@@ -12,9 +12,10 @@
 //! the model's ΔS is below its reserve first charges at the charger that can start it
 //! soonest, at c̄_kj, to S_min + ΔS (an emergency charge).
 //!
-//! Policies: `replan` (the machinery of docs/fleet.md §9, every trigger), `static` (the same with
-//! `groups_added` as its only trigger), both solved by `plan::plan_revision` as the service
-//! solves a revision, `dispatcher` and `threshold` (docs/fleet.md §4's
+//! Policies: `replan` (the machinery of docs/fleet.md §9, every trigger, fed the true
+//! states), `static` (the same with `groups_added` as its only trigger, and blind to the
+//! batteries: its revisions read the SOC its time line expects), both solved by
+//! `plan::plan_revision` as the service solves a revision, `dispatcher` and `threshold` (docs/fleet.md §4's
 //! rules, applied at each `groups_added` revision to what is left), and `hindsight` (one
 //! fleet plan at 0 of every group, the engine given every energy factor). A robot's
 //! guard before a drive reckons with the ΔS its plans are made with: the model's, or
@@ -53,8 +54,18 @@ const SIM_MILP_TIME_LIMIT_S: f64 = 3600.0;
 
 /// Runs `scenario` under every policy on the world of `seed`.
 pub fn simulate_shift(scenario: &Scenario, seed: u64) -> SimulationReport {
+    simulate_policies(scenario, seed, &Policy::ALL)
+}
+
+/// Runs `scenario` under `policies` (none: every one) on the world of `seed`.
+pub fn simulate_policies(scenario: &Scenario, seed: u64, policies: &[Policy]) -> SimulationReport {
     let factors = world_of(scenario, seed);
-    let policies = Policy::ALL
+    let chosen = if policies.is_empty() {
+        &Policy::ALL[..]
+    } else {
+        policies
+    };
+    let policies = chosen
         .iter()
         .map(|&p| {
             let report = Run::new(scenario, &factors, scenario.replan, p).run();
@@ -209,6 +220,17 @@ impl<'a> Run<'a> {
         }
     }
 
+    /// The SOC a revision at `at_s` reads of robot `k`: its true SOC, except under
+    /// `static`, which hears of new groups and not of the batteries: it reads the SOC its
+    /// own time line expects (docs/fleet.md §9).
+    fn read_soc(&self, k: usize, at_s: f64) -> f64 {
+        let expected = match self.policy {
+            Policy::Static => self.timeline.soc_at(&self.req.robots[k].id, at_s),
+            _ => None,
+        };
+        expected.unwrap_or_else(|| self.soc_at(k, at_s))
+    }
+
     /// The true SOC of robot `k` at `at_s`.
     fn soc_at(&self, k: usize, at_s: f64) -> f64 {
         let r = &self.robots[k];
@@ -233,7 +255,7 @@ impl<'a> Run<'a> {
             .map(|k| LiveRobot {
                 id: self.req.robots[k].id.clone(),
                 usable: true,
-                soc: self.soc_at(k, t),
+                soc: self.read_soc(k, t),
                 observed_s: t,
             })
             .collect();
