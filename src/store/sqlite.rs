@@ -72,6 +72,12 @@ pub(super) async fn connect(url: &str, max_connections: u32) -> Result<Db> {
         .await?;
     sqlx::migrate!("./migrations/sqlite").run(&pool).await?;
     reclaimable(&pool).await?;
+    // The migrations' pages go into the file and the WAL starts empty: on a fresh file
+    // they are 0.7 MB of WAL that would otherwise stay until the WAL next reaches its
+    // checkpoint size (4 MB), on a small or nearly full disk space the plans need.
+    sqlx::query("PRAGMA wal_checkpoint(TRUNCATE)")
+        .execute(&pool)
+        .await?;
     Ok(Db::Sqlite(pool, refusals))
 }
 
