@@ -3,9 +3,9 @@
 //! (`fleet::solve_fleet_observed`, the same engine under the same request), so that the
 //! simulator's `replan` and `static` run the service's code.
 //!
-//! **Choice**: the warm start alone. Solving the request cold beside it and keeping the
-//! cheaper plan cost 14 % less on the 20 benchmark shifts of docs/performance.md
-//! ("Shifts"), but doubles a revision's time; the service does not do it.
+//! **Choice**: the warm start alone, as the service solves it. docs/performance.md
+//! ("Shifts") measures the alternatives on the 20 benchmark shifts: a cold solve beside it
+//! (the cheaper kept) and the fast-charging search, which a warm start skips.
 
 use crate::model::fleet::engine::EngineOptions;
 use crate::model::fleet::{solve_fleet_with, FleetRequest, FleetResult};
