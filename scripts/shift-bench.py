@@ -6,12 +6,17 @@ fleets), sigma = 0.1, each group known 30 minutes before its release, run by
 means, the mean gap of `replan` to `hindsight`, and the shifts on which `replan` is below
 each other policy. Each policy's planner wall time is read from simulate-shift's stderr.
 
-    python3 scripts/shift-bench.py [--shifts 20] [--k 10] [--n 100] [--c 3] [--sigma 0.1] [--markdown]
+    python3 scripts/shift-bench.py [--shifts 20] [--k 10] [--n 100] [--c 3] [--sigma 0.1]
+        [--known-min 30] [--jobs 2] [--markdown]
+
+`--jobs` runs that many shifts at once (the objectives do not depend on it: the solves are
+work-limited; the planner wall times do).
 
 Needs the release build (`make build`): target/release/amr-planner and
 target/release/examples/fleet_instance.
 """
 import argparse
+import concurrent.futures
 import json
 import statistics
 import subprocess
@@ -60,6 +65,7 @@ def main():
     ap.add_argument("--c", type=int, default=3)
     ap.add_argument("--sigma", type=float, default=0.1)
     ap.add_argument("--known-min", type=float, default=30.0)
+    ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--markdown", action="store_true", help="the table as docs/performance.md has it")
     args = ap.parse_args()
     rows = []
@@ -68,9 +74,12 @@ def main():
     print(head if args.markdown else head.replace("|", " "))
     if args.markdown:
         print("|" + "---|" * (len(POLICIES) + 6))
-    for seed in range(1, args.shifts + 1):
-        req = scenario(args.k, args.n, args.c, seed, args.sigma, args.known_min)
-        p = run(req, seed)
+    def one(seed):
+        return run(scenario(args.k, args.n, args.c, seed, args.sigma, args.known_min), seed)
+
+    with concurrent.futures.ThreadPoolExecutor(args.jobs) as pool:
+        done = list(pool.map(one, range(1, args.shifts + 1)))
+    for seed, p in enumerate(done, start=1):
         rows.append(p)
         r, s, h = p["replan"], p["static"], p["hindsight"]
         gap = (r["objective"]["total_ah"] - h["objective"]["total_ah"]) / h["objective"]["total_ah"]
