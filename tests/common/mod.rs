@@ -79,6 +79,21 @@ impl Client {
             .expect("DELETE")
     }
 
+    /// POSTs a JSON body to a path of this server; the status and the JSON answer (null
+    /// when the answer is not JSON).
+    pub async fn post_json(&self, path: &str, body: &Value) -> (u16, Value) {
+        let r = self
+            .client
+            .post(self.url(path))
+            .header("content-type", "application/json")
+            .body(body.to_string())
+            .send()
+            .await
+            .expect("POST");
+        let status = r.status().as_u16();
+        (status, r.json().await.unwrap_or(Value::Null))
+    }
+
     /// POSTs a JSON body to /plans.
     pub async fn post_plan(&self, body: &str) -> reqwest::Response {
         self.client

@@ -47,16 +47,7 @@ async fn register(store: &Store) {
 }
 
 async fn post(server: &Client, path: &str, body: &Value) -> (u16, Value) {
-    let r = server
-        .client
-        .post(server.url(path))
-        .header("content-type", "application/json")
-        .body(body.to_string())
-        .send()
-        .await
-        .unwrap();
-    let status = r.status().as_u16();
-    (status, r.json().await.unwrap_or(Value::Null))
+    server.post_json(path, body).await
 }
 
 async fn get(server: &Client, path: &str) -> Value {

@@ -220,17 +220,7 @@ impl Rig {
 
     /// Creates a shift of `body`; its id.
     pub async fn create(&self, body: &Value) -> String {
-        let http = self.http();
-        let r = http
-            .client
-            .post(http.url("/shifts"))
-            .header("content-type", "application/json")
-            .body(body.to_string())
-            .send()
-            .await
-            .unwrap();
-        let status = r.status().as_u16();
-        let shift: Value = r.json().await.unwrap();
+        let (status, shift) = self.http().post_json("/shifts", body).await;
         assert_eq!(status, 201, "{shift:#}");
         shift["id"].as_str().unwrap().to_string()
     }

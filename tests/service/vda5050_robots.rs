@@ -202,16 +202,7 @@ async fn post_live_fleet(http: &Server) -> (u16, serde_json::Value) {
     let body = json!({"horizon_s": 7200, "robots": [{"id": "amr-01", "live": true}],
                       "chargers": [{"id": "c0"}],
                       "task_groups": [{"id": "g1", "distance_m": 3000, "release_s": 600}]});
-    let r = http
-        .client
-        .post(http.url("/fleet-plans"))
-        .header("content-type", "application/json")
-        .body(body.to_string())
-        .send()
-        .await
-        .unwrap();
-    let status = r.status().as_u16();
-    (status, r.json().await.unwrap())
+    http.post_json("/fleet-plans", &body).await
 }
 
 /// A burst of 10 000 states of a registered robot: every one is accepted (each was
