@@ -74,10 +74,14 @@ pub(super) async fn connect(url: &str, max_connections: u32) -> Result<Db> {
     reclaimable(&pool).await?;
     // The migrations' pages go into the file and the WAL starts empty: on a fresh file
     // they are 0.7 MB of WAL that would otherwise stay until the WAL next reaches its
-    // checkpoint size (4 MB), on a small or nearly full disk space the plans need.
-    sqlx::query("PRAGMA wal_checkpoint(TRUNCATE)")
+    // checkpoint size (4 MB), on a small or nearly full disk space the plans need. Best
+    // effort: a read-only file system (still served, for reads) or a full disk cannot.
+    if let Err(e) = sqlx::query("PRAGMA wal_checkpoint(TRUNCATE)")
         .execute(&pool)
-        .await?;
+        .await
+    {
+        tracing::warn!(error = %e, "the WAL could not be folded into the file at start");
+    }
     Ok(Db::Sqlite(pool, refusals))
 }
 
