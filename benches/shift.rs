@@ -4,7 +4,7 @@
 //! shift, each read with one robot's live SOC 0.06 below its time line (a drift) and
 //! every fourth with two groups added; each timed as the service runs it: `revise` and
 //! the fleet solve under the request's time limit (at most `lead_s`/2),
-//! `shift::plan_revision` (warm-started from the current plan, as the service solves it).
+//! `fleet::solve_fleet_with` (warm-started from the current plan, as the service solves it).
 //!
 //! `cargo bench --bench shift [-- SEEDS]` prints p50, p95 and the maximum (default 3
 //! seeds).
@@ -14,10 +14,8 @@ mod common;
 use std::time::Instant;
 
 use amr_planner::model::fleet::engine::EngineOptions;
-use amr_planner::model::fleet::FleetRequest;
-use amr_planner::model::shift::{
-    plan_revision, revise, LiveRobot, ReplanSettings, RobotLine, ShiftTimeline,
-};
+use amr_planner::model::fleet::{solve_fleet_with, FleetRequest};
+use amr_planner::model::shift::{revise, LiveRobot, ReplanSettings, RobotLine, ShiftTimeline};
 use amr_planner::model::validate::parse_body;
 
 const EVERY_S: f64 = 900.0;
@@ -49,7 +47,7 @@ fn timed(
             .clone()
             .normalized()
             .expect("a revision's request is valid");
-        plan_revision(&r, &EngineOptions::default()).0.plan
+        solve_fleet_with(&r, &EngineOptions::default()).0.plan
     });
     let ms = started.elapsed().as_secs_f64() * 1e3;
     (rev.merged(plan.as_ref()).0, ms)

@@ -82,9 +82,8 @@ pub fn simulate_shift_file(path: &str, seed: u64, json: bool, policies: &[String
         match model::shift::Policy::ALL.iter().find(|p| p.name() == name) {
             Some(&p) => chosen.push(p),
             None => {
-                eprintln!(
-                    "invalid policy: {name} (replan, static, dispatcher, threshold, hindsight)"
-                );
+                let known: Vec<&str> = model::shift::Policy::ALL.map(|p| p.name()).to_vec();
+                eprintln!("invalid policy: {name} ({})", known.join(", "));
                 return EXIT_INVALID;
             }
         }

@@ -43,9 +43,8 @@
 //!     `model::shift::{timeline, revise, triggers}` (the shift's time line and the SOC
 //!     it gives, one revision's committed part and fleet request, and when a revision
 //!     starts), `model::shift::machine` (a shift's life as the service runs it: one pure
-//!     tick), `model::shift::plan` (a revision's solve, warm-started, as the service solves it)
-//!     and `model::shift::{world, simulator, report}` (the shift simulator's seeded
-//!     world, its policies and what it reports);
+//!     tick) and `model::shift::{world, simulator, report}` (the shift simulator's
+//!     seeded world, its policies and what it reports);
 //!   - [`model::milp`], the MILP: `model::milp::builder` (the shared collector),
 //!     `model::milp::{variables, rectangle, charge, calendar}`, and
 //!     `model::milp::search`, which runs HiGHS on it;

@@ -9,7 +9,6 @@
 //!   them), and the fleet request over [t′, H] that the fleet engine plans;
 //! - `machine`: a shift's life as the service runs it, one pure tick of (shift, state,
 //!   what was observed) → steps;
-//! - `plan`: a revision's fleet solve, warm-started, as the service solves it;
 //! - `triggers`: when a revision starts (drift, groups added, a robot becoming usable or
 //!   not, by hand), folded to at most one per `min_interval_s` and none while one runs;
 //! - `world`, `simulator` and `report`: the shift simulator (docs/fleet.md §9), a shift in
@@ -17,7 +16,6 @@
 //!   what it reports of each.
 
 mod machine;
-mod plan;
 mod report;
 mod revise;
 mod simulator;
@@ -32,7 +30,6 @@ pub use machine::{
     Dispatch, Observed, Outcome, RevisionRecord, RevisionStatus, ShiftDoc, ShiftGroup, ShiftState,
     Step,
 };
-pub use plan::plan_revision;
 pub use report::{Policy, PolicyReport, SimulationReport};
 pub use revise::{revise, GroupState, GroupStatus, LiveRobot, Revision};
 pub use simulator::{

@@ -14,8 +14,8 @@
 //!
 //! Policies: `replan` (the machinery of docs/fleet.md §9, every trigger, fed the true
 //! states), `static` (the same with `groups_added` as its only trigger, and blind to the
-//! batteries: its revisions read the SOC its time line expects), both solved by
-//! `plan::plan_revision` as the service solves a revision, `dispatcher` and `threshold` (docs/fleet.md §4's
+//! batteries: its revisions read the SOC its time line expects), both solved as the
+//! service solves a shift's fleet plan (the engine on the revision's warm-started request), `dispatcher` and `threshold` (docs/fleet.md §4's
 //! rules, applied at each `groups_added` revision to what is left), and `hindsight` (one
 //! fleet plan at 0 of every group, the engine given every energy factor). A robot's
 //! guard before a drive reckons with the ΔS its plans are made with: the model's, or
@@ -27,7 +27,6 @@
 use std::collections::{HashMap, HashSet};
 use std::time::Instant;
 
-use super::plan::plan_revision;
 use super::report::{finish, seg, Policy, PolicyReport, SimulationReport, TruePath};
 use super::revise::{revise, LiveRobot};
 use super::timeline::ShiftTimeline;
@@ -38,7 +37,9 @@ use crate::model::fleet::cost::Costed;
 use crate::model::fleet::engine::EngineOptions;
 use crate::model::fleet::items::Seg;
 use crate::model::fleet::robots::RobotCtx;
-use crate::model::fleet::{rules, FleetRequest, FleetSchedule, Segment, SegmentKind};
+use crate::model::fleet::{
+    rules, solve_fleet_with, FleetRequest, FleetSchedule, Segment, SegmentKind,
+};
 use crate::model::types::StoppedBy;
 
 /// How often the robots send their state, in simulated s (VDA 5050: at least every 30 s).
@@ -285,7 +286,7 @@ impl<'a> Run<'a> {
                         .then(|| self.factors_of(&req)),
                     max_moves: Some(SIM_MAX_MOVES),
                 };
-                let (result, moves) = plan_revision(&req, &opts);
+                let (result, moves) = solve_fleet_with(&req, &opts);
                 self.report.planner_moves += moves;
                 if result.solver.stopped_by == StoppedBy::TimeLimit {
                     self.report.work_limited_solves += 1;
