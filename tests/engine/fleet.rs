@@ -4,7 +4,8 @@
 //! robot are within 2 % of an exhaustive search over per-robot optima (§6), and the
 //! calendar and delay terms re-costed from the reported coefficients match.
 
-use amr_planner::model::fleet::{solve_fleet, FleetRequest, FleetResult};
+use amr_planner::model::fleet::engine::EngineOptions;
+use amr_planner::model::fleet::{solve_fleet, solve_fleet_with, FleetRequest, FleetResult};
 use amr_planner::model::validate::parse_body;
 use amr_planner::model::{solve, PlanRequest};
 use rand::{Rng, SeedableRng};
@@ -336,6 +337,37 @@ fn tiny_fleets_with_a_charger_each_are_within_2_percent_of_exhaustive_per_robot_
         assert!(
             got <= 1.02 * best,
             "seed {seed}: {got} against the exhaustive {best}"
+        );
+    }
+}
+
+/// The fast-charging search runs on a thread of its own beside the first where two cores
+/// are there (docs/fleet.md §6, "Fast charging"). Where no deadline cuts either search, the
+/// plan is the one the two searches give one after the other, bit for bit: a work limit
+/// that never binds makes the solve run them one after the other.
+#[test]
+fn the_searches_side_by_side_give_the_plan_they_give_one_after_the_other() {
+    let sequential = EngineOptions {
+        max_moves: Some(u64::MAX),
+        ..EngineOptions::default()
+    };
+    for seed in 0..10 {
+        let req = fleet(&random_fleet(seed));
+        let side_by_side = solve_fleet(&req);
+        let (one_after, _) = solve_fleet_with(&req, &sequential);
+        let (a, b) = (&side_by_side.solver, &one_after.solver);
+        assert_eq!(
+            a.objective_ah.to_bits(),
+            b.objective_ah.to_bits(),
+            "seed {seed}: {} against {}",
+            a.objective_ah,
+            b.objective_ah
+        );
+        assert_eq!(a.robot_solves, b.robot_solves, "seed {seed}");
+        assert_eq!(
+            serde_json::to_value(&side_by_side.plan).unwrap(),
+            serde_json::to_value(&one_after.plan).unwrap(),
+            "seed {seed}"
         );
     }
 }

@@ -14,6 +14,8 @@
 //! - `lean.rs`, `search.rs`: the assignment search with a charger per robot;
 //! - `orders.rs`: the places a group may take in a robot's serving order;
 //! - `improve.rs`: the search on the real chargers;
+//! - `searches.rs`: the two searches (own C-rates, fast charging), on two threads where
+//!   two cores are free;
 //! - `warm.rs`: the warm start, an earlier plan the search starts from;
 //! - `engine.rs`: the engine's internal inputs (energy factors, a work limit);
 //! - `bound/`: the proven lower bound of the objective, and the status it decides.
@@ -30,6 +32,7 @@ pub mod result;
 pub mod robots;
 pub mod rules;
 pub mod search;
+mod searches;
 pub mod timeline;
 pub mod validate;
 pub mod warm;
@@ -44,7 +47,6 @@ use crate::model::types::{SolvePhase, SolverStatus, StoppedBy};
 use cost::{savings, Costed};
 use engine::{EngineOptions, Work};
 use robots::RobotCtx;
-use timeline::{lay_out, Booking};
 
 /// Solves a normalised fleet request (see [`FleetRequest::normalized`]) within
 /// `solver.time_limit_s`.
@@ -101,32 +103,22 @@ pub fn solve_fleet_engine(
         req.task_groups.len(),
         budget,
     );
-    let assigned = search::assign(req, &ctxs, &search, &work);
-    let fastest = search::fastest_charger(req);
-    let private = lay_out(req, &ctxs, &assigned.items, Booking::Private { fastest }).0;
-    let planned = Costed::new(req, &ctxs, private);
-    let unaware = Costed::new(
+    let searched = searches::run(
         req,
         &ctxs,
-        lay_out(req, &ctxs, &assigned.items, Booking::Append).0,
+        (budget, &search, &work),
+        [&dispatcher, &threshold],
+        opts.max_moves.is_none(),
     );
-    budget.enter(SolvePhase::Polishing);
-    let (improved, cut_by_search) = improve_on_chargers(
-        req,
-        &ctxs,
-        (&search, &work),
-        &assigned,
-        [&unaware, &dispatcher, &threshold],
-    );
-    let others = [&unaware, &dispatcher, &threshold];
-    let fast = fast_charging(req, &ctxs, (&search, &work), others);
-    let (improved, cut_by_search, fast_solves) = match fast {
-        Some((fast, cut, solves)) if fast.total_ah() < improved.total_ah() => {
-            (fast, cut_by_search || cut, solves)
-        }
-        Some((_, cut, solves)) => (improved, cut_by_search || cut, solves),
-        None => (improved, cut_by_search, 0),
-    };
+    let searches::Searched {
+        assigned,
+        planned,
+        unaware,
+        improved,
+        cut: cut_by_search,
+        fast_solves,
+        fast_moves,
+    } = searched;
     budget.enter(SolvePhase::Estimating);
     // Never worse than a comparison: each is a feasible plan, the first of equals wins.
     let plan = [&unaware, &dispatcher, &threshold]
@@ -183,7 +175,7 @@ pub fn solve_fleet_engine(
         comparisons,
         savings,
     };
-    (result, work.done())
+    (result, work.done() + fast_moves)
 }
 
 /// What the post-processing of a fleet plan is given, per robot and per group: it
@@ -202,44 +194,6 @@ fn search_deadline(req: &FleetRequest, budget: &Budget) -> Instant {
     budget.deadline() - reserve
 }
 
-/// The search again with every robot charging at the fastest C-rate its chargers give
-/// (docs/fleet.md §6, "Fast charging"), in the time the first search left: a robot's own
-/// plan prices the fade of a fast charge, not the queue its slow charges make at a
-/// shared charger, and on half the 50 seeded fleets the fleet was cheaper so. Its plan
-/// is a plan of `req` (its C-rates are within every robot's range), costed under
-/// `ctxs`. `None` from a warm start, when no time is left, or when every robot charges
-/// at one rate anyway; else the plan, whether the deadline cut it, and its solves.
-fn fast_charging(
-    req: &FleetRequest,
-    ctxs: &[RobotCtx],
-    (search, work): (&Budget, &Work),
-    others: [&Costed; 3],
-) -> Option<(Costed, bool, u64)> {
-    let fixed = ctxs
-        .iter()
-        .all(|c| c.template.vehicle.c_rate.min >= c.c_max);
-    let spent = search.passed(search.work_deadline()) || work.exhausted();
-    if req.warm_start.is_some() || fixed || spent {
-        return None;
-    }
-    let fast: Vec<RobotCtx> = ctxs
-        .iter()
-        .map(|c| {
-            let mut f = c.clone();
-            f.template.vehicle.c_rate.min = c.c_max;
-            f
-        })
-        .collect();
-    let assigned = search::assign(req, &fast, search, work);
-    let (plan, cut) = improve_on_chargers(req, &fast, (search, work), &assigned, others);
-    let cut = cut || assigned.cut_short;
-    Some((
-        Costed::new(req, ctxs, plan.lines),
-        cut,
-        assigned.robot_solves,
-    ))
-}
-
 /// Moves scored by the one-robot engine in step 3, per robot of the fleet.
 pub const ENGINE_MOVES_PER_ROBOT: usize = 3;
 
@@ -247,7 +201,7 @@ pub const ENGINE_MOVES_PER_ROBOT: usize = 3;
 /// latest-fit and the comparisons, relocations on the real chargers, then each robot's
 /// engine plan of its final groups tried in its place. Returns the plan and whether
 /// the deadline cut the search.
-fn improve_on_chargers(
+pub(super) fn improve_on_chargers(
     req: &FleetRequest,
     ctxs: &[RobotCtx],
     (budget, work): (&Budget, &Work),

@@ -1,0 +1,219 @@
+//! The two searches of a fleet solve (docs/fleet.md §6, steps 1–3 and "Fast charging"): at
+//! the robots' own C-rates, and again with every robot's lowest C-rate raised to the fastest
+//! its chargers give; the cheaper plan is kept.
+//!
+//! Where the machine has two cores and the solve is limited by time (not by a count of
+//! moves, which must give the same plan on any machine), the second search runs on a thread
+//! of its own beside the first, until the same deadline. It needs one thing of the first:
+//! the charger-unaware plan (the first search's step 1 laid out), which both start their
+//! step 3 from; it gets it over a channel. Else the second runs after the first, in the time
+//! the first left. Where neither search is cut by the deadline, both ways give the same
+//! plan, bit for bit.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc;
+use std::time::Duration;
+
+use super::cost::Costed;
+use super::engine::Work;
+use super::robots::RobotCtx;
+use super::search::{self, Assigned};
+use super::timeline::{lay_out, Booking};
+use super::{improve_on_chargers, FleetRequest};
+use crate::model::budget::{Budget, Watch};
+use crate::model::types::{Progress, SolvePhase};
+
+/// What the searches give the rest of the solve.
+pub(super) struct Searched {
+    /// The first search's step 1.
+    pub assigned: Assigned,
+    /// Step 1's plan laid out with a charger per robot (the charger-unaware comparison's
+    /// robots' own plans).
+    pub planned: Costed,
+    /// Step 1's plan laid out on the real chargers, each charge at the back of the queue:
+    /// the charger-unaware comparison.
+    pub unaware: Costed,
+    /// The cheaper of the two searches' plans.
+    pub improved: Costed,
+    /// Whether the deadline cut either search.
+    pub cut: bool,
+    /// One-robot solves of the fast-charging search.
+    pub fast_solves: u64,
+    /// Moves the fast-charging search tried on its own counter (on a thread of its own).
+    pub fast_moves: u64,
+}
+
+/// The fast-charging search's plan (costed under the request's own contexts), whether the
+/// deadline cut it, its one-robot solves and the moves it counted on a counter of its own.
+type Fast = (Costed, bool, u64, u64);
+
+/// Runs both searches: on two threads when `by_time` (no work limit) and two cores are
+/// there, else one after the other. `comparisons` are the dispatcher's and the threshold
+/// rule's plans; `budgets` the solve's own budget (its phases), the searches' and the work
+/// counter.
+pub(super) fn run(
+    req: &FleetRequest,
+    ctxs: &[RobotCtx],
+    (budget, search, work): (&Budget, &Budget, &Work),
+    comparisons: [&Costed; 2],
+    by_time: bool,
+) -> Searched {
+    let fast = fast_contexts(req, ctxs);
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    match fast {
+        Some(fast) if by_time && cores >= 2 => {
+            side_by_side(req, ctxs, &fast, (budget, search, work), comparisons)
+        }
+        fast => {
+            let (assigned, planned, unaware) = step_one(req, ctxs, search, work);
+            budget.enter(SolvePhase::Polishing);
+            let [dispatcher, threshold] = comparisons;
+            let others = [&unaware, dispatcher, threshold];
+            let (improved, cut) = improve_on_chargers(req, ctxs, (search, work), &assigned, others);
+            let fast = fast.and_then(|f| after(req, ctxs, &f, (search, work), others));
+            combine((assigned, planned, unaware), (improved, cut), fast)
+        }
+    }
+}
+
+/// Every robot's context with its lowest C-rate raised to its chargers' fastest; `None`
+/// from a warm start, or where every robot charges at one rate anyway.
+fn fast_contexts(req: &FleetRequest, ctxs: &[RobotCtx]) -> Option<Vec<RobotCtx>> {
+    let fixed = ctxs
+        .iter()
+        .all(|c| c.template.vehicle.c_rate.min >= c.c_max);
+    if req.warm_start.is_some() || fixed {
+        return None;
+    }
+    Some(
+        ctxs.iter()
+            .map(|c| {
+                let mut f = c.clone();
+                f.template.vehicle.c_rate.min = c.c_max;
+                f
+            })
+            .collect(),
+    )
+}
+
+/// Step 1 of the first search, and its plan laid out with a charger per robot and on the
+/// real chargers (the charger-unaware comparison).
+fn step_one(
+    req: &FleetRequest,
+    ctxs: &[RobotCtx],
+    search: &Budget,
+    work: &Work,
+) -> (Assigned, Costed, Costed) {
+    let assigned = search::assign(req, ctxs, search, work);
+    let fastest = search::fastest_charger(req);
+    let private = lay_out(req, ctxs, &assigned.items, Booking::Private { fastest }).0;
+    let planned = Costed::new(req, ctxs, private);
+    let appended = lay_out(req, ctxs, &assigned.items, Booking::Append).0;
+    let unaware = Costed::new(req, ctxs, appended);
+    (assigned, planned, unaware)
+}
+
+/// The fast-charging search after the first, in the time it left: `None` when none is
+/// left.
+fn after(
+    req: &FleetRequest,
+    ctxs: &[RobotCtx],
+    fast: &[RobotCtx],
+    (search, work): (&Budget, &Work),
+    others: [&Costed; 3],
+) -> Option<Fast> {
+    if search.passed(search.work_deadline()) || work.exhausted() {
+        return None;
+    }
+    let assigned = search::assign(req, fast, search, work);
+    let (plan, cut) = improve_on_chargers(req, fast, (search, work), &assigned, others);
+    let cut = cut || assigned.cut_short;
+    Some((
+        Costed::new(req, ctxs, plan.lines),
+        cut,
+        assigned.robot_solves,
+        0,
+    ))
+}
+
+/// A watch for the second thread's search: it is abandoned when the first thread says so.
+#[derive(Default)]
+struct Abandon(AtomicBool);
+
+impl Watch for Abandon {
+    fn report(&self, _: &Progress) {}
+
+    fn abandoned(&self) -> bool {
+        self.0.load(Ordering::Relaxed)
+    }
+}
+
+/// Both searches at once, the fast-charging one on a thread of its own until the searches'
+/// deadline. The solve's watcher is asked on this thread only (it need not be shared); when
+/// it abandons the solve, the other thread is told.
+fn side_by_side(
+    req: &FleetRequest,
+    ctxs: &[RobotCtx],
+    fast: &[RobotCtx],
+    (budget, search, work): (&Budget, &Budget, &Work),
+    [dispatcher, threshold]: [&Costed; 2],
+) -> Searched {
+    let abandon = Abandon::default();
+    let (send_unaware, unaware_sent) = mpsc::sync_channel::<Costed>(1);
+    let (started, deadline, groups) = (search.started(), search.deadline(), req.task_groups.len());
+    let abandon = &abandon;
+    std::thread::scope(|scope| {
+        let second = scope.spawn(move || -> Option<Fast> {
+            let budget = Budget::until(started, Some(deadline), groups, abandon);
+            let work = Work::new(None);
+            let assigned = search::assign(req, fast, &budget, &work);
+            // None only when the first thread failed before sending: its panic goes on.
+            let unaware = unaware_sent.recv().ok()?;
+            let others = [&unaware, dispatcher, threshold];
+            let (plan, cut) = improve_on_chargers(req, fast, (&budget, &work), &assigned, others);
+            let cut = cut || assigned.cut_short;
+            let plan = Costed::new(req, ctxs, plan.lines);
+            Some((plan, cut, assigned.robot_solves, work.done()))
+        });
+        let (assigned, planned, unaware) = step_one(req, ctxs, search, work);
+        // The receiver is gone only if the second thread panicked, which `join` reports.
+        let _ = send_unaware.send(unaware.clone());
+        budget.enter(SolvePhase::Polishing);
+        let others = [&unaware, dispatcher, threshold];
+        let first = improve_on_chargers(req, ctxs, (search, work), &assigned, others);
+        while !second.is_finished() {
+            if budget.abandoned() {
+                abandon.0.store(true, Ordering::Relaxed);
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        let fast = second
+            .join()
+            .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+        combine((assigned, planned, unaware), first, fast)
+    })
+}
+
+/// The first search's results and the cheaper of the two plans (the first's on a tie).
+fn combine(
+    (assigned, planned, unaware): (Assigned, Costed, Costed),
+    (improved, cut): (Costed, bool),
+    fast: Option<Fast>,
+) -> Searched {
+    let (improved, cut, fast_solves, fast_moves) = match fast {
+        Some((f, c, solves, moves)) if f.total_ah() < improved.total_ah() => {
+            (f, cut || c, solves, moves)
+        }
+        Some((_, c, solves, moves)) => (improved, cut || c, solves, moves),
+        None => (improved, cut, 0, 0),
+    };
+    Searched {
+        assigned,
+        planned,
+        unaware,
+        improved,
+        cut,
+        fast_solves,
+        fast_moves,
+    }
+}
