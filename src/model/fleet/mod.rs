@@ -101,7 +101,10 @@ pub fn solve_fleet_engine(
         req.task_groups.len(),
         budget,
     );
-    let assigned = search::assign(req, &ctxs, &search, &work);
+    // A warm start searches in the variant its plan came from (docs/fleet.md §6).
+    let variant = warm_variant(req, &ctxs);
+    let searched = variant.as_deref().unwrap_or(&ctxs);
+    let assigned = search::assign(req, searched, &search, &work);
     let fastest = search::fastest_charger(req);
     let private = lay_out(req, &ctxs, &assigned.items, Booking::Private { fastest }).0;
     let planned = Costed::new(req, &ctxs, private);
@@ -113,11 +116,15 @@ pub fn solve_fleet_engine(
     budget.enter(SolvePhase::Polishing);
     let (improved, cut_by_search) = improve_on_chargers(
         req,
-        &ctxs,
+        searched,
         (&search, &work),
         &assigned,
         [&unaware, &dispatcher, &threshold],
     );
+    let improved = match variant {
+        Some(_) => Costed::new(req, &ctxs, improved.lines),
+        None => improved,
+    };
     let others = [&unaware, &dispatcher, &threshold];
     let fast = fast_charging(req, &ctxs, (&search, &work), others);
     let (improved, cut_by_search, fast_solves) = match fast {
@@ -207,8 +214,9 @@ fn search_deadline(req: &FleetRequest, budget: &Budget) -> Instant {
 /// plan prices the fade of a fast charge, not the queue its slow charges make at a
 /// shared charger, and on half the 50 seeded fleets the fleet was cheaper so. Its plan
 /// is a plan of `req` (its C-rates are within every robot's range), costed under
-/// `ctxs`. `None` from a warm start, when no time is left, or when every robot charges
-/// at one rate anyway; else the plan, whether the deadline cut it, and its solves.
+/// `ctxs`. `None` from a warm start (its one search ran in its plan's variant,
+/// [`warm_variant`]), when no time is left, or when every robot charges at one rate
+/// anyway; else the plan, whether the deadline cut it, and its solves.
 fn fast_charging(
     req: &FleetRequest,
     ctxs: &[RobotCtx],
@@ -222,14 +230,7 @@ fn fast_charging(
     if req.warm_start.is_some() || fixed || spent {
         return None;
     }
-    let fast: Vec<RobotCtx> = ctxs
-        .iter()
-        .map(|c| {
-            let mut f = c.clone();
-            f.template.vehicle.c_rate.min = c.c_max;
-            f
-        })
-        .collect();
+    let fast = fast_contexts(ctxs);
     let assigned = search::assign(req, &fast, search, work);
     let (plan, cut) = improve_on_chargers(req, &fast, (search, work), &assigned, others);
     let cut = cut || assigned.cut_short;
@@ -238,6 +239,30 @@ fn fast_charging(
         cut,
         assigned.robot_solves,
     ))
+}
+
+/// The robots as the fast-charging search sees them: each one's c^L raised to c_max.
+fn fast_contexts(ctxs: &[RobotCtx]) -> Vec<RobotCtx> {
+    ctxs.iter()
+        .map(|c| {
+            let mut f = c.clone();
+            f.template.vehicle.c_rate.min = c.c_max;
+            f
+        })
+        .collect()
+}
+
+/// The contexts a warm start's one search runs in, where they are not `ctxs`: the fast
+/// ones ([`fast_contexts`]) when its plan came from the fast-charging search
+/// ([`warm::from_fast_charging`]): a plan warm-started from the fast search's plan keeps
+/// charging fast where it re-plans (its plan is costed under `ctxs`, as
+/// [`fast_charging`]'s is).
+/// `None` from scratch, from a slow plan, and where every robot charges at one rate.
+fn warm_variant(req: &FleetRequest, ctxs: &[RobotCtx]) -> Option<Vec<RobotCtx>> {
+    let fixed = ctxs
+        .iter()
+        .all(|c| c.template.vehicle.c_rate.min >= c.c_max);
+    (!fixed && warm::from_fast_charging(req, ctxs)).then(|| fast_contexts(ctxs))
 }
 
 /// Moves scored by the one-robot engine in step 3, per robot of the fleet.

@@ -1,5 +1,7 @@
 //! The warm start (docs/fleet.md §6, "Warm start"): an earlier plan's serving orders,
-//! and where it gives them, its robots' time lines, as the place the search starts.
+//! and where it gives them, its robots' time lines, as the place the search starts; and
+//! which of the two searches' variants (docs/fleet.md §6, "Fast charging") that plan
+//! came from.
 
 use super::request::FleetRequest;
 use super::result::{Segment, SegmentKind};
@@ -115,9 +117,7 @@ pub fn warm_items(
                 }
                 Item::Charge {
                     to_soc: s.soc_end,
-                    c_rate: s
-                        .c_rate
-                        .filter(|c| (v.c_rate.min..=ctx.c_max).contains(c))?,
+                    c_rate: s.c_rate.and_then(|c| within_rates(c, v.c_rate.min, ctx.c_max))?,
                     planned_start_s: s.start_s,
                 }
             }
@@ -141,4 +141,54 @@ pub fn warm_items(
         .last()
         .is_none_or(|s| !short_of(s.soc1, ctx.final_soc()));
     feasible.then_some(items)
+}
+
+/// The relative rounding within which a warm time line's C-rate is taken as a bound of
+/// the robot's range ([`within_rates`], [`at_fastest`]).
+pub const C_RATE_EPS: f64 = 1e-9;
+
+/// A warm time line's C-rate `c` as a rate of the range `lo..=hi`: `c` within it to
+/// [`C_RATE_EPS`] (relative), clamped into it; `None` outside.
+pub fn within_rates(c: f64, lo: f64, hi: f64) -> Option<f64> {
+    let inside = c >= lo * (1.0 - C_RATE_EPS) && c <= hi * (1.0 + C_RATE_EPS);
+    inside.then(|| c.clamp(lo, hi))
+}
+
+/// Whether C-rate `c` is robot `ctx`'s fastest, c_max (to [`C_RATE_EPS`]): a charge the
+/// search with every c^L raised to c_max could make, and [`warm_items`] accepts from
+/// such a time line.
+pub fn at_fastest(c: f64, ctx: &RobotCtx) -> bool {
+    within_rates(c, ctx.c_max, ctx.c_max).is_some()
+}
+
+/// Whether the warm start's plan came from the fast-charging search (docs/fleet.md §6,
+/// "Warm start"): its time lines have at least one charge, and every charge is at its
+/// robot's fastest C-rate ([`at_fastest`]). The time lines read are those
+/// [`warm_plans`] reads: the first entry of each robot this request has (the others are
+/// left out there too); a charge with no C-rate is not at the fastest. `false` without
+/// a warm start, or one without time lines (serving orders alone say nothing of rates).
+pub fn from_fast_charging(req: &FleetRequest, ctxs: &[RobotCtx]) -> bool {
+    let Some(warm) = req.warm_start.as_ref() else {
+        return false;
+    };
+    let mut listed = vec![false; ctxs.len()];
+    let mut charges = 0usize;
+    for w in &warm.robots {
+        let Some(k) = ctxs.iter().position(|c| c.id == w.id) else {
+            continue;
+        };
+        if std::mem::replace(&mut listed[k], true) {
+            continue;
+        }
+        for s in w.segments.iter().flatten() {
+            if s.kind != SegmentKind::Charge {
+                continue;
+            }
+            if !s.c_rate.is_some_and(|c| at_fastest(c, &ctxs[k])) {
+                return false;
+            }
+            charges += 1;
+        }
+    }
+    charges > 0
 }
