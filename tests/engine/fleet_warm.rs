@@ -164,3 +164,88 @@ fn a_warm_start_that_cannot_be_used_is_left_out_not_refused() {
 fn groups_len(warm: &Value, k: usize) -> usize {
     warm["robots"][k]["groups"].as_array().unwrap().len()
 }
+
+/// A small hand-built fleet: two robots that may charge at 0.25–1.0 C, two chargers,
+/// eight groups spread over the shift with time to charge slowly (the fewest groups
+/// of two robots that the local search, not the exhaustive one, plans).
+fn two_robot_fleet() -> Value {
+    let vehicle = |soc: f64| json!({"initial_soc": soc, "c_rate": {"min": 0.25, "max": 1.0}});
+    let groups: Vec<Value> = [
+        (7000, 0),
+        (8000, 600),
+        (9000, 3600),
+        (7500, 5400),
+        (8500, 9000),
+        (9000, 12600),
+        (8000, 18000),
+        (9500, 21600),
+    ]
+    .iter()
+    .enumerate()
+    .map(|(g, (d, r))| json!({"id": format!("g{g}"), "distance_m": d, "release_s": r}))
+    .collect();
+    json!({
+        "horizon_s": 28800,
+        "robots": [{"id": "a", "vehicle": vehicle(0.55)}, {"id": "b", "vehicle": vehicle(0.5)}],
+        "chargers": [{"id": "dock-1"}, {"id": "dock-2"}],
+        "task_groups": groups,
+        "solver": {"time_limit_s": 10}
+    })
+}
+
+/// `warm` with every charge of its time lines at C-rate `c`.
+fn charging_at(warm: &Value, c: f64) -> Value {
+    let mut w = warm.clone();
+    for r in w["robots"].as_array_mut().unwrap() {
+        for s in r["segments"].as_array_mut().unwrap() {
+            if s["kind"] == "charge" {
+                s["c_rate"] = json!(c);
+            }
+        }
+    }
+    w
+}
+
+/// The C-rates of robot `id`'s charges in a result.
+fn rates_of(out: &Value, id: &str) -> Vec<f64> {
+    let robot = out["robots"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r["id"] == id)
+        .unwrap();
+    robot["segments"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|s| s["kind"] == "charge")
+        .map(|s| s["c_rate"].as_f64().unwrap())
+        .collect()
+}
+
+#[test]
+fn a_warm_start_from_a_fast_plan_re_plans_its_robot_fast_and_one_from_a_slow_plan_does_not() {
+    let full = two_robot_fleet();
+    let (_, before) = solve_checked(&without_group(&full, 7));
+    let warm = warm_of(&before);
+    for (c, fast) in [(1.0, true), (0.5, false)] {
+        let (_, after) = solve_checked(&with_warm(&full, charging_at(&warm, c)));
+        assert_eq!(after["solver"]["method"], "local_search", "c = {c}");
+        // One search either way: the robot that takes g7 is solved, the other keeps its
+        // time line.
+        assert_eq!(solves(&after), 1, "c = {c}");
+        let taker = after["robots"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|r| r["groups"].as_array().unwrap().contains(&json!("g7")))
+            .unwrap();
+        let id = taker["id"].as_str().unwrap();
+        let rates = rates_of(&after, id);
+        assert!(!rates.is_empty(), "c = {c}: {id} charges");
+        // From a plan that charged only at c_max (1 C here), its re-plan does too; from
+        // a slower plan it is planned at the robot's own rates, and charges slower.
+        let at_max = rates.iter().all(|&r| r == 1.0);
+        assert_eq!(at_max, fast, "c = {c}: robot {id} charges at {rates:?}");
+    }
+}
