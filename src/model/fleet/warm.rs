@@ -73,7 +73,8 @@ pub fn warm_plans(req: &FleetRequest, ctxs: &[RobotCtx], fastest: usize) -> Opti
 /// C-rate, each planned to start where it started. `None` unless it starts at the
 /// robot's initial SOC, its drives drive `groups` in order, and it is a feasible plan
 /// of this robot (docs/fleet.md §2), laid out with a charger of its own: speeds and
-/// C-rates within the robot's bounds (a C-rate some charger it may use gives), at most
+/// C-rates within the robot's bounds (a C-rate some charger it may use gives; to
+/// rounding, [`within_rates`]), at most
 /// one charge between two drives, each charge a rise, the SOC within
 /// [S_min, S_max] throughout (to rounding) and at the end not short of S_end. Where it
 /// charges is chosen again on this request's chargers.
@@ -117,7 +118,9 @@ pub fn warm_items(
                 }
                 Item::Charge {
                     to_soc: s.soc_end,
-                    c_rate: s.c_rate.and_then(|c| within_rates(c, v.c_rate.min, ctx.c_max))?,
+                    c_rate: s
+                        .c_rate
+                        .and_then(|c| within_rates(c, v.c_rate.min, ctx.c_max))?,
                     planned_start_s: s.start_s,
                 }
             }
