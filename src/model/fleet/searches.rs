@@ -19,7 +19,7 @@ use super::engine::Work;
 use super::robots::RobotCtx;
 use super::search::{self, Assigned};
 use super::timeline::{lay_out, Booking};
-use super::{improve_on_chargers, FleetRequest};
+use super::{improve_on_chargers, warm, FleetRequest};
 use crate::model::budget::{Budget, Watch};
 use crate::model::types::{Progress, SolvePhase};
 
@@ -58,53 +58,77 @@ pub(super) fn run(
     comparisons: [&Costed; 2],
     by_time: bool,
 ) -> Searched {
-    let fast = fast_contexts(req, ctxs);
+    let fast = fast_search(req, ctxs);
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     match fast {
         Some(fast) if by_time && cores >= 2 => {
             side_by_side(req, ctxs, &fast, (budget, search, work), comparisons)
         }
         fast => {
-            let (assigned, planned, unaware) = step_one(req, ctxs, search, work);
+            // A warm start searches in the variant its plan came from (docs/fleet.md §6).
+            let variant = warm_variant(req, ctxs);
+            let first = variant.as_deref().unwrap_or(ctxs);
+            let (assigned, planned, unaware) = step_one(req, (first, ctxs), search, work);
             budget.enter(SolvePhase::Polishing);
             let [dispatcher, threshold] = comparisons;
             let others = [&unaware, dispatcher, threshold];
-            let (improved, cut) = improve_on_chargers(req, ctxs, (search, work), &assigned, others);
+            let (improved, cut) =
+                improve_on_chargers(req, first, (search, work), &assigned, others);
+            let improved = match variant {
+                Some(_) => Costed::new(req, ctxs, improved.lines),
+                None => improved,
+            };
             let fast = fast.and_then(|f| after(req, ctxs, &f, (search, work), others));
             combine((assigned, planned, unaware), (improved, cut), fast)
         }
     }
 }
 
-/// Every robot's context with its lowest C-rate raised to its chargers' fastest; `None`
-/// from a warm start, or where every robot charges at one rate anyway.
-fn fast_contexts(req: &FleetRequest, ctxs: &[RobotCtx]) -> Option<Vec<RobotCtx>> {
-    let fixed = ctxs
-        .iter()
-        .all(|c| c.template.vehicle.c_rate.min >= c.c_max);
-    if req.warm_start.is_some() || fixed {
-        return None;
-    }
-    Some(
-        ctxs.iter()
-            .map(|c| {
-                let mut f = c.clone();
-                f.template.vehicle.c_rate.min = c.c_max;
-                f
-            })
-            .collect(),
-    )
+/// Whether every robot charges at one rate anyway (its lowest C-rate is its chargers'
+/// fastest): then the two variants are one.
+fn fixed(ctxs: &[RobotCtx]) -> bool {
+    ctxs.iter()
+        .all(|c| c.template.vehicle.c_rate.min >= c.c_max)
 }
 
-/// Step 1 of the first search, and its plan laid out with a charger per robot and on the
-/// real chargers (the charger-unaware comparison).
+/// The robots as the fast-charging search sees them: each one's c^L raised to c_max.
+fn fast_contexts(ctxs: &[RobotCtx]) -> Vec<RobotCtx> {
+    ctxs.iter()
+        .map(|c| {
+            let mut f = c.clone();
+            f.template.vehicle.c_rate.min = c.c_max;
+            f
+        })
+        .collect()
+}
+
+/// The contexts of the fast-charging search; `None` from a warm start (its one search
+/// runs in its plan's variant, [`warm_variant`]), or where every robot charges at one
+/// rate anyway.
+fn fast_search(req: &FleetRequest, ctxs: &[RobotCtx]) -> Option<Vec<RobotCtx>> {
+    (req.warm_start.is_none() && !fixed(ctxs)).then(|| fast_contexts(ctxs))
+}
+
+/// The contexts a warm start's one search runs in, where they are not `ctxs`: the fast
+/// ones ([`fast_contexts`]) when its plan came from the fast-charging search
+/// ([`warm::from_fast_charging`]): a plan warm-started from the fast search's plan keeps
+/// charging fast where it re-plans (its plan is costed under `ctxs`, as the fast
+/// search's is). `None` from scratch, from a slow plan, and where every robot charges at
+/// one rate.
+fn warm_variant(req: &FleetRequest, ctxs: &[RobotCtx]) -> Option<Vec<RobotCtx>> {
+    (!fixed(ctxs) && warm::from_fast_charging(req, ctxs)).then(|| fast_contexts(ctxs))
+}
+
+/// Step 1 of the first search in the contexts `searched`, and its plan laid out with a
+/// charger per robot and on the real chargers (the charger-unaware comparison), costed
+/// under the request's own `ctxs`.
 fn step_one(
     req: &FleetRequest,
-    ctxs: &[RobotCtx],
+    (searched, ctxs): (&[RobotCtx], &[RobotCtx]),
     search: &Budget,
     work: &Work,
 ) -> (Assigned, Costed, Costed) {
-    let assigned = search::assign(req, ctxs, search, work);
+    let assigned = search::assign(req, searched, search, work);
     let fastest = search::fastest_charger(req);
     let private = lay_out(req, ctxs, &assigned.items, Booking::Private { fastest }).0;
     let planned = Costed::new(req, ctxs, private);
@@ -175,7 +199,7 @@ fn side_by_side(
             let plan = Costed::new(req, ctxs, plan.lines);
             Some((plan, cut, assigned.robot_solves, work.done()))
         });
-        let (assigned, planned, unaware) = step_one(req, ctxs, search, work);
+        let (assigned, planned, unaware) = step_one(req, (ctxs, ctxs), search, work);
         // The receiver is gone only if the second thread panicked, which `join` reports.
         let _ = send_unaware.send(unaware.clone());
         budget.enter(SolvePhase::Polishing);
