@@ -172,6 +172,17 @@ impl Watch for Abandon {
     }
 }
 
+/// Tells the second thread to stop when dropped: at the end of the first thread's work,
+/// and also when that work unwinds from a panic, which would otherwise wait for the second
+/// search to run to its deadline before it went on.
+struct StopOnDrop<'a>(&'a Abandon);
+
+impl Drop for StopOnDrop<'_> {
+    fn drop(&mut self) {
+        self.0 .0.store(true, Ordering::Relaxed);
+    }
+}
+
 /// Both searches at once, the fast-charging one on a thread of its own until the searches'
 /// deadline. The solve's watcher is asked on this thread only (it need not be shared); when
 /// it abandons the solve, the other thread is told.
@@ -183,10 +194,12 @@ fn side_by_side(
     [dispatcher, threshold]: [&Costed; 2],
 ) -> Searched {
     let abandon = Abandon::default();
-    let (send_unaware, unaware_sent) = mpsc::sync_channel::<Costed>(1);
     let (started, deadline, groups) = (search.started(), search.deadline(), req.task_groups.len());
     let abandon = &abandon;
     std::thread::scope(|scope| {
+        // Inside the scope, so that a panic of this thread drops the sender before the
+        // scope waits for the other thread, whose `recv` then returns.
+        let (send_unaware, unaware_sent) = mpsc::sync_channel::<Costed>(1);
         let second = scope.spawn(move || -> Option<Fast> {
             let budget = Budget::until(started, Some(deadline), groups, abandon);
             let work = Work::new(None);
@@ -199,6 +212,7 @@ fn side_by_side(
             let plan = Costed::new(req, ctxs, plan.lines);
             Some((plan, cut, assigned.robot_solves, work.done()))
         });
+        let stop_on_panic = StopOnDrop(abandon);
         let (assigned, planned, unaware) = step_one(req, (ctxs, ctxs), search, work);
         // The receiver is gone only if the second thread panicked, which `join` reports.
         let _ = send_unaware.send(unaware.clone());
@@ -211,6 +225,7 @@ fn side_by_side(
             }
             std::thread::sleep(Duration::from_millis(1));
         }
+        drop(stop_on_panic);
         let fast = second
             .join()
             .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
