@@ -48,9 +48,9 @@ pub(super) struct Searched {
 type Fast = (Costed, bool, u64, u64);
 
 /// Runs both searches: on two threads when `by_time` (no work limit) and two cores are
-/// there, else one after the other. `comparisons` are the dispatcher's and the threshold
-/// rule's plans; `budgets` the solve's own budget (its phases), the searches' and the work
-/// counter.
+/// there, else one after the other. The budgets are the solve's own (its phases and its
+/// watcher), the searches' (their deadline) and the work counter; `comparisons` are the
+/// dispatcher's and the threshold rule's plans.
 pub(super) fn run(
     req: &FleetRequest,
     ctxs: &[RobotCtx],
