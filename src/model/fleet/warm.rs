@@ -3,7 +3,7 @@
 //! which of the two searches' variants (docs/fleet.md §6, "Fast charging") that plan
 //! came from.
 
-use super::request::FleetRequest;
+use super::request::{FleetRequest, WarmRobot, WarmStart};
 use super::result::{Segment, SegmentKind};
 use super::robots::{short_of, RobotCtx, SOC_EPS};
 use super::timeline::{lay_out, Booking, Item};
@@ -32,19 +32,9 @@ pub fn warm_plans(req: &FleetRequest, ctxs: &[RobotCtx], fastest: usize) -> Opti
         .enumerate()
         .map(|(g, x)| (x.id.as_deref().unwrap_or_default(), g))
         .collect();
-    let robot_at: std::collections::HashMap<&str, usize> = ctxs
-        .iter()
-        .enumerate()
-        .map(|(k, c)| (c.id.as_str(), k))
-        .collect();
     let mut plans = vec![WarmPlan::default(); ctxs.len()];
-    let mut listed = vec![false; ctxs.len()];
     let mut placed = vec![false; req.task_groups.len()];
-    for w in &warm.robots {
-        let Some(k) = robot_at.get(w.id.as_str()).copied().filter(|&k| !listed[k]) else {
-            continue;
-        };
-        listed[k] = true;
+    for (k, w) in listed_robots(warm, ctxs) {
         let mut all: Vec<Option<usize>> = Vec::with_capacity(w.groups.len());
         for id in &w.groups {
             let g = group_at
@@ -66,6 +56,25 @@ pub fn warm_plans(req: &FleetRequest, ctxs: &[RobotCtx], fastest: usize) -> Opti
         plans[k] = WarmPlan { groups, items };
     }
     Some(plans)
+}
+
+/// The warm start's entries of the robots this request has, each with its robot's index:
+/// the first entry of each (an id the request does not have, or one listed before, is
+/// left out).
+fn listed_robots<'a>(
+    warm: &'a WarmStart,
+    ctxs: &'a [RobotCtx],
+) -> impl Iterator<Item = (usize, &'a WarmRobot)> {
+    let robot_at: std::collections::HashMap<&str, usize> = ctxs
+        .iter()
+        .enumerate()
+        .map(|(k, c)| (c.id.as_str(), k))
+        .collect();
+    let mut listed = vec![false; ctxs.len()];
+    warm.robots.iter().filter_map(move |w| {
+        let k = robot_at.get(w.id.as_str()).copied()?;
+        (!std::mem::replace(&mut listed[k], true)).then_some((k, w))
+    })
 }
 
 /// A warm time line of robot `ctx` as the items that drive `groups` (in order) and
@@ -174,15 +183,8 @@ pub fn from_fast_charging(req: &FleetRequest, ctxs: &[RobotCtx]) -> bool {
     let Some(warm) = req.warm_start.as_ref() else {
         return false;
     };
-    let mut listed = vec![false; ctxs.len()];
     let mut charges = 0usize;
-    for w in &warm.robots {
-        let Some(k) = ctxs.iter().position(|c| c.id == w.id) else {
-            continue;
-        };
-        if std::mem::replace(&mut listed[k], true) {
-            continue;
-        }
+    for (k, w) in listed_robots(warm, ctxs) {
         for s in w.segments.iter().flatten() {
             if s.kind != SegmentKind::Charge {
                 continue;
