@@ -72,14 +72,9 @@ pub(super) fn run(
             budget.enter(SolvePhase::Polishing);
             let [dispatcher, threshold] = comparisons;
             let others = [&unaware, dispatcher, threshold];
-            let (improved, cut) =
-                improve_on_chargers(req, first, (search, work), &assigned, others);
-            let improved = match variant {
-                Some(_) => Costed::new(req, ctxs, improved.lines),
-                None => improved,
-            };
+            let first = step_three(req, (first, ctxs), (search, work), &assigned, others);
             let fast = fast.and_then(|f| after(req, ctxs, &f, (search, work), others));
-            combine((assigned, planned, unaware), (improved, cut), fast)
+            combine((assigned, planned, unaware), first, fast)
         }
     }
 }
@@ -150,14 +145,27 @@ fn after(
         return None;
     }
     let assigned = search::assign(req, fast, search, work);
-    let (plan, cut) = improve_on_chargers(req, fast, (search, work), &assigned, others);
-    let cut = cut || assigned.cut_short;
-    Some((
-        Costed::new(req, ctxs, plan.lines),
-        cut,
-        assigned.robot_solves,
-        0,
-    ))
+    let (plan, cut) = step_three(req, (fast, ctxs), (search, work), &assigned, others);
+    Some((plan, cut, assigned.robot_solves, 0))
+}
+
+/// Step 3 (docs/fleet.md §6) in the contexts `searched`, from step 1's `assigned`: its
+/// plan, costed under the request's own `ctxs` where `searched` are other contexts, and
+/// whether the deadline cut it or step 1.
+fn step_three(
+    req: &FleetRequest,
+    (searched, ctxs): (&[RobotCtx], &[RobotCtx]),
+    budgets: (&Budget, &Work),
+    assigned: &Assigned,
+    others: [&Costed; 3],
+) -> (Costed, bool) {
+    let (plan, cut) = improve_on_chargers(req, searched, budgets, assigned, others);
+    let plan = if std::ptr::eq(searched, ctxs) {
+        plan
+    } else {
+        Costed::new(req, ctxs, plan.lines)
+    };
+    (plan, cut || assigned.cut_short)
 }
 
 /// A watch for the second thread's search: it is abandoned when the first thread says so.
@@ -207,9 +215,7 @@ fn side_by_side(
             // None only when the first thread failed before sending: its panic goes on.
             let unaware = unaware_sent.recv().ok()?;
             let others = [&unaware, dispatcher, threshold];
-            let (plan, cut) = improve_on_chargers(req, fast, (&budget, &work), &assigned, others);
-            let cut = cut || assigned.cut_short;
-            let plan = Costed::new(req, ctxs, plan.lines);
+            let (plan, cut) = step_three(req, (fast, ctxs), (&budget, &work), &assigned, others);
             Some((plan, cut, assigned.robot_solves, work.done()))
         });
         let stop_on_panic = StopOnDrop(abandon);
@@ -218,7 +224,7 @@ fn side_by_side(
         let _ = send_unaware.send(unaware.clone());
         budget.enter(SolvePhase::Polishing);
         let others = [&unaware, dispatcher, threshold];
-        let first = improve_on_chargers(req, ctxs, (search, work), &assigned, others);
+        let first = step_three(req, (ctxs, ctxs), (search, work), &assigned, others);
         while !second.is_finished() {
             if budget.abandoned() {
                 abandon.0.store(true, Ordering::Relaxed);
