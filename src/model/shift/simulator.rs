@@ -16,8 +16,9 @@
 //! states), `static` (the same with `groups_added` as its only trigger, and blind to the
 //! batteries: its revisions read the SOC its time line expects), both solved as the
 //! service solves a shift's fleet plan (the engine on the revision's warm-started
-//! request), `dispatcher` and `threshold` (docs/fleet.md §4's rules, applied at each `groups_added` revision to what is left), and `hindsight` (one
-//! fleet plan at 0 of every group, the engine given every energy factor). A robot's
+//! request), `dispatcher` and `threshold` (docs/fleet.md §4's rules, applied at each
+//! `groups_added` revision to what is left), and `hindsight` (one fleet plan at 0 of
+//! every group, the engine given every energy factor). A robot's
 //! guard before a drive reckons with the ΔS its plans are made with: the model's, or
 //! under `hindsight` the true one.
 //!
