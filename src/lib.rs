@@ -35,7 +35,8 @@
 //!     search with a charger per robot, the serving orders, the search on the real
 //!     chargers and its charger-aware moves), `model::fleet::searches` (the two searches,
 //!     at the robots' own C-rates and fast charging, side by side on two threads where two
-//!     cores are there), `model::fleet::warm` (the warm start from
+//!     cores are there), `model::fleet::pool` (a step's one-robot solves on two
+//!     threads), `model::fleet::warm` (the warm start from
 //!     an earlier plan), `model::fleet::engine` (the engine's internal options: energy
 //!     factors and a work limit, for the shift simulator), and `model::fleet::bound` with
 //!     `model::fleet::bound::{fade, delay, energy}` (the proven lower bound, its fade, its

@@ -63,6 +63,22 @@ impl Watch for Budget<'_> {
     }
 }
 
+/// A budget's start, deadline and reserve ([`Budget::times`]).
+#[derive(Debug, Clone, Copy)]
+pub struct Times {
+    started: Instant,
+    deadline: Instant,
+    groups: usize,
+}
+
+impl Times {
+    /// A budget of these times watched by `watch`: for a thread beside the solve's own,
+    /// whose watcher is asked on that thread only.
+    pub fn watched_by(self, watch: Observer<'_>) -> Budget<'_> {
+        Budget::until(self.started, Some(self.deadline), self.groups, watch)
+    }
+}
+
 /// The deadline of one solve, and its observer.
 pub struct Budget<'a> {
     started: Instant,
@@ -100,6 +116,16 @@ impl<'a> Budget<'a> {
             observer,
             phase: Cell::new(SolvePhase::Building),
             last_mip_report: Cell::new(None),
+        }
+    }
+
+    /// Its start, deadline and reserve, to build a budget of the same on another thread
+    /// ([`Times::watched_by`]): a budget itself stays on its thread.
+    pub fn times(&self) -> Times {
+        Times {
+            started: self.started,
+            deadline: self.deadline,
+            groups: self.groups,
         }
     }
 

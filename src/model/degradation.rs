@@ -18,6 +18,15 @@ pub fn arrhenius(activation_j_per_mol: f64, t_k: f64) -> f64 {
     (-(activation_j_per_mol / GAS_CONSTANT) * (1.0 / t_k - 1.0 / T_REF_K)).exp()
 }
 
+/// One end of a swing as the bracket sees it ([`Physics::swing_end`]): e^{k2·x/2},
+/// e^{k4·x/2} and e^{−k4·x/2} at SOC x.
+#[derive(Debug, Clone, Copy)]
+pub struct SwingEnd {
+    level: f64,
+    up: f64,
+    down: f64,
+}
+
 /// Everything the models need, derived once from a normalised request.
 #[derive(Debug, Clone)]
 pub struct Physics {
@@ -103,6 +112,37 @@ impl Physics {
         self.cycle_bracket(0.5 * (low + high), 0.5 * (high - low).max(0.0))
             * self.c_nom
             * self.cycle_arrhenius
+    }
+
+    /// The factors of one end `soc` of a swing in the bracket, so that a search over many
+    /// (low, high) pairs takes each exponential once per level, not once per pair
+    /// ([`Self::swing_coefficient_of`]).
+    pub fn swing_end(&self, soc: f64) -> SwingEnd {
+        let [_, k2, _, k4] = self.k;
+        SwingEnd {
+            level: (0.5 * k2 * soc).exp(),
+            up: (0.5 * k4 * soc).exp(),
+            down: (-0.5 * k4 * soc).exp(),
+        }
+    }
+
+    /// [`Self::swing_coefficient`] of `low` and `high` from their ends' factors
+    /// ([`Self::swing_end`]): e^{k2·μ} = e^{k2·low/2}·e^{k2·high/2} and e^{k4·σ} =
+    /// e^{k4·high/2}·e^{−k4·low/2}. The same value but for rounding: a product of two
+    /// exponentials rounds apart from the exponential of the sum (by a few ulps).
+    pub fn swing_coefficient_of(
+        &self,
+        (low, lo): (f64, SwingEnd),
+        (high, hi): (f64, SwingEnd),
+    ) -> f64 {
+        let [k1, _, k3, _] = self.k;
+        let half_swing = 0.5 * (high - low);
+        let bracket = if half_swing > 0.0 {
+            k1 * half_swing * (lo.level * hi.level) + k3 * (hi.up * lo.down)
+        } else {
+            k3
+        };
+        bracket.max(0.0) * self.c_nom * self.cycle_arrhenius
     }
 
     /// Cycling fade in Ah of one charge event from `low` up to `high` at `c_rate`, priced on

@@ -11,6 +11,7 @@ use super::engine::Work;
 use super::items::FxHashMap;
 use super::lean::{lean_items, Charging};
 use super::orders::{inserted, places, release_place, without};
+use super::pool;
 use super::request::FleetRequest;
 use super::result::SegmentKind;
 use super::robots::{short_of, solve_robot_polished, RobotCtx};
@@ -369,17 +370,23 @@ pub fn engine_moves(
                 break;
             }
             let mut items = best.items.clone();
-            for (k, list) in &m {
-                let key = (*k, list.clone(), polish);
-                if let Some(known) = solved.get(&key) {
-                    items[*k] = known.clone();
-                    continue;
-                }
-                solves += u64::from(!list.is_empty());
+            // The move's robots not solved before, on two threads (`pool.rs`).
+            let new: Vec<&(usize, Vec<usize>)> = m
+                .iter()
+                .filter(|(k, list)| !solved.contains_key(&(*k, list.clone(), polish)))
+                .collect();
+            let plans = pool::solve_each(budget, new.len(), |j, budget| {
+                let (k, list) = new[j];
                 let sub = Budget::until(Instant::now(), Some(stop), list.len(), budget);
-                items[*k] = solve_robot_polished(req, &ctxs[*k], list, &sub, polish)
-                    .unwrap_or_else(|| lean_items(req, &ctxs[*k], list, Charging::NextGroup));
-                solved.insert(key, items[*k].clone());
+                solve_robot_polished(req, &ctxs[*k], list, &sub, polish)
+                    .unwrap_or_else(|| lean_items(req, &ctxs[*k], list, Charging::NextGroup))
+            });
+            for ((k, list), plan) in new.into_iter().zip(plans) {
+                solves += u64::from(!list.is_empty());
+                solved.insert((*k, list.clone(), polish), plan);
+            }
+            for (k, list) in &m {
+                items[*k] = solved[&(*k, list.clone(), polish)].clone();
             }
             let trial = best.moved(req, ctxs, items, &mut scores);
             if improves(trial.total(), best.total()) {

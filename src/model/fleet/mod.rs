@@ -16,6 +16,7 @@
 //! - `improve.rs`: the search on the real chargers;
 //! - `searches.rs`: the two searches (own C-rates, fast charging), on two threads where
 //!   two cores are free;
+//! - `pool.rs`: a step's one-robot solves on two threads;
 //! - `warm.rs`: the warm start, an earlier plan the search starts from;
 //! - `engine.rs`: the engine's internal inputs (energy factors, a work limit);
 //! - `bound/`: the proven lower bound of the objective, and the status it decides.
@@ -27,6 +28,7 @@ pub mod improve;
 pub mod items;
 pub mod lean;
 pub mod orders;
+mod pool;
 pub mod request;
 pub mod result;
 pub mod robots;
@@ -236,10 +238,10 @@ pub(super) fn improve_on_chargers(
         }
     };
     let groups = improve::assignment(&relocated);
-    let alternatives: Vec<Vec<Vec<timeline::Item>>> = groups
-        .iter()
-        .enumerate()
-        .map(|(k, list)| {
+    // The robots the relocations changed, solved on two threads (`pool.rs`).
+    let alternatives: Vec<Vec<Vec<timeline::Item>>> =
+        pool::solve_each(budget, ctxs.len(), |k, budget| {
+            let list = &groups[k];
             // Step 1 solved this robot's groups in this order already.
             if *list == searched[k] {
                 return vec![assigned.items[k].clone()];
@@ -255,8 +257,7 @@ pub(super) fn improve_on_chargers(
                 robots::solve_robot(req, &ctxs[k], list, &sub)
             };
             engine.into_iter().collect()
-        })
-        .collect();
+        });
     let best = improve::swap_in(req, ctxs, relocated, &alternatives);
     let moved = dirty
         .as_ref()

@@ -11,6 +11,7 @@ use super::engine::Work;
 use super::items::FxHashMap;
 use super::lean::{lean_items, Charging};
 use super::orders::{inserted, places, release_place, without};
+use super::pool;
 use super::request::FleetRequest;
 use super::robots::{solve_robot, RobotCtx};
 use super::timeline::{lay_out, Booking, Item};
@@ -111,31 +112,63 @@ impl Solver<'_> {
     }
 
     fn lean(&self, k: usize, groups: &[usize]) -> Costed1 {
-        let ctx = &self.ctxs[k];
-        cost_items(
-            self.req,
-            ctx,
-            lean_items(self.req, ctx, groups, Charging::NextGroup),
-            self.fastest,
-        )
+        lean_of(self.req, &self.ctxs[k], groups, self.fastest)
     }
 
     /// The robot solved by the one-robot engine by `until`, or its lean plan where
     /// that is cheaper (or the engine found none).
     fn exact(&mut self, k: usize, groups: &[usize], until: Instant) -> Costed1 {
-        let lean = self.lean(k, groups);
-        if groups.is_empty() {
-            return lean;
-        }
-        self.solves += 1;
-        let sub = Budget::until(Instant::now(), Some(until), groups.len(), self.budget);
-        let solved = solve_robot(self.req, &self.ctxs[k], groups, &sub)
-            .map(|items| cost_items(self.req, &self.ctxs[k], items, self.fastest));
-        match solved {
-            Some(s) if s.cost.objective.total_ah <= lean.cost.objective.total_ah => s,
-            _ => lean,
-        }
+        let (plan, tried) = exact_of(
+            self.req,
+            &self.ctxs[k],
+            groups,
+            self.fastest,
+            (self.budget, until),
+        );
+        self.solves += u64::from(tried);
+        plan
     }
+}
+
+/// The robot's lean plan of `groups` with a charger of the fastest kind, costed.
+fn lean_of(req: &FleetRequest, ctx: &RobotCtx, groups: &[usize], fastest: usize) -> Costed1 {
+    cost_items(
+        req,
+        ctx,
+        lean_items(req, ctx, groups, Charging::NextGroup),
+        fastest,
+    )
+}
+
+/// The robot solved by the one-robot engine by `until` (a part of `budget`), or its
+/// lean plan where that is cheaper (or the engine found none); and whether the engine
+/// was run (not for no group).
+fn exact_of(
+    req: &FleetRequest,
+    ctx: &RobotCtx,
+    groups: &[usize],
+    fastest: usize,
+    (budget, until): (&Budget, Instant),
+) -> (Costed1, bool) {
+    let lean = lean_of(req, ctx, groups, fastest);
+    if groups.is_empty() {
+        return (lean, false);
+    }
+    let sub = Budget::until(Instant::now(), Some(until), groups.len(), budget);
+    let solved =
+        solve_robot(req, ctx, groups, &sub).map(|items| cost_items(req, ctx, items, fastest));
+    match solved {
+        Some(s) if s.cost.objective.total_ah <= lean.cost.objective.total_ah => (s, true),
+        _ => (lean, true),
+    }
+}
+
+/// A robot's plan at the end of the local search: its lean plan where the deadline had
+/// passed, the warm start's time line, or the engine's plan and whether it ran.
+enum Solved {
+    Cut(Vec<Item>),
+    Warm(Vec<Item>),
+    Exact((Costed1, bool)),
 }
 
 /// Most groups of one robot whose serving orders the exhaustive search enumerates
@@ -358,21 +391,44 @@ fn local_search(solver: &mut Solver) -> Assigned {
         }
     }
     let groups = m.groups;
-    // Each robot by the engine, sharing what is left of the time evenly.
-    let mut items = Vec::with_capacity(k_count);
-    for (k, list) in groups.iter().enumerate() {
+    // Each robot by the engine (on two threads, `pool.rs`), sharing what is left of the
+    // time evenly.
+    let warm: Vec<Option<Vec<Item>>> = (0..k_count)
+        .map(|k| solver.warm_time_line(k, &groups[k]))
+        .collect();
+    let fastest = solver.fastest;
+    let solved = pool::solve_each(budget, k_count, |k, budget| {
         let left = budget
             .work_deadline()
             .saturating_duration_since(Instant::now());
         let until = Instant::now() + left / (k_count - k) as u32;
         if budget.passed(budget.work_deadline()) {
-            cut_short = true;
-            items.push(solver.lean(k, list).items);
-        } else if let Some(warm) = solver.warm_time_line(k, list) {
-            items.push(warm);
+            Solved::Cut(lean_of(req, &ctxs[k], &groups[k], fastest).items)
+        } else if let Some(warm) = &warm[k] {
+            Solved::Warm(warm.clone())
         } else {
-            items.push(solver.exact(k, list, until).items);
+            Solved::Exact(exact_of(
+                req,
+                &ctxs[k],
+                &groups[k],
+                fastest,
+                (budget, until),
+            ))
         }
+    });
+    let mut items = Vec::with_capacity(k_count);
+    for solved in solved {
+        items.push(match solved {
+            Solved::Cut(lean) => {
+                cut_short = true;
+                lean
+            }
+            Solved::Warm(warm) => warm,
+            Solved::Exact((plan, tried)) => {
+                solver.solves += u64::from(tried);
+                plan.items
+            }
+        });
     }
     Assigned {
         items,

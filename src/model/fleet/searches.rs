@@ -10,18 +10,17 @@
 //! the first left. Where neither search is cut by the deadline, both ways give the same
 //! plan, bit for bit.
 
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc;
-use std::time::Duration;
 
 use super::cost::Costed;
 use super::engine::Work;
+use super::pool::{self, Abandon, StopOnDrop};
 use super::robots::RobotCtx;
 use super::search::{self, Assigned};
 use super::timeline::{lay_out, Booking};
 use super::{improve_on_chargers, warm, FleetRequest};
-use crate::model::budget::{Budget, Watch};
-use crate::model::types::{Progress, SolvePhase};
+use crate::model::budget::Budget;
+use crate::model::types::SolvePhase;
 
 /// What the searches give the rest of the solve.
 pub(super) struct Searched {
@@ -58,10 +57,8 @@ pub(super) fn run(
     comparisons: [&Costed; 2],
     by_time: bool,
 ) -> Searched {
-    let fast = fast_search(req, ctxs);
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    match fast {
-        Some(fast) if by_time && cores >= 2 => {
+    match fast_search(req, ctxs) {
+        Some(fast) if by_time && pool::two_cores() => {
             side_by_side(req, ctxs, &fast, (budget, search, work), comparisons)
         }
         fast => {
@@ -168,29 +165,6 @@ fn step_three(
     (plan, cut || assigned.cut_short)
 }
 
-/// A watch for the second thread's search: it is abandoned when the first thread says so.
-#[derive(Default)]
-struct Abandon(AtomicBool);
-
-impl Watch for Abandon {
-    fn report(&self, _: &Progress) {}
-
-    fn abandoned(&self) -> bool {
-        self.0.load(Ordering::Relaxed)
-    }
-}
-
-/// Tells the second thread to stop when dropped: at the end of the first thread's work,
-/// and also when that work unwinds from a panic, which would otherwise wait for the second
-/// search to run to its deadline before it went on.
-struct StopOnDrop<'a>(&'a Abandon);
-
-impl Drop for StopOnDrop<'_> {
-    fn drop(&mut self) {
-        self.0 .0.store(true, Ordering::Relaxed);
-    }
-}
-
 /// Both searches at once, the fast-charging one on a thread of its own until the searches'
 /// deadline. The solve's watcher is asked on this thread only (it need not be shared); when
 /// it abandons the solve, the other thread is told.
@@ -202,14 +176,14 @@ fn side_by_side(
     [dispatcher, threshold]: [&Costed; 2],
 ) -> Searched {
     let abandon = Abandon::default();
-    let (started, deadline, groups) = (search.started(), search.deadline(), req.task_groups.len());
+    let times = search.times();
     let abandon = &abandon;
     std::thread::scope(|scope| {
         // Inside the scope, so that a panic of this thread drops the sender before the
         // scope waits for the other thread, whose `recv` then returns.
         let (send_unaware, unaware_sent) = mpsc::sync_channel::<Costed>(1);
         let second = scope.spawn(move || -> Option<Fast> {
-            let budget = Budget::until(started, Some(deadline), groups, abandon);
+            let budget = times.watched_by(abandon);
             let work = Work::new(None);
             let assigned = search::assign(req, fast, &budget, &work);
             // None only when the first thread failed before sending: its panic goes on.
@@ -225,12 +199,7 @@ fn side_by_side(
         budget.enter(SolvePhase::Polishing);
         let others = [&unaware, dispatcher, threshold];
         let first = step_three(req, (ctxs, ctxs), (search, work), &assigned, others);
-        while !second.is_finished() {
-            if budget.abandoned() {
-                abandon.0.store(true, Ordering::Relaxed);
-            }
-            std::thread::sleep(Duration::from_millis(1));
-        }
+        pool::wait_for(&second, budget, abandon);
         drop(stop_on_panic);
         let fast = second
             .join()

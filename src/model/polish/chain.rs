@@ -2,7 +2,7 @@
 //! its own swing (the MILP's per-event surrogate), on a coarse grid and then a fine one.
 
 use super::Stop;
-use crate::model::degradation::Physics;
+use crate::model::degradation::{Physics, SwingEnd};
 use crate::model::simulate::{simulate, GroupDecision, Simulation, NO_CHARGE_SOC};
 use crate::model::types::{CalendarForm, ChargeTiming, PlanRequest};
 
@@ -111,9 +111,17 @@ fn chain_dp(
         states.sort_by(f64::total_cmp);
         states.dedup_by(|a, b| (*a - *b).abs() <= 1e-12);
         let prev_layer = layers.last().map_or(&start[..], |l| &l[..]);
+        // Each level's factors of the bracket once, not once per arc.
+        let lows: Vec<(f64, SwingEnd)> = prev_layer
+            .iter()
+            .map(|st| {
+                let low = st.soc - arcs.ds;
+                (low, phys.swing_end(low))
+            })
+            .collect();
         let layer = states
             .iter()
-            .map(|&s| arcs.cheapest_into(prev_layer, s))
+            .map(|&s| arcs.cheapest_into(prev_layer, &lows, (s, phys.swing_end(s))))
             .collect();
         layers.push(layer);
     }
@@ -170,6 +178,8 @@ struct Arcs<'a> {
     /// slowest C-rate that fits, or the fastest).
     factor_lo: f64,
     factor_hi: f64,
+    /// The C-rate factor of the current plan's C-rate (the one just in time keeps on offer).
+    factor_now: f64,
     whole: bool,
     /// When the group charges, and so the SOC it idles at (docs/model.md §2.1).
     timing: ChargeTiming,
@@ -201,6 +211,7 @@ impl<'a> Arcs<'a> {
             c_hi,
             factor_lo: phys.c_rate_factor(c_lo),
             factor_hi: phys.c_rate_factor(c_hi),
+            factor_now: phys.c_rate_factor(current[i].c_rate),
             whole: req.objective.calendar_aging == CalendarForm::WholeHorizon,
             timing: req.objective.charge_timing,
             last: i + 1 == current.len(),
@@ -208,8 +219,14 @@ impl<'a> Arcs<'a> {
     }
 
     /// The state S̄_i = `s` reached by its cheapest arc from `prev_layer` (cost ∞ when
-    /// none reaches it).
-    fn cheapest_into(&self, prev_layer: &[State], s: f64) -> State {
+    /// none reaches it); `lows` are the SOCs each state of `prev_layer` drives down to,
+    /// with their factors of the bracket, and `s` comes with its own.
+    fn cheapest_into(
+        &self,
+        prev_layer: &[State],
+        lows: &[(f64, SwingEnd)],
+        (s, s_end): (f64, SwingEnd),
+    ) -> State {
         let mut best = State {
             soc: s,
             cost: f64::INFINITY,
@@ -217,11 +234,11 @@ impl<'a> Arcs<'a> {
             c_rate: self.c_lo,
             speed: self.current.speed_mps,
         };
-        for (j, &State { soc: p, cost, .. }) in prev_layer.iter().enumerate() {
+        for (j, (&State { soc: p, cost, .. }, &low)) in prev_layer.iter().zip(lows).enumerate() {
             if !cost.is_finite() {
                 continue;
             }
-            if let Some((total, c_rate, speed)) = self.arc(p, cost, s) {
+            if let Some((total, c_rate, speed)) = self.arc((p, low), cost, (s, s_end)) {
                 if total < best.cost {
                     best = State {
                         soc: s,
@@ -238,19 +255,37 @@ impl<'a> Arcs<'a> {
 
     /// The cheapest way from S̄_{i−1} = `p`, reached at `cost`, to S̄_i = `s`: the cost
     /// of the chain so far, the C-rate and the speed, or `None` when `s` is below what
-    /// the drive leaves.
-    fn arc(&self, p: f64, cost: f64, s: f64) -> Option<(f64, f64, f64)> {
+    /// the drive leaves. `low` is what the drive leaves, p − ΔS_i, with its factors of the
+    /// bracket, as `s` comes with its own.
+    fn arc(
+        &self,
+        (p, (low, low_end)): (f64, (f64, SwingEnd)),
+        cost: f64,
+        (s, s_end): (f64, SwingEnd),
+    ) -> Option<(f64, f64, f64)> {
         let phys = self.phys;
-        let low = p - self.ds;
         let q = s - low;
         if q < -1e-12 {
             return None;
         }
-        let k = phys.swing_coefficient(low, s);
+        let k = phys.swing_coefficient_of((low, low_end), (s, s_end));
         let window = self.window;
         let t_fast = 3600.0 * q / self.c_hi;
         let t_slow = 3600.0 * q / self.c_lo;
-        let fill = |drive: f64| t_slow.min((window - drive).max(t_fast));
+        // A charge time and its C-rate: at t_slow the rate is c^L, at t_fast c^U (so the
+        // factors computed once serve), in between the rate that fills the time.
+        let slow = (t_slow, Rate::Slowest);
+        let fast = (t_fast, Rate::Fastest);
+        let fill = |drive: f64| {
+            let room = window - drive;
+            if room <= t_fast {
+                fast
+            } else if room >= t_slow {
+                slow
+            } else {
+                (room, Rate::Filling)
+            }
+        };
         // (drive, charge) candidates: the current drive with the charge filling the rest
         // of the window at the slowest C-rate that fits; the fastest drive, likewise; the
         // slowest charge with the drive filling the rest; the longest drive that leaves
@@ -259,42 +294,43 @@ impl<'a> Arcs<'a> {
         let candidates = [
             (self.drive_now, fill(self.drive_now)),
             (self.drive_lo, fill(self.drive_lo)),
-            (
-                (window - t_slow).clamp(self.drive_lo, self.drive_hi),
-                t_slow,
-            ),
+            ((window - t_slow).clamp(self.drive_lo, self.drive_hi), slow),
             (longest, fill(longest)),
         ];
         // Just in time an idle second is at the low SOC, so the slowest C-rate that fits
         // is no longer always best: keep the current one on offer too.
         let current_rate = (self.timing == ChargeTiming::JustInTime).then(|| {
-            // max/min, not clamp: q may be −1e-12 (no charge), t_fast > t_slow.
-            let keep = (3600.0 * q / self.current.c_rate).max(t_fast).min(t_slow);
-            (self.drive_now, keep)
+            // Tested in this order, not clamped: q may be −1e-12 (no charge), t_fast > t_slow.
+            let keep = 3600.0 * q / self.current.c_rate;
+            let charge = if keep <= t_fast {
+                fast
+            } else if keep >= t_slow {
+                slow
+            } else {
+                (keep, Rate::Current)
+            };
+            (self.drive_now, charge)
         });
         let mut total = f64::INFINITY;
         let mut c_rate = self.current.c_rate;
         let mut speed = self.current.speed_mps;
         let charges = q > NO_CHARGE_SOC;
-        for (drive, charge_s) in candidates.into_iter().chain(current_rate) {
+        for (drive, (charge_s, rate)) in candidates.into_iter().chain(current_rate) {
             let charge_s = if charges { charge_s } else { 0.0 };
-            let c = if charges {
-                (3600.0 * q / charge_s).clamp(self.c_lo, self.c_hi)
+            let (c, factor) = if !charges {
+                (self.current.c_rate, 0.0)
             } else {
-                self.current.c_rate
+                match rate {
+                    Rate::Slowest => (self.c_lo, self.factor_lo),
+                    Rate::Fastest => (self.c_hi, self.factor_hi),
+                    Rate::Current => (self.current.c_rate, self.factor_now),
+                    Rate::Filling => {
+                        let c = (3600.0 * q / charge_s).clamp(self.c_lo, self.c_hi);
+                        (c, phys.c_rate_factor(c))
+                    }
+                }
             };
-            let fade = if charges {
-                let factor = if c == self.c_lo {
-                    self.factor_lo
-                } else if c == self.c_hi {
-                    self.factor_hi
-                } else {
-                    phys.c_rate_factor(c)
-                };
-                k * q * factor
-            } else {
-                0.0
-            };
+            let fade = k * q * factor;
             let late = (drive + charge_s - window).max(0.0);
             let idle = (window - drive - charge_s).max(0.0);
             let idle_soc = self.timing.idle_soc(low, s);
@@ -313,6 +349,19 @@ impl<'a> Arcs<'a> {
         }
         Some((total, c_rate, speed))
     }
+}
+
+/// Which C-rate a charge time of an arc is charged at.
+#[derive(Debug, Clone, Copy)]
+enum Rate {
+    /// c^L: the time is the slowest charge's.
+    Slowest,
+    /// c^U: the time is the fastest charge's.
+    Fastest,
+    /// The current plan's C-rate, between the two.
+    Current,
+    /// The rate that fills the time, between the two.
+    Filling,
 }
 
 /// A node of the chain: a target SOC, the cheapest cost of reaching it, its predecessor in
