@@ -263,6 +263,12 @@ impl Costed {
         self.objective.total_ah
     }
 
+    /// Σ delays + overruns of its robots, in s: what the lower bound's delay part is
+    /// aimed at (docs/fleet.md §6, "Lower bound").
+    pub fn delay_s(&self) -> f64 {
+        self.costs.iter().map(|c| c.estimate.total_delay_s).sum()
+    }
+
     /// The result's view of it; `charger_name` names the charger of each charge (the
     /// request's ids, or the private chargers of a charger-unaware plan).
     pub fn schedule(&self, req: &FleetRequest, ctxs: &[RobotCtx]) -> FleetSchedule {

@@ -120,6 +120,7 @@ pub fn solve_fleet_engine(
         cut: cut_by_search,
         fast_solves,
         fast_moves,
+        bound,
     } = searched;
     budget.enter(SolvePhase::Estimating);
     // Never worse than a comparison: each is a feasible plan, the first of equals wins.
@@ -151,8 +152,9 @@ pub fn solve_fleet_engine(
         threshold: savings(&plan_view, &comparisons.threshold),
     };
     let cut_short = assigned.cut_short || cut_by_search;
-    let plan_delay_s = plan.costs.iter().map(|c| c.estimate.total_delay_s).sum();
-    let bound = bound::lower_bound(req, &ctxs, plan_delay_s, budget.deadline());
+    // Made after the fast-charging search where it ran (`searches.rs`), else aimed at
+    // the plan's delay now.
+    let bound = bound.or_else(|| bound::lower_bound(req, &ctxs, plan.delay_s(), budget.deadline()));
     let objective_ah = plan.total_ah();
     let gap = bound.map(|b| bound::relative_gap(objective_ah, b.total_ah));
     let result = FleetResult {

@@ -12,6 +12,9 @@
 
 use std::sync::mpsc;
 
+use std::time::Instant;
+
+use super::bound::{self, FleetBound};
 use super::cost::Costed;
 use super::engine::Work;
 use super::pool::{self, Abandon, StopOnDrop};
@@ -40,11 +43,27 @@ pub(super) struct Searched {
     pub fast_solves: u64,
     /// Moves the fast-charging search tried on its own counter (on a thread of its own).
     pub fast_moves: u64,
+    /// The lower bound, where the fast-charging search ran: made after it, aimed at its
+    /// plan's delay (on its thread, while the first search goes on); `None` where it did
+    /// not run, or has no bound (a fitted cell).
+    pub bound: Option<FleetBound>,
+}
+
+/// The lower bound made after the fast-charging search, `plan` its plan: aimed at the
+/// plan's Σ delays + overruns, until `until` (the solve's deadline).
+fn bound_after(
+    req: &FleetRequest,
+    ctxs: &[RobotCtx],
+    plan: &Costed,
+    until: Instant,
+) -> Option<FleetBound> {
+    bound::lower_bound(req, ctxs, plan.delay_s(), until)
 }
 
 /// The fast-charging search's plan (costed under the request's own contexts), whether the
-/// deadline cut it, its one-robot solves and the moves it counted on a counter of its own.
-type Fast = (Costed, bool, u64, u64);
+/// deadline cut it, its one-robot solves, the moves it counted on a counter of its own,
+/// and the bound made after it ([`bound_after`]).
+type Fast = (Costed, bool, u64, u64, Option<FleetBound>);
 
 /// Runs both searches: on two threads when `by_time` (no work limit) and two cores are
 /// there, else one after the other. The budgets are the solve's own (its phases and its
@@ -70,7 +89,8 @@ pub(super) fn run(
             let [dispatcher, threshold] = comparisons;
             let others = [&unaware, dispatcher, threshold];
             let first = step_three(req, (first, ctxs), (search, work), &assigned, others);
-            let fast = fast.and_then(|f| after(req, ctxs, &f, (search, work), others));
+            let until = budget.deadline();
+            let fast = fast.and_then(|f| after(req, ctxs, &f, (search, work, until), others));
             combine((assigned, planned, unaware), first, fast)
         }
     }
@@ -135,7 +155,7 @@ fn after(
     req: &FleetRequest,
     ctxs: &[RobotCtx],
     fast: &[RobotCtx],
-    (search, work): (&Budget, &Work),
+    (search, work, until): (&Budget, &Work, Instant),
     others: [&Costed; 3],
 ) -> Option<Fast> {
     if search.passed(search.work_deadline()) || work.exhausted() {
@@ -143,7 +163,8 @@ fn after(
     }
     let assigned = search::assign(req, fast, search, work);
     let (plan, cut) = step_three(req, (fast, ctxs), (search, work), &assigned, others);
-    Some((plan, cut, assigned.robot_solves, 0))
+    let bound = bound_after(req, ctxs, &plan, until);
+    Some((plan, cut, assigned.robot_solves, 0, bound))
 }
 
 /// Step 3 (docs/fleet.md §6) in the contexts `searched`, from step 1's `assigned`: its
@@ -177,6 +198,7 @@ fn side_by_side(
 ) -> Searched {
     let abandon = Abandon::default();
     let times = search.times();
+    let until = budget.deadline();
     let abandon = &abandon;
     std::thread::scope(|scope| {
         // Inside the scope, so that a panic of this thread drops the sender before the
@@ -190,7 +212,11 @@ fn side_by_side(
             let unaware = unaware_sent.recv().ok()?;
             let others = [&unaware, dispatcher, threshold];
             let (plan, cut) = step_three(req, (fast, ctxs), (&budget, &work), &assigned, others);
-            Some((plan, cut, assigned.robot_solves, work.done()))
+            // Not for a plan that is thrown away.
+            let bound = (!budget.abandoned())
+                .then(|| bound_after(req, ctxs, &plan, until))
+                .flatten();
+            Some((plan, cut, assigned.robot_solves, work.done(), bound))
         });
         let stop_on_panic = StopOnDrop(abandon);
         let (assigned, planned, unaware) = step_one(req, (ctxs, ctxs), search, work);
@@ -214,12 +240,12 @@ fn combine(
     (improved, cut): (Costed, bool),
     fast: Option<Fast>,
 ) -> Searched {
-    let (improved, cut, fast_solves, fast_moves) = match fast {
-        Some((f, c, solves, moves)) if f.total_ah() < improved.total_ah() => {
-            (f, cut || c, solves, moves)
+    let (improved, cut, fast_solves, fast_moves, bound) = match fast {
+        Some((f, c, solves, moves, bound)) if f.total_ah() < improved.total_ah() => {
+            (f, cut || c, solves, moves, bound)
         }
-        Some((_, c, solves, moves)) => (improved, cut || c, solves, moves),
-        None => (improved, cut, 0, 0),
+        Some((_, c, solves, moves, bound)) => (improved, cut || c, solves, moves, bound),
+        None => (improved, cut, 0, 0, None),
     };
     Searched {
         assigned,
@@ -229,5 +255,6 @@ fn combine(
         cut,
         fast_solves,
         fast_moves,
+        bound,
     }
 }
