@@ -49,7 +49,20 @@ impl Candidate {
         items: Vec<Vec<Item>>,
         scores: &mut Scores,
     ) -> Self {
-        let lines = lay_out(req, ctxs, &items, Booking::FitLatest).0;
+        let costed = self.laid_out(req, ctxs, &items, scores);
+        Self { items, costed }
+    }
+
+    /// What [`Self::moved`] costs, of items that may be borrowed: a trial is laid out
+    /// and costed before its lists are copied, which only a kept trial needs.
+    fn laid_out<L: AsRef<[Item]>>(
+        &self,
+        req: &FleetRequest,
+        ctxs: &[RobotCtx],
+        items: &[L],
+        scores: &mut Scores,
+    ) -> Costed {
+        let lines = lay_out(req, ctxs, items, Booking::FitLatest).0;
         let costs: Vec<RobotCost> = lines
             .iter()
             .enumerate()
@@ -62,13 +75,10 @@ impl Candidate {
             })
             .collect();
         let objective = fleet_objective(ctxs, req.objective.balance_weight, &costs);
-        Self {
-            items,
-            costed: Costed {
-                lines,
-                costs,
-                objective,
-            },
+        Costed {
+            lines,
+            costs,
+            objective,
         }
     }
 
@@ -112,6 +122,8 @@ const SCORED_LINES: usize = 8_192;
 #[derive(Default)]
 pub struct Scores {
     memo: FxHashMap<(usize, Vec<[u64; 7]>), RobotCost>,
+    /// The key of the line being looked up, its buffer kept from one lookup to the next.
+    key: (usize, Vec<[u64; 7]>),
 }
 
 impl Scores {
@@ -123,30 +135,27 @@ impl Scores {
         k: usize,
         line: &[Seg],
     ) -> RobotCost {
-        let key = (
-            k,
-            line.iter()
-                .map(|s| {
-                    [
-                        s.kind as u64,
-                        s.start.to_bits(),
-                        s.end.to_bits(),
-                        s.soc0.to_bits(),
-                        s.soc1.to_bits(),
-                        s.what as u64,
-                        s.rate.to_bits(),
-                    ]
-                })
-                .collect(),
-        );
-        if let Some(c) = self.memo.get(&key) {
+        self.key.0 = k;
+        self.key.1.clear();
+        self.key.1.extend(line.iter().map(|s| {
+            [
+                s.kind as u64,
+                s.start.to_bits(),
+                s.end.to_bits(),
+                s.soc0.to_bits(),
+                s.soc1.to_bits(),
+                s.what as u64,
+                s.rate.to_bits(),
+            ]
+        }));
+        if let Some(c) = self.memo.get(&self.key) {
             return c.clone();
         }
         let cost = robot_score(req, &ctxs[k], line);
         if self.memo.len() >= SCORED_LINES {
             self.memo.clear();
         }
-        self.memo.insert(key, cost.clone());
+        self.memo.insert(self.key.clone(), cost.clone());
         cost
     }
 }
@@ -203,13 +212,18 @@ pub fn relocate(
                 // tried again (it would lay the same fleet out).
                 for pa in distinct(&plans_a) {
                     for pb in distinct(&plans_b) {
-                        let mut items = best.items.clone();
-                        items[a] = pa.clone();
-                        items[b] = pb.clone();
+                        let items: Vec<&[Item]> = (0..ctxs.len())
+                            .map(|k| match k {
+                                _ if k == a => &pa[..],
+                                _ if k == b => &pb[..],
+                                _ => &best.items[k][..],
+                            })
+                            .collect();
                         work.spend();
-                        let trial = best.moved(req, ctxs, items, &mut scores);
-                        if improves(trial.total(), best.total()) {
-                            best = trial;
+                        let costed = best.laid_out(req, ctxs, &items, &mut scores);
+                        if improves(costed.total_ah(), best.total()) {
+                            let items = items.iter().map(|l| l.to_vec()).collect();
+                            best = Candidate { items, costed };
                             groups[a] = without.clone();
                             groups[b] = with;
                             improved = true;

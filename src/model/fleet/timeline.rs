@@ -214,11 +214,12 @@ impl Cursor {
 /// Lays every robot's items out on the chargers by `booking`: charges are taken in
 /// the order of their planned start (ties: the robot listed first); each drive starts
 /// at the latest of its planned start, its release and the robot being ready. Each
-/// robot's line runs from 0 to at least the horizon.
-pub fn lay_out(
+/// robot's line runs from 0 to at least the horizon. The items may be borrowed
+/// (a search's trial is mostly the lists of the plan it moves from).
+pub fn lay_out<L: AsRef<[Item]>>(
     req: &FleetRequest,
     ctxs: &[RobotCtx],
-    items: &[Vec<Item>],
+    items: &[L],
     booking: Booking,
 ) -> (Vec<Vec<Seg>>, Chargers) {
     let mut chargers = Chargers::new(req);
@@ -228,20 +229,20 @@ pub fn lay_out(
         .iter()
         .zip(items)
         .map(|(c, list)| Cursor {
-            segs: Vec::with_capacity(2 * list.len() + 1),
+            segs: Vec::with_capacity(2 * list.as_ref().len() + 1),
             ..Cursor::start(c.initial_soc())
         })
         .collect();
     let mut heap = BinaryHeap::new();
     for k in 0..ctxs.len() {
-        if let Some(p) = advance(req, &ctxs[k], &items[k], &mut cursors[k]) {
+        if let Some(p) = advance(req, &ctxs[k], items[k].as_ref(), &mut cursors[k]) {
             heap.push(Reverse((Key(p), k)));
         }
     }
     while let Some(Reverse((Key(planned), k))) = heap.pop() {
         let ctx = &ctxs[k];
         let cur = &mut cursors[k];
-        let Item::Charge { to_soc, c_rate, .. } = items[k][cur.next] else {
+        let Item::Charge { to_soc, c_rate, .. } = items[k].as_ref()[cur.next] else {
             unreachable!("the heap holds charges only")
         };
         let ready = cur.t.max(ctx.available_from_s);
@@ -253,7 +254,7 @@ pub fn lay_out(
             chargers.book(j, s, s + d, k);
         }
         cur.next += 1;
-        if let Some(p) = advance(req, ctx, &items[k], cur) {
+        if let Some(p) = advance(req, ctx, items[k].as_ref(), cur) {
             heap.push(Reverse((Key(p), k)));
         }
     }
