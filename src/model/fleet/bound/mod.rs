@@ -37,7 +37,7 @@ pub struct FleetBound {
 
 /// The bound of a normalised fleet request, or `None` where the method has none: a
 /// robot under a fitted cell model (its fade has no closed form to bound).
-/// `plan_delay_s` (the plan's Σ delays + overruns) aims the delay part's steps, which
+/// `plan_delay_s` (a plan's Σ delays + overruns) aims the delay part's steps, which
 /// stop at `until` or [`MAX_DELAY_TIME`] from now, whichever is first; the energy bound
 /// runs only when the drives' bound is below the plan's figure, in the time left (at
 /// most [`energy::MAX_TIME`]).
