@@ -21,6 +21,9 @@ pub struct LifeAim {
     pub u0: f64,
     /// α of eq. 2a.
     pub alpha: f64,
+    /// u_0^{α+1} and u_0^−α, taken once (every Newton step of [`Self::horizons`] reads
+    /// the first).
+    powers: (f64, f64),
 }
 
 /// One horizon as the life aim sees it: its cycle fade Y and its calendar fade linear at
@@ -42,18 +45,19 @@ impl LifeAim {
             c_nom: phys.c_nom,
             u0: phys.u0,
             alpha: phys.alpha,
+            powers: (phys.u0.powf(phys.alpha + 1.0), phys.u0.powf(-phys.alpha)),
         }
     }
 
     /// (α+1)·K of a horizon, from its linear calendar fade C_nom·u_0^−α·K.
     fn increment(&self, h: HorizonFade) -> f64 {
-        (self.alpha + 1.0) * h.calendar_ah / (self.c_nom * self.u0.powf(-self.alpha))
+        (self.alpha + 1.0) * h.calendar_ah / (self.c_nom * self.powers.1)
     }
 
     /// u after `n` horizons of calendar increment `inc` = (α+1)K: (u_0^{α+1} + n·inc)^{1/(α+1)}.
     fn u_after(&self, n: f64, inc: f64) -> f64 {
         let p = self.alpha + 1.0;
-        (self.u0.powf(p) + n * inc).powf(1.0 / p)
+        (self.powers.0 + n * inc).powf(1.0 / p)
     }
 
     /// n: the horizons repeated back to back from the robot's state until the fade

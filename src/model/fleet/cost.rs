@@ -106,8 +106,25 @@ fn cell_cost(
 
 /// The cost of a robot's segments under the paper's physics (docs/fleet.md §3).
 fn paper_cost(req: &FleetRequest, ctx: &RobotCtx, segs: &[Seg], life: bool) -> RobotCost {
+    // The searches cost tens of thousands of lines: the path and the rainflow count's
+    // buffers are kept from one call to the next, one set a thread.
+    thread_local! {
+        static BUFFERS: std::cell::RefCell<(Vec<f64>, rainflow::Scratch)> = Default::default();
+    }
+    BUFFERS.with_borrow_mut(|(path, scratch)| paper_cost_in(req, ctx, segs, life, path, scratch))
+}
+
+/// [`paper_cost`] with its buffers.
+fn paper_cost_in(
+    req: &FleetRequest,
+    ctx: &RobotCtx,
+    segs: &[Seg],
+    life: bool,
+    path: &mut Vec<f64>,
+    scratch: &mut rainflow::Scratch,
+) -> RobotCost {
     let phys = &ctx.phys;
-    let mut path = Vec::with_capacity(segs.len() + 1);
+    path.clear();
     path.push(ctx.initial_soc());
     let (mut integral, mut idle_cal, mut delay) = (0.0, 0.0, 0.0);
     let (mut weighted, mut charged) = (0.0, 0.0);
@@ -131,9 +148,7 @@ fn paper_cost(req: &FleetRequest, ctx: &RobotCtx, segs: &[Seg], life: bool) -> R
     let h_k = segs.last().map_or(req.horizon_s, |s| s.end);
     let overrun = (h_k - req.horizon_s).max(0.0);
     let mut at_1c = 0.0;
-    rainflow::closed_cycles_with(&path, &mut rainflow::Scratch::default(), |c| {
-        at_1c += phys.cycle_fade_ah(&c)
-    });
+    rainflow::closed_cycles_with(path, scratch, |c| at_1c += phys.cycle_fade_ah(&c));
     let f_bar = if charged > 0.0 {
         weighted / charged
     } else {

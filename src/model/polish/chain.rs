@@ -315,8 +315,22 @@ impl<'a> Arcs<'a> {
         let mut c_rate = self.current.c_rate;
         let mut speed = self.current.speed_mps;
         let charges = q > NO_CHARGE_SOC;
+        // The candidates often coincide (with time to spare the slowest charge and the
+        // longest drive are two of them twice): one met already costs what it cost then.
+        let mut met = [(0.0, 0.0, Rate::Slowest); 5];
+        let mut count = 0;
         for (drive, (charge_s, rate)) in candidates.into_iter().chain(current_rate) {
-            let charge_s = if charges { charge_s } else { 0.0 };
+            // With nothing to charge the rate is moot: the candidates differ by the drive.
+            let (charge_s, rate) = if charges {
+                (charge_s, rate)
+            } else {
+                (0.0, Rate::Slowest)
+            };
+            if met[..count].contains(&(drive, charge_s, rate)) {
+                continue;
+            }
+            met[count] = (drive, charge_s, rate);
+            count += 1;
             let (c, factor) = if !charges {
                 (self.current.c_rate, 0.0)
             } else {
@@ -352,7 +366,7 @@ impl<'a> Arcs<'a> {
 }
 
 /// Which C-rate a charge time of an arc is charged at.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 enum Rate {
     /// c^L: the time is the slowest charge's.
     Slowest,
