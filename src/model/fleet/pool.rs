@@ -57,9 +57,11 @@ pub(super) fn wait_for<T>(
     }
 }
 
-/// Whether the machine has a second core for a second thread.
+/// Whether the machine has a second core for a second thread: asked of the system once
+/// (it reads the cgroup's quota on Linux, and the steps ask for every move).
 pub(super) fn two_cores() -> bool {
-    std::thread::available_parallelism().map_or(1, |n| n.get()) >= 2
+    static TWO: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *TWO.get_or_init(|| std::thread::available_parallelism().map_or(1, |n| n.get()) >= 2)
 }
 
 /// `solve(j, budget)` for every job j in `0..jobs`, in the jobs' order: on this thread

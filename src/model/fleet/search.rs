@@ -93,13 +93,20 @@ struct Solver<'a> {
     /// function of the two, and the passes score the same ones again and again (a
     /// relocation of g scores g's robot without g once per place it tries elsewhere;
     /// a pass scores again every robot no move of the last one changed).
-    memo: std::cell::RefCell<FxHashMap<(usize, Vec<usize>), RobotCost>>,
+    /// Keyed by [k, the serving order…].
+    memo: std::cell::RefCell<FxHashMap<Vec<usize>, RobotCost>>,
+    /// The key being looked up, its buffer kept from one lookup to the next.
+    key: std::cell::RefCell<Vec<usize>>,
 }
 
 impl Solver<'_> {
     /// The cost of the robot's lean plan of `groups` ([`Self::lean`]), memoised.
     fn lean_cost(&self, k: usize, groups: &[usize]) -> RobotCost {
-        if let Some(c) = self.memo.borrow().get(&(k, groups.to_vec())) {
+        let mut key = self.key.borrow_mut();
+        key.clear();
+        key.push(k);
+        key.extend_from_slice(groups);
+        if let Some(c) = self.memo.borrow().get(&key[..]) {
             return c.clone();
         }
         let cost = self.lean(k, groups).cost;
@@ -107,7 +114,7 @@ impl Solver<'_> {
         if memo.len() >= LEAN_MEMO_ENTRIES {
             memo.clear();
         }
-        memo.insert((k, groups.to_vec()), cost.clone());
+        memo.insert(key.clone(), cost.clone());
         cost
     }
 
@@ -255,6 +262,7 @@ pub fn assign(req: &FleetRequest, ctxs: &[RobotCtx], budget: &Budget, work: &Wor
         solves: 0,
         warm: warm_plans(req, ctxs, fastest_charger(req)),
         memo: Default::default(),
+        key: Default::default(),
     };
     let n = req.task_groups.len();
     let choices: Vec<Vec<usize>> = (0..n)
