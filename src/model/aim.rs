@@ -10,7 +10,9 @@ use super::types::ObjectiveBreakdown;
 /// they climb monotonically to the root, quadratically near it (6 suffice at 1e-15).
 const NEWTON_STEPS: usize = 60;
 
-/// The life aim under the paper's physics (docs/model.md §3.2–3.3, §3.5).
+/// The life aim under the paper's physics (docs/model.md §3.2–3.3, §3.5). Made by
+/// [`LifeAim::new`], and read, not changed: the powers of u_0 are taken from its fields
+/// there, once.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LifeAim {
     /// D = F_EOL − Q_0: the fade left to end of life, in Ah.

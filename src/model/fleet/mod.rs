@@ -152,8 +152,8 @@ pub fn solve_fleet_engine(
         threshold: savings(&plan_view, &comparisons.threshold),
     };
     let cut_short = assigned.cut_short || cut_by_search;
-    // Made after the fast-charging search where it ran (`searches.rs`), else aimed at
-    // the plan's delay now.
+    // Made beside the first search where the fast-charging search left it the room
+    // (`searches.rs`), else now, aimed at the plan's delay.
     let bound = bound.or_else(|| bound::lower_bound(req, &ctxs, plan.delay_s(), budget.deadline()));
     let objective_ah = plan.total_ah();
     let gap = bound.map(|b| bound::relative_gap(objective_ah, b.total_ah));

@@ -2,15 +2,20 @@
 //! step (each robot of step 1's assignment, each robot step 3's relocations changed, the
 //! robots of one move) depend on their own robot and groups only, so this thread and one
 //! more take them in turn, and each result lands at its job's place: the same results, in
-//! the same order, as one thread gives. A solve that a deadline cuts is cut alike on
-//! either thread (each job gets its share of the same deadline).
+//! the same order, as one thread gives, wherever no deadline cuts a solve (each job takes
+//! its share of the same deadline, on either thread, when it starts).
 
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::mpsc::{self, RecvTimeoutError};
 use std::sync::Mutex;
 use std::time::Duration;
 
 use crate::model::budget::{Budget, Watch};
 use crate::model::types::Progress;
+
+/// How often a thread that waits for another asks its watcher whether the solve is
+/// abandoned.
+const POLL: Duration = Duration::from_millis(1);
 
 /// A watch for a thread beside the solve's own: it is abandoned when that thread says so.
 #[derive(Default)]
@@ -53,7 +58,7 @@ pub(super) fn wait_for<T>(
         if budget.abandoned() {
             abandon.set();
         }
-        std::thread::sleep(Duration::from_millis(1));
+        std::thread::sleep(POLL);
     }
 }
 
@@ -93,10 +98,20 @@ pub(super) fn solve_each<T: Send>(
     let times = budget.times();
     std::thread::scope(|scope| {
         let (abandon, take) = (&abandon, &take);
-        let other = scope.spawn(move || take(&times.watched_by(abandon)));
+        // The other thread says when it is done (or, by dropping the sender, that it
+        // panicked), so that this one wakes at once rather than at its next poll.
+        let (finished, other_done) = mpsc::channel::<()>();
+        let other = scope.spawn(move || {
+            take(&times.watched_by(abandon));
+            let _ = finished.send(());
+        });
         let stop_on_panic = StopOnDrop(abandon);
         take(budget);
-        wait_for(&other, budget, abandon);
+        while let Err(RecvTimeoutError::Timeout) = other_done.recv_timeout(POLL) {
+            if budget.abandoned() {
+                abandon.set();
+            }
+        }
         drop(stop_on_panic);
         if let Err(panic) = other.join() {
             std::panic::resume_unwind(panic);

@@ -399,8 +399,8 @@ fn local_search(solver: &mut Solver) -> Assigned {
         }
     }
     let groups = m.groups;
-    // Each robot by the engine (on two threads, `pool.rs`), sharing what is left of the
-    // time evenly.
+    // Each robot by the engine (on two threads, `pool.rs`), each given its share of what
+    // is left of the time (on two threads the later ones get more than an even share).
     let warm: Vec<Option<Vec<Item>>> = (0..k_count)
         .map(|k| solver.warm_time_line(k, &groups[k]))
         .collect();

@@ -11,8 +11,7 @@
 //! plan, bit for bit.
 
 use std::sync::mpsc;
-
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use super::bound::{self, FleetBound};
 use super::cost::Costed;
@@ -43,26 +42,40 @@ pub(super) struct Searched {
     pub fast_solves: u64,
     /// Moves the fast-charging search tried on its own counter (on a thread of its own).
     pub fast_moves: u64,
-    /// The lower bound, where the fast-charging search ran: made after it, aimed at its
-    /// plan's delay (on its thread, while the first search goes on); `None` where it did
-    /// not run, or has no bound (a fitted cell).
+    /// The lower bound, where the fast-charging search ran on a thread of its own and
+    /// left it the time ([`bound_beside`]); `None` otherwise (the solve makes it at the
+    /// end), or where there is none (a fitted cell).
     pub bound: Option<FleetBound>,
 }
 
-/// The lower bound made after the fast-charging search, `plan` its plan: aimed at the
-/// plan's Σ delays + overruns, until `until` (the solve's deadline).
-fn bound_after(
+/// Time the searches' deadline must leave for the lower bound to be made beside the
+/// first search: the most its delay part may take.
+const BOUND_ROOM: Duration = Duration::from_millis(
+    (bound::MAX_DELAY_TIME.as_millis() + bound::energy::MAX_TIME.as_millis()) as u64,
+);
+
+/// The lower bound made on the fast-charging search's thread after its plan, aimed at
+/// that plan's Σ delays + overruns, by the searches' deadline `until` (so that it never
+/// eats the post-processing's reserve): `None` where less than [`BOUND_ROOM`] is left or
+/// the solve is abandoned, and the solve makes the bound at the end, as it does where the
+/// searches run one after the other.
+fn bound_beside(
     req: &FleetRequest,
     ctxs: &[RobotCtx],
     plan: &Costed,
+    budget: &Budget,
     until: Instant,
 ) -> Option<FleetBound> {
+    let room = until.saturating_duration_since(Instant::now());
+    if budget.abandoned() || room < BOUND_ROOM {
+        return None;
+    }
     bound::lower_bound(req, ctxs, plan.delay_s(), until)
 }
 
 /// The fast-charging search's plan (costed under the request's own contexts), whether the
 /// deadline cut it, its one-robot solves, the moves it counted on a counter of its own,
-/// and the bound made after it ([`bound_after`]).
+/// and the bound made after it ([`bound_beside`]).
 type Fast = (Costed, bool, u64, u64, Option<FleetBound>);
 
 /// Runs both searches: on two threads when `by_time` (no work limit) and two cores are
@@ -89,8 +102,7 @@ pub(super) fn run(
             let [dispatcher, threshold] = comparisons;
             let others = [&unaware, dispatcher, threshold];
             let first = step_three(req, (first, ctxs), (search, work), &assigned, others);
-            let until = budget.deadline();
-            let fast = fast.and_then(|f| after(req, ctxs, &f, (search, work, until), others));
+            let fast = fast.and_then(|f| after(req, ctxs, &f, (search, work), others));
             combine((assigned, planned, unaware), first, fast)
         }
     }
@@ -155,7 +167,7 @@ fn after(
     req: &FleetRequest,
     ctxs: &[RobotCtx],
     fast: &[RobotCtx],
-    (search, work, until): (&Budget, &Work, Instant),
+    (search, work): (&Budget, &Work),
     others: [&Costed; 3],
 ) -> Option<Fast> {
     if search.passed(search.work_deadline()) || work.exhausted() {
@@ -163,8 +175,7 @@ fn after(
     }
     let assigned = search::assign(req, fast, search, work);
     let (plan, cut) = step_three(req, (fast, ctxs), (search, work), &assigned, others);
-    let bound = bound_after(req, ctxs, &plan, until);
-    Some((plan, cut, assigned.robot_solves, 0, bound))
+    Some((plan, cut, assigned.robot_solves, 0, None))
 }
 
 /// Step 3 (docs/fleet.md §6) in the contexts `searched`, from step 1's `assigned`: its
@@ -198,7 +209,7 @@ fn side_by_side(
 ) -> Searched {
     let abandon = Abandon::default();
     let times = search.times();
-    let until = budget.deadline();
+    let until = search.deadline();
     let abandon = &abandon;
     std::thread::scope(|scope| {
         // Inside the scope, so that a panic of this thread drops the sender before the
@@ -212,10 +223,7 @@ fn side_by_side(
             let unaware = unaware_sent.recv().ok()?;
             let others = [&unaware, dispatcher, threshold];
             let (plan, cut) = step_three(req, (fast, ctxs), (&budget, &work), &assigned, others);
-            // Not for a plan that is thrown away.
-            let bound = (!budget.abandoned())
-                .then(|| bound_after(req, ctxs, &plan, until))
-                .flatten();
+            let bound = bound_beside(req, ctxs, &plan, &budget, until);
             Some((plan, cut, assigned.robot_solves, work.done(), bound))
         });
         let stop_on_panic = StopOnDrop(abandon);
