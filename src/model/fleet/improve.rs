@@ -384,23 +384,27 @@ pub fn engine_moves(
                 break;
             }
             let mut items = best.items.clone();
-            // The move's robots not solved before, on two threads (`pool.rs`).
-            let new: Vec<&(usize, Vec<usize>)> = m
+            let keys: Vec<(usize, Vec<usize>, bool)> = m
                 .iter()
-                .filter(|(k, list)| !solved.contains_key(&(*k, list.clone(), polish)))
+                .map(|(k, list)| (*k, list.clone(), polish))
+                .collect();
+            // The move's robots not solved before, on two threads (`pool.rs`).
+            let new: Vec<&(usize, Vec<usize>, bool)> = keys
+                .iter()
+                .filter(|key| !solved.contains_key(*key))
                 .collect();
             let plans = pool::solve_each(budget, new.len(), |j, budget| {
-                let (k, list) = new[j];
+                let (k, list, _) = new[j];
                 let sub = Budget::until(Instant::now(), Some(stop), list.len(), budget);
                 solve_robot_polished(req, &ctxs[*k], list, &sub, polish)
                     .unwrap_or_else(|| lean_items(req, &ctxs[*k], list, Charging::NextGroup))
             });
-            for ((k, list), plan) in new.into_iter().zip(plans) {
-                solves += u64::from(!list.is_empty());
-                solved.insert((*k, list.clone(), polish), plan);
+            for (key, plan) in new.into_iter().zip(plans) {
+                solves += u64::from(!key.1.is_empty());
+                solved.insert(key.clone(), plan);
             }
-            for (k, list) in &m {
-                items[*k] = solved[&(*k, list.clone(), polish)].clone();
+            for key in &keys {
+                items[key.0] = solved[key].clone();
             }
             let trial = best.moved(req, ctxs, items, &mut scores);
             if improves(trial.total(), best.total()) {

@@ -240,26 +240,34 @@ pub(super) fn improve_on_chargers(
         }
     };
     let groups = improve::assignment(&relocated);
-    // The robots the relocations changed, solved on two threads (`pool.rs`).
-    let alternatives: Vec<Vec<Vec<timeline::Item>>> =
-        pool::solve_each(budget, ctxs.len(), |k, budget| {
-            let list = &groups[k];
-            // Step 1 solved this robot's groups in this order already.
-            if *list == searched[k] {
-                return vec![assigned.items[k].clone()];
-            }
-            let left = budget
-                .work_deadline()
-                .saturating_duration_since(Instant::now());
-            let until = Instant::now() + left / (ctxs.len() - k) as u32;
-            let sub = Budget::until(Instant::now(), Some(until), list.len(), budget);
-            let engine = if list.is_empty() || budget.passed(budget.work_deadline()) {
-                None
+    // The robots the relocations changed, solved on two threads (`pool.rs`); step 1
+    // solved the others' groups in their order already.
+    let changed: Vec<usize> = (0..ctxs.len())
+        .filter(|&k| groups[k] != searched[k])
+        .collect();
+    let mut solved = pool::solve_each(budget, changed.len(), |j, budget| {
+        let (k, list) = (changed[j], &groups[changed[j]]);
+        let left = budget
+            .work_deadline()
+            .saturating_duration_since(Instant::now());
+        let until = Instant::now() + left / (ctxs.len() - k) as u32;
+        let sub = Budget::until(Instant::now(), Some(until), list.len(), budget);
+        if list.is_empty() || budget.passed(budget.work_deadline()) {
+            None
+        } else {
+            robots::solve_robot(req, &ctxs[k], list, &sub)
+        }
+    })
+    .into_iter();
+    let alternatives: Vec<Vec<Vec<timeline::Item>>> = (0..ctxs.len())
+        .map(|k| {
+            if changed.contains(&k) {
+                solved.next().flatten().into_iter().collect()
             } else {
-                robots::solve_robot(req, &ctxs[k], list, &sub)
-            };
-            engine.into_iter().collect()
-        });
+                vec![assigned.items[k].clone()]
+            }
+        })
+        .collect();
     let best = improve::swap_in(req, ctxs, relocated, &alternatives);
     let moved = dirty
         .as_ref()

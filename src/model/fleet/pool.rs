@@ -47,18 +47,23 @@ impl Drop for StopOnDrop<'_> {
     }
 }
 
-/// Waits for `other` to finish, telling it to stop (through `abandon`) as soon as
-/// `budget`'s watcher abandons the solve: the watcher is asked on this thread only.
-pub(super) fn wait_for<T>(
-    other: &std::thread::ScopedJoinHandle<'_, T>,
-    budget: &Budget,
-    abandon: &Abandon,
-) {
-    while !other.is_finished() {
+/// What another thread holds while it works: dropped when its closure returns or
+/// unwinds, which wakes [`wait_for`] at once.
+pub(super) type Working = mpsc::Sender<()>;
+
+/// A [`Working`] to move into another thread, and what [`wait_for`] waits on.
+pub(super) fn working() -> (Working, mpsc::Receiver<()>) {
+    mpsc::channel()
+}
+
+/// Waits until the other thread drops its [`Working`], telling it to stop (through
+/// `abandon`) as soon as `budget`'s watcher abandons the solve: the watcher is asked on
+/// this thread only, every [`POLL`].
+pub(super) fn wait_for(done: &mpsc::Receiver<()>, budget: &Budget, abandon: &Abandon) {
+    while let Err(RecvTimeoutError::Timeout) = done.recv_timeout(POLL) {
         if budget.abandoned() {
             abandon.set();
         }
-        std::thread::sleep(POLL);
     }
 }
 
@@ -98,20 +103,14 @@ pub(super) fn solve_each<T: Send>(
     let times = budget.times();
     std::thread::scope(|scope| {
         let (abandon, take) = (&abandon, &take);
-        // The other thread says when it is done (or, by dropping the sender, that it
-        // panicked), so that this one wakes at once rather than at its next poll.
-        let (finished, other_done) = mpsc::channel::<()>();
+        let (busy, done) = working();
         let other = scope.spawn(move || {
+            let _busy = busy;
             take(&times.watched_by(abandon));
-            let _ = finished.send(());
         });
         let stop_on_panic = StopOnDrop(abandon);
         take(budget);
-        while let Err(RecvTimeoutError::Timeout) = other_done.recv_timeout(POLL) {
-            if budget.abandoned() {
-                abandon.set();
-            }
-        }
+        wait_for(&done, budget, abandon);
         drop(stop_on_panic);
         if let Err(panic) = other.join() {
             std::panic::resume_unwind(panic);

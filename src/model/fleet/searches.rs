@@ -215,7 +215,9 @@ fn side_by_side(
         // Inside the scope, so that a panic of this thread drops the sender before the
         // scope waits for the other thread, whose `recv` then returns.
         let (send_unaware, unaware_sent) = mpsc::sync_channel::<Costed>(1);
+        let (busy, done) = pool::working();
         let second = scope.spawn(move || -> Option<Fast> {
+            let _busy = busy;
             let budget = times.watched_by(abandon);
             let work = Work::new(None);
             let assigned = search::assign(req, fast, &budget, &work);
@@ -233,7 +235,7 @@ fn side_by_side(
         budget.enter(SolvePhase::Polishing);
         let others = [&unaware, dispatcher, threshold];
         let first = step_three(req, (ctxs, ctxs), (search, work), &assigned, others);
-        pool::wait_for(&second, budget, abandon);
+        pool::wait_for(&done, budget, abandon);
         drop(stop_on_panic);
         let fast = second
             .join()

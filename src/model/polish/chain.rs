@@ -276,16 +276,18 @@ impl<'a> Arcs<'a> {
         // factors computed once serve), in between the rate that fills the time.
         let slow = (t_slow, Rate::Slowest);
         let fast = (t_fast, Rate::Fastest);
-        let fill = |drive: f64| {
-            let room = window - drive;
-            if room <= t_fast {
+        // A charge of `time` held to [t_fast, t_slow], at `between` inside it. Tested in
+        // this order, not clamped: q may be −1e-12 (no charge), t_fast > t_slow.
+        let held = |time: f64, between: Rate| {
+            if time <= t_fast {
                 fast
-            } else if room >= t_slow {
+            } else if time >= t_slow {
                 slow
             } else {
-                (room, Rate::Filling)
+                (time, between)
             }
         };
+        let fill = |drive: f64| held(window - drive, Rate::Filling);
         // (drive, charge) candidates: the current drive with the charge filling the rest
         // of the window at the slowest C-rate that fits; the fastest drive, likewise; the
         // slowest charge with the drive filling the rest; the longest drive that leaves
@@ -300,16 +302,8 @@ impl<'a> Arcs<'a> {
         // Just in time an idle second is at the low SOC, so the slowest C-rate that fits
         // is no longer always best: keep the current one on offer too.
         let current_rate = (self.timing == ChargeTiming::JustInTime).then(|| {
-            // Tested in this order, not clamped: q may be −1e-12 (no charge), t_fast > t_slow.
             let keep = 3600.0 * q / self.current.c_rate;
-            let charge = if keep <= t_fast {
-                fast
-            } else if keep >= t_slow {
-                slow
-            } else {
-                (keep, Rate::Current)
-            };
-            (self.drive_now, charge)
+            (self.drive_now, held(keep, Rate::Current))
         });
         let mut total = f64::INFINITY;
         let mut c_rate = self.current.c_rate;
