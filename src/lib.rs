@@ -31,9 +31,9 @@
 //!     one-robot plans), `model::fleet::items` (what a time line is made of),
 //!     `model::fleet::timeline` (items booked onto the chargers), `model::fleet::cost`
 //!     (the exact cost), `model::fleet::rules` (the dispatcher and threshold
-//!     comparisons), `model::fleet::{lean, search, orders, improve}` (the assignment
-//!     search with a charger per robot, the serving orders, the search on the real
-//!     chargers and its charger-aware moves), `model::fleet::searches` (the two searches,
+//!     comparisons), `model::fleet::{lean, search, orders, improve, charges}` (the
+//!     assignment search with a charger per robot, the serving orders, the search on the
+//!     real chargers, and its charger-aware moves), `model::fleet::searches` (the two searches,
 //!     at the robots' own C-rates and fast charging, side by side on two threads where two
 //!     cores are there), `model::fleet::pool` (a step's one-robot solves on two
 //!     threads), `model::fleet::warm` (the warm start from

@@ -26,6 +26,8 @@ mod fleet_bound;
 mod fleet_brute;
 /// Fleets under fitted cells, each robot under its own model (docs/fleet.md §3).
 mod fleet_cells;
+/// Charging ahead, in a shared charger's idle time (docs/fleet.md §6, step 3).
+mod fleet_charges;
 /// The independent feasibility checker of fleet plans (docs/fleet.md §2).
 mod fleet_check;
 /// The independent checker's cost of a fleet plan (docs/fleet.md §3).

@@ -14,7 +14,7 @@ use super::orders::{inserted, places, release_place, without};
 use super::pool;
 use super::request::FleetRequest;
 use super::result::SegmentKind;
-use super::robots::{short_of, solve_robot_polished, RobotCtx};
+use super::robots::{solve_robot_polished, RobotCtx};
 use super::search::{cost_items, fastest_charger};
 use super::timeline::{lay_out, Booking, Item, Seg};
 use crate::model::budget::Budget;
@@ -42,7 +42,7 @@ impl Candidate {
     /// as in `self` keeps its score (the bookings of the others may move it, so every
     /// line is laid out again, but most stay as they were), and a line scored before
     /// takes its score from `scores`.
-    fn moved(
+    pub(super) fn moved(
         &self,
         req: &FleetRequest,
         ctxs: &[RobotCtx],
@@ -107,7 +107,7 @@ impl Candidate {
         Self::of(req, ctxs, items)
     }
 
-    fn total(&self) -> f64 {
+    pub(super) fn total(&self) -> f64 {
         self.costed.total_ah()
     }
 }
@@ -419,102 +419,4 @@ pub fn engine_moves(
         }
     }
     (best, solves, false)
-}
-
-/// The SOC a charge at item `i` of a robot's items must reach at least: enough for
-/// every drive until its next charge to end not short of S_min, or, with no charge
-/// after it, to end not short of S_end.
-fn least_charge_to(ctx: &RobotCtx, items: &[Item], i: usize) -> f64 {
-    let mut need = 0.0;
-    for item in &items[i + 1..] {
-        match *item {
-            Item::Drive { group, .. } => need += ctx.ds[group],
-            Item::Charge { .. } => return ctx.template.vehicle.reserve_soc + need,
-        }
-    }
-    ctx.template.vehicle.reserve_soc.max(ctx.final_soc()) + need
-}
-
-/// Charger-aware moves (docs/fleet.md, "Method", step 3): each charge of the plan tried
-/// at the fastest C-rate the robot's chargers give (it holds a charger for less time),
-/// and to the least SOC its next drives need (for less time again), each laid out on
-/// the real chargers and costed; a variant is kept when it lowers the objective. With
-/// `dirty`, only the robots it marks. Each variant is one of `work`'s moves. Returns
-/// the candidate and whether `stop` or the work limit cut it.
-pub fn charge_moves(
-    req: &FleetRequest,
-    ctxs: &[RobotCtx],
-    start: Candidate,
-    (stop, work): (Instant, &Work),
-    dirty: Option<&[bool]>,
-) -> (Candidate, bool) {
-    let mut best = start;
-    let mut scores = Scores::default();
-    for k in (0..ctxs.len()).filter(|&k| dirty.is_none_or(|d| d[k])) {
-        let ctx = &ctxs[k];
-        let mut i = 0;
-        while i < best.items[k].len() {
-            let Item::Charge {
-                to_soc,
-                c_rate,
-                planned_start_s,
-            } = best.items[k][i]
-            else {
-                i += 1;
-                continue;
-            };
-            let least = least_charge_to(ctx, &best.items[k], i).min(to_soc);
-            // None: no charge at all, where the robot has what its next drives need.
-            let variants: Vec<Option<(f64, f64)>> =
-                if short_of(soc_before(ctx, &best.items[k], i), least) {
-                    vec![
-                        Some((to_soc, ctx.c_max)),
-                        Some((least, c_rate)),
-                        Some((least, ctx.c_max)),
-                    ]
-                } else {
-                    vec![Some((to_soc, ctx.c_max)), None]
-                };
-            for variant in variants {
-                if Instant::now() >= stop || work.exhausted() {
-                    return (best, true);
-                }
-                if variant == Some((to_soc, c_rate)) {
-                    continue;
-                }
-                work.spend();
-                let mut items = best.items.clone();
-                match variant {
-                    Some((to, c)) => {
-                        items[k][i] = Item::Charge {
-                            to_soc: to,
-                            c_rate: c,
-                            planned_start_s,
-                        }
-                    }
-                    None => {
-                        items[k].remove(i);
-                    }
-                }
-                let trial = best.moved(req, ctxs, items, &mut scores);
-                if improves(trial.total(), best.total()) {
-                    best = trial;
-                    break;
-                }
-            }
-            i += 1;
-        }
-    }
-    (best, false)
-}
-
-/// A robot's SOC just before item `i`: its initial SOC, less each drive, and each
-/// charge to its level.
-fn soc_before(ctx: &RobotCtx, items: &[Item], i: usize) -> f64 {
-    items[..i]
-        .iter()
-        .fold(ctx.initial_soc(), |soc, item| match *item {
-            Item::Drive { group, .. } => soc - ctx.ds[group],
-            Item::Charge { to_soc, .. } => to_soc,
-        })
 }

@@ -22,6 +22,7 @@
 //! - `bound/`: the proven lower bound of the objective, and the status it decides.
 
 pub mod bound;
+pub mod charges;
 pub mod cost;
 pub mod engine;
 pub mod improve;
@@ -198,6 +199,9 @@ fn search_deadline(req: &FleetRequest, budget: &Budget) -> Instant {
     budget.deadline() - reserve
 }
 
+/// Most rounds of the charger-aware moves and charging ahead, while a round gains.
+pub const CHARGE_ROUNDS: usize = 4;
+
 /// Moves scored by the one-robot engine in step 3, per robot of the fleet.
 pub const ENGINE_MOVES_PER_ROBOT: usize = 3;
 
@@ -276,8 +280,17 @@ pub(super) fn improve_on_chargers(
     let (best, _, cut_moves) =
         improve::engine_moves(req, ctxs, best, tries, (budget, work), dirty.as_deref());
     let stop = budget.work_deadline();
-    let (best, cut_charges) =
-        improve::charge_moves(req, ctxs, best, (stop, work), dirty.as_deref());
+    let (mut best, mut cut_charges) = (best, false);
+    for _ in 0..CHARGE_ROUNDS {
+        let before = best.costed.total_ah();
+        let (b, c1) = charges::charge_moves(req, ctxs, best, (stop, work), dirty.as_deref());
+        let (b, c2) = charges::charge_ahead(req, ctxs, b, (stop, work), dirty.as_deref());
+        best = b;
+        cut_charges = c1 || c2;
+        if cut_charges || !cost::improves(best.costed.total_ah(), before) {
+            break;
+        }
+    }
     let cut = cut || cut_moves || cut_charges;
     // The trials were scored without the life projection: the plan kept is costed.
     (Costed::new(req, ctxs, best.costed.lines), cut)
