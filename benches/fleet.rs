@@ -44,7 +44,7 @@ fn quality(count: u64) {
         let b = bound::lower_bound(
             &req,
             &ctxs,
-            r.plan.estimate.total_delay_s,
+            (r.plan.estimate.total_delay_s, r.plan.objective.total_ah),
             t + std::time::Duration::from_secs(1),
         )
         .expect("the paper's physics has a bound");
@@ -186,7 +186,7 @@ fn main() {
         bound::lower_bound(
             &parsed,
             &ctxs,
-            delay_s,
+            (delay_s, out["objective"]["total_ah"].as_f64().unwrap()),
             t + std::time::Duration::from_secs(1),
         );
         let bound_ms = t.elapsed().as_secs_f64() * 1e3;

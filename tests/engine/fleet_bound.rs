@@ -141,7 +141,13 @@ fn two_jobs_at_once_on_one_robot_cost_the_bound_one_drive_of_delay() {
     let (r, _) = solve_checked(&req);
     let total_delay: f64 = r.plan.estimate.total_delay_s;
     assert!(total_delay >= 4800.0 - 1e-6, "{total_delay}");
-    let b = lower_bound(&parsed, &ctxs, total_delay, until).unwrap();
+    let b = lower_bound(
+        &parsed,
+        &ctxs,
+        (total_delay, r.plan.objective.total_ah),
+        until,
+    )
+    .unwrap();
     assert!(b.total_ah <= r.plan.objective.total_ah);
     assert!((b.total_ah - (b.fade_ah + b.delay_ah) * (1.0 - ROUNDING_MARGIN)).abs() < 1e-15);
 }
@@ -174,9 +180,9 @@ fn the_least_bracket_is_below_every_cycle_and_close_to_the_least_on_a_grid() {
 
 #[test]
 fn under_the_life_aim_each_robot_line_is_below_its_fade_on_a_grid() {
-    // The chord below J_k = φ(β·(E + e), least calendar) needs φ concave in E: checked
-    // at 200 points of [0, Ē] for every robot of 12 fleets (μ = 0 there, so the lines
-    // are the fade lines).
+    // The chord below J_k = φ(F_min·Y(E + e), least calendar), Y the robot's bound of its
+    // rainflow count, needs it concave in E: checked at 200 points of [0, Ē] for every
+    // robot of 12 fleets (μ = 0 there, so the lines are the fade lines).
     for seed in 0..12 {
         let mut v = random_fleet(seed);
         v["objective"]["balance_weight"] = json!(0.0);
@@ -190,10 +196,8 @@ fn under_the_life_aim_each_robot_line_is_below_its_fade_on_a_grid() {
                 .sum();
             let phys = &ctx.phys;
             let veh = &ctx.template.vehicle;
-            let beta = phys.c_nom
-                * phys.cycle_arrhenius
-                * fade::least_bracket(phys, veh.reserve_soc, veh.max_soc)
-                * phys.c_rate_factor(veh.c_rate.min).min(1.0);
+            let least_f = phys.c_rate_factor(veh.c_rate.min).min(1.0);
+            let cycles = fade::CycleBound::of(ctx);
             let rise0 = (ctx.final_soc() - ctx.initial_soc()).max(0.0);
             let calendar =
                 phys.a_s * req.horizon_s + phys.b_s * fade::least_soc_integral(&req, ctx);
@@ -201,7 +205,7 @@ fn under_the_life_aim_each_robot_line_is_below_its_fade_on_a_grid() {
             for i in 0..=200 {
                 let e = reach * i as f64 / 200.0;
                 let h = amr_planner::model::aim::HorizonFade {
-                    cycle_ah: beta * (e + rise0),
+                    cycle_ah: least_f * cycles.at(e + rise0),
                     calendar_ah: calendar,
                 };
                 let j = aim.breakdown(h, 0.0).0.total_ah;
@@ -214,6 +218,102 @@ fn under_the_life_aim_each_robot_line_is_below_its_fade_on_a_grid() {
             }
         }
     }
+}
+
+/// A random closed SOC path of a robot: from S_0, drives (falls) and charges (rises)
+/// within [S_min, S_max], then a last charge to S_end where it ended below it.
+fn random_path(seed: u64, s0: f64, s_end: f64, s_min: f64, s_max: f64) -> Vec<f64> {
+    let mut x = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+    let mut next = move || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        (x >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut path = vec![s0];
+    let mut soc = s0;
+    for _ in 0..(2 + (next() * 12.0) as usize) {
+        // A fall of up to the whole band, or a rise of up to the headroom; at times
+        // straight to a bound, so that paths touch S_min and S_max.
+        soc = if next() < 0.55 {
+            let to = soc - next() * (s_max - s_min);
+            if next() < 0.2 {
+                s_min
+            } else {
+                to.max(s_min)
+            }
+        } else {
+            let to = soc + next() * (s_max - soc);
+            if next() < 0.2 {
+                s_max
+            } else {
+                to
+            }
+        };
+        path.push(soc);
+    }
+    if soc < s_end {
+        path.push(s_end + next() * (s_max - s_end));
+    }
+    path
+}
+
+#[test]
+fn the_cycle_bound_is_below_the_rainflow_fade_of_random_paths() {
+    // The fade bound's lemma (docs/fleet.md §6): a closed path's rainflow count, by the
+    // tests' own four-point rule, never fades less at 1 C than the robot's cycle bound
+    // at the path's total rise, over 400 random paths and 121 paths of one deep cycle of
+    // each robot of 8 fleets; and for
+    // robots far above their reserve the bound is above the least bracket's β·R.
+    let mut above_least = 0;
+    for seed in 0..8 {
+        let req = fleet(&random_fleet(seed));
+        for ctx in RobotCtx::all(&req) {
+            let (phys, v) = (&ctx.phys, &ctx.template.vehicle);
+            let bound = fade::CycleBound::of(&ctx);
+            let scale = phys.c_nom * phys.cycle_arrhenius;
+            let least = fade::least_bracket(phys, v.reserve_soc, v.max_soc) * scale;
+            let (s0, s_end) = (ctx.initial_soc(), ctx.final_soc());
+            // Random paths, and paths of one deep cycle S_0 → m → M → S_end (the bound's
+            // own case, where it is within its boxes' width of the fade).
+            let mut paths: Vec<Vec<f64>> = (0..400)
+                .map(|p| random_path(seed * 1000 + p, s0, s_end, v.reserve_soc, v.max_soc))
+                .collect();
+            for i in 0..=10 {
+                for j in 0..=10 {
+                    let m = v.reserve_soc + (s0 - v.reserve_soc) * i as f64 / 10.0;
+                    let top = s0.max(s_end);
+                    let big = top + (v.max_soc - top) * j as f64 / 10.0;
+                    paths.push(vec![s0, m, big, s_end]);
+                }
+            }
+            for (p, path) in paths.iter().enumerate() {
+                let cycles = crate::rainflow::closed_rainflow(path);
+                let rise: f64 = cycles.iter().map(|(lo, hi)| hi - lo).sum();
+                let fade: f64 = cycles
+                    .iter()
+                    .map(|&(lo, hi)| {
+                        phys.cycle_bracket(0.5 * (lo + hi), 0.5 * (hi - lo)) * scale * (hi - lo)
+                    })
+                    .sum();
+                let b = bound.at(rise);
+                assert!(
+                    b <= fade * (1.0 + 1e-12),
+                    "seed {seed} robot {} path {p}: bound {b} above the fade {fade} of {path:?}",
+                    ctx.id
+                );
+                assert!(b >= least * rise * (1.0 - 1e-12));
+            }
+            let at = |r: f64| bound.at(r) / (least * r);
+            if ctx.initial_soc() > 0.8 && at(0.3) > 1.5 {
+                above_least += 1;
+            }
+        }
+    }
+    assert!(
+        above_least > 0,
+        "no robot's bound was above the least bracket's"
+    );
 }
 
 #[test]

@@ -155,7 +155,14 @@ pub fn solve_fleet_engine(
     let cut_short = assigned.cut_short || cut_by_search;
     // Made beside the first search where the fast-charging search left it the room
     // (`searches.rs`), else now, aimed at the plan's delay.
-    let bound = bound.or_else(|| bound::lower_bound(req, &ctxs, plan.delay_s(), budget.deadline()));
+    let bound = bound.or_else(|| {
+        bound::lower_bound(
+            req,
+            &ctxs,
+            (plan.delay_s(), plan.total_ah()),
+            budget.deadline(),
+        )
+    });
     let objective_ah = plan.total_ah();
     let gap = bound.map(|b| bound::relative_gap(objective_ah, b.total_ah));
     let result = FleetResult {

@@ -217,9 +217,9 @@ pub struct FleetSolverStats {
     pub status: SolverStatus,
     /// The plan's objective, in Ah.
     pub objective_ah: f64,
-    /// A proven lower bound on the objective of every feasible fleet plan of the
-    /// request (docs/fleet.md §6, "Lower bound"), in Ah; null where the method gives
-    /// none (a robot under a fitted cell model).
+    /// A proven lower bound on the least objective of any feasible fleet plan of the
+    /// request, the best plan's (docs/fleet.md §6, "Lower bound"), in Ah; null where
+    /// the method gives none (a robot under a fitted cell model).
     pub best_bound_ah: Option<f64>,
     /// (objective_ah − best_bound_ah)/objective_ah: how far above the best possible
     /// plan this one may be, at most; null without a bound (0 when the objective is 0).

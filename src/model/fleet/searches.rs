@@ -70,7 +70,7 @@ fn bound_beside(
     if budget.abandoned() || room < BOUND_ROOM {
         return None;
     }
-    bound::lower_bound(req, ctxs, plan.delay_s(), until)
+    bound::lower_bound(req, ctxs, (plan.delay_s(), plan.total_ah()), until)
 }
 
 /// The fast-charging search's plan (costed under the request's own contexts), whether the

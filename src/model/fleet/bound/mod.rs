@@ -1,10 +1,11 @@
-//! A proven lower bound of the fleet's objective over every feasible fleet plan
-//! (docs/fleet.md §6, "Lower bound"), in two parts that bound the objective's terms
-//! apart: the fade terms and the balance term (`fade.rs`, an assignment relaxation over
-//! per-robot lines), and the delay term, the larger of two Lagrangian bounds of
-//! time-indexed relaxations: of the drives alone (`delay.rs`, subgradient steps), and of
-//! the drives, the charges and the fleet's energy (`energy.rs`, multipliers from an LP).
-//! A sum of lower bounds of the terms is a lower bound of their sum.
+//! A proven lower bound of the best fleet plan's objective (docs/fleet.md §6, "Lower
+//! bound"), in two parts that bound the objective's terms apart: the fade terms and the
+//! balance term (`fade.rs`, an assignment relaxation over per-robot lines, with each
+//! robot's capacity where a plan's objective is known), and the delay term, the larger
+//! of two Lagrangian bounds of time-indexed relaxations: of the drives alone
+//! (`delay.rs`, subgradient steps), and of the drives, the charges and the fleet's
+//! energy (`energy.rs`, multipliers from an LP). A sum of lower bounds of the terms is a
+//! lower bound of their sum.
 
 pub mod delay;
 pub mod energy;
@@ -35,16 +36,22 @@ pub struct FleetBound {
     pub total_ah: f64,
 }
 
+/// Longest time the fade part's assignment with capacities may take.
+pub const MAX_CAP_TIME: Duration = Duration::from_millis(50);
+
 /// The bound of a normalised fleet request, or `None` where the method has none: a
 /// robot under a fitted cell model (its fade has no closed form to bound).
 /// `plan_delay_s` (a plan's Σ delays + overruns) aims the delay part's steps, which
 /// stop at `until` or [`MAX_DELAY_TIME`] from now, whichever is first; the energy bound
 /// runs only when the drives' bound is below the plan's figure, in the time left (at
-/// most [`energy::MAX_TIME`]).
+/// most [`energy::MAX_TIME`]). `plan_ah`, that plan's objective, bounds the optimum
+/// from above: an optimal plan overruns H by at most (plan − fade part)/λ, which caps
+/// what each robot can serve in the fade part ([`fade::FadeParts::capped`], at most
+/// [`MAX_CAP_TIME`]); `f64::INFINITY` leaves it uncapped.
 pub fn lower_bound(
     req: &FleetRequest,
     ctxs: &[RobotCtx],
-    plan_delay_s: f64,
+    (plan_delay_s, plan_ah): (f64, f64),
     until: Instant,
 ) -> Option<FleetBound> {
     if ctxs
@@ -53,8 +60,17 @@ pub fn lower_bound(
     {
         return None;
     }
-    let fade_ah = fade::fade_bound(req, ctxs);
+    let parts = fade::FadeParts::new(req, ctxs);
+    let free = parts.bound(req, ctxs);
     let lambda_per_s = req.objective.delay_weight_ah_per_h / 3600.0;
+    let fade_ah = if lambda_per_s > 0.0 && plan_ah.is_finite() {
+        let overrun_s = (plan_ah - free).max(0.0) / lambda_per_s;
+        let target = plan_ah - lambda_per_s * plan_delay_s;
+        let until = until.min(Instant::now() + MAX_CAP_TIME);
+        parts.capped(req, ctxs, overrun_s, target, until)
+    } else {
+        free
+    };
     let delay_ah = if lambda_per_s > 0.0 {
         let until = until.min(Instant::now() + MAX_DELAY_TIME);
         let drives = delay::least_delay_s(req, ctxs, plan_delay_s, until);
