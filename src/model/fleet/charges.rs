@@ -13,6 +13,27 @@ use super::request::FleetRequest;
 use super::robots::{short_of, RobotCtx, SOC_EPS};
 use super::timeline::Item;
 
+/// One variant of `best`: one of `work`'s moves, `edit` applied to a copy of its items,
+/// laid out on the real chargers and costed; kept in `best` when it lowers the
+/// objective. Returns whether it was kept.
+fn keep_if_better(
+    req: &FleetRequest,
+    ctxs: &[RobotCtx],
+    (best, scores): (&mut Candidate, &mut Scores),
+    work: &Work,
+    edit: impl FnOnce(&mut Vec<Vec<Item>>),
+) -> bool {
+    work.spend();
+    let mut items = best.items.clone();
+    edit(&mut items);
+    let trial = best.moved(req, ctxs, items, scores);
+    let better = improves(trial.total(), best.total());
+    if better {
+        *best = trial;
+    }
+    better
+}
+
 /// The SOC a charge at item `i` of a robot's items must reach at least: enough for
 /// every drive until its next charge to end not short of S_min, or, with no charge
 /// after it, to end not short of S_end.
@@ -74,23 +95,26 @@ pub fn charge_moves(
                 if variant == Some((to_soc, c_rate)) {
                     continue;
                 }
-                work.spend();
-                let mut items = best.items.clone();
-                match variant {
-                    Some((to, c)) => {
-                        items[k][i] = Item::Charge {
-                            to_soc: to,
-                            c_rate: c,
-                            planned_start_s,
-                        }
-                    }
-                    None => {
-                        items[k].remove(i);
-                    }
-                }
-                let trial = best.moved(req, ctxs, items, &mut scores);
-                if improves(trial.total(), best.total()) {
-                    best = trial;
+                let kept =
+                    keep_if_better(
+                        req,
+                        ctxs,
+                        (&mut best, &mut scores),
+                        work,
+                        |items| match variant {
+                            Some((to, c)) => {
+                                items[k][i] = Item::Charge {
+                                    to_soc: to,
+                                    c_rate: c,
+                                    planned_start_s,
+                                }
+                            }
+                            None => {
+                                items[k].remove(i);
+                            }
+                        },
+                    );
+                if kept {
                     break;
                 }
             }
@@ -188,7 +212,6 @@ pub fn charge_ahead(
                     if Instant::now() >= stop || work.exhausted() {
                         return (best, true);
                     }
-                    work.spend();
                     let to = base + share * room;
                     let d = 3600.0 * (to - before) / c;
                     let charge = Item::Charge {
@@ -196,19 +219,18 @@ pub fn charge_ahead(
                         c_rate: c,
                         planned_start_s: (drive_start - d).max(0.0),
                     };
-                    let mut items = best.items.clone();
-                    let line = &mut items[k];
-                    if !short_of(to - (base - arrival), to_j) {
-                        line.remove(j);
-                    }
-                    if new {
-                        line.insert(p, charge);
-                    } else {
-                        line[p] = charge;
-                    }
-                    let trial = best.moved(req, ctxs, items, &mut scores);
-                    if improves(trial.total(), best.total()) {
-                        best = trial;
+                    let kept = keep_if_better(req, ctxs, (&mut best, &mut scores), work, |items| {
+                        let line = &mut items[k];
+                        if !short_of(to - (base - arrival), to_j) {
+                            line.remove(j);
+                        }
+                        if new {
+                            line.insert(p, charge);
+                        } else {
+                            line[p] = charge;
+                        }
+                    });
+                    if kept {
                         break 'variants;
                     }
                 }

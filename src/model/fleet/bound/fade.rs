@@ -347,11 +347,6 @@ pub fn robot_lines(req: &FleetRequest, ctxs: &[RobotCtx]) -> Vec<RobotLine> {
     FadeParts::new(req, ctxs).lines(req, ctxs, None)
 }
 
-/// The fade part of the bound, uncapped: [`FadeParts::bound`].
-pub fn fade_bound(req: &FleetRequest, ctxs: &[RobotCtx]) -> f64 {
-    FadeParts::new(req, ctxs).bound(req, ctxs)
-}
-
 /// Each robot's pieces of the fade part, made once for both of its bounds.
 pub struct FadeParts {
     all: Vec<Pieces>,
@@ -395,7 +390,8 @@ impl FadeParts {
     /// [0, span_k], and the assignment keeps E_k ≤ span_k: a Lagrangian relaxation of
     /// those capacities, each multiplier z_k ≥ 0 giving a bound, by subgradient steps
     /// aimed at `target` (an upper bound of the relaxation: the plan's fade part), up to
-    /// [`MAX_CAP_STEPS`] or `until`. The best bound met, at least [`Self::bound`]'s.
+    /// [`MAX_CAP_STEPS`] or `until`. The best bound met (the caller takes the larger of it
+    /// and [`Self::bound`]'s).
     pub fn capped(
         &self,
         req: &FleetRequest,
@@ -450,7 +446,7 @@ impl FadeParts {
                 z[i] = (z[i] + t * step[i]).max(0.0);
             }
         }
-        best.max(self.bound(req, ctxs))
+        best
     }
 }
 

@@ -67,7 +67,7 @@ pub fn lower_bound(
         let overrun_s = (plan_ah - free).max(0.0) / lambda_per_s;
         let target = plan_ah - lambda_per_s * plan_delay_s;
         let until = until.min(Instant::now() + MAX_CAP_TIME);
-        parts.capped(req, ctxs, overrun_s, target, until)
+        parts.capped(req, ctxs, overrun_s, target, until).max(free)
     } else {
         free
     };
