@@ -249,3 +249,44 @@ fn a_warm_start_from_a_fast_plan_re_plans_its_robot_fast_and_one_from_a_slow_pla
         assert_eq!(at_max, fast, "c = {c}: robot {id} charges at {rates:?}");
     }
 }
+
+/// `warm` with its serving orders alone, no time line: as a shift's revision starts.
+fn orders_alone(warm: &Value) -> Value {
+    let mut w = warm.clone();
+    for r in w["robots"].as_array_mut().unwrap() {
+        r.as_object_mut().unwrap().remove("segments");
+    }
+    w
+}
+
+#[test]
+fn a_warm_start_of_orders_alone_is_searched_in_both_variants() {
+    for seed in 1..=4 {
+        let full = sized_fleet(6, 36, 2, seed);
+        let (_, before) = solve_checked(&without_group(&full, 17));
+        let warm = orders_alone(&warm_of(&before));
+        let (_, both) = solve_checked(&with_warm(&full, warm.clone()));
+        // Every robot the warm start gives a group is solved again, in each variant.
+        let serving = (0..6).filter(|&k| groups_len(&warm, k) > 0).count() as u64;
+        assert!(
+            solves(&both) >= 2 * serving,
+            "seed {seed}: {}",
+            solves(&both)
+        );
+        // The fast-charging variant on its own: the same robots with c^L = c_max (2 C,
+        // the default chargers' and vehicles' fastest), which searches in that variant
+        // alone. The plan of both variants is never dearer (here it is that plan: the
+        // robots' own C-rates give a dearer one on each of these fleets).
+        let mut fast = with_warm(&full, warm);
+        for r in fast["robots"].as_array_mut().unwrap() {
+            r["vehicle"]["c_rate"] = json!({"min": 2.0, "max": 2.0});
+        }
+        let (_, fast) = solve_checked(&fast);
+        assert!(
+            total(&both) <= total(&fast) * (1.0 + 1e-9),
+            "seed {seed}: {} above the fast variant's {}",
+            total(&both),
+            total(&fast)
+        );
+    }
+}

@@ -126,11 +126,14 @@ fn fast_contexts(ctxs: &[RobotCtx]) -> Vec<RobotCtx> {
         .collect()
 }
 
-/// The contexts of the fast-charging search; `None` from a warm start (its one search
-/// runs in its plan's variant, [`warm_variant`]), or where every robot charges at one
-/// rate anyway.
+/// The contexts of the fast-charging search; `None` from a warm start with time lines
+/// (its one search runs in its plan's variant, [`warm_variant`]), or where every robot
+/// charges at one rate anyway. A warm start of serving orders alone
+/// ([`warm::orders_only`]) re-solves its robots anyway, and is searched in both
+/// variants, each from those orders, as a solve from scratch is.
 fn fast_search(req: &FleetRequest, ctxs: &[RobotCtx]) -> Option<Vec<RobotCtx>> {
-    (req.warm_start.is_none() && !fixed(ctxs)).then(|| fast_contexts(ctxs))
+    let both = req.warm_start.is_none() || warm::orders_only(req, ctxs);
+    (both && !fixed(ctxs)).then(|| fast_contexts(ctxs))
 }
 
 /// The contexts a warm start's one search runs in, where they are not `ctxs`: the fast

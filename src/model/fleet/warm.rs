@@ -173,6 +173,17 @@ pub fn at_fastest(c: f64, ctx: &RobotCtx) -> bool {
     within_rates(c, ctx.c_max, ctx.c_max).is_some()
 }
 
+/// Whether the warm start gives serving orders alone: none of the entries of the robots
+/// this request has carries a time line (a shift's revision starts so: docs/fleet.md §9).
+/// Then every robot with a group is solved again anyway, and the solve searches in both
+/// variants, as from scratch (docs/fleet.md §6, "Warm start"). `false` without a warm
+/// start.
+pub fn orders_only(req: &FleetRequest, ctxs: &[RobotCtx]) -> bool {
+    req.warm_start
+        .as_ref()
+        .is_some_and(|warm| listed_robots(warm, ctxs).all(|(_, w)| w.segments.is_none()))
+}
+
 /// Whether the warm start's plan came from the fast-charging search (docs/fleet.md §6,
 /// "Warm start"): its time lines have at least one charge, and every charge is at its
 /// robot's fastest C-rate ([`at_fastest`]). The time lines read are those
