@@ -275,7 +275,7 @@ fn a_warm_start_of_orders_alone_is_searched_in_both_variants() {
         );
         // The fast-charging variant on its own: the same robots with c^L = c_max (2 C,
         // the default chargers' and vehicles' fastest), which searches in that variant
-        // alone. The plan of both variants is never dearer (here it is that plan: the
+        // alone. The plan of both variants is no dearer (here it is that plan: the
         // robots' own C-rates give a dearer one on each of these fleets).
         let mut fast = with_warm(&full, warm);
         for r in fast["robots"].as_array_mut().unwrap() {
