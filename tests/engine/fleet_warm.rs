@@ -275,8 +275,9 @@ fn a_warm_start_of_orders_alone_is_searched_in_both_variants() {
         );
         // The fast-charging variant on its own: the same robots with c^L = c_max (2 C,
         // the default chargers' and vehicles' fastest), which searches in that variant
-        // alone. The plan of both variants is no dearer (here it is that plan: the
-        // robots' own C-rates give a dearer one on each of these fleets).
+        // alone. Not a theorem (the fast variant inside starts its step 3 from the first
+        // search's charger-unaware plan), but on these four fleets the plan of both
+        // variants is that plan: the robots' own C-rates alone give one 12–23 % dearer.
         let mut fast = with_warm(&full, warm);
         for r in fast["robots"].as_array_mut().unwrap() {
             r["vehicle"]["c_rate"] = json!({"min": 2.0, "max": 2.0});

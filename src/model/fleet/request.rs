@@ -93,9 +93,10 @@ pub struct WarmRobot {
     /// not change is not solved again). A time line that is not a feasible plan of the
     /// robot here (its SOC has moved, its drives are not `groups` in order, a drive has
     /// no speed, …) is not used. Where no robot's time line is given (serving orders
-    /// alone, as a shift's revision starts), every robot is solved again and the search
-    /// runs both of its variants, at the robots' own C-rates and at their chargers'
-    /// fastest, as a solve from scratch does: about twice the work of one.
+    /// alone, as a shift's revision starts), every robot with a group is solved again,
+    /// and the search runs both of its variants, at the robots' own C-rates and at their
+    /// chargers' fastest, as a solve from scratch does (unless every robot charges at one
+    /// rate): about twice the work of one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub segments: Option<Vec<super::result::Segment>>,
 }

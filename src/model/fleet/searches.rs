@@ -94,7 +94,8 @@ pub(super) fn run(
             side_by_side(req, ctxs, &fast, (budget, search, work), comparisons)
         }
         fast => {
-            // A warm start searches in the variant its plan came from (docs/fleet.md §6).
+            // A warm start with time lines searches in the variant its plan came from
+            // (docs/fleet.md §6); one of orders alone, at the robots' own C-rates first.
             let variant = warm_variant(req, ctxs);
             let first = variant.as_deref().unwrap_or(ctxs);
             let (assigned, planned, unaware) = step_one(req, (first, ctxs), search, work);
