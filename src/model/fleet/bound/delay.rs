@@ -13,6 +13,7 @@
 
 use std::time::Instant;
 
+use super::Ascent;
 use crate::model::fleet::request::FleetRequest;
 use crate::model::fleet::robots::RobotCtx;
 
@@ -184,9 +185,7 @@ impl<'a> Prices<'a> {
 pub fn least_delay_s(req: &FleetRequest, ctxs: &[RobotCtx], target_s: f64, until: Instant) -> f64 {
     let rel = Relaxation::new(req, ctxs);
     let mut pi = vec![0.0; rel.slots];
-    let mut best = 0.0f64;
-    let mut theta = 1.0;
-    let mut stale = 0;
+    let mut ascent = Ascent::new(0.0, 10, 0.0);
     for _ in 0..MAX_STEPS {
         let prices = Prices::new(&rel, &pi);
         let mut used = vec![0.0; rel.slots];
@@ -201,17 +200,8 @@ pub fn least_delay_s(req: &FleetRequest, ctxs: &[RobotCtx], target_s: f64, until
             .zip(&rel.capacity)
             .map(|(p, c)| p * c)
             .sum::<f64>();
-        if value > best {
-            best = value;
-            stale = 0;
-        } else {
-            stale += 1;
-            if stale >= 10 {
-                theta *= 0.5;
-                stale = 0;
-            }
-        }
-        if best >= target_s || Instant::now() >= until {
+        ascent.record(value);
+        if ascent.best >= target_s || Instant::now() >= until {
             break;
         }
         // The subgradient, projected onto π ≥ 0.
@@ -224,13 +214,13 @@ pub fn least_delay_s(req: &FleetRequest, ctxs: &[RobotCtx], target_s: f64, until
         if norm <= 0.0 {
             break;
         }
-        let aim = target_s.max(1.05 * best + 1.0);
-        let step = theta * (aim - value) / norm;
+        let aim = target_s.max(1.05 * ascent.best + 1.0);
+        let step = ascent.theta * (aim - value) / norm;
         for (p, gi) in pi.iter_mut().zip(&g) {
             *p = (*p + step * gi).max(0.0);
         }
     }
-    best
+    ascent.best
 }
 
 /// Adds the time of [a, b) in each bounded slot to `used`.

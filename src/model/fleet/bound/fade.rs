@@ -8,6 +8,7 @@
 
 use std::time::Instant;
 
+use super::Ascent;
 use crate::model::aim::{HorizonFade, LifeAim};
 use crate::model::degradation::Physics;
 use crate::model::fleet::request::FleetRequest;
@@ -411,20 +412,10 @@ impl FadeParts {
         let lines = self.lines(req, ctxs, Some(&spans));
         let k = ctxs.len();
         let (mut z, mut used) = (vec![0.0; k], vec![0.0; k]);
-        let mut best = f64::NEG_INFINITY;
-        let (mut theta, mut stale) = (1.0, 0);
+        let mut ascent = Ascent::new(f64::NEG_INFINITY, 5, 1e-12);
         for _ in 0..MAX_CAP_STEPS {
             let value = lagrangian(req, ctxs, &lines, &spans, &z, &mut used);
-            if value > best * (1.0 + 1e-12) {
-                stale = 0;
-            } else {
-                stale += 1;
-                if stale >= 5 {
-                    theta *= 0.5;
-                    stale = 0;
-                }
-            }
-            best = best.max(value);
+            ascent.record(value);
             // The projected subgradient: E_k − span_k, held at 0 where z_k = 0 and E_k
             // is within its span.
             let step: Vec<f64> = (0..k)
@@ -441,12 +432,12 @@ impl FadeParts {
             if norm <= 0.0 || value >= target || Instant::now() >= until {
                 break;
             }
-            let t = theta * (target - value) / norm;
+            let t = ascent.theta * (target - value) / norm;
             for i in 0..k {
                 z[i] = (z[i] + t * step[i]).max(0.0);
             }
         }
-        best
+        ascent.best
     }
 }
 

@@ -91,6 +91,48 @@ pub fn lower_bound(
     })
 }
 
+/// The bookkeeping of a subgradient ascent with Polyak's steps (the delay part's and
+/// the fade part's capacities): the best value met, and the step's scale θ, halved after
+/// `patience` steps in a row without a gain. A value is a gain where it is above the
+/// best by more than `tolerance` of it.
+struct Ascent {
+    /// The best value met.
+    best: f64,
+    /// The scale of the next step (1 at the start).
+    theta: f64,
+    stale: u32,
+    patience: u32,
+    tolerance: f64,
+}
+
+impl Ascent {
+    /// An ascent whose best so far is `best`.
+    fn new(best: f64, patience: u32, tolerance: f64) -> Self {
+        Self {
+            best,
+            theta: 1.0,
+            stale: 0,
+            patience,
+            tolerance,
+        }
+    }
+
+    /// Counts a step's `value`: the best kept, θ halved after `patience` steps without
+    /// a gain.
+    fn record(&mut self, value: f64) {
+        if value > self.best * (1.0 + self.tolerance) {
+            self.stale = 0;
+        } else {
+            self.stale += 1;
+            if self.stale >= self.patience {
+                self.theta *= 0.5;
+                self.stale = 0;
+            }
+        }
+        self.best = self.best.max(value);
+    }
+}
+
 /// (objective − bound)/objective, 0 when the objective is 0 (the bound is then at most
 /// 0: every term is ≥ 0). Not clipped: a negative gap would show a bound above a plan.
 pub fn relative_gap(objective_ah: f64, bound_ah: f64) -> f64 {
